@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Create or reuse the local virtual environment .venv with the pinned dependencies.
+# Sourced by scripts/demo.sh and scripts/test.sh; safe to run again (it only installs what
+# changed: a stamp file records the hash of the requirement files).
+#
+# With a sourced ROS 2 Jazzy (ROS_DISTRO set), the venv sees the system site-packages and
+# the ros-jazzy-* PyPI wheels are NOT installed: apt's rclpy is used, never overwritten.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+venv="$root/.venv"
+python=${PYTHON:-python3}
+
+want_ros_wheels=1
+venv_flags=()
+if [[ -n "${ROS_DISTRO:-}" ]]; then
+  want_ros_wheels=0
+  venv_flags+=(--system-site-packages)
+  if [[ "${ROS_DISTRO}" != "jazzy" ]]; then
+    echo "bootstrap: warning: sourced ROS is '${ROS_DISTRO}', this package targets jazzy" >&2
+  fi
+fi
+
+if [[ ! -x "$venv/bin/python" ]]; then
+  echo "bootstrap: creating $venv" >&2
+  "$python" -m venv "${venv_flags[@]}" "$venv"
+fi
+
+reqs=("$root/requirements/core.txt" "$root/requirements/test.txt")
+[[ $want_ros_wheels == 1 ]] && reqs+=("$root/requirements/ros-wheels.txt")
+stamp="$venv/.radar_repr_ros.stamp"
+hash=$(cat "${reqs[@]}" "$root/setup.py" | sha256sum | cut -d' ' -f1)
+if [[ ! -f "$stamp" || "$(cat "$stamp")" != "$hash" ]]; then
+  echo "bootstrap: installing pinned dependencies into $venv (first run takes a few minutes)" >&2
+  req_args=()
+  for r in "${reqs[@]}"; do req_args+=(-r "$r"); done
+  "$venv/bin/python" -m pip install --disable-pip-version-check -q "${req_args[@]}"
+  # Editable install: console scripts (radar-repr, the nodes) land in .venv/bin.
+  "$venv/bin/python" -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e "$root"
+  echo "$hash" > "$stamp"
+fi
+export PATH="$venv/bin:$PATH"
+export MPLBACKEND=Agg
