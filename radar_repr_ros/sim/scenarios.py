@@ -1,0 +1,254 @@
+"""The paper's three recording scenarios (section III), deterministic by seed.
+
+* ``aisles`` (scenario 1): flights through narrow aisles between metal shelves, dense clutter.
+* ``wall`` (scenario 2): wall-to-wall flights in an open space with U-turns, forward speed up to
+  ~1.5 m/s, slowly varying yaw misalignment and lateral drift.
+* ``target`` (scenario 3): hovering at 0.5-4.5 m and +-45 deg around a corner reflector placed at
+  the MOCAP origin.
+
+Each builder returns a :class:`ScenarioSetup`: the scene (geometry stored in the bag), the
+trajectory of ``base_link`` and the time of the first radar frame.  Pure numpy, no ROS.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from radar_repr_ros.config import RadarConfig
+from radar_repr_ros.sim.scene import Plane, PointScatterer, RadarMount, Scene, trihedral_rcs_m2
+from radar_repr_ros.sim.trajectory import Trajectory, attitude_from_motion, min_jerk, ou_process, smooth
+
+SCENARIOS = ("aisles", "wall", "target")
+TRAJ_RATE_HZ = 100.0
+LEAD_IN_S = 1.0  # trajectory (and MOCAP) before the first frame
+LEAD_OUT_S = 1.0
+
+
+@dataclass
+class ScenarioSetup:
+    scene: Scene
+    trajectory: Trajectory
+    first_frame_time_s: float
+
+
+def build_scenario(name: str, num_frames: int, seed: int, config: RadarConfig | None = None) -> ScenarioSetup:
+    """Scene + trajectory covering ``num_frames`` radar frames, deterministic by ``seed``."""
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
+    if num_frames < 1:
+        raise ValueError(f"--frames must be >= 1, got {num_frames}")
+    config = config or RadarConfig()
+    duration = LEAD_IN_S + num_frames * config.frame_period_s + LEAD_OUT_S
+    rng = np.random.default_rng([seed, SCENARIOS.index(name)])
+    builder = {"aisles": _aisles, "wall": _wall, "target": _target}[name]
+    scene, traj = builder(rng, duration, seed, config)
+    return ScenarioSetup(scene, traj, LEAD_IN_S)
+
+
+# --- geometry helpers -------------------------------------------------------------------------
+
+def _room(x_half: float, y_half: float, height: float, floor_z: float = 0.0,
+          material: str = "plaster") -> list[Plane]:
+    """Four walls (normals pointing into the room), floor and ceiling."""
+    zc = floor_z + height / 2
+    return [
+        Plane("wall_x_pos", "wall", [x_half, 0, zc], [-1, 0, 0], [0, 1, 0], [y_half, height / 2], material),
+        Plane("wall_x_neg", "wall", [-x_half, 0, zc], [1, 0, 0], [0, 1, 0], [y_half, height / 2], material),
+        Plane("wall_y_pos", "wall", [0, y_half, zc], [0, -1, 0], [1, 0, 0], [x_half, height / 2], material),
+        Plane("wall_y_neg", "wall", [0, -y_half, zc], [0, 1, 0], [1, 0, 0], [x_half, height / 2], material),
+        Plane("floor", "floor", [0, 0, floor_z], [0, 0, 1], [1, 0, 0], [x_half, y_half], "floor"),
+        Plane("ceiling", "ceiling", [0, 0, floor_z + height], [0, 0, -1], [1, 0, 0], [x_half, y_half], "ceiling"),
+    ]
+
+
+def _clutter_points(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray,
+                    rcs_range: tuple[float, float], prefix: str) -> list[PointScatterer]:
+    """Furniture-like clutter: isotropic points, log-uniform RCS."""
+    pts = []
+    for i in range(n):
+        rcs = math.exp(rng.uniform(math.log(rcs_range[0]), math.log(rcs_range[1])))
+        pts.append(PointScatterer(f"{prefix}{i}", "clutter", rng.uniform(lo, hi), rcs))
+    return pts
+
+
+def _pole(name: str, x: float, y: float, z0: float, z1: float, rcs_per_m: float, step: float = 0.25):
+    """A vertical metal pole (tripod, rack upright) as points along its height."""
+    zs = np.arange(z0 + step / 2, z1, step)
+    return [PointScatterer(f"{name}_{i}", "pole", [x, y, z], rcs_per_m * step) for i, z in enumerate(zs)]
+
+
+def _finish(times: np.ndarray, positions: np.ndarray, yaw: np.ndarray, rng: np.random.Generator,
+            smooth_s: float = 0.3) -> Trajectory:
+    dt = times[1] - times[0]
+    positions = smooth(positions, dt, smooth_s)
+    yaw = smooth(yaw, dt, smooth_s)
+    euler = attitude_from_motion(times, positions, yaw)
+    # small attitude jitter from the attitude controller
+    euler[:, 0] += smooth(ou_process(rng, len(times), dt, math.radians(0.6), 0.5), dt, 0.1)
+    euler[:, 1] += smooth(ou_process(rng, len(times), dt, math.radians(0.6), 0.5), dt, 0.1)
+    return Trajectory(times, positions, euler)
+
+
+# --- scenario 2: wall to wall -----------------------------------------------------------------
+
+def _wall(rng: np.random.Generator, duration: float, seed: int, config: RadarConfig):
+    x_half, y_half, height = 5.0, 4.0, 3.2
+    planes = _room(x_half, y_half, height)
+    points = []
+    # furniture and lab equipment along the side walls (outliers for the peak picker)
+    points += _clutter_points(rng, 10, np.array([-4.5, 2.8, 0.2]), np.array([4.5, 3.8, 1.8]), (0.02, 0.5), "side_a")
+    points += _clutter_points(rng, 10, np.array([-4.5, -3.8, 0.2]), np.array([4.5, -2.8, 1.8]), (0.02, 0.5), "side_b")
+    # MOCAP camera tripods in the corners, a metal door frame and a radiator on the end walls
+    for i, (x, y) in enumerate([(4.6, 3.6), (-4.6, 3.6), (4.6, -3.6), (-4.6, -3.6)]):
+        points += _pole(f"tripod{i}", x, y, 0.0, 2.2, 0.8)
+    planes.append(Plane("radiator", "clutter", [x_half - 0.08, rng.uniform(-2.5, 2.5), 0.6], [-1, 0, 0], [0, 1, 0],
+                        [0.5, 0.3], "metal"))
+    planes.append(Plane("door", "clutter", [-x_half + 0.02, rng.uniform(-2.5, 2.5), 1.05], [1, 0, 0], [0, 1, 0],
+                        [0.45, 1.0], "metal"))
+    scene = Scene("wall", seed, planes, points, RadarMount(), task_walls=["wall_x_pos", "wall_x_neg"], target=None)
+
+    dt = 1.0 / TRAJ_RATE_HZ
+    times = np.arange(0.0, duration + dt, dt)
+    x = np.empty_like(times)
+    heading = np.empty_like(times)
+    # piecewise: hover -> accelerate -> cruise -> brake at the turn point -> U-turn (yaw 180 deg)
+    pos, direction, t_i = -rng.uniform(2.8, 3.8), 1.0, 0
+    while t_i < len(times):
+        v_max = rng.uniform(0.8, 1.5)
+        accel = rng.uniform(0.5, 0.9)
+        target = direction * rng.uniform(2.8, 3.9)
+        dist = abs(target - pos)
+        # trapezoidal speed profile over ``dist``
+        t_acc = v_max / accel
+        if accel * t_acc ** 2 > dist:
+            t_acc = math.sqrt(dist / accel)
+            v_max = accel * t_acc
+        t_cruise = (dist - accel * t_acc ** 2) / v_max
+        seg_t = np.arange(0, 2 * t_acc + t_cruise, dt)
+        s = np.where(seg_t < t_acc, 0.5 * accel * seg_t ** 2,
+                     np.where(seg_t < t_acc + t_cruise, 0.5 * accel * t_acc ** 2 + v_max * (seg_t - t_acc),
+                              dist - 0.5 * accel * np.maximum(2 * t_acc + t_cruise - seg_t, 0) ** 2))
+        yaw0 = 0.0 if direction > 0 else math.pi
+        n = min(len(seg_t), len(times) - t_i)
+        x[t_i:t_i + n] = pos + direction * s[:n]
+        heading[t_i:t_i + n] = yaw0
+        t_i += n
+        pos = target
+        # U-turn: hover while yawing 180 deg in 2-3.5 s
+        turn_t = np.arange(0, rng.uniform(2.0, 3.5), dt)
+        n = min(len(turn_t), len(times) - t_i)
+        x[t_i:t_i + n] = pos
+        heading[t_i:t_i + n] = yaw0 + math.pi * min_jerk(turn_t[:n] / turn_t[-1])
+        t_i += n
+        direction = -direction
+    heading = np.unwrap(heading)
+    yaw_err = ou_process(rng, len(times), dt, math.radians(6.0), 4.0)
+    y = ou_process(rng, len(times), dt, 0.3, 6.0) + rng.uniform(-0.5, 0.5)
+    z = 1.4 + ou_process(rng, len(times), dt, 0.05, 3.0)
+    traj = _finish(times, np.stack([x, y, z], 1), heading + yaw_err, rng)
+    return scene, traj
+
+
+# --- scenario 3: corner reflector -------------------------------------------------------------
+
+def _target(rng: np.random.Generator, duration: float, seed: int, config: RadarConfig):
+    floor_z = -1.3  # the reflector stands on a 1.3 m pole; MOCAP origin at its phase centre
+    planes = _room(7.0, 6.0, 3.4, floor_z=floor_z)
+    edge = 0.12
+    reflector = PointScatterer("corner_reflector", "corner_reflector", [0.0, 0.0, 0.0],
+                               trihedral_rcs_m2(edge, config.wavelength_m), axis=[1, 0, 0], beam_exponent=4.0)
+    points = [reflector] + _pole("stand", 0.0, 0.0, floor_z, -0.1, 0.05)
+    points += _clutter_points(rng, 14, np.array([-6.5, -5.5, floor_z + 0.2]), np.array([6.5, 5.5, floor_z + 2.0]),
+                              (0.02, 0.4), "lab")
+    scene = Scene("target", seed, planes, points, RadarMount(), task_walls=[], target="corner_reflector")
+
+    dt = 1.0 / TRAJ_RATE_HZ
+    times = np.arange(0.0, duration + dt, dt)
+    pos = np.empty((len(times), 3))
+    yaw = np.empty(len(times))
+    mount_x = RadarMount().translation[0]
+
+    def hover_point():
+        r = rng.uniform(0.5, 4.5)
+        beta = rng.uniform(-math.radians(40), math.radians(40))  # position bearing from the reflector
+        alpha = rng.uniform(-math.radians(45), math.radians(45))  # reflector azimuth seen by the radar
+        radar = np.array([r * math.cos(beta), r * math.sin(beta), rng.uniform(-0.15, 0.15)])
+        yaw_ = beta + math.pi - alpha
+        # place base_link so that the radar origin (mount offset along body x) is at ``radar``
+        base = radar - mount_x * np.array([math.cos(yaw_), math.sin(yaw_), 0.0])
+        return base, yaw_
+
+    cur, cur_yaw = hover_point()
+    t_i = 0
+    while t_i < len(times):
+        dwell = np.arange(0, rng.uniform(4.0, 8.0), dt)
+        n = min(len(dwell), len(times) - t_i)
+        pos[t_i:t_i + n] = cur
+        yaw[t_i:t_i + n] = cur_yaw
+        t_i += n
+        nxt, nxt_yaw = hover_point()
+        nxt_yaw = cur_yaw + (nxt_yaw - cur_yaw + math.pi) % (2 * math.pi) - math.pi
+        move_t = max(1.5, np.linalg.norm(nxt - cur) / 0.5)
+        tt = np.arange(0, move_t, dt)
+        n = min(len(tt), len(times) - t_i)
+        u = min_jerk(tt[:n] / move_t)
+        pos[t_i:t_i + n] = cur + u[:, None] * (nxt - cur)
+        yaw[t_i:t_i + n] = cur_yaw + u * (nxt_yaw - cur_yaw)
+        t_i += n
+        cur, cur_yaw = nxt, nxt_yaw
+    pos += np.stack([ou_process(rng, len(times), dt, 0.02, 1.5) for _ in range(3)], 1)
+    yaw += ou_process(rng, len(times), dt, math.radians(1.5), 1.5)
+    traj = _finish(times, pos, yaw, rng, smooth_s=0.2)
+    return scene, traj
+
+
+# --- scenario 1: aisles -----------------------------------------------------------------------
+
+def _aisles(rng: np.random.Generator, duration: float, seed: int, config: RadarConfig):
+    x_half, y_half, height = 7.0, 5.0, 4.0
+    planes = _room(x_half, y_half, height, material="concrete")
+    points = []
+    shelf_len, shelf_depth, shelf_h = 9.0, 0.6, 2.4
+    aisle_w = rng.uniform(1.4, 1.8)
+    rows_y = np.array([-1.5, 0.0, 1.5]) * (shelf_depth + aisle_w)
+    for i, yc in enumerate(rows_y):
+        for side in (-1, 1):  # both long faces of the shelf row, facing the aisles
+            planes.append(Plane(f"shelf{i}_face{side:+d}", "shelf", [0.0, yc + side * shelf_depth / 2, shelf_h / 2],
+                                [0, side, 0], [1, 0, 0], [shelf_len / 2, shelf_h / 2], "cardboard"))
+        for level, zl in enumerate((0.1, 0.9, 1.7, 2.4)):  # metal shelf boards
+            planes.append(Plane(f"shelf{i}_board{level}", "shelf", [0.0, yc, zl], [0, 0, 1], [1, 0, 0],
+                                [shelf_len / 2, shelf_depth / 2], "metal", two_sided=True))
+        for j, xu in enumerate(np.arange(-shelf_len / 2, shelf_len / 2 + 0.01, 1.5)):  # uprights
+            for side in (-1, 1):
+                points += _pole(f"upright{i}_{j}_{side:+d}", xu, yc + side * shelf_depth / 2, 0.0, shelf_h, 1.5)
+        # boxes and goods sticking out of the shelves
+        points += _clutter_points(rng, 25, np.array([-shelf_len / 2, yc - shelf_depth / 2 - 0.1, 0.2]),
+                                  np.array([shelf_len / 2, yc + shelf_depth / 2 + 0.1, shelf_h]), (0.01, 0.3),
+                                  f"goods{i}_")
+    scene = Scene("aisles", seed, planes, points, RadarMount(), task_walls=[], target=None)
+
+    # lawn-mower loop: along aisle A (+x), across the end, back along aisle B (-x), across
+    aisles_y = (rows_y[:-1] + rows_y[1:]) / 2
+    end_x = shelf_len / 2 + 0.9
+    loop = np.array([[-end_x, aisles_y[0]], [end_x, aisles_y[0]], [end_x, aisles_y[1]],
+                     [-end_x, aisles_y[1]], [-end_x, aisles_y[0]]])
+    seg = np.diff(loop, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    dt = 1.0 / TRAJ_RATE_HZ
+    times = np.arange(0.0, duration + dt, dt)
+    speed = 0.6 + 0.5 * smooth(np.abs(ou_process(rng, len(times), dt, 1.0, 5.0)), dt, 1.0)
+    arc = np.cumsum(speed) * dt + rng.uniform(0, seg_len.sum())
+    arc = np.mod(arc, seg_len.sum())
+    cum = np.concatenate([[0], np.cumsum(seg_len)])
+    idx = np.clip(np.searchsorted(cum, arc, side="right") - 1, 0, len(seg) - 1)
+    frac = (arc - cum[idx]) / seg_len[idx]
+    xy = loop[idx] + frac[:, None] * seg[idx]
+    # heading follows the path (unwrap the loop's turns), smoothed so that corners become turns
+    vel = np.gradient(smooth(xy, dt, 0.8), axis=0)
+    yaw = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0])) + ou_process(rng, len(times), dt, math.radians(4), 3.0)
+    xy += np.stack([ou_process(rng, len(times), dt, 0.12, 4.0) for _ in range(2)], 1)
+    z = 1.3 + ou_process(rng, len(times), dt, 0.08, 3.0)
+    traj = _finish(times, np.column_stack([xy, z]), smooth(yaw, dt, 0.5), rng, smooth_s=0.4)
+    return scene, traj

@@ -1,0 +1,443 @@
+"""Vectorized FMCW TDM-MIMO ADC synthesis.  Pure numpy, no ROS.
+
+Signal model (complex baseband, beat signal ``exp(+2j pi f tau)``, conventions of
+:mod:`radar_repr_ros.config.radar_config`).  For scatterer ``k`` with complex amplitude
+``A_k`` and range ``r_k(t)`` from the radar origin, sample ``n`` of chirp ``m`` of TX ``tx`` on
+RX ``rx`` (virtual element ``v = tx * num_rx + rx``) is::
+
+    A_k * exp(4j pi f0' r_k(t_{m,tx}) / c)          # slow time: exact range at each chirp
+        * exp(-1j pi v u_y,k)                        # spatial phase of the virtual element
+        * exp(2j pi (2 S r_k / c + 2 rdot_k / lambda') n / fs)   # fast time: beat + Doppler
+    f0' = f_start + S * t_adc_start
+
+``t_{m,tx}`` is the ADC start of that chirp, so the Doppler phase between the two TX slots
+and the drone's motion (6-DOF, evaluated at each of the 256 chirps) are exact in slow time.
+The fast-time factor uses the range at the frame centre: range migration within a frame
+(<= 4 cm at 1.5 m/s, below the 7.3 cm bin) is neglected, which is what makes each scatterer
+separable over samples x chirps x antennas so that a frame is two complex matrix products
+``(chirps x K) @ (K x rx*samples)``.
+
+Amplitude: radar equation ``P = Pt G(dir)^2 lambda^2 sigma / ((4 pi)^3 R^4)`` (so amplitude
+~ sqrt(sigma) / R^2), mapped to ADC counts by ``adc_full_scale_dbm``; thermal noise has power
+``k T F fs`` per complex sample; the result is quantized to int16 with clipping.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from radar_repr_ros.config import SPEED_OF_LIGHT, RadarConfig
+from radar_repr_ros.sim.scene import MATERIALS, Scene
+from radar_repr_ros.sim.trajectory import Trajectory
+
+FULL_SCALE = 32767.0
+TWO_PI = 2.0 * math.pi
+_ROUND = 1.5 * 2.0 ** 52
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Which effects to synthesize, and their parameters (SI units, dB where named)."""
+
+    thermal_noise: bool = True
+    diffuse: bool = True
+    specular: bool = True
+    multipath: bool = True  # wall-drone-wall double bounce at twice the range
+    leakage: bool = True  # static TX->RX coupling near range zero
+    leakage_range_m: float = 0.05
+    leakage_power_dbm: float = -40.0
+    dc_offset_counts: float = 25.0
+    propellers: bool = True
+    propeller_rpm: tuple[float, float] = (5400.0, 6600.0)  # hover range, per rotor
+    blade_point_rcs_m2: float = 4e-4
+    self_coupling_floor_db: float = -15.0  # near-field floor of the element pattern for drone parts
+    drone_rcs_m2: float = 0.05  # the drone body seen from a wall mirror
+    # Drop scatterers whose coherently integrated SNR over the whole cube is below this
+    # (linear): they are invisible under the noise and cost as much as visible ones.
+    cull_integrated_snr: float = 1e-2
+    quantize: bool = True
+
+
+@dataclass
+class ScattererSet:
+    """Static scatterers of a scene in the mocap frame, from :func:`discretize_scene`.
+
+    Patches (extended surfaces): RCS = sigma0 * area * cos(incidence)^n.  Points: RCS =
+    rcs * max(0, axis . to_radar)^beam_exponent (or isotropic without axis).
+    """
+
+    positions: np.ndarray  # (K, 3) m
+    normals: np.ndarray  # (K, 3), zero for points
+    area_sigma0: np.ndarray  # (K,) m^2: sigma0 * patch area (0 for points)
+    exponent: np.ndarray  # (K,) diffuse cos exponent
+    two_sided: np.ndarray  # (K,) bool
+    point_rcs: np.ndarray  # (K,) m^2 (0 for patches)
+    axis: np.ndarray  # (K, 3) boresight of directive points, zero if isotropic
+    beam_exponent: np.ndarray  # (K,)
+    phase: np.ndarray  # (K,) rad, fixed random phase (speckle)
+    names: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+def discretize_scene(scene: Scene, spacing_m: float | dict[str, float] = 0.3,
+                     rng: np.random.Generator | None = None) -> ScattererSet:
+    """One scatterer per patch of ``spacing_m`` (per plane kind if a dict), jittered inside its
+    patch so that no lattice artefacts appear, each with a fixed random phase."""
+    rng = rng if rng is not None else np.random.default_rng(scene.seed)
+    pos, nrm, asig, expo, two, prcs, axis, bexp, names = [], [], [], [], [], [], [], [], []
+    for plane in scene.planes:
+        step = spacing_m.get(plane.kind, 0.3) if isinstance(spacing_m, dict) else float(spacing_m)
+        mat = MATERIALS[plane.material]
+        nu = max(1, int(round(2 * plane.half_extent[0] / step)))
+        nv = max(1, int(round(2 * plane.half_extent[1] / step)))
+        du, dv = 2 * plane.half_extent[0] / nu, 2 * plane.half_extent[1] / nv
+        iu, iv = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+        u = -plane.half_extent[0] + (iu.ravel() + rng.uniform(0, 1, iu.size)) * du
+        v = -plane.half_extent[1] + (iv.ravel() + rng.uniform(0, 1, iv.size)) * dv
+        p = plane.center + u[:, None] * plane.u_axis + v[:, None] * plane.v_axis
+        k = len(p)
+        pos.append(p)
+        nrm.append(np.repeat(plane.normal[None], k, 0))
+        asig.append(np.full(k, mat.diffuse_sigma0 * du * dv))
+        expo.append(np.full(k, mat.diffuse_exponent))
+        two.append(np.full(k, plane.two_sided))
+        prcs.append(np.zeros(k))
+        axis.append(np.zeros((k, 3)))
+        bexp.append(np.zeros(k))
+        names += [plane.name] * k
+    for pt in scene.points:
+        pos.append(pt.position[None])
+        nrm.append(np.zeros((1, 3)))
+        asig.append(np.zeros(1))
+        expo.append(np.zeros(1))
+        two.append(np.zeros(1, bool))
+        prcs.append(np.array([pt.rcs_m2]))
+        axis.append(np.zeros((1, 3)) if pt.axis is None else pt.axis[None])
+        bexp.append(np.array([pt.beam_exponent]))
+        names.append(pt.name)
+    k_total = sum(len(p) for p in pos)
+    return ScattererSet(
+        positions=np.concatenate(pos) if pos else np.zeros((0, 3)),
+        normals=np.concatenate(nrm) if nrm else np.zeros((0, 3)),
+        area_sigma0=np.concatenate(asig) if asig else np.zeros(0),
+        exponent=np.concatenate(expo) if expo else np.zeros(0),
+        two_sided=np.concatenate(two) if two else np.zeros(0, bool),
+        point_rcs=np.concatenate(prcs) if prcs else np.zeros(0),
+        axis=np.concatenate(axis) if axis else np.zeros((0, 3)),
+        beam_exponent=np.concatenate(bexp) if bexp else np.zeros(0),
+        phase=rng.uniform(0, TWO_PI, k_total),
+        names=names,
+    )
+
+
+def element_gain(config: RadarConfig, directions: np.ndarray, floor_db: float | None = None) -> np.ndarray:
+    """Linear power gain of one element towards unit ``directions`` (..., 3) in radar_link.
+
+    ``G0 cos(az)^qa cos(el)^qe`` with q chosen so that the pattern is -3 dB at half the stated
+    beamwidth, floored at ``backlobe_db`` (or ``floor_db``) relative to the peak; behind the
+    radar (x <= 0) only the floor remains.
+    """
+    d = np.asarray(directions)
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    qa = math.log(0.5) / math.log(math.cos(math.radians(config.azimuth_beamwidth_deg) / 2))
+    qe = math.log(0.5) / math.log(math.cos(math.radians(config.elevation_beamwidth_deg) / 2))
+    horiz = np.hypot(x, y)
+    cos_az = np.where(horiz > 0, x / np.maximum(horiz, 1e-12), 0.0)
+    cos_el = np.clip(horiz, 0.0, 1.0)
+    pattern = np.where(x > 0, np.clip(cos_az, 0, 1) ** qa * cos_el ** qe, 0.0)
+    floor = 10 ** ((config.backlobe_db if floor_db is None else floor_db) / 10)
+    return 10 ** (config.antenna_gain_dbi / 10) * np.maximum(pattern, floor)
+
+
+def received_amplitude_counts(config: RadarConfig, rcs_m2: np.ndarray, range_m: np.ndarray,
+                              gain_linear: np.ndarray) -> np.ndarray:
+    """ADC amplitude (counts, complex-sample magnitude) of scatterers by the radar equation."""
+    pt_mw = 10 ** (config.tx_power_dbm / 10)
+    lam = config.wavelength_m
+    r = np.maximum(np.asarray(range_m, float), 1e-3)
+    pr_mw = pt_mw * gain_linear ** 2 * lam ** 2 * np.asarray(rcs_m2) / ((4 * math.pi) ** 3 * r ** 4)
+    return FULL_SCALE * np.sqrt(pr_mw / 10 ** (config.adc_full_scale_dbm / 10))
+
+
+def noise_std_counts(config: RadarConfig) -> float:
+    """Standard deviation of the complex thermal noise per sample, counts (E|n|^2 = std^2)."""
+    return FULL_SCALE * math.sqrt(10 ** ((config.noise_power_dbm - config.adc_full_scale_dbm) / 10))
+
+
+def _cis_cycles(cycles: np.ndarray) -> np.ndarray:
+    """exp(2j * pi * cycles) as complex64.
+
+    The whole number of cycles is removed in float64 first (a 10 m range is ~5e3 cycles), so
+    the float32 cos/sin only ever see a phase in [-pi, pi]."""
+    cycles = np.asarray(cycles, float)
+    # x - round(x) by the 1.5 * 2**52 trick: two vector adds, much cheaper than np.floor here
+    frac = cycles - ((cycles + _ROUND) - _ROUND)
+    p = (frac * TWO_PI).astype(np.float32)
+    out = np.empty(p.shape, np.complex64)
+    out.real = np.cos(p)
+    out.imag = np.sin(p)
+    return out
+
+
+def _cis(phase: np.ndarray) -> np.ndarray:
+    """exp(1j * phase) as complex64."""
+    return _cis_cycles(np.asarray(phase, float) / TWO_PI)
+
+
+def _tone(freq_cycles_per_sample: np.ndarray, num: int) -> np.ndarray:
+    """exp(2j pi f n) for n < num, shape (K, num): two short exponentials and one outer product
+    (n = 16 a + b) instead of K * num sin/cos."""
+    f = np.asarray(freq_cycles_per_sample, float)[:, None]
+    block = 16 if num % 16 == 0 else 1
+    fine = _cis_cycles(f * np.arange(block)[None, :])  # (K, 16)
+    coarse = _cis_cycles(f * (block * np.arange(num // block))[None, :])  # (K, num/16)
+    return (coarse[:, :, None] * fine[:, None, :]).reshape(len(f), num)
+
+
+@dataclass
+class FrameScatterers:
+    """Per-frame scatterer contributions ready for synthesis.
+
+    amplitude (K,) complex counts at the frame centre; ranges (K, num_chirps, num_tx) m at each
+    chirp's ADC start; u_y (K,) direction cosine along radar y at the frame centre."""
+
+    amplitude: np.ndarray
+    ranges: np.ndarray
+    u_y: np.ndarray
+
+
+def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.Generator | None,
+                    options: SimOptions = SimOptions()) -> np.ndarray:
+    """Complex ADC cube (num_chirps, num_virtual, num_samples), counts, before quantization.
+
+    Noise, leakage and DC are added when ``rng`` is given (and enabled in ``options``)."""
+    c_, ntx, nrx, s_ = config.num_chirps, config.num_tx, config.num_rx, config.num_samples
+    f0p = config.start_frequency_hz + config.slope_hz_per_s * config.adc_start_time_s
+    cube = np.zeros((c_, ntx, nrx, s_), np.complex64)
+    k = len(scat.amplitude)
+    n = np.arange(s_) / config.sample_rate_hz
+    if k:
+        ranges = scat.ranges.reshape(k, c_ * ntx)
+        r_mid = ranges.mean(axis=1)
+        t_chirp = config.chirp_start_times_s().ravel()
+        span = t_chirp[-1] - t_chirp[0]
+        rdot = (ranges[:, -1] - ranges[:, 0]) / span if span > 0 else np.zeros(k)
+        # slow time in (chirp, tx, K) layout so that the GEMM operand is contiguous
+        slow = _cis_cycles(2 * f0p / SPEED_OF_LIGHT * ranges.T)  # (C*TX, K)
+        slow *= scat.amplitude.astype(np.complex64)[None, :]
+        slow = slow.reshape(c_, ntx, k)
+        beat_hz = 2 * config.slope_hz_per_s * r_mid / SPEED_OF_LIGHT + 2 * rdot * f0p / SPEED_OF_LIGHT
+        fast = _tone(beat_hz / config.sample_rate_hz, s_)  # (K, S)
+        v = np.arange(ntx * nrx).reshape(ntx, nrx)
+        spatial = _cis_cycles(-0.5 * v[:, :, None] * scat.u_y[None, None, :])  # (TX, RX, K)
+        for tx in range(ntx):
+            # (chirps*rx, K) @ (K, samples): the spatial phase rides on the smaller operand
+            lhs = (slow[:, tx, None, :] * spatial[None, tx]).reshape(c_ * nrx, k)
+            cube[:, tx] = (lhs @ fast).reshape(c_, nrx, s_)
+    cube = cube.reshape(c_, ntx * nrx, s_)
+    if rng is not None:
+        if options.leakage:
+            amp = received_leakage_counts(config, options)
+            lk_phase = rng.uniform(0, TWO_PI, ntx * nrx)
+            f_b = 2 * config.slope_hz_per_s * options.leakage_range_m / SPEED_OF_LIGHT
+            leak = amp * _cis(lk_phase[:, None] + TWO_PI * f_b * n[None, :])  # (V, S)
+            cube += leak[None]
+            dc = options.dc_offset_counts * _cis(rng.uniform(0, TWO_PI, nrx))
+            cube += np.tile(dc, ntx)[None, :, None]
+        if options.thermal_noise:
+            std = noise_std_counts(config) / math.sqrt(2)
+            noise = rng.standard_normal((c_, ntx * nrx, s_, 2), dtype=np.float32) * np.float32(std)
+            cube += noise.view(np.complex64)[..., 0]
+    return cube
+
+
+def received_leakage_counts(config: RadarConfig, options: SimOptions) -> float:
+    return FULL_SCALE * math.sqrt(10 ** ((options.leakage_power_dbm - config.adc_full_scale_dbm) / 10))
+
+
+def quantize_iq(cube: np.ndarray) -> tuple[np.ndarray, int]:
+    """Round a complex cube to int16 I/Q (..., 2) with clipping; returns (iq, number of clipped values)."""
+    iq = np.stack([cube.real, cube.imag], axis=-1)
+    np.rint(iq, out=iq)
+    clipped = int(np.count_nonzero((iq > 32767) | (iq < -32768)))
+    np.clip(iq, -32768, 32767, out=iq)
+    return iq.astype(np.int16), clipped
+
+
+class FrameSimulator:
+    """Synthesizes ADC frames of one scene along one trajectory.
+
+    ``frame(k)`` returns (int16 I/Q cube (C, V, S, 2), number of clipped values, stats dict).
+    Deterministic: the noise of frame ``k`` comes from ``default_rng([seed, k])``.
+    """
+
+    def __init__(self, config: RadarConfig, scene: Scene, trajectory: Trajectory, *,
+                 options: SimOptions = SimOptions(), start_time_s: float = 0.0,
+                 spacing_m: float | dict[str, float] | None = None,
+                 propeller_layout: "PropellerLayout | None" = None) -> None:
+        self.config = config
+        self.scene = scene
+        self.trajectory = trajectory
+        self.options = options
+        self.start_time_s = start_time_s
+        spacing = spacing_m if spacing_m is not None else {"wall": 0.3, "floor": 0.45, "ceiling": 0.45,
+                                                            "shelf": 0.25, "clutter": 0.15}
+        scene_rng = np.random.default_rng([scene.seed, 7])
+        self.scatterers = discretize_scene(scene, spacing, scene_rng)
+        self.propellers = propeller_layout or PropellerLayout.default(scene_rng, options)
+        self._chirp_offsets = config.chirp_start_times_s() + config.adc_start_time_s  # (C, TX)
+        self._noise_var = noise_std_counts(config) ** 2
+        self._n_total = config.num_chirps * config.num_virtual * config.num_samples
+
+    def frame_time_s(self, k: int) -> float:
+        return self.start_time_s + k * self.config.frame_period_s
+
+    def frame_scatterers(self, k: int) -> tuple[FrameScatterers, dict]:
+        cfg, opt, sc = self.config, self.options, self.scatterers
+        t0 = self.frame_time_s(k)
+        t_chirps = t0 + self._chirp_offsets  # (C, TX)
+        t_mid = t0 + cfg.active_frame_time_s / 2
+        mount = self.scene.radar_mount
+        base_pos = self.trajectory.position(np.append(t_chirps.ravel(), t_mid))
+        base_rot = self.trajectory.rotation(np.append(t_chirps.ravel(), t_mid))
+        origins = base_pos + base_rot @ mount.translation  # (C*TX+1, 3)
+        rots = base_rot @ mount.rotation  # radar -> mocap
+        o_mid, r_mid = origins[-1], rots[-1]
+        o_ch = origins[:-1]
+
+        amps, ranges, uys = [], [], []
+        stats = {"scatterers": len(sc)}
+        # --- static scatterers: walls, floor, ceiling, shelves, points ------------------------
+        if len(sc):
+            rel = sc.positions - o_mid  # (K, 3)
+            dist = np.linalg.norm(rel, axis=1)
+            to_radar = -rel / dist[:, None]
+            cos_inc = np.einsum("kj,kj->k", sc.normals, to_radar)
+            cos_inc = np.where(sc.two_sided, np.abs(cos_inc), cos_inc)
+            rcs = np.zeros(len(sc))
+            if opt.diffuse:
+                rcs += np.where(cos_inc > 0, sc.area_sigma0 * np.clip(cos_inc, 0, 1) ** sc.exponent, 0.0)
+            axis_dot = np.einsum("kj,kj->k", sc.axis, to_radar)
+            directive = np.any(sc.axis != 0, axis=1)
+            rcs += sc.point_rcs * np.where(directive, np.clip(axis_dot, 0, 1) ** sc.beam_exponent, 1.0)
+            d_radar = rel @ r_mid / dist[:, None]  # directions in radar_link
+            amp = received_amplitude_counts(cfg, rcs, dist, element_gain(cfg, d_radar))
+            keep = amp ** 2 * self._n_total / self._noise_var >= opt.cull_integrated_snr
+            stats["visible"] = int(keep.sum())
+            idx = np.flatnonzero(keep)
+            if len(idx):
+                p = sc.positions[idx]
+                # |p - o|^2 for every chirp, as one GEMM
+                r2 = (p * p).sum(1)[:, None] - 2 * p @ o_ch.T + (o_ch * o_ch).sum(1)[None, :]
+                ranges.append(np.sqrt(np.maximum(r2, 0)))
+                amps.append(amp[idx] * np.exp(1j * sc.phase[idx]))
+                uys.append(d_radar[idx, 1])
+        # --- specular mirror returns and wall-drone-wall ghosts --------------------------------
+        if opt.specular or opt.multipath:
+            a, r, u = self._specular(o_mid, r_mid, o_ch)
+            amps += a
+            ranges += r
+            uys += u
+        # --- the drone itself: propellers (micro-Doppler near range zero) ------------------------
+        if opt.propellers:
+            a, r, u = self.propellers.contributions(cfg, mount, t_chirps.ravel(), t_mid, opt)
+            amps.append(a)
+            ranges.append(r)
+            uys.append(u)
+        if amps:
+            amplitude = np.concatenate(amps)
+            rng_all = np.concatenate(ranges).reshape(-1, cfg.num_chirps, cfg.num_tx)
+            u_y = np.concatenate(uys)
+        else:
+            amplitude, rng_all, u_y = np.zeros(0, complex), np.zeros((0, cfg.num_chirps, cfg.num_tx)), np.zeros(0)
+        stats["synthesized"] = len(amplitude)
+        return FrameScatterers(amplitude, rng_all, u_y), stats
+
+    def _specular(self, o_mid, r_mid, o_ch):
+        cfg, opt = self.config, self.options
+        amps, ranges, uys = [], [], []
+        lam = cfg.wavelength_m
+        for plane in self.scene.planes:
+            mat = MATERIALS[plane.material]
+            d_mid = float(plane.signed_distance(o_mid))
+            if d_mid <= 0 and not plane.two_sided:
+                continue
+            if not plane.contains_projection(o_mid) or abs(d_mid) < 0.05:
+                continue
+            sign = 1.0 if d_mid > 0 else -1.0
+            d_ch = np.abs(plane.signed_distance(o_ch))  # perpendicular distance at each chirp
+            d = abs(d_mid)
+            # coherent reflection: Fresnel amplitude times the Rayleigh roughness factor
+            gamma = mat.reflectivity * math.exp(-0.5 * (4 * math.pi * mat.roughness_rms_m / lam) ** 2)
+            area = 4 * plane.half_extent[0] * plane.half_extent[1]
+            direction = -sign * plane.normal @ r_mid  # towards the foot, in radar_link
+            gain = element_gain(cfg, direction)
+            if opt.specular:
+                # mirror image of the radar at 2d: equivalent RCS pi Gamma^2 d^2 (capped by the
+                # far-field flat-plate RCS 4 pi A^2 / lambda^2)
+                rcs = gamma ** 2 * min(math.pi * d * d, 4 * math.pi * area ** 2 / lam ** 2)
+                amps.append(np.atleast_1d(received_amplitude_counts(cfg, rcs, d, gain)).astype(complex))
+                ranges.append(d_ch[None])
+                uys.append(np.atleast_1d(direction[1]))
+            if opt.multipath:
+                # radar -> wall -> drone body -> wall -> radar: a point of RCS sigma_d Gamma^4 at 2d
+                rcs = opt.drone_rcs_m2 * gamma ** 4
+                amp = received_amplitude_counts(cfg, rcs, 2 * d, gain)
+                if amp ** 2 * self._n_total / self._noise_var >= opt.cull_integrated_snr:
+                    amps.append(np.atleast_1d(amp).astype(complex))
+                    ranges.append(2 * d_ch[None])
+                    uys.append(np.atleast_1d(direction[1]))
+        return amps, ranges, uys
+
+    def frame(self, k: int) -> tuple[np.ndarray, int, dict]:
+        scat, stats = self.frame_scatterers(k)
+        rng = np.random.default_rng([self.scene.seed, 1000 + k])
+        cube = synthesize_cube(self.config, scat, rng, self.options)
+        if not self.options.quantize:
+            return cube, 0, stats
+        iq, clipped = quantize_iq(cube)
+        stats["clipped"] = clipped
+        return iq, clipped, stats
+
+
+@dataclass
+class PropellerLayout:
+    """Rotors of a quadrotor in base_link: centres (4, 3) m, rates (4,) rad/s (signed), blade
+    point radii (P,) m, initial blade angles (4,) rad.  Two blades per rotor."""
+
+    centers: np.ndarray
+    rates_rad_s: np.ndarray
+    radii: np.ndarray
+    phase0: np.ndarray
+
+    @classmethod
+    def default(cls, rng: np.random.Generator, options: SimOptions) -> "PropellerLayout":
+        arm = 0.16
+        centers = np.array([[arm, -arm, 0.06], [arm, arm, 0.06], [-arm, arm, 0.06], [-arm, -arm, 0.06]])
+        rpm = rng.uniform(*options.propeller_rpm, 4)
+        rates = np.array([1, -1, 1, -1]) * rpm * TWO_PI / 60
+        return cls(centers, rates, np.array([0.04, 0.08, 0.12]), rng.uniform(0, TWO_PI, 4))
+
+    def contributions(self, cfg: RadarConfig, mount, t_chirps: np.ndarray, t_mid: float, opt: SimOptions):
+        """Blade points: complex amplitudes (K,), ranges (K, C*TX) at each chirp, u_y (K,)."""
+        radar_pos, radar_rot = mount.translation, mount.rotation
+        amps, ranges, uys = [], [], []
+        times = np.append(t_chirps, t_mid)
+        for blade in range(2):
+            ang = self.phase0[:, None] + blade * math.pi + self.rates_rad_s[:, None] * times[None, :]  # (4, T)
+            for radius in self.radii:
+                pts = self.centers[:, None, :] + radius * np.stack(
+                    [np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=-1)  # (4, T, 3) base_link
+                rel = (pts - radar_pos) @ radar_rot  # radar_link
+                dist = np.linalg.norm(rel, axis=-1)  # (4, T)
+                direction = rel[:, -1] / dist[:, -1:]
+                gain = element_gain(cfg, direction, floor_db=opt.self_coupling_floor_db)
+                amp = received_amplitude_counts(cfg, opt.blade_point_rcs_m2, dist[:, -1], gain)
+                amps.append(amp.astype(complex))
+                ranges.append(dist[:, :-1])
+                uys.append(direction[:, 1])
+        return np.concatenate(amps), np.concatenate(ranges), np.concatenate(uys)
