@@ -1,0 +1,121 @@
+"""Evaluation figures: ground truth vs estimates over time (paper Fig. 6 / 7) and error histograms.
+
+Uses matplotlib's object API with the Agg canvas (``matplotlib.figure.Figure`` +
+``FigureCanvasAgg``): no pyplot global state and no backend switch, so it is safe inside a ROS
+node or a test process.  matplotlib is imported lazily.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any, Mapping
+
+import numpy as np
+
+
+def _figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path_png: str) -> str:
+    directory = os.path.dirname(os.path.abspath(path_png))
+    os.makedirs(directory, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path_png, format="png")
+    return path_png
+
+
+def _check_series(name: str, values: Any, n: int) -> np.ndarray:
+    arr = np.asarray(values, float)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
+    return arr
+
+
+def _bin_edges(err: np.ndarray, bins: int, clip: float | None) -> np.ndarray:
+    """Histogram edges that also work for a (near-)constant error, where numpy's auto range fails."""
+    if clip is not None:
+        return np.linspace(-clip, clip, bins + 1)
+    lo, hi = float(err.min()), float(err.max())
+    if hi - lo <= 1e-9 * max(1.0, abs(lo), abs(hi)):
+        centre = 0.5 * (lo + hi)
+        half = max(1e-3, 0.05 * abs(centre))
+        lo, hi = centre - half, centre + half
+    return np.linspace(lo, hi, bins + 1)
+
+
+def plot_task_traces(times: Any, truth: Any, estimates: Mapping[str, Any], path_png: str,
+                     title: str = "", unit: str = "", mask: Any = None) -> str:
+    """Ground truth (black) and each method's estimate over time, one PNG.
+
+    ``times`` (F,) s (e.g. frame stamps relative to the first), ``truth`` (F,), ``estimates``
+    ``{method: (F,)}``; ``mask`` (bool (F,)) hides frames without valid ground truth (NaN values
+    are not drawn either, so gaps stay visible).  Returns ``path_png``.
+    """
+    t = np.asarray(times, float)
+    if t.ndim != 1:
+        raise ValueError(f"times must be 1-D, got shape {t.shape}")
+    n = t.shape[0]
+    gt = _check_series("truth", truth, n)
+    keep = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
+    if keep.shape != (n,):
+        raise ValueError(f"mask must have shape ({n},), got {keep.shape}")
+    fig = _figure(9.0, 3.6)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.plot(t, np.where(keep, gt, np.nan), color="black", lw=2.0, label="ground truth")
+    for name, est in estimates.items():
+        e = _check_series(f"estimate {name!r}", est, n)
+        ax.plot(t, np.where(keep, e, np.nan), lw=1.0, marker=".", ms=3, label=str(name))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{title} [{unit}]" if unit else title)
+    if title:
+        ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return _save(fig, path_png)
+
+
+def plot_error_histograms(truth: Any, estimates: Mapping[str, Any], path_png: str,
+                          title: str = "", unit: str = "", mask: Any = None, bins: int = 50,
+                          clip: float | None = None) -> str:
+    """Histogram of the signed error ``estimate - truth`` per method, one panel each, one PNG.
+
+    ``mask`` selects frames (valid ground truth / test split); NaN estimates (misses) are left
+    out and counted in the panel title.  ``clip`` (task unit) limits the x range to
+    ``[-clip, clip]`` with the outliers piled in the end bins.  Returns ``path_png``.
+    """
+    if not (isinstance(bins, (int, np.integer)) and bins > 0):
+        raise ValueError(f"bins must be a positive integer, got {bins!r}")
+    if clip is not None and not (clip > 0 and np.isfinite(clip)):
+        raise ValueError(f"clip must be a positive finite number, got {clip!r}")
+    gt = np.asarray(truth, float)
+    if gt.ndim != 1:
+        raise ValueError(f"truth must be 1-D, got shape {gt.shape}")
+    n = gt.shape[0]
+    keep = np.isfinite(gt) if mask is None else (np.asarray(mask, bool) & np.isfinite(gt))
+    if keep.shape != (n,):
+        raise ValueError(f"mask must have shape ({n},), got {keep.shape}")
+    names = list(estimates)
+    fig = _figure(4.0 * max(1, len(names)), 3.2)
+    for i, name in enumerate(names):
+        e = _check_series(f"estimate {name!r}", estimates[name], n)
+        ok = keep & np.isfinite(e)
+        err = e[ok] - gt[ok]
+        misses = int(np.count_nonzero(keep & ~np.isfinite(e)))
+        if clip is not None:
+            err = np.clip(err, -clip, clip)
+        ax = fig.add_subplot(1, max(1, len(names)), i + 1)
+        if err.size:
+            ax.hist(err, bins=_bin_edges(err, bins, clip), color="tab:blue", alpha=0.8)
+            ax.axvline(float(np.median(err)), color="tab:red", lw=1.0, label="median")
+        ax.axvline(0.0, color="black", lw=0.8)
+        ax.set_title(f"{name} (n={err.size}, misses={misses})", fontsize=9)
+        ax.set_xlabel(f"error [{unit}]" if unit else "error")
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path_png)
