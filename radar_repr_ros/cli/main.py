@@ -27,8 +27,15 @@ class UserError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump): ``radar-repr: error: ...``, exit 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"radar-repr: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="radar-repr",
         description="FMCW radar sensing for indoor drones: simulate bags, inspect them, import the "
                     "public HDF5 dataset, benchmark the DSP.")

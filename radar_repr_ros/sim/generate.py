@@ -1,0 +1,95 @@
+"""Simulate one scenario into a rosbag2 MCAP bag: ADC frames at 5 Hz, MOCAP at ~100 Hz.
+
+Pure core (no rclpy): used by ``radar-repr simulate`` and by the demo.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from radar_repr_ros.config import RadarConfig
+from radar_repr_ros.sim.scenarios import build_scenario
+from radar_repr_ros.sim.scene import euler_to_quat, quat_to_matrix
+from radar_repr_ros.sim.synth import FrameSimulator, SimOptions
+
+# Bags carry sim time from this epoch (2023-11-14T22:13:20Z) so that stamps look like wall time.
+EPOCH_NS = 1_700_000_000 * 1_000_000_000
+MOCAP_RATE_HZ = 100.0
+MOCAP_POSITION_NOISE_M = 1e-3
+MOCAP_ANGLE_NOISE_RAD = math.radians(0.1)
+
+
+@dataclass
+class SimulationSummary:
+    path: str
+    scenario: str
+    frames: int
+    poses: int
+    clipped_values: int
+    mean_scatterers_synthesized: float
+    seconds: float
+
+    @property
+    def frames_per_second(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else float("inf")
+
+
+def mocap_samples(trajectory, t_start: float, t_end: float, rng: np.random.Generator):
+    """MOCAP stream: times (N,), positions (N, 3) and quaternions (N, 4) with mm / 0.1 deg noise."""
+    times = np.arange(t_start, t_end, 1.0 / MOCAP_RATE_HZ)
+    pos = trajectory.position(times) + rng.normal(0, MOCAP_POSITION_NOISE_M, (len(times), 3))
+    e = trajectory.euler_at(times) + rng.normal(0, MOCAP_ANGLE_NOISE_RAD, (len(times), 3))
+    return times, pos, euler_to_quat(e[:, 0], e[:, 1], e[:, 2])
+
+
+def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
+                 config: RadarConfig | None = None, options: SimOptions = SimOptions(),
+                 overwrite: bool = False,
+                 progress: Callable[[int], None] | None = None) -> SimulationSummary:
+    """Simulate ``num_frames`` frames of ``scenario`` into the bag ``out`` (deterministic by seed).
+
+    The bag is written to a temporary directory and renamed into place only when complete."""
+    from radar_repr_ros.bag.writer import RadarBagWriter
+
+    config = config or RadarConfig()
+    setup = build_scenario(scenario, num_frames, seed, config)
+    sim = FrameSimulator(config, setup.scene, setup.trajectory, options=options,
+                         start_time_s=setup.first_frame_time_s)
+    rng = np.random.default_rng([seed, 99])
+    last_frame_t = sim.frame_time_s(num_frames - 1)
+    t_end = min(setup.trajectory.times_s[-1], last_frame_t + config.frame_period_s + 0.5)
+    mocap_t, mocap_p, mocap_q = mocap_samples(setup.trajectory, 0.0, t_end, rng)
+    mocap_ns = EPOCH_NS + np.round(mocap_t * 1e9).astype(np.int64)
+
+    clipped = 0
+    synthesized = 0
+    started = time.perf_counter()
+    written_poses = 0
+    with RadarBagWriter(out, config, setup.scene.to_dict(), radar_mount=setup.scene.radar_mount.to_dict(),
+                        overwrite=overwrite) as writer:
+        for k in range(num_frames):
+            stamp_ns = EPOCH_NS + int(round(sim.frame_time_s(k) * 1e9))
+            upto = int(np.searchsorted(mocap_ns, stamp_ns, side="right"))
+            if upto > written_poses:
+                writer.write_poses(mocap_ns[written_poses:upto], mocap_p[written_poses:upto],
+                                   mocap_q[written_poses:upto])
+                written_poses = upto
+            iq, n_clip, stats = sim.frame(k)
+            clipped += n_clip
+            synthesized += stats["synthesized"]
+            writer.write_frame(stamp_ns, iq)
+            if progress is not None:
+                progress(1)
+        if written_poses < len(mocap_ns):
+            writer.write_poses(mocap_ns[written_poses:], mocap_p[written_poses:], mocap_q[written_poses:])
+    seconds = time.perf_counter() - started
+    return SimulationSummary(str(out), scenario, num_frames, len(mocap_ns), clipped,
+                             synthesized / max(num_frames, 1), seconds)
+
+
+__all__ = ["EPOCH_NS", "SimulationSummary", "mocap_samples", "simulate_bag", "quat_to_matrix"]
