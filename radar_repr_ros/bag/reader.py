@@ -1,0 +1,322 @@
+"""Read radar bags written by :class:`~radar_repr_ros.bag.writer.RadarBagWriter` (or any rosbag2
+bag that follows the topic contract of design.md section 2), with rosbags only.
+
+Every failure is a :class:`~radar_repr_ros.bag.errors.BagError` with one clear sentence: missing
+path, a directory that is not a bag, a truncated or corrupt MCAP file, a contract topic with the
+wrong message type, a missing ``/radar/config``, an ADC image that does not match the config.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import numpy as np
+
+from ..config.radar_config import RadarConfig
+from .codec import adc_from_image_fields, int16_iq_to_complex, sec_nsec_to_stamp
+from .errors import BagError
+from .writer import (TOPIC_ADC, TOPIC_CONFIG, TOPIC_POSE, TOPIC_SCENE, TOPIC_SPECS, TOPIC_TF_STATIC,
+                     typestore)
+
+#: contract topic -> the message type it must carry
+EXPECTED_TYPES = {topic: spec[0] for topic, spec in TOPIC_SPECS.items()}
+
+
+def _reason(exc: BaseException) -> str:
+    text = str(exc).strip() or exc.__class__.__name__
+    return text.splitlines()[0].rstrip(".")
+
+
+class RadarBagReader:
+    """Read a radar bag directory (or a bare ``.mcap`` file).
+
+    The bag is opened, its topics are type-checked and ``/radar/config`` is parsed in the
+    constructor, so a bad bag fails early.  Use as a context manager (or call :meth:`close`).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        if not (self.path.exists() or self.path.is_symlink()):
+            raise BagError(f"bag {self.path} does not exist")
+        if self.path.is_dir():
+            if not (self.path / "metadata.yaml").is_file():
+                raise BagError(f"{self.path} is not a rosbag2 bag (no metadata.yaml in the directory)")
+        elif self.path.suffix != ".mcap":
+            raise BagError(f"{self.path} is not a rosbag2 bag (expected a bag directory or an .mcap file)")
+
+        from rosbags.rosbag2 import Reader
+        self._reader = None
+        try:
+            reader = Reader(self.path)
+            reader.open()
+        except Exception as exc:  # rosbags raises ReaderError, OSError, struct/zstd errors ...
+            raise BagError(f"bag {self.path} is unreadable (truncated or corrupt?): {_reason(exc)}") from None
+        self._reader = reader
+        try:
+            self._load()
+        except BaseException:
+            self.close()
+            raise
+
+    # --- opening -------------------------------------------------------------------------
+    def _load(self) -> None:
+        self._conns: dict[str, list[Any]] = {}
+        for conn in self._reader.connections:
+            self._conns.setdefault(conn.topic, []).append(conn)
+        self._topics: dict[str, tuple[str, int]] = {}
+        for topic, conns in self._conns.items():
+            types = sorted({c.msgtype for c in conns})
+            if len(types) > 1:
+                raise BagError(f"topic {topic} carries several message types ({', '.join(types)})")
+            self._topics[topic] = (types[0], int(sum(c.msgcount for c in conns)))
+        for topic, expected in EXPECTED_TYPES.items():
+            if topic in self._topics and self._topics[topic][0] != expected:
+                raise BagError(f"topic {topic} has type {self._topics[topic][0]}, expected {expected}")
+
+        if self._topics.get(TOPIC_CONFIG, ("", 0))[1] == 0:
+            raise BagError(f"bag {self.path} has no {TOPIC_CONFIG} message, so its radar configuration is unknown")
+        text = self._first(TOPIC_CONFIG).data
+        try:
+            self._config = RadarConfig.from_json(text)
+        except ValueError as exc:
+            raise BagError(f"bag {self.path} has an invalid {TOPIC_CONFIG}: {_reason(exc)}") from None
+
+        self._scene = None
+        if self._topics.get(TOPIC_SCENE, ("", 0))[1]:
+            try:
+                scene = json.loads(self._first(TOPIC_SCENE).data)
+            except json.JSONDecodeError as exc:
+                raise BagError(f"bag {self.path} has an invalid {TOPIC_SCENE} (not JSON): {exc}") from None
+            if not isinstance(scene, dict):
+                raise BagError(f"bag {self.path} has an invalid {TOPIC_SCENE}: expected a JSON object")
+            self._scene = scene
+
+        self._radar_mount = None
+        if self._topics.get(TOPIC_TF_STATIC, ("", 0))[1]:
+            transforms = list(self._first(TOPIC_TF_STATIC).transforms)
+            if transforms:
+                chosen = next((t for t in transforms if t.child_frame_id == self._config.frame_id), transforms[0])
+                tr, rot = chosen.transform.translation, chosen.transform.rotation
+                self._radar_mount = {"parent": chosen.header.frame_id, "child": chosen.child_frame_id,
+                                     "translation": [tr.x, tr.y, tr.z],
+                                     "rotation_xyzw": [rot.x, rot.y, rot.z, rot.w]}
+        if self._radar_mount is None and self._scene is not None and isinstance(self._scene.get("radar_mount"), dict):
+            self._radar_mount = dict(self._scene["radar_mount"])
+
+    def _first(self, topic: str):
+        for _, _, raw in self._messages([topic]):
+            return self.deserialize(raw, self._topics[topic][0], topic)
+        raise BagError(f"bag {self.path} has no {topic} message")
+
+    # --- raw access ------------------------------------------------------------------------
+    def _messages(self, topics: Iterable[str]) -> Iterator[tuple[Any, int, bytes]]:
+        conns = [c for t in topics for c in self._conns.get(t, [])]
+        if not conns:
+            return
+        it = self._reader.messages(connections=conns)
+        while True:
+            try:
+                item = next(it)
+            except StopIteration:
+                return
+            except Exception as exc:  # corrupt chunk, bad record, zstd error ...
+                raise BagError(f"bag {self.path} is corrupt: {_reason(exc)}") from None
+            yield item
+
+    def iter_raw(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
+        """Yield ``(topic, msgtype, log_time_ns, cdr_bytes)`` in log-time order (all topics by default).
+
+        The bytes are the serialized CDR message, ready for ``rclpy`` ``publish`` of a
+        serialized message (the replay node) or for :meth:`deserialize`.
+        """
+        selected = list(self._conns) if topics is None else list(topics)
+        for conn, stamp, raw in self._messages(selected):
+            yield conn.topic, conn.msgtype, int(stamp), raw
+
+    def deserialize(self, raw: bytes, msgtype: str, topic: str = "") -> Any:
+        """Deserialize CDR bytes into a rosbags message object."""
+        try:
+            return typestore().deserialize_cdr(raw, msgtype)
+        except Exception as exc:
+            where = f" on {topic}" if topic else ""
+            raise BagError(f"bag {self.path} has a corrupt {msgtype} message{where}: {_reason(exc)}") from None
+
+    # --- properties ----------------------------------------------------------------------
+    @property
+    def config(self) -> RadarConfig:
+        return self._config
+
+    @property
+    def scene(self) -> dict | None:
+        return self._scene
+
+    @property
+    def radar_mount(self) -> dict | None:
+        return self._radar_mount
+
+    @property
+    def topics(self) -> dict[str, tuple[str, int]]:
+        """topic -> (message type, message count)."""
+        return dict(self._topics)
+
+    @property
+    def frame_count(self) -> int:
+        return self._topics.get(TOPIC_ADC, ("", 0))[1]
+
+    @property
+    def message_count(self) -> int:
+        return int(self._reader.message_count)
+
+    @property
+    def start_ns(self) -> int | None:
+        return int(self._reader.start_time) if self.message_count else None
+
+    @property
+    def end_ns(self) -> int | None:
+        """Log time of the last message (inclusive)."""
+        return int(self._reader.end_time) - 1 if self.message_count else None
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last message, s."""
+        return (self.end_ns - self.start_ns) / 1e9 if self.message_count else 0.0
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """metadata.yaml ``custom_data`` (empty for a bare .mcap file)."""
+        metadata = getattr(self._reader.storage, "metadata", None)
+        return dict(getattr(metadata, "custom", None) or {})
+
+    def qos(self, topic: str) -> list[Any]:
+        """The offered QoS profiles (rosbags ``Qos``) recorded for ``topic``."""
+        return [q for c in self._conns.get(topic, []) for q in c.ext.offered_qos_profiles]
+
+    def chunk_compression(self) -> list[str]:
+        """The MCAP chunk compressions in use (e.g. ``['zstd']``); empty when unknown."""
+        storages = getattr(self._reader.storage, "storages", None) or [self._reader.storage]
+        found = set()
+        for storage in storages:
+            for chunk in getattr(storage, "chunks", []) or []:
+                found.add(chunk.compression or "none")
+        return sorted(found)
+
+    # --- frames and poses ----------------------------------------------------------------
+    def iter_frames(self, complex_: bool = True) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(stamp_ns, cube)`` for every ``/radar/adc`` frame, in order.
+
+        ``cube`` is complex64 ``(C, V, S)`` (a new array), or with ``complex_=False`` the int16
+        I/Q ``(C, V, S, 2)`` as a read-only zero-copy view of the message.  ``stamp_ns`` is the
+        ``header.stamp``.  Each frame is checked against :attr:`config`.
+        """
+        if TOPIC_ADC not in self._topics:
+            raise BagError(f"bag {self.path} has no {TOPIC_ADC} topic")
+        msgtype = self._topics[TOPIC_ADC][0]
+        for _, _, raw in self._messages([TOPIC_ADC]):
+            msg = self.deserialize(raw, msgtype, TOPIC_ADC)
+            try:
+                iq = adc_from_image_fields(msg.height, msg.width, msg.encoding, msg.step, msg.data,
+                                           self._config, is_bigendian=msg.is_bigendian)
+            except BagError as exc:
+                raise BagError(f"bag {self.path}: {exc}") from None
+            stamp = sec_nsec_to_stamp(msg.header.stamp.sec, msg.header.stamp.nanosec)
+            yield stamp, (int16_iq_to_complex(iq) if complex_ else iq)
+
+    def frame_log_times(self) -> np.ndarray:
+        """Log times (ns, int64) of the ``/radar/adc`` messages, without decoding the images."""
+        return np.array([t for _, t, _ in self._messages([TOPIC_ADC])], dtype=np.int64)
+
+    def read_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All ``/mocap/pose`` messages: stamps int64 (N,), positions float64 (N, 3), quats xyzw (N, 4)."""
+        stamps, pos, quat = [], [], []
+        if TOPIC_POSE in self._topics:
+            msgtype = self._topics[TOPIC_POSE][0]
+            for _, _, raw in self._messages([TOPIC_POSE]):
+                msg = self.deserialize(raw, msgtype, TOPIC_POSE)
+                stamps.append(sec_nsec_to_stamp(msg.header.stamp.sec, msg.header.stamp.nanosec))
+                p, q = msg.pose.position, msg.pose.orientation
+                pos.append((p.x, p.y, p.z))
+                quat.append((q.x, q.y, q.z, q.w))
+        return (np.array(stamps, dtype=np.int64), np.array(pos, dtype=np.float64).reshape(-1, 3),
+                np.array(quat, dtype=np.float64).reshape(-1, 4))
+
+    # --- lifecycle -----------------------------------------------------------------------
+    def close(self) -> None:
+        reader, self._reader = getattr(self, "_reader", None), None
+        if reader is not None:
+            try:
+                reader.close()
+            except Exception:  # noqa: BLE001 - closing a broken reader must not mask the real error
+                pass
+
+    def __enter__(self) -> "RadarBagReader":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        self.close()
+        return False
+
+
+# --- summary for `radar-repr info` ----------------------------------------------------------
+
+_PLANE_KEYS = ("planes", "walls")
+_POINT_KEYS = ("points", "point_targets", "reflectors", "targets")
+
+
+def _count(scene: dict, keys: tuple[str, ...]) -> int | None:
+    for key in keys:
+        value = scene.get(key)
+        if isinstance(value, (list, tuple, dict)):
+            return len(value)
+    return None
+
+
+def scene_summary(scene: dict | None) -> dict | None:
+    """Name, seed and numbers of planes / point reflectors of a scene dict (None if no scene)."""
+    if scene is None:
+        return None
+    return {"name": scene.get("name"), "seed": scene.get("seed"),
+            "num_planes": _count(scene, _PLANE_KEYS), "num_points": _count(scene, _POINT_KEYS),
+            "keys": sorted(scene)}
+
+
+def _qos_text(q) -> str:
+    return f"{q.reliability.name.lower()}, {q.durability.name.lower()}, {q.history.name.lower()} {q.depth}"
+
+
+def _size_bytes(path: Path) -> int:
+    if path.is_file():
+        return path.stat().st_size
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def bag_summary(path: str | os.PathLike) -> dict[str, Any]:
+    """A JSON-ready description of a bag: topics, timing, radar config + derived values, scene."""
+    with RadarBagReader(path) as bag:
+        cfg = bag.config
+        stamps = bag.frame_log_times() if bag.frame_count else np.zeros(0, np.int64)
+        rate = None
+        if stamps.size >= 2 and stamps[-1] > stamps[0]:
+            rate = float((stamps.size - 1) / ((stamps[-1] - stamps[0]) / 1e9))
+        topics = {topic: {"type": msgtype, "count": count, "qos": [_qos_text(q) for q in bag.qos(topic)]}
+                  for topic, (msgtype, count) in sorted(bag.topics.items())}
+        return {
+            "path": str(bag.path),
+            "size_bytes": _size_bytes(bag.path),
+            "storage": "mcap",
+            "chunk_compression": bag.chunk_compression(),
+            "message_count": bag.message_count,
+            "start_ns": bag.start_ns,
+            "end_ns": bag.end_ns,
+            "duration_s": bag.duration_s,
+            "frame_count": bag.frame_count,
+            "frame_rate_hz": rate,
+            "topics": topics,
+            "config": cfg.to_dict(),
+            "cube_shape": list(cfg.cube_shape),
+            "derived": cfg.derived(),
+            "scene": scene_summary(bag.scene),
+            "radar_mount": bag.radar_mount,
+            "custom_data": bag.custom_data,
+        }
