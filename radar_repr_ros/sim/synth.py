@@ -260,10 +260,12 @@ def received_leakage_counts(config: RadarConfig, options: SimOptions) -> float:
 
 
 def quantize_iq(cube: np.ndarray) -> tuple[np.ndarray, int]:
-    """Round a complex cube to int16 I/Q (..., 2) with clipping; returns (iq, number of clipped values)."""
-    iq = np.stack([cube.real, cube.imag], axis=-1)
+    """Round a complex cube to int16 I/Q (..., 2) with clipping; returns (iq, number of clipped values).
+
+    Works on a float view of the complex64 data (I and Q interleaved), so no stacked copy is made."""
+    iq = np.ascontiguousarray(cube, dtype=np.complex64).view(np.float32).reshape(cube.shape + (2,)).copy()
     np.rint(iq, out=iq)
-    clipped = int(np.count_nonzero((iq > 32767) | (iq < -32768)))
+    clipped = int(np.count_nonzero(iq > 32767) + np.count_nonzero(iq < -32768))
     np.clip(iq, -32768, 32767, out=iq)
     return iq.astype(np.int16), clipped
 

@@ -1,0 +1,85 @@
+"""``radar-repr bench sim``: simulator frames per second on one core.
+
+Measures the full per-frame cost (poses at 256 chirp times, scatterer amplitudes and culling,
+ranges at every chirp, the two complex GEMMs, leakage, noise, int16 quantization) for:
+
+* a synthetic scene of exactly N visible point scatterers (default 2000, the issue's figure);
+* the three scenarios (aisles, wall, target) as ``radar-repr simulate`` builds them.
+
+The goal is >= 20 frames/s on one core for ~2000 scatterers; it is printed, not asserted.
+"""
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import time
+
+import numpy as np
+
+
+def _time_frames(sim, frames: int, repeats: int) -> tuple[float, float]:
+    """Median and best seconds per frame over ``repeats`` passes of ``frames`` frames."""
+    sim.frame(0)  # warm caches
+    per_frame = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(frames):
+            sim.frame(k % 20)
+        per_frame.append((time.perf_counter() - t0) / frames)
+    return statistics.median(per_frame), min(per_frame)
+
+
+def _synthetic_scene(n: int, seed: int = 0):
+    from radar_repr_ros.sim.scene import PointScatterer, RadarMount, Scene
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(0.5, 12.0, n)
+    az = rng.uniform(-math.radians(60), math.radians(60), n)
+    el = rng.uniform(-math.radians(10), math.radians(10), n)
+    pts = np.stack([r * np.cos(az) * np.cos(el), r * np.sin(az) * np.cos(el), 1.4 + r * np.sin(el)], 1)
+    points = [PointScatterer(f"p{i}", "clutter", p, float(s)) for i, (p, s) in
+              enumerate(zip(pts, rng.uniform(0.05, 1.0, n)))]
+    return Scene("synthetic", seed, [], points, RadarMount(translation=[0, 0, 0]))
+
+
+def run(args) -> int:
+    from threadpoolctl import threadpool_limits
+
+    from radar_repr_ros.config import RadarConfig
+    from radar_repr_ros.sim.scenarios import SCENARIOS, build_scenario
+    from radar_repr_ros.sim.synth import FrameSimulator, SimOptions
+    from radar_repr_ros.sim.trajectory import Trajectory
+
+    frames = int(getattr(args, "frames", None) or 10)
+    repeats = int(getattr(args, "repeats", None) or 3)
+    n_points = int(getattr(args, "scatterers", None) or 2000)
+    cfg = RadarConfig()
+    rows = []
+    with threadpool_limits(1):
+        t = np.arange(0, 30, 0.01)
+        traj = Trajectory(t, np.column_stack([0.3 * t, np.zeros_like(t), np.full_like(t, 1.4)]),
+                          np.zeros((len(t), 3)))
+        sim = FrameSimulator(cfg, _synthetic_scene(n_points), traj,
+                             options=SimOptions(cull_integrated_snr=0.0), start_time_s=0.5)
+        med, best = _time_frames(sim, frames, repeats)
+        k = sim.frame(0)[2]["synthesized"]
+        rows.append(("synthetic", n_points, k, med, best))
+        for name in SCENARIOS:
+            setup = build_scenario(name, 25, 1, cfg)
+            sim = FrameSimulator(cfg, setup.scene, setup.trajectory, start_time_s=setup.first_frame_time_s)
+            med, best = _time_frames(sim, frames, repeats)
+            st = sim.frame(5)[2]
+            rows.append((name, st["scatterers"], st["synthesized"], med, best))
+    print("simulator frames/s, one core (BLAS limited to 1 thread), full 128 x 8 x 256 int16 frame")
+    print(f"{'scene':<10} {'scatterers':>10} {'synthesized':>11} {'ms/frame':>9} {'frames/s':>9}")
+    for name, n_scene, n_syn, med, best in rows:
+        print(f"{name:<10} {n_scene:>10} {n_syn:>11} {med * 1e3:>9.1f} {1 / med:>9.1f}")
+    fps = 1 / rows[0][3]
+    verdict = "PASS" if fps >= 20 else f"MISS (x{20 / fps:.2f} short)"
+    print(f"goal: >= 20 frames/s for {n_points} scatterers: {fps:.1f} frames/s -> {verdict}")
+    out = getattr(args, "json", None)
+    if out:
+        with open(out, "w", encoding="utf-8") as fh:
+            json.dump([{"scene": r[0], "scatterers": r[1], "synthesized": r[2], "ms_per_frame": r[3] * 1e3,
+                        "frames_per_s": 1 / r[3]} for r in rows], fh, indent=2)
+    return 0
