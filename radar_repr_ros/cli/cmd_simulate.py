@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 
 from radar_repr_ros.cli.main import UserError
@@ -39,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
     bad = [e for e in args.disable if e not in EFFECTS]
     if bad:
         raise UserError(f"unknown effect {bad[0]!r} for --disable; choose from {', '.join(EFFECTS)}")
+    if os.path.lexists(args.out) and not args.overwrite:
+        raise UserError(f"output path {args.out} exists (pass --overwrite to replace a bag)")
     config = RadarConfig.from_file(args.config) if args.config else RadarConfig()
     options = dataclasses.replace(SimOptions(), **{e: False for e in args.disable})
 
