@@ -68,7 +68,13 @@ def test_range_gate_excludes_leakage_bins():
     assert wall_distance(m, CFG, min_range_m=0.1) == pytest.approx(2 * DR)
     # boundaries with the default 0.3 m gate: bin 4 (0.292 m) out, bin 5 (0.365 m) in
     gate = range_gate(CFG)
-    assert not gate[4] and gate[5] and gate[255]
+    assert not gate[4] and gate[5]
+    # mirrored at the top (bin N - k is beat frequency -k): 256 dR - r >= 0.3 m keeps bin 251
+    # (18.34 m) and drops 252 (18.41 m), where the wrapped DC / leakage main lobe sits
+    assert gate[251] and not gate[252] and not gate[255]
+    wrapped = m.copy()
+    wrapped[254, 64] = 900.0
+    assert wall_distance(wrapped, CFG) == pytest.approx(27 * DR)
     m[4, 10] = 500.0
     assert wall_distance(m, CFG) == pytest.approx(27 * DR)
     m[5, 10] = 400.0

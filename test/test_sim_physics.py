@@ -37,7 +37,7 @@ def plain_fft_peaks(cube, cfg=CFG, fd_hz=0.0):
     return k_r, k_d, float(theta[np.argmax(power)])
 
 
-def point_cube(r0, v, theta, amp=1000.0, cfg=CFG):
+def point_cube(r0, v, theta, amp=1000.0, cfg=CFG.replace(if_highpass_hz=0.0)):
     t = cfg.chirp_start_times_s() + cfg.adc_start_time_s
     scat = FrameScatterers(np.array([amp + 0j]), (r0 + v * t)[None], np.array([math.sin(theta)]))
     return synthesize_cube(cfg, scat, None, NOTHING)
@@ -54,6 +54,21 @@ def test_point_target_lands_in_the_hand_derived_bins(r0, v, theta_deg):
     assert abs(k_r - round(r0 / DR)) <= 1
     assert abs(k_d - (64 + round(v / DV))) <= 1
     assert abs(th - theta) < math.radians(2.0)
+
+
+def test_if_highpass_filter_is_3db_down_at_its_corner():
+    """First-order HPF at 175 kHz: a target whose beat frequency is the corner (R = fc c / 2S =
+    0.525 m) comes out at 1/sqrt(2) amplitude and +45 deg phase; 5 m is nearly untouched; the
+    leakage at 5 cm is 20 dB down."""
+    r_corner = CFG.if_highpass_hz * SPEED_OF_LIGHT / (2 * CFG.slope_hz_per_s)
+    assert r_corner == pytest.approx(0.5246, abs=1e-3)
+    for r, gain_db in ((r_corner, -3.01), (5.0, -0.05)):
+        with_hpf = point_cube(r, 0.0, 0.0, cfg=CFG)
+        without = point_cube(r, 0.0, 0.0)
+        ratio = np.vdot(without, with_hpf) / np.vdot(without, without)
+        assert 20 * np.log10(abs(ratio)) == pytest.approx(gain_db, abs=0.02)
+    assert np.angle(CFG.if_highpass_response(CFG.if_highpass_hz)) == pytest.approx(np.pi / 4)
+    assert 20 * np.log10(abs(CFG.if_highpass_response(CFG.beat_frequency_hz(0.05)))) == pytest.approx(-20.4, abs=0.2)
 
 
 def test_tdm_doppler_phase_between_tx_slots():
@@ -73,7 +88,7 @@ def test_amplitude_follows_the_radar_equation():
     ranges = [10 * DR, 20 * DR, 40 * DR]
     peaks = []
     for r in ranges:
-        amp = received_amplitude_counts(CFG, 1.0, r, 10 ** (CFG.antenna_gain_dbi / 10))
+        amp = received_amplitude_counts(CFG, 1.0, r, 10 ** (CFG.antenna_gain_dbi / 10))  # HPF off here
         rf = np.fft.fft(point_cube(r, 0.0, 0.0, amp=float(amp)), axis=2)
         peaks.append(np.abs(rf[0, 0]).max())
     # 1/R^2 in amplitude: doubling the range divides the peak by 4

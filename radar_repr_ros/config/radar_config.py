@@ -64,6 +64,9 @@ class RadarConfig:
     backlobe_db: float = -30.0  # floor of the element pattern behind the radar
     noise_figure_db: float = 15.0
     temperature_k: float = 290.0
+    # First-order IF high-pass filter of the receive chain (IWR1443 HPF1 corner: 175, 235, 350
+    # or 700 kHz); it suppresses DC and the near-range leakage. 0 disables it.
+    if_highpass_hz: float = 175e3
     # Power (dBm) at the mixer output that maps to a full-scale int16 amplitude (32767).
     adc_full_scale_dbm: float = -20.0
     frame_id: str = "radar_link"
@@ -94,6 +97,8 @@ class RadarConfig:
                      "backlobe_db"):
             if not _finite(getattr(self, name)):
                 raise ConfigError(f"{name} must be finite, got {getattr(self, name)!r}")
+        if not _finite(self.if_highpass_hz) or self.if_highpass_hz < 0:
+            raise ConfigError(f"if_highpass_hz must be >= 0, got {self.if_highpass_hz!r}")
         if self.noise_figure_db < 0:
             raise ConfigError(f"noise_figure_db must be >= 0 dB, got {self.noise_figure_db!r}")
         if self.azimuth_beamwidth_deg >= 180 or self.elevation_beamwidth_deg >= 180:
@@ -223,6 +228,15 @@ class RadarConfig:
     def beat_frequency_hz(self, range_m: float | np.ndarray) -> float | np.ndarray:
         """Beat frequency 2 S R / c of a target at ``range_m``, Hz."""
         return 2.0 * self.slope_hz_per_s * np.asarray(range_m) / SPEED_OF_LIGHT
+
+    def if_highpass_response(self, beat_hz: float | np.ndarray) -> np.ndarray:
+        """Complex gain of the first-order IF high-pass filter at (signed) beat frequencies, Hz:
+        ``H(f) = (j f / fc) / (1 + j f / fc)``; -3 dB at the corner, 1 when disabled."""
+        f = np.asarray(beat_hz, float)
+        if self.if_highpass_hz <= 0:
+            return np.ones_like(f, dtype=complex)
+        x = 1j * f / self.if_highpass_hz
+        return x / (1 + x)
 
     def chirp_start_times_s(self) -> np.ndarray:
         """Start time of every chirp relative to the frame start, s, shape (num_chirps, num_tx)."""

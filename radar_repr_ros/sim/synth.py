@@ -17,6 +17,9 @@ The fast-time factor uses the range at the frame centre: range migration within 
 separable over samples x chirps x antennas so that a frame is two complex matrix products
 ``(chirps x K) @ (K x rx*samples)``.
 
+The first-order IF high-pass filter of the receiver (``config.if_highpass_hz``) multiplies each
+tone by its complex gain at the tone's beat frequency (exact in steady state).
+
 Amplitude: radar equation ``P = Pt G(dir)^2 lambda^2 sigma / ((4 pi)^3 R^4)`` (so amplitude
 ~ sqrt(sigma) / R^2), mapped to ADC counts by ``adc_full_scale_dbm``; thermal noise has power
 ``k T F fs`` per complex sample; the result is quantized to int16 with clipping.
@@ -48,7 +51,7 @@ class SimOptions:
     leakage: bool = True  # static TX->RX coupling near range zero
     leakage_range_m: float = 0.05
     leakage_power_dbm: float = -40.0
-    dc_offset_counts: float = 25.0
+    dc_offset_counts: float = 25.0  # residual offset of the ADC after the IF high-pass filter
     propellers: bool = True
     propeller_rpm: tuple[float, float] = (5400.0, 6600.0)  # hover range, per rotor
     blade_point_rcs_m2: float = 4e-4
@@ -227,10 +230,12 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
         span = t_chirp[-1] - t_chirp[0]
         rdot = (ranges[:, -1] - ranges[:, 0]) / span if span > 0 else np.zeros(k)
         # slow time in (chirp, tx, K) layout so that the GEMM operand is contiguous
-        slow = _cis_cycles(2 * f0p / SPEED_OF_LIGHT * ranges.T)  # (C*TX, K)
-        slow *= scat.amplitude.astype(np.complex64)[None, :]
-        slow = slow.reshape(c_, ntx, k)
         beat_hz = 2 * config.slope_hz_per_s * r_mid / SPEED_OF_LIGHT + 2 * rdot * f0p / SPEED_OF_LIGHT
+        # each scatterer is a steady tone, so the IF high-pass filter is one complex gain per tone
+        gain = scat.amplitude * config.if_highpass_response(beat_hz)
+        slow = _cis_cycles(2 * f0p / SPEED_OF_LIGHT * ranges.T)  # (C*TX, K)
+        slow *= gain.astype(np.complex64)[None, :]
+        slow = slow.reshape(c_, ntx, k)
         fast = _tone(beat_hz / config.sample_rate_hz, s_)  # (K, S)
         v = np.arange(ntx * nrx).reshape(ntx, nrx)
         spatial = _cis_cycles(-0.5 * v[:, :, None] * scat.u_y[None, None, :])  # (TX, RX, K)
@@ -244,7 +249,7 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
             amp = received_leakage_counts(config, options)
             lk_phase = rng.uniform(0, TWO_PI, ntx * nrx)
             f_b = 2 * config.slope_hz_per_s * options.leakage_range_m / SPEED_OF_LIGHT
-            leak = amp * _cis(lk_phase[:, None] + TWO_PI * f_b * n[None, :])  # (V, S)
+            leak = amp * config.if_highpass_response(f_b) * _cis(lk_phase[:, None] + TWO_PI * f_b * n[None, :])
             cube += leak[None]
             dc = options.dc_offset_counts * _cis(rng.uniform(0, TWO_PI, nrx))
             cube += np.tile(dc, ntx)[None, :, None]

@@ -56,13 +56,20 @@ def _check_maps(maps: Any, config: RadarConfig, kind: str) -> np.ndarray:
 
 def range_gate(config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
                max_range_m: float | None = None) -> np.ndarray:
-    """Bool mask over the range bins (num_samples,): ``min_range_m <= r <= max_range_m``."""
+    """Bool mask over the range bins (num_samples,): ``min_range_m <= r <= max_range_m``.
+
+    With complex I/Q sampling the bins just below ``max_range_m`` of the config hold the
+    negative beat frequencies, where the DC / TX-RX leakage main lobe wraps round (and the
+    propellers' micro-Doppler folds). So the gate is symmetric about DC: it also drops the top
+    bins within ``min_range_m`` of the end of the range axis (bin ``N - k`` is frequency ``-k``)."""
     if not (np.isfinite(min_range_m) and min_range_m >= 0):
         raise ValueError(f"min_range_m must be a finite number >= 0, got {min_range_m!r}")
     if max_range_m is not None and not (max_range_m > min_range_m):
         raise ValueError(f"max_range_m ({max_range_m!r}) must exceed min_range_m ({min_range_m!r})")
     r = config.range_bins_m
     gate = r >= min_range_m
+    # bin N - k is the beat frequency -k: mirror the near-range gate onto the top of the axis
+    gate &= (len(r) * config.range_resolution_m - r) >= min_range_m
     if max_range_m is not None:
         gate &= r <= max_range_m
     if not gate.any():
