@@ -156,12 +156,18 @@ def _wall(rng: np.random.Generator, duration: float, seed: int, config: RadarCon
 def _target(rng: np.random.Generator, duration: float, seed: int, config: RadarConfig):
     floor_z = -1.3  # the reflector stands on a 1.3 m pole; MOCAP origin at its phase centre
     planes = _room(7.0, 6.0, 3.4, floor_z=floor_z)
-    edge = 0.12
+    # An aluminium-foil pyramid, 10 cm edges: its faces are neither flat nor at exactly 90 deg,
+    # so it is taken 5 dB below the ideal trihedral (4 pi a^4 / 3 lambda^2 = 28.8 m^2).
+    edge, foil_efficiency = 0.10, 10 ** (-5 / 10)
     reflector = PointScatterer("corner_reflector", "corner_reflector", [0.0, 0.0, 0.0],
-                               trihedral_rcs_m2(edge, config.wavelength_m), axis=[1, 0, 0], beam_exponent=4.0)
+                               foil_efficiency * trihedral_rcs_m2(edge, config.wavelength_m), axis=[1, 0, 0],
+                               beam_exponent=4.0)
     points = [reflector] + _pole("stand", 0.0, 0.0, floor_z, -0.1, 0.05)
-    points += _clutter_points(rng, 14, np.array([-6.5, -5.5, floor_z + 0.2]), np.array([6.5, 5.5, floor_z + 2.0]),
-                              (0.02, 0.4), "lab")
+    # lab furniture and equipment around the open space, MOCAP tripods at the edges
+    points += _clutter_points(rng, 20, np.array([-6.5, -5.5, floor_z + 0.2]), np.array([6.5, 5.5, floor_z + 2.0]),
+                              (0.02, 0.6), "lab")
+    for i, (x, y) in enumerate([(6.5, 5.5), (-6.5, 5.5), (6.5, -5.5), (-6.5, -5.5), (6.5, 0.0)]):
+        points += _pole(f"tripod{i}", x, y, floor_z, floor_z + 2.2, 0.8)
     scene = Scene("target", seed, planes, points, RadarMount(), task_walls=[], target="corner_reflector")
 
     dt = 1.0 / TRAJ_RATE_HZ
@@ -174,7 +180,7 @@ def _target(rng: np.random.Generator, duration: float, seed: int, config: RadarC
         r = rng.uniform(0.5, 4.5)
         beta = rng.uniform(-math.radians(40), math.radians(40))  # position bearing from the reflector
         alpha = rng.uniform(-math.radians(45), math.radians(45))  # reflector azimuth seen by the radar
-        radar = np.array([r * math.cos(beta), r * math.sin(beta), rng.uniform(-0.15, 0.15)])
+        radar = np.array([r * math.cos(beta), r * math.sin(beta), rng.uniform(-0.3, 0.3)])  # hand-flown height
         yaw_ = beta + math.pi - alpha
         # place base_link so that the radar origin (mount offset along body x) is at ``radar``
         base = radar - mount_x * np.array([math.cos(yaw_), math.sin(yaw_), 0.0])

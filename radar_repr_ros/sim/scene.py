@@ -46,11 +46,14 @@ class Material:
     roughness_rms_m: float
 
 
-# Orders of magnitude from indoor mm-wave measurements: painted plaster and concrete are
-# rough at lambda = 3.8 mm (Rayleigh criterion h > lambda / 8 ~ 0.5 mm), so mostly diffuse;
-# metal racks and panels are smooth, strongly specular mirrors.
+# Orders of magnitude from indoor mm-wave measurements.  At lambda = 3.8 mm the Rayleigh
+# roughness factor exp(-(4 pi h / lambda)^2 / 2) decides between mirror and diffuse: painted
+# plaster (h = 0.6 mm, factor 0.17) sits where the coherent specular return at the foot of the
+# perpendicular and the diffuse return along the boresight are of the same order, so which
+# wins depends on the yaw (the paper's range bias); concrete is rougher; metal racks, panels and
+# glass are smooth mirrors and make the multipath ghosts.
 MATERIALS: dict[str, Material] = {
-    "plaster": Material(diffuse_sigma0=0.08, diffuse_exponent=1.5, reflectivity=0.45, roughness_rms_m=0.9e-3),
+    "plaster": Material(diffuse_sigma0=0.08, diffuse_exponent=1.5, reflectivity=0.45, roughness_rms_m=0.6e-3),
     "concrete": Material(diffuse_sigma0=0.10, diffuse_exponent=1.5, reflectivity=0.50, roughness_rms_m=1.2e-3),
     "floor": Material(diffuse_sigma0=0.03, diffuse_exponent=2.0, reflectivity=0.40, roughness_rms_m=0.6e-3),
     "ceiling": Material(diffuse_sigma0=0.05, diffuse_exponent=1.5, reflectivity=0.30, roughness_rms_m=1.0e-3),
