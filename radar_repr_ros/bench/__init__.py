@@ -1,0 +1,1 @@
+"""Benchmarks of the pure core against peer libraries (``radar-repr bench ...``)."""

@@ -1,0 +1,37 @@
+"""``radar-repr bench {dsp,sim}``: timing benchmarks (not tests).
+
+``dsp`` runs :mod:`radar_repr_ros.bench.dsp_bench`; ``sim`` dispatches to
+``radar_repr_ros.bench.sim_bench.run(args)`` when that module exists.
+"""
+from __future__ import annotations
+
+import importlib
+
+TARGETS = {"dsp": "radar_repr_ros.bench.dsp_bench", "sim": "radar_repr_ros.bench.sim_bench"}
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "bench", help="benchmark the pure core against peer libraries",
+        description="Single-threaded timing benchmarks: 'dsp' (RD map, Capon RA, CA-CFAR vs "
+                    "OpenRadar, xwr, scipy.fft, pyapril) or 'sim' (the simulator).")
+    p.add_argument("target", choices=sorted(TARGETS), help="what to benchmark")
+    p.add_argument("--frames", type=int, default=4, help="distinct cubes per figure (default 4)")
+    p.add_argument("--repeats", type=int, default=20,
+                   help="runs over the cubes per figure; figures are medians (default 20)")
+    p.add_argument("--no-malloc-tuning", action="store_true",
+                   help="keep glibc's default malloc thresholds (see radar_repr_ros.dsp.allocator)")
+    p.add_argument("--json", metavar="OUT", default=None, help="also write the figures as JSON")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    module_name = TARGETS[args.target]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name == module_name:
+            raise ValueError(f"'bench {args.target}' is not available: module {module_name} "
+                             f"is not installed in this version") from None
+        raise
+    return int(module.run(args) or 0)

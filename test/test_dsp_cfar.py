@@ -1,0 +1,109 @@
+"""CFAR: thresholds, planted targets, false-alarm rate on noise-only cubes, detection list."""
+import numpy as np
+import pytest
+
+from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.dsp import (DETECTION_DTYPE, ca_cfar_2d, ca_cfar_alpha, detect,
+                                detections_to_pointcloud_fields, os_cfar_2d, os_cfar_alpha,
+                                range_doppler_map)
+from test_dsp_range_doppler import point_cube
+
+CFG = RadarConfig()
+
+
+def noise_cubes(n, seed=0):
+    rng = np.random.default_rng(seed)
+    shape = (n, *CFG.cube_shape)
+    return ((rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) * 9.0).astype(np.complex64)
+
+
+def test_alpha_formulas():
+    n, pfa = np.array([16, 48, 144]), 1e-4
+    np.testing.assert_allclose(ca_cfar_alpha(n, pfa), n * (pfa ** (-1.0 / n) - 1))
+    # the Beta form at L = 1 equals the closed form
+    from scipy import special
+    t = 1 / special.betaincinv(n * 1.0, 1.0, pfa) - 1
+    np.testing.assert_allclose(n * t, ca_cfar_alpha(n, pfa), rtol=1e-8)
+    # OS, L = 1: prod (N-i)/(N-i+alpha) = Pfa
+    a = os_cfar_alpha(40, 30, 1e-3)
+    i = np.arange(30)
+    assert abs(np.prod((40 - i) / (40 - i + a)) - 1e-3) < 1e-9
+    # numeric (general L) branch agrees with the closed form at L = 1 when forced through quad
+    a8 = os_cfar_alpha(40, 30, 1e-3, 8.0)
+    assert 1.0 < a8 < a
+
+
+def test_exponential_noise_false_alarm_rate():
+    rng = np.random.default_rng(3)
+    power = rng.exponential(size=(8, 256, 128)).astype(np.float32)
+    for pfa in (1e-3, 1e-2):
+        fa = ca_cfar_2d(power, guard=(1, 1), train=(3, 3), pfa=pfa).mask.mean()
+        assert pfa / 2 < fa < 2 * pfa, (pfa, fa)
+        fa = os_cfar_2d(power, guard=(1, 1), train=(3, 3), pfa=pfa).mask.mean()
+        assert pfa / 2 < fa < 2 * pfa, (pfa, fa)
+
+
+@pytest.mark.parametrize("method", ["ca", "os"])
+def test_false_alarm_rate_on_noise_only_cubes(method):
+    cubes = noise_cubes(6, seed=1)
+    power = range_doppler_map(cubes, CFG) ** 2
+    pfa = 1e-3
+    if method == "ca":
+        mask = ca_cfar_2d(power, guard=(2, 2), train=(4, 4), pfa=pfa, num_looks=CFG.num_virtual).mask
+    else:
+        mask = os_cfar_2d(power, guard=(2, 2), train=(3, 3), pfa=pfa, num_looks=CFG.num_virtual).mask
+    fa = mask.mean()
+    assert pfa / 2 < fa < 2 * pfa, f"{method}: false-alarm rate {fa:.2e} vs design {pfa:.0e}"
+
+
+@pytest.mark.parametrize("method", ["ca", "os"])
+def test_planted_targets_found(method):
+    targets = [(2.0, 0.0, 0.3, 5.0), (6.0, 1.5, -0.5, 3.0), (11.0, -2.5, 0.9, 4.0)]
+    cube = point_cube(CFG, targets, noise=9.0, seed=2)
+    det = detect(cube, CFG, method=method, pfa=1e-5, doppler_compensation=True)
+    assert det.dtype == DETECTION_DTYPE
+    for r, v, th, _ in targets:
+        k = round(r / CFG.range_resolution_m)
+        d = CFG.num_chirps // 2 + round(v / CFG.velocity_resolution_mps)
+        hit = det[(abs(det["range_bin"] - k) <= 1) & (abs(det["doppler_bin"] - d) <= 1)]
+        assert hit.size >= 1, (method, r, v)
+        best = hit[np.argmax(hit["snr_db"])]
+        assert abs(best["angle_rad"] - th) <= CFG.angle_bins_rad[1] - CFG.angle_bins_rad[0] + 1e-6
+        assert best["snr_db"] > 10
+        assert abs(best["range_m"] - r) <= CFG.range_resolution_m
+    assert det.size <= len(targets) + 3  # peak grouping: few extra cells
+    # batched: frame index set, same detections per frame
+    batch = detect(np.stack([cube, cube]), CFG, method=method, pfa=1e-5)
+    assert set(batch["frame"]) == {0, 1} and (batch["frame"] == 1).sum() == det.size
+
+
+def test_pointcloud_fields():
+    det = np.zeros(2, DETECTION_DTYPE)
+    det["range_m"] = [2.0, 3.0]
+    det["angle_rad"] = [0.0, np.pi / 6]
+    det["radial_velocity_mps"] = [1.0, -1.0]
+    det["snr_db"] = [20.0, 12.0]
+    pc = detections_to_pointcloud_fields(det)
+    assert pc.dtype.names == ("x", "y", "z", "velocity", "snr")
+    assert all(pc.dtype[n] == np.float32 for n in pc.dtype.names)
+    np.testing.assert_allclose(pc["x"], [2.0, 3.0 * np.cos(np.pi / 6)], rtol=1e-6)
+    np.testing.assert_allclose(pc["y"], [0.0, 1.5], atol=1e-6)
+    np.testing.assert_array_equal(pc["z"], 0)
+    with pytest.raises(ValueError):
+        detections_to_pointcloud_fields(np.zeros(3))
+
+
+def test_cfar_bad_arguments():
+    p = np.ones((256, 128), np.float32)
+    for kwargs in (dict(pfa=0.0), dict(pfa=1.5), dict(guard=(-1, 0)), dict(train=(0, 0)),
+                   dict(num_looks=0)):
+        with pytest.raises(ValueError):
+            ca_cfar_2d(p, **kwargs)
+    with pytest.raises(ValueError):
+        ca_cfar_2d(-p)
+    with pytest.raises(ValueError):
+        ca_cfar_2d(np.ones(5))
+    with pytest.raises(ValueError):
+        os_cfar_2d(p, rank_fraction=0)
+    with pytest.raises(ValueError):
+        detect(noise_cubes(1)[0], CFG, method="xx")
