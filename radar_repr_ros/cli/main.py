@@ -19,6 +19,7 @@ COMMANDS = {
     "simulate": "radar_repr_ros.cli.cmd_simulate",
     "info": "radar_repr_ros.cli.cmd_info",
     "import-h5": "radar_repr_ros.cli.cmd_import_h5",
+    "evaluate": "radar_repr_ros.cli.cmd_evaluate",
     "bench": "radar_repr_ros.cli.cmd_bench",
 }
 
