@@ -1,8 +1,9 @@
-"""The README's main job (A): make sure the demo bags exist, then describe them.
+"""The README's main job (A): make sure the demo bags exist, describe them, and evaluate the
+paper's classical radar baselines on them against MOCAP ground truth (Table II, PNG plots).
 
 Demo bags are simulated deterministically (fixed seeds) into ``bags/`` when missing or
 unreadable, and are git-ignored: only their recipe is in the repository.  Later stages
-(DSP baselines, encoders, evaluation) grow from here.
+(encoders, learned heads, bag replay through the node graph) grow from here.
 """
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 DEMO_BAGS = {  # name -> (scenario, frames, seed)
     "demo_aisles": ("aisles", 60, 1),
-    "demo_wall": ("wall", 60, 2),
-    "demo_target": ("target", 60, 3),
+    "demo_wall": ("wall", 150, 2),
+    "demo_target": ("target", 150, 3),
 }
 
 
@@ -46,19 +47,29 @@ def ensure_demo_bags(bag_dir: Path, quiet: bool = False) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="demo", description=__doc__)
     parser.add_argument("--bags", default=str(ROOT / "bags"), help="folder of the demo bags")
+    parser.add_argument("--report", default=str(ROOT / "reports" / "demo"), help="report folder")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     from radar_repr_ros.cli.main import main as cli_main
 
     bag_dir = Path(args.bags)
     bag_dir.mkdir(parents=True, exist_ok=True)
-    for path in ensure_demo_bags(bag_dir, args.quiet):
-        print(f"\n=== radar-repr info {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+    paths = ensure_demo_bags(bag_dir, args.quiet)
+    for path in paths:
+        print(f"\n=== radar-repr info {_show(path)}")
         sys.stdout.flush()
         rc = cli_main(["info", str(path)])
         if rc:
             return rc
-    return 0
+    evaluated = [p for p in paths if DEMO_BAGS[p.name][0] in ("wall", "target")]
+    print(f"\n=== radar-repr evaluate {' '.join(_show(p) for p in evaluated)} --out {_show(Path(args.report))}")
+    sys.stdout.flush()
+    argv = ["evaluate", *map(str, evaluated), "--out", args.report] + (["--quiet"] if args.quiet else [])
+    return cli_main(argv)
+
+
+def _show(path: Path) -> str:
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
 if __name__ == "__main__":
