@@ -25,7 +25,6 @@
   <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>ament_copyright</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
