@@ -182,3 +182,18 @@ def test_interrupted_simulation_leaves_no_bag(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         generate.simulate_bag("wall", 4, 0, tmp_path / "partial")
     assert list(tmp_path.iterdir()) == []  # neither the bag nor its temporary sibling remains
+
+
+def test_aisles_scenario_stays_in_the_aisles():
+    setup = build_scenario("aisles", 150, 4, CFG)
+    t = np.arange(1.0, 31.0, 0.05)
+    p = setup.trajectory.position(t)
+    faces = [pl for pl in setup.scene.planes if pl.kind == "shelf" and "face" in pl.name]
+    widths = {round(abs(a.center[1] - b.center[1]), 3) for a in faces for b in faces
+              if a.normal[1] * b.normal[1] < 0 and 0 < (b.center[1] - a.center[1]) * a.normal[1] < 2.5}
+    assert widths and all(1.4 <= w <= 1.8 for w in widths)  # narrow aisles between the shelf faces
+    for face in faces:
+        rel = p - face.center
+        alongside = np.abs(rel[:, 0]) <= face.half_extent[0]
+        clearance = np.abs(rel[:, 1])
+        assert clearance[alongside].min() > 0.3, face.name

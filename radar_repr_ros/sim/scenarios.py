@@ -218,7 +218,7 @@ def _aisles(rng: np.random.Generator, duration: float, seed: int, config: RadarC
     points = []
     shelf_len, shelf_depth, shelf_h = 9.0, 0.6, 2.4
     aisle_w = rng.uniform(1.4, 1.8)
-    rows_y = np.array([-1.5, 0.0, 1.5]) * (shelf_depth + aisle_w)
+    rows_y = np.array([-1.0, 0.0, 1.0]) * (shelf_depth + aisle_w)  # aisle_w between the faces
     for i, yc in enumerate(rows_y):
         for side in (-1, 1):  # both long faces of the shelf row, facing the aisles
             planes.append(Plane(f"shelf{i}_face{side:+d}", "shelf", [0.0, yc + side * shelf_depth / 2, shelf_h / 2],
