@@ -33,6 +33,8 @@ class BagEvaluation:
     truth: dict[str, np.ndarray]
     valid: dict[str, np.ndarray]
     estimates: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    example_maps: tuple[np.ndarray, np.ndarray] | None = None  # (rd, ra) of the middle frame
+    config: object | None = None
 
 
 def bag_tasks(scene: dict | None) -> list[str]:
@@ -98,7 +100,8 @@ def evaluate_bag(path: str | Path, *, min_range_m: float = DEFAULT_MIN_RANGE_M,
         path=str(path), scenario=str(scene.get("name", "?")), tasks=tasks,
         times_s=(stamps - stamps[0]) / 1e9,
         truth={t: gt[t] for t in tasks}, valid={t: gt[f"{t}_valid"] for t in tasks},
-        estimates={"radar": {t: est[t] for t in tasks}})
+        estimates={"radar": {t: est[t] for t in tasks}},
+        example_maps=(rd[len(rd) // 2], ra[len(ra) // 2]), config=cfg)
 
 
 def combine(evaluations: Iterable[BagEvaluation]) -> dict[str, dict[str, ErrorStats]]:
@@ -125,7 +128,8 @@ def combine(evaluations: Iterable[BagEvaluation]) -> dict[str, dict[str, ErrorSt
 def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, ErrorStats]],
                  out_dir: str | Path) -> list[Path]:
     """Table II (text, markdown, JSON) and one trace + histogram PNG per task into ``out_dir``."""
-    from radar_repr_ros.tasks.report import plot_error_histograms, plot_task_traces
+    from radar_repr_ros.config import RadarConfig
+    from radar_repr_ros.tasks.report import plot_error_histograms, plot_maps, plot_task_traces
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -139,6 +143,9 @@ def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, 
     written += [out / "table2.txt", out / "table2.md", out / "results.json"]
     for ev in evaluations:
         stem = Path(ev.path).name
+        if ev.example_maps is not None:
+            written.append(Path(plot_maps(*ev.example_maps, ev.config or RadarConfig(), out / f"{stem}_maps.png",
+                                          title=f"{stem}: frame {len(ev.times_s) // 2}")))
         for task in ev.tasks:
             unit = TASK_UNITS.get(task, "")
             ests = {m: e[task] for m, e in ev.estimates.items()}

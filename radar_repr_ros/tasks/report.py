@@ -119,3 +119,26 @@ def plot_error_histograms(truth: Any, estimates: Mapping[str, Any], path_png: st
     if title:
         fig.suptitle(title)
     return _save(fig, path_png)
+
+
+def plot_maps(rd: Any, ra: Any, config, path_png: str, title: str = "") -> str:
+    """One frame's RD and Capon RA maps in dB (paper Fig. 1 c/d), axes in m, m/s and degrees."""
+    rd_db = 20 * np.log10(np.maximum(np.asarray(rd, float), 1e-6))
+    ra_db = 10 * np.log10(np.maximum(np.asarray(ra, float), 1e-12))
+    r = config.range_bins_m
+    v = config.doppler_bins_mps
+    a = np.degrees(config.angle_bins_rad)
+    fig = _figure(10, 4.2)
+    for ax, img, x, xlabel, name in ((fig.add_subplot(1, 2, 1), rd_db, v, "radial velocity [m/s]", "range-Doppler [dB]"),
+                                     (fig.add_subplot(1, 2, 2), ra_db, a, "azimuth [deg] (+ = left)",
+                                      "range-azimuth, Capon [dB]")):
+        lo = np.percentile(img, 50)
+        im = ax.imshow(img, origin="lower", aspect="auto", extent=(x[0], x[-1], r[0], r[-1]),
+                       vmin=lo, vmax=img.max(), cmap="viridis")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("range [m]")
+        ax.set_title(name)
+        fig.colorbar(im, ax=ax)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path_png)
