@@ -33,9 +33,13 @@ if [[ ! -f "$stamp" || "$(cat "$stamp")" != "$hash" ]]; then
   echo "bootstrap: installing pinned dependencies into $venv (first run takes a few minutes)" >&2
   req_args=()
   for r in "${reqs[@]}"; do req_args+=(-r "$r"); done
-  "$venv/bin/python" -m pip install --disable-pip-version-check -q "${req_args[@]}"
+  # (the grep drops pip's notes about local index folders that this machine kind's pip.conf
+  # names but that do not exist; pipefail keeps pip's exit status)
+  "$venv/bin/python" -m pip install --disable-pip-version-check -q "${req_args[@]}" 2>&1 \
+    | { grep -v "is ignored: it is neither a file nor a directory" || true; } >&2
   # Editable install: console scripts (radar-repr, the nodes) land in .venv/bin.
-  "$venv/bin/python" -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e "$root"
+  "$venv/bin/python" -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e "$root" 2>&1 \
+    | { grep -v "is ignored: it is neither a file nor a directory" || true; } >&2
   echo "$hash" > "$stamp"
 fi
 export PATH="$venv/bin:$PATH"

@@ -55,6 +55,11 @@ def run(args) -> int:
     n_points = int(getattr(args, "scatterers", None) or 2000)
     cfg = RadarConfig()
     rows = []
+    try:  # the GEMMs and the noise go through torch when it is installed: one thread there too
+        import torch
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
     with threadpool_limits(1):
         t = np.arange(0, 30, 0.01)
         traj = Trajectory(t, np.column_stack([0.3 * t, np.zeros_like(t), np.full_like(t, 1.4)]),
@@ -70,7 +75,7 @@ def run(args) -> int:
             med, best = _time_frames(sim, frames, repeats)
             st = sim.frame(5)[2]
             rows.append((name, st["scatterers"], st["synthesized"], med, best))
-    print("simulator frames/s, one core (BLAS limited to 1 thread), full 128 x 8 x 256 int16 frame")
+    print("simulator frames/s, one core (BLAS and torch limited to 1 thread), full 128 x 8 x 256 int16 frame")
     print(f"{'scene':<10} {'scatterers':>10} {'synthesized':>11} {'ms/frame':>9} {'frames/s':>9}")
     for name, n_scene, n_syn, med, best in rows:
         print(f"{name:<10} {n_scene:>10} {n_syn:>11} {med * 1e3:>9.1f} {1 / med:>9.1f}")

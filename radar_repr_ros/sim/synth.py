@@ -171,6 +171,26 @@ def noise_std_counts(config: RadarConfig) -> float:
     return FULL_SCALE * math.sqrt(10 ** ((config.noise_power_dbm - config.adc_full_scale_dbm) / 10))
 
 
+def _matmul():
+    """complex64 GEMM: torch's (MKL) kernel when torch is importable, ~1.5x OpenBLAS's here."""
+    try:
+        import torch
+    except ImportError:  # torch is a core dependency, but the simulator does not need it
+        return np.matmul
+    return lambda a, b: (torch.from_numpy(a) @ torch.from_numpy(b)).numpy()
+
+
+def _standard_normal(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """float32 N(0, 1) samples, seeded from ``rng`` (deterministic); torch's generator is ~2x faster
+    than numpy's ziggurat here, and the noise is a large share of a frame's cost."""
+    try:
+        import torch
+    except ImportError:
+        return rng.standard_normal(shape, dtype=np.float32)
+    gen = torch.Generator().manual_seed(int(rng.integers(0, 2 ** 63 - 1)))
+    return torch.randn(shape, generator=gen, dtype=torch.float32).numpy()
+
+
 def _cis_cycles(cycles: np.ndarray) -> np.ndarray:
     """exp(2j * pi * cycles) as complex64.
 
@@ -239,10 +259,11 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
         fast = _tone(beat_hz / config.sample_rate_hz, s_)  # (K, S)
         v = np.arange(ntx * nrx).reshape(ntx, nrx)
         spatial = _cis_cycles(-0.5 * v[:, :, None] * scat.u_y[None, None, :])  # (TX, RX, K)
+        matmul = _matmul()
         for tx in range(ntx):
             # (chirps*rx, K) @ (K, samples): the spatial phase rides on the smaller operand
             lhs = (slow[:, tx, None, :] * spatial[None, tx]).reshape(c_ * nrx, k)
-            cube[:, tx] = (lhs @ fast).reshape(c_, nrx, s_)
+            cube[:, tx] = matmul(lhs, fast).reshape(c_, nrx, s_)
     cube = cube.reshape(c_, ntx * nrx, s_)
     if rng is not None:
         if options.leakage:
@@ -255,7 +276,7 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
             cube += np.tile(dc, ntx)[None, :, None]
         if options.thermal_noise:
             std = noise_std_counts(config) / math.sqrt(2)
-            noise = rng.standard_normal((c_, ntx * nrx, s_, 2), dtype=np.float32) * np.float32(std)
+            noise = _standard_normal(rng, (c_, ntx * nrx, s_, 2)) * np.float32(std)
             cube += noise.view(np.complex64)[..., 0]
     return cube
 
