@@ -9,6 +9,7 @@ from radar_repr_ros.dsp import (range_doppler_azimuth_maps, range_doppler_map, r
                                 window)
 
 CFG = RadarConfig()
+BACKENDS = ["numpy", "torch"]  # conftest-free: torch is a core dependency of the package
 
 
 def point_cube(cfg, targets, noise=0.0, seed=0):
@@ -49,44 +50,50 @@ def test_window_is_unit_sum_periodic_hann():
     np.testing.assert_allclose(w, ref / ref.sum(), rtol=1e-5)
 
 
-def test_rd_matches_numpy_reference():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_rd_matches_numpy_reference(backend):
     rng = np.random.default_rng(1)
     cube = (rng.standard_normal(CFG.cube_shape) + 1j * rng.standard_normal(CFG.cube_shape)).astype(np.complex64)
     cube += point_cube(CFG, [(3.0, 1.0, 0.3, 5.0)])
-    rd = range_doppler_map(cube, CFG)
+    rd = range_doppler_map(cube, CFG, backend=backend)
     assert rd.shape == (256, 128) and rd.dtype == np.float32
     ref = reference_rd(cube)
     np.testing.assert_allclose(rd, ref, rtol=2e-4, atol=2e-5 * ref.max())
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("r,v", [(1.0, 0.0), (2.5, 1.2), (7.3, -3.0), (12.0, 4.0), (0.6, -0.5)])
-def test_point_target_lands_on_its_bins(r, v):
+def test_point_target_lands_on_its_bins(r, v, backend):
     cube = point_cube(CFG, [(r, v, 0.2, 10.0)], noise=0.1)
-    rd = range_doppler_map(cube, CFG)
+    rd = range_doppler_map(cube, CFG, backend=backend)
     k, d = np.unravel_index(np.argmax(rd), rd.shape)
     assert k == round(r / CFG.range_resolution_m)
     assert d == CFG.num_chirps // 2 + round(v / CFG.velocity_resolution_mps)
     assert abs(CFG.doppler_bins_mps[d] - v) <= CFG.velocity_resolution_mps
     # unit coherent gain: a tone of amplitude 10 on a bin centre gives ~10
     on_bin = point_cube(CFG, [(40 * CFG.range_resolution_m, 0.0, 0.0, 10.0)])
-    assert abs(range_doppler_map(on_bin, CFG)[40, 64] - 10.0) < 1e-3
+    assert abs(range_doppler_map(on_bin, CFG, backend=backend)[40, 64] - 10.0) < 1e-3
 
 
-def test_batched_equals_single_and_shared_path():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_batched_equals_single_and_shared_path(backend):
     rng = np.random.default_rng(2)
     batch = (rng.standard_normal((3, *CFG.cube_shape)) + 1j * rng.standard_normal((3, *CFG.cube_shape))).astype(np.complex64)
-    rd_b = range_doppler_map(batch, CFG)
+    rd_b = range_doppler_map(batch, CFG, backend=backend)
     assert rd_b.shape == (3, 256, 128)
     for i in range(3):
-        np.testing.assert_allclose(rd_b[i], range_doppler_map(batch[i], CFG), rtol=1e-6)
-    rd_s, ra_s = range_doppler_azimuth_maps(batch, CFG)
+        np.testing.assert_allclose(rd_b[i], range_doppler_map(batch[i], CFG, backend=backend),
+                                   rtol=1e-6)
+    rd_s, ra_s = range_doppler_azimuth_maps(batch, CFG, backend=backend)
     np.testing.assert_allclose(rd_s, rd_b, rtol=1e-4, atol=1e-6 * rd_b.max())
     assert ra_s.shape == (3, 256, 128) and ra_s.dtype == np.float32
 
 
-def test_range_fft_layout_and_scale():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_range_fft_layout_and_scale(backend):
     cube = point_cube(CFG, [(30 * CFG.range_resolution_m, 0.0, 0.0, 2.0)])
-    y = range_fft(cube, CFG)
+    y = range_fft(cube, CFG, backend=backend)
+    assert y.flags.c_contiguous
     assert y.shape == (256, 8, 128) and y.dtype == np.complex64
     np.testing.assert_allclose(np.abs(y[30]), 2.0, rtol=1e-4)
     np.testing.assert_allclose(y[:, 3, 5], np.fft.fft(cube[5, 3] * window("hann", 256)), rtol=1e-4,

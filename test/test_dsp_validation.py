@@ -9,12 +9,13 @@ CFG = RadarConfig()
 GOOD = np.zeros(CFG.cube_shape, np.complex64)
 
 ENTRY_POINTS = [
-    lambda c, cfg: dsp.range_fft(c, cfg),
-    lambda c, cfg: dsp.range_doppler_map(c, cfg),
-    lambda c, cfg: dsp.range_azimuth_map(c, cfg),
-    lambda c, cfg: dsp.range_doppler_azimuth_maps(c, cfg),
-    lambda c, cfg: dsp.detect(c, cfg),
+    (lambda be: lambda c, cfg: dsp.range_fft(c, cfg, backend=be)),
+    (lambda be: lambda c, cfg: dsp.range_doppler_map(c, cfg, backend=be)),
+    (lambda be: lambda c, cfg: dsp.range_azimuth_map(c, cfg, backend=be)),
+    (lambda be: lambda c, cfg: dsp.range_doppler_azimuth_maps(c, cfg, backend=be)),
+    (lambda be: lambda c, cfg: dsp.detect(c, cfg, backend=be)),
 ]
+ENTRY_POINTS = [make(be) for make in ENTRY_POINTS for be in ("numpy", "torch")]
 
 
 def _nan():

@@ -2,8 +2,13 @@
 
 Everything runs in this one process on the same synthetic cubes, single-threaded: BLAS/OpenMP
 pools limited to 1 thread with threadpoolctl, scipy.fft with ``workers=1``, xwr's FFTW plans
-with one thread (its default).  Each figure is the median over ``repeats x frames`` single-frame
-calls (after one warm-up call), in ms per frame.
+with one thread (its default), torch with ``torch.set_num_threads(1)`` (set here, in the
+benchmark; the library never touches torch's threads).  Each figure is the median over
+``repeats x frames`` single-frame calls (after one warm-up call), in ms per frame.
+
+Our RD map, Capon and RD+RA rows are timed for both backends (``ours-numpy``, ``ours-torch``,
+see :mod:`radar_repr_ros.dsp.backend`); the goals are judged on the default backend
+(``backend="auto"``: torch when importable).
 
 OpenRadar (``mmwave``) still uses ``np.complex`` (removed in numpy 1.24): the shim
 ``np.complex = complex`` is set here, in the benchmark process only, before importing it.
@@ -95,8 +100,18 @@ def run(args) -> int:
     repeats = int(getattr(args, "repeats", 20))
     if frames < 1 or repeats < 1:
         raise ValueError("--frames and --repeats must be >= 1")
-    with threadpool_limits(limits=1):
-        results = _run(frames, repeats)
+    from radar_repr_ros.dsp.backend import resolve_backend, torch_available
+    torch_threads = None
+    if torch_available():
+        import torch
+        torch_threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+    try:
+        with threadpool_limits(limits=1):
+            results = _run(frames, repeats, resolve_backend("auto"))
+    finally:
+        if torch_threads is not None:
+            torch.set_num_threads(torch_threads)
     results["malloc_tuned"] = tuned
     results["notes"]["malloc"] = (
         "glibc mmap/trim thresholds raised for the whole process (all implementations)"
@@ -110,11 +125,12 @@ def run(args) -> int:
     return 0
 
 
-def _run(frames: int, repeats: int) -> dict[str, Any]:
+def _run(frames: int, repeats: int, default_backend: str) -> dict[str, Any]:
     import scipy
     import scipy.fft as sfft
 
     from radar_repr_ros import dsp
+    from radar_repr_ros.dsp.backend import torch_available
     from radar_repr_ros.dsp.capon import capon_from_range_fft
 
     config = RadarConfig()
@@ -124,8 +140,19 @@ def _run(frames: int, repeats: int) -> dict[str, Any]:
     times: dict[str, float | None] = {}
     notes: dict[str, str] = {}
 
+    backends = ["numpy"] + (["torch"] if torch_available() else [])
+    if "torch" not in backends:
+        notes["torch"] = "torch unavailable: ours-torch rows skipped"
+
+    def ours(key: str, fn: Callable[[str], Callable[[Any], Any]], inputs: list[Any]) -> None:
+        """Time ``fn(backend)`` for each backend; ``key`` = the default backend's figure."""
+        for be in ("numpy", "torch"):
+            times[f"{key}_{be}"] = (_median_ms(fn(be), inputs, repeats) if be in backends
+                                    else None)
+        times[key] = times[f"{key}_{default_backend}"]
+
     # --- RD map ----------------------------------------------------------------------------
-    times["rd_ours"] = _median_ms(lambda x: dsp.range_doppler_map(x, config), cube_list, repeats)
+    ours("rd_ours", lambda be: lambda x: dsp.range_doppler_map(x, config, backend=be), cube_list)
     w_r = np.hanning(s).astype(np.float32)
     w_d = np.hanning(c).astype(np.float32)
     w2 = (w_d[:, None, None] * w_r[None, None, :]).astype(np.float32)
@@ -167,11 +194,11 @@ def _run(frames: int, repeats: int) -> dict[str, Any]:
         times["rd_openradar"] = None
 
     # --- Capon RA ------------------------------------------------------------------------------
-    rfft_list = [dsp.range_fft(x, config) for x in cube_list]  # (S, V, C) each
-    times["capon_ours"] = _median_ms(
-        lambda y: capon_from_range_fft(y, config), rfft_list, repeats)
-    times["ra_ours_from_cube"] = _median_ms(
-        lambda x: dsp.range_azimuth_map(x, config), cube_list, repeats)
+    rfft_list = [dsp.range_fft(x, config, backend="numpy") for x in cube_list]  # (S, V, C)
+    ours("capon_ours", lambda be: lambda y: capon_from_range_fft(y, config, backend=be),
+         rfft_list)
+    ours("ra_ours_from_cube", lambda be: lambda x: dsp.range_azimuth_map(x, config, backend=be),
+         cube_list)
     if mm is not None:
         from mmwave.dsp import angle_estimation as ae
         _, steer = ae.gen_steering_vec(90, 180.0 / config.num_angle_bins, nv)
@@ -190,8 +217,8 @@ def _run(frames: int, repeats: int) -> dict[str, Any]:
         times["capon_openradar"] = None
 
     # --- RD + RA -------------------------------------------------------------------------------
-    times["rd_ra_ours"] = _median_ms(lambda x: dsp.range_doppler_azimuth_maps(x, config),
-                                     cube_list, repeats)
+    ours("rd_ra_ours",
+         lambda be: lambda x: dsp.range_doppler_azimuth_maps(x, config, backend=be), cube_list)
 
     # --- CA-CFAR -----------------------------------------------------------------------------
     rd_maps = [dsp.range_doppler_map(x, config) for x in cube_list]
@@ -220,26 +247,37 @@ def _run(frames: int, repeats: int) -> dict[str, Any]:
         ta, tb = times.get(a), times.get(b)
         return None if not ta or not tb else tb / ta
 
-    speedups = {
-        "rd_vs_openradar": ratio("rd_ours", "rd_openradar"),
-        "rd_vs_xwr": ratio("rd_ours", "rd_xwr"),
-        "rd_vs_scipy": ratio("rd_ours", "rd_scipy"),
-        "capon_vs_openradar": ratio("capon_ours", "capon_openradar"),
-        "ra_from_cube_vs_openradar_capon": ratio("ra_ours_from_cube", "capon_openradar"),
-        "cfar_vs_pyapril": ratio("cfar_ours", "cfar_pyapril"),
-        "cfar_vs_xwr": ratio("cfar_ours", "cfar_xwr"),
+    pairs = {
+        "rd_vs_openradar": ("rd_ours", "rd_openradar"),
+        "rd_vs_xwr": ("rd_ours", "rd_xwr"),
+        "rd_vs_scipy": ("rd_ours", "rd_scipy"),
+        "capon_vs_openradar": ("capon_ours", "capon_openradar"),
+        "ra_from_cube_vs_openradar_capon": ("ra_ours_from_cube", "capon_openradar"),
     }
+    speedups = {}
+    for name, (a, b) in pairs.items():
+        speedups[name] = ratio(a, b)  # default backend
+        for be in ("numpy", "torch"):
+            speedups[f"{name}_{be}"] = ratio(f"{a}_{be}", b)
+    speedups["cfar_vs_pyapril"] = ratio("cfar_ours", "cfar_pyapril")
+    speedups["cfar_vs_xwr"] = ratio("cfar_ours", "cfar_xwr")
     goals = {
         "rd_vs_xwr": _goal(speedups["rd_vs_xwr"], 1.0),
         "capon_speedup": _goal(speedups["capon_vs_openradar"], 8.0),
         "rd_ra_ms": None if times["rd_ra_ours"] is None else bool(times["rd_ra_ours"] <= 4.0),
         "cfar_speedup": _goal(speedups["cfar_vs_pyapril"], 5.0),
     }
+    versions = f"numpy {np.__version__} scipy {scipy.__version__}"
+    if "torch" in backends:
+        import torch
+        versions += f" torch {torch.__version__}"
     return {
         "frames": frames, "repeats": repeats, "cube_shape": list(config.cube_shape),
-        "threads": "1 (threadpoolctl BLAS/OpenMP limit, scipy.fft workers=1, FFTW 1 thread)",
-        "machine": f"{platform.machine()} {platform.processor() or ''} python {platform.python_version()}"
-                   f" numpy {np.__version__} scipy {scipy.__version__}",
+        "threads": "1 (threadpoolctl BLAS/OpenMP limit, scipy.fft workers=1, FFTW 1 thread, "
+                   "torch.set_num_threads(1))",
+        "default_backend": default_backend, "backends": backends,
+        "machine": f"{platform.machine()} {platform.processor() or ''} python "
+                   f"{platform.python_version()} {versions}",
         "ms_per_frame": times, "speedup": speedups, "goals": goals,
         "goal_text": GOALS, "notes": notes,
     }
@@ -266,28 +304,47 @@ def _fmt(v: float | None, spec: str = "8.3f") -> str:
 
 def _print_table(r: dict[str, Any]) -> None:
     t, sp = r["ms_per_frame"], r["speedup"]
+    default = r.get("default_backend", "numpy")
     print(f"radar-repr bench dsp: {r['frames']} frame(s) x {r['repeats']} repeats, cube "
           f"{tuple(r['cube_shape'])} complex64, threads {r['threads']}")
     print(f"  {r['machine']}")
+    print(f"  default backend (goals): ours-{default}")
+    # (stage, implementation, time key, speedup key or None); peer rows show how much faster
+    # ours-numpy and ours-torch are than that peer.
     rows = [
-        ("RD map", "ours (blocked 2-D scipy.fft)", "rd_ours", None),
+        ("RD map", "ours-numpy (blocked 2-D scipy.fft)", "rd_ours_numpy", None),
+        ("", "ours-torch (MKL FFT, strided Doppler)", "rd_ours_torch", None),
         ("", "xwr doppler_range + mean|.|", "rd_xwr", "rd_vs_xwr"),
         ("", "scipy.fft fftn + mean|.|", "rd_scipy", "rd_vs_scipy"),
         ("", "OpenRadar range+doppler", "rd_openradar", "rd_vs_openradar"),
-        ("Capon RA", "ours, from range FFT", "capon_ours", None),
-        ("", "ours, from cube (incl. range FFT)", "ra_ours_from_cube",
-         "ra_from_cube_vs_openradar_capon"),
+        ("Capon RA", "ours-numpy, from range FFT", "capon_ours_numpy", None),
+        ("", "ours-torch, from range FFT", "capon_ours_torch", None),
         ("", "OpenRadar aoa_capon x 256 bins", "capon_openradar", "capon_vs_openradar"),
-        ("RD + RA", "ours, shared range FFT", "rd_ra_ours", None),
-        ("CA-CFAR", "ours (box sums)", "cfar_ours", None),
+        ("", "ours-numpy, from cube (incl. range FFT)", "ra_ours_from_cube_numpy", None),
+        ("", "ours-torch, from cube (incl. range FFT)", "ra_ours_from_cube_torch", None),
+        ("", "OpenRadar aoa_capon (vs ours from cube)", "capon_openradar",
+         "ra_from_cube_vs_openradar_capon"),
+        ("RD + RA", "ours-numpy, shared range FFT", "rd_ra_ours_numpy", None),
+        ("", "ours-torch, shared range FFT", "rd_ra_ours_torch", None),
+        ("CA-CFAR", "ours (box sums, numpy)", "cfar_ours", None),
         ("", "pyapril CA_CFAR", "cfar_pyapril", "cfar_vs_pyapril"),
         ("", "xwr CACFAR", "cfar_xwr", "cfar_vs_xwr"),
     ]
-    print(f"  {'stage':<10}{'implementation':<36}{'ms/frame':>10}{'ours faster by':>16}")
+
+    def fx(v: float | None) -> str:
+        return "n/a" if v is None else f"{v:.2f}x"
+
+    print(f"  {'stage':<10}{'implementation':<42}{'ms/frame':>10}{'numpy faster':>14}"
+          f"{'torch faster':>14}")
     for stage, name, key, skey in rows:
-        s = "" if skey is None else ("n/a" if sp.get(skey) is None else f"{sp[skey]:8.2f}x")
-        print(f"  {stage:<10}{name:<36}{_fmt(t.get(key)):>10}{s:>16}")
-    print("  goals:")
+        if skey is None:
+            a = b = ""
+        elif skey.startswith("cfar"):
+            a, b = fx(sp.get(skey)), ""
+        else:
+            a, b = fx(sp.get(f"{skey}_numpy")), fx(sp.get(f"{skey}_torch"))
+        print(f"  {stage:<10}{name:<42}{_fmt(t.get(key)):>10}{a:>14}{b:>14}")
+    print(f"  goals (ours-{default}):")
     for key, text in r["goal_text"].items():
         ok = r["goals"].get(key)
         word = "n/a " if ok is None else ("PASS" if ok else "MISS")

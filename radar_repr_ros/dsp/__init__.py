@@ -1,10 +1,13 @@
-"""Radar DSP core (pure numpy + scipy, no ROS): RD map, Capon RA map, CFAR, preprocessing.
+"""Radar DSP core (numpy + scipy, optional torch backend, no ROS): RD map, Capon RA map, CFAR,
+preprocessing.  The FFT-heavy functions take ``backend="auto"|"numpy"|"torch"``
+(:mod:`radar_repr_ros.dsp.backend`; torch is imported lazily, only when used).
 
 Every function takes one ADC cube ``(C, V, S)`` or a batch ``(N, C, V, S)`` (complex64, see
 ``radar_repr_ros.config.radar_config`` for the conventions) and raises ``ValueError`` on bad
 input (:mod:`radar_repr_ros.dsp.validation`).
 """
 from radar_repr_ros.dsp.allocator import tune_malloc
+from radar_repr_ros.dsp.backend import BACKENDS, resolve_backend
 from radar_repr_ros.dsp.capon import (DEFAULT_LOADING, capon_from_range_fft,
                                       estimate_tx_doppler_phase, range_azimuth_map,
                                       range_doppler_azimuth_maps, steering_matrix)
@@ -25,4 +28,5 @@ __all__ = [
     "detections_from_mask", "detections_to_pointcloud_fields", "DETECTION_DTYPE",
     "POINTCLOUD_DTYPE", "MapScaling", "default_scaling", "fit_from_maps",
     "expected_noise_floor_db", "validate_cube", "validate_map", "tune_malloc",
+    "BACKENDS", "resolve_backend",
 ]

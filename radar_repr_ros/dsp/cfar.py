@@ -296,21 +296,29 @@ def detections_from_mask(mask: np.ndarray, power: np.ndarray, noise: np.ndarray,
 def detect(cube: np.ndarray, config: RadarConfig, *, method: str = "ca",
            guard: tuple[int, int] = (2, 2), train: tuple[int, int] | None = None,
            pfa: float = 1e-4, local_max: bool = True, ra_map: np.ndarray | None = None,
-           rank_fraction: float = 0.75, **capon_options) -> np.ndarray:
+           rank_fraction: float = 0.75, backend: str = "auto", **capon_options) -> np.ndarray:
     """Full detection chain for a cube ``(C, V, S)`` or ``(N, C, V, S)``.
 
     RD power = (RD map)**2 with ``num_looks = V``; CFAR (``method`` "ca" or "os");
     3x3 local-maximum grouping; angle = argmax of the Capon spectrum at the detection's range
     bin (computed only for the detected range bins unless ``ra_map`` is given).
+    ``backend``: "auto" / "numpy" / "torch" for the range FFT, RD map and Capon
+    (:mod:`radar_repr_ros.dsp.backend`).
     Returns a ``DETECTION_DTYPE`` array (field ``frame`` = batch index).
     """
+    from radar_repr_ros.dsp import _torch_backend as tb  # light: torch is imported lazily
+    from radar_repr_ros.dsp.backend import resolve_backend
     from radar_repr_ros.dsp.capon import capon_from_range_fft
-    from radar_repr_ros.dsp.range_doppler import (_range_fft_unchecked,
+    from radar_repr_ros.dsp.range_doppler import (_range_fft_torch, _range_fft_unchecked,
                                                   range_doppler_from_range_fft, window)
+    be = resolve_backend(backend)
     x, batched = validate_cube(cube, config)
-    y = _range_fft_unchecked(x, window(capon_options.pop("range_window", "hann"),
-                                       config.num_samples))
-    rd = range_doppler_from_range_fft(y, config)
+    range_window = capon_options.pop("range_window", "hann")
+    if be == "torch":
+        y = tb.cvs_to_svc(_range_fft_torch(x, range_window, config))
+    else:
+        y = _range_fft_unchecked(x, window(range_window, config.num_samples))
+    rd = range_doppler_from_range_fft(y, config, backend=be)
     power = rd.astype(np.float32) ** 2
     looks = float(config.num_virtual)
     if method == "ca":
@@ -330,7 +338,8 @@ def detect(cube: np.ndarray, config: RadarConfig, *, method: str = "ca",
         else:
             pairs, inv = np.unique(np.stack([det["frame"], det["range_bin"]], 1), axis=0,
                                    return_inverse=True)
-            spec = capon_from_range_fft(y[pairs[:, 0], pairs[:, 1]], config, **capon_options)
+            spec = capon_from_range_fft(y[pairs[:, 0], pairs[:, 1]], config, backend=be,
+                                        **capon_options)
             rows = spec[np.ravel(inv)]
         j = np.argmax(rows, axis=-1)
         det["angle_bin"] = j

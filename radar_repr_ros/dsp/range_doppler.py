@@ -16,7 +16,10 @@ Windows and scaling (documented once, used everywhere):
 * fftshift over Doppler is folded into the slow-time window as a ``(-1)**c`` modulation
   (exact for even C), so bin ``C//2`` is 0 m/s, matching ``config.doppler_bins_mps``.
 
-FFTs run with ``scipy.fft`` and ``workers=1`` (one thread: the nodes run several per core).
+Backends (``backend=`` keyword, :mod:`radar_repr_ros.dsp.backend`): ``"numpy"`` runs the FFTs
+with ``scipy.fft`` and ``workers=1`` (one thread: the nodes run several per core); ``"torch"``
+runs them with torch's MKL FFT (with the caller's torch thread setting); ``"auto"`` (default)
+picks torch when it is importable.  Both give the same maps to float32 rounding.
 """
 from __future__ import annotations
 
@@ -27,6 +30,7 @@ import scipy.fft as sfft
 from scipy.signal import get_window
 
 from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.dsp.backend import resolve_backend
 from radar_repr_ros.dsp.validation import ensure_finite_output, validate_cube
 
 __all__ = ["window", "range_fft", "range_doppler_map", "range_doppler_from_range_fft",
@@ -70,14 +74,19 @@ def _doppler_weights(name: str, num_chirps: int, num_virtual: int) -> np.ndarray
     return out
 
 
-def range_fft(cube: np.ndarray, config: RadarConfig, *, window_name: str | None = DEFAULT_WINDOW
-              ) -> np.ndarray:
+def _window_key(name: str | None) -> str:
+    return "rect" if name is None else str(name).lower()
+
+
+def range_fft(cube: np.ndarray, config: RadarConfig, *, window_name: str | None = DEFAULT_WINDOW,
+              backend: str = "auto") -> np.ndarray:
     """Windowed range FFT over fast time, in the range-major layout used by Doppler and Capon.
 
     Args:
         cube: complex ADC cube ``(C, V, S)`` or ``(N, C, V, S)`` (see module docstring).
         config: the radar configuration (shape check, axes).
         window_name: fast-time window (default periodic Hann, unit coherent gain).
+        backend: "auto" (torch if importable), "numpy" or "torch".
 
     Returns:
         complex64 ``(S, V, C)`` or ``(N, S, V, C)``: (range bin ``k`` at
@@ -85,14 +94,36 @@ def range_fft(cube: np.ndarray, config: RadarConfig, *, window_name: str | None 
         Range is the leading axis because every consumer processes range bins independently
         (Doppler FFT along the contiguous chirp axis, Capon covariance per range bin).
     """
+    be = resolve_backend(backend)
     x, batched = validate_cube(cube, config)
-    y = _range_fft_unchecked(x, window(window_name, config.num_samples))
+    if be == "torch":
+        from radar_repr_ros.dsp import _torch_backend as tb
+        y = tb.cvs_to_svc(_range_fft_torch(x, window_name, config))
+    else:
+        y = _range_fft_unchecked(x, window(window_name, config.num_samples))
     return y if batched else y[0]
+
+
+def _range_fft_torch(x: np.ndarray, window_name: str | None, config: RadarConfig):
+    """torch complex64 (N, C, V, S): windowed range FFT in place along fast time (torch
+    backend's internal layout, see ``_torch_backend``)."""
+    from radar_repr_ros.dsp import _torch_backend as tb
+    key = _window_key(window_name)
+    return tb.range_fft_cvs(x, window(window_name, config.num_samples),
+                            ("range_window", key, config.num_samples))
+
+
+def _doppler_weights_for(doppler_window: str | None, config: RadarConfig
+                         ) -> tuple[np.ndarray, tuple]:
+    key = _window_key(doppler_window)
+    return (_doppler_weights(key, config.num_chirps, config.num_virtual),
+            ("doppler_weights", key, config.num_chirps, config.num_virtual))
 
 
 def _range_fft_unchecked(x: np.ndarray, w_range: np.ndarray) -> np.ndarray:
     """(N, C, V, S) complex64 -> (N, S, V, C) complex64, windowed range FFT."""
-    xw = x * w_range  # new array, complex64
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf input: reported by the caller
+        xw = x * w_range  # new array, complex64
     # The FFT reads the transposed view and writes a C-contiguous (N, S, V, C) array: the
     # layout change is free, no separate transpose copy.
     y = sfft.fft(xw.transpose(0, 3, 2, 1), axis=1, workers=1)
@@ -102,19 +133,25 @@ def _range_fft_unchecked(x: np.ndarray, w_range: np.ndarray) -> np.ndarray:
 
 
 def range_doppler_from_range_fft(y: np.ndarray, config: RadarConfig, *,
-                                 doppler_window: str | None = DEFAULT_WINDOW) -> np.ndarray:
-    """RD map from a range FFT ``(N, S, V, C)`` (as returned by :func:`range_fft`), float32
-    ``(N, S, C)``; no validation (internal fast path shared with the RD+RA pipeline)."""
-    w = _doppler_weights("rect" if doppler_window is None else str(doppler_window).lower(),
-                         config.num_chirps, config.num_virtual)
-    z = y * w
+                                 doppler_window: str | None = DEFAULT_WINDOW,
+                                 backend: str = "auto") -> np.ndarray:
+    """RD map from a range FFT ``(..., S, V, C)`` (as returned by :func:`range_fft`), float32
+    ``(..., S, C)``; no validation (internal fast path shared with the detection chain)."""
+    be = resolve_backend(backend)
+    w, key = _doppler_weights_for(doppler_window, config)
+    if be == "torch":
+        from radar_repr_ros.dsp import _torch_backend as tb
+        return tb.rd_from_svc(y, w, key)
+    with np.errstate(invalid="ignore", over="ignore"):
+        z = y * w
     z = sfft.fft(z, axis=-1, workers=1, overwrite_x=True)
-    return np.abs(z).sum(axis=2)
+    return np.abs(z).sum(axis=-2)
 
 
 def range_doppler_map(cube: np.ndarray, config: RadarConfig, *,
                       range_window: str | None = DEFAULT_WINDOW,
-                      doppler_window: str | None = DEFAULT_WINDOW) -> np.ndarray:
+                      doppler_window: str | None = DEFAULT_WINDOW,
+                      backend: str = "auto") -> np.ndarray:
     """Range-Doppler map: 2-D FFT (fast time, then slow time per TX), fftshift over Doppler, mean
     amplitude over the V virtual antennas.
 
@@ -122,6 +159,7 @@ def range_doppler_map(cube: np.ndarray, config: RadarConfig, *,
         cube: complex ADC cube ``(C, V, S)`` or ``(N, C, V, S)``.
         config: the radar configuration.
         range_window, doppler_window: window names (default periodic Hann, unit coherent gain).
+        backend: "auto" (torch if importable), "numpy" or "torch".
 
     Returns:
         float32 ``(S, C)`` = (256 range bins, 128 Doppler bins), or ``(N, S, C)``.  Row ``k`` is
@@ -129,11 +167,14 @@ def range_doppler_map(cube: np.ndarray, config: RadarConfig, *,
         (fftshifted, column C//2 = 0 m/s, positive = receding).  Values: mean over antennas of
         ``|X|`` in ADC counts (a tone of amplitude A on a bin centre gives A).
     """
+    be = resolve_backend(backend)
     x, batched = validate_cube(cube, config, check_values=False)
-    wr = window(range_window, config.num_samples)
-    wd = _doppler_weights("rect" if doppler_window is None else str(doppler_window).lower(),
-                          config.num_chirps, config.num_virtual)
-    out = _rd_blocked(x, wr, wd)
+    wd, key = _doppler_weights_for(doppler_window, config)
+    if be == "torch":
+        from radar_repr_ros.dsp import _torch_backend as tb
+        out = tb.rd_from_cvs(_range_fft_torch(x, range_window, config), wd, key)
+    else:
+        out = _rd_blocked(x, window(range_window, config.num_samples), wd)
     ensure_finite_output(out, x if batched else x[0])
     return out if batched else out[0]
 
@@ -147,14 +188,15 @@ def _rd_blocked(x: np.ndarray, w_range: np.ndarray, w_doppler: np.ndarray) -> np
     blk = np.empty((c, s), dtype=np.complex64)
     acc = np.empty((c, s), dtype=np.float32)
     mag = np.empty((c, s), dtype=np.float32)
-    for i in range(n):
-        for a in range(v):
-            np.multiply(x[i, :, a, :], w2, out=blk)
-            spec = sfft.fft2(blk, workers=1, overwrite_x=True)
-            if a == 0:
-                np.abs(spec, out=acc)
-            else:
-                np.abs(spec, out=mag)
-                acc += mag
-        out[i] = acc.T
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf input: the caller reports it
+        for i in range(n):
+            for a in range(v):
+                np.multiply(x[i, :, a, :], w2, out=blk)
+                spec = sfft.fft2(blk, workers=1, overwrite_x=True)
+                if a == 0:
+                    np.abs(spec, out=acc)
+                else:
+                    np.abs(spec, out=mag)
+                    acc += mag
+            out[i] = acc.T
     return out
