@@ -10,7 +10,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from radar_repr_ros.cli.main import main
 from radar_repr_ros.config import RadarConfig
-from radar_repr_ros.sim.generate import EPOCH_NS
+from radar_repr_ros.sim.generate import EPOCH_NS, generator_recipe
 from radar_repr_ros.sim.scenarios import build_scenario
 from radar_repr_ros.sim.synth import FrameSimulator
 
@@ -59,6 +59,7 @@ def test_bag_holds_exactly_the_synthesized_frames(target_bag):
     assert RadarConfig.from_json(cfg_msg.data) == CFG
     (_, scene_msg), = msgs["/scene"]
     scene = json.loads(scene_msg.data)
+    assert scene.pop("generator") == generator_recipe("target", 3, 5)
     assert scene == json.loads(json.dumps(setup.scene.to_dict()))
     assert scene["target"] == "corner_reflector"
     (_, tf), = msgs["/tf_static"]

@@ -25,7 +25,7 @@ def ensure_demo_bags(bag_dir: Path, quiet: bool = False) -> list[Path]:
 
     from radar_repr_ros.bag.errors import BagError
     from radar_repr_ros.bag.reader import RadarBagReader
-    from radar_repr_ros.sim.generate import simulate_bag
+    from radar_repr_ros.sim.generate import generator_recipe, simulate_bag
 
     paths = []
     for name, (scenario, frames, seed) in DEMO_BAGS.items():
@@ -34,7 +34,11 @@ def ensure_demo_bags(bag_dir: Path, quiet: bool = False) -> list[Path]:
         if path.exists():
             try:
                 with RadarBagReader(path) as reader:
-                    ok = reader.frame_count == frames
+                    made_by = (reader.scene or {}).get("generator")
+                    ok = reader.frame_count == frames and made_by == generator_recipe(scenario, frames, seed)
+                if not ok:
+                    print(f"demo: {path} was made by another simulator version or recipe; simulating it again",
+                          file=sys.stderr)
             except BagError as exc:
                 print(f"demo: {path} is unusable ({exc}); simulating it again", file=sys.stderr)
         if not ok:

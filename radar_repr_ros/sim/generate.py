@@ -14,8 +14,12 @@ import numpy as np
 
 from radar_repr_ros.config import RadarConfig
 from radar_repr_ros.sim.scenarios import build_scenario
-from radar_repr_ros.sim.scene import euler_to_quat, quat_to_matrix
+from radar_repr_ros.sim.scene import euler_to_quat
 from radar_repr_ros.sim.synth import FrameSimulator, SimOptions
+
+# Version of the simulated physics: bump it whenever a change alters the synthesized ADC, so that
+# cached bags (the demo's) made by an older simulator are recognized and made again.
+SIM_MODEL_VERSION = 3
 
 # Bags carry sim time from this epoch (2023-11-14T22:13:20Z) so that stamps look like wall time.
 EPOCH_NS = 1_700_000_000 * 1_000_000_000
@@ -37,6 +41,13 @@ class SimulationSummary:
     @property
     def frames_per_second(self) -> float:
         return self.frames / self.seconds if self.seconds > 0 else float("inf")
+
+
+def generator_recipe(scenario: str, num_frames: int, seed: int) -> dict:
+    """What made a simulated bag; stored in its scene JSON under ``generator``."""
+    from radar_repr_ros import __version__
+    return {"tool": "radar-repr simulate", "package_version": __version__, "sim_model": SIM_MODEL_VERSION,
+            "scenario": scenario, "frames": int(num_frames), "seed": int(seed)}
 
 
 def mocap_samples(trajectory, t_start: float, t_end: float, rng: np.random.Generator):
@@ -70,7 +81,9 @@ def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
     synthesized = 0
     started = time.perf_counter()
     written_poses = 0
-    with RadarBagWriter(out, config, setup.scene.to_dict(), radar_mount=setup.scene.radar_mount.to_dict(),
+    scene = setup.scene.to_dict()
+    scene["generator"] = generator_recipe(scenario, num_frames, seed)
+    with RadarBagWriter(out, config, scene, radar_mount=setup.scene.radar_mount.to_dict(),
                         overwrite=overwrite) as writer:
         for k in range(num_frames):
             stamp_ns = EPOCH_NS + int(round(sim.frame_time_s(k) * 1e9))
@@ -92,4 +105,5 @@ def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
                              synthesized / max(num_frames, 1), seconds)
 
 
-__all__ = ["EPOCH_NS", "SimulationSummary", "mocap_samples", "simulate_bag", "quat_to_matrix"]
+__all__ = ["EPOCH_NS", "SIM_MODEL_VERSION", "SimulationSummary", "generator_recipe", "mocap_samples",
+           "simulate_bag"]
