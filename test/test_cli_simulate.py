@@ -198,3 +198,19 @@ def test_aisles_scenario_stays_in_the_aisles():
         alongside = np.abs(rel[:, 0]) <= face.half_extent[0]
         clearance = np.abs(rel[:, 1])
         assert clearance[alongside].min() > 0.3, face.name
+
+
+def test_demo_remakes_bags_from_another_recipe(tmp_path, monkeypatch, capsys):
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.cli import demo
+
+    monkeypatch.setattr(demo, "DEMO_BAGS", {"demo_target": ("target", 2, 1)})
+    assert main(["simulate", "--scenario", "target", "--frames", "2", "--seed", "9",
+                 "--out", str(tmp_path / "demo_target"), "--quiet"]) == 0
+    demo.ensure_demo_bags(tmp_path, quiet=True)
+    assert "another simulator version or recipe" in capsys.readouterr().err
+    with RadarBagReader(tmp_path / "demo_target") as reader:
+        assert reader.scene["generator"]["seed"] == 1
+    mtime = (tmp_path / "demo_target" / "metadata.yaml").stat().st_mtime_ns
+    demo.ensure_demo_bags(tmp_path, quiet=True)  # up to date: kept as it is
+    assert (tmp_path / "demo_target" / "metadata.yaml").stat().st_mtime_ns == mtime
