@@ -35,7 +35,13 @@ def test_capon_matches_openradar_on_simulated_scenes(openradar, scenario):  # no
     ref = openradar(range_fft(cube, CFG))
     rel = np.abs(ours - ref) / np.abs(ref)
     assert rel.max() < 1e-3, f"{scenario}: max relative error {rel.max():.2e}"
-    np.testing.assert_array_equal(np.argmax(ours, axis=1), np.argmax(ref, axis=1))
+    # the same peak angle in every range bin; where the argmaxes differ, the reference itself
+    # must rate both angles equal to float rounding (a near-tie that thread scheduling can flip)
+    ours_peak, ref_peak = np.argmax(ours, axis=1), np.argmax(ref, axis=1)
+    rows = np.flatnonzero(ours_peak != ref_peak)
+    tie = ref[rows, ours_peak[rows]] >= ref[rows, ref_peak[rows]] * (1 - 1e-5)
+    assert np.all(tie), f"{scenario}: peak angle differs in range bins {rows[~tie].tolist()}"
+    assert len(rows) <= 2
 
 
 def test_cfar_finds_planted_targets_in_a_cluttered_room():
