@@ -118,6 +118,16 @@ def _clean_pose_stream(pose_stamps_ns: Any, positions: Any, quats: Any
     return t, p, q
 
 
+def _ns_vector(values: Any, name: str) -> np.ndarray:
+    """``values`` as a 1-D int64 array of nanosecond stamps, or a ValueError naming ``name``."""
+    arr = np.asarray(values)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got shape {arr.shape}")
+    if not (np.issubdtype(arr.dtype, np.integer) or arr.size == 0):
+        raise ValueError(f"{name} must be integer nanoseconds, got dtype {arr.dtype}")
+    return arr.astype(np.int64)
+
+
 def interpolate_poses(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, query_ns: Any,
                       max_gap_s: float = DEFAULT_MAX_GAP_S
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -134,12 +144,7 @@ def interpolate_poses(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, quer
     if not (max_gap_s > 0):
         raise ValueError(f"max_gap_s must be positive, got {max_gap_s!r}")
     t, p, q = _clean_pose_stream(pose_stamps_ns, positions, quats_xyzw)
-    tq = np.asarray(query_ns)
-    if tq.ndim != 1:
-        raise ValueError(f"query_ns must be 1-D, got shape {tq.shape}")
-    if not (np.issubdtype(tq.dtype, np.integer) or tq.size == 0):
-        raise ValueError(f"query_ns must be integer nanoseconds, got dtype {tq.dtype}")
-    tq = tq.astype(np.int64)
+    tq = _ns_vector(query_ns, "query_ns")
     f = tq.shape[0]
     out_p = np.full((f, 3), np.nan)
     out_q = np.full((f, 4), np.nan)
@@ -189,12 +194,7 @@ def task_wall_planes(scene: Scene | Mapping[str, Any]) -> list:
 
 def frame_eval_stamps_ns(frame_stamps_ns: Any, time_offset_s: float) -> np.ndarray:
     """Stamps at which poses are evaluated: header stamp (first chirp start) + offset, int64 ns."""
-    stamps = np.asarray(frame_stamps_ns)
-    if stamps.ndim != 1:
-        raise ValueError(f"frame_stamps_ns must be 1-D, got shape {stamps.shape}")
-    if not (np.issubdtype(stamps.dtype, np.integer) or stamps.size == 0):
-        raise ValueError(f"frame_stamps_ns must be integer nanoseconds, got dtype {stamps.dtype}")
-    stamps = stamps.astype(np.int64)
+    stamps = _ns_vector(frame_stamps_ns, "frame_stamps_ns")
     if stamps.size > 1 and np.any(np.diff(stamps) <= 0):
         raise ValueError("frame_stamps_ns must be strictly increasing (sort the frames first)")
     if not np.isfinite(time_offset_s):
