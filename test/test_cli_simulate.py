@@ -18,7 +18,11 @@ CFG = RadarConfig()
 
 
 def run_cli(capsys, *argv):
-    rc = main(list(argv))
+    """(exit status, stdout, stderr) of ``radar-repr argv``; argparse's usage errors exit via SystemExit."""
+    try:
+        rc = main(list(argv))
+    except SystemExit as exc:
+        rc = exc.code
     out, err = capsys.readouterr()
     return rc, out, err
 
@@ -147,24 +151,13 @@ def test_bad_input_gives_one_line_and_exit_2(tmp_path, capsys, argv, words):
     (tmp_path / "exists" / "keep.txt").write_text("user data")
     (tmp_path / "bad.json").write_text(json.dumps({"num_samples": 512}))
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
-    with pytest.raises(SystemExit) if "required" in words else _noraise() as exc:
-        rc = main(argv)
-    rc = exc.value.code if exc is not None and hasattr(exc, "value") else rc
-    out, err = capsys.readouterr()
+    rc, _, err = run_cli(capsys, *argv)
     assert rc == 2
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("radar-repr: error:") and words in lines[0], err
     assert "Traceback" not in err
     assert not (tmp_path / "x").exists()  # nothing half-written
     assert (tmp_path / "exists" / "keep.txt").read_text() == "user data"
-
-
-class _noraise:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *exc):
-        return False
 
 
 def test_interrupted_simulation_leaves_no_bag(tmp_path, monkeypatch):
