@@ -14,6 +14,7 @@ from radar_repr_ros.dsp.capon import (DEFAULT_LOADING, capon_from_range_fft,
 from radar_repr_ros.dsp.cfar import (DETECTION_DTYPE, POINTCLOUD_DTYPE, CfarResult, ca_cfar_2d,
                                      ca_cfar_alpha, detect, detections_from_mask,
                                      detections_to_pointcloud_fields, os_cfar_2d, os_cfar_alpha)
+from radar_repr_ros.dsp.processor import CAPON_OPTIONS, RadarDSP
 from radar_repr_ros.dsp.preprocess import (MapScaling, default_scaling,
                                            expected_noise_floor_db, fit_from_maps)
 from radar_repr_ros.dsp.range_doppler import (range_doppler_from_range_fft, range_doppler_map,
@@ -21,6 +22,7 @@ from radar_repr_ros.dsp.range_doppler import (range_doppler_from_range_fft, rang
 from radar_repr_ros.dsp.validation import validate_cube, validate_map
 
 __all__ = [
+    "RadarDSP", "CAPON_OPTIONS",
     "range_fft", "range_doppler_map", "range_doppler_from_range_fft", "window",
     "range_azimuth_map", "range_doppler_azimuth_maps", "capon_from_range_fft",
     "steering_matrix", "estimate_tx_doppler_phase", "DEFAULT_LOADING",

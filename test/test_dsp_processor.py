@@ -1,0 +1,81 @@
+"""RadarDSP: the one DSP object gives exactly the numbers of the module functions."""
+import numpy as np
+import pytest
+
+from radar_repr_ros import dsp
+from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.dsp import RadarDSP
+from test_dsp_range_doppler import point_cube, reference_rd
+
+CFG = RadarConfig()
+POINTS = point_cube(CFG, [(2.0, 0.5, 0.4, 30.0), (6.0, -1.5, -0.7, 10.0), (9.5, 2.0, 1.0, 50.0)],
+                    noise=1.0, seed=4)
+
+
+def _batch(n, seed=5):
+    rng = np.random.default_rng(seed)
+    x = (rng.standard_normal((n, *CFG.cube_shape))
+         + 1j * rng.standard_normal((n, *CFG.cube_shape))).astype(np.complex64) * 3
+    x[0] += POINTS
+    return x
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+@pytest.mark.parametrize("options", [{}, dict(forward_backward=False, diagonal_loading=0.05),
+                                     dict(doppler_compensation=True, clutter_removal=True)])
+def test_maps_equal_module_function(backend, options):
+    proc = RadarDSP(CFG, backend=backend, **options)
+    for cubes in (POINTS, _batch(3)):
+        rd, ra = proc.maps(cubes)
+        rd0, ra0 = dsp.range_doppler_azimuth_maps(cubes, CFG, backend=backend, **options)
+        assert rd.dtype == ra.dtype == np.float32 and rd.shape == rd0.shape and ra.shape == ra0.shape
+        np.testing.assert_array_equal(rd, rd0)
+        np.testing.assert_array_equal(ra, ra0)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_maps_match_hand_reference_and_reuse(backend):
+    """Against the plain-numpy RD reference, and repeated calls (buffer reuse) stay equal."""
+    proc = RadarDSP(CFG, backend=backend)
+    batch = _batch(4, seed=9)
+    first = [a.copy() for a in proc.maps(batch)]
+    single = proc.maps(batch[0])
+    again = proc.maps(batch)
+    np.testing.assert_array_equal(again[0], first[0])
+    np.testing.assert_array_equal(again[1], first[1])
+    # one frame alone == the same frame in a batch (torch's batched FFT may round differently)
+    np.testing.assert_allclose(single[0], first[0][0], rtol=1e-5, atol=1e-6 * first[0].max())
+    np.testing.assert_allclose(single[1], first[1][0], rtol=1e-4)
+    ref = reference_rd(batch[0])
+    np.testing.assert_allclose(first[0][0], ref, rtol=1e-3, atol=1e-5 * ref.max())
+    # the strongest target (9.5 m, +2 m/s, +1 rad, amplitude 50) peaks where it should
+    rd, ra = proc.maps(POINTS)
+    k, d = np.unravel_index(np.argmax(rd), rd.shape)
+    assert abs(CFG.range_bins_m[k] - 9.5) <= CFG.range_resolution_m
+    assert abs(CFG.doppler_bins_mps[d] - 2.0) <= abs(CFG.doppler_bins_mps[1] - CFG.doppler_bins_mps[0])
+    j = int(np.argmax(ra[k]))
+    # without Doppler compensation the TDM phase of 2 m/s biases the angle by ~0.07 rad
+    assert abs(CFG.angle_bins_rad[j] - 1.0) <= 0.1
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+@pytest.mark.parametrize("method", ["ca", "os"])
+def test_detect_equals_module_detect(backend, method):
+    proc = RadarDSP(CFG, backend=backend)
+    a = proc.detect(POINTS, method=method, pfa=1e-4)
+    b = dsp.detect(POINTS, CFG, method=method, pfa=1e-4, backend=backend)
+    assert len(a) > 0
+    np.testing.assert_array_equal(a, b)
+
+
+def test_bad_options():
+    with pytest.raises(TypeError, match="Capon option"):
+        RadarDSP(CFG, loading=0.1)
+    with pytest.raises(ValueError, match="diagonal_loading"):
+        RadarDSP(CFG, diagonal_loading=-1.0)
+    with pytest.raises(ValueError, match="backend"):
+        RadarDSP(CFG, backend="cuda")
+    with pytest.raises(ValueError, match="RadarConfig"):
+        RadarDSP("cfg")
+    with pytest.raises(ValueError, match="shape"):
+        RadarDSP(CFG).maps(np.zeros((3, 8, 256), np.complex64))
