@@ -31,6 +31,11 @@ SPEED_OF_LIGHT = 299_792_458.0  # m/s
 BOLTZMANN = 1.380649e-23  # J/K
 
 
+#: Upper bounds that keep one frame and one map allocatable (a 2**26-sample frame is 256 MiB as int16 I/Q).
+MAX_CUBE_SAMPLES = 2**26
+MAX_ANGLE_BINS = 2**16
+
+
 class ConfigError(ValueError):
     """A radar configuration that cannot exist (one clear message)."""
 
@@ -73,7 +78,41 @@ class RadarConfig:
     extra: Mapping[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
+        self._check_types()
         self.validate()
+
+    def _check_types(self) -> None:
+        """Type check (and normalize to plain int/float/str) every field before any arithmetic.
+
+        A value read from JSON/YAML may be a string ("5"), a bool, a list or None; each field
+        of the wrong kind is a :class:`ConfigError` naming it, never a ``TypeError`` later.
+        numpy scalars are accepted and stored as plain Python numbers (JSON-serializable).
+        """
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "extra":
+                if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
+                    raise ConfigError(f"extra must be a mapping with string keys, got {_short(value)}")
+                try:
+                    json.dumps(dict(value), allow_nan=False)
+                except (TypeError, ValueError) as exc:
+                    raise ConfigError(f"extra must hold JSON values only: {exc}") from None
+                object.__setattr__(self, f.name, dict(value))
+            elif f.name == "frame_id":
+                if not isinstance(value, str):
+                    raise ConfigError(f"frame_id must be a string, got {_short(value)}")
+            elif isinstance(f.default, int):
+                if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+                    raise ConfigError(f"{f.name} must be a positive integer, got {_short(value)}")
+                object.__setattr__(self, f.name, int(value))
+            else:
+                if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                                  np.floating)):
+                    raise ConfigError(f"{f.name} must be a number, got {_short(value)}")
+                try:
+                    object.__setattr__(self, f.name, float(value))
+                except OverflowError:
+                    raise ConfigError(f"{f.name} is too large for a float, got {_short(value)}") from None
 
     # --- validation -------------------------------------------------------------------------
     def validate(self) -> None:
@@ -82,6 +121,15 @@ class RadarConfig:
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value <= 0:
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if self.num_chirps * self.num_virtual * self.num_samples > MAX_CUBE_SAMPLES:
+            raise ConfigError(f"an ADC frame of {self.num_chirps} x {self.num_virtual} x {self.num_samples} samples"
+                              f" is larger than the supported {MAX_CUBE_SAMPLES} samples")
+        if self.num_angle_bins > MAX_ANGLE_BINS:
+            raise ConfigError(f"num_angle_bins must be at most {MAX_ANGLE_BINS}, got {self.num_angle_bins}")
+        if self.num_chirps % 2:
+            # The Doppler fftshift (dsp.range_doppler) and doppler_bins_mps put 0 m/s at bin C // 2
+            # only for an even chirp count; an odd count would silently mislabel every velocity.
+            raise ConfigError(f"num_chirps must be even (the Doppler axis puts 0 m/s at bin C/2), got {self.num_chirps}")
         for name in ("start_frequency_hz", "sample_rate_hz", "ramp_end_time_s", "frame_rate_hz",
                      "temperature_k", "azimuth_beamwidth_deg", "elevation_beamwidth_deg"):
             value = getattr(self, name)
@@ -285,6 +333,10 @@ class RadarConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> "RadarConfig":
         if not isinstance(data, Mapping):
             raise ConfigError(f"radar config must be a mapping, got {type(data).__name__}")
+        bad_keys = [k for k in data if not isinstance(k, str)]
+        if bad_keys:
+            raise ConfigError(f"radar config keys must be strings, got {bad_keys[0]!r}"
+                              f" ({type(bad_keys[0]).__name__})")
         known = {f.name: f for f in fields(cls)}
         unknown = sorted(set(data) - set(known))
         if unknown:
@@ -319,12 +371,23 @@ class RadarConfig:
 
     @classmethod
     def from_file(cls, path: str) -> "RadarConfig":
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
+        try:
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
+        except UnicodeDecodeError:
+            raise ConfigError(f"radar config {path} is not UTF-8 text") from None
         return cls.from_json(text) if str(path).endswith(".json") else cls.from_yaml(text)
 
     def replace(self, **changes: Any) -> "RadarConfig":
         return dataclasses.replace(self, **changes)
+
+
+def _short(value: Any) -> str:
+    """``repr`` of a bad value with its type, cut to one short phrase for an error message."""
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({type(value).__name__})"
 
 
 def _finite(value: Any) -> bool:
