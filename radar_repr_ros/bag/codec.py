@@ -1,222 +1,36 @@
-"""Message <-> numpy helpers shared by the bag layer and the ROS 2 nodes.
+"""Message <-> numpy codec for the bag layer: a thin re-export of :mod:`radar_repr_ros.codec`.
 
-Pure numpy: no rclpy and no rosbags import, so the same functions serve rosbags messages
-(offline) and rclpy messages (live).  Every helper works on the *fields* of a message
-(``height``, ``width``, ``encoding``, ``step``, ``data``), which both libraries expose under
-the same names.
-
-ADC cube layout (design.md section 2)
--------------------------------------
-A complex cube of shape ``(C, V, S)`` = (chirps per TX, virtual antennas ``v = tx * num_rx + rx``,
-fast-time samples) travels as a ``sensor_msgs/msg/Image`` with encoding ``16SC2``:
-``height = C * V`` (chirp-major rows), ``width = S``, ``step = S * 4``, ``is_bigendian = 0`` and
-``data`` = little-endian int16 interleaved ``I, Q``.  A 128 x 8 x 256 frame is exactly 1 MiB.
-
-Maps (range-Doppler, range-azimuth, latent) travel as ``32FC1`` images, row-major.
-
-Zero-copy: :func:`adc_image_fields` / :func:`map_image_fields` return ``data`` as a uint8 view
-of the (contiguous, little-endian) input, and :func:`adc_from_image_fields` /
-:func:`map_from_image_fields` return ``np.frombuffer`` views of the message buffer (read-only
-when the buffer is read-only).
+The codec lives at the package top level (the ROS 2 nodes use it too) and raises
+:class:`~radar_repr_ros.codec.CodecError`.  The bag layer reports every bad message as a
+:class:`~radar_repr_ros.bag.errors.BagError`, so the two decoders re-exported here translate a
+``CodecError`` into a ``BagError`` with the same sentence; everything else is the same object.
 """
 from __future__ import annotations
 
-from typing import Any
+import functools
 
-import numpy as np
-
+from .. import codec as _codec
+from ..codec import (ADC_ENCODING, INT16_MAX, INT16_MIN, MAP_ENCODING, CodecError, adc_image_fields,  # noqa: F401
+                     complex_to_int16_iq, count_clipped, int16_iq_to_complex, map_image_fields,
+                     sec_nsec_to_stamp, stamp_to_sec_nsec, to_byte_array)
 from .errors import BagError
 
-ADC_ENCODING = "16SC2"
-MAP_ENCODING = "32FC1"
-INT16_MIN = -32768
-INT16_MAX = 32767
+
+def _as_bag_error(func):
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except CodecError as exc:
+            raise BagError(str(exc)) from None
+    return wrapper
+
+
+adc_from_image_fields = _as_bag_error(_codec.adc_from_image_fields)
+map_from_image_fields = _as_bag_error(_codec.map_from_image_fields)
 
 __all__ = [
     "ADC_ENCODING", "MAP_ENCODING", "complex_to_int16_iq", "count_clipped", "int16_iq_to_complex",
     "adc_image_fields", "adc_from_image_fields", "map_image_fields", "map_from_image_fields",
     "stamp_to_sec_nsec", "sec_nsec_to_stamp", "to_byte_array",
 ]
-
-
-# --- time ----------------------------------------------------------------------------------
-
-def stamp_to_sec_nsec(stamp_ns: int) -> tuple[int, int]:
-    """Split a stamp in integer nanoseconds into ``builtin_interfaces/Time`` (sec, nanosec)."""
-    stamp_ns = int(stamp_ns)
-    if stamp_ns < 0:
-        raise ValueError(f"stamps must be non-negative nanoseconds, got {stamp_ns}")
-    sec, nsec = divmod(stamp_ns, 1_000_000_000)
-    if sec > 2**31 - 1:
-        raise ValueError(f"stamp {stamp_ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
-    return sec, nsec
-
-
-def sec_nsec_to_stamp(sec: int, nanosec: int) -> int:
-    """Join ``builtin_interfaces/Time`` (sec, nanosec) into integer nanoseconds."""
-    return int(sec) * 1_000_000_000 + int(nanosec)
-
-
-def to_byte_array(data: Any):
-    """``array.array('B')`` copy of a byte buffer, in one memcpy.
-
-    rclpy's (Jazzy) setter for ``uint8[]`` fields takes ``array.array('B')`` or ``bytes`` in about
-    2 ms per 1 MiB but walks a numpy array element by element (about 160 ms per 1 MiB frame), so
-    set ``msg.data = to_byte_array(fields["data"])``, never the numpy view itself.
-    """
-    import array
-    out = array.array("B")
-    out.frombytes(memoryview(np.ascontiguousarray(_as_byte_array(data))))
-    return out
-
-
-# --- ADC cube --------------------------------------------------------------------------------
-
-def _as_float_iq(cube: np.ndarray) -> np.ndarray:
-    """View a complex array (..., S) as real (..., S, 2) without copying when possible."""
-    cube = np.asarray(cube)
-    if not np.iscomplexobj(cube):
-        raise ValueError(f"expected a complex ADC cube, got dtype {cube.dtype}")
-    if cube.dtype not in (np.complex64, np.complex128):
-        cube = cube.astype(np.complex128)
-    cube = np.ascontiguousarray(cube)
-    real_dtype = np.float32 if cube.dtype == np.complex64 else np.float64
-    return cube.view(real_dtype).reshape(cube.shape + (2,))
-
-
-def count_clipped(cube: np.ndarray) -> int:
-    """Number of I or Q values of a complex cube that fall outside int16 after rounding."""
-    iq = _as_float_iq(cube)
-    return int(np.count_nonzero((iq < INT16_MIN - 0.5) | (iq >= INT16_MAX + 0.5)))
-
-
-def complex_to_int16_iq(cube: np.ndarray, *, return_clipped: bool = False):
-    """Quantize a complex cube ``(C, V, S)`` to int16 I/Q ``(C, V, S, 2)``.
-
-    Values are rounded to the nearest integer (ties to even, ``np.rint``) and clipped to
-    ``[-32768, 32767]``.  With ``return_clipped=True`` the result is ``(iq, n_clipped)`` where
-    ``n_clipped`` counts the I and Q components that were clipped.  Non-finite values raise
-    ``ValueError``.  Works for any leading shape, not only 3-D cubes.
-    """
-    iq = _as_float_iq(cube)
-    if not np.isfinite(iq).all():
-        raise ValueError("ADC cube contains NaN or infinite values")
-    rounded = np.rint(iq)
-    n_clipped = int(np.count_nonzero((rounded < INT16_MIN) | (rounded > INT16_MAX)))
-    np.clip(rounded, INT16_MIN, INT16_MAX, out=rounded)
-    out = rounded.astype("<i2")
-    return (out, n_clipped) if return_clipped else out
-
-
-def int16_iq_to_complex(iq: np.ndarray) -> np.ndarray:
-    """Convert int16 I/Q ``(..., 2)`` to complex64 ``(...)`` (a new, writeable array)."""
-    iq = np.asarray(iq)
-    if iq.ndim < 1 or iq.shape[-1] != 2:
-        raise ValueError(f"expected int16 I/Q with a last axis of length 2, got shape {iq.shape}")
-    out = np.empty(iq.shape[:-1], dtype=np.complex64)
-    pairs = out.view(np.float32).reshape(iq.shape)
-    pairs[...] = iq  # one pass: int16 -> float32 straight into the complex buffer
-    return out
-
-
-def adc_image_fields(iq_int16: np.ndarray) -> dict[str, Any]:
-    """``sensor_msgs/msg/Image`` fields for an int16 I/Q cube ``(C, V, S, 2)``.
-
-    Returns ``dict(height=C*V, width=S, encoding='16SC2', is_bigendian=0, step=S*4, data=...)``
-    with ``data`` a flat ``np.uint8`` view of the (little-endian, contiguous) samples.
-    """
-    iq = np.asarray(iq_int16)
-    if iq.ndim != 4 or iq.shape[-1] != 2:
-        raise ValueError(f"expected int16 I/Q of shape (C, V, S, 2), got shape {iq.shape}")
-    if iq.dtype != np.int16:
-        raise ValueError(f"expected int16 I/Q samples, got dtype {iq.dtype}")
-    iq = np.ascontiguousarray(iq, dtype="<i2")
-    c, v, s, _ = iq.shape
-    return {
-        "height": c * v,
-        "width": s,
-        "encoding": ADC_ENCODING,
-        "is_bigendian": 0,
-        "step": s * 4,
-        "data": iq.reshape(-1).view(np.uint8),
-    }
-
-
-def _as_byte_array(data: Any) -> np.ndarray:
-    """Flat uint8 view of a message ``data`` field (numpy array, bytes, array.array, list)."""
-    if isinstance(data, np.ndarray):
-        return data.reshape(-1).view(np.uint8) if data.dtype.itemsize == 1 else data.view(np.uint8).reshape(-1)
-    try:
-        return np.frombuffer(data, dtype=np.uint8)
-    except TypeError:
-        return np.asarray(data, dtype=np.uint8)
-
-
-def _rows(height: int, width: int, step: int, bytes_per_pixel: int, data: Any, what: str) -> np.ndarray:
-    """(height, width * bytes_per_pixel) uint8 view of an image buffer, honouring row padding."""
-    row_bytes = width * bytes_per_pixel
-    if step < row_bytes:
-        raise BagError(f"{what}: step {step} is smaller than width {width} x {bytes_per_pixel} bytes")
-    buf = _as_byte_array(data)
-    if buf.size != height * step:
-        raise BagError(f"{what}: data has {buf.size} bytes, expected height {height} x step {step}"
-                       f" = {height * step}")
-    rows = buf.reshape(height, step)
-    return rows if step == row_bytes else rows[:, :row_bytes]
-
-
-def adc_from_image_fields(height: int, width: int, encoding: str, step: int, data: Any, config,
-                          *, is_bigendian: int = 0) -> np.ndarray:
-    """Decode ``16SC2`` image fields into int16 I/Q ``(C, V, S, 2)``, validated against ``config``.
-
-    Raises :class:`BagError` (a ``ValueError``) when the encoding, the size or the byte order
-    does not match the :class:`~radar_repr_ros.config.radar_config.RadarConfig`.  The result is a
-    view of ``data`` when the rows carry no padding.
-    """
-    c, v, s = config.cube_shape
-    if encoding != ADC_ENCODING:
-        raise BagError(f"ADC image has encoding {encoding!r}, expected {ADC_ENCODING!r}")
-    if is_bigendian:
-        raise BagError("ADC image is big-endian; only little-endian 16SC2 is supported")
-    if height != c * v or width != s:
-        raise BagError(f"ADC image is {height} x {width}, but the radar config needs {c * v} x {s}"
-                       f" ({c} chirps x {v} virtual antennas, {s} samples)")
-    rows = _rows(height, width, step, 4, data, "ADC image")
-    if not rows.flags.c_contiguous:  # padded rows: one copy
-        rows = np.ascontiguousarray(rows)
-    return rows.reshape(-1).view("<i2").reshape(c, v, s, 2)
-
-
-# --- 32FC1 maps -----------------------------------------------------------------------------
-
-def map_image_fields(array2d: np.ndarray) -> dict[str, Any]:
-    """``sensor_msgs/msg/Image`` fields (``32FC1``) for a 2-D float array (rows = height)."""
-    arr = np.asarray(array2d)
-    if arr.ndim != 2:
-        raise ValueError(f"expected a 2-D map, got shape {arr.shape}")
-    arr = np.ascontiguousarray(arr, dtype="<f4")
-    h, w = arr.shape
-    return {
-        "height": h,
-        "width": w,
-        "encoding": MAP_ENCODING,
-        "is_bigendian": 0,
-        "step": w * 4,
-        "data": arr.reshape(-1).view(np.uint8),
-    }
-
-
-def map_from_image_fields(height: int, width: int, encoding: str, step: int, data: Any,
-                          *, is_bigendian: int = 0, expected_shape: tuple[int, int] | None = None
-                          ) -> np.ndarray:
-    """Decode ``32FC1`` image fields into a float32 array ``(height, width)`` (a view if unpadded)."""
-    if encoding != MAP_ENCODING:
-        raise BagError(f"map image has encoding {encoding!r}, expected {MAP_ENCODING!r}")
-    if is_bigendian:
-        raise BagError("map image is big-endian; only little-endian 32FC1 is supported")
-    if expected_shape is not None and (height, width) != tuple(expected_shape):
-        raise BagError(f"map image is {height} x {width}, expected {expected_shape[0]} x {expected_shape[1]}")
-    rows = _rows(height, width, step, 4, data, "map image")
-    if not rows.flags.c_contiguous:
-        rows = np.ascontiguousarray(rows)
-    return rows.reshape(-1).view("<f4").reshape(height, width)

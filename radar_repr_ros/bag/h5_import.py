@@ -40,6 +40,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config.radar_config import RadarConfig
+from ..geometry import rotation_matrix_to_quat_xyzw  # noqa: F401 (re-exported)
 from .errors import BagError
 from .writer import RadarBagWriter
 
@@ -199,38 +200,6 @@ def _to_ns(values: np.ndarray, unit: str, what: str, fname: str) -> np.ndarray:
         i = int(np.argmax(np.diff(ns) <= 0))
         raise BagError(f"{fname}: {what} must be strictly increasing (step {i} -> {i + 1}: {ns[i]} -> {ns[i + 1]} ns)")
     return ns
-
-
-def rotation_matrix_to_quat_xyzw(rot: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices -> (N, 4) unit quaternions xyzw (w >= 0)."""
-    r = np.asarray(rot, dtype=np.float64)
-    m00, m11, m22 = r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]
-    # Four candidate squared magnitudes; take the largest for numerical stability.
-    cand = np.stack([1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + m00 + m11 + m22], axis=1)
-    k = np.argmax(cand, axis=1)
-    q = np.empty((r.shape[0], 4))
-    for idx in range(4):
-        sel = k == idx
-        if not sel.any():
-            continue
-        rs = r[sel]
-        t = np.sqrt(np.maximum(cand[sel, idx], 1e-300))
-        half = 0.5 / t
-        if idx == 0:
-            q[sel] = np.stack([0.5 * t, (rs[:, 0, 1] + rs[:, 1, 0]) * half, (rs[:, 0, 2] + rs[:, 2, 0]) * half,
-                               (rs[:, 2, 1] - rs[:, 1, 2]) * half], axis=1)
-        elif idx == 1:
-            q[sel] = np.stack([(rs[:, 0, 1] + rs[:, 1, 0]) * half, 0.5 * t, (rs[:, 1, 2] + rs[:, 2, 1]) * half,
-                               (rs[:, 0, 2] - rs[:, 2, 0]) * half], axis=1)
-        elif idx == 2:
-            q[sel] = np.stack([(rs[:, 0, 2] + rs[:, 2, 0]) * half, (rs[:, 1, 2] + rs[:, 2, 1]) * half, 0.5 * t,
-                               (rs[:, 1, 0] - rs[:, 0, 1]) * half], axis=1)
-        else:
-            q[sel] = np.stack([(rs[:, 2, 1] - rs[:, 1, 2]) * half, (rs[:, 0, 2] - rs[:, 2, 0]) * half,
-                               (rs[:, 1, 0] - rs[:, 0, 1]) * half, 0.5 * t], axis=1)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    q[q[:, 3] < 0] *= -1
-    return q
 
 
 def parse_poses(arr: np.ndarray, layout: str, fname: str, key: str) -> tuple[np.ndarray, np.ndarray]:

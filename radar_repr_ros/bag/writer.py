@@ -43,31 +43,15 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config.radar_config import RadarConfig
-from .codec import adc_image_fields, complex_to_int16_iq, stamp_to_sec_nsec
+from .. import geometry
+from ..codec import adc_image_fields, complex_to_int16_iq, stamp_to_sec_nsec
+# The topic contract lives in radar_repr_ros.interfaces; re-exported here for the bag layer.
+from ..interfaces import (MOCAP_FRAME_ID, TOPIC_ADC, TOPIC_CONFIG, TOPIC_POSE, TOPIC_SCENE,  # noqa: F401
+                          TOPIC_TF_STATIC, TYPE_IMAGE, TYPE_POSE, TYPE_STRING, TYPE_TF)
+from ..interfaces import BAG_TOPIC_SPECS as TOPIC_SPECS  # topic -> (type, depth, transient_local?)
 from .errors import BagError
 
-TOPIC_ADC = "/radar/adc"
-TOPIC_CONFIG = "/radar/config"
-TOPIC_SCENE = "/scene"
-TOPIC_POSE = "/mocap/pose"
-TOPIC_TF_STATIC = "/tf_static"
-
-TYPE_IMAGE = "sensor_msgs/msg/Image"
-TYPE_STRING = "std_msgs/msg/String"
-TYPE_POSE = "geometry_msgs/msg/PoseStamped"
-TYPE_TF = "tf2_msgs/msg/TFMessage"
-
-MOCAP_FRAME_ID = "mocap"
 FORMAT_VERSION = "1"
-
-#: topic -> (message type, history depth, transient_local?)
-TOPIC_SPECS: dict[str, tuple[str, int, bool]] = {
-    TOPIC_ADC: (TYPE_IMAGE, 10, False),
-    TOPIC_CONFIG: (TYPE_STRING, 1, True),
-    TOPIC_SCENE: (TYPE_STRING, 1, True),
-    TOPIC_POSE: (TYPE_POSE, 100, False),
-    TOPIC_TF_STATIC: (TYPE_TF, 1, True),
-}
 
 _TYPESTORE = None
 
@@ -104,27 +88,11 @@ def json_default(obj: Any) -> Any:
 
 
 def normalize_radar_mount(mount: Mapping[str, Any], default_child: str = "radar_link") -> dict[str, Any]:
-    """Validate a mount dict ``{parent, child, translation[3], rotation_xyzw[4]}`` and fill defaults."""
-    if not isinstance(mount, Mapping):
-        raise BagError(f"radar_mount must be a mapping, got {type(mount).__name__}")
-    missing = [k for k in ("translation", "rotation_xyzw") if k not in mount]
-    if missing:
-        raise BagError(f"radar_mount lacks {' and '.join(missing)} (keys: parent, child, translation,"
-                       " rotation_xyzw)")
+    """Validate a mount dict (:func:`radar_repr_ros.geometry.normalize_radar_mount`); raises BagError."""
     try:
-        translation = [float(x) for x in mount["translation"]]
-        rotation = [float(x) for x in mount["rotation_xyzw"]]
-    except (TypeError, ValueError):
-        raise BagError("radar_mount translation and rotation_xyzw must be numbers") from None
-    if len(translation) != 3 or len(rotation) != 4:
-        raise BagError("radar_mount needs translation [x, y, z] and rotation_xyzw [x, y, z, w]")
-    if not np.all(np.isfinite(translation + rotation)) or np.linalg.norm(rotation) == 0:
-        raise BagError("radar_mount values must be finite and the quaternion non-zero")
-    parent = str(mount.get("parent", "base_link"))
-    child = str(mount.get("child", default_child))
-    if not parent or not child:
-        raise BagError("radar_mount parent and child frames must be non-empty")
-    return {"parent": parent, "child": child, "translation": translation, "rotation_xyzw": rotation}
+        return geometry.normalize_radar_mount(mount, default_child)
+    except ValueError as exc:
+        raise BagError(str(exc)) from None
 
 
 ZSTD_LEVEL = 1  # ~3x faster than level 3 and the same ratio on noise-dominated ADC data

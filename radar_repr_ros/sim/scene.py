@@ -29,6 +29,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from radar_repr_ros.geometry import euler_to_quat, quat_to_matrix  # noqa: F401 (re-exported)
+
 
 @dataclass(frozen=True)
 class Material:
@@ -212,33 +214,7 @@ class Scene:
 
 # --- rotations ------------------------------------------------------------------------------
 
-def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
-    """Rotation matrix (..., 3, 3) from unit quaternion(s) (..., 4) in x, y, z, w order."""
-    q = np.asarray(q_xyzw, float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    r = np.empty(q.shape[:-1] + (3, 3))
-    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    r[..., 0, 1] = 2 * (x * y - z * w)
-    r[..., 0, 2] = 2 * (x * z + y * w)
-    r[..., 1, 0] = 2 * (x * y + z * w)
-    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    r[..., 1, 2] = 2 * (y * z - x * w)
-    r[..., 2, 0] = 2 * (x * z - y * w)
-    r[..., 2, 1] = 2 * (y * z + x * w)
-    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
-
-
-def euler_to_quat(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Quaternion(s) (..., 4) xyzw of intrinsic Z-Y-X (yaw, then pitch, then roll) Euler angles, rad."""
-    cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
-    cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
-    cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
-    return np.stack([sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy,
-                     cr * cp * cy + sr * sp * sy], axis=-1)
+# quat_to_matrix and euler_to_quat live in radar_repr_ros.geometry (imported above).
 
 
 def radar_poses(base_positions: np.ndarray, base_quats_xyzw: np.ndarray,

@@ -52,6 +52,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.geometry import slerp  # noqa: F401 (re-exported: tasks.ground_truth.slerp)
 from radar_repr_ros.sim.scene import Scene, radar_poses
 
 TASKS: tuple[str, ...] = ("distance", "velocity", "target_distance", "target_angle")
@@ -61,32 +62,6 @@ TASK_UNITS: dict[str, str] = {"distance": "m", "velocity": "m/s", "target_distan
                               "target_angle": "rad"}
 
 DEFAULT_MAX_GAP_S = 0.05
-
-
-# --- quaternions ---------------------------------------------------------------------------
-
-def slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """Shortest-arc spherical linear interpolation of unit quaternions (xyzw).
-
-    ``q0``, ``q1``: (..., 4); ``alpha``: (...,) in [0, 1] (0 gives q0, 1 gives q1 up to sign).
-    Returns unit quaternions (..., 4).
-    """
-    q0 = np.asarray(q0, float)
-    q1 = np.asarray(q1, float)
-    q0 = q0 / np.linalg.norm(q0, axis=-1, keepdims=True)
-    q1 = q1 / np.linalg.norm(q1, axis=-1, keepdims=True)
-    alpha = np.asarray(alpha, float)[..., None]
-    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
-    q1 = np.where(dot < 0, -q1, q1)
-    dot = np.clip(np.abs(dot), 0.0, 1.0)
-    theta = np.arccos(dot)
-    sin_theta = np.sin(theta)
-    small = sin_theta < 1e-6
-    safe = np.where(small, 1.0, sin_theta)
-    w0 = np.where(small, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / safe)
-    w1 = np.where(small, alpha, np.sin(alpha * theta) / safe)
-    q = w0 * q0 + w1 * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 # --- pose interpolation --------------------------------------------------------------------

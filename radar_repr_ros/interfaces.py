@@ -1,0 +1,131 @@
+"""The topic contract of the radar_repr_ros graph, as plain data (no rclpy, no rosbags).
+
+The bag writer/reader, the ROS 2 nodes, the launch file and the README all take topic names,
+message types, frame ids and QoS from here, so there is one place to change them.
+
+QoS is described by :class:`QosSpec` (plain strings and ints); the nodes turn a spec into an
+``rclpy.qos.QoSProfile`` (``radar_repr_ros.nodes._ros.qos``) and the bag writer into a rosbags
+``Qos``.  Two families:
+
+* **live** (``EVAL=False``): maps, latents and estimates use ``qos_profile_sensor_data``
+  semantics (best effort, keep last 5, volatile): a late frame is worth less than the next one.
+* **evaluation** (``EVAL=True``): everything reliable, keep last :data:`EVAL_DEPTH`, and the
+  replay waits for its subscribers, so no frame is lost on the way to the evaluator.
+
+Latched topics (``/radar/config``, ``/scene``, ``/tf_static``) are reliable + transient-local,
+depth 1, in both families, so a subscriber that starts late still gets them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# --- frame ids (REP 103 / REP 105) ------------------------------------------------------------
+RADAR_FRAME_ID = "radar_link"   #: x forward (boresight), y left, z up
+BASE_FRAME_ID = "base_link"     #: drone body; parent of radar_link on /tf_static
+MOCAP_FRAME_ID = "mocap"        #: world frame of /mocap/pose and the scene
+
+# --- message types (ROS 2 names, "pkg/msg/Type") -------------------------------------------------
+TYPE_IMAGE = "sensor_msgs/msg/Image"
+TYPE_POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+TYPE_RANGE = "sensor_msgs/msg/Range"
+TYPE_STRING = "std_msgs/msg/String"
+TYPE_POSE = "geometry_msgs/msg/PoseStamped"
+TYPE_TWIST = "geometry_msgs/msg/TwistStamped"
+TYPE_POINT = "geometry_msgs/msg/PointStamped"
+TYPE_TF = "tf2_msgs/msg/TFMessage"
+TYPE_CLOCK = "rosgraph_msgs/msg/Clock"
+TYPE_DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
+
+# --- topics -------------------------------------------------------------------------------------
+TOPIC_ADC = "/radar/adc"                    #: Image 16SC2, (C*V) x S, one radar frame
+TOPIC_CONFIG = "/radar/config"              #: String, RadarConfig JSON (latched)
+TOPIC_SCENE = "/scene"                      #: String, scene JSON (latched)
+TOPIC_POSE = "/mocap/pose"                  #: PoseStamped of base_link in mocap, ~100 Hz
+TOPIC_TF_STATIC = "/tf_static"              #: TFMessage, radar_link in base_link (latched)
+TOPIC_CLOCK = "/clock"                      #: Clock, sim time from the replay
+TOPIC_DIAGNOSTICS = "/diagnostics"          #: DiagnosticArray, per-node counters
+TOPIC_RD = "/radar/range_doppler"           #: Image 32FC1, range bins x Doppler bins
+TOPIC_RA = "/radar/range_azimuth"           #: Image 32FC1, range bins x angle bins
+TOPIC_DETECTIONS = "/radar/detections"      #: PointCloud2 (CFAR detections, radar_link)
+TOPIC_LATENT = "/radar/latent"              #: Image 32FC1, 2 x 32: row 0 mean, row 1 std
+TOPIC_REPLAY_DONE = "/replay/done"          #: String (latched): JSON {"frames": n, "bags": [...]} at end of replay
+
+#: estimate name -> (topic suffix, message type); learned under /radar/, classical under /radar/baseline/
+ESTIMATE_TOPICS: dict[str, tuple[str, str]] = {
+    "distance": ("wall_distance", TYPE_RANGE),           # Range.range, m
+    "velocity": ("velocity", TYPE_TWIST),                # twist.linear.x, m/s (forward, radar_link)
+    "target_distance": ("target_distance", TYPE_RANGE),  # Range.range, m
+    "target_angle": ("target_bearing", TYPE_POINT),      # unit vector (cos a, sin a, 0); a = atan2(y, x), rad
+}
+LEARNED_PREFIX = "/radar"
+BASELINE_PREFIX = "/radar/baseline"
+
+
+def estimate_topic(task: str, prefix: str = LEARNED_PREFIX) -> str:
+    """Topic of one estimate, e.g. ``estimate_topic('distance', BASELINE_PREFIX)`` ->
+    ``/radar/baseline/wall_distance``."""
+    if task not in ESTIMATE_TOPICS:
+        raise ValueError(f"unknown task {task!r}; expected one of {', '.join(ESTIMATE_TOPICS)}")
+    return f"{prefix.rstrip('/')}/{ESTIMATE_TOPICS[task][0]}"
+
+
+# --- QoS as plain data ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class QosSpec:
+    """A QoS profile as plain data: ``reliability`` 'reliable'|'best_effort', ``durability``
+    'volatile'|'transient_local', ``depth`` (keep-last history)."""
+    reliability: str = "reliable"
+    durability: str = "volatile"
+    depth: int = 10
+
+    @property
+    def transient_local(self) -> bool:
+        return self.durability == "transient_local"
+
+
+EVAL_DEPTH = 100          #: 20 s of 5 Hz frames: a stage may lag that far behind without a loss
+LATCHED = QosSpec("reliable", "transient_local", 1)
+SENSOR_DATA = QosSpec("best_effort", "volatile", 5)   # = rclpy.qos.qos_profile_sensor_data
+RELIABLE_EVAL = QosSpec("reliable", "volatile", EVAL_DEPTH)
+POSE_LIVE = QosSpec("reliable", "volatile", 100)
+DIAGNOSTICS = QosSpec("reliable", "volatile", 10)
+CLOCK = QosSpec("best_effort", "volatile", 1)
+
+#: how a bag records each topic: topic -> (message type, history depth, transient_local?)
+BAG_TOPIC_SPECS: dict[str, tuple[str, int, bool]] = {
+    TOPIC_ADC: (TYPE_IMAGE, 10, False),
+    TOPIC_CONFIG: (TYPE_STRING, 1, True),
+    TOPIC_SCENE: (TYPE_STRING, 1, True),
+    TOPIC_POSE: (TYPE_POSE, 100, False),
+    TOPIC_TF_STATIC: (TYPE_TF, 1, True),
+}
+
+LATCHED_TOPICS = frozenset({TOPIC_CONFIG, TOPIC_SCENE, TOPIC_TF_STATIC, TOPIC_REPLAY_DONE})
+
+
+def stream_qos(topic: str, evaluation: bool) -> QosSpec:
+    """The QoS of ``topic`` in live (``evaluation=False``) or evaluation mode."""
+    if topic in LATCHED_TOPICS:
+        return LATCHED
+    if topic == TOPIC_CLOCK:
+        return CLOCK
+    if topic == TOPIC_DIAGNOSTICS:
+        return DIAGNOSTICS
+    if evaluation:
+        return RELIABLE_EVAL
+    if topic == TOPIC_POSE:
+        return POSE_LIVE
+    if topic == TOPIC_ADC:
+        return QosSpec("best_effort", "volatile", 2)  # 1 MiB frames: never queue stale ones live
+    return SENSOR_DATA
+
+
+#: every topic of the contract -> message type (for the README table and the launch test)
+TOPIC_TYPES: dict[str, str] = {
+    TOPIC_ADC: TYPE_IMAGE, TOPIC_CONFIG: TYPE_STRING, TOPIC_SCENE: TYPE_STRING, TOPIC_POSE: TYPE_POSE,
+    TOPIC_TF_STATIC: TYPE_TF, TOPIC_CLOCK: TYPE_CLOCK, TOPIC_DIAGNOSTICS: TYPE_DIAGNOSTICS,
+    TOPIC_RD: TYPE_IMAGE, TOPIC_RA: TYPE_IMAGE, TOPIC_DETECTIONS: TYPE_POINTCLOUD2,
+    TOPIC_LATENT: TYPE_IMAGE, TOPIC_REPLAY_DONE: TYPE_STRING,
+    **{estimate_topic(t, p): spec[1] for t, spec in ESTIMATE_TOPICS.items()
+       for p in (LEARNED_PREFIX, BASELINE_PREFIX)},
+}
