@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
@@ -18,7 +19,7 @@ from ..config.radar_config import RadarConfig
 from .codec import adc_from_image_fields, int16_iq_to_complex, sec_nsec_to_stamp
 from .errors import BagError
 from .writer import (TOPIC_ADC, TOPIC_CONFIG, TOPIC_POSE, TOPIC_SCENE, TOPIC_SPECS, TOPIC_TF_STATIC,
-                     typestore)
+                     TYPE_STRING, typestore)
 
 #: contract topic -> the message type it must carry
 EXPECTED_TYPES = {topic: spec[0] for topic, spec in TOPIC_SPECS.items()}
@@ -74,12 +75,20 @@ class RadarBagReader:
         for topic, expected in EXPECTED_TYPES.items():
             if topic in self._topics and self._topics[topic][0] != expected:
                 raise BagError(f"topic {topic} has type {self._topics[topic][0]}, expected {expected}")
+        self._check_counts()
 
         if self._topics.get(TOPIC_CONFIG, ("", 0))[1] == 0:
             raise BagError(f"bag {self.path} has no {TOPIC_CONFIG} message, so its radar configuration is unknown")
-        text = self._first(TOPIC_CONFIG).data
+        texts = [self.deserialize(raw, TYPE_STRING, TOPIC_CONFIG).data
+                 for _, _, raw in self._messages([TOPIC_CONFIG])]
+        if len(set(texts)) > 1:
+            raise BagError(f"bag {self.path} has {len(texts)} {TOPIC_CONFIG} messages that differ;"
+                           " one bag must carry one radar configuration")
+        if len(texts) > 1:
+            warnings.warn(f"bag {self.path} has {len(texts)} identical {TOPIC_CONFIG} messages; using the first",
+                          stacklevel=3)
         try:
-            self._config = RadarConfig.from_json(text)
+            self._config = RadarConfig.from_json(texts[0])
         except ValueError as exc:
             raise BagError(f"bag {self.path} has an invalid {TOPIC_CONFIG}: {_reason(exc)}") from None
 
@@ -105,6 +114,70 @@ class RadarBagReader:
         if self._radar_mount is None and self._scene is not None and isinstance(self._scene.get("radar_mount"), dict):
             self._radar_mount = dict(self._scene["radar_mount"])
 
+    def _check_counts(self) -> None:
+        """Cross-check the message counts every index of the bag states, per topic.
+
+        metadata.yaml (``topics_with_message_count``, ``message_count``, our ``custom_data``
+        ``radar_repr_ros.frames``), the MCAP Statistics record and the MCAP chunk indexes each
+        say how many messages a topic holds; a corrupt or edited summary makes them disagree, and
+        a reader that trusted one of them would silently yield fewer frames.  The agreed counts
+        become :attr:`expected_counts`, which every full read compares with what it decoded.
+        """
+        sources: dict[str, dict[str, int]] = {"metadata.yaml": {t: n for t, (_, n) in self._topics.items()}}
+        storages = getattr(self._reader.storage, "storages", None) or [self._reader.storage]
+        stats: dict[str, int] = {}
+        chunked: dict[str, int] = {}
+        have_stats = have_chunks = True
+        for storage in storages:
+            channels = getattr(storage, "channels", None)
+            statistics = getattr(storage, "statistics", None)
+            chunks = getattr(storage, "chunks", None)
+            if not isinstance(channels, dict):
+                have_stats = have_chunks = False
+                break
+            topic_of = {cid: ch.topic for cid, ch in channels.items()}
+            if statistics is None or not hasattr(statistics, "channel_message_counts"):
+                have_stats = False
+            else:
+                for cid, n in statistics.channel_message_counts.items():
+                    topic = topic_of.get(cid, f"<channel {cid}>")
+                    stats[topic] = stats.get(topic, 0) + int(n)
+            if chunks is None:
+                have_chunks = False
+            else:
+                for chunk in chunks:
+                    for cid, n in chunk.channel_count.items():
+                        topic = topic_of.get(cid, f"<channel {cid}>")
+                        chunked[topic] = chunked.get(topic, 0) + int(n)
+        if have_stats:
+            sources["the MCAP statistics"] = stats
+        if have_chunks:
+            sources["the MCAP chunk index"] = chunked
+        topics = sorted(set().union(*sources.values()))
+        for topic in topics:
+            counts = {name: counts.get(topic, 0) for name, counts in sources.items()}
+            if len(set(counts.values())) > 1:
+                said = ", ".join(f"{n} in {name}" for name, n in counts.items())
+                raise BagError(f"bag {self.path} is corrupt or was edited: its indexes disagree on the"
+                               f" number of {topic} messages ({said})")
+        total = getattr(self._reader, "message_count", None)
+        listed = sum(n for _, n in self._topics.values())
+        if isinstance(total, int) and total != listed:
+            raise BagError(f"bag {self.path} is corrupt or was edited: it states {total} messages in all"
+                           f" but {listed} over its topics")
+        frames = self.custom_data.get("radar_repr_ros.frames")
+        if frames is not None:
+            try:
+                frames = int(str(frames))
+            except ValueError:
+                raise BagError(f"bag {self.path} has a non-integer radar_repr_ros.frames ({frames!r})"
+                               " in metadata.yaml") from None
+            have = self._topics.get(TOPIC_ADC, ("", 0))[1]
+            if frames != have:
+                raise BagError(f"bag {self.path} is corrupt or was edited: metadata.yaml says the writer wrote"
+                               f" {frames} frames, but {have} {TOPIC_ADC} messages are indexed")
+        self.expected_counts = {t: n for t, (_, n) in self._topics.items()}
+
     def _first(self, topic: str):
         for _, _, raw in self._messages([topic]):
             return self.deserialize(raw, self._topics[topic][0], topic)
@@ -112,18 +185,28 @@ class RadarBagReader:
 
     # --- raw access ------------------------------------------------------------------------
     def _messages(self, topics: Iterable[str]) -> Iterator[tuple[Any, int, bytes]]:
+        """Raw messages of ``topics`` in log-time order; a read that runs to the end checks that it
+        got exactly :attr:`expected_counts` of each topic (no message is ever silently lost)."""
+        topics = list(dict.fromkeys(topics))
         conns = [c for t in topics for c in self._conns.get(t, [])]
         if not conns:
             return
+        got = dict.fromkeys(topics, 0)
         it = self._reader.messages(connections=conns)
         while True:
             try:
                 item = next(it)
             except StopIteration:
-                return
+                break
             except Exception as exc:  # corrupt chunk, bad record, zstd error ...
                 raise BagError(f"bag {self.path} is corrupt: {_reason(exc)}") from None
+            got[item[0].topic] = got.get(item[0].topic, 0) + 1
             yield item
+        for topic in topics:
+            want = self.expected_counts.get(topic, 0)
+            if got.get(topic, 0) != want:
+                raise BagError(f"bag {self.path} is corrupt: read {got.get(topic, 0)} of the {want} {topic}"
+                               " messages its index lists")
 
     def iter_raw(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
         """Yield ``(topic, msgtype, log_time_ns, cdr_bytes)`` in log-time order (all topics by default).
@@ -227,6 +310,24 @@ class RadarBagReader:
         """Log times (ns, int64) of the ``/radar/adc`` messages, without decoding the images."""
         return np.array([t for _, t, _ in self._messages([TOPIC_ADC])], dtype=np.int64)
 
+    def check_frames(self) -> np.ndarray:
+        """Deserialize every ``/radar/adc`` message and check its image against the config
+        (without converting to complex); return their log times (ns, int64).  Raises
+        :class:`BagError` at the first frame that does not decode, or when frames are missing."""
+        if TOPIC_ADC not in self._topics:
+            return np.zeros(0, np.int64)
+        msgtype = self._topics[TOPIC_ADC][0]
+        times = []
+        for index, (_, stamp, raw) in enumerate(self._messages([TOPIC_ADC])):
+            msg = self.deserialize(raw, msgtype, TOPIC_ADC)
+            try:
+                adc_from_image_fields(msg.height, msg.width, msg.encoding, msg.step, msg.data,
+                                      self._config, is_bigendian=msg.is_bigendian)
+            except BagError as exc:
+                raise BagError(f"bag {self.path}: frame {index} does not decode: {exc}") from None
+            times.append(int(stamp))
+        return np.array(times, dtype=np.int64)
+
     def read_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All ``/mocap/pose`` messages: stamps int64 (N,), positions float64 (N, 3), quats xyzw (N, 4)."""
         stamps, pos, quat = [], [], []
@@ -295,7 +396,7 @@ def bag_summary(path: str | os.PathLike) -> dict[str, Any]:
     """A JSON-ready description of a bag: topics, timing, radar config + derived values, scene."""
     with RadarBagReader(path) as bag:
         cfg = bag.config
-        stamps = bag.frame_log_times() if bag.frame_count else np.zeros(0, np.int64)
+        stamps = bag.check_frames()  # every frame decodes, and none is missing, or BagError
         rate = None
         if stamps.size >= 2 and stamps[-1] > stamps[0]:
             rate = float((stamps.size - 1) / ((stamps[-1] - stamps[0]) / 1e9))
@@ -311,6 +412,7 @@ def bag_summary(path: str | os.PathLike) -> dict[str, Any]:
             "end_ns": bag.end_ns,
             "duration_s": bag.duration_s,
             "frame_count": bag.frame_count,
+            "frames_decoded": int(stamps.size),
             "frame_rate_hz": rate,
             "topics": topics,
             "config": cfg.to_dict(),
