@@ -63,7 +63,7 @@ def test_evaluate_cli_writes_table_and_plots(bags, tmp_path, capsys):
     assert "Distance (i)" in text and "Target Angle (iv)" in text and "radar" in text
     assert (out / "table2.md").read_text().count("|") > 10
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert len(pngs) == 10 and all((out / p).stat().st_size > 5000 for p in pngs)
+    assert len(pngs) == 12 and all((out / p).stat().st_size > 5000 for p in pngs)
 
 
 def test_bad_bag_gives_one_line(tmp_path, capsys):

@@ -10,8 +10,9 @@ from radar_repr_ros.cli.main import UserError
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "evaluate", help="evaluate bags against MOCAP ground truth (Table II)",
-        description="Compute RD and Capon RA maps of every frame, run the paper's classical radar baselines "
-                    "(highest RA peak for distances and angle, highest RD peak for forward velocity), compute "
+        description="Stream every frame through the DSP (RD and Capon RA maps) and every method: the paper's "
+                    "classical radar baselines (highest RA peak for distances and angle, highest RD peak for "
+                    "forward velocity) and the learned encoders + heads (RDVAE, RAVAE, CVAE, CVAE+FFT); compute "
                     "the ground truth from each bag's own MOCAP poses and scene, and print RMSE, median and "
                     "inter-quartile range of the error per task. Writes the table, a JSON of the figures and "
                     "PNG plots (traces and error histograms) to --out.")
@@ -20,8 +21,44 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="reports/evaluate", help="report folder (default reports/evaluate)")
     p.add_argument("--min-range", type=float, default=None, metavar="M",
                    help="range gate of the baselines in metres (default 0.3: self-leakage, DC, propellers)")
+    p.add_argument("--methods", default=None, metavar="LIST",
+                   help="comma-separated Table II rows to run: radar, RDVAE, RAVAE, CVAE, CVAE+FFT "
+                        "(default: radar plus every learned model whose weights are shipped or in --weights-dir)")
+    p.add_argument("--weights-dir", default=None, metavar="DIR",
+                   help="folder with <kind>_encoder.safetensors / <kind>_heads.safetensors (default: the "
+                        "weights shipped in the package)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def build_estimators(methods: str | None, weights_dir: str | None, min_range_m: float) -> list:
+    """Estimators for the ``--methods`` list (rows in Table II order, as given)."""
+    from radar_repr_ros.tasks.estimators import LEARNED_ROWS, ROW_NAMES, ClassicalEstimator
+
+    kinds = {row: kind for kind, row in LEARNED_ROWS.items()}
+    if methods is None:
+        from radar_repr_ros.models.paths import available_kinds
+        rows = ["radar"] + [LEARNED_ROWS[k] for k in available_kinds(weights_dir)]
+    else:
+        rows = [m.strip() for m in methods.split(",") if m.strip()]
+        bad = [m for m in rows if m not in ROW_NAMES]
+        if bad or not rows:
+            raise UserError(f"unknown method {bad[0] if bad else methods!r} in --methods; choose from "
+                            f"{', '.join(ROW_NAMES)}")
+        if len(set(rows)) != len(rows):
+            raise UserError(f"--methods lists a method twice: {methods}")
+    estimators = []
+    for row in rows:
+        if row == "radar":
+            estimators.append(ClassicalEstimator(min_range_m))
+        else:
+            from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
+            from radar_repr_ros.models.paths import weights_path
+            kind = kinds[row]
+            enc = load_encoder(kind, path=weights_path(kind, "encoder", weights_dir))
+            heads = load_heads(kind, path=weights_path(kind, "heads", weights_dir))
+            estimators.append(LearnedEstimator(enc, heads))
+    return estimators
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     min_range = DEFAULT_MIN_RANGE_M if args.min_range is None else args.min_range
     if not min_range >= 0:
         raise UserError(f"--min-range must be >= 0, got {args.min_range}")
+    estimators = build_estimators(args.methods, args.weights_dir, min_range)
     total = 0
     for bag in args.bags:  # open every bag first: a bad one fails before any work is done
         with RadarBagReader(bag) as reader:
@@ -44,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     evaluations = []
     with tqdm(total=total, desc="evaluate", unit="frame", file=sys.stderr, disable=args.quiet) as bar:
         for bag in args.bags:
-            evaluations.append(evaluate_bag(bag, min_range_m=min_range, progress=bar.update))
+            evaluations.append(evaluate_bag(bag, estimators, progress=bar.update))
     results = combine(evaluations)
     written = write_report(evaluations, results, args.out)
     for ev in evaluations:

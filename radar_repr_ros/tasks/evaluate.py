@@ -1,22 +1,28 @@
 """Offline evaluation of bags against MOCAP ground truth (the paper's Table II).
 
-For each bag: read the ADC frames, compute the RD and Capon RA maps (the same core functions
-as the live DSP node), run the estimators, compute the ground truth from the bag's own poses
-and scene, and collect per-frame errors.  Which tasks a bag supports follows from its scene:
-wall distance and forward velocity where ``task_walls`` is set (scenario 2), target distance
-and angle where ``target`` is set (scenario 3).  Pure core, no rclpy.
+For each bag, frames stream through in batches of ``BATCH_FRAMES``: the ADC cubes of a batch are
+decoded, mapped once by :class:`radar_repr_ros.dsp.RadarDSP` when some estimator needs the RD
+or RA map (the same DSP as the live nodes), every :class:`~radar_repr_ros.tasks.estimators.Estimator`
+runs on the batch, and the cubes and maps are dropped.  Only per-frame estimates (a few floats)
+and one example map pair (the middle frame, for the report) outlive a batch, so peak memory does
+not grow with the bag.  The ground truth comes from the bag's own poses and scene.  Which tasks a
+bag supports follows from its scene: wall distance and forward velocity where ``task_walls`` is
+set (scenario 2), target distance and angle where ``target`` is set (scenario 3).
+Pure core, no rclpy (learned estimators import torch, lazily, through radar_repr_ros.models).
 """
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from radar_repr_ros.tasks.baselines import DEFAULT_MIN_RANGE_M, TARGET_MAX_RANGE_M, classical_baselines
-from radar_repr_ros.tasks.ground_truth import ground_truth
+from radar_repr_ros.tasks.baselines import DEFAULT_MIN_RANGE_M, TARGET_MAX_RANGE_M
+from radar_repr_ros.tasks.estimators import ClassicalEstimator, Estimator, FrameBatch
+from radar_repr_ros.tasks.ground_truth import _clean_pose_stream, ground_truth
 from radar_repr_ros.tasks.metrics import TASK_UNITS, TASKS, ErrorStats, error_stats, table2
 
 BATCH_FRAMES = 16
@@ -38,7 +44,7 @@ class BagEvaluation:
 
 
 def bag_tasks(scene: dict | None) -> list[str]:
-    """Tasks a bag's scene supports (design.md section 4)."""
+    """Tasks a bag's scene supports: (i)-(ii) with task walls, (iii)-(iv) with a target."""
     if not scene:
         return []
     tasks = []
@@ -49,41 +55,61 @@ def bag_tasks(scene: dict | None) -> list[str]:
     return tasks
 
 
-def compute_maps(reader, progress: Callable[[int], None] | None = None, **capon_options):
-    """RD and RA maps of every frame of an open :class:`RadarBagReader`, batched.
-
-    Returns ``(stamps_ns (F,), rd (F, S, C), ra (F, S, A))``."""
-    from radar_repr_ros.dsp.capon import range_doppler_azimuth_maps
-
-    cfg = reader.config
-    stamps, rds, ras, batch = [], [], [], []
-
-    def flush():
-        rd, ra = range_doppler_azimuth_maps(np.stack(batch), cfg, **capon_options)
-        rds.append(rd)
-        ras.append(ra)
-        if progress is not None:
-            progress(len(batch))
-        batch.clear()
-
-    for stamp, cube in reader.iter_frames():
+def iter_batches(reader, batch_frames: int = BATCH_FRAMES):
+    """``(index of the first frame, stamps (n,) int64, cubes (n, C, V, S) complex64)`` per batch of
+    an open :class:`RadarBagReader`, in bag order.  Raises ValueError naming the bag when a frame's
+    stamp is not after the previous one (ground truth and the velocity task need time order)."""
+    stamps, cubes, first, last = [], [], 0, None
+    for i, (stamp, cube) in enumerate(reader.iter_frames()):
+        if last is not None and stamp <= last:
+            raise ValueError(f"bag {reader.path}: radar frame {i} has stamp {stamp} ns, not after frame {i - 1}"
+                             f" ({last} ns); frames must be in strictly increasing stamp order")
+        last = stamp
         stamps.append(stamp)
-        batch.append(cube)
-        if len(batch) == BATCH_FRAMES:
-            flush()
-    if batch:
-        flush()
-    if not stamps:
-        raise ValueError(f"bag {reader.path} has no radar frames")
-    return np.asarray(stamps, np.int64), np.concatenate(rds), np.concatenate(ras)
+        cubes.append(cube)
+        if len(cubes) == batch_frames:
+            yield first, np.asarray(stamps, np.int64), np.stack(cubes)
+            first += len(cubes)
+            stamps, cubes = [], []
+    if cubes:
+        yield first, np.asarray(stamps, np.int64), np.stack(cubes)
 
 
-def evaluate_bag(path: str | Path, *, min_range_m: float = DEFAULT_MIN_RANGE_M,
-                 target_max_range_m: float = TARGET_MAX_RANGE_M,
-                 progress: Callable[[int], None] | None = None) -> BagEvaluation:
-    """Classical radar baselines (method ``radar``) of one bag against its ground truth."""
+def _no_truth_reason(pose_ns, positions, quats, stamps: np.ndarray, tasks: Sequence[str]) -> str:
+    """Why no frame of a bag has a valid ground truth, in a few words."""
+    t, _p, _q = _clean_pose_stream(pose_ns, positions, quats)
+    if t.size == 0:
+        return (f"none of its {len(pose_ns)} MOCAP poses has a finite position and a non-zero quaternion")
+    if t.size == 1:
+        return f"its MOCAP poses all share one stamp ({t[0]} ns), nothing to interpolate"
+    if t[-1] < stamps[0] or t[0] > stamps[-1]:
+        return (f"its MOCAP poses ({t[0] * 1e-9:.3f}-{t[-1] * 1e-9:.3f} s) do not overlap its radar frames"
+                f" ({stamps[0] * 1e-9:.3f}-{stamps[-1] * 1e-9:.3f} s)")
+    return (f"no frame has a valid ground truth for {', '.join(tasks)} (MOCAP gaps over 50 ms, "
+            "or no task wall in front of the radar)")
+
+
+def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None, *,
+                 min_range_m: float = DEFAULT_MIN_RANGE_M,
+                 target_max_range_m: float = TARGET_MAX_RANGE_M, dsp=None,
+                 progress: Callable[[int], None] | None = None,
+                 batch_frames: int = BATCH_FRAMES) -> BagEvaluation:
+    """Every estimator of one bag against its ground truth, streamed batch by batch.
+
+    ``estimators`` default to the classical baselines alone (``ClassicalEstimator(min_range_m,
+    target_max_range_m)``).  ``dsp``: a :class:`RadarDSP` for the bag's config (default: a new one).
+    Raises ValueError (naming the bag) when the bag has no task scene, no pose stream, frames out
+    of stamp order, or no frame with a valid ground truth."""
     from radar_repr_ros.bag.reader import RadarBagReader
 
+    if estimators is None:
+        estimators = [ClassicalEstimator(min_range_m, target_max_range_m)]
+    if not estimators:
+        raise ValueError("no estimator to evaluate")
+    names = [e.name for e in estimators]
+    if len(set(names)) != len(names):
+        raise ValueError(f"estimator names must be unique, got {names}")
+    needs = frozenset().union(*(e.needs for e in estimators))
     with RadarBagReader(path) as reader:
         cfg = reader.config
         scene = reader.scene
@@ -93,15 +119,51 @@ def evaluate_bag(path: str | Path, *, min_range_m: float = DEFAULT_MIN_RANGE_M,
         pose_ns, positions, quats = reader.read_poses()
         if len(pose_ns) < 2:
             raise ValueError(f"bag {path} has no MOCAP pose stream (/mocap/pose): no ground truth")
-        stamps, rd, ra = compute_maps(reader, progress)
+        if dsp is None:  # also for the report's example map when no estimator needs maps
+            from radar_repr_ros.dsp import RadarDSP
+            dsp = RadarDSP(cfg)
+        example_index = max(0, reader.frame_count // 2)
+        stamps_parts: list[np.ndarray] = []
+        parts: dict[str, dict[str, list[np.ndarray]]] = {e.name: {} for e in estimators}
+        example = None
+        for first, stamps, cubes in iter_batches(reader, batch_frames):
+            batch = FrameBatch(cfg, stamps, cubes=cubes)
+            holds_example = first <= example_index < first + len(stamps)
+            if {"rd", "ra"} & needs:
+                batch.rd, batch.ra = dsp.maps(cubes)
+            for est in estimators:
+                for task, values in est.estimate(batch).items():
+                    values = np.asarray(values, np.float64)
+                    if values.shape != (len(stamps),):
+                        raise ValueError(f"estimator {est.name!r} returned shape {values.shape} for"
+                                         f" {task!r}, expected ({len(stamps)},)")
+                    parts[est.name].setdefault(task, []).append(values)
+            if holds_example or example is None:
+                k = example_index - first if holds_example else len(stamps) - 1
+                if batch.rd is not None:
+                    example = (batch.rd[k].copy(), batch.ra[k].copy())
+                else:
+                    rd1, ra1 = dsp.maps(cubes[k])
+                    example = (rd1, ra1)
+            stamps_parts.append(stamps)
+            del batch, cubes  # the maps of a batch never outlive it
+            if progress is not None:
+                progress(len(stamps))
+    if not stamps_parts:
+        raise ValueError(f"bag {path} has no radar frames")
+    stamps = np.concatenate(stamps_parts)
     gt = ground_truth(pose_ns, positions, quats, stamps, scene, cfg)
-    est = classical_baselines(cfg, rd, ra, min_range_m=min_range_m, target_max_range_m=target_max_range_m)
+    if not any(np.any(gt[f"{t}_valid"]) for t in tasks):
+        raise ValueError(f"bag {path}: zero evaluable frames of {len(stamps)}:"
+                         f" {_no_truth_reason(pose_ns, positions, quats, stamps, tasks)}")
+    nan = np.full(len(stamps), np.nan)
+    estimates = {name: {t: (np.concatenate(per[t]) if t in per else nan.copy()) for t in tasks}
+                 for name, per in parts.items()}
     return BagEvaluation(
         path=str(path), scenario=str(scene.get("name", "?")), tasks=tasks,
         times_s=(stamps - stamps[0]) / 1e9,
         truth={t: gt[t] for t in tasks}, valid={t: gt[f"{t}_valid"] for t in tasks},
-        estimates={"radar": {t: est[t] for t in tasks}},
-        example_maps=(rd[len(rd) // 2], ra[len(ra) // 2]), config=cfg)
+        estimates=estimates, example_maps=example, config=cfg)
 
 
 def combine(evaluations: Iterable[BagEvaluation]) -> dict[str, dict[str, ErrorStats]]:
@@ -125,9 +187,30 @@ def combine(evaluations: Iterable[BagEvaluation]) -> dict[str, dict[str, ErrorSt
     return results
 
 
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None (strict JSON has no NaN / Infinity)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(float(value)) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    return value
+
+
+#: The paper's Fig. 6 (wall distance: radar, CVAE, RDVAE) and Fig. 7 (target angle: radar, CVAE, RAVAE).
+PAPER_FIGURES = {"fig6_distance": ("distance", ("radar", "CVAE", "RDVAE")),
+                 "fig7_angle": ("target_angle", ("radar", "CVAE", "RAVAE"))}
+
+
 def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, ErrorStats]],
                  out_dir: str | Path) -> list[Path]:
-    """Table II (text, markdown, JSON) and one trace + histogram PNG per task into ``out_dir``."""
+    """Table II (text, markdown, JSON), one trace + histogram PNG per bag and task, an example map
+    per bag, and the paper's Fig. 6 / Fig. 7 (first bag with the task) into ``out_dir``."""
     from radar_repr_ros.config import RadarConfig
     from radar_repr_ros.tasks.report import plot_error_histograms, plot_maps, plot_task_traces
 
@@ -139,7 +222,8 @@ def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, 
     payload = {"bags": [{"path": e.path, "scenario": e.scenario, "frames": len(e.times_s), "tasks": e.tasks}
                         for e in evaluations],
                "results": {m: {t: s.as_dict() for t, s in per.items()} for m, per in results.items()}}
-    (out / "results.json").write_text(json.dumps(payload, indent=2, default=float), encoding="utf-8")
+    (out / "results.json").write_text(json.dumps(json_safe(payload), indent=2, allow_nan=False),
+                                      encoding="utf-8")
     written += [out / "table2.txt", out / "table2.md", out / "results.json"]
     for ev in evaluations:
         stem = Path(ev.path).name
@@ -153,4 +237,13 @@ def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, 
                                             title=f"{stem}: {task}", unit=unit, mask=ev.valid[task]))
             written.append(plot_error_histograms(ev.truth[task], ests, out / f"{stem}_{task}_errors.png",
                                                  title=f"{stem}: {task} error", unit=unit, mask=ev.valid[task]))
+    for fig_name, (task, rows) in PAPER_FIGURES.items():
+        ev = next((e for e in evaluations if task in e.tasks), None)
+        if ev is None:
+            continue
+        ests = {m: ev.estimates[m][task] for m in rows if m in ev.estimates}
+        written.append(Path(plot_task_traces(
+            ev.times_s, ev.truth[task], ests, out / f"{fig_name}.png",
+            title=f"{Path(ev.path).name}: {task} over time (simulated; paper Fig. {fig_name[3]})",
+            unit=TASK_UNITS.get(task, ""), mask=ev.valid[task])))
     return written

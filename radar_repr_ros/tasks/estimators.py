@@ -1,0 +1,96 @@
+"""One interface for every downstream-task estimator: classical radar processing and learned heads.
+
+``radar-repr evaluate``, the task node and the baseline node treat "radar", "RDVAE", "RAVAE",
+"CVAE" and "CVAE+FFT" alike: each is an :class:`Estimator` that declares which inputs it needs
+(``cubes``, ``rd``, ``ra``) and maps a :class:`FrameBatch` to per-task estimates.  The caller
+computes only the inputs some estimator needs, once per batch.  Pure numpy here; the learned
+estimators live in :mod:`radar_repr_ros.models` (torch) and are imported lazily.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.tasks.baselines import DEFAULT_MIN_RANGE_M, TARGET_MAX_RANGE_M, classical_baselines
+from radar_repr_ros.tasks.ground_truth import TASKS
+
+__all__ = ["TASKS", "INPUTS", "FrameBatch", "Estimator", "ClassicalEstimator", "LEARNED_ROWS", "ROW_NAMES"]
+
+#: Inputs an estimator may need; ``FrameBatch`` fields of the same names.
+INPUTS = frozenset({"cubes", "rd", "ra"})
+#: Row names of the learned models, keyed by model kind (``radar_repr_ros.models``).
+LEARNED_ROWS = {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE", "chirp_fft": "CVAE+FFT"}
+#: Table II row order.
+ROW_NAMES = ("radar",) + tuple(LEARNED_ROWS.values())
+
+
+@dataclass
+class FrameBatch:
+    """N radar frames and whatever has been computed from them.
+
+    Attributes:
+        config: radar configuration of the frames.
+        stamps_ns: (N,) int64 frame header stamps (start of the first chirp).
+        cubes: (N, C, V, S) complex64 ADC cubes, or None.
+        rd: (N, R, D) float32 raw RD maps (mean amplitude, ADC counts; ``RadarDSP.maps``), or None.
+        ra: (N, R, A) float32 raw Capon RA maps (power, counts^2), or None.
+    """
+
+    config: RadarConfig
+    stamps_ns: np.ndarray
+    cubes: np.ndarray | None = None
+    rd: np.ndarray | None = None
+    ra: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(np.asarray(self.stamps_ns).shape[0])
+
+    def require(self, needs: frozenset[str], who: str) -> None:
+        """ValueError naming ``who`` when an input it needs is missing or has the wrong length."""
+        n = len(self)
+        for name in sorted(needs):
+            value = getattr(self, name)
+            if value is None:
+                raise ValueError(f"estimator {who!r} needs {name!r} in the FrameBatch, which has none")
+            if np.asarray(value).shape[0] != n:
+                raise ValueError(f"FrameBatch.{name} has {np.asarray(value).shape[0]} frames, stamps {n}")
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """Anything that turns a :class:`FrameBatch` into per-task estimates."""
+
+    name: str                 # Table II row: "radar", "RDVAE", "RAVAE", "CVAE", "CVAE+FFT"
+    needs: frozenset[str]     # subset of INPUTS
+
+    def estimate(self, batch: FrameBatch) -> dict[str, np.ndarray]:
+        """``{task: (N,) float64}`` in SI units (m, m/s, m, rad); NaN = no estimate."""
+        ...
+
+
+class ClassicalEstimator:
+    """The paper's classical radar processing (row "radar"): highest gated peak of the RA map
+    for the distances and the angle, of the RD map for the forward velocity
+    (:func:`radar_repr_ros.tasks.baselines.classical_baselines`)."""
+
+    name = "radar"
+    needs = frozenset({"rd", "ra"})
+
+    def __init__(self, min_range_m: float = DEFAULT_MIN_RANGE_M,
+                 target_max_range_m: float = TARGET_MAX_RANGE_M, subbin: bool = False) -> None:
+        self.min_range_m = float(min_range_m)
+        self.target_max_range_m = float(target_max_range_m)
+        self.subbin = bool(subbin)
+
+    def __repr__(self) -> str:
+        return (f"ClassicalEstimator(min_range_m={self.min_range_m}, "
+                f"target_max_range_m={self.target_max_range_m}, subbin={self.subbin})")
+
+    def estimate(self, batch: FrameBatch) -> dict[str, np.ndarray]:
+        batch.require(self.needs, self.name)
+        est = classical_baselines(batch.config, batch.rd, batch.ra, min_range_m=self.min_range_m,
+                                  target_max_range_m=self.target_max_range_m, subbin=self.subbin)
+        return {t: np.asarray(est[t], np.float64).reshape(len(batch)) for t in TASKS if t in est}
