@@ -28,7 +28,9 @@ topics are written once, at the first stamp written.
 
 Atomicity: the bag is built in a hidden temporary sibling directory and renamed into place
 only by a clean :meth:`RadarBagWriter.close`; an exception inside the ``with`` block removes the
-temporary directory, so a half-written bag never appears at ``path``.
+temporary directory, so a half-written bag never appears at ``path``.  A process killed outright
+(SIGKILL, power loss) cannot clean up: its sibling ``.NAME.XXXX.partial/`` stays, and the next
+writer of the same ``path`` removes it (with a warning) when its owner process is gone.
 """
 from __future__ import annotations
 
@@ -36,6 +38,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 import warnings
 from pathlib import Path
 from typing import Any, Mapping
@@ -95,6 +98,51 @@ def normalize_radar_mount(mount: Mapping[str, Any], default_child: str = "radar_
         raise BagError(str(exc)) from None
 
 
+PARTIAL_SUFFIX = ".partial"
+PARTIAL_OWNER = ".owner"  # file in a partial directory: the writing process id
+_STARTED = time.time()  # before this module was imported no partial of this process existed
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True  # exists but belongs to someone else (or cannot tell): keep its partial
+    return True
+
+
+def remove_stale_partials(target: Path) -> list[Path]:
+    """Remove the ``.NAME.*.partial`` siblings of ``target`` that interrupted writers left behind.
+
+    A partial directory is stale when it is older than this process and the process that made
+    it (its :data:`PARTIAL_OWNER` file) is gone or unknown.  Each removal raises a warning that
+    names it; returns the removed paths.
+    """
+    removed = []
+    try:
+        candidates = list(target.parent.glob(f".{target.name}.*{PARTIAL_SUFFIX}"))
+    except OSError:
+        return removed
+    for tmp in candidates:
+        try:
+            if not tmp.is_dir() or tmp.is_symlink() or tmp.stat().st_mtime >= _STARTED:
+                continue
+            try:
+                pid = int((tmp / PARTIAL_OWNER).read_text().split()[0])
+            except (OSError, ValueError, IndexError):
+                pid = None
+            if pid is not None and (pid == os.getpid() or _pid_alive(pid)):
+                continue
+            shutil.rmtree(tmp)
+        except OSError:
+            continue
+        removed.append(tmp)
+        warnings.warn(f"removed {tmp}, a partial bag left by an interrupted write of {target}", stacklevel=3)
+    return removed
+
+
 ZSTD_LEVEL = 1  # ~3x faster than level 3 and the same ratio on noise-dominated ADC data
 
 
@@ -151,6 +199,9 @@ class RadarBagWriter:
         if not isinstance(config, RadarConfig):
             raise TypeError(f"config must be a RadarConfig, got {type(config).__name__}")
         self.path = Path(path)
+        # Absolute and normalized ('.', '..', 'bag/..'), so that the temporary sibling really is a
+        # sibling of the bag, never a folder inside it.
+        self._target = Path(os.path.abspath(self.path))
         self.config = config
         self.overwrite = bool(overwrite)
         self._check_target()
@@ -180,13 +231,18 @@ class RadarBagWriter:
 
     # --- lifecycle -----------------------------------------------------------------------
     def _check_target(self) -> None:
-        if not (self.path.exists() or self.path.is_symlink()):
+        if not (self._target.exists() or self._target.is_symlink()):
             return
         if not self.overwrite:
-            raise BagError(f"output path {self.path} exists (pass overwrite to replace it)")
+            raise BagError(f"output path {self.path} exists (pass --overwrite, or overwrite=True, to replace it)")
+        cwd = Path(os.path.abspath(os.getcwd()))
+        if self._target == cwd or self._target in cwd.parents:
+            raise BagError(f"refusing to overwrite {self.path}: it holds the current directory; run from"
+                           " outside it")
         # Overwrite replaces a bag, never an arbitrary directory or file.
-        is_bag = self.path.is_dir() and not self.path.is_symlink() and (self.path / "metadata.yaml").is_file()
-        is_empty_dir = self.path.is_dir() and not self.path.is_symlink() and not any(self.path.iterdir())
+        target = self._target
+        is_bag = target.is_dir() and not target.is_symlink() and (target / "metadata.yaml").is_file()
+        is_empty_dir = target.is_dir() and not target.is_symlink() and not any(target.iterdir())
         if not (is_bag or is_empty_dir):
             raise BagError(f"refusing to overwrite {self.path}: it is not a rosbag2 bag directory")
 
@@ -199,14 +255,19 @@ class RadarBagWriter:
         from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
         self._check_target()
-        parent = self.path.parent
+        parent = self._target.parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
-            self._tmp_root = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial",
+            remove_stale_partials(self._target)
+            self._tmp_root = Path(tempfile.mkdtemp(prefix=f".{self._target.name}.", suffix=PARTIAL_SUFFIX,
                                                    dir=parent))
+            (self._tmp_root / PARTIAL_OWNER).write_text(f"{os.getpid()}\n")
         except OSError as exc:
+            if self._tmp_root is not None:
+                shutil.rmtree(self._tmp_root, ignore_errors=True)
+                self._tmp_root = None
             raise BagError(f"cannot create the bag next to {self.path}: {exc.strerror or exc}") from None
-        writer = Writer(self._tmp_root / self.path.name, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer = Writer(self._tmp_root / self._target.name, version=9, storage_plugin=StoragePlugin.MCAP)
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         writer.set_custom_data("radar_repr_ros.format_version", FORMAT_VERSION)
         try:
@@ -244,12 +305,12 @@ class RadarBagWriter:
             self._writer.set_custom_data("radar_repr_ros.clipped_values", str(self.clipped_values))
             self._writer.close()
             self._writer = None
-            built = self._tmp_root / self.path.name
-            if self.path.exists() or self.path.is_symlink():
+            built = self._tmp_root / self._target.name
+            if self._target.exists() or self._target.is_symlink():
                 self._check_target()
                 old = self._tmp_root / ".replaced"
-                os.rename(self.path, old)
-            os.rename(built, self.path)
+                os.rename(self._target, old)
+            os.rename(built, self._target)
         except BaseException:
             self.abort()
             raise

@@ -37,7 +37,8 @@ def format_summary(s: dict) -> str:
     rate = f"{s['frame_rate_hz']:.3f} Hz" if s["frame_rate_hz"] else "n/a"
     lines.append(f"duration:   {s['duration_s']:.3f} s, {s['message_count']} messages")
     lines.append(f"frames:     {s['frame_count']} of {' x '.join(map(str, s['cube_shape']))} (C x V x S),"
-                 f" {rate} measured, {s['config']['frame_rate_hz']:g} Hz configured")
+                 f" {rate} measured, {s['config']['frame_rate_hz']:g} Hz configured,"
+                 f" {s['frames_decoded']} decoded and checked")
     lines.append("topics:")
     width = max((len(t) for t in s["topics"]), default=0)
     twidth = max((len(v["type"]) for v in s["topics"].values()), default=0)

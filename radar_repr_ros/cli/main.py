@@ -6,13 +6,21 @@ so ``radar-repr info`` does not pay for torch.
 
 Error policy: bad input raises :class:`UserError` (or any ``ValueError``/``OSError`` with a
 clear message) inside a command; ``main`` prints one line ``radar-repr: error: ...`` on stderr
-and exits 2. A traceback is a bug.
+and exits 2. A traceback is a bug.  Warnings print as one line ``radar-repr: warning: ...``.
+SIGINT and SIGTERM both unwind the command (so a bag being written is removed, never left
+half-written) and exit 130 / 143; a closed stdout (``radar-repr info BAG | head -1``) ends the
+command quietly with status 141, as Unix tools do.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
+import threading
+import warnings
 
 # name -> module; order is the order of ``radar-repr --help``.
 COMMANDS = {
@@ -47,14 +55,61 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that ``with`` blocks (bag writers) clean up."""
+
+
+def _raise_terminated(signum, frame):  # noqa: ARG001 - signal handler API
+    raise Terminated()
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+    text = str(message).strip().splitlines()[0] if str(message).strip() else category.__name__
+    print(f"radar-repr: warning: {text}", file=sys.stderr if file is None else file)
+
+
+@contextlib.contextmanager
+def _cli_signals_and_warnings():
+    """SIGTERM -> :class:`Terminated` and one-line warnings, for the duration of one command."""
+    old_handler = None
+    if threading.current_thread() is threading.main_thread():
+        old_handler = signal.signal(signal.SIGTERM, _raise_terminated)
+    old_show = warnings.showwarning
+    warnings.showwarning = _one_line_warning
+    try:
+        yield
+    finally:
+        warnings.showwarning = old_show
+        if old_handler is not None:
+            signal.signal(signal.SIGTERM, old_handler)
+
+
+def _quiet_broken_pipe() -> int:
+    """stdout was closed by the reader: drop what is still buffered, without a message."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # pragma: no cover - stdout without a file descriptor
+        pass
+    return 141  # 128 + SIGPIPE
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with _cli_signals_and_warnings():
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()  # a closed pipe shows up here, inside the handler below
+            return code
+    except Terminated:
+        print("radar-repr: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("radar-repr: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
     except (UserError, ValueError, OSError, KeyError) as exc:
         message = str(exc) or exc.__class__.__name__
         if isinstance(exc, KeyError):
