@@ -399,6 +399,7 @@ def range_azimuth_map(cube: np.ndarray, config: RadarConfig, *,
     else:
         y = _range_fft_unchecked(x, window(range_window, config.num_samples))
         p = _checked(x0, lambda: capon_from_range_fft(y, config, backend="numpy", **options))
+    ensure_finite_output(p, x0)  # huge finite input overflows Capon power to Inf: an error, like RD
     return p if batched else p[0]
 
 
@@ -459,4 +460,5 @@ def range_doppler_azimuth_maps(cube: np.ndarray, config: RadarConfig, *,
         ensure_finite_output(rd, x0)
         ra = _checked(x0, lambda: capon_from_range_fft(y, config, backend="numpy",
                                                        **capon_options))
+    ensure_finite_output(ra, x0)  # huge finite input overflows Capon power to Inf: an error, like RD
     return (rd, ra) if batched else (rd[0], ra[0])
