@@ -24,7 +24,7 @@ def _batch(n, seed=5):
 @pytest.mark.parametrize("options", [{}, dict(forward_backward=False, diagonal_loading=0.05),
                                      dict(doppler_compensation=True, clutter_removal=True)])
 def test_maps_equal_module_function(backend, options):
-    proc = RadarDSP(CFG, backend=backend, **options)
+    proc = RadarDSP(CFG, backend=backend, precision="float64", **options)
     for cubes in (POINTS, _batch(3)):
         rd, ra = proc.maps(cubes)
         rd0, ra0 = dsp.range_doppler_azimuth_maps(cubes, CFG, backend=backend, **options)
@@ -36,7 +36,7 @@ def test_maps_equal_module_function(backend, options):
 @pytest.mark.parametrize("backend", ["numpy", "torch"])
 def test_maps_match_hand_reference_and_reuse(backend):
     """Against the plain-numpy RD reference, and repeated calls (buffer reuse) stay equal."""
-    proc = RadarDSP(CFG, backend=backend)
+    proc = RadarDSP(CFG, backend=backend, precision="float64")
     batch = _batch(4, seed=9)
     first = [a.copy() for a in proc.maps(batch)]
     single = proc.maps(batch[0])
@@ -79,3 +79,78 @@ def test_bad_options():
         RadarDSP("cfg")
     with pytest.raises(ValueError, match="shape"):
         RadarDSP(CFG).maps(np.zeros((3, 8, 256), np.complex64))
+
+
+def test_float32_pipeline_matches_float64_and_is_batch_invariant():
+    """The default (float32 Gram, buffers reused frame by frame) against the float64 maps, and a
+    frame gives bit-identical maps alone or anywhere in a batch (live node == offline)."""
+    fast = RadarDSP(CFG)
+    assert fast.uses_fast_path and not RadarDSP(CFG, precision="float64").uses_fast_path
+    batch = _batch(5, seed=21)
+    batch[3] = point_cube(CFG, [(3.0, 0.3, -0.2, 300.0), (3.3, 0.0, 0.5, 100.0)], noise=0.5,
+                          seed=2)  # 55 dB above the noise: high dynamic range in R
+    rd, ra = fast.maps(batch)
+    rd64, ra64 = dsp.range_doppler_azimuth_maps(batch, CFG, backend="torch")
+    assert rd.dtype == ra.dtype == np.float32
+    assert np.abs(rd - rd64).max() <= 2e-7 * rd64.max()
+    np.testing.assert_allclose(ra, ra64, rtol=1e-4)
+    np.testing.assert_array_equal(np.argmax(ra, axis=-1)[ra64.max(-1) > 10 * np.median(ra64)],
+                                  np.argmax(ra64, axis=-1)[ra64.max(-1) > 10 * np.median(ra64)])
+    for i in (0, 3, 4):
+        one = fast.maps(batch[i])
+        np.testing.assert_array_equal(one[0], rd[i])
+        np.testing.assert_array_equal(one[1], ra[i])
+    # read-only and non-contiguous inputs take the copying branch, same numbers
+    ro = batch.copy()
+    ro.setflags(write=False)
+    np.testing.assert_array_equal(fast.maps(ro)[1], ra)
+    np.testing.assert_array_equal(fast.maps(np.stack([batch, batch], -1)[..., 1])[1], ra)
+    # loading below the float32 threshold: the float64 path, exactly the module function
+    low = RadarDSP(CFG, diagonal_loading=0.0)
+    assert not low.uses_fast_path
+    np.testing.assert_array_equal(low.maps(batch)[1], dsp.range_doppler_azimuth_maps(
+        batch, CFG, backend="torch", diagonal_loading=0.0)[1])
+
+
+def test_nan_input_and_threads_restored():
+    torch = pytest.importorskip("torch")
+    fast = RadarDSP(CFG)
+    bad = _batch(2)
+    bad[1, 5, 2, 7] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        fast.maps(bad)
+    before = torch.get_num_threads()
+    fast.maps(bad[0])
+    assert torch.get_num_threads() == before
+    with pytest.raises(ValueError, match="threads"):
+        RadarDSP(CFG, threads=0)
+    with pytest.raises(ValueError, match="precision"):
+        RadarDSP(CFG, precision="float16")
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_iter_maps_in_order_equal_to_maps(workers):
+    """Batches of different sizes (and a single cube) come back in order, equal to maps();
+    with workers=2 the worker process takes batches as soon as it has started."""
+    import time
+    with RadarDSP(CFG) as proc:
+        batches = [_batch(n, seed=30 + n) for n in (2, 3, 1, 2, 4, 2, 3)] + [POINTS]
+        if workers == 2:
+            list(proc.iter_maps(batches[:1], workers=2))  # starts the worker
+            deadline = time.time() + 60
+            while not proc._worker._poll_ready(0.5) and time.time() < deadline:
+                pass
+            assert proc._worker.ready
+        out = list(proc.iter_maps(iter(batches), workers=workers))
+        assert len(out) == len(batches)
+        for b, (rd, ra) in zip(batches, out):
+            ref = proc.maps(b)
+            np.testing.assert_array_equal(rd, ref[0])
+            np.testing.assert_array_equal(ra, ref[1])
+        if workers == 2:
+            bad = _batch(2)
+            bad[0, 0, 0, 0] = np.inf
+            with pytest.raises(ValueError):
+                list(proc.iter_maps([_batch(2), bad, _batch(1), bad], workers=2))
+    with pytest.raises(ValueError, match="workers"):
+        list(RadarDSP(CFG).iter_maps([POINTS], workers=0))

@@ -314,11 +314,12 @@ def detect(cube: np.ndarray, config: RadarConfig, *, method: str = "ca",
     be = resolve_backend(backend)
     x, batched = validate_cube(cube, config)
     range_window = capon_options.pop("range_window", "hann")
+    doppler_window = capon_options.pop("doppler_window", "hann")
     if be == "torch":
         y = tb.cvs_to_svc(_range_fft_torch(x, range_window, config))
     else:
         y = _range_fft_unchecked(x, window(range_window, config.num_samples))
-    rd = range_doppler_from_range_fft(y, config, backend=be)
+    rd = range_doppler_from_range_fft(y, config, doppler_window=doppler_window, backend=be)
     power = rd.astype(np.float32) ** 2
     looks = float(config.num_virtual)
     if method == "ca":

@@ -1,0 +1,125 @@
+"""Buffer-owning RD + Capon RA pipeline of :class:`radar_repr_ros.dsp.RadarDSP` (torch backend).
+
+Why a separate path from :func:`radar_repr_ros.dsp.capon.range_doppler_azimuth_maps`'s old
+batch-wide code: that one allocated every intermediate for the whole batch (16 frames = 64 MiB
+of fresh pages per call: ~3,600 minor page faults per frame) and widened the range FFT to
+complex128 for a float64 16x16 Gram.  Here:
+
+* the batch is processed **frame by frame** through buffers allocated once per object (2 MiB
+  each, they stay in the L2/L3 cache), so the cost per frame does not grow with N;
+* per frame: range window (one multiply into a buffer), MKL range FFT along fast time
+  ``(C, V, S)``; the RD map from a Doppler FFT along the chirp axis of that array; one 2-D
+  transpose to ``(S, C*V)``, the layout in which every range bin's snapshot matrix
+  ``(C, 2V)`` (real view) is row-major; the real 16x16 Gram ``M = F^T F`` in **float32** by
+  one ``bmm`` over the frame's 256 bins;
+* once per batch: ``M`` -> the unitary-transformed forward-backward covariance
+  ``Re(Q^H R Q)`` (one float32 GEMM with the fixed map of ``capon._gram16_map``), then
+  float64 loading, batched Gauss-Jordan inverse and quadratic form (``capon._capon_power``,
+  the same code as every other path).
+
+Precision: the float32 Gram is only used where the loaded covariance is well conditioned,
+``diagonal_loading >= FLOAT32_MIN_LOADING`` (cond <= V / delta + 1; the default 1e-2 gives
+<= 801): measured <= 2e-6 relative to the float64 path on the test scenes (see
+``test/test_dsp_processor.py``).  Below that (e.g. loading 0, the OpenRadar cross-check) and
+for the other Capon options, the float64 path of ``capon.py`` is used unchanged.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from radar_repr_ros.config.radar_config import RadarConfig
+
+__all__ = ["TorchMapsPipeline", "FLOAT32_MIN_LOADING", "fast_path_applies"]
+
+#: Smallest diagonal loading for which the float32 Gram is used (see module docstring).
+FLOAT32_MIN_LOADING = 1e-3
+
+
+def fast_path_applies(config: RadarConfig, options: dict) -> bool:
+    """True when the float32 pipeline computes these Capon options (FB on an even array, no
+    Doppler compensation, no clutter removal, loading >= FLOAT32_MIN_LOADING)."""
+    return (bool(options.get("forward_backward", True)) and config.num_virtual % 2 == 0
+            and not options.get("doppler_compensation", False)
+            and not options.get("clutter_removal", False)
+            and float(options.get("diagonal_loading", 1e-2)) >= FLOAT32_MIN_LOADING)
+
+
+class TorchMapsPipeline:
+    """RD (float32 ``(N, S, C)``) and Capon RA (float32 ``(N, S, A)``) of complex64 cubes
+    ``(N, C, V, S)``, with every per-frame buffer owned and reused.  Not thread-safe: one
+    pipeline per thread (a :class:`RadarDSP` holds one)."""
+
+    def __init__(self, config: RadarConfig, w_range: np.ndarray, w_doppler: np.ndarray,
+                 diagonal_loading: float) -> None:
+        from radar_repr_ros.dsp import _torch_backend as tb
+        from radar_repr_ros.dsp.capon import _gram16_map, _qf_weights_real
+        torch = tb._torch()
+        self.torch = torch
+        self.config = config
+        c, v, s = config.cube_shape
+        self.shape = (c, v, s)
+        self.loading = float(diagonal_loading)
+        self.wr = torch.from_numpy(np.array(w_range, dtype=np.float32))
+        self.wd = torch.from_numpy(np.array(w_doppler, dtype=np.float32)).view(c, 1, 1)
+        # per-frame buffers (complex64 2 MiB each, float32 1 MiB)
+        self.wr_np = self.wr.numpy()
+        self.bw = torch.empty((c, v, s), dtype=torch.complex64)
+        self.bw_np = self.bw.numpy()
+        self.bd = torch.empty((c, v, s), dtype=torch.complex64)
+        self.ysc = torch.empty((s, c * v), dtype=torch.complex64)
+        self.mag = np.empty((v, s, c), dtype=np.float32)
+        # batch buffers, grown on demand
+        self.gram = torch.empty((0, 4 * v * v), dtype=torch.float32)
+        # M (B, (2V)^2) -> Re(Q^H R Q) (B, V^2): the folded upper-triangle map, unfolded onto
+        # both symmetric entries (half each) so that the GEMM reads M as stored.
+        k_upper, upper = _gram16_map(v, c, True)
+        n2 = 2 * v
+        iu, ju = np.divmod(np.asarray(upper), n2)
+        kfull = np.zeros((v * v, n2 * n2))
+        half = np.where(iu != ju, 0.5, 1.0)
+        kfull[:, iu * n2 + ju] += k_upper * half
+        kfull[:, ju * n2 + iu] += np.where(iu != ju, 1.0, 0.0) * k_upper * half
+        self.kmap_t = torch.from_numpy(np.ascontiguousarray(kfull.T).astype(np.float32))
+        self.weights = _qf_weights_real(config)
+
+    def _grow(self, n: int) -> None:
+        s = self.shape[2]
+        if self.gram.shape[0] < n * s:
+            self.gram = self.torch.empty((n * s, self.gram.shape[1]), dtype=self.torch.float32)
+
+    def run(self, x: np.ndarray, rd_out: np.ndarray) -> np.ndarray:
+        """``x`` complex64 ``(N, C, V, S)`` (validated); writes the RD maps into ``rd_out``
+        ``(N, S, C)`` float32 and returns the Capon power ``(N, S, A)`` float32."""
+        from radar_repr_ros.dsp.capon import _capon_power
+        torch = self.torch
+        n = x.shape[0]
+        c, v, s = self.shape
+        self._grow(n)
+        gram = self.gram[:n * s].view(n, s, 4 * v * v)
+        with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf: reported by the caller
+            for i in range(n):
+                xi = x[i]
+                if xi.flags.writeable and all(st >= 0 for st in xi.strides):
+                    torch.mul(torch.from_numpy(xi), self.wr, out=self.bw)
+                else:  # torch cannot wrap read-only (bag buffer) or negatively strided arrays
+                    np.multiply(xi, self.wr_np, out=self.bw_np)
+                y = torch.fft.fft(self.bw, dim=-1)  # (C, V, S)
+                # Capon layout: (S, C*V), one blocked 2-D transpose
+                self.ysc.copy_(y.view(c * v, s).T)
+                f = torch.view_as_real(self.ysc).view(s, c, 2 * v)
+                torch.bmm(f.mT, f, out=gram[i].view(s, 2 * v, 2 * v))
+                # RD: Doppler window (with fftshift and 1/V), FFT along chirps, sum |.| over V
+                torch.mul(y, self.wd, out=self.bd)
+                z = torch.fft.fft(self.bd.view(c, v * s), dim=0)
+                # MKL writes the strided transform chirp-innermost: z.T is (V*S, C)
+                # contiguous, i.e. (V, S, C), so |.| and the sum over V are contiguous passes
+                # that land in the RD layout (S, C) directly.
+                zt = z.T
+                if not zt.is_contiguous():  # pragma: no cover - other torch versions
+                    zt = zt.contiguous()
+                np.abs(zt.numpy().reshape(v, s, c), out=self.mag)
+                np.sum(self.mag, axis=0, out=rd_out[i])
+        cov = torch.mm(gram.view(n * s, -1), self.kmap_t).numpy()  # (B, V^2) float32
+        m = np.empty((v, v, n * s), dtype=np.float64)
+        np.copyto(m.reshape(v * v, n * s), cov.T)
+        return _capon_power(m, (n, s), self.weights, self.loading, self.config.num_angle_bins)

@@ -1,0 +1,182 @@
+"""Second-core worker process for :meth:`radar_repr_ros.dsp.RadarDSP.iter_maps`.
+
+Why a process, not threads: the per-frame work is many short numpy/torch calls, and a second
+thread would serialise on the GIL between them; OpenMP/BLAS threads only help the big GEMMs,
+which are tiny here.  A spawned process (not forked: torch's OpenMP pool is not fork-safe)
+holds its own :class:`RadarDSP` with the same settings.
+
+Transport: cubes go through a shared-memory block (one ``memcpy`` of 2 MiB per frame instead
+of pickling through a pipe), the maps come back through a second block; the pipe carries only
+``(names, n)`` and ``"done"``.  The process starts in the background (~2 s here: interpreter,
+numpy, torch); until it reports ready, the parent computes every batch itself.
+"""
+from __future__ import annotations
+
+import collections
+import multiprocessing as mp
+from multiprocessing import resource_tracker, shared_memory
+from typing import Any, Iterable, Iterator
+
+import numpy as np
+
+from radar_repr_ros.config.radar_config import RadarConfig
+
+__all__ = ["MapsWorker"]
+
+_LOOKAHEAD = 2  # batches computed here while the worker holds one, before waiting for it
+
+
+def _shapes(config: RadarConfig, n: int):
+    c, v, s = config.cube_shape
+    return (n, c, v, s), (n, s, c), (n, s, config.num_angle_bins)
+
+
+def _worker_main(conn, config: RadarConfig, settings: dict[str, Any]) -> None:  # child process
+    from radar_repr_ros.dsp.processor import RadarDSP
+    dsp = RadarDSP(config, **settings)
+    dsp.maps(np.zeros(config.cube_shape, np.complex64) + 1)  # warm up plans and buffers
+    conn.send("ready")
+    blocks: dict[str, shared_memory.SharedMemory] = {}
+    try:
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            in_name, out_name, n = msg
+            for name in (in_name, out_name):
+                if name not in blocks:
+                    blocks[name] = shared_memory.SharedMemory(name=name)
+                    # the parent owns (and unlinks) the block: keep the child's resource
+                    # tracker from unlinking it, or warning about a leak, at exit
+                    resource_tracker.unregister(blocks[name]._name, "shared_memory")
+            xs, rs, as_ = _shapes(config, n)
+            x = np.ndarray(xs, np.complex64, buffer=blocks[in_name].buf)
+            out = np.ndarray((int(np.prod(rs)) + int(np.prod(as_)),), np.float32,
+                             buffer=blocks[out_name].buf)
+            try:
+                rd, ra = dsp.maps(x)
+                out[:rd.size] = rd.ravel()
+                out[rd.size:rd.size + ra.size] = ra.ravel()
+                conn.send("done")
+            except Exception as exc:  # reported in the parent, as the same exception type
+                conn.send(("error", type(exc).__name__, str(exc)))
+            del x, out
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        for b in blocks.values():
+            b.close()
+
+
+class MapsWorker:
+    """One spawned worker process plus its shared-memory blocks (grown on demand)."""
+
+    def __init__(self, config: RadarConfig, settings: dict[str, Any]) -> None:
+        self.config = config
+        ctx = mp.get_context("spawn")
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child, config, settings),
+                                name="radar-dsp-worker", daemon=True)
+        self.proc.start()
+        child.close()
+        self.ready = False
+        self.capacity = 0
+        self.blocks: list[shared_memory.SharedMemory] = []
+        self.shm_in = self.shm_out = None
+
+    def _poll_ready(self, timeout: float = 0.0) -> bool:
+        if not self.ready and self.proc.is_alive() and self.conn.poll(timeout):
+            self.ready = self.conn.recv() == "ready"
+        return self.ready
+
+    def _ensure_capacity(self, n: int) -> None:
+        if n <= self.capacity:
+            return
+        xs, rs, as_ = _shapes(self.config, n)
+        self._release()
+        self.shm_in = shared_memory.SharedMemory(create=True, size=int(np.prod(xs)) * 8)
+        self.shm_out = shared_memory.SharedMemory(
+            create=True, size=(int(np.prod(rs)) + int(np.prod(as_))) * 4)
+        self.blocks = [self.shm_in, self.shm_out]
+        self.capacity = n
+
+    def _submit(self, x: np.ndarray) -> None:
+        n = x.shape[0]
+        self._ensure_capacity(n)
+        xs, _, _ = _shapes(self.config, n)
+        np.copyto(np.ndarray(xs, np.complex64, buffer=self.shm_in.buf), x)
+        self.conn.send((self.shm_in.name, self.shm_out.name, n))
+
+    def _collect(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        msg = self.conn.recv()
+        if msg != "done":
+            kind, text = (msg[1], msg[2]) if isinstance(msg, tuple) else ("RuntimeError", str(msg))
+            raise (ValueError if kind == "ValueError" else RuntimeError)(text)
+        _, rs, as_ = _shapes(self.config, n)
+        out = np.ndarray((int(np.prod(rs)) + int(np.prod(as_)),), np.float32,
+                         buffer=self.shm_out.buf)
+        rd = out[:int(np.prod(rs))].reshape(rs).copy()
+        ra = out[int(np.prod(rs)):].reshape(as_).copy()
+        del out
+        return rd, ra
+
+    def interleave(self, dsp, cube_batches: Iterable[np.ndarray]
+                   ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Results of ``dsp.maps`` for every batch, in order; the worker takes a batch whenever
+        it is idle, this process computes the others."""
+        from radar_repr_ros.dsp.validation import validate_cube
+        done: collections.OrderedDict[int, tuple] = collections.OrderedDict()
+        busy: tuple[int, int, bool] | None = None  # (index, n, batched) held by the worker
+        nxt = 0  # next index to yield
+
+        def drain(block: bool) -> None:
+            nonlocal busy
+            if busy is not None and (block or self.conn.poll()):
+                idx, n, batched = busy
+                busy = None
+                rd, ra = self._collect(n)
+                done[idx] = (rd, ra) if batched else (rd[0], ra[0])
+
+        try:
+            for idx, batch in enumerate(cube_batches):
+                if busy is None and self._poll_ready():
+                    x, batched = validate_cube(batch, self.config, check_values=False)
+                    self._submit(x)
+                    busy = (idx, x.shape[0], batched)
+                else:
+                    done[idx] = dsp.maps(batch)
+                drain(block=busy is not None and busy[0] < idx - _LOOKAHEAD)
+                while nxt in done:
+                    yield done.pop(nxt)
+                    nxt += 1
+            drain(block=True)
+            while nxt in done:
+                yield done.pop(nxt)
+                nxt += 1
+        except GeneratorExit:
+            if busy is not None:  # leave the pipe clean for the next call
+                self._collect(busy[1])
+            raise
+
+    def _release(self) -> None:
+        for b in self.blocks:
+            try:
+                b.close()
+                b.unlink()
+            except FileNotFoundError:  # pragma: no cover
+                pass
+        self.blocks = []
+        self.capacity = 0
+
+    def close(self) -> None:
+        try:
+            if self.proc.is_alive():
+                self.conn.send(None)
+                self.proc.join(timeout=5)
+        except (BrokenPipeError, OSError):  # pragma: no cover
+            pass
+        if self.proc.is_alive():  # pragma: no cover - stuck child
+            self.proc.terminate()
+            self.proc.join(timeout=2)
+        self.conn.close()
+        self._release()
