@@ -12,10 +12,16 @@ def data_files():
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ]
-    launch = glob("launch/*.py")
-    if launch:
-        files.append((os.path.join("share", package_name, "launch"), launch))
+    for folder, pattern in (("launch", "launch/*.launch.py"), ("params", "params/*.yaml")):
+        found = sorted(glob(pattern))
+        if found:
+            files.append((os.path.join("share", package_name, folder), found))
     return files
+
+
+#: the ROS 2 nodes: console scripts installed into lib/radar_repr_ros (setup.cfg), where
+#: `ros2 run radar_repr_ros <node>` looks for them
+NODES = ("replay_node", "dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node")
 
 
 setup(
@@ -23,6 +29,8 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=data_files(),
+    # the shipped model weights (radar_repr_ros/weights/, see radar_repr_ros.models.paths)
+    package_data={package_name: ["weights/*.safetensors", "weights/*.json", "weights/*.md"]},
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="radar_repr_ros developers",
@@ -33,6 +41,6 @@ setup(
     entry_points={
         "console_scripts": [
             "radar-repr = radar_repr_ros.cli.main:main",
-        ],
+        ] + [f"{node} = radar_repr_ros.nodes.{node}:main" for node in NODES],
     },
 )

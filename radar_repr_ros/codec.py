@@ -294,3 +294,66 @@ def fill_image(msg: Any, fields: dict[str, Any]) -> Any:
     msg.step = int(fields["step"])
     msg.data = to_byte_array(fields["data"])
     return msg
+
+
+# --- PointCloud2 ----------------------------------------------------------------------------
+
+#: numpy dtype -> sensor_msgs/msg/PointField datatype constant
+POINTFIELD_TYPES = {np.dtype("int8"): 1, np.dtype("uint8"): 2, np.dtype("int16"): 3, np.dtype("uint16"): 4,
+                    np.dtype("int32"): 5, np.dtype("uint32"): 6, np.dtype("float32"): 7, np.dtype("float64"): 8}
+
+
+def pointcloud_fields(points: np.ndarray) -> dict[str, Any]:
+    """``sensor_msgs/msg/PointCloud2`` fields of a 1-D structured array (one point per element).
+
+    ``fields`` is a list of ``(name, offset, datatype, count)``; ``data`` a uint8 view.  An
+    unorganized cloud: ``height = 1``, ``width = N``.
+    """
+    pts = np.ascontiguousarray(points)
+    if pts.dtype.names is None or pts.ndim != 1:
+        raise CodecError("a point cloud needs a 1-D structured array")
+    fields = []
+    for name in pts.dtype.names:
+        dt, offset = pts.dtype.fields[name][:2]
+        base = np.dtype(dt.base).newbyteorder("=")
+        if base not in POINTFIELD_TYPES:
+            raise CodecError(f"point field {name!r} has dtype {dt}, which PointField cannot carry")
+        fields.append((name, int(offset), POINTFIELD_TYPES[base], int(np.prod(dt.shape) or 1)))
+    return {"height": 1, "width": int(pts.shape[0]), "fields": fields, "is_bigendian": False,
+            "point_step": int(pts.dtype.itemsize), "row_step": int(pts.dtype.itemsize * pts.shape[0]),
+            "data": pts.view(np.uint8).reshape(-1), "is_dense": True}
+
+
+# --- estimates (sensor_msgs/Range, geometry_msgs/TwistStamped, geometry_msgs/PointStamped) ----
+
+def fill_estimate(task: str, msg: Any, value: float, *, max_range_m: float = float("inf")) -> Any:
+    """Write one task estimate into its message (types of ``interfaces.ESTIMATE_TOPICS``).
+
+    ``distance`` / ``target_distance`` -> ``Range.range`` (m, ``max_range`` set);
+    ``velocity`` -> ``TwistStamped.twist.linear.x`` (m/s, forward along radar_link x);
+    ``target_angle`` -> ``PointStamped.point`` = unit bearing ``(cos a, sin a, 0)`` (a in rad).
+    NaN (no estimate) travels as NaN.  Returns ``msg``.
+    """
+    value = float(value)
+    if task in ("distance", "target_distance"):
+        msg.range = value
+        msg.min_range = 0.0
+        msg.max_range = float(max_range_m)
+    elif task == "velocity":
+        msg.twist.linear.x = value
+    elif task == "target_angle":
+        msg.point.x, msg.point.y, msg.point.z = float(np.cos(value)), float(np.sin(value)), 0.0
+    else:
+        raise CodecError(f"unknown task {task!r}")
+    return msg
+
+
+def estimate_from_msg(task: str, msg: Any) -> float:
+    """The task estimate (SI, float64) carried by ``msg``: the inverse of :func:`fill_estimate`."""
+    if task in ("distance", "target_distance"):
+        return float(msg.range)
+    if task == "velocity":
+        return float(msg.twist.linear.x)
+    if task == "target_angle":
+        return float(np.arctan2(msg.point.y, msg.point.x))
+    raise CodecError(f"unknown task {task!r}")

@@ -9,8 +9,10 @@ QoS is described by :class:`QosSpec` (plain strings and ints); the nodes turn a 
 
 * **live** (``EVAL=False``): maps, latents and estimates use ``qos_profile_sensor_data``
   semantics (best effort, keep last 5, volatile): a late frame is worth less than the next one.
-* **evaluation** (``EVAL=True``): everything reliable, keep last :data:`EVAL_DEPTH`, and the
-  replay waits for its subscribers, so no frame is lost on the way to the evaluator.
+* **evaluation** (``evaluation=True``): every stream reliable + transient-local, keep last
+  :data:`EVAL_DEPTH` (:data:`EVAL_ADC_DEPTH` for the 1 MiB ADC frames), so a subscriber that
+  matches late still gets the frames it missed; the replay waits for its subscribers and holds
+  back when the evaluator falls more than ``max_lag_frames`` behind, so no frame is lost.
 
 Latched topics (``/radar/config``, ``/scene``, ``/tf_static``) are reliable + transient-local,
 depth 1, in both families, so a subscriber that starts late still gets them.
@@ -48,7 +50,8 @@ TOPIC_RD = "/radar/range_doppler"           #: Image 32FC1, range bins x Doppler
 TOPIC_RA = "/radar/range_azimuth"           #: Image 32FC1, range bins x angle bins
 TOPIC_DETECTIONS = "/radar/detections"      #: PointCloud2 (CFAR detections, radar_link)
 TOPIC_LATENT = "/radar/latent"              #: Image 32FC1, 2 x 32: row 0 mean, row 1 std
-TOPIC_REPLAY_DONE = "/replay/done"          #: String (latched): JSON {"frames": n, "bags": [...]} at end of replay
+TOPIC_REPLAY_EVENTS = "/replay/events"      #: String JSON: bag_start / bag_end / done events of the replay
+TOPIC_EVAL_PROGRESS = "/evaluator/progress"  #: String JSON: {"ready", "bag", "complete"} (replay flow control)
 
 #: estimate name -> (topic suffix, message type); learned under /radar/, classical under /radar/baseline/
 ESTIMATE_TOPICS: dict[str, tuple[str, str]] = {
@@ -84,9 +87,11 @@ class QosSpec:
 
 
 EVAL_DEPTH = 100          #: 20 s of 5 Hz frames: a stage may lag that far behind without a loss
+EVAL_ADC_DEPTH = 30       #: 30 MiB of ADC history in the replay; above its max_lag_frames (20)
 LATCHED = QosSpec("reliable", "transient_local", 1)
 SENSOR_DATA = QosSpec("best_effort", "volatile", 5)   # = rclpy.qos.qos_profile_sensor_data
-RELIABLE_EVAL = QosSpec("reliable", "volatile", EVAL_DEPTH)
+RELIABLE_EVAL = QosSpec("reliable", "transient_local", EVAL_DEPTH)
+EVENTS = QosSpec("reliable", "transient_local", 100)
 POSE_LIVE = QosSpec("reliable", "volatile", 100)
 DIAGNOSTICS = QosSpec("reliable", "volatile", 10)
 CLOCK = QosSpec("best_effort", "volatile", 1)
@@ -100,7 +105,7 @@ BAG_TOPIC_SPECS: dict[str, tuple[str, int, bool]] = {
     TOPIC_TF_STATIC: (TYPE_TF, 1, True),
 }
 
-LATCHED_TOPICS = frozenset({TOPIC_CONFIG, TOPIC_SCENE, TOPIC_TF_STATIC, TOPIC_REPLAY_DONE})
+LATCHED_TOPICS = frozenset({TOPIC_CONFIG, TOPIC_SCENE, TOPIC_TF_STATIC})
 
 
 def stream_qos(topic: str, evaluation: bool) -> QosSpec:
@@ -111,7 +116,13 @@ def stream_qos(topic: str, evaluation: bool) -> QosSpec:
         return CLOCK
     if topic == TOPIC_DIAGNOSTICS:
         return DIAGNOSTICS
+    if topic in (TOPIC_REPLAY_EVENTS, TOPIC_EVAL_PROGRESS):
+        return EVENTS
     if evaluation:
+        if topic == TOPIC_ADC:
+            return QosSpec("reliable", "transient_local", EVAL_ADC_DEPTH)
+        if topic == TOPIC_POSE:  # ~100 Hz: 10 s of history (small messages)
+            return QosSpec("reliable", "transient_local", 1000)
         return RELIABLE_EVAL
     if topic == TOPIC_POSE:
         return POSE_LIVE
@@ -125,7 +136,7 @@ TOPIC_TYPES: dict[str, str] = {
     TOPIC_ADC: TYPE_IMAGE, TOPIC_CONFIG: TYPE_STRING, TOPIC_SCENE: TYPE_STRING, TOPIC_POSE: TYPE_POSE,
     TOPIC_TF_STATIC: TYPE_TF, TOPIC_CLOCK: TYPE_CLOCK, TOPIC_DIAGNOSTICS: TYPE_DIAGNOSTICS,
     TOPIC_RD: TYPE_IMAGE, TOPIC_RA: TYPE_IMAGE, TOPIC_DETECTIONS: TYPE_POINTCLOUD2,
-    TOPIC_LATENT: TYPE_IMAGE, TOPIC_REPLAY_DONE: TYPE_STRING,
+    TOPIC_LATENT: TYPE_IMAGE, TOPIC_REPLAY_EVENTS: TYPE_STRING, TOPIC_EVAL_PROGRESS: TYPE_STRING,
     **{estimate_topic(t, p): spec[1] for t, spec in ESTIMATE_TOPICS.items()
        for p in (LEARNED_PREFIX, BASELINE_PREFIX)},
 }

@@ -1,0 +1,12 @@
+# baseline_node: parameters with their defaults (ros2 run radar_repr_ros baseline_node --ros-args --params-file THIS)
+baseline_node:
+  ros__parameters:
+    # reliable QoS with depth (no frame lost) instead of sensor-data QoS
+    evaluation: false
+    # range gate: ignore bins nearer than this (m; leakage, propellers)
+    min_range_m: 0.3
+    # refine peaks by a 3-point parabola (the paper uses bin centres)
+    subbin: false
+    # target window: search the reflector up to this range (m)
+    target_max_range_m: 5.0
+    use_sim_time: false

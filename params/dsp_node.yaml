@@ -1,0 +1,14 @@
+# dsp_node: parameters with their defaults (ros2 run radar_repr_ros dsp_node --ros-args --params-file THIS)
+dsp_node:
+  ros__parameters:
+    # DSP backend: auto (torch when importable), numpy or torch
+    backend: auto
+    # CFAR detector: ca (cell averaging) or os (ordered statistic)
+    cfar_method: ca
+    # also publish CFAR detections on /radar/detections
+    detections: false
+    # reliable QoS with depth (no frame lost) instead of sensor-data QoS
+    evaluation: false
+    # CFAR false-alarm probability per cell
+    pfa: 0.0001
+    use_sim_time: false

@@ -1,0 +1,16 @@
+# encoder_node: parameters with their defaults (ros2 run radar_repr_ros encoder_node --ros-args --params-file THIS)
+encoder_node:
+  ros__parameters:
+    # DSP backend when the node computes maps from ADC itself
+    backend: auto
+    # torch device: cpu, cuda or auto
+    device: cpu
+    # reliable QoS with depth (no frame lost) instead of sensor-data QoS
+    evaluation: false
+    # auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC
+    input: auto
+    # encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)
+    model: rd
+    use_sim_time: false
+    # encoder weights file ('' = the shipped weights of the model)
+    weights: ''

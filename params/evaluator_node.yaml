@@ -1,0 +1,14 @@
+# evaluator_node: parameters with their defaults (ros2 run radar_repr_ros evaluator_node --ros-args --params-file THIS)
+evaluator_node:
+  ros__parameters:
+    # also evaluate the classical row 'radar' on /radar/baseline/...
+    baseline: true
+    # reliable QoS with depth (no frame lost) instead of sensor-data QoS
+    evaluation: false
+    # stop the node once the report is written
+    exit_on_done: false
+    # Table II row of the estimates on /radar/... ('' = none)
+    learned: RDVAE
+    # write the report here at the end of the replay or on SIGINT ('' = none)
+    report_dir: ''
+    use_sim_time: false

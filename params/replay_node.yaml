@@ -1,0 +1,20 @@
+# replay_node: parameters with their defaults (ros2 run radar_repr_ros replay_node --ros-args --params-file THIS)
+replay_node:
+  ros__parameters:
+    # bag directories (or .mcap files) to play, in order
+    bags: ['']
+    # lossless replay: reliable QoS, waits for subscribers and the evaluator
+    evaluation: false
+    # start again after the last bag (ignored in evaluation mode)
+    loop: false
+    # evaluation mode: frames the evaluator may lag behind
+    max_lag_frames: 20
+    # evaluation mode: matched /radar/adc subscriptions to wait for
+    min_subscribers: 1
+    # playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed
+    rate: 1.0
+    use_sim_time: false
+    # evaluation mode: also wait for the evaluator (pose subscription, progress)
+    wait_for_evaluator: true
+    # evaluation mode: give up waiting for subscribers/evaluator after this
+    wait_timeout_s: 60.0

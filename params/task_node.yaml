@@ -1,0 +1,10 @@
+# task_node: parameters with their defaults (ros2 run radar_repr_ros task_node --ros-args --params-file THIS)
+task_node:
+  ros__parameters:
+    # reliable QoS with depth (no frame lost) instead of sensor-data QoS
+    evaluation: false
+    # heads of which encoder: rd, ra, chirp or chirp_fft
+    model: rd
+    use_sim_time: false
+    # heads weights file ('' = the shipped heads of the model)
+    weights: ''

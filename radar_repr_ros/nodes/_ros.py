@@ -1,0 +1,163 @@
+"""rclpy plumbing shared by the nodes: QoS from :mod:`radar_repr_ros.interfaces` specs, header
+stamps, the radar config from the latched ``/radar/config``, and per-node ``/diagnostics`` counters."""
+from __future__ import annotations
+
+import sys
+from typing import Any, Callable
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .. import interfaces as itf
+from ..codec import sec_nsec_to_stamp, stamp_to_sec_nsec
+from .core import Counters
+
+
+def qos(spec: itf.QosSpec) -> QoSProfile:
+    """rclpy ``QoSProfile`` of a plain-data :class:`~radar_repr_ros.interfaces.QosSpec`."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=int(spec.depth),
+        reliability=(ReliabilityPolicy.RELIABLE if spec.reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE))
+
+
+def topic_qos(topic: str, evaluation: bool) -> QoSProfile:
+    return qos(itf.stream_qos(topic, evaluation))
+
+
+def stamp_ns(header) -> int:
+    """Integer nanoseconds of ``header.stamp``."""
+    return sec_nsec_to_stamp(header.stamp.sec, header.stamp.nanosec)
+
+
+def set_stamp(header, ns: int) -> None:
+    header.stamp.sec, header.stamp.nanosec = stamp_to_sec_nsec(ns)
+
+
+def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = False) -> Any:
+    """Declare one parameter with a descriptor and return its value."""
+    node.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=read_only))
+    return node.get_parameter(name).value
+
+
+class Diagnostics:
+    """Counters of one node, published as one ``DiagnosticStatus`` on ``/diagnostics`` every
+    ``period_s`` and on :meth:`publish`; :meth:`fault` also logs a throttled warning."""
+
+    def __init__(self, node: Node, period_s: float = 1.0) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node = node
+        self.counters = Counters()
+        self.extra: dict[str, str] = {}
+        self._msg_type = DiagnosticArray
+        self._pub = node.create_publisher(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, qos(itf.DIAGNOSTICS))
+        self._timer = node.create_timer(period_s, self.publish) if period_s > 0 else None
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counters.add(key, n)
+
+    def fault(self, key: str, text: str) -> None:
+        """Count fault ``key`` and log ``text`` (at most every 2 s per node)."""
+        self.counters.add(key)
+        self.node.get_logger().warning(f"{text} [{key}: {self.counters[key]}]", throttle_duration_sec=2.0)
+
+    def admit(self, gate, header, what: str) -> bool:
+        """Pass a frame through a :class:`~.core.StampGate`; a duplicate or out-of-order frame is
+        counted, logged and refused (False).  A big jump back (new bag, loop) is admitted."""
+        verdict = gate.check(stamp_ns(header))
+        if verdict in ("duplicate", "out_of_order"):
+            self.fault(verdict, f"{what} at {stamp_ns(header)} ns is {verdict.replace('_', ' ')}: dropped")
+            return False
+        self.count("time_resets", verdict == "reset")
+        return True
+
+    def publish(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        status = DiagnosticStatus(name=f"radar_repr_ros/{self.node.get_name()}", hardware_id="radar",
+                                  level=DiagnosticStatus.WARN if self.counters.faults() else DiagnosticStatus.OK,
+                                  message="faults counted" if self.counters.faults() else "ok")
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
+        status.values += [KeyValue(key=k, value=v) for k, v in sorted(self.extra.items())]
+        msg = self._msg_type(status=[status])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self._pub.publish(msg)
+
+
+class ConfigListener:
+    """Holds the RadarConfig from the latched ``/radar/config`` (JSON); ``on_config`` runs on change."""
+
+    def __init__(self, node: Node, diag: Diagnostics, on_config: Callable[[Any], None] | None = None) -> None:
+        from std_msgs.msg import String
+        self.config = None
+        self._text = None
+        self._diag = diag
+        self._on_config = on_config
+        node.create_subscription(String, itf.TOPIC_CONFIG, self._cb, qos(itf.LATCHED))
+
+    def _cb(self, msg) -> None:
+        from ..config.radar_config import RadarConfig
+        if msg.data == self._text:
+            return
+        try:
+            config = RadarConfig.from_json(msg.data)
+        except ValueError as exc:
+            self._diag.fault("bad_config", f"ignoring an invalid /radar/config: {exc}")
+            return
+        self._text, self.config = msg.data, config
+        if self._on_config is not None:
+            self._on_config(config)
+
+
+class EstimatePublishers:
+    """One publisher per task under ``prefix`` (``/radar`` or ``/radar/baseline``)."""
+
+    @staticmethod
+    def message_types() -> dict:
+        """task -> rclpy message class."""
+        from geometry_msgs.msg import PointStamped, TwistStamped
+        from sensor_msgs.msg import Range
+        types = {itf.TYPE_RANGE: Range, itf.TYPE_TWIST: TwistStamped, itf.TYPE_POINT: PointStamped}
+        return {task: types[spec[1]] for task, spec in itf.ESTIMATE_TOPICS.items()}
+
+    def __init__(self, node: Node, prefix: str, evaluation: bool) -> None:
+        self._types = self.message_types()
+        self._pubs = {task: node.create_publisher(self._types[task], itf.estimate_topic(task, prefix),
+                                                  topic_qos(itf.estimate_topic(task, prefix), evaluation))
+                      for task in itf.ESTIMATE_TOPICS}
+
+    def publish(self, header, estimates: dict, max_range_m: float = float("inf")) -> None:
+        """Publish every task (NaN where ``estimates`` lacks it), each with ``header`` unchanged."""
+        from ..codec import fill_estimate
+        for task, pub in self._pubs.items():
+            value = float(estimates[task][0]) if task in estimates else float("nan")
+            pub.publish(fill_estimate(task, self._types[task](header=header), value, max_range_m=max_range_m))
+
+
+def main_loop(node_class, args=None) -> int:
+    """The nodes' ``main()`` (demo_nodes_py style): init, spin, and on Ctrl-C or an external
+    shutdown destroy the node and ``try_shutdown``.  A node whose constructor raises
+    ``SystemExit(message)`` (e.g. unusable weights) prints the message and returns 1.  Nodes with
+    a ``finished`` attribute (replay, evaluator) return once it is set and ``exit_when_finished``
+    is true; ``on_interrupt()`` runs on Ctrl-C (the evaluator writes its partial report)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        while rclpy.ok() and not (getattr(node, "finished", False) and getattr(node, "exit_when_finished", False)):
+            rclpy.spin_once(node, timeout_sec=0.1)
+        for _ in range(5):  # let the last events and diagnostics go out
+            rclpy.spin_once(node, timeout_sec=0.05)
+    except SystemExit as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None and hasattr(node, "on_interrupt"):
+            node.on_interrupt()
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,74 @@
+"""baseline_node: the paper's classical estimators on ``/radar/range_doppler`` + ``/radar/range_azimuth``
+(joined by header stamp) -> ``/radar/baseline/{wall_distance, velocity, target_distance, target_bearing}``.
+
+The core call is :class:`radar_repr_ros.tasks.estimators.ClassicalEstimator` (row "radar" of
+Table II), the same object ``radar-repr evaluate`` uses.  Maps with the wrong encoding or shape,
+or with NaN/inf, are dropped with a warning and a ``/diagnostics`` counter.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from .. import interfaces as itf
+from ..codec import CodecError, map_from_msg
+from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, stamp_ns, topic_qos
+from .core import StampJoiner
+
+
+class BaselineNode(Node):
+    """Classical radar processing: highest gated peaks of the RA and RD maps."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("baseline_node", **kwargs)
+        from ..tasks.estimators import ClassicalEstimator
+        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
+        min_range = declare(self, "min_range_m", 0.3, "range gate: ignore bins nearer than this (m; leakage, propellers)")
+        target_max = declare(self, "target_max_range_m", 5.0, "target window: search the reflector up to this range (m)")
+        subbin = declare(self, "subbin", False, "refine peaks by a 3-point parabola (the paper uses bin centres)")
+        self.estimator = ClassicalEstimator(min_range, target_max, subbin)
+        self.diag = Diagnostics(self)
+        self.config = ConfigListener(self, self.diag)
+        self.joiner = StampJoiner(("rd", "ra"))
+        self.out = EstimatePublishers(self, itf.BASELINE_PREFIX, self.evaluation)
+        for name, topic in (("rd", itf.TOPIC_RD), ("ra", itf.TOPIC_RA)):
+            self.create_subscription(Image, topic, lambda msg, n=name: self._on_map(n, msg),
+                                     topic_qos(topic, self.evaluation))
+
+    def _on_map(self, name: str, msg: Image) -> None:
+        cfg = self.config.config
+        if name == "rd":
+            self.diag.count("seen")
+        if cfg is None:
+            return self.diag.fault("no_config", "map before /radar/config: dropped")
+        cols = cfg.num_chirps if name == "rd" else cfg.num_angle_bins
+        try:
+            arr = map_from_msg(msg, (cfg.num_samples, cols))
+        except CodecError as exc:
+            return self.diag.fault("bad_map", f"bad {name.upper()} map dropped: {exc}")
+        if not np.isfinite(arr).all():
+            return self.diag.fault("nan_map", f"{name.upper()} map with NaN/inf dropped")
+        evicted = self.joiner.evicted
+        pair = self.joiner.add(name, stamp_ns(msg.header), (msg.header, arr))
+        if self.joiner.evicted > evicted:
+            self.diag.fault("unpaired", "RD/RA map without its partner evicted")
+        if pair is not None:
+            self._estimate(pair["rd"][0], pair["rd"][1], pair["ra"][1])
+
+    def _estimate(self, header, rd, ra) -> None:
+        from ..tasks.estimators import FrameBatch
+        cfg = self.config.config
+        batch = FrameBatch(cfg, np.array([stamp_ns(header)], np.int64), rd=rd[None], ra=ra[None])
+        self.out.publish(header, self.estimator.estimate(batch), cfg.max_range_m)
+        self.diag.count("processed")
+
+
+def main(args=None) -> int:
+    return main_loop(BaselineNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

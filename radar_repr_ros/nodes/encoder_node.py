@@ -1,0 +1,94 @@
+"""encoder_node: a frozen VAE encoder -> ``/radar/latent`` (Image 32FC1, 2 x 32: row 0 mean, row 1 std).
+
+``model`` rd | ra (input ``/radar/range_doppler`` | ``/radar/range_azimuth`` from the dsp_node, or
+with ``input: adc`` the node computes the map itself from ``/radar/adc``, e.g. on the drone) or
+chirp | chirp_fft (always ``/radar/adc``).  ``weights`` '' = the shipped weights.  Missing,
+corrupt or mismatched weights stop the node at start with one error line and exit status 1.
+Decode the latent with :func:`radar_repr_ros.codec.decode_latent`.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from .. import interfaces as itf
+from ..codec import CodecError, adc_from_msg, fill_image, int16_iq_to_complex, latent_image_fields, map_from_msg
+from ._ros import ConfigListener, Diagnostics, declare, main_loop, stamp_ns, topic_qos
+from .core import StampGate
+
+
+class EncoderNode(Node):
+    """One latent per radar frame; the message carries the frame's header unchanged."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("encoder_node", **kwargs)
+        from ..models import WeightsError, load_encoder
+        self.model = declare(self, "model", "rd", "encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)")
+        weights = declare(self, "weights", "", "encoder weights file ('' = the shipped weights of the model)")
+        device = declare(self, "device", "cpu", "torch device: cpu, cuda or auto")
+        self.input = declare(self, "input", "auto", "auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC")
+        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
+        self.backend = declare(self, "backend", "auto", "DSP backend when the node computes maps from ADC itself")
+        try:
+            self.encoder = load_encoder(self.model, weights or None, device=device)
+        except (WeightsError, ValueError, OSError) as exc:
+            raise SystemExit(f"encoder_node: cannot load the {self.model!r} encoder: {exc}") from None
+        self.diag = Diagnostics(self)
+        self.diag.extra.update(model=self.model, weights=self.encoder.path)
+        self.dsp = None
+        self.gate = StampGate()
+        self.config = ConfigListener(self, self.diag, self._on_config)
+        self.pub = self.create_publisher(Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, self.evaluation))
+        self.from_adc = self.model in ("chirp", "chirp_fft") or self.input == "adc"
+        topic = itf.TOPIC_ADC if self.from_adc else {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[self.model]
+        self.create_subscription(Image, topic, self._on_frame, topic_qos(topic, self.evaluation))
+        self.get_logger().info(f"{self.encoder.name} encoder from {self.encoder.path}, input {topic}")
+
+    def _on_config(self, config) -> None:
+        if self.from_adc and self.model in ("rd", "ra"):
+            from ..dsp import RadarDSP
+            self.dsp = RadarDSP(config, backend=self.backend)
+
+    def _inputs(self, msg: Image, cfg) -> dict:
+        """FrameBatch fields of one message (CodecError on a bad one)."""
+        if not self.from_adc:
+            cols = cfg.num_chirps if self.model == "rd" else cfg.num_angle_bins
+            arr = map_from_msg(msg, (cfg.num_samples, cols))
+            if not np.isfinite(arr).all():
+                raise CodecError(f"{self.model.upper()} map contains NaN/inf")
+            return {self.model: arr[None]}
+        cube = int16_iq_to_complex(adc_from_msg(msg, cfg))
+        if self.dsp is None:
+            return {"cubes": cube[None]}
+        rd, ra = self.dsp.maps(cube)
+        return {"rd": rd[None], "ra": ra[None]}
+
+    def _on_frame(self, msg: Image) -> None:
+        from ..models import WeightsError
+        from ..tasks.estimators import FrameBatch
+        self.diag.count("seen")
+        cfg = self.config.config
+        if cfg is None:
+            return self.diag.fault("no_config", "frame before /radar/config: dropped")
+        if not self.diag.admit(self.gate, msg.header, "frame"):
+            return
+        try:
+            batch = FrameBatch(cfg, np.array([stamp_ns(msg.header)], np.int64), **self._inputs(msg, cfg))
+            mean, std = self.encoder.encode(batch)
+        except CodecError as exc:
+            return self.diag.fault("bad_input", f"bad input dropped: {exc}")
+        except WeightsError as exc:
+            return self.diag.fault("config_mismatch", f"frame dropped: {exc}")
+        self.pub.publish(fill_image(Image(header=msg.header), latent_image_fields(mean[0], std[0])))
+        self.diag.count("processed")
+
+
+def main(args=None) -> int:
+    return main_loop(EncoderNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

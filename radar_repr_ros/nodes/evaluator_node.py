@@ -1,0 +1,160 @@
+"""evaluator_node: every estimate stream + ``/mocap/pose`` -> running Table II, a report at the end
+of the replay (or on SIGINT, marked partial), progress on ``/diagnostics`` and ``/evaluator/progress``.
+
+Ground truth is the core's :func:`~radar_repr_ros.tasks.ground_truth.ground_truth`, evaluated
+at each frame's header stamp from the MOCAP poses received; the statistics and the report are
+``radar-repr evaluate``'s own (:mod:`.live_eval`), so ``results.json`` has the same shape.  It
+also gathers the other nodes' ``/diagnostics`` counters to report frames seen / processed /
+dropped per stage.  A frame inside a MOCAP gap is excluded from the metrics and counted.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from .. import interfaces as itf
+from ..codec import estimate_from_msg
+from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, qos, stamp_ns, topic_qos
+from .live_eval import LiveEvaluation
+
+
+class EvaluatorNode(Node):
+    """Live Table II of the learned row and the classical row against MOCAP ground truth."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("evaluator_node", **kwargs)
+        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
+        learned = declare(self, "learned", "RDVAE", "Table II row of the estimates on /radar/... ('' = none)")
+        baseline = declare(self, "baseline", True, "also evaluate the classical row 'radar' on /radar/baseline/...")
+        self.report_dir = declare(self, "report_dir", "", "write the report here at the end of the replay or on SIGINT ('' = none)")
+        self.exit_when_finished = declare(self, "exit_on_done", False, "stop the node once the report is written")
+        rows = (("radar" if baseline else "", itf.BASELINE_PREFIX), (learned, itf.LEARNED_PREFIX))  # Table II order
+        self.streams = {m: p for m, p in rows if m}
+        self.live = LiveEvaluation(self.streams)
+        self.diag = Diagnostics(self)
+        self.config = ConfigListener(self, self.diag, self.live.set_config)
+        self.stages: dict[str, dict[str, int]] = {}
+        self._stage_seen: dict[str, float] = {}
+        self._closing: float | None = None
+        self.finished = self.replay_done = False
+        self.report_files = []
+        self._poses = 0
+        from geometry_msgs.msg import PoseStamped
+        types = EstimatePublishers.message_types()
+        for method, prefix in self.streams.items():
+            for task in itf.ESTIMATE_TOPICS:
+                topic = itf.estimate_topic(task, prefix)
+                self.create_subscription(types[task], topic, lambda m, me=method, t=task: self._on_estimate(me, t, m),
+                                         topic_qos(topic, self.evaluation))
+        self.create_subscription(PoseStamped, itf.TOPIC_POSE, self._on_pose, topic_qos(itf.TOPIC_POSE, self.evaluation))
+        self.create_subscription(String, itf.TOPIC_SCENE, self._on_scene, qos(itf.LATCHED))
+        self.create_subscription(String, itf.TOPIC_REPLAY_EVENTS, self._on_event, qos(itf.EVENTS))
+        self.create_subscription(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, self._on_diagnostics, qos(itf.DIAGNOSTICS))
+        self.pub_progress = self.create_publisher(String, itf.TOPIC_EVAL_PROGRESS, qos(itf.EVENTS))
+        self.create_timer(1.0, self._report_progress)
+        self.create_timer(0.25, self._maybe_finish)
+
+    def _on_estimate(self, method: str, task: str, msg) -> None:
+        status = self.live.add_estimate(method, task, stamp_ns(msg.header), estimate_from_msg(task, msg))
+        if status == "new_frame":
+            self.diag.count("seen")
+        if status == "duplicate":
+            return self.diag.fault("duplicate_estimates", f"duplicate {method} {task} estimate ignored")
+        self.diag.count(f"{method}/{task}")
+        if status == "complete":
+            self.diag.count("processed")
+            self._send_progress()
+
+    def _on_pose(self, msg) -> None:
+        p, q = msg.pose.position, msg.pose.orientation
+        self.live.add_pose(stamp_ns(msg.header), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+        self._poses += 1
+        if self._poses % 50 == 0 or (self.live.bags and self.live.bag_done(self.live.bags[-1])):
+            self._send_progress()  # the replay holds poses back while we lag (flow control)
+
+    def _on_scene(self, msg: String) -> None:
+        try:
+            self.live.set_scene(json.loads(msg.data))
+        except ValueError:
+            self.diag.fault("bad_scene", "ignoring a /scene that is not JSON")
+
+    def _on_event(self, msg: String) -> None:
+        from ..config.radar_config import RadarConfig
+        try:
+            ev = json.loads(msg.data)
+            if ev["event"] == "bag_start":
+                self.live.start_bag(ev["index"], ev["path"], ev["frames"], scene=ev.get("scene"),
+                                    config=RadarConfig.from_json(ev["config"]) if ev.get("config") else None)
+            elif ev["event"] == "bag_end":
+                self.live.end_bag(ev["index"], ev["frames"], ev.get("poses"))
+            elif ev["event"] == "done":
+                self.replay_done = True
+        except (ValueError, KeyError, TypeError) as exc:
+            return self.diag.fault("bad_events", f"ignoring a malformed /replay/events message: {exc}")
+        self._send_progress()
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            name = status.name.rsplit("/", 1)[-1]
+            if name != self.get_name() and status.name.startswith("radar_repr_ros/"):
+                self.stages[name] = {kv.key: int(kv.value) for kv in status.values if kv.value.lstrip("-").isdigit()}
+                self._stage_seen[name] = time.monotonic()
+
+    def _send_progress(self) -> None:
+        bag = self.live.bags[-1] if self.live.bags else None
+        ready = all(self.count_publishers(itf.estimate_topic(t, p)) > 0
+                    for p in self.streams.values() for t in itf.ESTIMATE_TOPICS)
+        self.pub_progress.publish(String(data=json.dumps({
+            "ready": ready, "bag": bag.index if bag else -1, "complete": bag.complete if bag else 0,
+            "poses": len(bag.poses) if bag else 0,
+            "done": bool(bag and self.live.bag_done(bag))})))
+        if self.replay_done and self._closing is None and all(self.live.bag_done(b) for b in self.live.bags):
+            self._closing = time.monotonic()  # finish once every stage has sent fresh counters
+
+    def _maybe_finish(self) -> None:
+        if self._closing is None or self.finished:
+            return
+        fresh = all(t > self._closing for t in self._stage_seen.values())
+        if fresh or time.monotonic() - self._closing > 3.0:
+            self.finish(partial=False)
+
+    def _report_progress(self) -> None:
+        self._send_progress()
+        for method, row in self.live.results().items():
+            for task, st in row.items():
+                self.diag.extra[f"{method}/{task}"] = f"n={st.count} rmse={st.rmse:.4g} median={st.median:.4g} iqr={st.iqr:.4g}"
+
+    def stage_counts(self) -> dict[str, dict[str, int]]:
+        stages = {name: {k: c.get(k, 0) for k in ("seen", "processed")} | {"dropped": c.get("seen", 0) - c.get("processed", 0)}
+                  | {k: v for k, v in c.items() if k not in ("seen", "processed", "published")}
+                  for name, c in sorted(self.stages.items())}
+        replay = self.stages.get("replay_node", {})
+        stages.setdefault("replay_node", {})["published"] = replay.get("published", 0)
+        stages[self.get_name()] = self.diag.counters.summary()
+        return stages
+
+    def on_interrupt(self) -> None:
+        self.finish(partial=True)
+
+    def finish(self, partial: bool) -> None:
+        """Write the report (once) and mark the node finished."""
+        if self.finished:
+            return
+        self.finished = True
+        self.diag.publish()
+        if self.report_dir:
+            self.report_files = self.live.write(self.report_dir, partial=partial, stages=self.stage_counts())
+            self.get_logger().info(f"{'partial ' if partial else ''}report written to {self.report_dir}")
+
+
+def main(args=None) -> int:
+    return main_loop(EvaluatorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,182 @@
+"""The whole node graph from Python: all nodes on one executor, or one process per node.
+
+This is what ``radar-repr pipeline``, ``radar-repr bench graph`` and the tests run; it stands in
+for ``ros2 launch`` (``launch/radar_pipeline.launch.py`` starts the same nodes with the same
+parameters on a Jazzy install).  :func:`node_parameters` is the single source of the per-node
+parameters of a run.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+class GraphError(ValueError):
+    """A node of the graph could not start or died (one sentence; the CLI prints it, exit 2)."""
+
+
+MODULES = {"replay_node": "ReplayNode", "dsp_node": "DspNode", "encoder_node": "EncoderNode",
+           "task_node": "TaskNode", "baseline_node": "BaselineNode", "evaluator_node": "EvaluatorNode"}
+
+
+@dataclass
+class GraphSpec:
+    """What to run: bags, model (None: classical row only), weights, rate, evaluation mode."""
+
+    bags: Sequence[str]
+    model: str | None = "rd"
+    encoder_weights: str = ""
+    heads_weights: str = ""
+    rate: float = 0.0
+    evaluation: bool = True
+    baseline: bool = True
+    report_dir: str = ""
+    backend: str = "auto"
+    extra: dict = field(default_factory=dict)   # node name -> extra parameters
+
+    def nodes(self) -> list[str]:
+        names = ["replay_node", "dsp_node"]
+        if self.model:
+            names += ["encoder_node", "task_node"]
+        if self.baseline:
+            names.append("baseline_node")
+        return names + ["evaluator_node"]
+
+
+def node_parameters(spec: GraphSpec) -> dict[str, dict]:
+    """``{node name: {parameter: value}}`` for a run (all declared by the nodes)."""
+    from ..tasks.estimators import LEARNED_ROWS
+    ev = bool(spec.evaluation)
+    n_subs = 1 + (1 if spec.model in ("chirp", "chirp_fft") else 0)
+    params = {
+        "replay_node": {"bags": [str(b) for b in spec.bags], "rate": float(spec.rate), "evaluation": ev,
+                        "min_subscribers": n_subs},
+        "dsp_node": {"evaluation": ev, "backend": spec.backend},
+        "encoder_node": {"evaluation": ev, "model": spec.model or "rd", "weights": spec.encoder_weights},
+        "task_node": {"evaluation": ev, "model": spec.model or "rd", "weights": spec.heads_weights},
+        "baseline_node": {"evaluation": ev},
+        "evaluator_node": {"evaluation": ev, "learned": LEARNED_ROWS[spec.model] if spec.model else "",
+                           "baseline": bool(spec.baseline), "report_dir": spec.report_dir},
+    }
+    for name, extra in spec.extra.items():
+        params.setdefault(name, {}).update(extra)
+    return {n: params[n] for n in spec.nodes()}
+
+
+def _overrides(values: dict):
+    from rclpy.parameter import Parameter
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+class InProcessGraph:
+    """Every node on one SingleThreadedExecutor in its own rclpy Context."""
+
+    def __init__(self, spec: GraphSpec, *, context=None, only: Sequence[str] | None = None) -> None:
+        import importlib
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.own_context = context is None
+        self.context = context or rclpy.Context()
+        if self.own_context:
+            rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes = {}
+        self.procs: dict[str, subprocess.Popen] = {}
+        try:
+            for name, values in node_parameters(spec).items():
+                if only is not None and name not in only:
+                    continue
+                cls = getattr(importlib.import_module(f"radar_repr_ros.nodes.{name}"), MODULES[name])
+                self.nodes[name] = cls(context=self.context, parameter_overrides=_overrides(values))
+                self.executor.add_node(self.nodes[name])
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def evaluator(self):
+        return self.nodes["evaluator_node"]
+
+    def run(self, timeout_s: float = 600.0, on_tick: Callable[[], None] | None = None, tick_s: float = 2.0) -> bool:
+        """Spin until the evaluator has written its report (True) or ``timeout_s`` (False)."""
+        start = last = time.monotonic()
+        while not self.evaluator.finished and time.monotonic() - start < timeout_s:
+            self.executor.spin_once(timeout_sec=0.05)
+            dead = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
+            if dead:
+                raise GraphError(f"node {dead[0]} exited early with status {self.procs[dead[0]].returncode}"
+                                 f" (log: {self.log_dir / (dead[0] + '.log')})")
+            if on_tick is not None and time.monotonic() - last >= tick_s:
+                last = time.monotonic()
+                on_tick()
+        return self.evaluator.finished
+
+    def close(self) -> None:
+        import rclpy
+        if self.procs:
+            self.exit_codes = stop_processes(self.procs)
+            self.procs = {}
+        for node in self.nodes.values():
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.nodes = {}
+        self.executor.shutdown(timeout_sec=1.0)
+        if self.own_context:
+            rclpy.try_shutdown(context=self.context)
+
+
+def write_params_file(params: dict[str, dict], path: Path) -> Path:
+    """A ROS 2 parameter YAML file ``{node: {ros__parameters: {...}}}``."""
+    import yaml
+    path.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in params.items()}, sort_keys=True))
+    return path
+
+
+def spawn_nodes(params: dict[str, dict], names: Sequence[str], *, env: dict | None = None,
+                log_dir: Path | None = None) -> dict[str, subprocess.Popen]:
+    """Start ``names`` as separate processes (``python -m radar_repr_ros.nodes.<name>``)."""
+    tmp = Path(tempfile.mkdtemp(prefix="radar_graph_"))
+    params_file = write_params_file(params, tmp / "params.yaml")
+    procs = {}
+    for name in names:
+        log = open((log_dir or tmp) / f"{name}.log", "w")
+        procs[name] = subprocess.Popen(
+            [sys.executable, "-m", f"radar_repr_ros.nodes.{name}", "--ros-args", "--params-file", str(params_file)],
+            stdout=log, stderr=subprocess.STDOUT, env=env or dict(os.environ))
+    return procs
+
+
+def stop_processes(procs: dict[str, subprocess.Popen], timeout_s: float = 10.0) -> dict[str, int]:
+    """SIGINT every process (the nodes' clean shutdown path), then wait; returns exit codes."""
+    import signal
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    codes = {}
+    for name, p in procs.items():
+        try:
+            codes[name] = p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes[name] = p.wait()
+    return codes
+
+
+class ProcessGraph(InProcessGraph):
+    """One process per node; the evaluator stays in this process (it reports and decides the end)."""
+
+    def __init__(self, spec: GraphSpec, *, log_dir: Path | None = None) -> None:
+        params = node_parameters(spec)
+        super().__init__(spec, only=["evaluator_node"])
+        try:
+            self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="radar_graph_"))
+            self.procs = spawn_nodes(params, [n for n in params if n != "evaluator_node"], log_dir=self.log_dir)
+        except BaseException:
+            self.close()
+            raise

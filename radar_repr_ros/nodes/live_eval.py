@@ -1,0 +1,171 @@
+"""The evaluator node's core (pure numpy, no rclpy): per-bag accumulation of estimates and MOCAP
+poses, ground truth with :func:`radar_repr_ros.tasks.ground_truth.ground_truth` at every frame
+stamp, and Table II statistics / report with the very functions ``radar-repr evaluate`` uses
+(:func:`~radar_repr_ros.tasks.evaluate.combine`, :func:`~radar_repr_ros.tasks.evaluate.write_report`),
+so the live numbers equal the offline ones on the same bag.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from ..tasks.ground_truth import TASKS
+
+
+@dataclass
+class BagSegment:
+    """What the evaluator has received of one replayed bag."""
+
+    index: int
+    path: str
+    expected_frames: int | None = None
+    expected_poses: int | None = None
+    ended: bool = False
+    scene: dict | None = None
+    config: Any = None
+    poses: list = field(default_factory=list)                  # (stamp_ns, x, y, z, qx, qy, qz, qw)
+    estimates: dict = field(default_factory=dict)              # stamp -> {(method, task): value}
+    complete: int = 0                                          # frames with every (method, task)
+
+
+class LiveEvaluation:
+    """Accumulates estimates of ``methods`` (Table II row names) for every task, per bag.
+
+    Feed it with :meth:`start_bag`, :meth:`add_pose`, :meth:`add_estimate`, :meth:`end_bag`;
+    read :meth:`complete`, :meth:`evaluations`, :meth:`results`, :meth:`write`.
+    """
+
+    def __init__(self, methods: Iterable[str], tasks: Iterable[str] = TASKS) -> None:
+        self.methods = tuple(methods)
+        self.tasks = tuple(tasks)
+        self.keys = frozenset((m, t) for m in self.methods for t in self.tasks)
+        self.bags: list[BagSegment] = []
+        self.scene: dict | None = None
+        self.config = None
+        self._pending = BagSegment(-1, "")  # what arrives after a bag is done, before the next starts
+
+    @property
+    def current(self) -> BagSegment:
+        """The bag receiving data: the last one started, or a holding area once it is done."""
+        if not self.bags:
+            self.start_bag(0, "live")
+        return self._pending if self.bag_done(self.bags[-1]) else self.bags[-1]
+
+    def start_bag(self, index: int, path: str, frames: int | None = None, *, scene: dict | None = None,
+                  config=None) -> None:
+        """A new bag (``scene`` / ``config`` as the replay announced them; default: the last seen)."""
+        self.scene = scene if scene is not None else self.scene
+        self.config = config if config is not None else self.config
+        if self.bags and self.bags[-1].index == index:
+            bag = self.bags[-1]
+        else:
+            bag = BagSegment(int(index), str(path))
+            self.bags.append(bag)
+            held, self._pending = self._pending, BagSegment(-1, "")
+            bag.poses += held.poses
+            for stamp, slot in held.estimates.items():
+                for (m, t), v in slot.items():
+                    self.add_estimate(m, t, stamp, v)
+        bag.path, bag.expected_frames, bag.scene, bag.config = str(path), frames, self.scene, self.config
+
+    def end_bag(self, index: int, frames: int, poses: int | None = None) -> None:
+        for bag in self.bags:
+            if bag.index == index:
+                bag.ended, bag.expected_frames, bag.expected_poses = True, int(frames), poses
+
+    def set_scene(self, scene: dict) -> None:
+        """A live ``/scene`` (no replay events): applies to the bag being received."""
+        self.scene = scene
+        if self.current.index >= 0 and self.current.scene is None:
+            self.current.scene = scene
+
+    def set_config(self, config) -> None:
+        self.config = config
+        if self.current.index >= 0 and self.current.config is None:
+            self.current.config = config
+
+    def add_pose(self, stamp_ns: int, position, quat_xyzw) -> None:
+        self.current.poses.append((int(stamp_ns), *map(float, position), *map(float, quat_xyzw)))
+
+    def add_estimate(self, method: str, task: str, stamp_ns: int, value: float) -> str:
+        """Record one estimate: ``"duplicate"`` (already have it for this frame, ignored),
+        ``"complete"`` (the frame now has every method and task), ``"new_frame"`` (the first
+        estimate of a frame) or ``"added"``."""
+        bag = self.current
+        new = int(stamp_ns) not in bag.estimates
+        slot = bag.estimates.setdefault(int(stamp_ns), {})
+        if (method, task) in slot:
+            return "duplicate"
+        slot[(method, task)] = float(value)
+        if (method, task) in self.keys and self.keys <= slot.keys():
+            bag.complete += 1
+            return "complete"
+        return "new_frame" if new else "added"
+
+    def bag_done(self, bag: BagSegment) -> bool:
+        """Ended, with every frame complete and every announced pose received."""
+        return (bag.ended and bag.expected_frames is not None and bag.complete >= bag.expected_frames
+                and len(bag.poses) >= (bag.expected_poses or 0))
+
+    # --- evaluation ----------------------------------------------------------------------
+    def evaluation(self, bag: BagSegment):
+        """A :class:`~radar_repr_ros.tasks.evaluate.BagEvaluation` of one bag, and the number of
+        frames excluded for a MOCAP gap; None when the bag cannot be evaluated (no task scene,
+        fewer than 2 poses or no frame)."""
+        from ..tasks.evaluate import BagEvaluation, bag_tasks
+        from ..tasks.ground_truth import ground_truth
+        tasks = bag_tasks(bag.scene)
+        if not tasks or len(bag.poses) < 2 or not bag.estimates:
+            return None, 0
+        stamps = np.array(sorted(bag.estimates), np.int64)
+        poses = np.array(sorted(bag.poses), dtype=np.float64)
+        pose_ns = np.array(sorted(p[0] for p in bag.poses), np.int64)  # exact int64, not via float
+        gt = ground_truth(pose_ns, poses[:, 1:4], poses[:, 4:8], stamps, bag.scene, bag.config)
+        estimates = {m: {t: np.array([bag.estimates[s].get((m, t), np.nan) for s in stamps.tolist()])
+                         for t in tasks} for m in self.methods}
+        ev = BagEvaluation(path=bag.path, scenario=str(bag.scene.get("name", "?")), tasks=tasks,
+                           times_s=(stamps - stamps[0]) / 1e9, truth={t: gt[t] for t in tasks},
+                           valid={t: gt[f"{t}_valid"] for t in tasks}, estimates=estimates,
+                           config=bag.config)
+        return ev, int(np.count_nonzero(~gt["pose_valid"]))
+
+    def evaluations(self) -> tuple[list, int]:
+        """Every evaluable bag's BagEvaluation, and the frames excluded for pose gaps in all."""
+        out, gaps = [], 0
+        for bag in self.bags:
+            ev, g = self.evaluation(bag)
+            if ev is not None:
+                out.append(ev)
+                gaps += g
+        return out, gaps
+
+    def results(self) -> dict:
+        from ..tasks.evaluate import combine
+        evs, _ = self.evaluations()
+        return combine(evs) if evs else {}
+
+    def write(self, out_dir: str | Path, *, partial: bool, stages: dict[str, dict[str, int]]) -> list[Path]:
+        """The ``radar-repr evaluate --out`` report (results.json, Table II text/Markdown, PNGs)
+        plus ``live.json`` (partial flag, frames seen/processed/dropped per stage, pose gaps).
+        ``results.json`` gains ``"partial"`` and ``"stages"`` keys; its other keys are unchanged."""
+        from ..tasks.evaluate import combine, write_report
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        evs, gaps = self.evaluations()
+        written = write_report(evs, combine(evs) if evs else {}, out)
+        payload = json.loads((out / "results.json").read_text(encoding="utf-8"))
+        payload.update(partial=bool(partial), stages=stages, pose_gap_frames=gaps,
+                       expected_frames={b.path: b.expected_frames for b in self.bags})
+        (out / "results.json").write_text(json.dumps(payload, indent=2, allow_nan=False), encoding="utf-8")
+        if partial:
+            for name in ("table2.txt", "table2.md"):
+                p = out / name
+                p.write_text("PARTIAL (interrupted before the end of the bag)\n\n" + p.read_text(encoding="utf-8"),
+                             encoding="utf-8")
+        (out / "live.json").write_text(json.dumps({"partial": bool(partial), "stages": stages,
+                                                   "pose_gap_frames": gaps}, indent=2), encoding="utf-8")
+        return written + [out / "live.json"]
