@@ -112,6 +112,24 @@ def test_float32_pipeline_matches_float64_and_is_batch_invariant():
         batch, CFG, backend="torch", diagonal_loading=0.0)[1])
 
 
+def test_single_stage_methods_equal_maps():
+    """rd(), ra() and capon_from_range_fft() give maps()'s numbers (the bench times them)."""
+    fast = RadarDSP(CFG)
+    batch = _batch(3, seed=41)
+    rd, ra = fast.maps(batch)
+    np.testing.assert_array_equal(fast.rd(batch), rd)
+    np.testing.assert_array_equal(fast.ra(batch), ra)
+    np.testing.assert_array_equal(fast.rd(batch[2]), rd[2])
+    y = dsp.range_fft(batch, CFG, backend="torch")  # (N, S, V, C)
+    p = fast.capon_from_range_fft(y)
+    np.testing.assert_allclose(p, dsp.capon_from_range_fft(y, CFG, backend="numpy"), rtol=1e-4)
+    np.testing.assert_allclose(p, ra, rtol=1e-5)
+    exact = RadarDSP(CFG, precision="float64")
+    np.testing.assert_array_equal(exact.rd(batch), dsp.range_doppler_map(batch, CFG))
+    np.testing.assert_array_equal(exact.capon_from_range_fft(y),
+                                  dsp.capon_from_range_fft(y, CFG))
+
+
 def test_nan_input_and_threads_restored():
     torch = pytest.importorskip("torch")
     fast = RadarDSP(CFG)

@@ -1,17 +1,35 @@
-"""``radar-repr bench dsp``: our DSP core against OpenRadar, xwr, scipy.fft and pyapril.
+"""``radar-repr bench dsp``: paired, interleaved timing of our DSP against OpenRadar, xwr,
+scipy.fft and pyapril, and against this machine's own measured limit.
 
-Everything runs in this one process on the same synthetic cubes, single-threaded: BLAS/OpenMP
-pools limited to 1 thread with threadpoolctl, scipy.fft with ``workers=1``, xwr's FFTW plans
-with one thread (its default), torch with ``torch.set_num_threads(1)`` (set here, in the
-benchmark; the library never touches torch's threads).  Each figure is the median over
-``repeats x frames`` single-frame calls (after one warm-up call), in ms per frame.
+Why paired: on a shared machine, timing each implementation in its own block gives ratios that
+swing 2-4x between runs (another process takes the core during one block and not the other).
+Here every stage's implementations are called **frame by frame, interleaved** (ours, peer 1,
+peer 2, ours, ... with a rotating order), on the same input, in one process, and each call is
+timed by **thread CPU time** (``time.thread_time``: time the core actually spent on us) and by
+wall time.  The run is split into ``--blocks`` blocks; a ratio is computed per block (median
+of that block's calls) and the table shows the **median over blocks with its spread**
+(min..max).
 
-Our RD map, Capon and RD+RA rows are timed for both backends (``ours-numpy``, ``ours-torch``,
-see :mod:`radar_repr_ros.dsp.backend`); the goals are judged on the default backend
-(``backend="auto"``: torch when importable).
+Why a limit: "x peer" only says we beat slow code.  "x limit" compares with what this machine
+can do at best, measured in the same process: the FFT throughput of MKL (torch.fft) on
+contiguous batches of exactly the stage's transform lengths, the GEMM throughput of a
+cache-resident 256x256 sgemm, and the element-wise throughput of a float32 add over one map.
+A stage's lower bound is its arithmetic at those rates:
+
+* RD: ``C*V`` range FFTs of length S + ``S*V`` Doppler FFTs of length C (``5 n log2 n`` flops);
+* Capon from the range FFT: per range bin the real V x V forward-backward Gram of the ``(V, 2C)``
+  snapshots (``2 V^2 2C``), the V x V inverse (``2 V^3``) and the quadratic form over A angles
+  (``2 V^2 A``), at the GEMM rate;
+* RA from the cube: range FFT + Capon; RD + RA: RD + Capon;
+* CA-CFAR: 11 element-wise operations per cell (summed-area table: 2; two box sums: 6; ring,
+  scale, compare: 3) at the element-wise rate.
+
+Threads: one (BLAS/OpenMP pools limited with threadpoolctl, ``torch.set_num_threads(1)``,
+scipy.fft ``workers=1``, xwr's FFTW one thread); glibc malloc tuned (``--no-malloc-tuning``
+keeps the default).  ``--json OUT`` keeps every figure, every block's medians and ratios.
 
 OpenRadar (``mmwave``) still uses ``np.complex`` (removed in numpy 1.24): the shim
-``np.complex = complex`` is set here, in the benchmark process only, before importing it.
+``np.complex = complex`` is set in this benchmark process only, before importing it.
 """
 from __future__ import annotations
 
@@ -20,6 +38,7 @@ import math
 import platform
 import statistics
 import time
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -27,10 +46,10 @@ import numpy as np
 from radar_repr_ros.config.radar_config import RadarConfig
 
 GOALS = {
-    "rd_vs_xwr": "RD map time <= xwr doppler_range + mean|.| time",
-    "capon_speedup": "Capon RA >= 8x faster than OpenRadar aoa_capon loop",
-    "rd_ra_ms": "RD + RA together <= 4 ms/frame",
-    "cfar_speedup": "2-D CA-CFAR >= 5x faster than pyapril CA_CFAR",
+    "rd_ra_limit": "RD + RA <= 3x its lower bound",
+    "capon_limit": "Capon (from the range FFT) <= 4x its lower bound",
+    "cfar_limit": "CA-CFAR <= 4x its lower bound",
+    "capon_peer": "Capon >= 8x faster than OpenRadar aoa_capon",
 }
 
 
@@ -79,80 +98,181 @@ def bench_cubes(config: RadarConfig, frames: int, seed: int = 0) -> np.ndarray:
     return out
 
 
-def _median_ms(fn: Callable[[Any], Any], inputs: list[Any], repeats: int) -> float:
-    fn(inputs[0])  # warm-up (plans, caches)
-    samples = []
-    for _ in range(repeats):
-        for item in inputs:
-            t0 = time.perf_counter()
-            fn(item)
-            samples.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(samples)
+# --- paired, interleaved timing ---------------------------------------------------------------
+
+@dataclass
+class Impl:
+    """One implementation of a stage: ``fn(inputs[k])`` for frame k."""
+
+    label: str
+    fn: Callable[[Any], Any]
+    inputs: list
+    ours: bool = False
+    cpu: list = field(default_factory=list)   # per block: list of seconds
+    wall: list = field(default_factory=list)
 
 
-def run(args) -> int:
-    from threadpoolctl import threadpool_limits
+def paired_blocks(impls: list[Impl], blocks: int, repeats: int) -> None:
+    """Call every implementation on every frame, interleaved with a rotating order, ``repeats``
+    times per block; fills ``impl.cpu`` / ``impl.wall`` (per block, seconds per call)."""
+    for im in impls:
+        im.fn(im.inputs[0])  # warm-up: plans, caches, buffers
+        im.cpu, im.wall = [[] for _ in range(blocks)], [[] for _ in range(blocks)]
+    frames = len(impls[0].inputs)
+    turn = 0
+    for b in range(blocks):
+        for _ in range(repeats):
+            for k in range(frames):
+                order = impls[turn % len(impls):] + impls[:turn % len(impls)]
+                turn += 1
+                for im in order:
+                    x = im.inputs[k]
+                    w0, c0 = time.perf_counter(), time.thread_time()
+                    im.fn(x)
+                    c1, w1 = time.thread_time(), time.perf_counter()
+                    im.cpu[b].append(c1 - c0)
+                    im.wall[b].append(w1 - w0)
 
-    from radar_repr_ros.dsp.allocator import tune_malloc
 
-    tuned = False if getattr(args, "no_malloc_tuning", False) else tune_malloc()
-    frames = int(getattr(args, "frames", 4))
-    repeats = int(getattr(args, "repeats", 20))
-    if frames < 1 or repeats < 1:
-        raise ValueError("--frames and --repeats must be >= 1")
-    from radar_repr_ros.dsp.backend import resolve_backend, torch_available
-    torch_threads = None
-    if torch_available():
-        import torch
-        torch_threads = torch.get_num_threads()
-        torch.set_num_threads(1)
+def _block_medians(samples: list[list[float]]) -> list[float]:
+    return [statistics.median(s) for s in samples]
+
+
+def _spread(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
+def summarize(impls: list[Impl], lower_bound_s: float | None) -> dict[str, Any]:
+    """Medians (ms) of ours and each peer, per-block ratios, and "x peer" / "x limit" as
+    median with min..max over blocks (CPU time; wall time kept alongside)."""
+    ours = next(im for im in impls if im.ours)
+    ours_cpu = _block_medians(ours.cpu)
+    ours_wall = _block_medians(ours.wall)
+    rows = []
+    for im in impls:
+        cpu = _block_medians(im.cpu)
+        wall = _block_medians(im.wall)
+        row: dict[str, Any] = {
+            "label": im.label, "ours": im.ours,
+            "cpu_ms": 1e3 * statistics.median([x for blk in im.cpu for x in blk]),
+            "wall_ms": 1e3 * statistics.median([x for blk in im.wall for x in blk]),
+            "cpu_ms_blocks": [1e3 * v for v in cpu], "wall_ms_blocks": [1e3 * v for v in wall],
+        }
+        if not im.ours:
+            row["x_peer"] = _spread([p / o for p, o in zip(cpu, ours_cpu)])
+            row["x_peer_wall"] = _spread([p / o for p, o in zip(wall, ours_wall)])
+        rows.append(row)
+    out: dict[str, Any] = {"rows": rows}
+    if lower_bound_s:
+        out["lower_bound_ms"] = 1e3 * lower_bound_s
+        out["x_limit"] = _spread([o / lower_bound_s for o in ours_cpu])
+    return out
+
+
+# --- this machine's limits ------------------------------------------------------------------------
+
+def fft_flops(n: int, batch: int) -> float:
+    """Conventional complex FFT flop count ``5 n log2 n`` per transform."""
+    return 5.0 * n * math.log2(n) * batch
+
+
+def measure_limits(config: RadarConfig, blocks: int) -> dict[str, Any]:
+    """FFT (MKL via torch, else scipy), GEMM (sgemm 256^3) and element-wise (float32 add over
+    one map) throughput, best block median of ``blocks`` blocks, in this process."""
+    import scipy.fft as sfft
+    c, v, s = config.cube_shape
+    rng = np.random.default_rng(1)
+    a_r = (rng.standard_normal((c * v, s)) + 1j * rng.standard_normal((c * v, s))).astype(np.complex64)
+    a_d = (rng.standard_normal((s * v, c)) + 1j * rng.standard_normal((s * v, c))).astype(np.complex64)
+    g = rng.standard_normal((256, 256)).astype(np.float32)
+    m1 = rng.standard_normal((s, c)).astype(np.float32)
+    m2 = rng.standard_normal((s, c)).astype(np.float32)
+    m3 = np.empty_like(m1)
+    fns: dict[str, tuple[Callable[[], Any], float]] = {}
     try:
-        with threadpool_limits(limits=1):
-            results = _run(frames, repeats, resolve_backend("auto"))
-    finally:
-        if torch_threads is not None:
-            torch.set_num_threads(torch_threads)
-    results["malloc_tuned"] = tuned
-    results["notes"]["malloc"] = (
-        "glibc mmap/trim thresholds raised for the whole process (all implementations)"
-        if tuned else "default glibc malloc: large temporaries page-fault in on every call")
-    _print_table(results)
-    out = getattr(args, "json", None)
-    if out:
-        with open(out, "w", encoding="utf-8") as fh:
-            json.dump(results, fh, indent=2, sort_keys=True)
-        print(f"wrote {out}")
-    return 0
+        import torch
+        tr, td, tg = torch.from_numpy(a_r), torch.from_numpy(a_d), torch.from_numpy(g)
+        fns["fft_range_torch"] = (lambda: torch.fft.fft(tr, dim=-1), fft_flops(s, c * v))
+        fns["fft_doppler_torch"] = (lambda: torch.fft.fft(td, dim=-1), fft_flops(c, s * v))
+        fns["gemm_torch"] = (lambda: torch.mm(tg, tg), 2.0 * 256 ** 3)
+    except ImportError:  # pragma: no cover - torch is a core dependency
+        pass
+    fns["fft_range_scipy"] = (lambda: sfft.fft(a_r, axis=-1, workers=1), fft_flops(s, c * v))
+    fns["fft_doppler_scipy"] = (lambda: sfft.fft(a_d, axis=-1, workers=1), fft_flops(c, s * v))
+    fns["gemm_numpy"] = (lambda: g @ g, 2.0 * 256 ** 3)
+    fns["elementwise"] = (lambda: np.add(m1, m2, out=m3), float(s * c))
+    rates: dict[str, list[float]] = {k: [] for k in fns}
+    for fn, _ in fns.values():
+        fn()
+    for _ in range(blocks):
+        for key, (fn, work) in fns.items():
+            ts = []
+            for _ in range(15):
+                t0 = time.thread_time()
+                fn()
+                ts.append(time.thread_time() - t0)
+            rates[key].append(work / max(statistics.median(ts), 1e-9))
+    best = {k: max(v) for k, v in rates.items()}
+
+    def pick(prefix: str) -> tuple[float, str]:
+        cands = {k: r for k, r in best.items() if k.startswith(prefix)}
+        key = max(cands, key=cands.get)
+        return cands[key], key.rsplit("_", 1)[-1]
+
+    fft_r, fft_r_by = pick("fft_range")
+    fft_d, fft_d_by = pick("fft_doppler")
+    gemm, gemm_by = pick("gemm")
+    return {
+        "fft_range_gflops": fft_r / 1e9, "fft_range_by": fft_r_by,
+        "fft_doppler_gflops": fft_d / 1e9, "fft_doppler_by": fft_d_by,
+        "gemm_gflops": gemm / 1e9, "gemm_by": gemm_by,
+        "elementwise_gops": best["elementwise"] / 1e9,
+        "all_gflops_blocks": {k: [r / 1e9 for r in v] for k, v in rates.items()},
+    }
 
 
-def _run(frames: int, repeats: int, default_backend: str) -> dict[str, Any]:
-    import scipy
+def lower_bounds(config: RadarConfig, lim: dict[str, Any]) -> dict[str, float]:
+    """Seconds per frame of each stage at the measured rates (module docstring)."""
+    c, v, s = config.cube_shape
+    a = config.num_angle_bins
+    t_range = fft_flops(s, c * v) / (lim["fft_range_gflops"] * 1e9)
+    t_dopp = fft_flops(c, s * v) / (lim["fft_doppler_gflops"] * 1e9)
+    capon_flops = s * (2 * v * v * 2 * c + 2 * v ** 3 + 2 * v * v * a)
+    t_capon = capon_flops / (lim["gemm_gflops"] * 1e9)
+    t_cfar = 11.0 * s * c / (lim["elementwise_gops"] * 1e9)
+    return {"rd": t_range + t_dopp, "capon": t_capon, "ra": t_range + t_capon,
+            "rd_ra": t_range + t_dopp + t_capon, "cfar": t_cfar}
+
+
+# --- the stages ---------------------------------------------------------------------------------
+
+def _import_openradar(notes: dict[str, str]):
+    try:
+        if not hasattr(np, "complex"):
+            np.complex = complex  # OpenRadar shim, this benchmark process only
+        import mmwave.dsp  # noqa: F401
+        return mmwave
+    except Exception as exc:  # pragma: no cover
+        notes["openradar"] = f"OpenRadar unavailable: {exc}"
+        return None
+
+
+def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
+                 ) -> dict[str, tuple[str, list[Impl], int]]:
+    """stage key -> (title, implementations (ours first), repeat divisor for slow peers)."""
     import scipy.fft as sfft
 
     from radar_repr_ros import dsp
-    from radar_repr_ros.dsp.backend import torch_available
-    from radar_repr_ros.dsp.capon import capon_from_range_fft
+    from radar_repr_ros.dsp import RadarDSP
 
-    config = RadarConfig()
-    cubes = bench_cubes(config, frames)
-    cube_list = list(cubes)
     c, nv, s = config.cube_shape
-    times: dict[str, float | None] = {}
-    notes: dict[str, str] = {}
+    cube_list = list(cubes)
+    ours = RadarDSP(config)  # the object every entry point uses (default options)
+    rfft_list = [dsp.range_fft(x, config, backend="numpy") for x in cube_list]  # (S, V, C)
+    stages: dict[str, tuple[str, list[Impl], int]] = {}
 
-    backends = ["numpy"] + (["torch"] if torch_available() else [])
-    if "torch" not in backends:
-        notes["torch"] = "torch unavailable: ours-torch rows skipped"
-
-    def ours(key: str, fn: Callable[[str], Callable[[Any], Any]], inputs: list[Any]) -> None:
-        """Time ``fn(backend)`` for each backend; ``key`` = the default backend's figure."""
-        for be in ("numpy", "torch"):
-            times[f"{key}_{be}"] = (_median_ms(fn(be), inputs, repeats) if be in backends
-                                    else None)
-        times[key] = times[f"{key}_{default_backend}"]
-
-    # --- RD map ----------------------------------------------------------------------------
-    ours("rd_ours", lambda be: lambda x: dsp.range_doppler_map(x, config, backend=be), cube_list)
+    # RD map
+    rd_impls = [Impl(f"ours ({ours.backend}, RadarDSP.rd)", ours.rd, cube_list, ours=True)]
     w_r = np.hanning(s).astype(np.float32)
     w_d = np.hanning(c).astype(np.float32)
     w2 = (w_d[:, None, None] * w_r[None, None, :]).astype(np.float32)
@@ -161,8 +281,7 @@ def _run(frames: int, repeats: int, default_backend: str) -> dict[str, Any]:
         spec = sfft.fftn(x * w2, axes=(0, 2), workers=1, overwrite_x=True)
         return np.abs(sfft.fftshift(spec, axes=0)).mean(axis=1).T
 
-    times["rd_scipy"] = _median_ms(rd_scipy, cube_list, repeats)
-
+    rd_impls.append(Impl("scipy.fft fftn + mean|.|", rd_scipy, cube_list))
     try:
         import xwr.rsp.numpy as xrsp
         rsp = xrsp.AWR1642Boost(window=True)
@@ -171,11 +290,9 @@ def _run(frames: int, repeats: int, default_backend: str) -> dict[str, Any]:
             rd = rsp.doppler_range(x.reshape(1, c, config.num_tx, config.num_rx, s))
             return np.abs(rd).mean(axis=(2, 3))[0].T
 
-        times["rd_xwr"] = _median_ms(rd_xwr, cube_list, repeats)
+        rd_impls.append(Impl("xwr doppler_range + mean|.|", rd_xwr, cube_list))
     except Exception as exc:  # pragma: no cover - peer missing
-        times["rd_xwr"] = None
         notes["xwr"] = f"xwr unavailable: {exc}"
-
     mm = _import_openradar(notes)
     if mm is not None:
         from mmwave.dsp.doppler_processing import doppler_processing
@@ -189,18 +306,17 @@ def _run(frames: int, repeats: int, default_backend: str) -> dict[str, Any]:
                 window_type_2d=Window.HANNING, accumulate=False)
             return np.abs(np.fft.fftshift(aoa_in, axes=2)).mean(axis=1)
 
-        times["rd_openradar"] = _median_ms(rd_openradar, cube_list, repeats)
-    else:
-        times["rd_openradar"] = None
+        rd_impls.append(Impl("OpenRadar range + doppler_processing", rd_openradar, cube_list))
+    stages["rd"] = ("RD map", rd_impls, 1)
 
-    # --- Capon RA ------------------------------------------------------------------------------
-    rfft_list = [dsp.range_fft(x, config, backend="numpy") for x in cube_list]  # (S, V, C)
-    ours("capon_ours", lambda be: lambda y: capon_from_range_fft(y, config, backend=be),
-         rfft_list)
-    ours("ra_ours_from_cube", lambda be: lambda x: dsp.range_azimuth_map(x, config, backend=be),
-         cube_list)
+    # Capon from the range FFT, RA from the cube
+    capon_impls = [Impl("ours (RadarDSP.capon_from_range_fft)", ours.capon_from_range_fft,
+                        rfft_list, ours=True)]
+    ra_impls = [Impl("ours (RadarDSP.ra)", ours.ra, cube_list, ours=True)]
     if mm is not None:
         from mmwave.dsp import angle_estimation as ae
+        from mmwave.dsp.range_processing import range_processing
+        from mmwave.dsp.utils import Window
         _, steer = ae.gen_steering_vec(90, 180.0 / config.num_angle_bins, nv)
         steer = steer[:config.num_angle_bins]  # grid -90 deg + j*180/128 deg == angle_bins_rad
 
@@ -210,141 +326,165 @@ def _run(frames: int, repeats: int, default_backend: str) -> dict[str, Any]:
                 out[k], _ = ae.aoa_capon(y[k], steer, magnitude=True)
             return out
 
-        times["capon_openradar"] = _median_ms(capon_openradar, rfft_list,
-                                              max(3, repeats // 4))
-        notes["capon_openradar"] = f"median over {max(3, repeats // 4)} x {frames} calls"
-    else:
-        times["capon_openradar"] = None
+        def ra_openradar(x):
+            rc = range_processing(x, window_type_1d=Window.HANNING)  # (C, V, S)
+            return capon_openradar(np.ascontiguousarray(rc.transpose(2, 1, 0)))
 
-    # --- RD + RA -------------------------------------------------------------------------------
-    ours("rd_ra_ours",
-         lambda be: lambda x: dsp.range_doppler_azimuth_maps(x, config, backend=be), cube_list)
+        capon_impls.append(Impl("OpenRadar aoa_capon x 256 bins", capon_openradar, rfft_list))
+        ra_impls.append(Impl("OpenRadar range_processing + aoa_capon", ra_openradar, cube_list))
+    stages["capon"] = ("Capon RA from range FFT", capon_impls, 4)
+    stages["ra"] = ("RA map from cube", ra_impls, 4)
 
-    # --- CA-CFAR -----------------------------------------------------------------------------
+    # RD + RA (shared range FFT)
+    both = [Impl("ours (RadarDSP.maps)", ours.maps, cube_list, ours=True),
+            Impl("ours, separate RD and RA calls", lambda x: (ours.rd(x), ours.ra(x)), cube_list)]
+    if mm is not None and "xwr" not in notes:
+        both.append(Impl("xwr RD + OpenRadar Capon", lambda x: (rd_xwr(x), ra_openradar(x)),
+                         cube_list))
+    stages["rd_ra"] = ("RD + RA", both, 4)
+
+    # CA-CFAR
     rd_maps = [dsp.range_doppler_map(x, config) for x in cube_list]
     power_maps = [m.astype(np.float32) ** 2 for m in rd_maps]
     guard, train, pfa = (2, 2), (4, 4), 1e-4
-    times["cfar_ours"] = _median_ms(
-        lambda p: dsp.ca_cfar_2d(p, guard=guard, train=train, pfa=pfa), power_maps, repeats)
+    cfar = [Impl("ours (ca_cfar_2d)",
+                 lambda p: dsp.ca_cfar_2d(p, guard=guard, train=train, pfa=pfa), power_maps,
+                 ours=True)]
     try:
         from pyapril.caCfar import CA_CFAR
         # win_param = [est. window width, height, guard width, height] (half sizes)
         cfar_pa = CA_CFAR([guard[1] + train[1], guard[0] + train[0], guard[1], guard[0]],
                           10 * math.log10(5.0), (s, c))
-        times["cfar_pyapril"] = _median_ms(cfar_pa, rd_maps, repeats)
+        cfar.append(Impl("pyapril CA_CFAR", cfar_pa, rd_maps))
     except Exception as exc:  # pragma: no cover
-        times["cfar_pyapril"] = None
         notes["pyapril"] = f"pyapril unavailable: {exc}"
     try:
         import xwr.rsp.numpy as xrsp
         cfar_x = xrsp.CACFAR(guard=guard, train=train, snr_thresh=5.0, discard_range=(0, 0))
-        times["cfar_xwr"] = _median_ms(lambda m: cfar_x(m.T[None]), rd_maps, repeats)
+        cfar.append(Impl("xwr CACFAR", lambda m: cfar_x(m.T[None]), rd_maps))
     except Exception as exc:  # pragma: no cover
-        times["cfar_xwr"] = None
         notes["xwr_cfar"] = f"xwr CACFAR unavailable: {str(exc).splitlines()[0]}"
+    stages["cfar"] = ("CA-CFAR", cfar, 1)
+    return stages
 
-    def ratio(a, b):
-        ta, tb = times.get(a), times.get(b)
-        return None if not ta or not tb else tb / ta
 
-    pairs = {
-        "rd_vs_openradar": ("rd_ours", "rd_openradar"),
-        "rd_vs_xwr": ("rd_ours", "rd_xwr"),
-        "rd_vs_scipy": ("rd_ours", "rd_scipy"),
-        "capon_vs_openradar": ("capon_ours", "capon_openradar"),
-        "ra_from_cube_vs_openradar_capon": ("ra_ours_from_cube", "capon_openradar"),
-    }
-    speedups = {}
-    for name, (a, b) in pairs.items():
-        speedups[name] = ratio(a, b)  # default backend
-        for be in ("numpy", "torch"):
-            speedups[f"{name}_{be}"] = ratio(f"{a}_{be}", b)
-    speedups["cfar_vs_pyapril"] = ratio("cfar_ours", "cfar_pyapril")
-    speedups["cfar_vs_xwr"] = ratio("cfar_ours", "cfar_xwr")
+def run(args) -> int:
+    from threadpoolctl import threadpool_limits
+
+    from radar_repr_ros.dsp.allocator import tune_malloc
+
+    tuned = False if getattr(args, "no_malloc_tuning", False) else tune_malloc()
+    frames = int(getattr(args, "frames", 4))
+    repeats = int(getattr(args, "repeats", 8))
+    blocks = int(getattr(args, "blocks", 5) or 5)
+    if frames < 1 or repeats < 1 or blocks < 3:
+        raise ValueError("--frames and --repeats must be >= 1 and --blocks >= 3")
+    from radar_repr_ros.dsp.backend import torch_available
+    torch_threads = None
+    if torch_available():
+        import torch
+        torch_threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+    try:
+        with threadpool_limits(limits=1):
+            results = _run(frames, repeats, blocks)
+    finally:
+        if torch_threads is not None:
+            torch.set_num_threads(torch_threads)
+    results["malloc_tuned"] = tuned
+    _print_table(results)
+    out = getattr(args, "json", None)
+    if out:
+        with open(out, "w", encoding="utf-8") as fh:
+            json.dump(results, fh, indent=2, sort_keys=True)
+        print(f"wrote {out}")
+    return 0
+
+
+def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
+    import scipy
+
+    config = RadarConfig()
+    cubes = bench_cubes(config, frames)
+    notes: dict[str, str] = {}
+    limits = measure_limits(config, blocks)
+    bounds = lower_bounds(config, limits)
+    stages = build_stages(config, cubes, notes)
+    out_stages = {}
+    for key, (title, impls, slow) in stages.items():
+        paired_blocks(impls, blocks, max(1, repeats // slow))
+        out_stages[key] = {"title": title, **summarize(impls, bounds.get(key))}
+    limits_after = measure_limits(config, blocks)  # did the machine change under us?
     goals = {
-        "rd_vs_xwr": _goal(speedups["rd_vs_xwr"], 1.0),
-        "capon_speedup": _goal(speedups["capon_vs_openradar"], 8.0),
-        "rd_ra_ms": None if times["rd_ra_ours"] is None else bool(times["rd_ra_ours"] <= 4.0),
-        "cfar_speedup": _goal(speedups["cfar_vs_pyapril"], 5.0),
+        "rd_ra_limit": _goal_le(out_stages["rd_ra"].get("x_limit"), 3.0),
+        "capon_limit": _goal_le(out_stages["capon"].get("x_limit"), 4.0),
+        "cfar_limit": _goal_le(out_stages["cfar"].get("x_limit"), 4.0),
+        "capon_peer": _goal_peer(out_stages["capon"], "OpenRadar", 8.0),
     }
     versions = f"numpy {np.__version__} scipy {scipy.__version__}"
-    if "torch" in backends:
+    try:
         import torch
         versions += f" torch {torch.__version__}"
+    except ImportError:  # pragma: no cover
+        pass
     return {
-        "frames": frames, "repeats": repeats, "cube_shape": list(config.cube_shape),
-        "threads": "1 (threadpoolctl BLAS/OpenMP limit, scipy.fft workers=1, FFTW 1 thread, "
-                   "torch.set_num_threads(1))",
-        "default_backend": default_backend, "backends": backends,
+        "frames": frames, "repeats": repeats, "blocks": blocks,
+        "cube_shape": list(config.cube_shape),
+        "timing": "paired: implementations interleaved call by call (rotating order) on the "
+                  "same frames; thread CPU time; ratios per block, median [min..max] over blocks",
+        "threads": "1 (threadpoolctl BLAS/OpenMP limit, torch.set_num_threads(1), scipy.fft "
+                   "workers=1, FFTW 1 thread)",
         "machine": f"{platform.machine()} {platform.processor() or ''} python "
                    f"{platform.python_version()} {versions}",
-        "ms_per_frame": times, "speedup": speedups, "goals": goals,
-        "goal_text": GOALS, "notes": notes,
+        "limits": limits, "limits_after": limits_after,
+        "lower_bounds_ms": {k: 1e3 * v for k, v in bounds.items()},
+        "stages": out_stages, "goals": goals, "goal_text": GOALS, "notes": notes,
     }
 
 
-def _goal(value: float | None, target: float) -> bool | None:
-    return None if value is None else bool(value >= target)
+def _goal_le(spread: dict | None, target: float) -> bool | None:
+    return None if not spread else bool(spread["median"] <= target)
 
 
-def _import_openradar(notes: dict[str, str]):
-    try:
-        if not hasattr(np, "complex"):
-            np.complex = complex  # OpenRadar shim, this benchmark process only
-        import mmwave.dsp  # noqa: F401
-        return mmwave
-    except Exception as exc:  # pragma: no cover
-        notes["openradar"] = f"OpenRadar unavailable: {exc}"
-        return None
+def _goal_peer(stage: dict, peer: str, target: float) -> bool | None:
+    for row in stage["rows"]:
+        if peer in row["label"] and "x_peer" in row:
+            return bool(row["x_peer"]["median"] >= target)
+    return None
 
 
-def _fmt(v: float | None, spec: str = "8.3f") -> str:
-    return " " * 6 + "n/a" if v is None else format(v, spec)
+def _fmt_spread(sp: dict | None) -> str:
+    if not sp:
+        return ""
+    return f"{sp['median']:.2f}x [{sp['min']:.2f}-{sp['max']:.2f}]"
 
 
 def _print_table(r: dict[str, Any]) -> None:
-    t, sp = r["ms_per_frame"], r["speedup"]
-    default = r.get("default_backend", "numpy")
-    print(f"radar-repr bench dsp: {r['frames']} frame(s) x {r['repeats']} repeats, cube "
-          f"{tuple(r['cube_shape'])} complex64, threads {r['threads']}")
+    lim = r["limits"]
+    print(f"radar-repr bench dsp: {r['frames']} frame(s) x {r['repeats']} repeats x "
+          f"{r['blocks']} blocks, cube {tuple(r['cube_shape'])} complex64, threads {r['threads']}")
     print(f"  {r['machine']}")
-    print(f"  default backend (goals): ours-{default}")
-    # (stage, implementation, time key, speedup key or None); peer rows show how much faster
-    # ours-numpy and ours-torch are than that peer.
-    rows = [
-        ("RD map", "ours-numpy (blocked 2-D scipy.fft)", "rd_ours_numpy", None),
-        ("", "ours-torch (MKL FFT, strided Doppler)", "rd_ours_torch", None),
-        ("", "xwr doppler_range + mean|.|", "rd_xwr", "rd_vs_xwr"),
-        ("", "scipy.fft fftn + mean|.|", "rd_scipy", "rd_vs_scipy"),
-        ("", "OpenRadar range+doppler", "rd_openradar", "rd_vs_openradar"),
-        ("Capon RA", "ours-numpy, from range FFT", "capon_ours_numpy", None),
-        ("", "ours-torch, from range FFT", "capon_ours_torch", None),
-        ("", "OpenRadar aoa_capon x 256 bins", "capon_openradar", "capon_vs_openradar"),
-        ("", "ours-numpy, from cube (incl. range FFT)", "ra_ours_from_cube_numpy", None),
-        ("", "ours-torch, from cube (incl. range FFT)", "ra_ours_from_cube_torch", None),
-        ("", "OpenRadar aoa_capon (vs ours from cube)", "capon_openradar",
-         "ra_from_cube_vs_openradar_capon"),
-        ("RD + RA", "ours-numpy, shared range FFT", "rd_ra_ours_numpy", None),
-        ("", "ours-torch, shared range FFT", "rd_ra_ours_torch", None),
-        ("CA-CFAR", "ours (box sums, numpy)", "cfar_ours", None),
-        ("", "pyapril CA_CFAR", "cfar_pyapril", "cfar_vs_pyapril"),
-        ("", "xwr CACFAR", "cfar_xwr", "cfar_vs_xwr"),
-    ]
-
-    def fx(v: float | None) -> str:
-        return "n/a" if v is None else f"{v:.2f}x"
-
-    print(f"  {'stage':<10}{'implementation':<42}{'ms/frame':>10}{'numpy faster':>14}"
-          f"{'torch faster':>14}")
-    for stage, name, key, skey in rows:
-        if skey is None:
-            a = b = ""
-        elif skey.startswith("cfar"):
-            a, b = fx(sp.get(skey)), ""
-        else:
-            a, b = fx(sp.get(f"{skey}_numpy")), fx(sp.get(f"{skey}_torch"))
-        print(f"  {stage:<10}{name:<42}{_fmt(t.get(key)):>10}{a:>14}{b:>14}")
-    print(f"  goals (ours-{default}):")
+    print(f"  timing: {r['timing']}")
+    print(f"  measured limits: FFT {lim['fft_range_gflops']:.1f} GFLOP/s (n=256, "
+          f"{lim['fft_range_by']}), {lim['fft_doppler_gflops']:.1f} GFLOP/s (n=128, "
+          f"{lim['fft_doppler_by']}), GEMM {lim['gemm_gflops']:.1f} GFLOP/s ({lim['gemm_by']}), "
+          f"element-wise {lim['elementwise_gops']:.2f} Gop/s; after the run: FFT "
+          f"{r['limits_after']['fft_range_gflops']:.1f}, GEMM "
+          f"{r['limits_after']['gemm_gflops']:.1f}")
+    print(f"  {'stage':<24}{'implementation':<40}{'CPU ms':>8}{'wall ms':>9}"
+          f"{'x peer [spread]':>22}{'bound ms':>10}{'x limit [spread]':>22}")
+    for st in r["stages"].values():
+        first = True
+        for row in st["rows"]:
+            stage = st["title"] if first else ""
+            peer = _fmt_spread(row.get("x_peer")) if not row["ours"] else ""
+            bound = f"{st['lower_bound_ms']:.3f}" if row["ours"] and "lower_bound_ms" in st else ""
+            xl = _fmt_spread(st.get("x_limit")) if row["ours"] else ""
+            print(f"  {stage:<24}{row['label'][:39]:<40}{row['cpu_ms']:>8.3f}"
+                  f"{row['wall_ms']:>9.3f}{peer:>22}{bound:>10}{xl:>22}")
+            first = False
+    print("  x peer = peer CPU time / ours (>1: ours faster); x limit = ours / lower bound")
+    print("  goals:")
     for key, text in r["goal_text"].items():
         ok = r["goals"].get(key)
         word = "n/a " if ok is None else ("PASS" if ok else "MISS")

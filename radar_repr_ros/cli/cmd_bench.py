@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 
 TARGETS = {"dsp": "radar_repr_ros.bench.dsp_bench", "sim": "radar_repr_ros.bench.sim_bench"}
+TARGETS["encoder"] = "radar_repr_ros.models.bench"  # learned encoders, batch 1, 1 thread
 
 
 def add_parser(subparsers) -> None:
@@ -17,8 +18,11 @@ def add_parser(subparsers) -> None:
                     "OpenRadar, xwr, scipy.fft, pyapril) or 'sim' (the simulator).")
     p.add_argument("target", choices=sorted(TARGETS), help="what to benchmark")
     p.add_argument("--frames", type=int, default=4, help="distinct cubes per figure (default 4)")
-    p.add_argument("--repeats", type=int, default=20,
-                   help="runs over the cubes per figure; figures are medians (default 20)")
+    p.add_argument("--repeats", type=int, default=None,
+                   help="runs over the cubes per block/figure; figures are medians "
+                        "(default: dsp 8 per block, sim 20)")
+    p.add_argument("--blocks", type=int, default=5,
+                   help="dsp: interleaved blocks; ratios are medians over blocks (default 5, >= 3)")
     p.add_argument("--no-malloc-tuning", action="store_true",
                    help="keep glibc's default malloc thresholds (see radar_repr_ros.dsp.allocator)")
     p.add_argument("--json", metavar="OUT", default=None, help="also write the figures as JSON")
@@ -27,6 +31,8 @@ def add_parser(subparsers) -> None:
 
 def _run(args) -> int:
     module_name = TARGETS[args.target]
+    if args.repeats is None:
+        args.repeats = 8 if args.target == "dsp" else 20
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:

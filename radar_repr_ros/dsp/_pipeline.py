@@ -70,6 +70,7 @@ class TorchMapsPipeline:
         self.mag = np.empty((v, s, c), dtype=np.float32)
         # batch buffers, grown on demand
         self.gram = torch.empty((0, 4 * v * v), dtype=torch.float32)
+        self.ykcv = torch.empty((0, c, v), dtype=torch.complex64)
         # M (B, (2V)^2) -> Re(Q^H R Q) (B, V^2): the folded upper-triangle map, unfolded onto
         # both symmetric entries (half each) so that the GEMM reads M as stored.
         k_upper, upper = _gram16_map(v, c, True)
@@ -87,39 +88,85 @@ class TorchMapsPipeline:
         if self.gram.shape[0] < n * s:
             self.gram = self.torch.empty((n * s, self.gram.shape[1]), dtype=self.torch.float32)
 
-    def run(self, x: np.ndarray, rd_out: np.ndarray) -> np.ndarray:
-        """``x`` complex64 ``(N, C, V, S)`` (validated); writes the RD maps into ``rd_out``
-        ``(N, S, C)`` float32 and returns the Capon power ``(N, S, A)`` float32."""
-        from radar_repr_ros.dsp.capon import _capon_power
+    def _range_fft(self, xi: np.ndarray):
+        """Windowed range FFT of one cube (C, V, S) -> torch (C, V, S) (MKL, new tensor)."""
         torch = self.torch
+        if xi.flags.writeable and all(st >= 0 for st in xi.strides):
+            torch.mul(torch.from_numpy(xi), self.wr, out=self.bw)
+        else:  # torch cannot wrap read-only (bag buffer) or negatively strided arrays
+            np.multiply(xi, self.wr_np, out=self.bw_np)
+        return torch.fft.fft(self.bw, dim=-1)
+
+    def _rd(self, y, out: np.ndarray) -> None:
+        """RD map (S, C) of one range FFT (C, V, S) into ``out``: Doppler window (with fftshift
+        and 1/V), FFT along chirps, sum of |.| over antennas."""
+        c, v, s = self.shape
+        self.torch.mul(y, self.wd, out=self.bd)
+        z = self.torch.fft.fft(self.bd.view(c, v * s), dim=0)
+        # MKL writes the strided transform chirp-innermost: z.T is (V*S, C) contiguous, i.e.
+        # (V, S, C), so |.| and the sum over V are contiguous passes that land in the RD
+        # layout (S, C) directly.
+        zt = z.T
+        if not zt.is_contiguous():  # pragma: no cover - other torch versions
+            zt = zt.contiguous()
+        np.abs(zt.numpy().reshape(v, s, c), out=self.mag)
+        np.sum(self.mag, axis=0, out=out)
+
+    def _gram_cvs(self, y, out) -> None:
+        """16x16 float32 Gram of every range bin of one range FFT (C, V, S) into ``out``
+        (S, 2V, 2V): one blocked 2-D transpose to (S, C*V), then one bmm."""
+        c, v, s = self.shape
+        self.ysc.copy_(y.view(c * v, s).T)
+        f = self.torch.view_as_real(self.ysc).view(s, c, 2 * v)
+        self.torch.bmm(f.mT, f, out=out)
+
+    def _power(self, gram, lead: tuple) -> np.ndarray:
+        """Capon power (*lead, A) float32 from the Gram matrices (B, (2V)^2) float32."""
+        from radar_repr_ros.dsp.capon import _capon_power
+        v = self.shape[1]
+        b = gram.shape[0]
+        cov = self.torch.mm(gram, self.kmap_t).numpy()  # (B, V^2) float32
+        m = np.empty((v, v, b), dtype=np.float64)
+        np.copyto(m.reshape(v * v, b), cov.T)
+        return _capon_power(m, lead, self.weights, self.loading, self.config.num_angle_bins)
+
+    def run(self, x: np.ndarray, rd_out: np.ndarray | None) -> np.ndarray | None:
+        """``x`` complex64 ``(N, C, V, S)`` (validated).  Writes the RD maps into ``rd_out``
+        ``(N, S, C)`` float32 (skipped when None) and returns the Capon power ``(N, S, A)``
+        float32 (None when ``rd_out`` is given and ``capon`` is False)."""
+        return self.compute(x, rd_out, capon=True)
+
+    def compute(self, x: np.ndarray, rd_out: np.ndarray | None, capon: bool) -> np.ndarray | None:
         n = x.shape[0]
         c, v, s = self.shape
-        self._grow(n)
-        gram = self.gram[:n * s].view(n, s, 4 * v * v)
+        if capon:
+            self._grow(n)
+            gram = self.gram[:n * s].view(n, s, 2 * v, 2 * v)
         with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf: reported by the caller
             for i in range(n):
-                xi = x[i]
-                if xi.flags.writeable and all(st >= 0 for st in xi.strides):
-                    torch.mul(torch.from_numpy(xi), self.wr, out=self.bw)
-                else:  # torch cannot wrap read-only (bag buffer) or negatively strided arrays
-                    np.multiply(xi, self.wr_np, out=self.bw_np)
-                y = torch.fft.fft(self.bw, dim=-1)  # (C, V, S)
-                # Capon layout: (S, C*V), one blocked 2-D transpose
-                self.ysc.copy_(y.view(c * v, s).T)
-                f = torch.view_as_real(self.ysc).view(s, c, 2 * v)
-                torch.bmm(f.mT, f, out=gram[i].view(s, 2 * v, 2 * v))
-                # RD: Doppler window (with fftshift and 1/V), FFT along chirps, sum |.| over V
-                torch.mul(y, self.wd, out=self.bd)
-                z = torch.fft.fft(self.bd.view(c, v * s), dim=0)
-                # MKL writes the strided transform chirp-innermost: z.T is (V*S, C)
-                # contiguous, i.e. (V, S, C), so |.| and the sum over V are contiguous passes
-                # that land in the RD layout (S, C) directly.
-                zt = z.T
-                if not zt.is_contiguous():  # pragma: no cover - other torch versions
-                    zt = zt.contiguous()
-                np.abs(zt.numpy().reshape(v, s, c), out=self.mag)
-                np.sum(self.mag, axis=0, out=rd_out[i])
-        cov = torch.mm(gram.view(n * s, -1), self.kmap_t).numpy()  # (B, V^2) float32
-        m = np.empty((v, v, n * s), dtype=np.float64)
-        np.copyto(m.reshape(v * v, n * s), cov.T)
-        return _capon_power(m, (n, s), self.weights, self.loading, self.config.num_angle_bins)
+                y = self._range_fft(x[i])
+                if capon:
+                    self._gram_cvs(y, gram[i])
+                if rd_out is not None:
+                    self._rd(y, rd_out[i])
+        if not capon:
+            return None
+        return self._power(gram.view(n * s, -1), (n, s))
+
+    def capon_from_range_fft(self, y: np.ndarray) -> np.ndarray:
+        """Capon power from a numpy range FFT ``(..., K, V, C)`` complex64 (the public layout
+        of ``range_fft``) -> float32 ``(..., K, A)``."""
+        torch = self.torch
+        c, v = self.shape[0], self.shape[1]
+        lead = y.shape[:-2]
+        yb = y.reshape(-1, v, c)
+        b = yb.shape[0]
+        self._grow((b + self.shape[2] - 1) // self.shape[2])
+        gram = self.gram[:b]
+        if self.ykcv.shape[0] < b:
+            self.ykcv = torch.empty((b, c, v), dtype=torch.complex64)
+        dst = self.ykcv[:b]
+        np.copyto(dst.numpy(), yb.transpose(0, 2, 1))  # (K, C, V): snapshots row-major
+        f = torch.view_as_real(dst).view(b, c, 2 * v)
+        torch.bmm(f.mT, f, out=gram.view(b, 2 * v, 2 * v))
+        return self._power(gram, tuple(lead))

@@ -149,17 +149,60 @@ class RadarDSP:
                     **self.capon_options)
             from radar_repr_ros.dsp.capon import _checked
             x, batched = validate_cube(cubes, self.config, check_values=False)
-            if self._pipeline is None:
-                from radar_repr_ros.dsp._pipeline import TorchMapsPipeline
-                self._pipeline = TorchMapsPipeline(self.config, self._w_range, self._w_doppler,
-                                                   self.capon_options["diagonal_loading"])
             c, v, s = self.config.cube_shape
             rd = np.empty((x.shape[0], s, c), dtype=np.float32)
             x0 = x if batched else x[0]
-            ra = _checked(x0, lambda: self._pipeline.run(x, rd))
+            ra = _checked(x0, lambda: self._fast().run(x, rd))
             ensure_finite_output(rd, x0)
             ensure_finite_output(ra, x0)  # huge finite input overflows the power to Inf
         return (rd, ra) if batched else (rd[0], ra[0])
+
+    def _fast(self):
+        if self._pipeline is None:
+            from radar_repr_ros.dsp._pipeline import TorchMapsPipeline
+            self._pipeline = TorchMapsPipeline(self.config, self._w_range, self._w_doppler,
+                                               self.capon_options["diagonal_loading"])
+        return self._pipeline
+
+    def rd(self, cubes: np.ndarray) -> np.ndarray:
+        """RD map alone, float32 ``(S, C)`` or ``(N, S, C)``: the ``rd`` of :meth:`maps`."""
+        with self._threads():
+            if self.backend != "torch" or self.precision != "float32":
+                from radar_repr_ros.dsp.range_doppler import range_doppler_map
+                return range_doppler_map(cubes, self.config, range_window=self.range_window,
+                                         doppler_window=self.doppler_window,
+                                         backend=self.backend)
+            x, batched = validate_cube(cubes, self.config, check_values=False)
+            c, v, s = self.config.cube_shape
+            rd = np.empty((x.shape[0], s, c), dtype=np.float32)
+            self._fast().compute(x, rd, capon=False)
+            ensure_finite_output(rd, x if batched else x[0])
+        return rd if batched else rd[0]
+
+    def ra(self, cubes: np.ndarray) -> np.ndarray:
+        """Capon RA map alone, float32 ``(S, A)`` or ``(N, S, A)``: the ``ra`` of :meth:`maps`."""
+        with self._threads():
+            if not self.uses_fast_path:
+                from radar_repr_ros.dsp.capon import range_azimuth_map
+                return range_azimuth_map(cubes, self.config, range_window=self.range_window,
+                                         backend=self.backend, **self.capon_options)
+            from radar_repr_ros.dsp.capon import _checked
+            x, batched = validate_cube(cubes, self.config, check_values=False)
+            x0 = x if batched else x[0]
+            ra = _checked(x0, lambda: self._fast().compute(x, None, capon=True))
+            ensure_finite_output(ra, x0)
+        return ra if batched else ra[0]
+
+    def capon_from_range_fft(self, y: np.ndarray) -> np.ndarray:
+        """Capon spectrum from a range FFT ``(..., K, V, C)`` (as :func:`dsp.range_fft`
+        returns it), float32 ``(..., K, A)``, with this object's options (no validation, like
+        :func:`radar_repr_ros.dsp.capon.capon_from_range_fft`)."""
+        with self._threads():
+            if not self.uses_fast_path:
+                from radar_repr_ros.dsp.capon import capon_from_range_fft
+                return capon_from_range_fft(y, self.config, backend=self.backend,
+                                            **self.capon_options)
+            return self._fast().capon_from_range_fft(np.asarray(y, dtype=np.complex64))
 
     def detect(self, cube: np.ndarray, method: str = "ca", pfa: float = 1e-4, *,
                guard: tuple[int, int] = (2, 2), train: tuple[int, int] | None = None,
