@@ -1,0 +1,85 @@
+"""``radar-repr fit-heads``: freeze an encoder, encode head-fitting bags, fit one MLP per task.
+
+Distance and velocity heads come from ``wall`` bags, target distance and angle heads from
+``target`` bags (the tasks each bag's scene supports).  Split, network and training:
+:mod:`radar_repr_ros.models.heads`.  Frames without a valid ground truth are left out.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from radar_repr_ros.models.heads import SEGMENT_FRAMES, TEST_FRACTION, HeadSet, contiguous_split, fit_head
+from radar_repr_ros.tasks.ground_truth import TASKS
+
+
+@torch.no_grad()
+def encode_entry(encoder, entry, batch_frames: int = 64) -> np.ndarray:
+    """Latent means (F, 32) of a cache entry's frames, through the encoder's own preprocessing."""
+    from radar_repr_ros.models.inputs import encoder_input
+    out = []
+    for i in range(0, len(entry), batch_frames):
+        sl = slice(i, i + batch_frames)
+        if encoder.kind in ("rd", "ra"):
+            x = encoder_input(encoder.kind, encoder.params, rd=entry.rd[sl], ra=entry.ra[sl], scaled=True)
+        else:
+            x = encoder_input(encoder.kind, encoder.params, pair=np.asarray(entry.pair[sl]))
+        out.append(encoder.encode_inputs(x)[0])
+    return np.concatenate(out) if out else np.zeros((0, encoder.latent), np.float32)
+
+
+def fit_heads(kind: str, encoder_path: str | os.PathLike | None, bags: Sequence[str], out_path: str | os.PathLike,
+              *, epochs: int = 500, seed: int = 0, cache_dir: str | None = None, progress: bool = True) -> dict:
+    """Fit and save the heads of ``kind``; returns ``{task: {train_rmse, test_rmse, constant_test_rmse, ...}}``."""
+    from tqdm import tqdm
+
+    from radar_repr_ros.models.cache import build_cache
+    from radar_repr_ros.models.inference import load_encoder
+    from radar_repr_ros.models.weights import check_config, code_revision, save_weights
+
+    enc = load_encoder(kind, encoder_path)
+    entries = []
+    for b in tqdm(bags, desc="cache", unit="bag", disable=not progress):
+        e = build_cache(b, cache_dir)
+        check_config(enc.meta, _config(e), b)
+        entries.append(e)
+    latents = [encode_entry(enc, e) for e in tqdm(entries, desc=f"encode {kind}", unit="bag", disable=not progress)]
+    fits, report = {}, {}
+    for task in TASKS:
+        with_task = [i for i, e in enumerate(entries) if task in e.meta["tasks"]]
+        if not with_task:
+            continue
+        z = np.concatenate([latents[i] for i in with_task])
+        y = np.concatenate([entries[i].truth[task] for i in with_task])
+        valid = np.concatenate([entries[i].truth[f"{task}_valid"] for i in with_task]) & np.isfinite(y)
+        test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
+        fr = fit_head(z[valid], y[valid], test[valid], epochs=epochs, seed=seed)
+        fits[task] = fr
+        report[task] = {"train_rmse": fr.train_rmse, "test_rmse": fr.test_rmse,
+                        "constant_test_rmse": fr.constant_test_rmse, "best_epoch": fr.best_epoch,
+                        "n_train": fr.n_train, "n_test": fr.n_test,
+                        "bags": [Path(entries[i].meta["bag"]).name for i in with_task]}
+        if progress:
+            print(f"{kind} {task}: test RMSE {fr.test_rmse:.4f} (constant {fr.constant_test_rmse:.4f}), "
+                  f"train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_test} frames, best epoch {fr.best_epoch}")
+    if not fits:
+        raise ValueError("none of the bags has a task scene (wall or target): no head to fit")
+    heads = HeadSet.from_fits(fits, enc.latent)
+    meta = {"kind": kind, "part": "heads", "latent": enc.latent, "tasks": list(fits),
+            "encoder_id": enc.weights_id, "config_hash": enc.config_hash, "code_revision": code_revision(),
+            "split": {"segment_frames": SEGMENT_FRAMES, "test_fraction": TEST_FRACTION, "seed": seed,
+                      "rule": "contiguous segments per bag, round(n/6) drawn with default_rng([seed, bag])"},
+            "epochs": epochs, "fit": report,
+            "training": {"bags": [Path(e.meta["bag"]).name for e in entries],
+                         "generators": [e.meta.get("generator") for e in entries]}}
+    save_weights(out_path, heads.state_dict(), meta)
+    return report
+
+
+def _config(entry):
+    from radar_repr_ros.config import RadarConfig
+    return RadarConfig.from_dict(entry.meta["config"])

@@ -1,0 +1,177 @@
+"""Loading weights for inference: :class:`Encoder`, :class:`Heads`, :class:`LearnedEstimator`.
+
+The encoder node needs only :func:`load_encoder` (FrameBatch -> latent mean / std), the task node
+only :func:`load_heads` (latent mean -> task estimates); ``radar-repr evaluate`` chains both as a
+:class:`LearnedEstimator`.  Every load validates kind, part, tensor names/shapes and (when a
+config is given, and again per batch) the radar-config hash, raising :class:`WeightsError`.
+"""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
+from radar_repr_ros.models.paths import ROWS, check_kind, weights_path
+from radar_repr_ros.models.weights import WeightsError, check_config, config_hash, load_state, read_weights
+
+__all__ = ["Encoder", "Heads", "LearnedEstimator", "load_encoder", "load_heads", "load_vae",
+           "tensors_id", "resolve_device"]
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    """"auto" -> CUDA when available, else CPU; otherwise ``torch.device(device)``."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        return torch.device(device)
+    except RuntimeError as exc:
+        raise ValueError(f"bad device {device!r}: {exc}") from None
+
+
+def tensors_id(tensors) -> str:
+    """16 hex digits identifying a set of tensors (heads record the id of their encoder)."""
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        h.update(name.encode())
+        h.update(tensors[name].detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def _config_from_meta(meta: dict, path) -> "object":
+    from radar_repr_ros.config import RadarConfig
+    try:
+        return RadarConfig.from_dict(meta["config"])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise WeightsError(f"weights file {path} has no usable radar config in its metadata ({exc})") from None
+
+
+class Encoder:
+    """A frozen encoder: ``encode(batch) -> (mean, std)``, (N, 32) float32 numpy each."""
+
+    def __init__(self, kind: str, net: torch.nn.Module, meta: dict, device: torch.device, path: str) -> None:
+        self.kind = kind
+        self.net = net.eval().to(device)
+        self.meta = meta
+        self.device = device
+        self.path = path
+        self.latent = int(meta["latent"])
+        self.params = meta["preprocessing"]
+        self.config_hash = meta["config_hash"]
+        self.weights_id = meta.get("weights_id", "")
+        self._checked_configs: set[int] = set()
+
+    @property
+    def needs(self) -> frozenset[str]:
+        return frozenset({self.kind}) if self.kind in ("rd", "ra") else frozenset({"cubes"})
+
+    @property
+    def name(self) -> str:
+        return ROWS[self.kind]
+
+    def inputs(self, batch) -> np.ndarray:
+        """Network input of a FrameBatch, numpy (N, 1, R, C) or (N, 2, V, S)."""
+        if id(batch.config) not in self._checked_configs:
+            check_config(self.meta, batch.config, self.path)
+            self._checked_configs.add(id(batch.config))
+        if self.kind in ("rd", "ra"):
+            batch.require(self.needs, self.name)
+            return encoder_input(self.kind, self.params, rd=batch.rd, ra=batch.ra)
+        batch.require(self.needs, self.name)
+        return encoder_input(self.kind, self.params, pair=first_chirp_pair(batch.cubes))
+
+    @torch.no_grad()
+    def encode_inputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mean, std = self.net(torch.from_numpy(np.ascontiguousarray(x, np.float32)).to(self.device))
+        return mean.cpu().numpy(), std.cpu().numpy()
+
+    def encode(self, batch) -> tuple[np.ndarray, np.ndarray]:
+        return self.encode_inputs(self.inputs(batch))
+
+
+class Heads:
+    """Fitted task heads: ``predict(mean (N, 32)) -> {task: (N,) float64}``."""
+
+    def __init__(self, kind: str, net, meta: dict, path: str) -> None:
+        self.kind = kind
+        self.net = net.eval()
+        self.meta = meta
+        self.path = path
+        self.tasks = tuple(meta["tasks"])
+        self.encoder_id = meta.get("encoder_id", "")
+
+    @torch.no_grad()
+    def predict(self, mean: np.ndarray) -> dict[str, np.ndarray]:
+        z = torch.from_numpy(np.ascontiguousarray(mean, np.float32))
+        if z.ndim != 2 or z.shape[1] != int(self.meta["latent"]):
+            raise ValueError(f"heads need latents of shape (N, {self.meta['latent']}), got {tuple(z.shape)}")
+        return {t: v.double().numpy() for t, v in self.net(z).items()}
+
+
+class LearnedEstimator:
+    """Encoder + heads as a :class:`radar_repr_ros.tasks.estimators.Estimator` (row "RDVAE" etc.)."""
+
+    def __init__(self, encoder: Encoder, heads: Heads) -> None:
+        if encoder.kind != heads.kind:
+            raise WeightsError(f"heads {heads.path} are for kind {heads.kind!r}, the encoder is {encoder.kind!r}")
+        if heads.encoder_id and encoder.weights_id and heads.encoder_id != encoder.weights_id:
+            raise WeightsError(f"heads {heads.path} were fitted on encoder {heads.encoder_id}, not on "
+                               f"{encoder.path} ({encoder.weights_id})")
+        self.encoder = encoder
+        self.heads = heads
+        self.name = encoder.name
+        self.needs = encoder.needs
+
+    def estimate(self, batch) -> dict[str, np.ndarray]:
+        mean, _std = self.encoder.encode(batch)
+        return self.heads.predict(mean)
+
+
+def _path(kind: str, part: str, path) -> Path:
+    return Path(path) if path is not None else weights_path(kind, part)
+
+
+def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Encoder:
+    """Encoder of ``kind`` from ``path`` (None: the shipped default).  ``config`` (optional) must
+    match the training config's hash."""
+    from radar_repr_ros.models.networks import build_encoder
+    check_kind(kind)
+    p = _path(kind, "encoder", path)
+    tensors, meta = read_weights(p, kind=kind, part="encoder")
+    cfg = _config_from_meta(meta, p)
+    if meta.get("config_hash") != config_hash(cfg):
+        raise WeightsError(f"weights file {p}: metadata config does not match its config_hash")
+    if config is not None:
+        check_config(meta, config, p)
+    net = build_encoder(kind, cfg, int(meta.get("latent", 32)))
+    load_state(net, tensors, p)
+    return Encoder(kind, net, meta, resolve_device(device), str(p))
+
+
+def load_heads(kind: str, path=None) -> Heads:
+    """Task heads of ``kind`` from ``path`` (None: the shipped default)."""
+    from radar_repr_ros.models.heads import HeadSet
+    check_kind(kind)
+    p = _path(kind, "heads", path)
+    tensors, meta = read_weights(p, kind=kind, part="heads")
+    tasks = meta.get("tasks")
+    if not isinstance(tasks, list) or not tasks:
+        raise WeightsError(f"weights file {p} lists no tasks")
+    net = HeadSet(tasks, int(meta.get("latent", 32)))
+    load_state(net, tensors, p)
+    return Heads(kind, net, meta, str(p))
+
+
+def load_vae(kind: str, path, config=None, device: str = "cpu"):
+    """Full VAE (encoder + decoders) from a ``vae`` file; returns ``(model, meta)``."""
+    from radar_repr_ros.models.networks import build_vae
+    check_kind(kind)
+    tensors, meta = read_weights(path, kind=kind, part="vae")
+    cfg = _config_from_meta(meta, path)
+    if config is not None:
+        check_config(meta, config, path)
+    net = build_vae(kind, cfg, int(meta.get("latent", 32)))
+    load_state(net, tensors, path)
+    return net.to(resolve_device(device)).eval(), meta

@@ -1,0 +1,344 @@
+"""VAE training (paper section IV-D): MSE likelihood, KL to N(0, I), GECO, Adam lr 1e-4.
+
+``radar-repr train KIND BAG...`` (unsupervised, on ``aisles`` bags, as in the paper):
+
+* data: :mod:`radar_repr_ros.models.cache` (DSP once per bag, memmaps), a ``DataLoader``; a 1/6
+  validation split of contiguous 5 s segments (:func:`radar_repr_ros.models.heads.contiguous_split`)
+  drives early stopping and the choice of the kept epoch;
+* GECO (:mod:`.geco`): ``kappa = kappa_fraction x`` the per-pixel variance of the training
+  targets (the MSE of predicting the mean map), i.e. a reconstruction ``1/kappa_fraction`` times
+  better than the mean map;
+* every step: loss, reconstruction MSE, KL, lambda, frames/s to ``metrics.csv``; every epoch the
+  validation MSE, a checkpoint (``checkpoint.pt``: model, optimizer, GECO, RNG, epoch) and the
+  PNG curves; ``--resume`` continues from the checkpoint;
+* DDP: under ``torchrun`` (``WORLD_SIZE`` > 1) the model is wrapped in ``DistributedDataParallel``
+  (gloo on CPU, nccl on CUDA), the loader uses a ``DistributedSampler`` and the GECO constraint
+  is all-reduced, so every rank holds identical weights and lambda; rank 0 writes the files.
+
+Outputs in ``--out``: ``<kind>_vae.safetensors`` (encoder + decoders), ``<kind>_encoder.safetensors``
+(what inference loads), ``metrics.csv``, ``metrics.json``, ``curves.png``, ``checkpoint.pt``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from radar_repr_ros.models.geco import GECO
+from radar_repr_ros.models.networks import LATENT, build_vae, kl_per_dim, shapes_for
+
+ACTIVE_KL_NATS = 0.01
+
+
+class CacheDataset(Dataset):
+    """Frames of cache entries -> ``(input (C, H, W) float32, {target: (1, R, C) float32})``."""
+
+    def __init__(self, entries: Sequence, kind: str, params: dict, index: np.ndarray | None = None) -> None:
+        self.entries = list(entries)
+        self.kind = kind
+        self.params = params
+        self.targets = list(shapes_for(kind, _cfg(self.entries[0]))["targets"])
+        offsets = np.cumsum([0] + [len(e) for e in self.entries])
+        self.offsets = offsets
+        self.index = np.arange(offsets[-1]) if index is None else np.asarray(index)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def locate(self, i: int):
+        g = int(self.index[i])
+        b = int(np.searchsorted(self.offsets, g, side="right") - 1)
+        return self.entries[b], g - int(self.offsets[b])
+
+    def __getitem__(self, i: int):
+        from radar_repr_ros.models.inputs import chirp_input
+        e, k = self.locate(i)
+        maps = {"rd": lambda: np.asarray(e.rd[k], np.float32)[None],
+                "ra": lambda: np.asarray(e.ra[k], np.float32)[None]}
+        targets = {t: torch.from_numpy(maps[t]()) for t in self.targets}
+        if self.kind in ("rd", "ra"):
+            x = targets[self.kind]
+        else:
+            x = torch.from_numpy(chirp_input(np.asarray(e.pair[k:k + 1]), self.kind, self.params)[0])
+        return x, targets
+
+
+def _cfg(entry):
+    from radar_repr_ros.config import RadarConfig
+    return RadarConfig.from_dict(entry.meta["config"])
+
+
+@dataclass
+class TrainOptions:
+    epochs: int = 100
+    batch_size: int = 32
+    lr: float = 1e-4
+    seed: int = 0
+    device: str = "auto"
+    kappa_fraction: float = 0.25
+    geco_speed: float = 0.01
+    max_minutes: float | None = None
+    patience: int = 10
+    resume: bool = False
+    num_threads: int | None = None
+    max_steps: int | None = None       # tests: stop after this many optimizer steps
+    progress: bool = True
+    training_note: dict = field(default_factory=dict)
+
+
+def _dist():
+    import torch.distributed as dist
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        dist.init_process_group(backend)
+    if world > 1:
+        return dist, dist.get_rank(), dist.get_world_size()
+    return None, 0, 1
+
+
+def _kappa(ds: CacheDataset, fraction: float, max_frames: int = 256) -> float:
+    """fraction x mean per-pixel variance of the targets over (up to) ``max_frames`` train frames."""
+    rng = np.random.default_rng(0)
+    idx = rng.choice(len(ds), size=min(len(ds), max_frames), replace=False)
+    var = []
+    for t in ds.targets:
+        stack = np.stack([ds[int(i)][1][t].numpy() for i in idx])
+        var.append(float(stack.var(axis=0).mean()))
+    return fraction * float(np.mean(var)) + 1e-8
+
+
+def _step_loss(model, x, targets, geco: GECO, device):
+    recon, mean, std = model(x.to(device).contiguous(memory_format=torch.channels_last))
+    errs = [torch.mean((recon[t] - targets[t].to(device)) ** 2) for t in targets]
+    mse = torch.stack(errs).mean()
+    n_pixels = sum(int(np.prod(targets[t].shape[1:])) for t in targets)
+    kl = kl_per_dim(mean, std).sum(1).mean()
+    return geco.loss(kl, mse, n_pixels), mse, kl
+
+
+@torch.no_grad()
+def evaluate_vae(model, ds: CacheDataset, device, batch_size: int = 32) -> dict:
+    """Reconstruction MSE (posterior mean, per target and overall), KL per latent dim, active fraction."""
+    model.eval()
+    sums = {t: 0.0 for t in ds.targets}
+    kl_sum = torch.zeros(LATENT, dtype=torch.float64)
+    n = 0
+    for x, targets in DataLoader(ds, batch_size=batch_size, shuffle=False):
+        recon, mean, std = model(x.to(device), sample=False)
+        for t in targets:
+            sums[t] += float(torch.mean((recon[t] - targets[t].to(device)) ** 2, dim=(1, 2, 3)).sum())
+        kl_sum += kl_per_dim(mean, std).double().sum(0).cpu()
+        n += x.shape[0]
+    kl = (kl_sum / max(n, 1)).numpy()
+    mse = {t: s / max(n, 1) for t, s in sums.items()}
+    return {"frames": n, "mse": mse, "mse_mean": float(np.mean(list(mse.values()))),
+            "kl_per_dim": kl.tolist(), "active_fraction": float(np.mean(kl > ACTIVE_KL_NATS))}
+
+
+def plot_curves(rows: list[dict], path: Path) -> None:
+    from radar_repr_ros.tasks.report import _figure, _save
+    if not rows:
+        return
+    step = np.array([r["step"] for r in rows], float)
+    fig = _figure(10, 6)
+    for i, (key, label, log) in enumerate((("loss", "GECO loss", False), ("mse", "reconstruction MSE", True),
+                                           ("kl", "KL [nats]", False), ("lambda", "GECO lambda", True))):
+        ax = fig.add_subplot(2, 2, i + 1)
+        ax.plot(step, [r[key] for r in rows], lw=0.8)
+        if key == "mse":
+            val = [(r["step"], r["val_mse"]) for r in rows if r.get("val_mse") not in (None, "")]
+            if val:
+                ax.plot(*zip(*val), "o-", ms=3, label="validation")
+                ax.legend(fontsize=8)
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel("step")
+        ax.set_title(label)
+        ax.grid(True, alpha=0.3)
+    _save(fig, str(path))
+
+
+def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: TrainOptions,
+              cache_dir: str | None = None, report_bags: Sequence[str] = ()) -> dict:
+    """Train the VAE of ``kind`` on ``bags``; returns the summary written to ``metrics.json``."""
+    from tqdm import tqdm
+
+    from radar_repr_ros.models.cache import build_cache
+    from radar_repr_ros.models.heads import contiguous_split
+    from radar_repr_ros.models.inference import resolve_device, tensors_id
+    from radar_repr_ros.models.inputs import default_params
+    from radar_repr_ros.models.paths import check_kind
+    from radar_repr_ros.models.weights import code_revision, config_hash, save_weights
+
+    check_kind(kind)
+    if opts.num_threads:
+        torch.set_num_threads(int(opts.num_threads))
+    dist, rank, world = _dist()
+    device = resolve_device(opts.device)
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        torch.cuda.set_device(device)
+    out = Path(out_dir)
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    # rank 0 builds missing cache entries, the others wait and open them
+    if rank == 0:
+        entries = [build_cache(b, cache_dir) for b in bags]
+    if dist is not None:
+        dist.barrier()
+    if rank != 0:
+        entries = [build_cache(b, cache_dir) for b in bags]
+    cfg = _cfg(entries[0])
+    hashes = {e.meta["config_hash"] for e in entries}
+    if len(hashes) != 1:
+        raise ValueError(f"training bags have different radar configs ({sorted(hashes)}); train on one config")
+    params = default_params(kind, cfg)
+    val_mask = contiguous_split([len(e) for e in entries], seed=opts.seed)
+    train_ds = CacheDataset(entries, kind, params, np.flatnonzero(~val_mask))
+    val_ds = CacheDataset(entries, kind, params, np.flatnonzero(val_mask))
+    if len(train_ds) == 0:
+        raise ValueError("no training frames")
+
+    torch.manual_seed(opts.seed)
+    np.random.seed(opts.seed)
+    model = build_vae(kind, cfg).to(device).to(memory_format=torch.channels_last)  # see MapDecoder
+    optim = torch.optim.Adam(model.parameters(), lr=opts.lr)
+    geco = GECO(kappa=_kappa(train_ds, opts.kappa_fraction), speed=opts.geco_speed)
+    start_epoch, step, best, best_state, stale = 0, 0, math.inf, None, 0
+    ckpt_path = out / "checkpoint.pt"
+    rows: list[dict] = []
+    if opts.resume and ckpt_path.is_file():
+        ck = torch.load(ckpt_path, map_location=device, weights_only=False)
+        model.load_state_dict(ck["model"])
+        optim.load_state_dict(ck["optim"])
+        geco = GECO.from_state(ck["geco"])
+        start_epoch, step, best, stale = ck["epoch"], ck["step"], ck["best"], ck["stale"]
+        best_state = ck["best_state"]
+        torch.set_rng_state(ck["rng"])
+        rows = ck.get("rows", [])
+    elif opts.resume:
+        raise ValueError(f"--resume: no checkpoint at {ckpt_path}")
+    net = model
+    if dist is not None:
+        from torch.nn.parallel import DistributedDataParallel
+        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+    from torch.utils.data.distributed import DistributedSampler
+    sampler = (DistributedSampler(train_ds, num_replicas=world, rank=rank, seed=opts.seed, shuffle=True)
+               if dist is not None else None)
+    gen = torch.Generator().manual_seed(opts.seed)
+    loader = DataLoader(train_ds, batch_size=opts.batch_size, shuffle=sampler is None, sampler=sampler,
+                        drop_last=len(train_ds) > opts.batch_size * world, generator=gen if sampler is None else None)
+    csv_path = out / "metrics.csv"
+    fields = ["step", "epoch", "loss", "mse", "kl", "lambda", "frames_per_s", "val_mse"]
+    if rank == 0 and not (opts.resume and csv_path.is_file()):
+        with open(csv_path, "w", newline="") as f:
+            csv.DictWriter(f, fieldnames=fields).writeheader()
+    t0 = time.perf_counter()
+    frames_seen, train_time = 0, 0.0
+    stop_reason = "epochs"
+    bar = tqdm(total=opts.epochs, initial=start_epoch, desc=f"train {kind}", unit="epoch",
+               disable=not opts.progress or rank != 0)
+    epoch = start_epoch
+    for epoch in range(start_epoch, opts.epochs):
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+        net.train()
+        for x, targets in loader:
+            ts = time.perf_counter()
+            loss, mse, kl = _step_loss(net, x, targets, geco, device)
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            optim.step()
+            m = mse.detach().clone()
+            if dist is not None:
+                dist.all_reduce(m)
+                m /= world
+            geco.update(float(m))
+            step += 1
+            dt = time.perf_counter() - ts
+            train_time += dt
+            frames_seen += x.shape[0] * world
+            row = {"step": step, "epoch": epoch + 1, "loss": float(loss.detach()), "mse": float(m), "kl": float(kl.detach()),
+                   "lambda": geco.lam, "frames_per_s": x.shape[0] * world / dt, "val_mse": ""}
+            rows.append(row)
+            if rank == 0:
+                with open(csv_path, "a", newline="") as f:
+                    csv.DictWriter(f, fieldnames=fields).writerow(row)
+                bar.set_postfix(mse=f"{float(m):.2e}", kl=f"{float(kl.detach()):.1f}", lam=f"{geco.lam:.2g}")
+            if opts.max_steps and step >= opts.max_steps:
+                stop_reason = "max_steps"
+                break
+        val = evaluate_vae(model, val_ds, device)["mse_mean"] if len(val_ds) else float(rows[-1]["mse"])
+        model.train()
+        rows[-1]["val_mse"] = val
+        if val < best:
+            best, stale = val, 0
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        else:
+            stale += 1
+        elapsed_min = (time.perf_counter() - t0) / 60
+        if rank == 0:
+            torch.save({"model": model.state_dict(), "optim": optim.state_dict(), "geco": geco.state_dict(),
+                        "epoch": epoch + 1, "step": step, "best": best, "stale": stale, "best_state": best_state,
+                        "rng": torch.get_rng_state(), "rows": rows, "kind": kind}, ckpt_path)
+            plot_curves(rows, out / "curves.png")
+        bar.update(1)
+        bar.set_postfix(val=f"{val:.2e}", lam=f"{geco.lam:.2g}")
+        if stop_reason == "max_steps":
+            break
+        if stale >= opts.patience:
+            stop_reason = f"early stop: validation MSE did not improve for {opts.patience} epochs"
+            break
+        if opts.max_minutes is not None and elapsed_min >= opts.max_minutes:
+            stop_reason = f"time budget of {opts.max_minutes} min"
+            break
+    bar.close()
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    state_ids = [tensors_id(model.state_dict())]
+    if dist is not None:  # every rank must hold the same weights (checked by the DDP test)
+        state_ids = [None] * world
+        dist.all_gather_object(state_ids, tensors_id(model.state_dict()))
+    summary = {"kind": kind, "epochs_run": epoch + 1, "steps": step, "stop_reason": stop_reason,
+               "best_val_mse": best, "kappa": geco.kappa, "final_lambda": geco.lam,
+               "train_frames": len(train_ds), "val_frames": len(val_ds), "world_size": world,
+               "train_frames_per_s": frames_seen / train_time if train_time > 0 else None,
+               "wall_minutes": (time.perf_counter() - t0) / 60, "threads": torch.get_num_threads(),
+               "device": str(device), "rank_state_ids": state_ids}
+    if rank == 0:
+        report = {}
+        if report_bags:
+            rep_entries = [build_cache(b, cache_dir) for b in report_bags]
+            report = evaluate_vae(model, CacheDataset(rep_entries, kind, params), device)
+            report["bags"] = [str(b) for b in report_bags]
+        summary["heldout"] = report
+        recipes = sorted({json.dumps(e.meta.get("generator"), sort_keys=True) for e in entries})
+        meta = {"kind": kind, "latent": LATENT, "config": cfg.to_dict(), "config_hash": config_hash(cfg),
+                "preprocessing": params, "code_revision": code_revision(),
+                "training": {"bags": [Path(e.meta["bag"]).name for e in entries],
+                             "scenarios": sorted({e.meta["scenario"] for e in entries}),
+                             "frames": sum(len(e) for e in entries), "generators": [json.loads(r) for r in recipes],
+                             "seed": opts.seed, "lr": opts.lr, "batch_size": opts.batch_size,
+                             "geco": geco.state_dict(), "summary": {k: v for k, v in summary.items() if k != "heldout"},
+                             **opts.training_note}}
+        enc_tensors = {k: v for k, v in model.encoder.state_dict().items()}
+        meta_enc = {**meta, "part": "encoder", "weights_id": tensors_id(enc_tensors)}
+        save_weights(out / f"{kind}_encoder.safetensors", enc_tensors, meta_enc)
+        save_weights(out / f"{kind}_vae.safetensors", model.state_dict(), {**meta, "part": "vae",
+                                                                            "weights_id": meta_enc["weights_id"]})
+        from radar_repr_ros.tasks.evaluate import json_safe
+        (out / "metrics.json").write_text(json.dumps(json_safe(summary), indent=1))
+        plot_curves(rows, out / "curves.png")
+    if dist is not None:
+        dist.barrier()
+    return summary

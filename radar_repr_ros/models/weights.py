@@ -1,0 +1,133 @@
+"""Weight files: safetensors tensors + JSON metadata in the safetensors header.
+
+One file per part (``encoder``, ``heads``, ``vae``).  The header's ``__metadata__`` holds one key,
+``radar_repr``, a JSON object::
+
+    {"format": 1, "kind": "rd", "part": "encoder", "latent": 32,
+     "config_hash": "…16 hex…", "config": {RadarConfig fields},
+     "preprocessing": {"rd_scaling": {...}, "ra_scaling": {...}, "chirp": {...}},
+     "training": {bags, frames, seeds, simulator recipe and physics version, epochs, …},
+     "code_revision": "git rev-parse HEAD (+dirty)", "dtype": "float32" | "float16", ...}
+
+Reading validates the metadata (kind, part, format) and, in :func:`load_state`, every tensor's
+name and shape against the freshly built module; a mismatch raises :class:`WeightsError` (a
+ValueError, so the CLI prints one line).  Tensors may be stored as float16 and are widened to
+float32 on load.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+from pathlib import Path
+from typing import Any, Mapping
+
+FORMAT = 1
+META_KEY = "radar_repr"
+
+
+class WeightsError(ValueError):
+    """A weights file that cannot be used: unreadable, wrong kind/part, shape or config mismatch."""
+
+
+def config_hash(config) -> str:
+    """16 hex digits of SHA-256 over the config's sorted JSON (every field that shapes the data)."""
+    text = json.dumps(config.to_dict(), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def code_revision() -> str:
+    """``git rev-parse HEAD`` of the source tree (``+dirty`` with local changes), or "unknown"."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return rev + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def save_weights(path: str | os.PathLike, tensors: Mapping[str, Any], meta: Mapping[str, Any], *,
+                 fp16: bool = False) -> Path:
+    """Write ``tensors`` (name -> torch tensor) and ``meta`` atomically (temp file + rename)."""
+    import torch
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for name, t in tensors.items():
+        t = t.detach().to("cpu").contiguous()
+        if fp16 and t.is_floating_point():
+            t = t.to(torch.float16)
+        out[name] = t
+    full = dict(meta)
+    full.setdefault("format", FORMAT)
+    full["dtype"] = "float16" if fp16 else "float32"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        save_file(out, str(tmp), metadata={META_KEY: json.dumps(full, sort_keys=True, default=str)})
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def read_weights(path: str | os.PathLike, *, kind: str | None = None, part: str | None = None
+                 ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(tensors as float32 torch tensors, metadata)`` of a weights file, checked for kind/part."""
+    import torch
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"weights file {path} does not exist")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            raw_meta = (f.metadata() or {}).get(META_KEY)
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as exc:  # safetensors raises its own error types for truncated / corrupt files
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise WeightsError(f"weights file {path} is not a readable safetensors file ({reason})") from None
+    if raw_meta is None:
+        raise WeightsError(f"weights file {path} has no '{META_KEY}' metadata: not a radar_repr_ros weights file")
+    try:
+        meta = json.loads(raw_meta)
+    except json.JSONDecodeError as exc:
+        raise WeightsError(f"weights file {path} has invalid metadata JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise WeightsError(f"weights file {path} has metadata format {meta.get('format') if isinstance(meta, dict) else '?'}"
+                           f", this code reads format {FORMAT}")
+    if kind is not None and meta.get("kind") != kind:
+        raise WeightsError(f"weights file {path} holds kind {meta.get('kind')!r}, expected {kind!r}")
+    if part is not None and meta.get("part") != part:
+        raise WeightsError(f"weights file {path} holds part {meta.get('part')!r}, expected {part!r}")
+    tensors = {k: (v.to(torch.float32) if v.is_floating_point() else v) for k, v in tensors.items()}
+    return tensors, meta
+
+
+def load_state(module, tensors: Mapping[str, Any], path: str | os.PathLike) -> None:
+    """Load ``tensors`` into ``module``, requiring exactly its parameter names and shapes."""
+    expected = module.state_dict()
+    missing = sorted(set(expected) - set(tensors))
+    extra = sorted(set(tensors) - set(expected))
+    if missing or extra:
+        raise WeightsError(f"weights file {path} does not match the network: missing {missing[:3]}, "
+                           f"unexpected {extra[:3]}")
+    for name, t in expected.items():
+        if tuple(tensors[name].shape) != tuple(t.shape):
+            raise WeightsError(f"weights file {path}: tensor {name} has shape {tuple(tensors[name].shape)}, "
+                               f"the network needs {tuple(t.shape)}")
+    module.load_state_dict(dict(tensors), strict=True)
+
+
+def check_config(meta: Mapping[str, Any], config, path: str | os.PathLike) -> None:
+    """WeightsError when the weights were trained for another radar configuration."""
+    want = config_hash(config)
+    if meta.get("config_hash") != want:
+        raise WeightsError(f"weights file {path} was trained for radar config {meta.get('config_hash')},"
+                           f" the data has config {want}")

@@ -1,0 +1,238 @@
+"""Learned models (issue: VAEs, GECO, heads, weights, ONNX, DDP), on tiny configs and tiny bags.
+
+The tiny config (32 range bins, 16 chirps, 16 angle bins) runs the paper's exact layer stack;
+only the map sizes shrink, so every test stays within seconds on 2 cores."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from radar_repr_ros.cli.main import main
+from radar_repr_ros.config import RadarConfig
+from radar_repr_ros.models import WeightsError, load_encoder, load_heads
+from radar_repr_ros.models.cache import build_cache
+from radar_repr_ros.models.geco import GECO
+from radar_repr_ros.models.heads import contiguous_split, fit_head
+from radar_repr_ros.models.inference import LearnedEstimator, tensors_id
+from radar_repr_ros.models.networks import build_vae, kl_per_dim, shapes_for
+from radar_repr_ros.models.testing import tiny_weights
+from radar_repr_ros.models.train import TrainOptions, train_vae
+from radar_repr_ros.models.weights import read_weights, save_weights
+from radar_repr_ros.tasks.estimators import Estimator
+
+TINY = RadarConfig(num_samples=32, num_chirps=16, num_angle_bins=16)
+KINDS = ("rd", "ra", "chirp", "chirp_fft")
+
+
+@pytest.fixture(scope="module")
+def tiny_bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp("models")
+    cfg = root / "tiny.json"
+    cfg.write_text(json.dumps(TINY.to_dict()))
+    bags = {}
+    for scenario, frames in (("aisles", 30), ("wall", 12)):
+        bags[scenario] = root / scenario
+        assert main(["simulate", "--scenario", scenario, "--frames", str(frames), "--seed", "4", "--config",
+                     str(cfg), "--out", str(bags[scenario]), "--quiet"]) == 0
+    bags["cache"] = root / "cache"
+    return bags
+
+
+def test_paper_architecture_on_table_i():
+    cfg = RadarConfig()
+    vae = build_vae("rd", cfg)
+    convs = [m for m in vae.encoder.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.out_channels for c in convs] == [16, 16, 32, 32] and all(c.kernel_size == (3, 3) for c in convs)
+    lin = [m for m in vae.encoder.modules() if isinstance(m, torch.nn.Linear)]
+    assert [(l.in_features, l.out_features) for l in lin] == [(4096, 1024), (1024, 64)]
+    dec = vae.decoders["rd"]
+    dconv = [m for m in dec.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.out_channels for c in dconv] == [32, 32, 16, 16, 1]
+    assert all(c.stride == (1, 1) and c.padding == (1, 1) for c in dconv)
+    assert [l.out_features for l in dec.modules() if isinstance(l, torch.nn.Linear)] == [1024, 4096]
+    chirp = build_vae("chirp", cfg)
+    cconv = [m.out_channels for m in chirp.encoder.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert cconv == [512, 512, 32] and sorted(chirp.decoders) == ["ra", "rd"]
+    assert shapes_for("chirp", cfg)["input"] == (2, 8, 256)  # TX1 + TX2 first chirps: 8 elements x 256
+    with torch.no_grad():
+        rec, mean, std = vae(torch.rand(2, 1, 256, 128))
+        ra_rec, _, _ = build_vae("ra", cfg)(torch.rand(1, 1, 256, 128))
+    assert rec["rd"].shape == (2, 1, 256, 128) and mean.shape == std.shape == (2, 32) and bool((std > 0).all())
+    assert float(ra_rec["ra"].min()) >= 0 and float(ra_rec["ra"].max()) <= 1  # RA: sigmoid output
+
+
+def test_kl_per_dim_hand_values():
+    # KL(N(m, s^2) || N(0, 1)) = (m^2 + s^2 - 1)/2 - ln s: 0 at (0, 1); 0.5 at (1, 1); ln2 - 3/8 at (0, 1/2)
+    kl = kl_per_dim(torch.tensor([0.0, 1.0, 0.0]), torch.tensor([1.0, 1.0, 0.5]))
+    np.testing.assert_allclose(kl.numpy(), [0.0, 0.5, np.log(2) - 0.375], atol=1e-6)
+
+
+def test_geco_moves_lambda_the_right_way():
+    g = GECO(kappa=0.01, speed=0.5, lam=1.0)
+    for _ in range(5):
+        g.update(0.05)  # reconstruction worse than the tolerance: more weight on it
+    assert g.lam > 1.0
+    up = g.lam
+    for _ in range(200):
+        g.update(0.001)  # constraint satisfied: lambda relaxes
+    assert g.lam < up
+    g2 = GECO(kappa=0.01, speed=10.0, lam=1.0, lam_max=5.0)
+    for _ in range(100):
+        g2.update(1.0)
+    assert g2.lam == 5.0  # bounded
+    with pytest.raises(ValueError):
+        GECO(kappa=0.0)
+
+
+def test_vae_lowers_its_reconstruction_loss(tiny_bags, tmp_path):
+    out = tmp_path / "train"
+    opts = TrainOptions(epochs=20, batch_size=8, lr=1e-3, max_steps=18, progress=False, patience=100)
+    s = train_vae("rd", [tiny_bags["aisles"]], out, opts, cache_dir=tiny_bags["cache"])
+    import csv
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    mse = np.array([float(r["mse"]) for r in rows])
+    assert len(rows) == 18 and s["steps"] == 18
+    assert mse[-3:].mean() < 0.7 * mse[:2].mean(), mse
+    assert {"loss", "kl", "lambda"} <= set(rows[0]) and (out / "curves.png").stat().st_size > 5000
+    enc = load_encoder("rd", out / "rd_encoder.safetensors", config=TINY)
+    assert enc.meta["training"]["scenarios"] == ["aisles"] and enc.meta["code_revision"]
+    # resume continues from the checkpoint, not from scratch
+    s2 = train_vae("rd", [tiny_bags["aisles"]], out, TrainOptions(epochs=20, batch_size=8, lr=1e-3, max_steps=21,
+                                                                   progress=False, resume=True),
+                   cache_dir=tiny_bags["cache"])
+    assert s2["steps"] == 21
+
+
+def test_cache_is_built_once_and_matches_the_dsp(tiny_bags):
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.dsp import RadarDSP, default_scaling
+    a = build_cache(tiny_bags["wall"], tiny_bags["cache"])
+    mtime = (a.root / "rd.npy").stat().st_mtime_ns
+    b = build_cache(tiny_bags["wall"], tiny_bags["cache"])
+    assert a.root == b.root and (b.root / "rd.npy").stat().st_mtime_ns == mtime and len(a) == 12
+    with RadarBagReader(tiny_bags["wall"]) as r:
+        cube = next(r.iter_frames())[1]
+    rd, ra = RadarDSP(TINY).maps(cube)
+    np.testing.assert_allclose(a.rd[0], default_scaling("rd", TINY).apply(rd), atol=1e-3)
+    np.testing.assert_allclose(a.ra[0], default_scaling("ra", TINY).apply(ra), atol=1e-3)
+    np.testing.assert_array_equal(a.pair[0], cube[0])
+    assert a.meta["tasks"] == ["distance", "velocity"] and a.truth["distance_valid"].any()
+
+
+def test_heads_beat_a_constant_on_a_latent_carrying_the_signal():
+    rng = np.random.default_rng(0)
+    n = 600
+    y = np.cumsum(rng.normal(0, 0.2, n)) + 3.0           # a slowly varying target (like a distance)
+    z = rng.normal(0, 1, (n, 32)).astype(np.float32)
+    z[:, 5] = y + rng.normal(0, 0.05, n)                  # one latent dim carries it
+    test = contiguous_split([n], seed=1)
+    fr = fit_head(z, y, test, epochs=60, seed=0)
+    assert fr.test_rmse < 0.5 * fr.constant_test_rmse, (fr.test_rmse, fr.constant_test_rmse)
+
+
+def test_split_is_contiguous_seeded_and_one_sixth():
+    m = contiguous_split([300, 150], seed=3)
+    assert m.shape == (450,) and np.array_equal(m, contiguous_split([300, 150], seed=3))
+    assert not np.array_equal(m, contiguous_split([300, 150], seed=4))
+    assert abs(m.mean() - 1 / 6) < 0.05
+    first = m[:300].reshape(12, 25)                       # whole 25-frame segments go to test
+    assert all(row.all() or not row.any() for row in first)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_save_load_round_trip_is_bit_exact(kind, tmp_path):
+    enc_path, heads_path = tiny_weights(tmp_path, kind, TINY)
+    raw, meta = read_weights(enc_path, kind=kind, part="encoder")
+    enc = load_encoder(kind, enc_path, config=TINY)
+    for name, t in enc.net.state_dict().items():
+        assert torch.equal(t, raw[name])
+    assert tensors_id(enc.net.state_dict()) == meta["weights_id"]
+    heads = load_heads(kind, heads_path)
+    est = LearnedEstimator(enc, heads)
+    assert isinstance(est, Estimator) and est.name == {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE",
+                                                       "chirp_fft": "CVAE+FFT"}[kind]
+    x = np.random.default_rng(0).uniform(0, 1, (3,) + shapes_for(kind, TINY)["input"]).astype(np.float32)
+    m1, s1 = enc.encode_inputs(x)
+    again = load_encoder(kind, enc_path)
+    m2, s2 = again.encode_inputs(x)
+    assert np.array_equal(m1, m2) and np.array_equal(s1, s2)
+    p = heads.predict(m1)
+    assert set(p) == set(heads.tasks) and all(v.shape == (3,) for v in p.values())
+
+
+def test_bad_weights_fail_cleanly(tmp_path, capsys):
+    enc_path, heads_path = tiny_weights(tmp_path, "rd", TINY)
+    with pytest.raises(WeightsError, match="holds kind 'rd', expected 'ra'"):
+        load_encoder("ra", enc_path)
+    with pytest.raises(WeightsError, match="holds part 'heads'"):
+        load_encoder("rd", heads_path)
+    with pytest.raises(WeightsError, match="trained for radar config"):
+        load_encoder("rd", enc_path, config=RadarConfig())
+    trunc = tmp_path / "trunc.safetensors"
+    trunc.write_bytes(enc_path.read_bytes()[:1000])
+    with pytest.raises(WeightsError, match="not a readable safetensors"):
+        load_encoder("rd", trunc)
+    tensors, meta = read_weights(enc_path)
+    key = next(k for k in tensors if k.endswith("fc.1.weight"))
+    tensors[key] = tensors[key][:, :-1].contiguous()
+    bad = save_weights(tmp_path / "shape.safetensors", tensors, meta)
+    with pytest.raises(WeightsError, match="has shape"):
+        load_encoder("rd", bad)
+    other = tiny_weights(tmp_path / "other", "rd", TINY, seed=1)[0]
+    with pytest.raises(WeightsError, match="were fitted on encoder"):
+        LearnedEstimator(load_encoder("rd", other), load_heads("rd", heads_path))
+    # and the CLI turns each into one line, exit 2
+    rc = main(["export-onnx", "rd", "--encoder", str(trunc), "--out", str(tmp_path / "x.onnx")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("radar-repr: error: weights file")
+
+
+def test_fp16_storage_widens_on_load(tmp_path):
+    p32, _ = tiny_weights(tmp_path / "a", "ra", TINY)
+    p16, _ = tiny_weights(tmp_path / "b", "ra", TINY, fp16=True)
+    assert p16.stat().st_size < 0.6 * p32.stat().st_size
+    a, b = load_encoder("ra", p32), load_encoder("ra", p16)
+    for name, t in a.net.state_dict().items():
+        assert b.net.state_dict()[name].dtype == torch.float32
+        torch.testing.assert_close(b.net.state_dict()[name], t, rtol=1e-3, atol=1e-4)
+
+
+@pytest.mark.parametrize("kind", ("rd", "chirp"))
+def test_onnx_export_matches_torch(kind, tmp_path, capsys):
+    enc_path, _ = tiny_weights(tmp_path, kind, TINY)
+    out = tmp_path / f"{kind}.onnx"
+    assert main(["export-onnx", kind, "--encoder", str(enc_path), "--out", str(out)]) == 0
+    from radar_repr_ros.models.export import onnx_max_error
+    err = onnx_max_error(load_encoder(kind, enc_path), out, np.random.default_rng(1), batch=3)
+    assert err is not None and err < 1e-4
+
+
+def test_learned_estimator_through_evaluate(tiny_bags, tmp_path, capsys):
+    wdir = tmp_path / "w"
+    tiny_weights(wdir, "chirp_fft", TINY)
+    out = tmp_path / "rep"
+    assert main(["evaluate", str(tiny_bags["wall"]), "--weights-dir", str(wdir), "--out", str(out), "--quiet"]) == 0
+    res = json.loads((out / "results.json").read_text())["results"]
+    assert list(res) == ["radar", "CVAE+FFT"] and res["CVAE+FFT"]["distance"]["count"] > 0
+
+
+def test_ddp_two_cpu_processes_hold_identical_weights(tiny_bags, tmp_path):
+    build_cache(tiny_bags["aisles"], tiny_bags["cache"])  # both ranks then open the same entry
+    out = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517",
+           "-m", "radar_repr_ros.cli.main", "train", "rd", str(tiny_bags["aisles"]), "--out", str(out),
+           "--epochs", "1", "--batch-size", "4", "--lr", "1e-3", "--device", "cpu", "--threads", "1",
+           "--cache", str(tiny_bags["cache"]), "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((out / "metrics.json").read_text())
+    ids = summary["rank_state_ids"]
+    assert summary["world_size"] == 2 and len(ids) == 2 and ids[0] == ids[1]
+    # the steps changed the weights (identical, not merely untouched)
+    torch.manual_seed(0)
+    assert tensors_id(build_vae("rd", TINY).state_dict()) != ids[0]
