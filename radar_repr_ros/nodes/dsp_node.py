@@ -49,12 +49,13 @@ class DspNode(Node):
         self.diag.count("seen")
         if self.dsp is None:
             return self.diag.fault("no_config", "ADC frame before /radar/config: dropped")
-        if not self.diag.admit(self.gate, msg.header, "ADC frame"):
-            return
-        try:
-            cube = int16_iq_to_complex(adc_from_msg(msg, self.dsp.config))
+        try:  # validate before the order check: a bad frame must not take a good frame's stamp
+            iq = adc_from_msg(msg, self.dsp.config)
         except CodecError as exc:
             return self.diag.fault("bad_adc", f"bad ADC frame dropped: {exc}")
+        if not self.diag.admit(self.gate, msg.header, "ADC frame"):
+            return
+        cube = int16_iq_to_complex(iq)
         rd, ra = self.dsp.maps(cube)
         for pub, arr in ((self.pub_rd, rd), (self.pub_ra, ra)):
             pub.publish(fill_image(Image(header=msg.header), map_image_fields(arr)))

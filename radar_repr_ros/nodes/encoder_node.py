@@ -73,10 +73,10 @@ class EncoderNode(Node):
         cfg = self.config.config
         if cfg is None:
             return self.diag.fault("no_config", "frame before /radar/config: dropped")
-        if not self.diag.admit(self.gate, msg.header, "frame"):
-            return
         try:
             batch = FrameBatch(cfg, np.array([stamp_ns(msg.header)], np.int64), **self._inputs(msg, cfg))
+            if not self.diag.admit(self.gate, msg.header, "frame"):
+                return
             mean, std = self.encoder.encode(batch)
         except CodecError as exc:
             return self.diag.fault("bad_input", f"bad input dropped: {exc}")

@@ -1,0 +1,191 @@
+"""The nodes' pure core (no rclpy): codec helpers, stamp gate, joiner, pacing, flow control,
+the live evaluation against hand-derived numbers, and the topic contract."""
+import array
+import math
+
+import numpy as np
+import pytest
+
+from radar_repr_ros import codec
+from radar_repr_ros import interfaces as itf
+from radar_repr_ros.config import RadarConfig
+from radar_repr_ros.nodes.core import Counters, FlowControl, Pacer, StampGate, StampJoiner
+from radar_repr_ros.nodes.live_eval import LiveEvaluation
+
+
+class Msg:
+    """Duck-typed Image / Range / Twist / Point message (what rclpy and rosbags both expose)."""
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def test_latent_round_trip_is_a_view_of_the_message_bytes():
+    mean = np.arange(32, dtype=np.float32) - 7.5
+    std = np.full(32, 0.25, np.float32)
+    msg = codec.fill_image(Msg(), codec.latent_image_fields(mean, std))
+    assert (msg.height, msg.width, msg.encoding, msg.step) == (2, 32, "32FC1", 128)
+    assert isinstance(msg.data, array.array) and len(msg.data) == 256  # what rclpy's setter wants
+    m, s = codec.decode_latent(msg)
+    np.testing.assert_array_equal(m, mean)
+    np.testing.assert_array_equal(s, std)
+    assert np.shares_memory(m, np.frombuffer(msg.data, np.uint8))  # no copy, no Python list
+    with pytest.raises(codec.CodecError, match="expected 2 x 32"):
+        codec.decode_latent(codec.fill_image(Msg(), codec.latent_image_fields(mean[:16], std[:16])))
+    with pytest.raises(codec.CodecError, match="3 rows"):
+        codec.decode_latent(codec.fill_image(Msg(), codec.map_image_fields(np.zeros((3, 32)))))
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(encoding="mono16"), "encoding 'mono16'"),
+    (dict(height=7), "needs 1024 x 256"),
+    (dict(data=b""), "data has 0 bytes"),
+    (dict(data=b"\0" * 100), "data has 100 bytes"),
+])
+def test_adc_from_msg_rejects_bad_frames_with_codec_error(kw, match):
+    cfg = RadarConfig()
+    c, v, s = cfg.cube_shape
+    fields = dict(height=c * v, width=s, encoding="16SC2", step=s * 4, is_bigendian=0, data=bytes(c * v * s * 4))
+    fields.update(kw)
+    with pytest.raises(codec.CodecError, match=match):
+        codec.adc_from_msg(Msg(**fields), cfg)
+    assert issubclass(codec.CodecError, ValueError)
+
+
+def test_adc_from_msg_decodes_iq_in_place():
+    cfg = RadarConfig()
+    iq = np.random.default_rng(0).integers(-2000, 2000, cfg.cube_shape + (2,), dtype=np.int16)
+    msg = codec.fill_image(Msg(), codec.adc_image_fields(iq))
+    out = codec.adc_from_msg(msg, cfg)
+    np.testing.assert_array_equal(out, iq)
+    assert np.shares_memory(out, np.frombuffer(msg.data, np.uint8))
+
+
+def test_estimate_messages_carry_si_values():
+    rng = Msg(range=0.0, min_range=0.0, max_range=0.0)
+    codec.fill_estimate("distance", rng, 2.5, max_range_m=18.7)
+    assert (rng.range, rng.max_range) == (2.5, 18.7)
+    twist = Msg(twist=Msg(linear=Msg(x=0.0)))
+    assert codec.estimate_from_msg("velocity", codec.fill_estimate("velocity", twist, -1.25)) == -1.25
+    point = Msg(point=Msg(x=0.0, y=0.0, z=0.0))
+    codec.fill_estimate("target_angle", point, math.radians(30))
+    assert (point.point.x, point.point.y) == pytest.approx((math.sqrt(3) / 2, 0.5))  # unit bearing, left positive
+    assert codec.estimate_from_msg("target_angle", point) == pytest.approx(math.radians(30), abs=1e-15)
+    codec.fill_estimate("target_angle", point, float("nan"))
+    assert math.isnan(codec.estimate_from_msg("target_angle", point))
+
+
+def test_pointcloud_fields_describe_the_structured_array():
+    from radar_repr_ros.dsp.cfar import POINTCLOUD_DTYPE
+    pts = np.zeros(3, POINTCLOUD_DTYPE)
+    pts["x"] = [1, 2, 3]
+    f = codec.pointcloud_fields(pts)
+    assert f["fields"][:2] == [("x", 0, 7, 1), ("y", 4, 7, 1)] and f["point_step"] == 20
+    assert (f["width"], f["row_step"], f["data"].size) == (3, 60, 60)
+
+
+def test_stamp_gate_orders_frames_and_resets_on_a_new_bag():
+    gate = StampGate(reset_jump_ns=1_000_000_000)
+    assert [gate.check(t) for t in (100, 200, 200, 150, 300)] == ["ok", "ok", "duplicate", "out_of_order", "ok"]
+    assert gate.check(300 - 2_000_000_000 + 10**10) == "ok"
+    assert gate.check(5) == "reset" and gate.check(6) == "ok"
+
+
+def test_stamp_joiner_pairs_rd_and_ra_and_evicts_orphans():
+    j = StampJoiner(("rd", "ra"), max_pending=2)
+    assert j.add("rd", 1, "a") is None
+    assert j.add("ra", 1, "b") == {"rd": "a", "ra": "b"}
+    for t in (2, 3, 4):
+        j.add("rd", t, t)
+    assert j.evicted == 1 and j.pending == 2
+    assert j.add("ra", 2, "x") is None  # 2 was evicted: it is a new orphan now
+    with pytest.raises(ValueError):
+        j.add("latent", 1, None)
+
+
+def test_pacer_and_flow_control():
+    p = Pacer(2.0)
+    p.start(bag_ns=1_000, wall_ns=0)
+    assert p.due(1_000 + 200_000_000, 100_000_000) and not p.due(1_000 + 200_000_002, 100_000_000)
+    assert Pacer(0).due(10**18, 0)
+    f = FlowControl(max_lag=2, max_pose_lag=3)
+    f.new_bag(0)
+    f.published = 2
+    assert not f.may_publish(True) and f.may_publish(False)
+    f.progress(0, complete=1)
+    assert f.may_publish(True) and not f.drained()
+    f.progress(1, complete=2, done=True)  # another bag's progress does not count
+    assert not f.drained()
+    f.progress(0, complete=2, done=True, poses=0)
+    f.poses_published = 3
+    assert f.drained() and not f.may_publish(True, frame=False)
+
+
+def test_counters_separate_flow_from_faults():
+    c = Counters()
+    c.add("seen", 5)
+    c.add("processed", 3)
+    c.add("bad_adc", 2)
+    assert c.faults() == 2 and c.dropped() == 2
+    assert c.summary() == {"seen": 5, "processed": 3, "dropped": 2, "bad_adc": 2}
+
+
+def _wall_scene():
+    from radar_repr_ros.sim.scene import Plane, Scene
+    wall = Plane(name="front", kind="wall", center=[5.0, 0.0, 1.5], normal=[-1.0, 0.0, 0.0],
+                 u_axis=[0.0, 1.0, 0.0], half_extent=[5.0, 2.0])
+    scene = Scene(name="t", seed=0, planes=[wall], task_walls=["front"])
+    scene.radar_mount.translation = np.zeros(3)
+    return scene.to_dict()
+
+
+def test_live_evaluation_matches_hand_derived_errors_and_excludes_pose_gaps():
+    """Radar at x = 1 + t (m) facing a wall at x = 5: distance 4 - t.  Estimates are truth + 0.1,
+    so RMSE = median = 0.1 and IQR = 0; a frame in a 300 ms MOCAP gap is excluded and counted."""
+    cfg = RadarConfig()
+    live = LiveEvaluation(["radar"], tasks=("distance", "velocity"))
+    live.start_bag(0, "bag", frames=5, scene=_wall_scene(), config=cfg)
+    off = cfg.active_frame_time_s / 2
+    pose_t = np.arange(0, 1.2, 0.01)
+    pose_t = pose_t[(pose_t < 0.555) | (pose_t > 0.695)]  # a 150 ms gap covers the frame at 0.6 s only
+    for t in pose_t:
+        live.add_pose(int(round(t * 1e9)), (1.0 + t, 0.0, 1.5), (0, 0, 0, 1))
+    frames = [0.0, 0.2, 0.4, 0.6, 0.8]
+    for t in frames:
+        stamp = int(round(t * 1e9))
+        assert live.add_estimate("radar", "distance", stamp, 4.0 - (t + off) + 0.1) == "new_frame"
+        assert live.add_estimate("radar", "velocity", stamp, 1.0) == "complete"
+    assert live.add_estimate("radar", "velocity", 0, 1.0) == "duplicate"
+    live.end_bag(0, frames=5, poses=len(pose_t))
+    assert live.bag_done(live.bags[0])
+    ev, gaps = live.evaluation(live.bags[0])
+    assert gaps == 1 and not ev.valid["distance"][3]
+    st = live.results()["radar"]["distance"]
+    assert st.count == 4 and st.rmse == pytest.approx(0.1, abs=1e-9) and st.iqr == pytest.approx(0, abs=1e-9)
+    # velocity: central difference over frames k-1, k+1; frames 0 and 4 lack a neighbour, frames 2 and 4
+    # have the gapped frame 3 as one: only frame 1 remains, with the true 1 m/s
+    assert live.results()["radar"]["velocity"].count == 1
+    assert live.results()["radar"]["velocity"].rmse == pytest.approx(0.0, abs=1e-9)
+
+
+def test_data_after_a_finished_bag_waits_for_the_next_bag():
+    live = LiveEvaluation(["radar"], tasks=("distance",))
+    live.start_bag(0, "a", frames=1, scene=_wall_scene())
+    live.add_estimate("radar", "distance", 10, 1.0)
+    live.end_bag(0, frames=1, poses=0)
+    live.add_pose(5, (0, 0, 0), (0, 0, 0, 1))            # arrives before bag 1's start event
+    live.add_estimate("radar", "distance", 10, 2.0)      # same stamp, next bag: not a duplicate
+    live.start_bag(1, "b", frames=1, scene=_wall_scene())
+    assert [len(b.poses) for b in live.bags] == [0, 1]
+    assert live.bags[1].estimates == {10: {("radar", "distance"): 2.0}}
+
+
+def test_topic_contract():
+    assert itf.estimate_topic("distance", itf.BASELINE_PREFIX) == "/radar/baseline/wall_distance"
+    assert itf.TOPIC_TYPES["/radar/target_bearing"] == itf.TYPE_POINT
+    assert itf.stream_qos(itf.TOPIC_RD, evaluation=False) == itf.SENSOR_DATA
+    ev = itf.stream_qos(itf.TOPIC_RD, evaluation=True)
+    assert ev.reliability == "reliable" and ev.transient_local and ev.depth >= 20
+    assert itf.stream_qos(itf.TOPIC_CONFIG, evaluation=False).transient_local
+    with pytest.raises(ValueError):
+        itf.estimate_topic("altitude")

@@ -1,0 +1,288 @@
+"""The ROS 2 node graph (rclpy, own Context, SingleThreadedExecutor): live equals offline, and every
+fault ends in a log line plus a /diagnostics counter, never a crash.  Tiny bags, tiny models."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from radar_repr_ros import codec  # noqa: E402
+from radar_repr_ros import interfaces as itf  # noqa: E402
+from radar_repr_ros.cli.main import main as cli  # noqa: E402
+from radar_repr_ros.config import RadarConfig  # noqa: E402
+
+FRAMES = 6
+TIMEOUT = 120.0
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp("graph") / "wall"
+    assert cli(["simulate", "--scenario", "wall", "--frames", str(FRAMES), "--seed", "2", "--out", str(path),
+                "--quiet"]) == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    from radar_repr_ros.models.testing import tiny_weights
+    root = tmp_path_factory.mktemp("weights")
+    tiny_weights(root, "rd")
+    tiny_weights(root, "ra")
+    return root
+
+
+@pytest.fixture
+def ctx():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def _params(**kw):
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
+class Probe:
+    """Test-side node: publishes what a test feeds, records what the nodes publish."""
+
+    def __init__(self, ctx, executor, evaluation=True):
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node = rclpy.create_node("probe", context=ctx)
+        self.executor = executor
+        executor.add_node(self.node)
+        self.evaluation = evaluation
+        self.received: dict[str, list] = {}
+        self.diag: dict[str, dict[str, str]] = {}
+        self.node.create_subscription(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, self._on_diag, 50)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            self.diag[st.name.rsplit("/", 1)[-1]] = {kv.key: kv.value for kv in st.values}
+
+    def publisher(self, msg_type, topic):
+        from radar_repr_ros.nodes._ros import topic_qos
+        return self.node.create_publisher(msg_type, topic, topic_qos(topic, self.evaluation))
+
+    def record(self, msg_type, topic):
+        from radar_repr_ros.nodes._ros import topic_qos
+        self.received[topic] = []
+        self.node.create_subscription(msg_type, topic, self.received[topic].append, topic_qos(topic, self.evaluation))
+
+    def wait(self, condition, timeout=TIMEOUT):
+        """Spin until ``condition()`` holds (a future completes) or fail after ``timeout`` s."""
+        future = rclpy.task.Future(executor=self.executor)
+
+        def check():
+            if not future.done() and condition():
+                future.set_result(True)
+        timer = self.node.create_timer(0.05, check)
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        self.node.destroy_timer(timer)
+        assert future.done(), "timed out waiting for the graph"
+
+    def counter(self, node, key):
+        return int(self.diag.get(node, {}).get(key, 0))
+
+
+def _config_msg(cfg):
+    from std_msgs.msg import String
+    return String(data=cfg.to_json())
+
+
+def _adc_msg(cfg, stamp_ns, seed=0, **override):
+    from sensor_msgs.msg import Image
+    iq = np.random.default_rng(seed).integers(-500, 500, cfg.cube_shape + (2,), dtype=np.int16)
+    msg = codec.fill_image(Image(), codec.adc_image_fields(iq))
+    msg.header.frame_id = cfg.frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    for k, v in override.items():
+        setattr(msg, k, v)
+    return msg
+
+
+# --- live equals offline ----------------------------------------------------------------------
+
+def _flat(results):
+    return {(m, t, k): v for m, row in results.items() for t, st in row.items() for k, v in st.items()}
+
+
+def test_live_graph_equals_offline_evaluate(bag, weights, ctx, tmp_path):
+    from radar_repr_ros.nodes.graph import GraphSpec, InProcessGraph
+    spec = GraphSpec(bags=[str(bag)], model="rd", encoder_weights=str(weights / "rd_encoder.safetensors"),
+                     heads_weights=str(weights / "rd_heads.safetensors"), rate=0.0,
+                     report_dir=str(tmp_path / "live"))
+    graph = InProcessGraph(spec, context=ctx)
+    try:
+        assert graph.run(TIMEOUT)
+        stages = graph.evaluator.stage_counts()
+    finally:
+        graph.close()
+    assert stages["replay_node"]["published"] == FRAMES
+    for name in ("dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node"):
+        assert (stages[name]["seen"], stages[name]["processed"], stages[name]["dropped"]) == (FRAMES, FRAMES, 0), name
+
+    assert cli(["evaluate", str(bag), "--methods", "radar,RDVAE", "--weights-dir", str(weights),
+                "--out", str(tmp_path / "offline"), "--quiet"]) == 0
+    live = json.loads((tmp_path / "live" / "results.json").read_text())
+    offline = json.loads((tmp_path / "offline" / "results.json").read_text())
+    assert live["partial"] is False and live["bags"] == offline["bags"]
+    a, b = _flat(live["results"]), _flat(offline["results"])
+    assert a.keys() == b.keys() and len(a) > 20
+    for key, want in b.items():
+        got = a[key]
+        if isinstance(want, float):
+            assert got == pytest.approx(want, abs=1e-6), key
+        else:
+            assert got == want, key
+    assert (tmp_path / "live" / "fig6_distance.png").is_file()
+
+
+# --- faults --------------------------------------------------------------------------------------
+
+def test_dsp_node_drops_bad_duplicate_and_out_of_order_frames(ctx):
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+
+    from radar_repr_ros.nodes._ros import qos
+    from radar_repr_ros.nodes.dsp_node import DspNode
+    cfg = RadarConfig()
+    ex = SingleThreadedExecutor(context=ctx)
+    node = DspNode(context=ctx, parameter_overrides=_params(evaluation=True, backend="numpy"))
+    ex.add_node(node)
+    probe = Probe(ctx, ex)
+    probe.record(Image, itf.TOPIC_RD)
+    adc = probe.publisher(Image, itf.TOPIC_ADC)
+    probe.node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(_config_msg(cfg))
+    probe.wait(lambda: node.dsp is not None)
+    s = 10**9
+    frames = [_adc_msg(cfg, s), _adc_msg(cfg, s), _adc_msg(cfg, s - 1000),                  # ok, duplicate, older
+              _adc_msg(cfg, 2 * s, encoding="mono16"), _adc_msg(cfg, 2 * s, height=7),     # encoding, dims
+              _adc_msg(cfg, 2 * s, data=b""), _adc_msg(cfg, 2 * s, data=b"\0" * 1000),      # empty, size
+              _adc_msg(cfg, 3 * s, seed=1)]                                                # ok
+    for f in frames:
+        adc.publish(f)
+    probe.wait(lambda: probe.counter("dsp_node", "seen") == len(frames))
+    assert [codec.sec_nsec_to_stamp(m.header.stamp.sec, m.header.stamp.nanosec) for m in probe.received[itf.TOPIC_RD]] \
+        == [s, 3 * s]
+    assert all(m.header.frame_id == cfg.frame_id for m in probe.received[itf.TOPIC_RD])
+    assert (probe.counter("dsp_node", "bad_adc"), probe.counter("dsp_node", "duplicate"),
+            probe.counter("dsp_node", "out_of_order"), probe.counter("dsp_node", "processed")) == (4, 1, 1, 2)
+    rd = codec.map_from_msg(probe.received[itf.TOPIC_RD][0], (cfg.num_samples, cfg.num_chirps))
+    from radar_repr_ros.dsp import RadarDSP
+    want, _ = RadarDSP(cfg, backend="numpy").maps(codec.int16_iq_to_complex(codec.adc_from_msg(frames[0], cfg)))
+    np.testing.assert_array_equal(rd, want)  # the node's map is the core's map, bit for bit
+    node.destroy_node()
+
+
+def test_nan_maps_are_dropped_by_the_baseline_and_encoder_nodes(ctx, weights):
+    from sensor_msgs.msg import Image, Range
+    from std_msgs.msg import String
+
+    from radar_repr_ros.nodes._ros import qos
+    from radar_repr_ros.nodes.baseline_node import BaselineNode
+    from radar_repr_ros.nodes.encoder_node import EncoderNode
+    cfg = RadarConfig()
+    ex = SingleThreadedExecutor(context=ctx)
+    nodes = [BaselineNode(context=ctx, parameter_overrides=_params(evaluation=True)),
+             EncoderNode(context=ctx, parameter_overrides=_params(
+                 evaluation=True, weights=str(weights / "rd_encoder.safetensors")))]
+    for n in nodes:
+        ex.add_node(n)
+    probe = Probe(ctx, ex)
+    probe.record(Range, itf.estimate_topic("distance", itf.BASELINE_PREFIX))
+    probe.record(Image, itf.TOPIC_LATENT)
+    probe.node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(_config_msg(cfg))
+    rd_pub, ra_pub = probe.publisher(Image, itf.TOPIC_RD), probe.publisher(Image, itf.TOPIC_RA)
+    probe.wait(lambda: all(n.config.config is not None for n in nodes))
+    rng = np.random.default_rng(0)
+    rd = rng.random((cfg.num_samples, cfg.num_chirps), dtype=np.float32)
+    ra = rng.random((cfg.num_samples, cfg.num_angle_bins), dtype=np.float32)
+    bad = rd.copy()
+    bad[3, 4] = np.nan
+    for k, r in ((1, bad), (2, rd)):
+        for pub, arr in ((rd_pub, r), (ra_pub, ra)):
+            msg = codec.fill_image(Image(), codec.map_image_fields(arr))
+            msg.header.stamp.sec, msg.header.frame_id = k, "radar_link"
+            pub.publish(msg)
+    probe.wait(lambda: probe.received[itf.TOPIC_LATENT] and probe.received["/radar/baseline/wall_distance"]
+               and probe.counter("baseline_node", "nan_map") and probe.counter("encoder_node", "bad_input"))
+    assert [m.header.stamp.sec for m in probe.received[itf.TOPIC_LATENT]] == [2]
+    assert [m.header.stamp.sec for m in probe.received["/radar/baseline/wall_distance"]] == [2]
+    mean, std = codec.decode_latent(probe.received[itf.TOPIC_LATENT][0])
+    assert mean.shape == (32,) and np.all(std > 0)
+    for n in nodes:
+        n.destroy_node()
+
+
+def test_bad_weights_stop_the_encoder_with_one_line_and_exit_1(tmp_path, weights, ctx):
+    from radar_repr_ros.nodes.encoder_node import EncoderNode
+    from radar_repr_ros.nodes.task_node import TaskNode
+    corrupt = tmp_path / "rd_encoder.safetensors"
+    corrupt.write_bytes(os.urandom(256))
+    for path, match in ((corrupt, "cannot load the 'rd' encoder"),
+                        (weights / "ra_encoder.safetensors", "cannot load the 'rd' encoder")):  # kind mismatch
+        with pytest.raises(SystemExit, match=match):
+            EncoderNode(context=ctx, parameter_overrides=_params(weights=str(path)))
+    with pytest.raises(SystemExit, match="cannot load the 'rd' heads"):
+        TaskNode(context=ctx, parameter_overrides=_params(weights=str(tmp_path / "missing.safetensors")))
+    proc = subprocess.run([sys.executable, "-m", "radar_repr_ros.nodes.encoder_node", "--ros-args", "-p",
+                           f"weights:={tmp_path / 'missing.safetensors'}"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert "cannot load the 'rd' encoder" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_late_subscriber_gets_every_frame_in_evaluation_mode(bag, ctx):
+    from sensor_msgs.msg import Image
+
+    from radar_repr_ros.nodes.dsp_node import DspNode
+    from radar_repr_ros.nodes.replay_node import ReplayNode
+    ex = SingleThreadedExecutor(context=ctx)
+    replay = ReplayNode(context=ctx, parameter_overrides=_params(bags=[str(bag)], evaluation=True, rate=0.0))
+    ex.add_node(replay)
+    probe = Probe(ctx, ex)
+    for _ in range(40):  # no subscriber yet: the replay must hold every frame back
+        ex.spin_once(timeout_sec=0.01)
+    assert replay.state == "waiting" and replay.frames_total == 0
+    probe.record(Image, itf.TOPIC_RD)
+    dsp = DspNode(context=ctx, parameter_overrides=_params(evaluation=True))  # starts late, needs the latched config
+    ex.add_node(dsp)
+    probe.wait(lambda: len(probe.received[itf.TOPIC_RD]) == FRAMES and replay.finished)
+    stamps = [codec.sec_nsec_to_stamp(m.header.stamp.sec, m.header.stamp.nanosec) for m in probe.received[itf.TOPIC_RD]]
+    from radar_repr_ros.bag.reader import RadarBagReader
+    with RadarBagReader(bag) as r:
+        assert stamps == [s for s, _ in r.iter_frames(complex_=False)]  # frame k's stamp on frame k's map
+    dsp.destroy_node()
+    replay.destroy_node()
+
+
+def test_sigint_mid_bag_writes_a_partial_report(bag, tmp_path):
+    report = tmp_path / "partial"
+    proc = subprocess.Popen([sys.executable, "-m", "radar_repr_ros.cli.main", "pipeline", str(bag), "--model", "none",
+                             "--rate", "0.4", "--report", str(report)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stderr:  # the live table ticks every 5 s; interrupt after the first evaluated frames
+            if line.startswith("[pipeline]") and int(line.split()[1]) >= 1:
+                break
+        proc.send_signal(signal.SIGINT)
+        out, _err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    payload = json.loads((report / "results.json").read_text())
+    assert payload["partial"] is True
+    assert 1 <= payload["stages"]["evaluator_node"]["processed"] < FRAMES
+    assert (report / "table2.txt").read_text().startswith("PARTIAL")
+    assert "partial" in out
