@@ -54,6 +54,7 @@ DEFAULT_KEYS: dict[str, tuple[str, ...]] = {
 STAMP_UNITS = {"s": 1e9, "ms": 1e6, "us": 1e3, "ns": 1.0}
 H5_SUFFIXES = (".h5", ".hdf5")
 _MAX_BLOCK_BYTES = 256 * 2**20
+_MAX_STAMP_NS = 2**31 * 10**9  # builtin_interfaces/Time holds int32 seconds
 
 
 def parse_keys(text: str | None) -> dict[str, str]:
@@ -115,9 +116,26 @@ def _datasets(h5) -> dict[str, Any]:
     return found
 
 
+def _shape_text(d) -> str:
+    """A dataset's shape for a message; an ``h5py.Empty`` (null) dataspace has ``shape`` None."""
+    return "(empty dataspace)" if d.shape is None else str(tuple(d.shape))
+
+
 def _available(datasets: Mapping[str, Any]) -> str:
-    items = [f"{name} {tuple(d.shape)} {d.dtype}" for name, d in sorted(datasets.items())]
+    items = [f"{name} {_shape_text(d)} {d.dtype}" for name, d in sorted(datasets.items())]
     return ", ".join(items) if items else "none"
+
+
+def _check_array_dataset(d, role: str, name: str, fname: str) -> None:
+    """A sensor dataset must have a real dataspace with a time axis and a numeric dtype."""
+    if d.shape is None:
+        raise BagError(f"{fname}: {role} dataset {name!r} has an empty (null) dataspace, so it holds no data;"
+                       f" name another with --keys {role}=NAME")
+    if d.shape == ():
+        raise BagError(f"{fname}: {role} dataset {name!r} is a scalar; it needs a time axis first")
+    if role != "radar" and not (np.issubdtype(d.dtype, np.integer) or np.issubdtype(d.dtype, np.floating)):
+        raise BagError(f"{fname}: {role} dataset {name!r} has dtype {d.dtype}; expected plain integers or floats"
+                       " (a compound or string dtype cannot be read as numbers)")
 
 
 def _resolve(role: str, keys: Mapping[str, str], datasets: Mapping[str, Any], fname: str) -> str | None:
@@ -128,9 +146,11 @@ def _resolve(role: str, keys: Mapping[str, str], datasets: Mapping[str, Any], fn
             return None
         if name not in datasets:
             raise BagError(f"{fname}: no dataset {name!r} for {role}; available: {_available(datasets)}")
+        _check_array_dataset(datasets[name], role, name, fname)
         return name
     for name in DEFAULT_KEYS[role]:
-        if name in datasets and datasets[name].shape != ():
+        if name in datasets and datasets[name].shape != ():  # scalars are metadata, skipped
+            _check_array_dataset(datasets[name], role, name, fname)
             return name
     return None
 
@@ -188,12 +208,20 @@ def _to_ns(values: np.ndarray, unit: str, what: str, fname: str) -> np.ndarray:
     if unit not in STAMP_UNITS:
         raise BagError(f"stamp unit {unit!r} is unknown (use auto, {', '.join(STAMP_UNITS)})")
     if np.issubdtype(arr.dtype, np.integer) and unit == "ns":
+        if arr.size and int(arr.max()) >= _MAX_STAMP_NS:
+            raise BagError(f"{fname}: {what} reach {int(arr.max())} ns, beyond ROS time (int32 seconds,"
+                           f" below {_MAX_STAMP_NS // 10**9} s)")
         ns = arr.astype(np.int64)
     else:
         f = arr.astype(np.float64)
         if not np.isfinite(f).all():
             raise BagError(f"{fname}: {what} contain NaN or infinite values")
-        ns = np.rint(f * STAMP_UNITS[unit]).astype(np.int64)
+        scaled = f * STAMP_UNITS[unit]
+        # Range check before the int64 cast: 1e12 s would wrap around and look negative.
+        if scaled.size and scaled.max() >= _MAX_STAMP_NS:
+            raise BagError(f"{fname}: {what} reach {f.max():.6g} {unit}, beyond ROS time (int32 seconds,"
+                           f" below {_MAX_STAMP_NS // 10**9} s)")
+        ns = np.rint(scaled).astype(np.int64)
     if ns.size and ns.min() < 0:
         raise BagError(f"{fname}: {what} must be non-negative (got {ns.min()} ns); ROS time starts at 0")
     if ns.size > 1 and np.any(np.diff(ns) <= 0):
@@ -278,6 +306,8 @@ def import_h5(src: str | Path, out_bag: str | Path, *, keys: Mapping[str, str] |
         radar = datasets[radar_key]
         layout = radar_layout(radar.shape, radar.dtype, config)
         n = int(radar.shape[0])
+        if n == 0:
+            raise BagError(f"{fname}: radar dataset {radar_key!r} has 0 time steps; there is nothing to import")
 
         stamp_key = _resolve("stamp", keys, datasets, fname)
         if stamp_key is None:
