@@ -28,7 +28,6 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={"radar_repr_ros": ["weights/*.safetensors"]},  # shipped encoder + head weights (MODELS)
     data_files=data_files(),
     # the shipped model weights (radar_repr_ros/weights/, see radar_repr_ros.models.paths)
     package_data={package_name: ["weights/*.safetensors", "weights/*.json", "weights/*.md"]},
