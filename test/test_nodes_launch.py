@@ -1,0 +1,76 @@
+"""launch/radar_pipeline.launch.py, checked by parsing (launch/launch_ros are not on PyPI): it starts
+only executables that setup.py installs, with only parameters that the nodes declare, and the
+shipped YAML parameter files hold exactly the declared parameters with their defaults."""
+import ast
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "launch" / "radar_pipeline.launch.py"
+
+
+def _setup_nodes():
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "NODES" for t in node.targets):
+            return set(ast.literal_eval(node.value))
+    raise AssertionError("setup.py has no NODES tuple")
+
+
+def _launched():
+    """{executable: set of parameter names} from the node(...) calls of the launch file."""
+    tree = ast.parse(LAUNCH.read_text())
+    found = {}
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "node":
+            exe = ast.literal_eval(call.args[0])
+            found[exe] = {ast.literal_eval(k) for k in call.args[1].keys}
+    return found
+
+
+def _declared():
+    """{node: {parameter: default}} as the nodes declare them (tiny weights for encoder/task)."""
+    rclpy = pytest.importorskip("rclpy")
+    import importlib
+    import tempfile
+
+    from rclpy.parameter import Parameter
+
+    from radar_repr_ros.models.testing import tiny_weights
+    from radar_repr_ros.nodes.graph import MODULES
+    enc, heads = tiny_weights(tempfile.mkdtemp(), "rd")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    out = {}
+    try:
+        for name, cls in MODULES.items():
+            over = {"encoder_node": enc, "task_node": heads}.get(name)
+            node = getattr(importlib.import_module(f"radar_repr_ros.nodes.{name}"), cls)(
+                context=ctx, parameter_overrides=[Parameter("weights", value=str(over))] if over else [])
+            out[name] = {p: node.get_parameter(p).value for p in node._parameters
+                         if p != "start_type_description_service"}
+            if over:
+                out[name]["weights"] = ""
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    return out
+
+
+def test_launch_file_names_only_installed_executables_and_declared_parameters():
+    launched = _launched()
+    assert set(launched) == _setup_nodes()
+    declared = _declared()
+    for exe, params in launched.items():
+        assert params <= set(declared[exe]), (exe, params - set(declared[exe]))
+    assert "bags" in launched["replay_node"] and "model" in launched["encoder_node"]
+
+
+def test_shipped_parameter_files_match_the_declared_defaults():
+    declared = _declared()
+    for name, params in declared.items():
+        data = yaml.safe_load((ROOT / "params" / f"{name}.yaml").read_text())
+        assert list(data) == [name]
+        assert data[name]["ros__parameters"] == params, name
