@@ -107,3 +107,29 @@ def test_cfar_bad_arguments():
         os_cfar_2d(p, rank_fraction=0)
     with pytest.raises(ValueError):
         detect(noise_cubes(1)[0], CFG, method="xx")
+
+
+@pytest.mark.parametrize("guard,train", [((2, 2), (4, 4)), ((0, 1), (3, 0)), ((1, 0), (0, 2)),
+                                         ((3, 1), (2, 5))])
+def test_ca_noise_equals_brute_force_ring_mean(guard, train):
+    """Noise estimate = mean of the training ring, cell by cell (Doppler wraps, range is
+    truncated), on a map with 60 dB outliers (a cancellation trap for running sums)."""
+    rng = np.random.default_rng(3)
+    rows, cols = 23, 17
+    p = rng.exponential(size=(2, rows, cols)) * np.where(rng.random((2, rows, cols)) < 0.05, 1e6, 1)
+    res = ca_cfar_2d(p.astype(np.float32), guard=guard, train=train, pfa=1e-3, num_looks=2.0)
+    p32 = p.astype(np.float32).astype(np.float64)
+    (g0, g1), (t0, t1) = guard, train
+    o0, o1 = g0 + t0, g1 + t1
+    for f in range(2):
+        for k in range(rows):
+            for d in range(cols):
+                cells = [p32[f, r, dd % cols] for r in range(max(0, k - o0), min(rows, k + o0 + 1))
+                         for dd in range(d - o1, d + o1 + 1)
+                         if abs(r - k) > g0 or abs(dd - d) > g1]
+                mean = sum(cells) / len(cells)
+                assert abs(res.noise[f, k, d] - mean) <= 1e-6 * mean, (f, k, d)
+                alpha = ca_cfar_alpha(len(cells), 1e-3, 2.0)
+                assert abs(res.threshold[f, k, d] - alpha * mean) <= 1e-6 * alpha * mean
+                assert res.mask[f, k, d] == (p32[f, k, d] > alpha * mean) or \
+                    abs(p32[f, k, d] - alpha * mean) <= 1e-6 * alpha * mean

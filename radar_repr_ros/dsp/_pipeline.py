@@ -128,7 +128,10 @@ class TorchMapsPipeline:
         cov = self.torch.mm(gram, self.kmap_t).numpy()  # (B, V^2) float32
         m = np.empty((v, v, b), dtype=np.float64)
         np.copyto(m.reshape(v * v, b), cov.T)
-        return _capon_power(m, lead, self.weights, self.loading, self.config.num_angle_bins)
+        # torch's fused addcmul_ sweep is ~2x faster than numpy's from ~1000 bins (4 frames) up
+        sweep = _torch_sweep if b >= 1024 else None
+        return _capon_power(m, lead, self.weights, self.loading, self.config.num_angle_bins,
+                            sweep=sweep)
 
     def run(self, x: np.ndarray, rd_out: np.ndarray | None) -> np.ndarray | None:
         """``x`` complex64 ``(N, C, V, S)`` (validated).  Writes the RD maps into ``rd_out``
@@ -166,7 +169,27 @@ class TorchMapsPipeline:
         if self.ykcv.shape[0] < b:
             self.ykcv = torch.empty((b, c, v), dtype=torch.complex64)
         dst = self.ykcv[:b]
-        np.copyto(dst.numpy(), yb.transpose(0, 2, 1))  # (K, C, V): snapshots row-major
+        if yb.flags.writeable and all(st >= 0 for st in yb.strides):
+            dst.copy_(torch.from_numpy(yb).transpose(1, 2))  # (K, C, V): snapshots row-major
+        else:  # torch cannot wrap read-only or negatively strided arrays
+            np.copyto(dst.numpy(), yb.transpose(0, 2, 1))
         f = torch.view_as_real(dst).view(b, c, 2 * v)
         torch.bmm(f.mT, f, out=gram.view(b, 2 * v, 2 * v))
         return self._power(gram, tuple(lead))
+
+
+def _torch_sweep(m: np.ndarray) -> None:
+    """:func:`radar_repr_ros.dsp.capon._inverse_sweep` with torch's fused ``addcmul_`` (one
+    pass per pivot instead of numpy's product + subtraction), in place on ``m`` (V, V, B)."""
+    from radar_repr_ros.dsp import _torch_backend as tb
+    torch = tb._torch()
+    t = torch.from_numpy(m)
+    n = t.shape[0]
+    for p in range(n):
+        piv = 1.0 / t[p, p]
+        row = t[p] * piv
+        col = t[:, p].clone()
+        t.addcmul_(col[:, None], row[None, :], value=-1.0)
+        t[p, :] = row
+        torch.mul(col, -piv, out=t[:, p])
+        t[p, p] = piv

@@ -134,11 +134,12 @@ def _check_loading(diagonal_loading: float) -> None:
 
 
 def _capon_power(m: np.ndarray, lead: tuple, weights: np.ndarray, diagonal_loading: float,
-                 num_angles: int) -> np.ndarray:
+                 num_angles: int, sweep=None) -> np.ndarray:
     """Capon power from covariances in batch-last layout ``m`` (V, V, B) (float64 for the real
     FB-transformed R, complex128 otherwise; overwritten), B = prod(lead): diagonal loading,
     empty bins, batched inverse, quadratic form with the cached steering ``weights``.
-    Shared by both backends.  Returns float32 ``(*lead, num_angles)``."""
+    Shared by both backends (``sweep``: an in-place inverse with the signature of
+    :func:`_inverse_sweep`, default that one).  Returns float32 ``(*lead, num_angles)``."""
     nv, b = m.shape[0], m.shape[-1]
     idx = np.arange(nv)
     trace = m[idx, idx].sum(axis=0).real  # (B,)
@@ -151,7 +152,7 @@ def _capon_power(m: np.ndarray, lead: tuple, weights: np.ndarray, diagonal_loadi
     any_empty = bool(np.any(empty))
     if any_empty:
         m[:, :, empty] = np.eye(nv)[:, :, None]
-    _inverse_sweep(m)  # in place, (V, V, B)
+    (sweep or _inverse_sweep)(m)  # in place, (V, V, B)
     if np.iscomplexobj(m):
         feats = np.ascontiguousarray(m.reshape(nv * nv, b).T).view(np.float64)  # (re, im)
     else:

@@ -9,8 +9,8 @@ the RD map, a mean of ``V`` Rayleigh amplitudes, behaves like ``~V`` looks).
 * CA-CFAR: threshold ``alpha/N * sum(training cells)``.  For exponential noise
   ``alpha = N (Pfa**(-1/N) - 1)``; for ``L`` looks the cell/training-sum ratio is Beta
   distributed and ``alpha`` comes from ``scipy.special.betaincinv`` (reduces to the former at
-  L = 1).  Training sums from a 2-D box sum (``scipy.ndimage.uniform_filter``, separable,
-  O(1) per cell) of the outer window minus the guard window.
+  L = 1).  Training sums: the outer box minus the guard box, separable float64 box sums by
+  power-of-two doubling (a few vectorised passes over the map).
 * OS-CFAR: threshold ``alpha * (k-th smallest training cell)`` via ``scipy.ndimage.rank_filter``
   with the ring footprint; ``alpha`` solved numerically from the order-statistic Pfa.
 
@@ -165,11 +165,55 @@ def _ca_counts_alpha(rows: int, cols: int, guard: tuple[int, int], train: tuple[
     return counts, alpha
 
 
-def _box_sum(x: np.ndarray, half: tuple[int, int]) -> np.ndarray:
-    """Sum over a (2h0+1, 2h1+1) box per cell of a (N, rows, cols') float64 array, zero
-    outside along range; the Doppler axis was wrap-padded by the caller."""
-    size = (1, 2 * half[0] + 1, 2 * half[1] + 1)
-    return ndimage.uniform_filter(x, size=size, mode="constant", cval=0.0) * float(np.prod(size))
+def _box_sums(x: np.ndarray, axis: int, halves: tuple[int, ...], wrap: bool
+              ) -> list[np.ndarray]:
+    """Box sums of widths ``2h+1`` (one array per ``h`` in ``halves``) along ``axis`` of a
+    float64 array: circular (``wrap``, the Doppler axis) or zero outside (the range axis).
+
+    Separable, and without cumulative sums (a sequential, unvectorised pass in numpy, and a
+    difference of large running totals): the array is padded once by the widest half, then
+    power-of-two window sums ``P_k[i] = sum(xp[i:i + 2**k])`` are built by doubling
+    (``P_k = P_{k-1} + P_{k-1}`` shifted) and each width is the sum of the ``P_k`` of its
+    binary digits, e.g. 13 = 8 + 4 + 1: 5 vectorised additions for a 13-wide box, shared
+    between widths.  Only non-negative terms are added (no cancellation)."""
+    w = max(halves)
+    n = x.shape[axis]
+    if w == 0:
+        return [x.copy() for _ in halves]
+
+    def sl(a, start, length):
+        idx = [slice(None)] * a.ndim
+        idx[axis] = slice(start, start + length)
+        return a[tuple(idx)]
+
+    shape = list(x.shape)
+    shape[axis] = n + 2 * w
+    xp = np.empty(shape, dtype=np.float64)  # np.pad costs ~30 us of Python per call
+    sl(xp, w, n)[...] = x
+    if wrap:  # w <= n (the caller checks the window fits the map)
+        sl(xp, 0, w)[...] = sl(x, n - w, w)
+        sl(xp, n + w, w)[...] = sl(x, 0, w)
+    else:
+        sl(xp, 0, w)[...] = 0.0
+        sl(xp, n + w, w)[...] = 0.0
+
+    total = n + 2 * w
+    pows = [xp]  # pows[k] has length total - 2**k + 1 along axis
+    top = max((2 * h + 1).bit_length() for h in halves)
+    for k in range(1, top):
+        prev = pows[-1]
+        m = total - (1 << k) + 1
+        pows.append(sl(prev, 0, m) + sl(prev, 1 << (k - 1), m))
+    out = []
+    for h in halves:
+        width, offset, acc = 2 * h + 1, w - h, None
+        for k in reversed(range(width.bit_length())):
+            if width >> k & 1:
+                term = sl(pows[k], offset, n)
+                acc = term.copy() if acc is None else np.add(acc, term, out=acc)
+                offset += 1 << k
+        out.append(acc)
+    return out
 
 
 def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
@@ -186,20 +230,24 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
 
     Returns:
         :class:`CfarResult` ``(mask, threshold, noise)`` of the input's shape.
+
+    The training sum is the outer box minus the guard box, each a separable float64 box sum
+    (:func:`_box_sums`: a handful of vectorised additions per axis, O(log width) per cell).
     """
     g, t = _check_window(guard, train)
     p, batched = _as_power(power)
     n, rows, cols = p.shape
-    o1 = g[1] + t[1]
+    o0, o1 = g[0] + t[0], g[1] + t[1]
     if 2 * o1 + 1 > cols:
         raise ValueError(f"CFAR Doppler window {2 * o1 + 1} is wider than the map ({cols})")
     counts, alpha = _ca_counts_alpha(rows, cols, g, t, float(pfa), float(num_looks))
-    pd = _pad_doppler(p.astype(np.float64), o1)
-    ring = _box_sum(pd, (g[0] + t[0], o1)) - _box_sum(pd, g)
-    ring = ring[:, :, o1:o1 + cols]
-    noise = ring / counts[None, :, None]
+    outer_d, guard_d = _box_sums(p.astype(np.float64), 2, (o1, g[1]), wrap=True)
+    ring = _box_sums(outer_d, 1, (o0,), wrap=False)[0]
+    ring -= _box_sums(guard_d, 1, (g[0],), wrap=False)[0]
+    noise = ring
+    noise *= (1.0 / counts)[None, :, None]
     thr = noise * alpha[None, :, None]
-    mask = p > thr
+    mask = p > thr  # compared in float64, then both reported in float32
     res = CfarResult(mask, thr.astype(np.float32), noise.astype(np.float32))
     return res if batched else CfarResult(*(a[0] for a in res))
 
