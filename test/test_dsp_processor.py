@@ -172,3 +172,23 @@ def test_iter_maps_in_order_equal_to_maps(workers):
                 list(proc.iter_maps([_batch(2), bad, _batch(1), bad], workers=2))
     with pytest.raises(ValueError, match="workers"):
         list(RadarDSP(CFG).iter_maps([POINTS], workers=0))
+
+
+def test_hann_without_scipy_signal_equals_get_window():
+    from scipy.signal import get_window
+    for n in (2, 7, 8, 31, 64, 100, 128, 255, 256, 1000, 1024):
+        ref = get_window("hann", n, fftbins=True)
+        np.testing.assert_array_equal(dsp.window("hann", n), (ref / ref.sum()).astype(np.float32))
+    ham = get_window("hamming", 256, fftbins=True)  # other names still go through scipy
+    np.testing.assert_array_equal(dsp.window("hamming", 256), (ham / ham.sum()).astype(np.float32))
+
+
+def test_import_dsp_is_light():
+    import subprocess
+    import sys
+    code = ("import sys, radar_repr_ros.dsp as d; d.window('hann', 256); "
+            "heavy = [m for m in ('torch', 'scipy.signal', 'scipy.fft', 'scipy.ndimage', "
+            "'scipy.optimize', 'scipy.integrate') if m in sys.modules]; print('heavy', heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "heavy []" in out.stdout, out.stdout

@@ -23,9 +23,6 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from scipy import ndimage, special
-from scipy.integrate import quad
-from scipy.optimize import brentq
 
 from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros.dsp.validation import validate_config, validate_cube, validate_map
@@ -103,6 +100,7 @@ def ca_cfar_alpha(num_train: int | np.ndarray, pfa: float, num_looks: float = 1.
     n = np.asarray(num_train, dtype=np.float64)
     if looks == 1.0:
         return n * np.expm1(-np.log(pfa) / n)
+    from scipy import special  # noqa: PLC0415 - scipy submodules load on first use
     xq = special.betaincinv(n * looks, looks, pfa)
     return n * (1.0 / xq - 1.0)
 
@@ -115,6 +113,9 @@ def os_cfar_alpha(num_train: int, rank: int, pfa: float, num_looks: float = 1.0)
     finding.  General L: ``Pfa = E[Q(L, alpha Y_(k))]`` integrated numerically over the density
     of the k-th order statistic of N Gamma(L) cells.
     """
+    from scipy import special  # noqa: PLC0415 - scipy submodules load on first use
+    from scipy.integrate import quad  # noqa: PLC0415
+    from scipy.optimize import brentq  # noqa: PLC0415
     pfa = _check_pfa(pfa)
     looks = _check_looks(num_looks)
     n, k = int(num_train), int(rank)
@@ -273,6 +274,7 @@ def os_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
     num_train = int(foot.sum())
     k = max(1, min(num_train, int(round(rank_fraction * num_train))))
     alpha = os_cfar_alpha(num_train, k, float(pfa), float(num_looks))
+    from scipy import ndimage  # noqa: PLC0415 - scipy submodules load on first use
     pd = _pad_doppler(p, o1)
     noise = np.empty_like(p)
     for i in range(n):  # rank_filter has no batch axis
@@ -315,6 +317,7 @@ def detections_from_mask(mask: np.ndarray, power: np.ndarray, noise: np.ndarray,
     if m.ndim == 2:
         m, p, z = m[None], p[None], z[None]
     if local_max:
+        from scipy import ndimage  # noqa: PLC0415 - scipy submodules load on first use
         peak = ndimage.maximum_filter(p, size=(1, 3, 3), mode=("nearest", "nearest", "wrap"))
         m = m & (p >= peak)
     f, r, d = np.nonzero(m)

@@ -26,8 +26,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-import scipy.fft as sfft
-from scipy.signal import get_window
 
 from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros.dsp.backend import resolve_backend
@@ -43,7 +41,12 @@ DEFAULT_WINDOW = "hann"
 def _window_cached(name: str, n: int) -> np.ndarray:
     if name in ("rect", "rectangular", "none", "boxcar"):
         w = np.ones(n)
+    elif name in ("hann", "hanning"):
+        # the periodic Hann in numpy: scipy.signal costs ~0.8 s to import, for one formula
+        # (equal to get_window("hann", n) in float32 after normalisation, tested)
+        w = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)
     else:
+        from scipy.signal import get_window  # noqa: PLC0415 - heavy, only for other windows
         try:
             w = get_window(name, n, fftbins=True)
         except (ValueError, TypeError) as exc:
@@ -72,6 +75,12 @@ def _doppler_weights(name: str, num_chirps: int, num_virtual: int) -> np.ndarray
     out = (w / num_virtual).astype(np.float32)
     out.setflags(write=False)
     return out
+
+
+def _sfft():
+    """``scipy.fft``, imported on first use (0.2 s; the torch backend never needs it)."""
+    import scipy.fft  # noqa: PLC0415
+    return scipy.fft
 
 
 def _window_key(name: str | None) -> str:
@@ -126,7 +135,7 @@ def _range_fft_unchecked(x: np.ndarray, w_range: np.ndarray) -> np.ndarray:
         xw = x * w_range  # new array, complex64
     # The FFT reads the transposed view and writes a C-contiguous (N, S, V, C) array: the
     # layout change is free, no separate transpose copy.
-    y = sfft.fft(xw.transpose(0, 3, 2, 1), axis=1, workers=1)
+    y = _sfft().fft(xw.transpose(0, 3, 2, 1), axis=1, workers=1)
     if not y.flags.c_contiguous:  # pragma: no cover - scipy always returns C order here
         y = np.ascontiguousarray(y)
     return y
@@ -144,7 +153,7 @@ def range_doppler_from_range_fft(y: np.ndarray, config: RadarConfig, *,
         return tb.rd_from_svc(y, w, key)
     with np.errstate(invalid="ignore", over="ignore"):
         z = y * w
-    z = sfft.fft(z, axis=-1, workers=1, overwrite_x=True)
+    z = _sfft().fft(z, axis=-1, workers=1, overwrite_x=True)
     return np.abs(z).sum(axis=-2)
 
 
@@ -188,11 +197,12 @@ def _rd_blocked(x: np.ndarray, w_range: np.ndarray, w_doppler: np.ndarray) -> np
     blk = np.empty((c, s), dtype=np.complex64)
     acc = np.empty((c, s), dtype=np.float32)
     mag = np.empty((c, s), dtype=np.float32)
+    fft2 = _sfft().fft2
     with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf input: the caller reports it
         for i in range(n):
             for a in range(v):
                 np.multiply(x[i, :, a, :], w2, out=blk)
-                spec = sfft.fft2(blk, workers=1, overwrite_x=True)
+                spec = fft2(blk, workers=1, overwrite_x=True)
                 if a == 0:
                     np.abs(spec, out=acc)
                 else:
