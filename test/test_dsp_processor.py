@@ -165,6 +165,13 @@ def test_iter_maps_in_order_equal_to_maps(workers):
             ref = proc.maps(b)
             np.testing.assert_array_equal(rd, ref[0])
             np.testing.assert_array_equal(ra, ref[1])
+        # items that carry more than cubes come back with their maps
+        items = [{"id": i, "cubes": b} for i, b in enumerate(batches)]
+        got = list(proc.iter_maps(items, workers=workers, cubes=lambda it: it["cubes"]))
+        assert [it["id"] for it, _, _ in got] == list(range(len(batches)))
+        for (it, rd, ra), (rd0, ra0) in zip(got, out):
+            np.testing.assert_array_equal(rd, rd0)
+            np.testing.assert_array_equal(ra, ra0)
         if workers == 2:
             bad = _batch(2)
             bad[0, 0, 0, 0] = np.inf

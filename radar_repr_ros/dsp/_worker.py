@@ -12,10 +12,9 @@ numpy, torch); until it reports ready, the parent computes every batch itself.
 """
 from __future__ import annotations
 
-import collections
 import multiprocessing as mp
 from multiprocessing import resource_tracker, shared_memory
-from typing import Any, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -120,12 +119,13 @@ class MapsWorker:
         del out
         return rd, ra
 
-    def interleave(self, dsp, cube_batches: Iterable[np.ndarray]
-                   ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Results of ``dsp.maps`` for every batch, in order; the worker takes a batch whenever
-        it is idle, this process computes the others."""
+    def interleave(self, dsp, items: Iterable[Any], get: Callable[[Any], np.ndarray]
+                   ) -> Iterator[tuple[Any, tuple[np.ndarray, np.ndarray]]]:
+        """``(item, dsp.maps(get(item)))`` for every item, in order; the worker takes an item
+        whenever it is idle, this process computes the others."""
         from radar_repr_ros.dsp.validation import validate_cube
-        done: collections.OrderedDict[int, tuple] = collections.OrderedDict()
+        done: dict[int, tuple] = {}
+        held: dict[int, Any] = {}
         busy: tuple[int, int, bool] | None = None  # (index, n, batched) held by the worker
         nxt = 0  # next index to yield
 
@@ -138,24 +138,32 @@ class MapsWorker:
                 done[idx] = (rd, ra) if batched else (rd[0], ra[0])
 
         try:
-            for idx, batch in enumerate(cube_batches):
+            for idx, item in enumerate(items):
+                held[idx] = item
                 if busy is None and self._poll_ready():
-                    x, batched = validate_cube(batch, self.config, check_values=False)
+                    x, batched = validate_cube(get(item), self.config, check_values=False)
                     self._submit(x)
                     busy = (idx, x.shape[0], batched)
                 else:
-                    done[idx] = dsp.maps(batch)
+                    done[idx] = dsp.maps(get(item))
                 drain(block=busy is not None and busy[0] < idx - _LOOKAHEAD)
                 while nxt in done:
-                    yield done.pop(nxt)
+                    yield held.pop(nxt), done.pop(nxt)
                     nxt += 1
             drain(block=True)
             while nxt in done:
-                yield done.pop(nxt)
+                yield held.pop(nxt), done.pop(nxt)
                 nxt += 1
         except GeneratorExit:
             if busy is not None:  # leave the pipe clean for the next call
                 self._collect(busy[1])
+            raise
+        except BaseException:
+            if busy is not None:
+                try:
+                    self._collect(busy[1])
+                except Exception:  # the worker's own error: the first one is reported
+                    pass
             raise
 
     def _release(self) -> None:

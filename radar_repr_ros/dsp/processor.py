@@ -35,7 +35,7 @@ heap pages instead of page-faulting fresh ``mmap`` pages on every frame.
 """
 from __future__ import annotations
 
-from typing import Any, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -218,29 +218,38 @@ class RadarDSP:
                           doppler_window=self.doppler_window, **self.capon_options)
 
     # -- streaming over batches, optionally on a second core -------------------------------------
-    def iter_maps(self, cube_batches: Iterable[np.ndarray], workers: int = 1
-                  ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def iter_maps(self, cube_batches: Iterable[Any], workers: int = 1, *,
+                  cubes: Callable[[Any], np.ndarray] | None = None) -> Iterator[tuple]:
         """``(rd, ra)`` of every batch of ``cube_batches`` (each ``(N, C, V, S)`` or one cube),
         in order, as :meth:`maps` would return them.
+
+        ``cubes``: when the items are not arrays (e.g. a ``FrameBatch`` with stamps), a
+        function that returns an item's cube array; then ``(item, rd, ra)`` is yielded, so the
+        caller gets every item back with its maps: ``for batch, rd, ra in
+        dsp.iter_maps(batches, workers=2, cubes=lambda b: b.cubes)``.
 
         ``workers=2``: a second process (started on the first call, kept until :meth:`close`)
         computes some of the batches while this process computes the others; the worker
         starts in the background (~2 s), this process does all the work until it is ready.
-        Inputs travel through shared memory.  At most two batches are ahead of the consumer.
+        Inputs travel through shared memory.  At most three batches are held ahead of the
+        consumer, so memory stays flat however long the stream.
         """
         if not isinstance(workers, (int, np.integer)) or workers < 1:
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
-        if workers == 1:
-            for batch in cube_batches:
-                yield self.maps(batch)
-            return
         if workers > 2:
             raise ValueError("workers must be 1 or 2 (one extra process; this machine class "
                              "has 2 cores)")
+        get = cubes if cubes is not None else (lambda item: item)
+        if workers == 1:
+            for item in cube_batches:
+                rd, ra = self.maps(get(item))
+                yield (rd, ra) if cubes is None else (item, rd, ra)
+            return
         if self._worker is None:
             from radar_repr_ros.dsp._worker import MapsWorker
             self._worker = MapsWorker(self.config, self._settings())
-        yield from self._worker.interleave(self, cube_batches)
+        for item, (rd, ra) in self._worker.interleave(self, cube_batches, get):
+            yield (rd, ra) if cubes is None else (item, rd, ra)
 
     def close(self) -> None:
         """Stop the worker process (if any) and release shared memory."""
