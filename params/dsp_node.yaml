@@ -11,4 +11,6 @@ dsp_node:
     evaluation: false
     # CFAR false-alarm probability per cell
     pfa: 0.0001
+    # torch threads of this process (0 = torch's default)
+    threads: 1
     use_sim_time: false

@@ -11,6 +11,8 @@ encoder_node:
     input: auto
     # encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)
     model: rd
+    # torch threads of this process (0 = torch's default)
+    threads: 1
     use_sim_time: false
     # encoder weights file ('' = the shipped weights of the model)
     weights: ''

@@ -7,8 +7,10 @@ QoS is described by :class:`QosSpec` (plain strings and ints); the nodes turn a 
 ``rclpy.qos.QoSProfile`` (``radar_repr_ros.nodes._ros.qos``) and the bag writer into a rosbags
 ``Qos``.  Two families:
 
-* **live** (``EVAL=False``): maps, latents and estimates use ``qos_profile_sensor_data``
+* **live** (``evaluation=False``): maps, latents and estimates use ``qos_profile_sensor_data``
   semantics (best effort, keep last 5, volatile): a late frame is worth less than the next one.
+  The 1 MiB ADC frames are the exception: reliable, keep last 2 (best effort lost about half of
+  them between processes at 5 Hz on this machine; a queue of 2 still never delivers stale frames).
 * **evaluation** (``evaluation=True``): every stream reliable + transient-local, keep last
   :data:`EVAL_DEPTH` (:data:`EVAL_ADC_DEPTH` for the 1 MiB ADC frames), so a subscriber that
   matches late still gets the frames it missed; the replay waits for its subscribers and holds
@@ -127,7 +129,9 @@ def stream_qos(topic: str, evaluation: bool) -> QosSpec:
     if topic == TOPIC_POSE:
         return POSE_LIVE
     if topic == TOPIC_ADC:
-        return QosSpec("best_effort", "volatile", 2)  # 1 MiB frames: never queue stale ones live
+        # 1 MiB frames travel in ~16 fragments: best effort loses about half of them at 5 Hz between
+        # processes here (radar-repr bench graph), so reliable, with a short queue (no stale frames)
+        return QosSpec("reliable", "volatile", 2)
     return SENSOR_DATA
 
 

@@ -9,6 +9,7 @@ import importlib
 
 TARGETS = {"dsp": "radar_repr_ros.bench.dsp_bench", "sim": "radar_repr_ros.bench.sim_bench"}
 TARGETS["encoder"] = "radar_repr_ros.models.bench"  # learned encoders, batch 1, 1 thread
+TARGETS["graph"] = "radar_repr_ros.bench.graph_bench"  # the ROS 2 node graph: latency, rate, CPU, bytes
 
 
 def add_parser(subparsers) -> None:
@@ -23,6 +24,9 @@ def add_parser(subparsers) -> None:
                         "(default: dsp 8 per block, sim 20)")
     p.add_argument("--blocks", type=int, default=5,
                    help="dsp: interleaved blocks; ratios are medians over blocks (default 5, >= 3)")
+    p.add_argument("--scaling", action="store_true",
+                   help="dsp: also RD + RA per frame against batch size (1/16/64) and threads "
+                        "(1/2), and a 2-process stream (iter_maps workers=2)")
     p.add_argument("--no-malloc-tuning", action="store_true",
                    help="keep glibc's default malloc thresholds (see radar_repr_ros.dsp.allocator)")
     p.add_argument("--json", metavar="OUT", default=None, help="also write the figures as JSON")

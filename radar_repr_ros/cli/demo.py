@@ -1,9 +1,10 @@
-"""The README's main job (A): make sure the demo bags exist, describe them, and evaluate the
-paper's classical radar baselines on them against MOCAP ground truth (Table II, PNG plots).
+"""The README's main job (A): make sure the demo bags exist, replay them through the ROS 2 node
+graph (``radar-repr pipeline``: replay -> DSP -> encoder -> heads, classical baseline, evaluator)
+with the shipped weights, print the live Table II, then check it against the offline
+``radar-repr evaluate`` on the same bags.
 
 Demo bags are simulated deterministically (fixed seeds) into ``bags/`` when missing or
-unreadable, and are git-ignored: only their recipe is in the repository.  Later stages
-(encoders, learned heads, bag replay through the node graph) grow from here.
+unreadable, and are git-ignored: only their recipe is in the repository.
 """
 from __future__ import annotations
 
@@ -52,24 +53,49 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="demo", description=__doc__)
     parser.add_argument("--bags", default=str(ROOT / "bags"), help="folder of the demo bags")
     parser.add_argument("--report", default=str(ROOT / "reports" / "demo"), help="report folder")
+    parser.add_argument("--model", default="rd", help="learned row for the pipeline (default rd = RDVAE)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     from radar_repr_ros.cli.main import main as cli_main
+    from radar_repr_ros.models.paths import available_kinds
+    from radar_repr_ros.tasks.estimators import LEARNED_ROWS
 
     bag_dir = Path(args.bags)
     bag_dir.mkdir(parents=True, exist_ok=True)
     paths = ensure_demo_bags(bag_dir, args.quiet)
-    for path in paths:
-        print(f"\n=== radar-repr info {_show(path)}")
+    evaluated = [p for p in paths if DEMO_BAGS[p.name][0] in ("wall", "target")]
+    model = args.model if args.model in available_kinds() else "none"
+    if model == "none":
+        print(f"demo: no shipped {args.model} weights in this checkout; the pipeline runs the classical row only",
+              file=sys.stderr)
+    report = Path(args.report)
+    quiet = ["--quiet"] if args.quiet else []
+    steps = [
+        ["pipeline", *map(str, evaluated), "--model", model, "--report", str(report / "pipeline")] + quiet,
+        ["evaluate", *map(str, evaluated), "--methods", "radar" + (f",{LEARNED_ROWS[model]}" if model != "none" else ""),
+         "--out", str(report / "offline")] + quiet,
+    ]
+    for argv_ in steps:
+        print(f"\n=== radar-repr {' '.join(_show(Path(a)) if a.startswith('/') else a for a in argv_)}")
         sys.stdout.flush()
-        rc = cli_main(["info", str(path)])
+        rc = cli_main(argv_)
         if rc:
             return rc
-    evaluated = [p for p in paths if DEMO_BAGS[p.name][0] in ("wall", "target")]
-    print(f"\n=== radar-repr evaluate {' '.join(_show(p) for p in evaluated)} --out {_show(Path(args.report))}")
-    sys.stdout.flush()
-    argv = ["evaluate", *map(str, evaluated), "--out", args.report] + (["--quiet"] if args.quiet else [])
-    return cli_main(argv)
+    return _compare(report / "pipeline" / "results.json", report / "offline" / "results.json")
+
+
+def _compare(live_json: Path, offline_json: Path, tol: float = 1e-6) -> int:
+    """Print whether the live (graph) and offline Table II agree within ``tol``; 1 if not."""
+    import json
+    live, offline = (json.loads(p.read_text(encoding="utf-8"))["results"] for p in (live_json, offline_json))
+    diffs = [abs(a - b) for m, row in offline.items() for t, st in row.items() for k, b in st.items()
+             for a in [live.get(m, {}).get(t, {}).get(k)] if isinstance(b, float) and isinstance(a, float)]
+    same_keys = {(m, t) for m, r in live.items() for t in r} == {(m, t) for m, r in offline.items() for t in r}
+    worst = max(diffs, default=0.0)
+    ok = same_keys and worst <= tol
+    print(f"\n=== live graph vs offline evaluate: {'MATCH' if ok else 'MISMATCH'} "
+          f"(largest difference {worst:.1e} over {len(diffs)} figures, tolerance {tol:g})")
+    return 0 if ok else 1
 
 
 def _show(path: Path) -> str:

@@ -41,6 +41,18 @@ def declare(node: Node, name: str, default: Any, description: str, *, read_only:
     return node.get_parameter(name).value
 
 
+def limit_threads(n: int) -> None:
+    """Use ``n`` intra-op threads in torch (and BLAS): one process per node on a small machine
+    runs faster with 1 each than with every node fighting over all cores."""
+    if n <= 0:
+        return
+    try:
+        import torch
+        torch.set_num_threads(int(n))
+    except ImportError:  # pragma: no cover - torch is a core dependency
+        pass
+
+
 class Diagnostics:
     """Counters of one node, published as one ``DiagnosticStatus`` on ``/diagnostics`` every
     ``period_s`` and on :meth:`publish`; :meth:`fault` also logs a throttled warning."""

@@ -14,7 +14,7 @@ from sensor_msgs.msg import Image, PointCloud2, PointField
 
 from .. import interfaces as itf
 from ..codec import CodecError, adc_from_msg, fill_image, int16_iq_to_complex, map_image_fields, pointcloud_fields, to_byte_array
-from ._ros import ConfigListener, Diagnostics, declare, main_loop, topic_qos
+from ._ros import ConfigListener, Diagnostics, declare, limit_threads, main_loop, topic_qos
 from .core import StampGate
 
 
@@ -28,6 +28,7 @@ class DspNode(Node):
         self.publish_detections = declare(self, "detections", False, "also publish CFAR detections on /radar/detections")
         self.cfar_method = declare(self, "cfar_method", "ca", "CFAR detector: ca (cell averaging) or os (ordered statistic)")
         self.pfa = declare(self, "pfa", 1e-4, "CFAR false-alarm probability per cell")
+        limit_threads(declare(self, "threads", 1, "torch threads of this process (0 = torch's default)"))
         self.diag = Diagnostics(self)
         self.dsp = None
         self.gate = StampGate()

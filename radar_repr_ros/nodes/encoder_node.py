@@ -16,7 +16,7 @@ from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
 from ..codec import CodecError, adc_from_msg, fill_image, int16_iq_to_complex, latent_image_fields, map_from_msg
-from ._ros import ConfigListener, Diagnostics, declare, main_loop, stamp_ns, topic_qos
+from ._ros import ConfigListener, Diagnostics, declare, limit_threads, main_loop, stamp_ns, topic_qos
 from .core import StampGate
 
 
@@ -32,6 +32,7 @@ class EncoderNode(Node):
         self.input = declare(self, "input", "auto", "auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC")
         self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
         self.backend = declare(self, "backend", "auto", "DSP backend when the node computes maps from ADC itself")
+        limit_threads(declare(self, "threads", 1, "torch threads of this process (0 = torch's default)"))
         try:
             self.encoder = load_encoder(self.model, weights or None, device=device)
         except (WeightsError, ValueError, OSError) as exc:

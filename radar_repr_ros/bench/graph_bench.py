@@ -1,0 +1,273 @@
+"""``radar-repr bench graph``: the node graph on this machine, one process per node.
+
+Figures (printed; ``--json OUT`` keeps them):
+
+* **latency**: ADC publish -> estimate receive, p50 / p99 over ``10 x --frames`` frames at the
+  recorded 5 Hz, live QoS (sensor data), for the learned row (dsp_node -> encoder_node ->
+  task_node) and the classical row (dsp_node -> baseline_node).  The bench process publishes
+  the frames of a simulated bag and timestamps each publish and each arrival with one clock.
+* **CPU per node** at 5 Hz: (user + system) CPU time of each node process over the window,
+  in % of one core, from ``/proc/<pid>/stat``.
+* **sustained replay rate** in evaluation mode: ``replay_node`` at ``rate: 0`` (as fast as the
+  evaluator's flow control allows) through the whole graph; frames evaluated per second
+  between the first and the last evaluated frame, and the frames lost at every stage (0).
+* **bytes per frame per topic**: serialized CDR size of each message a frame produces.
+* **codec cost**: our message <-> numpy path (``np.frombuffer`` views, one memcpy into
+  ``array.array``) against the Python-list path, paired and interleaved in one process.
+
+Weights: the shipped ones when present, else seeded untrained ones (same architecture and
+cost; said in the output).
+"""
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
+
+
+def _pct(values, q):
+    vals = sorted(values)
+    if not vals:
+        return float("nan")
+    k = (len(vals) - 1) * q / 100
+    lo, hi = int(k), min(int(k) + 1, len(vals) - 1)
+    return vals[lo] + (vals[hi] - vals[lo]) * (k - lo)
+
+
+def _weights(tmp: Path, model: str) -> tuple[str, str, str]:
+    from radar_repr_ros.models.paths import available_kinds, weights_path
+    if model in available_kinds():
+        return str(weights_path(model, "encoder")), str(weights_path(model, "heads")), "shipped"
+    from radar_repr_ros.models.testing import tiny_weights
+    enc, heads = tiny_weights(tmp, model)
+    return str(enc), str(heads), "untrained (no shipped weights in this checkout)"
+
+
+def _bag(tmp: Path, frames: int) -> Path:
+    from radar_repr_ros.sim.generate import simulate_bag
+    path = tmp / f"wall_{frames}"
+    simulate_bag("wall", frames, 2, path)
+    return path
+
+
+def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
+    """Publish ``frames`` ADC frames of ``bag`` at 5 Hz to dsp/encoder/task/baseline processes."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+
+    from radar_repr_ros import interfaces as itf
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.nodes._ros import EstimatePublishers, qos, stamp_ns, topic_qos
+    from radar_repr_ros.nodes.graph import spawn_nodes, stop_processes
+
+    with RadarBagReader(bag) as reader:
+        cfg = reader.config
+        raws = [raw for _t, _ty, _s, raw in reader.iter_raw([itf.TOPIC_ADC])]
+    params = {"dsp_node": {}, "encoder_node": {"model": model, "weights": enc},
+              "task_node": {"model": model, "weights": heads}, "baseline_node": {}}
+    procs = spawn_nodes(params, list(params))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("graph_bench", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    sent: dict[int, int] = {}
+    got: dict[str, dict[int, int]] = {"learned": {}, "baseline": {}, "latent": {}, "maps": {}}
+    types = EstimatePublishers.message_types()
+
+    def arrive(row):
+        return lambda m: got[row].setdefault(stamp_ns(m.header), time.perf_counter_ns())
+    node.create_subscription(types["distance"], itf.estimate_topic("distance"), arrive("learned"), qos(itf.SENSOR_DATA))
+    node.create_subscription(types["distance"], itf.estimate_topic("distance", itf.BASELINE_PREFIX), arrive("baseline"),
+                             qos(itf.SENSOR_DATA))
+    node.create_subscription(Image, itf.TOPIC_LATENT, arrive("latent"), qos(itf.SENSOR_DATA))
+    node.create_subscription(Image, itf.TOPIC_RD, arrive("maps"), qos(itf.SENSOR_DATA))
+    node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(String(data=cfg.to_json()))
+    adc = node.create_publisher(Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, False))
+    from rclpy.serialization import deserialize_message, serialize_message
+    try:
+        # warm up: frames until an estimate of both rows arrives (nodes started, torch loaded, matched)
+        deadline = time.monotonic() + 180
+        k = 0
+        while not (got["learned"] and got["baseline"]) and time.monotonic() < deadline:
+            msg = deserialize_message(raws[k % len(raws)], Image)
+            msg.header.stamp.sec = 1 + k
+            adc.publish(msg)
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+            k += 1
+        for row in got.values():
+            row.clear()
+        cpu0 = {n: _cpu_s(p.pid) for n, p in procs.items()}
+        me0, wall0 = time.process_time(), time.monotonic()
+        period = 0.2
+        t_next = time.monotonic()
+        for i in range(frames):
+            msg = deserialize_message(raws[i % len(raws)], Image)
+            stamp = 10_000 * 10**9 + i * 200_000_000
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+            data = serialize_message(msg)
+            while time.monotonic() < t_next:
+                ex.spin_once(timeout_sec=max(0.0, min(0.005, t_next - time.monotonic())))
+            sent[stamp] = time.perf_counter_ns()
+            adc.publish(data)
+            t_next += period
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end and len(got["learned"]) < frames:
+            ex.spin_once(timeout_sec=0.01)
+        window = time.monotonic() - wall0
+        cpu = {n: 100 * (_cpu_s(p.pid) - cpu0[n]) / window for n, p in procs.items()}
+        cpu["bench (ADC publisher)"] = 100 * (time.process_time() - me0) / window
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        stop_processes(procs)
+    out = {"frames_sent": frames, "cpu_percent_of_one_core": cpu}
+    for row in ("maps", "latent", "learned", "baseline"):
+        ms = [(got[row][s] - sent[s]) / 1e6 for s in sent if s in got[row]]
+        out[row] = {"received": len(ms), "p50_ms": _pct(ms, 50), "p99_ms": _pct(ms, 99), "max_ms": max(ms, default=float("nan"))}
+    return out
+
+
+def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
+    """The full graph in evaluation mode, one process per node, replay as fast as allowed."""
+    from radar_repr_ros.nodes.graph import GraphSpec, ProcessGraph
+    spec = GraphSpec(bags=[str(bag)], model=model, encoder_weights=enc, heads_weights=heads, rate=0.0,
+                     evaluation=True)
+    graph = ProcessGraph(spec)
+    times: list[float] = []
+    live = graph.evaluator.live
+    add = live.add_estimate
+
+    def timed(*a):
+        status = add(*a)
+        if status == "complete":
+            times.append(time.monotonic())
+        return status
+    live.add_estimate = timed
+    try:
+        ok = graph.run(600.0)
+        stages = graph.evaluator.stage_counts()
+    finally:
+        graph.close()
+    n = len(times)
+    rate = (n - 1) / (times[-1] - times[0]) if n > 1 and times[-1] > times[0] else float("nan")
+    lost = {name: c.get("dropped", 0) for name, c in stages.items() if name != "replay_node"}
+    return {"finished": ok, "frames": n, "frames_per_s": rate, "lost_per_stage": lost,
+            "published": stages.get("replay_node", {}).get("published", 0)}
+
+
+def message_bytes(bag: Path, enc: str, model: str) -> dict:
+    """Serialized CDR bytes per frame of every topic a frame produces."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Image
+
+    from radar_repr_ros import codec
+    from radar_repr_ros import interfaces as itf
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.dsp import RadarDSP
+    from radar_repr_ros.nodes._ros import EstimatePublishers
+    with RadarBagReader(bag) as reader:
+        cfg = reader.config
+        adc_raw = next(reader.iter_raw([itf.TOPIC_ADC]))[3]
+        pose_raw = next(reader.iter_raw([itf.TOPIC_POSE]))[3]
+        stamp, cube = next(reader.iter_frames())
+    rd, ra = RadarDSP(cfg).maps(cube)
+
+    def image(fields):
+        msg = codec.fill_image(Image(), fields)
+        msg.header.frame_id = cfg.frame_id
+        return len(serialize_message(msg))
+    out = {itf.TOPIC_ADC: len(adc_raw), itf.TOPIC_RD: image(codec.map_image_fields(rd)),
+           itf.TOPIC_RA: image(codec.map_image_fields(ra)),
+           itf.TOPIC_LATENT: image(codec.latent_image_fields(np.zeros(32), np.ones(32)))}
+    for task, cls in EstimatePublishers.message_types().items():
+        msg = cls()
+        msg.header.frame_id = cfg.frame_id
+        out[itf.estimate_topic(task)] = len(serialize_message(codec.fill_estimate(task, msg, 1.0)))
+    out[itf.TOPIC_POSE + " (x20 per frame at 100 Hz)"] = len(pose_raw)
+    return out
+
+
+def codec_cost(bag: Path, repeats: int) -> dict:
+    """ms per message: our codec vs the Python-list path, paired and interleaved."""
+    import numpy as np
+    from sensor_msgs.msg import Image
+
+    from radar_repr_ros import codec
+    from radar_repr_ros.bag.reader import RadarBagReader
+    with RadarBagReader(bag) as reader:
+        cfg = reader.config
+        _stamp, iq = next(reader.iter_frames(complex_=False))
+    rd = np.random.default_rng(0).random((cfg.num_samples, cfg.num_chirps), dtype=np.float32)
+    msg_adc = codec.fill_image(Image(), codec.adc_image_fields(np.array(iq)))
+    cases = {
+        "ADC decode (1 MiB)": (lambda: codec.adc_from_msg(msg_adc, cfg),
+                               lambda: np.array(list(msg_adc.data), np.uint8).view("<i2").reshape(iq.shape)),
+        "RD map encode (128 KiB)": (lambda: codec.fill_image(Image(), codec.map_image_fields(rd)),
+                                    lambda: setattr(Image(), "data", list(rd.tobytes()))),
+    }
+    out = {}
+    for name, (ours, lists) in cases.items():
+        t_ours, t_list = [], []
+        for i in range(max(3, repeats)):
+            for fn, acc in ((ours, t_ours), (lists, t_list))[:: 1 if i % 2 == 0 else -1]:
+                t0 = time.perf_counter()
+                fn()
+                acc.append(time.perf_counter() - t0)
+        a, b = statistics.median(t_ours) * 1e3, statistics.median(t_list) * 1e3
+        out[name] = {"ours_ms": a, "python_list_ms": b, "speedup": b / a if a > 0 else float("inf")}
+    return out
+
+
+def run(args) -> int:
+    model = "rd"
+    frames = 10 * max(1, int(args.frames))
+    tmp = Path(tempfile.mkdtemp(prefix="graph_bench_"))
+    print(f"bench graph: simulating a {frames}-frame wall bag ...", file=sys.stderr, flush=True)
+    bag = _bag(tmp, frames)
+    enc, heads, which = _weights(tmp, model)
+    print(f"weights: {which}", flush=True)
+    res = {"weights": which, "model": model, "cpus": os.cpu_count()}
+    res["codec"] = codec_cost(bag, args.repeats or 20)
+    res["bytes_per_frame"] = message_bytes(bag, enc, model)
+    print("latency at 5 Hz (one process per node, live QoS) ...", file=sys.stderr, flush=True)
+    res["latency"] = latency(bag, enc, heads, model, frames)
+    print("sustained replay rate (evaluation mode, rate 0) ...", file=sys.stderr, flush=True)
+    res["throughput"] = throughput(bag, enc, heads, model)
+    _print(res)
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=2))
+    return 0
+
+
+def _print(res: dict) -> None:
+    lat = res["latency"]
+    print(f"\nADC publish -> arrival, {lat['frames_sent']} frames at 5 Hz, all nodes on {res['cpus']} cores:")
+    print(f"  {'stage':<34} {'received':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}")
+    for row, label in (("maps", "/radar/range_doppler (dsp)"), ("latent", "/radar/latent (dsp+encoder)"),
+                       ("learned", "/radar/wall_distance (RDVAE)"), ("baseline", "/radar/baseline/wall_distance")):
+        r = lat[row]
+        print(f"  {label:<34} {r['received']:>8} {r['p50_ms']:>8.1f} {r['p99_ms']:>8.1f} {r['max_ms']:>8.1f}")
+    print("CPU per node at 5 Hz (% of one core): " + ", ".join(f"{n} {v:.0f}" for n, v in lat["cpu_percent_of_one_core"].items()))
+    tp = res["throughput"]
+    print(f"sustained replay, evaluation mode: {tp['frames_per_s']:.1f} frames/s over {tp['frames']} frames "
+          f"({tp['published']} published), lost per stage: {tp['lost_per_stage']}")
+    print("bytes per frame per topic: " + ", ".join(f"{t} {b}" for t, b in res["bytes_per_frame"].items()))
+    for name, c in res["codec"].items():
+        print(f"codec {name}: ours {c['ours_ms']:.3f} ms, Python list {c['python_list_ms']:.1f} ms ({c['speedup']:.0f}x)")
