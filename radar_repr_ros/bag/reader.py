@@ -70,11 +70,11 @@ class RadarBagReader:
         for topic, conns in self._conns.items():
             types = sorted({c.msgtype for c in conns})
             if len(types) > 1:
-                raise BagError(f"topic {topic} carries several message types ({', '.join(types)})")
+                raise BagError(f"bag {self.path}: topic {topic} carries several message types ({', '.join(types)})")
             self._topics[topic] = (types[0], int(sum(c.msgcount for c in conns)))
         for topic, expected in EXPECTED_TYPES.items():
             if topic in self._topics and self._topics[topic][0] != expected:
-                raise BagError(f"topic {topic} has type {self._topics[topic][0]}, expected {expected}")
+                raise BagError(f"bag {self.path}: topic {topic} has type {self._topics[topic][0]}, expected {expected}")
         self._check_counts()
 
         if self._topics.get(TOPIC_CONFIG, ("", 0))[1] == 0:
