@@ -368,6 +368,81 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
     return stages
 
 
+def scaling(config: RadarConfig, sizes=(1, 16, 64), repeats: int = 3,
+            stream_batches: int = 8) -> dict[str, Any]:
+    """Per-frame RD + RA cost against batch size N and the caller's thread count (torch
+    intra-op + BLAS), wall time per call / N, median of ``repeats`` interleaved calls:
+
+    * ``module``: :func:`range_doppler_azimuth_maps` (the pre-RadarDSP path, whole batch at
+      once, runs with the caller's threads);
+    * ``RadarDSP(threads=None)``: our pipeline with the caller's threads;
+    * ``RadarDSP()`` (default ``threads=1``): pinned to one thread during its calls;
+    * ``iter_maps(workers=2)``: a stream of ``stream_batches`` batches of 16 through
+      the second core (worker started and warmed before timing).
+    """
+    from threadpoolctl import threadpool_limits
+
+    from radar_repr_ros.dsp import RadarDSP, range_doppler_azimuth_maps
+    from radar_repr_ros.dsp.backend import _import_torch
+    torch = _import_torch()
+    base = bench_cubes(config, 4, seed=3)
+    rows = []
+    pinned, free = RadarDSP(config), RadarDSP(config, threads=None)
+    impls = {"module": lambda x: range_doppler_azimuth_maps(x, config),
+             "RadarDSP(threads=None)": free.maps, "RadarDSP(threads=1)": pinned.maps}
+    for threads in (1, 2):
+        with threadpool_limits(limits=threads):
+            if torch is not None:
+                torch.set_num_threads(threads)
+            for n in sizes:
+                x = np.ascontiguousarray(np.resize(base, (n, *config.cube_shape)))
+                for fn in impls.values():
+                    fn(x)  # warm-up
+                samples = {k: [] for k in impls}
+                for r in range(repeats):
+                    keys = list(impls)[r % len(impls):] + list(impls)[:r % len(impls)]
+                    for k in keys:
+                        t0 = time.perf_counter()
+                        impls[k](x)
+                        samples[k].append((time.perf_counter() - t0) / n)
+                rows.append({"threads": threads, "N": n,
+                             **{k: 1e3 * statistics.median(v) for k, v in samples.items()}})
+    if torch is not None:
+        torch.set_num_threads(1)
+    stream = [np.ascontiguousarray(np.resize(base, (16, *config.cube_shape)))] * stream_batches
+    with RadarDSP(config) as dsp2:
+        list(dsp2.iter_maps(stream[:1], workers=2))
+        deadline = time.time() + 60
+        while not dsp2._worker._poll_ready(0.2) and time.time() < deadline:
+            pass
+        one, two = [], []
+        for _ in range(max(1, repeats - 1)):
+            t0 = time.perf_counter()
+            for _ in dsp2.iter_maps(stream, workers=1):
+                pass
+            one.append((time.perf_counter() - t0) / (16 * stream_batches))
+            t0 = time.perf_counter()
+            for _ in dsp2.iter_maps(stream, workers=2):
+                pass
+            two.append((time.perf_counter() - t0) / (16 * stream_batches))
+    return {"rows": rows, "stream_frames": 16 * stream_batches,
+            "stream_workers1_ms": 1e3 * statistics.median(one),
+            "stream_workers2_ms": 1e3 * statistics.median(two)}
+
+
+def _print_scaling(sc: dict[str, Any]) -> None:
+    keys = [k for k in sc["rows"][0] if k not in ("threads", "N")]
+    print("  scaling: RD + RA wall ms per frame, median of interleaved calls "
+          "(caller's torch+BLAS threads x batch N)")
+    print(f"  {'threads':>8}{'N':>5}" + "".join(f"{k:>26}" for k in keys))
+    for row in sc["rows"]:
+        print(f"  {row['threads']:>8}{row['N']:>5}" + "".join(f"{row[k]:>26.2f}" for k in keys))
+    print(f"  stream of {sc['stream_frames']} frames in batches of 16: iter_maps workers=1 "
+          f"{sc['stream_workers1_ms']:.2f} ms/frame ({1e3 / sc['stream_workers1_ms']:.0f} "
+          f"frames/s), workers=2 {sc['stream_workers2_ms']:.2f} ms/frame "
+          f"({1e3 / sc['stream_workers2_ms']:.0f} frames/s)")
+
+
 def run(args) -> int:
     from threadpoolctl import threadpool_limits
 
@@ -392,7 +467,11 @@ def run(args) -> int:
         if torch_threads is not None:
             torch.set_num_threads(torch_threads)
     results["malloc_tuned"] = tuned
+    if getattr(args, "scaling", False):
+        results["scaling"] = scaling(RadarConfig(), repeats=max(3, min(repeats, 5)))
     _print_table(results)
+    if "scaling" in results:
+        _print_scaling(results["scaling"])
     out = getattr(args, "json", None)
     if out:
         with open(out, "w", encoding="utf-8") as fh:

@@ -8,10 +8,12 @@ complex128 for a float64 16x16 Gram.  Here:
 * the batch is processed **frame by frame** through buffers allocated once per object (2 MiB
   each, they stay in the L2/L3 cache), so the cost per frame does not grow with N;
 * per frame: range window (one multiply into a buffer), MKL range FFT along fast time
-  ``(C, V, S)``; the RD map from a Doppler FFT along the chirp axis of that array; one 2-D
-  transpose to ``(S, C*V)``, the layout in which every range bin's snapshot matrix
-  ``(C, 2V)`` (real view) is row-major; the real 16x16 Gram ``M = F^T F`` in **float32** by
-  one ``bmm`` over the frame's 256 bins;
+  ``(C, V, S)``; one blocked 2-D transpose to ``(S, C*V)``, the layout in which every range
+  bin's snapshot matrix ``(C, 2V)`` (real view) is row-major: the real 16x16 Gram
+  ``M = F^T F`` in **float32** is one ``bmm`` over the frame's 256 bins; the RD map applies
+  the Doppler window while permuting that to ``(S, V, C)`` and runs a chirp-contiguous FFT
+  (MKL's strided FFT on ``(C, V, S)`` costs 2.5x more), |.| and the sum over V land in the RD
+  layout ``(S, C)`` directly;
 * once per batch: ``M`` -> the unitary-transformed forward-backward covariance
   ``Re(Q^H R Q)`` (one float32 GEMM with the fixed map of ``capon._gram16_map``), then
   float64 loading, batched Gauss-Jordan inverse and quadratic form (``capon._capon_power``,
@@ -60,14 +62,14 @@ class TorchMapsPipeline:
         self.shape = (c, v, s)
         self.loading = float(diagonal_loading)
         self.wr = torch.from_numpy(np.array(w_range, dtype=np.float32))
-        self.wd = torch.from_numpy(np.array(w_doppler, dtype=np.float32)).view(c, 1, 1)
+        self.wd_c = torch.from_numpy(np.array(w_doppler, dtype=np.float32))  # (C,)
         # per-frame buffers (complex64 2 MiB each, float32 1 MiB)
         self.wr_np = self.wr.numpy()
         self.bw = torch.empty((c, v, s), dtype=torch.complex64)
         self.bw_np = self.bw.numpy()
-        self.bd = torch.empty((c, v, s), dtype=torch.complex64)
+        self.bd = torch.empty((s, v, c), dtype=torch.complex64)
         self.ysc = torch.empty((s, c * v), dtype=torch.complex64)
-        self.mag = np.empty((v, s, c), dtype=np.float32)
+        self.mag = np.empty((s, v, c), dtype=np.float32)
         # batch buffers, grown on demand
         self.gram = torch.empty((0, 4 * v * v), dtype=torch.float32)
         self.ykcv = torch.empty((0, c, v), dtype=torch.complex64)
@@ -97,26 +99,27 @@ class TorchMapsPipeline:
             np.multiply(xi, self.wr_np, out=self.bw_np)
         return torch.fft.fft(self.bw, dim=-1)
 
-    def _rd(self, y, out: np.ndarray) -> None:
-        """RD map (S, C) of one range FFT (C, V, S) into ``out``: Doppler window (with fftshift
-        and 1/V), FFT along chirps, sum of |.| over antennas."""
-        c, v, s = self.shape
-        self.torch.mul(y, self.wd, out=self.bd)
-        z = self.torch.fft.fft(self.bd.view(c, v * s), dim=0)
-        # MKL writes the strided transform chirp-innermost: z.T is (V*S, C) contiguous, i.e.
-        # (V, S, C), so |.| and the sum over V are contiguous passes that land in the RD
-        # layout (S, C) directly.
-        zt = z.T
-        if not zt.is_contiguous():  # pragma: no cover - other torch versions
-            zt = zt.contiguous()
-        np.abs(zt.numpy().reshape(v, s, c), out=self.mag)
-        np.sum(self.mag, axis=0, out=out)
-
-    def _gram_cvs(self, y, out) -> None:
-        """16x16 float32 Gram of every range bin of one range FFT (C, V, S) into ``out``
-        (S, 2V, 2V): one blocked 2-D transpose to (S, C*V), then one bmm."""
+    def _transpose(self, y) -> None:
+        """Range FFT (C, V, S) -> ``self.ysc`` (S, C*V): one blocked 2-D transpose, the layout
+        in which a range bin's snapshots (C, V) are row-major (Capon) and its antenna rows
+        are one small permute away from chirp-contiguous (Doppler FFT)."""
         c, v, s = self.shape
         self.ysc.copy_(y.view(c * v, s).T)
+
+    def _rd(self, out: np.ndarray) -> None:
+        """RD map (S, C) of ``self.ysc`` into ``out``: the Doppler window (with fftshift and
+        1/V) applied while permuting to (S, V, C), a contiguous FFT along chirps, then |.|
+        and the sum over V, both contiguous passes that land in the RD layout."""
+        c, v, s = self.shape
+        self.torch.mul(self.ysc.view(s, c, v).permute(0, 2, 1), self.wd_c, out=self.bd)
+        z = self.torch.fft.fft(self.bd, dim=-1)
+        np.abs(z.numpy(), out=self.mag)
+        np.sum(self.mag, axis=1, out=out)
+
+    def _gram(self, out) -> None:
+        """16x16 float32 Gram ``F^T F`` of every range bin of ``self.ysc`` into ``out``
+        (S, 2V, 2V), F the bin's real snapshot matrix (C, 2V): one bmm."""
+        c, v, s = self.shape
         f = self.torch.view_as_real(self.ysc).view(s, c, 2 * v)
         self.torch.bmm(f.mT, f, out=out)
 
@@ -147,11 +150,11 @@ class TorchMapsPipeline:
             gram = self.gram[:n * s].view(n, s, 2 * v, 2 * v)
         with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf: reported by the caller
             for i in range(n):
-                y = self._range_fft(x[i])
+                self._transpose(self._range_fft(x[i]))
                 if capon:
-                    self._gram_cvs(y, gram[i])
+                    self._gram(gram[i])
                 if rd_out is not None:
-                    self._rd(y, rd_out[i])
+                    self._rd(rd_out[i])
         if not capon:
             return None
         return self._power(gram.view(n * s, -1), (n, s))
