@@ -163,6 +163,16 @@ class RadarConfig:
                 f" {self.frame_period_s * 1e3:.2f} ms at {self.frame_rate_hz} FPS")
         if not isinstance(self.frame_id, str) or not self.frame_id:
             raise ConfigError("frame_id must be a non-empty string")
+        try:
+            with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+                derived = self.derived()
+        except (ValueError, OverflowError, ZeroDivisionError):  # log10(0) after an underflow
+            derived = {"noise_power_dbm": float("nan")}
+        bad = [name for name, value in derived.items()
+               if not math.isfinite(value) or (value == 0 and not name.endswith("_dbm"))]
+        if bad:  # e.g. sample_rate_hz 1e300: each field finite, the axes they span are not
+            raise ConfigError(f"the configuration gives a non-finite or zero {bad[0]} ({derived[bad[0]]!r});"
+                              " some value is far outside any radar's range")
 
     # --- derived quantities (design.md section 3) -----------------------------------------
     @property
@@ -366,7 +376,11 @@ class RadarConfig:
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
-            raise ConfigError(f"radar config is not valid YAML: {exc}") from None
+            # PyYAML's message spans several lines (context, a caret); keep problem and place
+            problem = getattr(exc, "problem", None) or str(exc).strip().splitlines()[0]
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            raise ConfigError(f"radar config is not valid YAML: {problem}{where}") from None
         return cls.from_dict(data)
 
     @classmethod
