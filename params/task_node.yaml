@@ -5,6 +5,8 @@ task_node:
     evaluation: false
     # heads of which encoder: rd, ra, chirp or chirp_fft
     model: rd
+    # torch threads of this process (0 = torch's default)
+    threads: 1
     use_sim_time: false
     # heads weights file ('' = the shipped heads of the model)
     weights: ''

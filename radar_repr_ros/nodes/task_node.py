@@ -15,7 +15,7 @@ from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
 from ..codec import CodecError, decode_latent
-from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, topic_qos
+from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, limit_threads, main_loop, topic_qos
 from .core import StampGate
 
 
@@ -28,6 +28,7 @@ class TaskNode(Node):
         self.model = declare(self, "model", "rd", "heads of which encoder: rd, ra, chirp or chirp_fft")
         weights = declare(self, "weights", "", "heads weights file ('' = the shipped heads of the model)")
         self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
+        limit_threads(declare(self, "threads", 1, "torch threads of this process (0 = torch's default)"))
         try:
             self.heads = load_heads(self.model, weights or None)
         except (WeightsError, ValueError, OSError) as exc:
