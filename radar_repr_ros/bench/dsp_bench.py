@@ -336,7 +336,12 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
     stages["ra"] = ("RA map from cube", ra_impls, 4)
 
     # RD + RA (shared range FFT)
-    both = [Impl("ours (RadarDSP.maps)", ours.maps, cube_list, ours=True),
+    exact = RadarDSP(config, precision="float64")
+    on_numpy = RadarDSP(config, backend="numpy")
+    both = [Impl(f"ours (RadarDSP.maps, {ours.backend} float32)", ours.maps, cube_list,
+                 ours=True),
+            Impl("ours, float64 (module function)", exact.maps, cube_list),
+            Impl("ours, numpy backend", on_numpy.maps, cube_list),
             Impl("ours, separate RD and RA calls", lambda x: (ours.rd(x), ours.ra(x)), cube_list)]
     if mm is not None and "xwr" not in notes:
         both.append(Impl("xwr RD + OpenRadar Capon", lambda x: (rd_xwr(x), ra_openradar(x)),

@@ -9,8 +9,8 @@ the RD map, a mean of ``V`` Rayleigh amplitudes, behaves like ``~V`` looks).
 * CA-CFAR: threshold ``alpha/N * sum(training cells)``.  For exponential noise
   ``alpha = N (Pfa**(-1/N) - 1)``; for ``L`` looks the cell/training-sum ratio is Beta
   distributed and ``alpha`` comes from ``scipy.special.betaincinv`` (reduces to the former at
-  L = 1).  Training sums: the outer box minus the guard box, separable float64 box sums by
-  power-of-two doubling (a few vectorised passes over the map).
+  L = 1).  Training sums: separable float32 sliding sums by power-of-two doubling over
+  disjoint rectangles of the ring (a few vectorised passes over the map, no cancellation).
 * OS-CFAR: threshold ``alpha * (k-th smallest training cell)`` via ``scipy.ndimage.rank_filter``
   with the ring footprint; ``alpha`` solved numerically from the order-statistic Pfa.
 
@@ -166,55 +166,85 @@ def _ca_counts_alpha(rows: int, cols: int, guard: tuple[int, int], train: tuple[
     return counts, alpha
 
 
-def _box_sums(x: np.ndarray, axis: int, halves: tuple[int, ...], wrap: bool
-              ) -> list[np.ndarray]:
-    """Box sums of widths ``2h+1`` (one array per ``h`` in ``halves``) along ``axis`` of a
-    float64 array: circular (``wrap``, the Doppler axis) or zero outside (the range axis).
-
-    Separable, and without cumulative sums (a sequential, unvectorised pass in numpy, and a
-    difference of large running totals): the array is padded once by the widest half, then
-    power-of-two window sums ``P_k[i] = sum(xp[i:i + 2**k])`` are built by doubling
-    (``P_k = P_{k-1} + P_{k-1}`` shifted) and each width is the sum of the ``P_k`` of its
-    binary digits, e.g. 13 = 8 + 4 + 1: 5 vectorised additions for a 13-wide box, shared
-    between widths.  Only non-negative terms are added (no cancellation)."""
-    w = max(halves)
+def _padded(x: np.ndarray, axis: int, w: int, wrap: bool) -> np.ndarray:
+    """``x`` padded by ``w`` on both sides of ``axis``: circular (``wrap``) or zeros
+    (``np.pad`` costs ~30 us of Python per call; ``w <= x.shape[axis]`` for wrap)."""
     n = x.shape[axis]
-    if w == 0:
-        return [x.copy() for _ in halves]
-
-    def sl(a, start, length):
-        idx = [slice(None)] * a.ndim
-        idx[axis] = slice(start, start + length)
-        return a[tuple(idx)]
-
     shape = list(x.shape)
     shape[axis] = n + 2 * w
-    xp = np.empty(shape, dtype=np.float64)  # np.pad costs ~30 us of Python per call
-    sl(xp, w, n)[...] = x
-    if wrap:  # w <= n (the caller checks the window fits the map)
-        sl(xp, 0, w)[...] = sl(x, n - w, w)
-        sl(xp, n + w, w)[...] = sl(x, 0, w)
-    else:
-        sl(xp, 0, w)[...] = 0.0
-        sl(xp, n + w, w)[...] = 0.0
+    xp = np.empty(shape, dtype=x.dtype)
+    _sl(xp, axis, w, n)[...] = x
+    if w:
+        if wrap:
+            _sl(xp, axis, 0, w)[...] = _sl(x, axis, n - w, w)
+            _sl(xp, axis, n + w, w)[...] = _sl(x, axis, 0, w)
+        else:
+            _sl(xp, axis, 0, w)[...] = 0
+            _sl(xp, axis, n + w, w)[...] = 0
+    return xp
 
-    total = n + 2 * w
-    pows = [xp]  # pows[k] has length total - 2**k + 1 along axis
-    top = max((2 * h + 1).bit_length() for h in halves)
-    for k in range(1, top):
-        prev = pows[-1]
-        m = total - (1 << k) + 1
-        pows.append(sl(prev, 0, m) + sl(prev, 1 << (k - 1), m))
-    out = []
-    for h in halves:
-        width, offset, acc = 2 * h + 1, w - h, None
+
+def _sl(a: np.ndarray, axis: int, start: int, length: int) -> np.ndarray:
+    idx = [slice(None)] * a.ndim
+    idx[axis] = slice(start, start + length)
+    return a[tuple(idx)]
+
+
+class _WindowSums:
+    """Sliding sums ``S_W[j] = sum(xp[j:j + W])`` along ``axis`` of ``xp`` for any width W,
+    by doubling: power-of-two sums ``P_k = P_{k-1} + P_{k-1}`` (shifted by ``2**(k-1)``) are
+    built once and shared, and a width is the sum of the ``P_k`` of its binary digits
+    (13 = 8 + 4 + 1).  A few vectorised additions per width, where a cumulative sum is a
+    sequential pass in numpy (10x slower per element) and a difference of large running
+    totals (cancellation)."""
+
+    def __init__(self, xp: np.ndarray, axis: int) -> None:
+        self.axis = axis
+        self.pows = [xp]
+        self.total = xp.shape[axis]
+
+    def _pow(self, k: int) -> np.ndarray:
+        while len(self.pows) <= k:
+            j = len(self.pows)
+            m = self.total - (1 << j) + 1
+            prev = self.pows[-1]
+            self.pows.append(_sl(prev, self.axis, 0, m) + _sl(prev, self.axis, 1 << (j - 1), m))
+        return self.pows[k]
+
+    def __call__(self, width: int, start: int, length: int) -> np.ndarray:
+        """``S_width[start:start + length]`` (a new array)."""
+        acc, offset = None, start
         for k in reversed(range(width.bit_length())):
             if width >> k & 1:
-                term = sl(pows[k], offset, n)
+                term = _sl(self._pow(k), self.axis, offset, length)
                 acc = term.copy() if acc is None else np.add(acc, term, out=acc)
                 offset += 1 << k
-        out.append(acc)
-    return out
+        return acc
+
+
+def _ca_ring_sums(p: np.ndarray, guard: tuple[int, int], train: tuple[int, int]) -> np.ndarray:
+    """Sum of the CA-CFAR training ring around every cell of ``p`` (N, rows, cols) float32:
+    Doppler circular, range truncated (zero outside).  The ring is split into disjoint
+    rectangles, (top + bottom) = the training rows over the full outer Doppler width, and
+    (left + right) = the guard rows over the training columns, so that only non-negative
+    terms are ever added: float32 is exact to ~1e-7 relative even next to a 60 dB target
+    (outer box minus guard box would cancel there)."""
+    (g0, g1), (t0, t1) = guard, train
+    o0, o1 = g0 + t0, g1 + t1
+    n, rows, cols = p.shape
+    ring = None
+    dop = _WindowSums(_padded(p, 2, o1, wrap=True), 2)  # padded column d + o1 = column d
+    if t0:  # top + bottom: outer-width Doppler sums, then two t0-row windows
+        outer = dop(2 * o1 + 1, 0, cols)
+        rng = _WindowSums(_padded(outer, 1, o0, wrap=False), 1)  # padded row k + o0 = row k
+        ring = rng(t0, 0, rows)  # rows k - o0 .. k - g0 - 1
+        ring += rng(t0, o0 + g0 + 1, rows)  # rows k + g0 + 1 .. k + o0
+    if t1:  # left + right: t1-column windows, then the 2 g0 + 1 guard rows
+        side = dop(t1, 0, cols)  # columns d - o1 .. d - g1 - 1
+        side += dop(t1, o1 + g1 + 1, cols)  # columns d + g1 + 1 .. d + o1
+        lr = _WindowSums(_padded(side, 1, g0, wrap=False), 1)(2 * g0 + 1, 0, rows)
+        ring = lr if ring is None else np.add(ring, lr, out=ring)
+    return ring
 
 
 def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
@@ -232,8 +262,9 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
     Returns:
         :class:`CfarResult` ``(mask, threshold, noise)`` of the input's shape.
 
-    The training sum is the outer box minus the guard box, each a separable float64 box sum
-    (:func:`_box_sums`: a handful of vectorised additions per axis, O(log width) per cell).
+    The training sum (:func:`_ca_ring_sums`) comes from separable float32 sliding sums over
+    disjoint rectangles of the ring (a few vectorised additions per axis, O(log width) per
+    cell, no cancellation).
     """
     g, t = _check_window(guard, train)
     p, batched = _as_power(power)
@@ -242,14 +273,11 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
     if 2 * o1 + 1 > cols:
         raise ValueError(f"CFAR Doppler window {2 * o1 + 1} is wider than the map ({cols})")
     counts, alpha = _ca_counts_alpha(rows, cols, g, t, float(pfa), float(num_looks))
-    outer_d, guard_d = _box_sums(p.astype(np.float64), 2, (o1, g[1]), wrap=True)
-    ring = _box_sums(outer_d, 1, (o0,), wrap=False)[0]
-    ring -= _box_sums(guard_d, 1, (g[0],), wrap=False)[0]
-    noise = ring
-    noise *= (1.0 / counts)[None, :, None]
-    thr = noise * alpha[None, :, None]
-    mask = p > thr  # compared in float64, then both reported in float32
-    res = CfarResult(mask, thr.astype(np.float32), noise.astype(np.float32))
+    noise = _ca_ring_sums(p, g, t)
+    noise *= (1.0 / counts).astype(np.float32)[None, :, None]
+    thr = noise * alpha.astype(np.float32)[None, :, None]
+    mask = p > thr
+    res = CfarResult(mask, thr, noise)
     return res if batched else CfarResult(*(a[0] for a in res))
 
 
