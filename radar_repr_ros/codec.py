@@ -156,16 +156,28 @@ def adc_image_fields(iq_int16: np.ndarray) -> dict[str, Any]:
 
 def _as_byte_array(data: Any) -> np.ndarray:
     """Flat uint8 view of a message ``data`` field (numpy array, bytes, array.array, list)."""
-    if isinstance(data, np.ndarray):
-        return data.reshape(-1).view(np.uint8) if data.dtype.itemsize == 1 else data.view(np.uint8).reshape(-1)
     try:
-        return np.frombuffer(data, dtype=np.uint8)
-    except TypeError:
-        return np.asarray(data, dtype=np.uint8)
+        if isinstance(data, np.ndarray):
+            return data.reshape(-1).view(np.uint8) if data.dtype.itemsize == 1 else data.view(np.uint8).reshape(-1)
+        try:
+            return np.frombuffer(data, dtype=np.uint8)
+        except TypeError:
+            return np.asarray(data, dtype=np.uint8).reshape(-1)
+    except (TypeError, ValueError, OverflowError):  # None, str, ragged or out-of-range lists, strided views
+        raise CodecError(f"image data must be a buffer of bytes, got {type(data).__name__}") from None
+
+
+def _size_field(value: Any, name: str, what: str) -> int:
+    """A height/width/step/is_bigendian field as a non-negative int, or CodecError (never TypeError)."""
+    if not isinstance(value, (int, np.integer)) or value < 0:
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise CodecError(f"{what}: {name} must be a non-negative integer, got {shown} ({type(value).__name__})")
+    return int(value)
 
 
 def _rows(height: int, width: int, step: int, bytes_per_pixel: int, data: Any, what: str) -> np.ndarray:
     """(height, width * bytes_per_pixel) uint8 view of an image buffer, honouring row padding."""
+    height, width, step = (_size_field(v, n, what) for v, n in ((height, "height"), (width, "width"), (step, "step")))
     row_bytes = width * bytes_per_pixel
     if step < row_bytes:
         raise CodecError(f"{what}: step {step} is smaller than width {width} x {bytes_per_pixel} bytes")
@@ -260,8 +272,13 @@ def latent_from_image_fields(height: int, width: int, encoding: str, step: int, 
 
 
 def _fields(msg: Any) -> tuple[int, int, str, int, Any, int]:
-    return (int(msg.height), int(msg.width), str(msg.encoding), int(msg.step), msg.data,
-            int(getattr(msg, "is_bigendian", 0)))
+    what = "image message"
+    encoding = msg.encoding
+    if not isinstance(encoding, str):
+        raise CodecError(f"{what}: encoding must be a string, got {type(encoding).__name__}")
+    return (_size_field(msg.height, "height", what), _size_field(msg.width, "width", what), encoding,
+            _size_field(msg.step, "step", what), msg.data,
+            _size_field(getattr(msg, "is_bigendian", 0), "is_bigendian", what))
 
 
 def adc_from_msg(msg: Any, config) -> np.ndarray:
