@@ -283,7 +283,7 @@ def test_simulate_a_billion_frames_is_refused_up_front(tmp_path, capsys):
     t0 = time.perf_counter()
     rc, _, err = run_cli(capsys, "simulate", "--scenario", "aisles", "--frames", "1000000000",
                          "--out", tmp_path / "huge", "--quiet")
-    assert_one_line_error(rc, err, "--frames 1000000000", "at most 6 h")
+    assert_one_line_error(rc, err, "--frames 1000000000", "at most 1 h (18000 frames)")
     assert time.perf_counter() - t0 < 30  # refused before anything is built (MemoryError after 2 s before)
     assert list(tmp_path.iterdir()) == []
 

@@ -11,9 +11,9 @@ from radar_repr_ros.cli.main import UserError
 EFFECTS = ("thermal_noise", "diffuse", "specular", "multipath", "leakage", "propellers")
 
 # Up-front bounds: the scenario's trajectory and MOCAP stream are built for the whole recording
-# before the first frame (about 12 kB of memory per second of data), so a recording is capped in
-# length; and a bag that cannot fit on the disk is refused before anything is synthesized.
-MAX_DURATION_S = 6 * 3600.0
+# before the first frame (measured: 1.2 GB for 5.6 h of aisles), so a recording is capped at 1 h;
+# and a bag that cannot fit on the disk is refused before anything is synthesized.
+MAX_DURATION_S = 3600.0
 MIN_COMPRESSION = 0.25  # zstd never shrinks noisy int16 ADC frames below about half: 1/4 is safe
 
 
