@@ -10,7 +10,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from radar_repr_ros.cli.main import main
 from radar_repr_ros.config import RadarConfig
-from radar_repr_ros.sim.generate import EPOCH_NS, generator_recipe
+from radar_repr_ros.sim.generate import EPOCH_NS, generator_recipe, scenario_simulator
 from radar_repr_ros.sim.scenarios import build_scenario
 from radar_repr_ros.sim.synth import FrameSimulator
 
@@ -47,8 +47,8 @@ def target_bag(tmp_path_factory):
 
 def test_bag_holds_exactly_the_synthesized_frames(target_bag):
     msgs = decode_mcap(target_bag)
-    setup = build_scenario("target", 3, 5, CFG)
-    sim = FrameSimulator(CFG, setup.scene, setup.trajectory, start_time_s=setup.first_frame_time_s)
+    setup, sim, stamp_err = scenario_simulator("target", 3, 5, CFG)  # the default realism: lab
+    assert np.all((stamp_err >= 0) & (stamp_err < 0.1)) and np.any(stamp_err > 0)  # logging latency
     frames = msgs["/radar/adc"]
     assert len(frames) == 3
     for k, (log_ns, img) in enumerate(frames):
@@ -56,7 +56,7 @@ def test_bag_holds_exactly_the_synthesized_frames(target_bag):
         assert img.encoding == "16SC2" and img.height == 128 * 8 and img.width == 256 and img.step == 1024
         assert img.header.frame_id == "radar_link"
         stamp = img.header.stamp.sec * 10 ** 9 + img.header.stamp.nanosec
-        assert stamp == EPOCH_NS + round((setup.first_frame_time_s + 0.2 * k) * 1e9) == log_ns
+        assert stamp == EPOCH_NS + round((setup.first_frame_time_s + 0.2 * k + stamp_err[k]) * 1e9) == log_ns
         got = np.frombuffer(bytes(img.data), dtype="<i2").reshape(128, 8, 256, 2)
         np.testing.assert_array_equal(got, expected)
     (_, cfg_msg), = msgs["/radar/config"]
@@ -134,6 +134,11 @@ def test_wall_scenario_kinematics():
     assert np.ptp(yaw) > math.pi * 0.9  # at least one U-turn
     x = setup.trajectory.position(t)[:, 0]
     assert np.all(np.abs(x) < 4.2)  # never into the walls at +-5 m
+    # hand-flown (lab): the same legs, held tens of degrees off the perpendicular
+    lab = build_scenario("wall", 150, 0, CFG, realism="lab")
+    np.testing.assert_array_equal(lab.trajectory.position(t), setup.trajectory.position(t))
+    off = np.degrees(np.abs(np.angle(np.exp(1j * (lab.trajectory.euler_at(t)[:, 2] - yaw)))))
+    assert 8 < np.median(off) < 40 and off.max() < 70
 
 
 @pytest.mark.parametrize("argv, words", [

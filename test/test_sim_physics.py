@@ -261,3 +261,22 @@ def test_beat_frequency_formula_matches_the_config():
     phase = np.unwrap(np.angle(cube[0, 0]))
     f = np.polyfit(np.arange(CFG.num_samples) / CFG.sample_rate_hz, phase, 1)[0] / (2 * np.pi)
     assert f == pytest.approx(2 * CFG.slope_hz_per_s * r / SPEED_OF_LIGHT, rel=1e-6)
+
+
+@pytest.mark.parametrize("v", [-1.5, 0.5, 3.0])
+def test_doppler_scale_is_exact(v):
+    """Noise-free: the chirp-to-chirp phase of a point target at its range bin advances by
+    4 pi v T_tx / lambda with the config's lambda (the centre of the sampled sweep), so
+    measured / true radial velocity is 1 within 0.1 % (it was 0.98695 with the phase taken at
+    the ADC start frequency, 77.55 GHz)."""
+    cfg = CFG.replace(if_highpass_hz=0.0)
+    t = np.arange(0, 2, 0.01)
+    traj = Trajectory(t, np.array([0.0, 0, 1.0])[None] + t[:, None] * np.array([v, 0, 0])[None],
+                      np.zeros((len(t), 3)))
+    scene = Scene("one", 1, [], [PointScatterer("p", "clutter", [6.0, 0, 1.0], 1.0)], RadarMount(translation=[0, 0, 0]))
+    cube = FrameSimulator(cfg, scene, traj, options=NOTHING, start_time_s=0.5).frame(0)[0]
+    rf = np.fft.fft(cube, axis=2)
+    k = int(np.argmax(np.abs(rf).sum(axis=(0, 1))))
+    slope = np.polyfit(np.arange(cfg.num_chirps), np.unwrap(np.angle(rf[:, 0, k])), 1)[0]
+    measured = slope * cfg.wavelength_m / (4 * math.pi * cfg.same_tx_period_s)
+    assert measured / (-v) == pytest.approx(1.0, abs=1e-3)  # moving towards +x: range decreases

@@ -19,7 +19,7 @@ from radar_repr_ros.sim.synth import FrameSimulator, SimOptions
 
 # Version of the simulated physics: bump it whenever a change alters the synthesized ADC, so that
 # cached bags (the demo's) made by an older simulator are recognized and made again.
-SIM_MODEL_VERSION = 3
+SIM_MODEL_VERSION = 4  # 4: Doppler referenced to the sampled-sweep centre, numpy-only, realism profiles
 
 # Bags carry sim time from this epoch (2023-11-14T22:13:20Z) so that stamps look like wall time.
 EPOCH_NS = 1_700_000_000 * 1_000_000_000
@@ -43,11 +43,30 @@ class SimulationSummary:
         return self.frames / self.seconds if self.seconds > 0 else float("inf")
 
 
-def generator_recipe(scenario: str, num_frames: int, seed: int) -> dict:
-    """What made a simulated bag; stored in its scene JSON under ``generator``."""
+def generator_recipe(scenario: str, num_frames: int, seed: int, realism: str = "lab") -> dict:
+    """What made a simulated bag; stored in its scene JSON under ``generator``.
+
+    ``synthesis`` names what decides the bytes: numpy's own GEMM, PCG64 streams and ziggurat
+    normals (no torch, independent of the thread count)."""
     from radar_repr_ros import __version__
+    from radar_repr_ros.sim.realism import realism_profile
     return {"tool": "radar-repr simulate", "package_version": __version__, "sim_model": SIM_MODEL_VERSION,
-            "scenario": scenario, "frames": int(num_frames), "seed": int(seed)}
+            "scenario": scenario, "frames": int(num_frames), "seed": int(seed),
+            "realism": realism_profile(realism).name, "synthesis": "numpy (PCG64, ziggurat, BLAS cgemm)"}
+
+
+def scenario_simulator(scenario: str, num_frames: int, seed: int, config: RadarConfig | None = None,
+                       options: SimOptions = SimOptions(), realism: str = "lab"):
+    """(ScenarioSetup, FrameSimulator, frame stamp errors (num_frames,) s) exactly as
+    :func:`simulate_bag` makes them."""
+    from radar_repr_ros.sim.realism import realism_profile
+
+    config = config or RadarConfig()
+    profile = realism_profile(realism)
+    setup = build_scenario(scenario, num_frames, seed, config, realism=profile)
+    sim = FrameSimulator(config, setup.scene, setup.trajectory, options=options,
+                         start_time_s=setup.first_frame_time_s, realism=profile, seed=seed)
+    return setup, sim, profile.stamp_offsets_s(num_frames, seed)
 
 
 def mocap_samples(trajectory, t_start: float, t_end: float, rng: np.random.Generator):
@@ -60,17 +79,16 @@ def mocap_samples(trajectory, t_start: float, t_end: float, rng: np.random.Gener
 
 def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
                  config: RadarConfig | None = None, options: SimOptions = SimOptions(),
-                 overwrite: bool = False,
+                 overwrite: bool = False, realism: str = "lab",
                  progress: Callable[[int], None] | None = None) -> SimulationSummary:
     """Simulate ``num_frames`` frames of ``scenario`` into the bag ``out`` (deterministic by seed).
 
-    The bag is written to a temporary directory and renamed into place only when complete."""
+    The bag is written to a temporary directory and renamed into place only when complete.
+    ``realism``: "lab" (default; the documented real-world errors of ``sim.realism``) or "ideal"."""
     from radar_repr_ros.bag.writer import RadarBagWriter
 
     config = config or RadarConfig()
-    setup = build_scenario(scenario, num_frames, seed, config)
-    sim = FrameSimulator(config, setup.scene, setup.trajectory, options=options,
-                         start_time_s=setup.first_frame_time_s)
+    setup, sim, stamp_err_s = scenario_simulator(scenario, num_frames, seed, config, options, realism)
     rng = np.random.default_rng([seed, 99])
     last_frame_t = sim.frame_time_s(num_frames - 1)
     t_end = min(setup.trajectory.times_s[-1], last_frame_t + config.frame_period_s + 0.5)
@@ -82,11 +100,12 @@ def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
     started = time.perf_counter()
     written_poses = 0
     scene = setup.scene.to_dict()
-    scene["generator"] = generator_recipe(scenario, num_frames, seed)
+    scene["generator"] = generator_recipe(scenario, num_frames, seed, realism)
     with RadarBagWriter(out, config, scene, radar_mount=setup.scene.radar_mount.to_dict(),
                         overwrite=overwrite) as writer:
         for k in range(num_frames):
-            stamp_ns = EPOCH_NS + int(round(sim.frame_time_s(k) * 1e9))
+            # the logger stamps a frame when it arrives (latency + jitter of the lab profile)
+            stamp_ns = EPOCH_NS + int(round((sim.frame_time_s(k) + stamp_err_s[k]) * 1e9))
             upto = int(np.searchsorted(mocap_ns, stamp_ns, side="right"))
             if upto > written_poses:
                 writer.write_poses(mocap_ns[written_poses:upto], mocap_p[written_poses:upto],
@@ -106,4 +125,4 @@ def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
 
 
 __all__ = ["EPOCH_NS", "SIM_MODEL_VERSION", "SimulationSummary", "generator_recipe", "mocap_samples",
-           "simulate_bag"]
+           "scenario_simulator", "simulate_bag"]

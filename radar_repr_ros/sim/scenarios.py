@@ -33,8 +33,14 @@ class ScenarioSetup:
     first_frame_time_s: float
 
 
-def build_scenario(name: str, num_frames: int, seed: int, config: RadarConfig | None = None) -> ScenarioSetup:
-    """Scene + trajectory covering ``num_frames`` radar frames, deterministic by ``seed``."""
+def build_scenario(name: str, num_frames: int, seed: int, config: RadarConfig | None = None,
+                   realism: "Realism | str" = "ideal") -> ScenarioSetup:
+    """Scene + trajectory covering ``num_frames`` radar frames, deterministic by ``seed``.
+
+    ``realism`` (``radar_repr_ros.sim.realism``) shapes the flight: under ``lab`` the wall
+    scenario is flown by hand (yaw excursions of tens of degrees); ``ideal`` is unchanged."""
+    from radar_repr_ros.sim.realism import realism_profile
+    realism = realism_profile(realism)
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
     if num_frames < 1:
@@ -43,7 +49,10 @@ def build_scenario(name: str, num_frames: int, seed: int, config: RadarConfig | 
     duration = LEAD_IN_S + num_frames * config.frame_period_s + LEAD_OUT_S
     rng = np.random.default_rng([seed, SCENARIOS.index(name)])
     builder = {"aisles": _aisles, "wall": _wall, "target": _target}[name]
-    scene, traj = builder(rng, duration, seed, config)
+    if name == "wall":
+        scene, traj = _wall(rng, duration, seed, config, realism)
+    else:
+        scene, traj = builder(rng, duration, seed, config)
     return ScenarioSetup(scene, traj, LEAD_IN_S)
 
 
@@ -93,9 +102,10 @@ def _finish(times: np.ndarray, positions: np.ndarray, yaw: np.ndarray, rng: np.r
 
 # --- scenario 2: wall to wall -----------------------------------------------------------------
 
-def _wall(rng: np.random.Generator, duration: float, seed: int, config: RadarConfig):
+def _wall(rng: np.random.Generator, duration: float, seed: int, config: RadarConfig, realism=None):
     x_half, y_half, height = 5.0, 4.0, 3.2
-    planes = _room(x_half, y_half, height)
+    planes = _room(x_half, y_half, height, material=(realism.wall_material if realism is not None else None)
+                   or "plaster")
     points = []
     # furniture and lab equipment along the side walls (outliers for the peak picker)
     points += _clutter_points(rng, 10, np.array([-4.5, 2.8, 0.2]), np.array([4.5, 3.8, 1.8]), (0.02, 0.5), "side_a")
@@ -113,6 +123,7 @@ def _wall(rng: np.random.Generator, duration: float, seed: int, config: RadarCon
     times = np.arange(0.0, duration + dt, dt)
     x = np.empty_like(times)
     heading = np.empty_like(times)
+    leg = np.zeros(len(times), int)  # index of the straight leg (the U-turn belongs to the next)
     # piecewise: hover -> accelerate -> cruise -> brake at the turn point -> U-turn (yaw 180 deg)
     pos, direction, t_i = -rng.uniform(2.8, 3.8), 1.0, 0
     while t_i < len(times):
@@ -141,10 +152,21 @@ def _wall(rng: np.random.Generator, duration: float, seed: int, config: RadarCon
         n = min(len(turn_t), len(times) - t_i)
         x[t_i:t_i + n] = pos
         heading[t_i:t_i + n] = yaw0 + math.pi * min_jerk(turn_t[:n] / turn_t[-1])
+        leg[t_i:] += 1
         t_i += n
         direction = -direction
     heading = np.unwrap(heading)
     yaw_err = ou_process(rng, len(times), dt, math.radians(6.0), 4.0)
+    if realism is not None and (realism.leg_yaw_offset_deg or realism.yaw_wander_deg):
+        # hand-flown: the pilot holds each leg at an offset of tens of degrees from the
+        # perpendicular (re-aimed at each U-turn, blended over ~1 s) and the yaw wanders on top;
+        # a separate stream, so the ideal flight above is unchanged
+        hrng = np.random.default_rng([seed, 1, 55])
+        n_legs = leg.max() + 1
+        offsets = np.radians(hrng.uniform(realism.leg_yaw_offset_min_deg, realism.leg_yaw_offset_deg, n_legs))
+        offsets *= hrng.choice([-1.0, 1.0], n_legs)
+        wander = ou_process(hrng, len(times), dt, math.radians(realism.yaw_wander_deg), realism.yaw_wander_tau_s)
+        yaw_err = yaw_err + smooth(offsets[leg], dt, 0.5) + wander
     y = ou_process(rng, len(times), dt, 0.3, 6.0) + rng.uniform(-0.5, 0.5)
     z = 1.4 + ou_process(rng, len(times), dt, 0.05, 3.0)
     traj = _finish(times, np.stack([x, y, z], 1), heading + yaw_err, rng)

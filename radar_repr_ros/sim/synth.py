@@ -1,20 +1,25 @@
-"""Vectorized FMCW TDM-MIMO ADC synthesis.  Pure numpy, no ROS.
+"""Vectorized FMCW TDM-MIMO ADC synthesis.  Pure numpy, no ROS, no torch.
 
 Signal model (complex baseband, beat signal ``exp(+2j pi f tau)``, conventions of
 :mod:`radar_repr_ros.config.radar_config`).  For scatterer ``k`` with complex amplitude
 ``A_k`` and range ``r_k(t)`` from the radar origin, sample ``n`` of chirp ``m`` of TX ``tx`` on
 RX ``rx`` (virtual element ``v = tx * num_rx + rx``) is::
 
-    A_k * exp(4j pi f0' r_k(t_{m,tx}) / c)          # slow time: exact range at each chirp
+    A_k * exp(4j pi f_c r_k(t_{m,tx}) / c)          # slow time: exact range at each chirp
         * exp(-1j pi v u_y,k)                        # spatial phase of the virtual element
-        * exp(2j pi (2 S r_k / c + 2 rdot_k / lambda') n / fs)   # fast time: beat + Doppler
-    f0' = f_start + S * t_adc_start
+        * exp(2j pi (2 S r_k / c + 2 rdot_k f_c / c) (n - n_c) / fs)   # fast time: beat + Doppler
+    n_c = (N - 1) / 2,  f_c = f_start + S * (t_adc_start + n_c / fs)
 
-``t_{m,tx}`` is the ADC start of that chirp, so the Doppler phase between the two TX slots
-and the drone's motion (6-DOF, evaluated at each of the 256 chirps) are exact in slow time.
-The fast-time factor uses the range at the frame centre: range migration within a frame
-(<= 4 cm at 1.5 m/s, below the 7.3 cm bin) is neglected, which is what makes each scatterer
-separable over samples x chirps x antennas so that a frame is two complex matrix products
+Everything is referenced to the CENTRE of the sampled sweep: ``t_{m,tx}`` is the time of sample
+``n_c`` of that chirp and ``f_c`` the instantaneous carrier there.  Expanding the exact beat phase
+``2 pi (2 / c) f(t) r(t)`` about that instant gives the first two lines exactly, so after a range
+FFT the chirp-to-chirp phase advances at ``f_c`` (78.58 GHz, the frequency of the config's lambda)
+and the measured Doppler scale is exact (``test_doppler_scale_is_exact``).  The Doppler phase
+between the two TX slots and the drone's motion (6-DOF, evaluated at each of the 256 chirps) are
+exact in slow time.  The fast-time factor uses the range at the frame centre: range migration
+within a frame (<= 4 cm at 1.5 m/s, below the 7.3 cm bin) only enters as a phase that is odd in
+``n - n_c`` (no net phase, hence no Doppler error), which is what makes each scatterer separable
+over samples x chirps x antennas so that a frame is two complex matrix products
 ``(chirps x K) @ (K x rx*samples)``.
 
 The first-order IF high-pass filter of the receiver (``config.if_highpass_hz``) multiplies each
@@ -23,6 +28,17 @@ tone by its complex gain at the tone's beat frequency (exact in steady state).
 Amplitude: radar equation ``P = Pt G(dir)^2 lambda^2 sigma / ((4 pi)^3 R^4)`` (so amplitude
 ~ sqrt(sigma) / R^2), mapped to ADC counts by ``adc_full_scale_dbm``; thermal noise has power
 ``k T F fs`` per complex sample; the result is quantized to int16 with clipping.
+
+Real-world errors (``radar_repr_ros.sim.realism``, profile ``lab``) enter as
+:class:`FrameImpairments`: chirp-start jitter, LO phase noise, per-channel gain / phase, I/Q
+imbalance; geometry errors (mount, reflector phase centre, vibration, range bias) act on the
+scatterer geometry in :class:`FrameSimulator`.
+
+Determinism: numpy only (OpenBLAS GEMM, numpy's PCG64 + ziggurat normals), so a seed gives the
+same bytes whether torch is installed or not; OpenBLAS's threaded cgemm does not always round
+like its serial one, so the GEMMs run on one BLAS thread whatever the process's thread count: 1 or 2 threads give the
+same bytes too (``test/test_sim_determinism.py``).  The bytes are fixed for one numpy build and
+CPU kernel family (OpenBLAS picks its kernels by CPU), which the recipe does not hide.
 """
 from __future__ import annotations
 
@@ -171,26 +187,6 @@ def noise_std_counts(config: RadarConfig) -> float:
     return FULL_SCALE * math.sqrt(10 ** ((config.noise_power_dbm - config.adc_full_scale_dbm) / 10))
 
 
-def _matmul():
-    """complex64 GEMM: torch's (MKL) kernel when torch is importable, ~1.5x OpenBLAS's here."""
-    try:
-        import torch
-    except ImportError:  # torch is a core dependency, but the simulator does not need it
-        return np.matmul
-    return lambda a, b: (torch.from_numpy(a) @ torch.from_numpy(b)).numpy()
-
-
-def _standard_normal(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
-    """float32 N(0, 1) samples, seeded from ``rng`` (deterministic); torch's generator is ~2x faster
-    than numpy's ziggurat here, and the noise is a large share of a frame's cost."""
-    try:
-        import torch
-    except ImportError:
-        return rng.standard_normal(shape, dtype=np.float32)
-    gen = torch.Generator().manual_seed(int(rng.integers(0, 2 ** 63 - 1)))
-    return torch.randn(shape, generator=gen, dtype=torch.float32).numpy()
-
-
 def _cis_cycles(cycles: np.ndarray) -> np.ndarray:
     """exp(2j * pi * cycles) as complex64.
 
@@ -225,21 +221,58 @@ def _tone(freq_cycles_per_sample: np.ndarray, num: int) -> np.ndarray:
 class FrameScatterers:
     """Per-frame scatterer contributions ready for synthesis.
 
-    amplitude (K,) complex counts at the frame centre; ranges (K, num_chirps, num_tx) m at each
-    chirp's ADC start; u_y (K,) direction cosine along radar y at the frame centre."""
+    amplitude (K,) complex counts at the frame centre; ranges (K, num_chirps, num_tx) m at the
+    centre of each chirp's sampled sweep (:func:`sweep_centre_offsets_s`); u_y (K,) direction
+    cosine along radar y at the frame centre."""
 
     amplitude: np.ndarray
     ranges: np.ndarray
     u_y: np.ndarray
 
 
+@dataclass
+class FrameImpairments:
+    """Receiver errors of one frame (``radar_repr_ros.sim.realism``); None fields are off.
+
+    channel_gain (V,) complex: uncalibrated gain and phase of each virtual channel;
+    chirp_delay_s (C*TX,): late start of each chirp's ramp against the ADC, s;
+    frequency_noise (C*TX, S) float32: LO frequency error at each sample, rad/s;
+    iq (mu, nu), each (RX,): I/Q imbalance ``y = mu x + nu conj(x)``."""
+
+    channel_gain: np.ndarray | None = None
+    chirp_delay_s: np.ndarray | None = None
+    frequency_noise: np.ndarray | None = None
+    iq: tuple[np.ndarray, np.ndarray] | None = None
+
+
+def sweep_centre_offsets_s(config: RadarConfig) -> np.ndarray:
+    """Time of the centre sample ``n_c = (N - 1) / 2`` of every chirp after the frame start, s,
+    (num_chirps, num_tx): the instant the synthesis references each chirp's phase to."""
+    n_c = (config.num_samples - 1) / 2
+    return config.chirp_start_times_s() + config.adc_start_time_s + n_c / config.sample_rate_hz
+
+
+def sweep_centre_frequency_hz(config: RadarConfig) -> float:
+    """Instantaneous carrier at the centre sample of the sampled sweep, Hz (78.58 GHz)."""
+    n_c = (config.num_samples - 1) / 2
+    return config.start_frequency_hz + config.slope_hz_per_s * (config.adc_start_time_s + n_c / config.sample_rate_hz)
+
+
+# A strong scatterer's phase-noise skirt is synthesized when its rms exceeds this fraction of the
+# thermal noise rms (the rest would change the noise power by < 0.25 %).
+PHASE_NOISE_SKIRT_FRACTION = 0.05
+
+
 def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.Generator | None,
-                    options: SimOptions = SimOptions()) -> np.ndarray:
+                    options: SimOptions = SimOptions(),
+                    impairments: FrameImpairments | None = None) -> np.ndarray:
     """Complex ADC cube (num_chirps, num_virtual, num_samples), counts, before quantization.
 
     Noise, leakage and DC are added when ``rng`` is given (and enabled in ``options``)."""
     c_, ntx, nrx, s_ = config.num_chirps, config.num_tx, config.num_rx, config.num_samples
-    f0p = config.start_frequency_hz + config.slope_hz_per_s * config.adc_start_time_s
+    imp = impairments or FrameImpairments()
+    f_c = sweep_centre_frequency_hz(config)
+    n_c = (s_ - 1) / 2
     cube = np.zeros((c_, ntx, nrx, s_), np.complex64)
     k = len(scat.amplitude)
     n = np.arange(s_) / config.sample_rate_hz
@@ -249,21 +282,44 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
         t_chirp = config.chirp_start_times_s().ravel()
         span = t_chirp[-1] - t_chirp[0]
         rdot = (ranges[:, -1] - ranges[:, 0]) / span if span > 0 else np.zeros(k)
+        beat_hz = 2 * config.slope_hz_per_s * r_mid / SPEED_OF_LIGHT + 2 * rdot * f_c / SPEED_OF_LIGHT
+        # each scatterer is a steady tone, so the IF high-pass filter is one complex gain per tone;
+        # the fast-time tone starts at n = 0, so its phase at the centre sample is taken back here
+        gain = scat.amplitude * config.if_highpass_response(beat_hz) * np.exp(
+            -2j * np.pi * beat_hz * n_c / config.sample_rate_hz)
         # slow time in (chirp, tx, K) layout so that the GEMM operand is contiguous
-        beat_hz = 2 * config.slope_hz_per_s * r_mid / SPEED_OF_LIGHT + 2 * rdot * f0p / SPEED_OF_LIGHT
-        # each scatterer is a steady tone, so the IF high-pass filter is one complex gain per tone
-        gain = scat.amplitude * config.if_highpass_response(beat_hz)
-        slow = _cis_cycles(2 * f0p / SPEED_OF_LIGHT * ranges.T)  # (C*TX, K)
+        cycles = 2 * f_c / SPEED_OF_LIGHT * ranges.T  # (C*TX, K)
+        if imp.chirp_delay_s is not None:
+            # a ramp starting dt late meets the ADC at a frequency S dt lower: phase -2 pi f_IF dt
+            cycles -= imp.chirp_delay_s[:, None] * beat_hz[None, :]
+        slow = _cis_cycles(cycles)
         slow *= gain.astype(np.complex64)[None, :]
         slow = slow.reshape(c_, ntx, k)
         fast = _tone(beat_hz / config.sample_rate_hz, s_)  # (K, S)
         v = np.arange(ntx * nrx).reshape(ntx, nrx)
         spatial = _cis_cycles(-0.5 * v[:, :, None] * scat.u_y[None, None, :])  # (TX, RX, K)
-        matmul = _matmul()
+        if imp.channel_gain is not None:
+            spatial *= imp.channel_gain.reshape(ntx, nrx, 1).astype(np.complex64)
+        skirt = None
+        if imp.frequency_noise is not None and rng is not None:
+            # LO phase noise: the beat sees phi(t) - phi(t - tau) ~ tau * w(t), w the white
+            # frequency noise common to all channels; only strong scatterers' skirts matter
+            tau = 2 * r_mid / SPEED_OF_LIGHT
+            sigma_w = float(np.std(imp.frequency_noise)) or 1.0
+            strong = np.flatnonzero(np.abs(scat.amplitude) * tau * sigma_w
+                                    > PHASE_NOISE_SKIRT_FRACTION * noise_std_counts(config))
+            if len(strong):
+                skirt = (strong, tau[strong].astype(np.float32))
         for tx in range(ntx):
             # (chirps*rx, K) @ (K, samples): the spatial phase rides on the smaller operand
             lhs = (slow[:, tx, None, :] * spatial[None, tx]).reshape(c_ * nrx, k)
-            cube[:, tx] = matmul(lhs, fast).reshape(c_, nrx, s_)
+            cube[:, tx] = np.matmul(lhs, fast).reshape(c_, nrx, s_)
+            if skirt is not None:
+                idx, tau_s = skirt
+                lhs_s = lhs.reshape(c_, nrx, k)[:, :, idx] * tau_s[None, None, :]
+                pn = np.matmul(lhs_s.reshape(c_ * nrx, len(idx)), fast[idx]).reshape(c_, nrx, s_)
+                w = imp.frequency_noise.reshape(c_, ntx, s_)[:, tx, None, :]
+                cube[:, tx] += 1j * w * pn  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
     cube = cube.reshape(c_, ntx * nrx, s_)
     if rng is not None:
         if options.leakage:
@@ -276,8 +332,13 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
             cube += np.tile(dc, ntx)[None, :, None]
         if options.thermal_noise:
             std = noise_std_counts(config) / math.sqrt(2)
-            noise = _standard_normal(rng, (c_, ntx * nrx, s_, 2)) * np.float32(std)
+            noise = rng.standard_normal((c_, ntx * nrx, s_, 2), dtype=np.float32)
+            noise *= np.float32(std)
             cube += noise.view(np.complex64)[..., 0]
+    if imp.iq is not None:
+        # the mixer's I/Q imbalance acts on everything it passes: signal, leakage, noise
+        mu, nu = (np.tile(x, ntx).astype(np.complex64)[None, :, None] for x in imp.iq)
+        cube = mu * cube + nu * np.conj(cube)
     return cube
 
 
@@ -296,6 +357,19 @@ def quantize_iq(cube: np.ndarray) -> tuple[np.ndarray, int]:
     return iq.astype(np.int16), clipped
 
 
+_BLAS = []
+
+
+def _one_blas_thread():
+    """Context that runs numpy's BLAS on one thread.  OpenBLAS's threaded cgemm rounds some
+    shapes differently from its serial one (seen: wall seed 2, frame 0), and one thread is also
+    the faster here (the GEMMs are small); the limit costs ~10 us per frame."""
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0].limit(limits=1, user_api="blas")
+
+
 class FrameSimulator:
     """Synthesizes ADC frames of one scene along one trajectory.
 
@@ -306,8 +380,12 @@ class FrameSimulator:
     def __init__(self, config: RadarConfig, scene: Scene, trajectory: Trajectory, *,
                  options: SimOptions = SimOptions(), start_time_s: float = 0.0,
                  spacing_m: float | dict[str, float] | None = None,
-                 propeller_layout: "PropellerLayout | None" = None) -> None:
+                 propeller_layout: "PropellerLayout | None" = None,
+                 realism: "Realism | str" = "ideal", seed: int | None = None) -> None:
+        from radar_repr_ros.sim.realism import realism_profile
+
         self.config = config
+        self.realism = realism_profile(realism)
         self.scene = scene
         self.trajectory = trajectory
         self.options = options
@@ -317,25 +395,109 @@ class FrameSimulator:
         scene_rng = np.random.default_rng([scene.seed, 7])
         self.scatterers = discretize_scene(scene, spacing, scene_rng)
         self.propellers = propeller_layout or PropellerLayout.default(scene_rng, options)
-        self._chirp_offsets = config.chirp_start_times_s() + config.adc_start_time_s  # (C, TX)
+        self._chirp_offsets = sweep_centre_offsets_s(config)  # (C, TX)
         self._noise_var = noise_std_counts(config) ** 2
         self._n_total = config.num_chirps * config.num_virtual * config.num_samples
+        # the mounting the physics uses; the scene (and so the ground truth) keeps the nominal one
+        self.mount = scene.radar_mount
+        self._seed = scene.seed if seed is None else int(seed)
+        if not self.realism.is_ideal:
+            self._apply_bag_errors(np.random.default_rng([self._seed, 77]))
+
+    def _apply_bag_errors(self, rng: np.random.Generator) -> None:
+        """Per-bag geometry errors of the realism profile: mount misalignment, reflector phase
+        centre (split over facets).  Drawn once, unknown to the scene the bag records."""
+        from radar_repr_ros.geometry import rotation_matrix_to_quat_xyzw
+        from radar_repr_ros.sim.realism import rotation_from_euler_deg
+        from radar_repr_ros.sim.scene import RadarMount
+
+        rl = self.realism
+        err = rng.normal(0.0, rl.mount_error_deg, 3)
+        rot = self.mount.rotation @ rotation_from_euler_deg(*err)
+        q = rotation_matrix_to_quat_xyzw(rot[None])[0]
+        self.mount = RadarMount(translation=self.mount.translation + rng.normal(0, rl.mount_translation_error_m, 3),
+                                rotation_xyzw=q, parent=self.mount.parent, child=self.mount.child)
+        self.mount_error_deg = err
+        target = self.scene.target
+        sc = self.scatterers
+        if target is None or target not in sc.names or rl.reflector_offset_m == 0:
+            return
+        i = sc.names.index(target)
+        axis = sc.axis[i] if np.any(sc.axis[i]) else np.array([1.0, 0.0, 0.0])
+        # the apex sits behind the aperture (along -axis), where the MOCAP origin is taken
+        centre = sc.positions[i] - rl.reflector_offset_m * axis + rng.normal(0, rl.reflector_offset_std_m, 3)
+        f = max(1, rl.reflector_facets)
+        depth = rng.uniform(-0.5, 0.5, f) * rl.reflector_depth_m
+        depth[0] = 0.0
+        lateral = rng.normal(0, rl.reflector_depth_m / 4, (f, 3))
+        lateral[0] = 0.0
+        lateral -= np.outer(lateral @ axis, axis)
+        pos = centre[None] + depth[:, None] * axis[None] + lateral
+        # the apex (the true trihedral return) keeps most of the RCS, crumpled facets the rest
+        weights = np.full(f, 0.45 / max(f - 1, 1))
+        weights[0] = 0.55 if f > 1 else 1.0
+        keep = [j for j in range(len(sc)) if j != i]
+
+        def cat(arr, new):
+            return np.concatenate([arr[keep], new])
+
+        self.scatterers = ScattererSet(
+            positions=cat(sc.positions, pos), normals=cat(sc.normals, np.zeros((f, 3))),
+            area_sigma0=cat(sc.area_sigma0, np.zeros(f)), exponent=cat(sc.exponent, np.zeros(f)),
+            two_sided=cat(sc.two_sided, np.zeros(f, bool)), point_rcs=cat(sc.point_rcs, sc.point_rcs[i] * weights),
+            axis=cat(sc.axis, np.repeat(axis[None], f, 0)), beam_exponent=cat(sc.beam_exponent, np.full(f, sc.beam_exponent[i])),
+            phase=cat(sc.phase, np.concatenate([[sc.phase[i]], rng.uniform(0, TWO_PI, f - 1)])),
+            names=[sc.names[j] for j in keep] + [target] * f)
+
+    def impairments(self, k: int, rng: np.random.Generator) -> FrameImpairments:
+        """Receiver errors of frame ``k`` (None fields under ``ideal``)."""
+        rl, cfg = self.realism, self.config
+        if rl.is_ideal:
+            return FrameImpairments()
+        n_chirps = cfg.num_chirps * cfg.num_tx
+        delay = None
+        if rl.chirp_jitter_s:
+            delay = (rng.uniform(size=n_chirps) < rl.chirp_jitter_probability) * rl.chirp_jitter_s
+        freq = None
+        sigma_w = rl.frequency_noise_std_rad_s(cfg.sample_rate_hz)
+        if sigma_w > 0:
+            freq = rng.standard_normal((n_chirps, cfg.num_samples), dtype=np.float32) * np.float32(sigma_w)
+        return FrameImpairments(channel_gain=rl.channel_gains(cfg.num_tx, cfg.num_rx), chirp_delay_s=delay,
+                                frequency_noise=freq, iq=rl.iq_coefficients(cfg.num_rx))
+
+    def vibration_m(self, t_chirps: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
+        """Radar displacement (C*TX, 3) m by drone vibration at the chirp times, or None."""
+        rl = self.realism
+        if rl.is_ideal or not (rl.vibration_rotor_m or rl.vibration_bracket_m or rl.vibration_white_m):
+            return None
+        rotor_hz = float(np.mean(np.abs(self.propellers.rates_rad_s))) / TWO_PI
+        out = rng.normal(0.0, rl.vibration_white_m, (len(t_chirps), 3))
+        for amp, hz in ((rl.vibration_rotor_m, rotor_hz), (rl.vibration_bracket_m, rl.vibration_bracket_hz)):
+            # a line of random direction and phase per frame (the bag's phase wanders between frames)
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            out += amp * np.sin(TWO_PI * hz * t_chirps + rng.uniform(0, TWO_PI))[:, None] * direction[None]
+        return out
 
     def frame_time_s(self, k: int) -> float:
         return self.start_time_s + k * self.config.frame_period_s
 
-    def frame_scatterers(self, k: int) -> tuple[FrameScatterers, dict]:
+    def frame_scatterers(self, k: int, rng: np.random.Generator | None = None) -> tuple[FrameScatterers, dict]:
+        """Scatterers of frame ``k``; ``rng`` drives the per-frame realism draws (vibration)."""
         cfg, opt, sc = self.config, self.options, self.scatterers
         t0 = self.frame_time_s(k)
         t_chirps = t0 + self._chirp_offsets  # (C, TX)
         t_mid = t0 + cfg.active_frame_time_s / 2
-        mount = self.scene.radar_mount
+        mount = self.mount
         base_pos = self.trajectory.position(np.append(t_chirps.ravel(), t_mid))
         base_rot = self.trajectory.rotation(np.append(t_chirps.ravel(), t_mid))
         origins = base_pos + base_rot @ mount.translation  # (C*TX+1, 3)
         rots = base_rot @ mount.rotation  # radar -> mocap
         o_mid, r_mid = origins[-1], rots[-1]
         o_ch = origins[:-1]
+        vib = self.vibration_m(t_chirps.ravel(), rng) if rng is not None else None
+        if vib is not None:
+            o_ch = o_ch + vib
 
         amps, ranges, uys = [], [], []
         stats = {"scatterers": len(sc)}
@@ -379,6 +541,8 @@ class FrameSimulator:
         if amps:
             amplitude = np.concatenate(amps)
             rng_all = np.concatenate(ranges).reshape(-1, cfg.num_chirps, cfg.num_tx)
+            if self.realism.range_bias_m:
+                rng_all = rng_all + self.realism.range_bias_m  # the feed lines lengthen every path
             u_y = np.concatenate(uys)
         else:
             amplitude, rng_all, u_y = np.zeros(0, complex), np.zeros((0, cfg.num_chirps, cfg.num_tx)), np.zeros(0)
@@ -422,9 +586,15 @@ class FrameSimulator:
         return amps, ranges, uys
 
     def frame(self, k: int) -> tuple[np.ndarray, int, dict]:
-        scat, stats = self.frame_scatterers(k)
+        with _one_blas_thread():
+            return self._frame(k)
+
+    def _frame(self, k: int) -> tuple[np.ndarray, int, dict]:
+        real_rng = None if self.realism.is_ideal else np.random.default_rng([self._seed, 3000 + k])
+        scat, stats = self.frame_scatterers(k, real_rng)
+        imp = self.impairments(k, real_rng) if real_rng is not None else None
         rng = np.random.default_rng([self.scene.seed, 1000 + k])
-        cube = synthesize_cube(self.config, scat, rng, self.options)
+        cube = synthesize_cube(self.config, scat, rng, self.options, imp)
         if not self.options.quantize:
             return cube, 0, stats
         iq, clipped = quantize_iq(cube)
