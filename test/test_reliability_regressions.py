@@ -445,3 +445,83 @@ def test_info_piped_to_head_prints_one_line(good_bag):
                          shell=True, capture_output=True, text=True, timeout=60)
     assert out.stdout.startswith("bag:") and out.stdout.count("\n") == 1
     assert out.stderr == ""
+
+
+# --- 3. / 5. evaluate on garbage (tasks/evaluate.py is MODELS'; these check the CLI end to end) ---
+
+@pytest.fixture(scope="module")
+def wall_bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp("wall") / "wall"
+    assert run_cli_plain("simulate", "--scenario", "wall", "--frames", "4", "--seed", "3", "--out", path,
+                         "--quiet") == 0
+    return path
+
+
+def run_cli_plain(*argv) -> int:
+    from radar_repr_ros.cli.main import main
+    return main([str(a) for a in argv])
+
+
+def _rebuild(src: Path, dst: Path, *, poses=None, swap_frames: bool = False) -> Path:
+    """Copy a bag message by message with rosbags (no writer checks): ``poses(stamps, pos, quat)``
+    returns replacement poses; ``swap_frames`` swaps the header stamps of frames 1 and 2."""
+    from radar_repr_ros.bag.writer import typestore
+    types = typestore().types
+    with RadarBagReader(src) as r:
+        cfg_json, scene_json = r.config.to_json(), json.dumps(r.scene)
+        frames = list(r.iter_frames(complex_=False))
+        p_ns, p, q = r.read_poses()
+    if poses is not None:
+        p_ns, p, q = poses(p_ns, p, q)
+    stamps = [s for s, _ in frames]
+    if swap_frames:
+        stamps[1], stamps[2] = stamps[2], stamps[1]
+
+    def header(ns, frame_id):
+        return types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=int(ns) // 10**9, nanosec=int(ns) % 10**9), frame_id=frame_id)
+
+    timeline = [(int(ns), 0, ("/mocap/pose", "geometry_msgs/msg/PoseStamped", types["geometry_msgs/msg/PoseStamped"](
+        header=header(ns, "mocap"), pose=types["geometry_msgs/msg/Pose"](
+            position=types["geometry_msgs/msg/Point"](*map(float, pos)),
+            orientation=types["geometry_msgs/msg/Quaternion"](*map(float, quat))))))
+        for ns, pos, quat in zip(p_ns, p, q)]
+    for k, ((log_ns, iq), stamp) in enumerate(zip(frames, stamps)):
+        msg = image_msg(iq)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp // 10**9, stamp % 10**9
+        timeline.append((log_ns, 1, ("/radar/adc", "sensor_msgs/msg/Image", msg)))
+    messages = [("/radar/config", "std_msgs/msg/String", string_msg(cfg_json)),
+                ("/scene", "std_msgs/msg/String", string_msg(scene_json))]
+    messages += [m for _, _, m in sorted(timeline, key=lambda t: t[:2])]
+    rosbags_bag(dst, messages)
+    return dst
+
+
+@pytest.mark.parametrize("name, poses, reason", [
+    ("early", lambda ns, p, q: (ns - (ns[-1] - ns[0]) - 10**10, p, q), "do not overlap"),
+    ("nan", lambda ns, p, q: (ns, np.full_like(p, np.nan), q), "finite position"),
+    ("zeroq", lambda ns, p, q: (ns, p, np.zeros_like(q)), "non-zero quaternion"),
+    ("onestamp", lambda ns, p, q: (np.full_like(ns, ns[0]), p, q), "share one stamp"),
+])
+def test_evaluate_with_no_usable_pose_is_one_line_naming_the_bag(wall_bag, tmp_path, capsys, name, poses, reason):
+    bag = _rebuild(wall_bag, tmp_path / name, poses=poses)
+    rc, _, err = run_cli(capsys, "evaluate", bag, "--out", tmp_path / "rep", "--quiet", "--methods", "radar")
+    assert_one_line_error(rc, err, str(bag), "zero evaluable frames", reason)  # exit 0, all '-' before
+
+
+def test_evaluate_stamp_order_error_names_the_bag(wall_bag, tmp_path, capsys):
+    bag = _rebuild(wall_bag, tmp_path / "swapped", swap_frames=True)
+    rc, _, err = run_cli(capsys, "evaluate", bag, "--out", tmp_path / "rep", "--quiet", "--methods", "radar")
+    assert_one_line_error(rc, err, str(bag), "stamp")
+
+
+def test_evaluate_results_json_is_strict(wall_bag, tmp_path, capsys):
+    bag = _rebuild(wall_bag, tmp_path / "copy")  # the rebuilt bag evaluates like the original
+    rc, out, _ = run_cli(capsys, "evaluate", bag, "--out", tmp_path / "rep", "--quiet", "--methods", "radar")
+    assert rc == 0
+    text = (tmp_path / "rep" / "results.json").read_text()
+
+    def no_constants(name):
+        raise AssertionError(f"results.json holds the non-JSON constant {name}")
+    json.loads(text, parse_constant=no_constants)
+    assert "null" in text  # the wall bag has no target tasks: NaN statistics became null
