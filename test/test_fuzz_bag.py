@@ -161,3 +161,18 @@ def test_good_bag_is_read_identically_by_the_oracle(good):
     altered["frames"][3][0, 0, 0, 0] += 1
     with pytest.raises(AssertionError):
         assert_same(altered, reference)
+
+
+@pytest.mark.parametrize("old, new", [(b"\n  message_count: 13", b"\n  message_count: q3"),        # found by the fuzz
+                                      (b"message_count: 5", b"message_count: five"),
+                                      (b"\n    nanoseconds_since_epoch: ", b"\n    nanoseconds_since_epoch: 1.5")])
+def test_fuzz_findings_stay_fixed(good, tmp_path, old, new):
+    """metadata.yaml counts or times that are not integers: a BagError, not a ValueError from int()."""
+    bag, mcap, meta, _ = good
+    assert old in meta
+    case = tmp_path / bag.name
+    case.mkdir()
+    (case / mcap_file(bag).name).write_bytes(mcap)
+    (case / "metadata.yaml").write_bytes(meta.replace(old, new, 1))
+    with pytest.raises(BagError, match="corrupt or was edited"):
+        read_everything(case)

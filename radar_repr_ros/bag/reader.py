@@ -71,7 +71,11 @@ class RadarBagReader:
             types = sorted({c.msgtype for c in conns})
             if len(types) > 1:
                 raise BagError(f"bag {self.path}: topic {topic} carries several message types ({', '.join(types)})")
-            self._topics[topic] = (types[0], int(sum(c.msgcount for c in conns)))
+            counts = [c.msgcount for c in conns]
+            if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in counts):
+                raise BagError(f"bag {self.path} is corrupt or was edited: topic {topic} states a message"
+                               f" count that is not a non-negative integer ({counts[0]!r})")
+            self._topics[topic] = (types[0], sum(counts))
         for topic, expected in EXPECTED_TYPES.items():
             if topic in self._topics and self._topics[topic][0] != expected:
                 raise BagError(f"bag {self.path}: topic {topic} has type {self._topics[topic][0]}, expected {expected}")
@@ -162,9 +166,14 @@ class RadarBagReader:
                                f" number of {topic} messages ({said})")
         total = getattr(self._reader, "message_count", None)
         listed = sum(n for _, n in self._topics.values())
-        if isinstance(total, int) and total != listed:
-            raise BagError(f"bag {self.path} is corrupt or was edited: it states {total} messages in all"
+        if not isinstance(total, int) or isinstance(total, bool) or total != listed:
+            raise BagError(f"bag {self.path} is corrupt or was edited: it states {total!r} messages in all"
                            f" but {listed} over its topics")
+        for name in ("start_time", "end_time"):
+            value = getattr(self._reader, name, 0)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise BagError(f"bag {self.path} is corrupt or was edited: its {name.replace('_', ' ')} is"
+                               f" {value!r}, not integer nanoseconds")
         frames = self.custom_data.get("radar_repr_ros.frames")
         if frames is not None:
             try:
