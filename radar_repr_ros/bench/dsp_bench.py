@@ -13,7 +13,8 @@ of that block's calls) and the table shows the **median over blocks with its spr
 Why a limit: "x peer" only says we beat slow code.  "x limit" compares with what this machine
 can do at best, measured in the same process: the FFT throughput of MKL (torch.fft) on
 contiguous batches of exactly the stage's transform lengths, the GEMM throughput of a
-cache-resident 256x256 sgemm, and the element-wise throughput of a float32 add over one map.
+cache-resident 256x256 sgemm, and the element-wise throughput of a float32 add over one map,
+each the best of a measurement before and after the stages (the load changes under us).
 A stage's lower bound is its arithmetic at those rates:
 
 * RD: ``C*V`` range FFTs of length S + ``S*V`` Doppler FFTs of length C (``5 n log2 n`` flops);
@@ -491,14 +492,17 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
     config = RadarConfig()
     cubes = bench_cubes(config, frames)
     notes: dict[str, str] = {}
-    limits = measure_limits(config, blocks)
-    bounds = lower_bounds(config, limits)
+    limits_before = measure_limits(config, blocks)
     stages = build_stages(config, cubes, notes)
-    out_stages = {}
-    for key, (title, impls, slow) in stages.items():
+    for title, impls, slow in stages.values():
         paired_blocks(impls, blocks, max(1, repeats // slow))
-        out_stages[key] = {"title": title, **summarize(impls, bounds.get(key))}
-    limits_after = measure_limits(config, blocks)  # did the machine change under us?
+    limits_after = measure_limits(config, blocks)  # the machine's load changes under us
+    # the limit is the best this machine did: the higher rate of the two measurements
+    limits = {k: (max(v, limits_after[k]) if k.endswith("_gflops") or k.endswith("_gops")
+                  else v) for k, v in limits_before.items()}
+    bounds = lower_bounds(config, limits)
+    out_stages = {key: {"title": title, **summarize(impls, bounds.get(key))}
+                  for key, (title, impls, _) in stages.items()}
     goals = {
         "rd_ra_limit": _goal_le(out_stages["rd_ra"].get("x_limit"), 3.0),
         "capon_limit": _goal_le(out_stages["capon"].get("x_limit"), 4.0),
@@ -520,7 +524,7 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
                    "workers=1, FFTW 1 thread)",
         "machine": f"{platform.machine()} {platform.processor() or ''} python "
                    f"{platform.python_version()} {versions}",
-        "limits": limits, "limits_after": limits_after,
+        "limits": limits, "limits_before": limits_before, "limits_after": limits_after,
         "lower_bounds_ms": {k: 1e3 * v for k, v in bounds.items()},
         "stages": out_stages, "goals": goals, "goal_text": GOALS, "notes": notes,
     }
@@ -552,9 +556,10 @@ def _print_table(r: dict[str, Any]) -> None:
     print(f"  measured limits: FFT {lim['fft_range_gflops']:.1f} GFLOP/s (n=256, "
           f"{lim['fft_range_by']}), {lim['fft_doppler_gflops']:.1f} GFLOP/s (n=128, "
           f"{lim['fft_doppler_by']}), GEMM {lim['gemm_gflops']:.1f} GFLOP/s ({lim['gemm_by']}), "
-          f"element-wise {lim['elementwise_gops']:.2f} Gop/s; after the run: FFT "
+          f"element-wise {lim['elementwise_gops']:.2f} Gop/s (best of before/after the run: "
+          f"FFT n=256 {r['limits_before']['fft_range_gflops']:.1f}/"
           f"{r['limits_after']['fft_range_gflops']:.1f}, GEMM "
-          f"{r['limits_after']['gemm_gflops']:.1f}")
+          f"{r['limits_before']['gemm_gflops']:.1f}/{r['limits_after']['gemm_gflops']:.1f})")
     print(f"  {'stage':<24}{'implementation':<40}{'CPU ms':>8}{'wall ms':>9}"
           f"{'x peer [spread]':>22}{'bound ms':>10}{'x limit [spread]':>22}")
     for st in r["stages"].values():

@@ -63,6 +63,10 @@ class TorchMapsPipeline:
         self.loading = float(diagonal_loading)
         self.wr = torch.from_numpy(np.array(w_range, dtype=np.float32))
         self.wd_c = torch.from_numpy(np.array(w_doppler, dtype=np.float32))  # (C,)
+        self.w2 = torch.from_numpy(  # (C, 1, S): both windows, for the RD-only path
+            np.multiply.outer(np.asarray(w_doppler, np.float64), np.asarray(w_range, np.float64)
+                              )[:, None, :].astype(np.float32))
+        self.acc = np.empty((c, s), dtype=np.float32)
         # per-frame buffers (complex64 2 MiB each, float32 1 MiB)
         self.wr_np = self.wr.numpy()
         self.bw = torch.empty((c, v, s), dtype=torch.complex64)
@@ -116,6 +120,25 @@ class TorchMapsPipeline:
         np.abs(z.numpy(), out=self.mag)
         np.sum(self.mag, axis=1, out=out)
 
+    def _rd_only(self, xi: np.ndarray, out: np.ndarray) -> None:
+        """RD map (S, C) of one cube without the Capon layout: both windows in one multiply,
+        one MKL 2-D FFT over (chirps, samples), |.| and the sum over V (2.4x cheaper than the
+        transposed path when no covariance is needed)."""
+        torch = self.torch
+        c, v, s = self.shape
+        if xi.flags.writeable and all(st >= 0 for st in xi.strides):
+            torch.mul(torch.from_numpy(xi), self.w2, out=self.bw)
+        else:
+            np.multiply(xi, self.w2.numpy(), out=self.bw_np)
+        z = torch.fft.fft2(self.bw, dim=(0, 2))
+        zv = z.permute(1, 0, 2)  # MKL's output is antenna-major: (V, C, S) contiguous
+        if not zv.is_contiguous():  # pragma: no cover - other torch versions
+            zv = zv.contiguous()
+        mag = self.mag.reshape(v, c, s)
+        np.abs(zv.numpy(), out=mag)
+        np.sum(mag, axis=0, out=self.acc)
+        np.copyto(out, self.acc.T)
+
     def _gram(self, out) -> None:
         """16x16 float32 Gram ``F^T F`` of every range bin of ``self.ysc`` into ``out``
         (S, 2V, 2V), F the bin's real snapshot matrix (C, 2V): one bmm."""
@@ -150,6 +173,9 @@ class TorchMapsPipeline:
             gram = self.gram[:n * s].view(n, s, 2 * v, 2 * v)
         with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf: reported by the caller
             for i in range(n):
+                if not capon:
+                    self._rd_only(x[i], rd_out[i])
+                    continue
                 self._transpose(self._range_fft(x[i]))
                 if capon:
                     self._gram(gram[i])

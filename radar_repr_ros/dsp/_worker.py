@@ -13,7 +13,7 @@ numpy, torch); until it reports ready, the parent computes every batch itself.
 from __future__ import annotations
 
 import multiprocessing as mp
-from multiprocessing import resource_tracker, shared_memory
+from multiprocessing import shared_memory
 from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
@@ -44,10 +44,9 @@ def _worker_main(conn, config: RadarConfig, settings: dict[str, Any]) -> None:  
             in_name, out_name, n = msg
             for name in (in_name, out_name):
                 if name not in blocks:
+                    # the parent owns and unlinks the block; a spawned child shares the
+                    # parent's resource tracker, so its registration is the same entry
                     blocks[name] = shared_memory.SharedMemory(name=name)
-                    # the parent owns (and unlinks) the block: keep the child's resource
-                    # tracker from unlinking it, or warning about a leak, at exit
-                    resource_tracker.unregister(blocks[name]._name, "shared_memory")
             xs, rs, as_ = _shapes(config, n)
             x = np.ndarray(xs, np.complex64, buffer=blocks[in_name].buf)
             out = np.ndarray((int(np.prod(rs)) + int(np.prod(as_)),), np.float32,

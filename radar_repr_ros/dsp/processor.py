@@ -165,7 +165,9 @@ class RadarDSP:
         return self._pipeline
 
     def rd(self, cubes: np.ndarray) -> np.ndarray:
-        """RD map alone, float32 ``(S, C)`` or ``(N, S, C)``: the ``rd`` of :meth:`maps`."""
+        """RD map alone, float32 ``(S, C)`` or ``(N, S, C)``: the ``rd`` of :meth:`maps` to
+        float32 rounding (<= 2e-7 of the peak; float32 fast path: one 2-D FFT, no covariance
+        layout)."""
         with self._threads():
             if self.backend != "torch" or self.precision != "float32":
                 from radar_repr_ros.dsp.range_doppler import range_doppler_map
