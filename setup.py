@@ -30,7 +30,8 @@ setup(
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=data_files(),
     # the shipped model weights (radar_repr_ros/weights/, see radar_repr_ros.models.paths)
-    package_data={package_name: ["weights/*.safetensors", "weights/*.json", "weights/*.md"]},
+    package_data={package_name: ["weights/*.safetensors", "weights/*.json", "weights/*.md",
+                                 "nodes/fastdds_profiles.xml"]},
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="radar_repr_ros developers",

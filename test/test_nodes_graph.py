@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# A DDS domain of our own: other test sessions on this machine must not see our topics, nor we theirs.
+os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

@@ -2,12 +2,15 @@
 only executables that setup.py installs, with only parameters that the nodes declare, and the
 shipped YAML parameter files hold exactly the declared parameters with their defaults."""
 import ast
+import os
 from pathlib import Path
 
 import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+# A DDS domain of our own (the nodes are created, never connected, but stay off other sessions' graph).
+os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 LAUNCH = ROOT / "launch" / "radar_pipeline.launch.py"
 
 

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# A DDS domain of our own: other test sessions on this machine must not see our topics, nor we theirs.
+os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 ROOT = Path(__file__).resolve().parents[1]
 colcon = shutil.which("colcon", path=str(Path(sys.executable).parent)) or shutil.which("colcon")
 NODES = ("replay_node", "dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node")

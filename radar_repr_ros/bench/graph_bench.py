@@ -78,6 +78,8 @@ def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
         raws = [raw for _t, _ty, _s, raw in reader.iter_raw([itf.TOPIC_ADC])]
     params = {"dsp_node": {}, "encoder_node": {"model": model, "weights": enc},
               "task_node": {"model": model, "weights": heads}, "baseline_node": {}}
+    from radar_repr_ros.nodes._ros import use_shm_profile
+    use_shm_profile()
     procs = spawn_nodes(params, list(params))
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -238,6 +240,8 @@ def codec_cost(bag: Path, repeats: int) -> dict:
 def run(args) -> int:
     model = "rd"
     frames = 10 * max(1, int(args.frames))
+    # a DDS domain of our own unless one is set: other ROS 2 processes on this machine stay out of the figures
+    os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
     tmp = Path(tempfile.mkdtemp(prefix="graph_bench_"))
     print(f"bench graph: simulating a {frames}-frame wall bag ...", file=sys.stderr, flush=True)
     bag = _bag(tmp, frames)

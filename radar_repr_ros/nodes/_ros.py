@@ -41,6 +41,16 @@ def declare(node: Node, name: str, default: Any, description: str, *, read_only:
     return node.get_parameter(name).value
 
 
+def use_shm_profile() -> None:
+    """Point Fast DDS at the package's profile (16 MiB shared-memory segment) before rclpy.init,
+    unless the user chose a profile file or another RMW."""
+    import os
+    from pathlib import Path
+    if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).with_name("fastdds_profiles.xml")))
+
+
 def limit_threads(n: int) -> None:
     """Use ``n`` intra-op threads in torch (and BLAS): one process per node on a small machine
     runs faster with 1 each than with every node fighting over all cores."""
@@ -154,6 +164,7 @@ def main_loop(node_class, args=None) -> int:
     is true; ``on_interrupt()`` runs on Ctrl-C (the evaluator writes its partial report)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    use_shm_profile()
     rclpy.init(args=args)
     node = None
     try:

@@ -81,6 +81,9 @@ class InProcessGraph:
 
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+
+        from ._ros import use_shm_profile
+        use_shm_profile()  # before the first participant of this process (and the node processes)
         self.own_context = context is None
         self.context = context or rclpy.Context()
         if self.own_context:
