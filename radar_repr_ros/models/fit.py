@@ -63,9 +63,9 @@ def fit_heads(kind: str, encoder_path: str | os.PathLike | None, bags: Sequence[
                         "constant_test_rmse": fr.constant_test_rmse, "best_epoch": fr.best_epoch,
                         "n_train": fr.n_train, "n_test": fr.n_test,
                         "bags": [Path(entries[i].meta["bag"]).name for i in with_task]}
-        if progress:
-            print(f"{kind} {task}: test RMSE {fr.test_rmse:.4f} (constant {fr.constant_test_rmse:.4f}), "
-                  f"train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_test} frames, best epoch {fr.best_epoch}")
+        # the fit's figures are the command's result: printed even with --quiet
+        print(f"{kind} {task}: test RMSE {fr.test_rmse:.4f} (constant {fr.constant_test_rmse:.4f}), "
+              f"train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_test} frames, best epoch {fr.best_epoch}")
     if not fits:
         raise ValueError("none of the bags has a task scene (wall or target): no head to fit")
     heads = HeadSet.from_fits(fits, enc.latent)

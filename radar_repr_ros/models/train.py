@@ -106,15 +106,25 @@ def _dist():
     return None, 0, 1
 
 
-def _kappa(ds: CacheDataset, fraction: float, max_frames: int = 256) -> float:
-    """fraction x mean per-pixel variance of the targets over (up to) ``max_frames`` train frames."""
+def _target_stats(ds: CacheDataset, max_frames: int = 256) -> dict[str, tuple[float, float]]:
+    """Per target: (mean value, mean per-pixel variance) over (up to) ``max_frames`` train frames."""
     rng = np.random.default_rng(0)
     idx = rng.choice(len(ds), size=min(len(ds), max_frames), replace=False)
-    var = []
+    out = {}
     for t in ds.targets:
         stack = np.stack([ds[int(i)][1][t].numpy() for i in idx])
-        var.append(float(stack.var(axis=0).mean()))
-    return fraction * float(np.mean(var)) + 1e-8
+        out[t] = (float(stack.mean()), float(stack.var(axis=0).mean()))
+    return out
+
+
+def init_output_bias(model, stats: dict[str, tuple[float, float]]) -> None:
+    """OPEN (initialisation): each decoder's last bias starts at the mean target value (RD, linear
+    output) or its logit (RA, sigmoid output), so step 0 already predicts the mean level instead of
+    0 or 0.5; with the short CPU budget this saves the first few hundred steps."""
+    for t, dec in model.decoders.items():
+        m = min(max(stats[t][0], 1e-4), 1 - 1e-4)
+        with torch.no_grad():
+            dec.convs[-1].bias.fill_(math.log(m / (1 - m)) if dec.sigmoid_output else m)
 
 
 def _step_loss(model, x, targets, geco: GECO, device):
@@ -183,6 +193,7 @@ def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: 
     check_kind(kind)
     if opts.num_threads:
         torch.set_num_threads(int(opts.num_threads))
+    torch.set_flush_denormal(True)  # tiny activations late in training must not hit the slow denormal path
     dist, rank, world = _dist()
     device = resolve_device(opts.device)
     if device.type == "cuda" and world > 1:
@@ -213,7 +224,11 @@ def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: 
     np.random.seed(opts.seed)
     model = build_vae(kind, cfg).to(device).to(memory_format=torch.channels_last)  # see MapDecoder
     optim = torch.optim.Adam(model.parameters(), lr=opts.lr)
-    geco = GECO(kappa=_kappa(train_ds, opts.kappa_fraction), speed=opts.geco_speed)
+    stats = _target_stats(train_ds)
+    init_output_bias(model, stats)
+    # kappa: kappa_fraction x the MSE of predicting the mean map (mean per-pixel variance)
+    kappa = opts.kappa_fraction * float(np.mean([v for _m, v in stats.values()])) + 1e-8
+    geco = GECO(kappa=kappa, speed=opts.geco_speed)
     start_epoch, step, best, best_state, stale = 0, 0, math.inf, None, 0
     ckpt_path = out / "checkpoint.pt"
     rows: list[dict] = []
@@ -278,6 +293,8 @@ def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: 
             if opts.max_steps and step >= opts.max_steps:
                 stop_reason = "max_steps"
                 break
+            if opts.max_minutes is not None and (time.perf_counter() - t0) / 60 >= opts.max_minutes:
+                break  # mid-epoch: validate, checkpoint and stop below
         val = evaluate_vae(model, val_ds, device)["mse_mean"] if len(val_ds) else float(rows[-1]["mse"])
         model.train()
         rows[-1]["val_mse"] = val

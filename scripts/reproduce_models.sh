@@ -1,0 +1,110 @@
+#!/usr/bin/env bash
+# Reproduce the shipped weights and the simulated Table II from scratch, on this CPU:
+#
+#   bash scripts/reproduce_models.sh            (logs to stdout; progress bars on stderr)
+#
+# 1. simulate: aisles training bags (seeds 100-199, the VAEs' only data, as in the paper),
+#    wall + target head-fitting bags (seeds 200-299) and wall + target held-out evaluation bags
+#    (seeds 300-399); the demo's seeds 1-3 are never used. Two simulate processes at a time.
+# 2. cache: the DSP runs once per bag into memory-mapped arrays (bags/reproduce/cache).
+# 3. train the four encoders (RD, RA, chirp, chirp+FFT) with GECO, a time budget each, early
+#    stopping on a validation split of the aisles bags; held-out maps only for the report.
+# 4. store each encoder as fp32 and as fp16, and fit the heads (500 epochs, 5/6 : 1/6 contiguous
+#    segments) on the head-fitting bags for each stored encoder.
+# 5. ship: the fp16 encoders + their heads into radar_repr_ros/weights/ (SHIP=0: package untouched).
+# 6. evaluate Table II on the held-out bags with the fp32 and the shipped fp16 weights, bench the
+#    encoders, and write bags/reproduce/summary.{md,json} (Table II, reconstruction MSE, active
+#    latent dims, bandwidth, training frames/s, wall time) plus Fig. 6 / Fig. 7 PNGs.
+#
+# Sizes (environment overrides): AISLES_BAGS x AISLES_FRAMES, HEAD_BAGS x HEAD_FRAMES (each of wall
+# and target), EVAL_BAGS x EVAL_FRAMES, MINUTES_<KIND> per encoder, THREADS. Re-running reuses
+# finished bags, cache entries and (RESUME=1) training checkpoints. PILOT=1 writes to
+# bags/pilot with evaluation seeds 400-499, so sizing runs never look at the evaluation seeds.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+set +u
+source scripts/bootstrap.sh >/dev/null
+set -u
+
+PILOT=${PILOT:-0}
+OUT=${OUT:-bags/reproduce}
+EVAL_SEED0=300
+if [[ $PILOT == 1 ]]; then OUT=${OUT/reproduce/pilot}; EVAL_SEED0=400; SHIP=0; fi
+AISLES_BAGS=${AISLES_BAGS:-8};  AISLES_FRAMES=${AISLES_FRAMES:-200}
+HEAD_BAGS=${HEAD_BAGS:-4};      HEAD_FRAMES=${HEAD_FRAMES:-150}
+EVAL_BAGS=${EVAL_BAGS:-2};      EVAL_FRAMES=${EVAL_FRAMES:-150}
+MINUTES_RD=${MINUTES_RD:-6}; MINUTES_RA=${MINUTES_RA:-6}
+MINUTES_CHIRP=${MINUTES_CHIRP:-7}; MINUTES_CHIRP_FFT=${MINUTES_CHIRP_FFT:-7}
+HEAD_EPOCHS=${HEAD_EPOCHS:-500}
+BATCH=${BATCH:-16}
+THREADS=${THREADS:-2}
+SHIP=${SHIP:-1}
+RESUME=${RESUME:-0}
+CACHE=$OUT/cache
+mkdir -p "$OUT/bags" "$OUT/models" "$OUT/logs"
+export RADAR_REPR_CACHE=$CACHE
+start=$(date +%s)
+stamp() { echo "[$(date -u +%H:%M:%S) +$(( $(date +%s) - start ))s] $*"; }
+
+# --- 1. simulate -------------------------------------------------------------------------------
+jobs_file=$OUT/logs/simulate.jobs
+: > "$jobs_file"
+add() {  # scenario seed frames name
+  echo "$1 $2 $3 $OUT/bags/$4" >> "$jobs_file"
+}
+for ((i = 0; i < AISLES_BAGS; i++)); do add aisles $((100 + i)) "$AISLES_FRAMES" "aisles_$((100 + i))"; done
+for ((i = 0; i < HEAD_BAGS; i++)); do
+  add wall $((200 + i)) "$HEAD_FRAMES" "head_wall_$((200 + i))"
+  add target $((250 + i)) "$HEAD_FRAMES" "head_target_$((250 + i))"
+done
+for ((i = 0; i < EVAL_BAGS; i++)); do
+  add wall $((EVAL_SEED0 + i)) "$EVAL_FRAMES" "eval_wall_$((EVAL_SEED0 + i))"
+  add target $((EVAL_SEED0 + 50 + i)) "$EVAL_FRAMES" "eval_target_$((EVAL_SEED0 + 50 + i))"
+done
+stamp "simulate $(wc -l < "$jobs_file") bags, 2 at a time"
+# a finished bag (metadata.yaml present) made by the same recipe is reused; simulate writes atomically
+xargs -P 2 -L 1 bash -c 'b=$3; if [[ -f $b/metadata.yaml ]]; then echo "reuse $b"; else
+  radar-repr simulate --scenario $0 --seed $1 --frames $2 --out $b --overwrite --quiet; fi' < "$jobs_file"
+stamp "simulation done"
+AISLES=$(ls -d "$OUT"/bags/aisles_* | sort)
+HEADS=$(ls -d "$OUT"/bags/head_* | sort)
+EVAL=$(ls -d "$OUT"/bags/eval_* | sort)
+
+# --- 2.-5. cache, train, weights (fp32 and the fp16 that ships), heads ----------------------------
+# The heads are fitted on the encoder exactly as stored: once on the fp32 encoder (W32), once on
+# the fp16 one (W16, shipped), so the shipped encoder and heads belong together.
+declare -A MINUTES=([rd]=$MINUTES_RD [ra]=$MINUTES_RA [chirp]=$MINUTES_CHIRP [chirp_fft]=$MINUTES_CHIRP_FFT)
+W32=$OUT/weights_fp32
+W16=$OUT/weights_fp16
+resume=()
+[[ $RESUME == 1 ]] && resume=(--resume)
+for kind in rd ra chirp chirp_fft; do
+  dir=$OUT/models/$kind
+  if [[ -f $W16/${kind}_heads.safetensors && $RESUME == 1 ]]; then stamp "reuse $kind"; continue; fi
+  stamp "train $kind (budget ${MINUTES[$kind]} min)"
+  radar-repr train "$kind" $AISLES --out "$dir" --epochs 1000 --max-minutes "${MINUTES[$kind]}" \
+    --batch-size "$BATCH" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
+    "${resume[@]}" --quiet | tee "$OUT/logs/train_$kind.log"
+  python -m radar_repr_ros.models.reproduce pack "$kind" "$dir" "$W32" "$W16"
+  for w in "$W32" "$W16"; do
+    stamp "fit heads $kind on $(basename "$w")"
+    radar-repr fit-heads "$kind" $HEADS --encoder "$w/${kind}_encoder.safetensors" \
+      --out "$w/${kind}_heads.safetensors" --epochs "$HEAD_EPOCHS" --seed 0 --threads "$THREADS" \
+      --cache "$CACHE" --quiet | tee "$OUT/logs/heads_${kind}_$(basename "$w").log"
+  done
+done
+if [[ $SHIP == 1 ]]; then
+  cp "$W16"/*.safetensors radar_repr_ros/weights/
+  stamp "shipped $(du -ch radar_repr_ros/weights/*.safetensors | tail -1 | cut -f1) to radar_repr_ros/weights/"
+fi
+
+# --- 6. Table II, bench, summary -----------------------------------------------------------------
+stamp "evaluate (fp32)"
+radar-repr evaluate $EVAL --weights-dir "$W32" --out "$OUT/table2_fp32" --quiet | tee "$OUT/logs/eval_fp32.log"
+stamp "evaluate (fp16, as shipped)"
+radar-repr evaluate $EVAL --weights-dir "$W16" --out "$OUT/table2" --quiet | tee "$OUT/logs/eval_fp16.log"
+radar-repr bench encoder --json "$OUT/bench_encoder.json" | tee "$OUT/logs/bench_encoder.log" || true
+end=$(date +%s)
+python -m radar_repr_ros.models.reproduce summary "$OUT" --wall-seconds $((end - start))
+stamp "done in $(( (end - start) / 60 )) min $(( (end - start) % 60 )) s; summary: $OUT/summary.md"
