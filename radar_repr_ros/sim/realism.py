@@ -157,7 +157,9 @@ LAB = Realism(
     rx_phase_deg=(0.0, -1.5, -14.0, -14.5),
     tx_gain_db=(0.0, -0.3),
     tx_phase_deg=(0.0, -19.0),
-    range_bias_m=0.0,
+    # a few cm (the range-bias term TI's calibration removes); note that it also moves the
+    # drone's own propeller returns (<= 0.31 m) to ~0.35 m, past a 0.3 m near-range gate
+    range_bias_m=0.04,
     mount_error_deg=2.0,
     mount_translation_error_m=0.01,
     reflector_offset_m=0.058,
@@ -165,7 +167,9 @@ LAB = Realism(
     reflector_facets=4,
     reflector_depth_m=0.06,
     vibration_rotor_m=50e-6,
-    vibration_bracket_m=120e-6,
+    # a board on a printed bracket: 0.3 mm at a 35 Hz bracket mode is 14.5 m/s^2, under the
+    # 30 m/s^2 at which PX4 flags a frame's vibration; it puts Doppler sidebands 1 bin out
+    vibration_bracket_m=300e-6,
     vibration_white_m=15e-6,
     # a few to tens of ms: USB/Ethernet transfer of a 1 MiB frame plus Linux scheduling
     stamp_latency_s=0.012,

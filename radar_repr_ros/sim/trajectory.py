@@ -11,8 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.ndimage import gaussian_filter1d
 
 from radar_repr_ros.sim.scene import euler_to_quat, quat_to_matrix
 
@@ -33,6 +31,8 @@ class Trajectory:
         self.euler = np.asarray(self.euler, float)
         if self.times_s.ndim != 1 or len(self.times_s) < 4 or np.any(np.diff(self.times_s) <= 0):
             raise ValueError("trajectory times must be strictly increasing with at least 4 samples")
+        from scipy.interpolate import CubicSpline  # on first use: it costs ~1 s of import time
+
         self._pos_spline = CubicSpline(self.times_s, self.positions, axis=0)
         self._eul_spline = CubicSpline(self.times_s, self.euler, axis=0)
 
@@ -103,6 +103,7 @@ def attitude_from_motion(times_s: np.ndarray, positions: np.ndarray, yaw: np.nda
 
 def smooth(x: np.ndarray, dt: float, sigma_s: float) -> np.ndarray:
     """Gaussian smoothing along time (axis 0) with a kernel of ``sigma_s`` seconds."""
+    from scipy.ndimage import gaussian_filter1d
     return gaussian_filter1d(x, sigma_s / dt, axis=0, mode="nearest")
 
 
