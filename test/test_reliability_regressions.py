@@ -214,7 +214,7 @@ def test_good_bag_reads_every_frame_exactly(good_bag, capsys):
     assert rc == 0 and "5 decoded and checked" in out and err == ""
 
 
-@pytest.mark.parametrize("fn", ["rdra", "ra"])
+@pytest.mark.parametrize("fn", ["rdra", "ra", "RadarDSP.maps", "RadarDSP.ra"])
 @pytest.mark.parametrize("backend", ["numpy", "torch"])
 def test_huge_finite_input_gives_an_error_not_inf_in_the_ra_map(fn, backend):
     cfg = RadarConfig(num_chirps=16, num_samples=64, num_angle_bins=32)
@@ -223,6 +223,12 @@ def test_huge_finite_input_gives_an_error_not_inf_in_the_ra_map(fn, backend):
     assert np.isfinite(cube).all()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # numpy's overflow notice on the way
+        if fn.startswith("RadarDSP"):  # the interface every consumer uses; its torch path words it differently
+            from radar_repr_ros.dsp import RadarDSP
+            dsp = RadarDSP(cfg, backend=backend)
+            with pytest.raises(ValueError, match="non-finite"):
+                dsp.maps(cube) if fn.endswith("maps") else dsp.ra(cube)
+            return
         with pytest.raises(ValueError, match="non-finite maps"):
             if fn == "rdra":
                 range_doppler_azimuth_maps(cube, cfg, backend=backend)
