@@ -21,9 +21,10 @@ complex128 for a float64 16x16 Gram.  Here:
 
 Precision: the float32 Gram is only used where the loaded covariance is well conditioned,
 ``diagonal_loading >= FLOAT32_MIN_LOADING`` (cond <= V / delta + 1; the default 1e-2 gives
-<= 801): measured <= 2e-6 relative to the float64 path on the test scenes (see
-``test/test_dsp_processor.py``).  Below that (e.g. loading 0, the OpenRadar cross-check) and
-for the other Capon options, the float64 path of ``capon.py`` is used unchanged.
+<= 801): measured <= 6e-5 relative to the float64 path on the test and bench scenes (a 55 dB
+target included; the test bound is 1e-4, ``test/test_dsp_processor.py``).  Below that (e.g.
+loading 0, the OpenRadar cross-check) and for the other Capon options, the float64 path of
+``capon.py`` is used unchanged.
 """
 from __future__ import annotations
 

@@ -19,8 +19,10 @@ Capon options other than FB + loading >= 1e-3) they are *exactly* that function'
 default ``precision="float32"`` on the torch backend runs the buffer-owning pipeline of
 :mod:`radar_repr_ros.dsp._pipeline` (float32 Gram): RD identical to float32 rounding (<= 2e-7
 of the peak), Capon within 1e-4 relative of the float64 result (measured <= 5e-5 on the test
-scenes; 0.0004 dB), 1.5-2x faster per frame and the same per frame at any batch size.  A frame
-gives bit-identical maps alone or inside a batch (the live node equals offline evaluation).
+scenes; 0.0004 dB).  It costs the same per frame at any batch size (the float64 batch-wide path
+grows with N: 2.2x slower at N = 16 in ``radar-repr bench dsp --scaling``; 1.1x at N = 1), and
+a frame gives bit-identical maps alone or inside a batch (the live node equals offline
+evaluation).
 ``detect`` returns exactly :func:`radar_repr_ros.dsp.cfar.detect` with the object's options.
 
 Threads.  ``threads=1`` (default) pins torch's intra-op pool and the BLAS pool to one thread
