@@ -189,3 +189,23 @@ def test_topic_contract():
     assert itf.stream_qos(itf.TOPIC_CONFIG, evaluation=False).transient_local
     with pytest.raises(ValueError):
         itf.estimate_topic("altitude")
+
+
+def test_playlist_skips_unreadable_bags_and_never_loops_over_nothing(tmp_path):
+    from radar_repr_ros.cli.main import main as cli
+    from radar_repr_ros.nodes.playlist import BagPlaylist
+    good = tmp_path / "good"
+    assert cli(["simulate", "--scenario", "target", "--frames", "2", "--seed", "1", "--out", str(good), "--quiet"]) == 0
+    skipped = []
+    pl = BagPlaylist([str(tmp_path / "missing"), str(good), ""], latched=[itf.TOPIC_CONFIG, itf.TOPIC_TF_STATIC],
+                     on_skip=lambda path, exc: skipped.append(path))
+    assert pl.next_bag() is not None and skipped == [str(tmp_path / "missing")]
+    info = pl.describe()
+    assert (info["index"], info["frames"], info["path"]) == (1, 2, str(good)) and info["scene"]["target"]
+    assert [t for t, _ in pl.latched_messages()] == [itf.TOPIC_CONFIG, itf.TOPIC_TF_STATIC]
+    stream = list(pl.stream())
+    times = [t for _, t, _ in stream]
+    assert times == sorted(times) and sum(topic == itf.TOPIC_ADC for topic, _, _ in stream) == 2
+    assert pl.next_bag() is None
+    looping = BagPlaylist([str(tmp_path / "missing")], loop=True)
+    assert looping.next_bag() is None  # a whole round failed: stop instead of spinning

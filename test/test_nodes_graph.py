@@ -1,7 +1,7 @@
 """The ROS 2 node graph (rclpy, own Context, SingleThreadedExecutor): live equals offline, and every
 fault ends in a log line plus a /diagnostics counter, never a crash.  Tiny bags, tiny models."""
+import itertools
 import json
-import math
 import os
 import signal
 import subprocess
@@ -43,10 +43,15 @@ def weights(tmp_path_factory):
     return root
 
 
+_DOMAINS = ((int(os.environ["ROS_DOMAIN_ID"]) + 101 + i) % 230 for i in itertools.count())
+
+
 @pytest.fixture
 def ctx():
+    """A Context in a DDS domain of its own: nothing a previous test left behind (transient-local
+    history of a node not yet collected) can reach this test's nodes."""
     context = rclpy.Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, domain_id=next(_DOMAINS))
     yield context
     rclpy.try_shutdown(context=context)
 

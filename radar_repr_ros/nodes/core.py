@@ -130,6 +130,18 @@ class FlowControl:
             self.poses_received = max(self.poses_received, int(poses))
             self.done = self.done or bool(done)
 
+    def progress_json(self, text: str) -> bool:
+        """Apply an ``/evaluator/progress`` message (JSON); returns its ``ready`` flag.
+        Raises ValueError for a malformed one."""
+        import json
+        try:
+            p = json.loads(text)
+            self.progress(int(p.get("bag", -1)), int(p.get("complete", 0)), bool(p.get("done", False)),
+                          int(p.get("poses", 0)))
+            return bool(p.get("ready", False))
+        except (TypeError, AttributeError) as exc:
+            raise ValueError(f"malformed progress message: {exc}") from None
+
     def may_publish(self, active: bool, frame: bool = True) -> bool:
         """May the next frame (``frame``) or pose go out now?"""
         if not active:

@@ -16,12 +16,16 @@ import json
 import sys
 import time
 
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from .. import interfaces as itf
 from ._ros import Diagnostics, declare, main_loop, qos, topic_qos
 from .core import FlowControl, Pacer
+from .playlist import BagPlaylist
 
 _MAX_PER_TICK = 200  # keep the executor responsive when many messages are due at once
 
@@ -31,8 +35,7 @@ class ReplayNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("replay_node", **kwargs)
-        self.bags = list(declare(self, "bags", [""], "bag directories (or .mcap files) to play, in order"))
-        self.bags = [b for b in self.bags if b]
+        bags = declare(self, "bags", [""], "bag directories (or .mcap files) to play, in order")
         self.rate = declare(self, "rate", 1.0, "playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed")
         self.loop = declare(self, "loop", False, "start again after the last bag (ignored in evaluation mode)")
         self.evaluation = declare(self, "evaluation", False, "lossless replay: reliable QoS, waits for subscribers and the evaluator")
@@ -41,30 +44,27 @@ class ReplayNode(Node):
         self.max_lag_frames = declare(self, "max_lag_frames", 20, "evaluation mode: frames the evaluator may lag behind")
         self.wait_timeout_s = declare(self, "wait_timeout_s", 60.0, "evaluation mode: give up waiting for subscribers/evaluator after this")
         self.diag = Diagnostics(self)
-        self.pubs = {t: self.create_publisher(self._msg_type(t), t, topic_qos(t, self.evaluation))
-                     for t in (itf.TOPIC_ADC, itf.TOPIC_POSE, itf.TOPIC_CONFIG, itf.TOPIC_SCENE)}
+        self.pubs = {t: self.create_publisher(cls, t, topic_qos(t, self.evaluation))
+                     for t, cls in ((itf.TOPIC_ADC, Image), (itf.TOPIC_POSE, PoseStamped),
+                                    (itf.TOPIC_CONFIG, String), (itf.TOPIC_SCENE, String))}
         self.pubs[itf.TOPIC_TF_STATIC] = self._tf_publisher()
-        from rosgraph_msgs.msg import Clock
         self.pub_clock = self.create_publisher(Clock, itf.TOPIC_CLOCK, qos(itf.CLOCK))
         self.pub_events = self.create_publisher(String, itf.TOPIC_REPLAY_EVENTS, qos(itf.EVENTS))
         self.create_subscription(String, itf.TOPIC_EVAL_PROGRESS, self._on_progress, qos(itf.EVENTS))
+        latched = [itf.TOPIC_CONFIG, itf.TOPIC_SCENE] + ([itf.TOPIC_TF_STATIC] if self.pubs[itf.TOPIC_TF_STATIC] else [])
+        self.playlist = BagPlaylist(bags, loop=self.loop and not self.evaluation, latched=latched,
+                                    on_skip=lambda path, exc: self.diag.fault("bad_bags", f"skipping bag {path}: {exc}"))
         self.flow = FlowControl(self.max_lag_frames)
         self.pacer = Pacer(self.rate)
-        self.state, self.bag_index, self.frames_total = "waiting", -1, 0
-        self.finished = not self.bags
+        self.state, self.frames_total = "waiting", 0
+        self.finished = not self.playlist.bags
         self.exit_when_finished = True  # like `ros2 bag play`: the process ends with the replay
-        self._reader = self._it = self._next = None
+        self._it = self._next = None
         self._since = time.monotonic()
         self._evaluator_ready = False
         self.timer = self.create_timer(0.004, self._tick)
-        if not self.bags:
+        if self.finished:
             self.get_logger().error("no bags given (parameter 'bags'): nothing to replay")
-
-    @staticmethod
-    def _msg_type(topic: str):
-        from geometry_msgs.msg import PoseStamped
-        from sensor_msgs.msg import Image
-        return {itf.TOPIC_ADC: Image, itf.TOPIC_POSE: PoseStamped}.get(topic, String)
 
     def _tf_publisher(self):
         try:
@@ -75,11 +75,8 @@ class ReplayNode(Node):
 
     def _on_progress(self, msg: String) -> None:
         try:
-            p = json.loads(msg.data)
-            self._evaluator_ready = bool(p.get("ready", False))
-            self.flow.progress(int(p.get("bag", -1)), int(p.get("complete", 0)), bool(p.get("done", False)),
-                               int(p.get("poses", 0)))
-        except (ValueError, TypeError, AttributeError):
+            self._evaluator_ready = self.flow.progress_json(msg.data)
+        except ValueError:
             self.diag.fault("bad_progress", "ignoring malformed /evaluator/progress message")
 
     def _event(self, **payload) -> None:
@@ -116,44 +113,28 @@ class ReplayNode(Node):
         return True
 
     def _open_next(self) -> None:
-        from ..bag.reader import RadarBagReader
-        if self._reader is not None:
-            self._reader.close()
-        self.bag_index += 1
-        if self.bag_index >= len(self.bags):
-            if not (self.loop and not self.evaluation):
-                return self._finish()
-            self.bag_index = 0
-        path = self.bags[self.bag_index]
-        try:
-            self._reader = RadarBagReader(path)
-        except ValueError as exc:
-            self.diag.fault("bad_bags", f"skipping bag {path}: {exc}")
-            return self._open_next()
-        topics = self._reader.topics
-        latched = [itf.TOPIC_CONFIG, itf.TOPIC_SCENE] + ([itf.TOPIC_TF_STATIC] if self.pubs[itf.TOPIC_TF_STATIC] else [])
-        for _topic, _type, _t, raw in self._reader.iter_raw([t for t in latched if t in topics]):
-            self.pubs[_topic].publish(bytes(raw))
-        self.flow.new_bag(self.bag_index)
-        self._event(event="bag_start", index=self.bag_index, path=str(path), frames=self._reader.frame_count,
-                    poses=topics.get(itf.TOPIC_POSE, ("", 0))[1], scene=self._reader.scene,
-                    config=self._reader.config.to_json())
-        self._it = self._reader.iter_raw([itf.TOPIC_ADC, itf.TOPIC_POSE])
+        if self.playlist.next_bag() is None:
+            return self._finish()
+        for topic, raw in self.playlist.latched_messages():
+            self.pubs[topic].publish(raw)
+        self.flow.new_bag(self.playlist.index)
+        self._event(**self.playlist.describe())
+        self._it = self.playlist.stream()
         self._next = next(self._it, None)
-        self.pacer.start(self._next[2] if self._next else 0, time.monotonic_ns())
+        self.pacer.start(self._next[1] if self._next else 0, time.monotonic_ns())
         self.state = "playing"
-        self.get_logger().info(f"playing bag {self.bag_index + 1}/{len(self.bags)}: {path}")
+        self.get_logger().info(f"playing bag {self.playlist.index + 1}/{len(self.playlist.bags)}: "
+                               f"{self.playlist.bags[self.playlist.index]}")
 
     def _play(self) -> None:
-        from rosgraph_msgs.msg import Clock
         flow_on = self._evaluator_active()
         for _ in range(_MAX_PER_TICK):
             if self._next is None:
-                self._event(event="bag_end", index=self.bag_index, frames=self.flow.published,
+                self._event(event="bag_end", index=self.playlist.index, frames=self.flow.published,
                             poses=self.flow.poses_published)
                 self.state, self._since = "draining", time.monotonic()
                 return
-            topic, _type, t_ns, raw = self._next
+            topic, t_ns, raw = self._next
             if not self.pacer.due(t_ns, time.monotonic_ns()):
                 return
             if not self.flow.may_publish(flow_on, frame=topic == itf.TOPIC_ADC):
@@ -167,19 +148,18 @@ class ReplayNode(Node):
             clock = Clock()
             clock.clock.sec, clock.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
             self.pub_clock.publish(clock)
-            self.pubs[topic].publish(bytes(raw))
+            self.pubs[topic].publish(raw)
             self._next = next(self._it, None)
 
     def _finish(self) -> None:
         self.finished = True
         self.state = "done"
-        self._event(event="done", bags=len(self.bags), frames=self.frames_total)
+        self._event(event="done", bags=len(self.playlist.bags), frames=self.frames_total)
         self.diag.publish()
-        self.get_logger().info(f"replay done: {self.frames_total} frames from {len(self.bags)} bag(s)")
+        self.get_logger().info(f"replay done: {self.frames_total} frames from {len(self.playlist.bags)} bag(s)")
 
     def destroy_node(self):
-        if self._reader is not None:
-            self._reader.close()
+        self.playlist.close()
         return super().destroy_node()
 
 

@@ -1,0 +1,70 @@
+"""The replay node's bag sequence (pure, no rclpy): open the bags in order (and again with
+``loop``), hand out the latched messages and the time-ordered stream of each as recorded CDR
+bytes, and describe each bag for the ``/replay/events`` ``bag_start`` event."""
+from __future__ import annotations
+
+from typing import Iterator, Sequence
+
+from .. import interfaces as itf
+
+STREAM_TOPICS = (itf.TOPIC_ADC, itf.TOPIC_POSE)
+
+
+class BagPlaylist:
+    """Bags in order; :meth:`next_bag` opens the next readable one (None at the end).
+
+    A bag that cannot be opened is skipped and reported through ``on_skip(path, error)``; with
+    ``loop`` the list starts again, unless no bag of a whole round could be opened.
+    """
+
+    def __init__(self, bags: Sequence[str], *, loop: bool = False, latched: Sequence[str] = (), on_skip=None) -> None:
+        self.bags = [str(b) for b in bags if b]
+        self.loop = bool(loop)
+        self.latched = tuple(latched)
+        self.on_skip = on_skip or (lambda path, exc: None)
+        self.index = -1
+        self.reader = None
+        self._failures = 0
+
+    def next_bag(self):
+        """Open the next bag; returns its reader, or None when the playlist is over."""
+        from ..bag.reader import RadarBagReader
+        self.close()
+        while self._failures < len(self.bags):
+            self.index += 1
+            if self.index >= len(self.bags):
+                if not self.loop:
+                    return None
+                self.index = 0
+            path = self.bags[self.index]
+            try:
+                self.reader = RadarBagReader(path)
+            except ValueError as exc:
+                self._failures += 1
+                self.on_skip(path, exc)
+                continue
+            self._failures = 0
+            return self.reader
+        return None
+
+    def latched_messages(self) -> Iterator[tuple[str, bytes]]:
+        """``(topic, cdr bytes)`` of the latched topics the current bag has (config, scene, tf)."""
+        have = [t for t in self.latched if t in self.reader.topics]
+        for topic, _type, _t, raw in self.reader.iter_raw(have):
+            yield topic, bytes(raw)
+
+    def stream(self) -> Iterator[tuple[str, int, bytes]]:
+        """``(topic, log time ns, cdr bytes)`` of /radar/adc and /mocap/pose in log-time order."""
+        for topic, _type, t_ns, raw in self.reader.iter_raw(STREAM_TOPICS):
+            yield topic, int(t_ns), bytes(raw)
+
+    def describe(self) -> dict:
+        """The ``bag_start`` event of the current bag (counts, scene, config JSON)."""
+        r = self.reader
+        return {"event": "bag_start", "index": self.index, "path": self.bags[self.index], "frames": r.frame_count,
+                "poses": r.topics.get(itf.TOPIC_POSE, ("", 0))[1], "scene": r.scene, "config": r.config.to_json()}
+
+    def close(self) -> None:
+        if self.reader is not None:
+            self.reader.close()
+            self.reader = None
