@@ -293,3 +293,15 @@ def test_sigint_mid_bag_writes_a_partial_report(bag, tmp_path):
     assert 1 <= payload["stages"]["evaluator_node"]["processed"] < FRAMES
     assert (report / "table2.txt").read_text().startswith("PARTIAL")
     assert "partial" in out
+
+
+def test_bytes_per_frame_match_the_cdr_layout(bag):
+    """CDR by hand: 4 (encapsulation) + header (stamp 8, frame_id 'radar_link': 4 + 11) + pad 1 +
+    height 4 + width 4 + encoding (4 + 6) + is_bigendian 1 + pad 1 + step 4 + data (4 + n):
+    an ADC frame is 1 MiB + 56 bytes, a latent 256 + 56, a map 131072 + 56."""
+    from radar_repr_ros.bench.graph_bench import message_bytes
+    sizes = message_bytes(bag)
+    assert sizes[itf.TOPIC_ADC] == 1_048_576 + 56
+    assert sizes[itf.TOPIC_RD] == sizes[itf.TOPIC_RA] == 256 * 128 * 4 + 56
+    assert sizes[itf.TOPIC_LATENT] == 2 * 32 * 4 + 56
+    assert sizes[itf.estimate_topic("distance")] < 64  # the radio-link argument: tens of bytes per estimate

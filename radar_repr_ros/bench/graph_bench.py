@@ -173,7 +173,7 @@ def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
             "published": stages.get("replay_node", {}).get("published", 0)}
 
 
-def message_bytes(bag: Path, enc: str, model: str) -> dict:
+def message_bytes(bag: Path) -> dict:
     """Serialized CDR bytes per frame of every topic a frame produces."""
     import numpy as np
     from rclpy.serialization import serialize_message
@@ -249,7 +249,7 @@ def run(args) -> int:
     print(f"weights: {which}", flush=True)
     res = {"weights": which, "model": model, "cpus": os.cpu_count()}
     res["codec"] = codec_cost(bag, args.repeats or 20)
-    res["bytes_per_frame"] = message_bytes(bag, enc, model)
+    res["bytes_per_frame"] = message_bytes(bag)
     print("latency at 5 Hz (one process per node, live QoS) ...", file=sys.stderr, flush=True)
     res["latency"] = latency(bag, enc, heads, model, frames)
     print("sustained replay rate (evaluation mode, rate 0) ...", file=sys.stderr, flush=True)
