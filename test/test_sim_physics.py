@@ -280,3 +280,26 @@ def test_doppler_scale_is_exact(v):
     slope = np.polyfit(np.arange(cfg.num_chirps), np.unwrap(np.angle(rf[:, 0, k])), 1)[0]
     measured = slope * cfg.wavelength_m / (4 * math.pi * cfg.same_tx_period_s)
     assert measured / (-v) == pytest.approx(1.0, abs=1e-3)  # moving towards +x: range decreases
+
+
+def test_gridded_synthesis_matches_the_exact_gemm_to_quantization_level():
+    """The default gridded (NUFFT) synthesis against the dense exact one, same frame of the lab wall
+    scene: at most 0.05 counts apart before quantization (noise std 9.2), so at most 1 LSB after
+    it, on well under 1 % of the values."""
+    import dataclasses
+
+    from radar_repr_ros.sim.generate import scenario_simulator
+
+    cubes = {}
+    for synthesis in ("exact", "gridded"):
+        for quantize in (False, True):
+            opts = SimOptions(synthesis=synthesis, quantize=quantize)
+            _setup, sim, _ = scenario_simulator("wall", 3, 2, CFG, options=opts)
+            cubes[synthesis, quantize] = sim.frame(2)[0]
+    diff = np.abs(cubes["exact", False] - cubes["gridded", False])
+    assert diff.max() < 0.05 and np.abs(cubes["exact", False]).max() > 100
+    q = np.abs(cubes["exact", True].astype(int) - cubes["gridded", True].astype(int))
+    assert q.max() <= 1 and np.mean(q > 0) < 0.01
+    with pytest.raises(ValueError, match="unknown synthesis"):
+        synthesize_cube(CFG, FrameScatterers(np.ones(1, complex), np.ones((1, 128, 2)), np.zeros(1)), None,
+                        dataclasses.replace(NOTHING, synthesis="fast"))

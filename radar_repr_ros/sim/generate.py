@@ -19,7 +19,7 @@ from radar_repr_ros.sim.synth import FrameSimulator, SimOptions
 
 # Version of the simulated physics: bump it whenever a change alters the synthesized ADC, so that
 # cached bags (the demo's) made by an older simulator are recognized and made again.
-SIM_MODEL_VERSION = 4  # 4: Doppler referenced to the sampled-sweep centre, numpy-only, realism profiles
+SIM_MODEL_VERSION = 5  # 4: Doppler at the sampled-sweep centre, numpy-only, realism; 5: gridded (NUFFT) synthesis
 
 # Bags carry sim time from this epoch (2023-11-14T22:13:20Z) so that stamps look like wall time.
 EPOCH_NS = 1_700_000_000 * 1_000_000_000

@@ -19,8 +19,11 @@ between the two TX slots and the drone's motion (6-DOF, evaluated at each of the
 exact in slow time.  The fast-time factor uses the range at the frame centre: range migration
 within a frame (<= 4 cm at 1.5 m/s, below the 7.3 cm bin) only enters as a phase that is odd in
 ``n - n_c`` (no net phase, hence no Doppler error), which is what makes each scatterer separable
-over samples x chirps x antennas so that a frame is two complex matrix products
-``(chirps x K) @ (K x rx*samples)``.
+over samples x chirps x antennas.  ``SimOptions.synthesis="exact"`` computes a frame as two
+complex matrix products ``(chirps*rx x K) @ (K x samples)``; the default ``"gridded"`` computes the
+same sums of tones as a type-1 NUFFT (:func:`_gridded_tones`: the tones spread on a 512-point grid
+as tiled real GEMMs, one 512-point FFT per row), at most ~0.02 counts from ``exact`` (thermal
+noise: 9.2 counts rms), i.e. 1 LSB on ~0.2 % of the int16 values.
 
 The first-order IF high-pass filter of the receiver (``config.if_highpass_hz``) multiplies each
 tone by its complex gain at the tone's beat frequency (exact in steady state).
@@ -77,6 +80,10 @@ class SimOptions:
     # (linear): they are invisible under the noise and cost as much as visible ones.
     cull_integrated_snr: float = 1e-2
     quantize: bool = True
+    # "gridded": the fast-time sum as a type-1 NUFFT (spreading on a 2x grid as tiled real GEMMs,
+    # one 512-point FFT per row, kernel deconvolution), ~1e-6 of the strongest tone away from
+    # "exact", the dense (rows x K) @ (K x samples) complex GEMM; see :func:`_gridded_tones`.
+    synthesis: str = "gridded"
 
 
 @dataclass
@@ -217,6 +224,100 @@ def _tone(freq_cycles_per_sample: np.ndarray, num: int) -> np.ndarray:
     return (coarse[:, :, None] * fine[:, None, :]).reshape(len(f), num)
 
 
+# --- gridded (NUFFT type-1) synthesis of sums of tones -------------------------------------------
+# x[r, n] = sum_k c[k, r] exp(2j pi f_k n), n < N: each tone is spread onto a grid of G = 2N
+# frequencies with the "exponential of semicircle" kernel phi(z) = exp(beta (sqrt(1 - z^2) - 1))
+# of W grid points (Barnett, Magland, af Klinteberg 2019, the FINUFFT kernel; beta = 2.30 W at 2x
+# oversampling gives ~10^-(W-1) relative error), one inverse FFT of G points per row gives the
+# samples convolved with the kernel's transform, and dividing by that transform gives x.  The
+# spreading is done per tile of TILE grid columns as one dense real GEMM (kernel weights are real,
+# so they act on interleaved re/im alike).
+_NUFFT_W = 8
+_NUFFT_BETA = 2.30 * _NUFFT_W
+_NUFFT_TILE = 24
+
+
+def _es_kernel(z: np.ndarray) -> np.ndarray:
+    return np.exp(_NUFFT_BETA * (np.sqrt(np.maximum(1.0 - z * z, 0.0)) - 1.0)) * (np.abs(z) <= 1.0)
+
+
+_DECONV: dict[int, np.ndarray] = {}
+
+
+def _nufft_deconvolution(num: int) -> np.ndarray:
+    """G / phi_hat(n') for n' = -num/2 .. num/2 - 1 (float64, (num,)), phi_hat the kernel's
+    continuous Fourier transform at n' / G cycles per grid step (Gauss-Legendre quadrature)."""
+    if num not in _DECONV:
+        g = 2 * num
+        x, w = np.polynomial.legendre.leggauss(200)
+        half = _NUFFT_W / 2
+        n = np.arange(num) - num // 2
+        phi_hat = (w[None, :] * half * _es_kernel(x)[None, :]
+                   * np.cos(2 * np.pi * n[:, None] * x[None, :] * half / g)).sum(axis=1)
+        _DECONV[num] = g / phi_hat
+    return _DECONV[num]
+
+
+def _gridded_order(freq: np.ndarray, num: int) -> np.ndarray:
+    """Order of the tones along the spreading grid (stable): tones given in this order are
+    spread from contiguous slices of their coefficients, without a gather."""
+    u = np.mod(np.asarray(freq, float), 1.0) * (2 * num)
+    return np.argsort(np.floor(u - _NUFFT_W / 2).astype(np.int64), kind="stable")
+
+
+def _gridded_tones(coef_t, freq: np.ndarray, num: int, rows: int | None = None) -> np.ndarray:
+    """sum_k coef_t[k, r] exp(2j pi freq_k (n - num/2)) for n < num: (R, num) complex64.
+
+    ``coef_t`` (K, R) complex64, or a function ``(a, b) -> (b - a, R)`` complex64 giving the
+    coefficients of tones a..b-1 (then ``rows`` = R, and ``freq`` must be in
+    :func:`_gridded_order`): each tile's block is then made where it is used, in cache.
+    ``freq`` (K,) cycles per sample (any real value; aliased mod 1).  The centred sample index
+    keeps every output inside the kernel's flat passband."""
+    block = coef_t if callable(coef_t) else None
+    k = len(freq)
+    rows = rows if block is not None else coef_t.shape[1]
+    g, w, tile = 2 * num, _NUFFT_W, _NUFFT_TILE
+    u = np.mod(np.asarray(freq, float), 1.0) * g  # grid coordinate in [0, G)
+    j0 = np.floor(u - w / 2).astype(np.int64) + 1  # first grid point of each tone's support
+    weights = _es_kernel((j0[:, None] + np.arange(w)[None, :] - u[:, None]) / (w / 2)).astype(np.float32)
+    c = j0 + w  # shifted column (>= 1), folded back mod G at the end
+    order = _gridded_order(freq, num)
+    c_sorted = c[order]
+    in_order = bool(np.all(order == np.arange(k)))  # the caller sorted: tiles are plain slices
+    if block is not None and not in_order:
+        raise ValueError("coefficient blocks need the tones in _gridded_order")
+    tile_of = c_sorted // tile
+    ntiles = int((g + 2 * w) // tile + 2)
+    grid = np.zeros((ntiles * tile + w, 2 * rows), np.float32)
+    real = None if block is not None else coef_t.view(np.float32)  # (K, 2R) interleaved re/im
+    bounds = np.searchsorted(tile_of, np.arange(ntiles + 1))
+    for t in range(ntiles):
+        a, b = bounds[t], bounds[t + 1]
+        if a == b:
+            continue
+        idx = slice(a, b) if in_order else order[a:b]
+        local = np.zeros((b - a, tile + w), np.float32)
+        off = c_sorted[a:b] - t * tile
+        local[np.arange(b - a)[:, None], off[:, None] + np.arange(w)[None, :]] = weights[idx]
+        rhs = block(a, b).view(np.float32) if block is not None else real[idx]
+        grid[t * tile:(t + 1) * tile + w] += local.T @ rhs
+    # fold the padded columns back onto grid points 0..G-1 (column c holds grid point c - W)
+    full = grid[w:w + g]
+    tail = grid[w + g:]
+    full[:len(tail)] += tail
+    full[g - w:] += grid[:w]
+    import scipy.fft  # pocketfft in single precision: half the time of numpy.fft's here
+
+    # (G, R): sum_j full[j] exp(+2j pi j n / G) / G, along the grid axis in place of a transpose
+    spec = scipy.fft.ifft(full.view(np.complex64), axis=0, workers=1, overwrite_x=True)
+    half = num // 2
+    out = np.empty((rows, num), np.complex64)
+    deconv = _nufft_deconvolution(num).astype(np.float32)[:, None]
+    out[:, :half] = (spec[g - half:] * deconv[:half]).T  # n' = -num/2 .. -1
+    out[:, half:] = (spec[:num - half] * deconv[half:]).T  # n' = 0 .. num/2 - 1
+    return out
+
+
 @dataclass
 class FrameScatterers:
     """Per-frame scatterer contributions ready for synthesis.
@@ -287,15 +388,10 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
         # the fast-time tone starts at n = 0, so its phase at the centre sample is taken back here
         gain = scat.amplitude * config.if_highpass_response(beat_hz) * np.exp(
             -2j * np.pi * beat_hz * n_c / config.sample_rate_hz)
-        # slow time in (chirp, tx, K) layout so that the GEMM operand is contiguous
-        cycles = 2 * f_c / SPEED_OF_LIGHT * ranges.T  # (C*TX, K)
+        cycles = ranges * (2 * f_c / SPEED_OF_LIGHT)  # (K, C*TX)
         if imp.chirp_delay_s is not None:
             # a ramp starting dt late meets the ADC at a frequency S dt lower: phase -2 pi f_IF dt
-            cycles -= imp.chirp_delay_s[:, None] * beat_hz[None, :]
-        slow = _cis_cycles(cycles)
-        slow *= gain.astype(np.complex64)[None, :]
-        slow = slow.reshape(c_, ntx, k)
-        fast = _tone(beat_hz / config.sample_rate_hz, s_)  # (K, S)
+            cycles -= beat_hz[:, None] * imp.chirp_delay_s[None, :]
         v = np.arange(ntx * nrx).reshape(ntx, nrx)
         spatial = _cis_cycles(-0.5 * v[:, :, None] * scat.u_y[None, None, :])  # (TX, RX, K)
         if imp.channel_gain is not None:
@@ -310,16 +406,34 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
                                     > PHASE_NOISE_SKIRT_FRACTION * noise_std_counts(config))
             if len(strong):
                 skirt = (strong, tau[strong].astype(np.float32))
-        for tx in range(ntx):
-            # (chirps*rx, K) @ (K, samples): the spatial phase rides on the smaller operand
-            lhs = (slow[:, tx, None, :] * spatial[None, tx]).reshape(c_ * nrx, k)
-            cube[:, tx] = np.matmul(lhs, fast).reshape(c_, nrx, s_)
+        f_norm = beat_hz / config.sample_rate_hz  # cycles per sample
+        if options.synthesis == "exact":
+            _dense_tones(cube, cycles, gain, f_norm, spatial, skirt, imp.frequency_noise)
+        elif options.synthesis == "gridded":
+            # tones in grid order (so the spreading reads contiguous slices); the sum is the same
+            order = _gridded_order(f_norm, s_)
+            f_sorted = f_norm[order]
+            # _gridded_tones' samples are n - N/2: exp(2j pi f N/2) puts them back at n
+            slow = _cis_cycles(cycles[order])  # (K, C*TX)
+            slow *= (gain[order] * _cis_cycles(f_sorted * (s_ // 2))).astype(np.complex64)[:, None]
+            slow = slow.reshape(k, c_, ntx, 1)
+            spatial_k = np.ascontiguousarray(np.moveaxis(spatial, 2, 0)[order])[:, None]  # (K, 1, TX, RX)
+            rows = c_ * ntx * nrx
+
+            def coef(a, b):  # (b - a, C*TX*RX): slow time x spatial phase of tones a..b-1
+                return (slow[a:b] * spatial_k[a:b]).reshape(b - a, rows)
+
+            cube[:] = _gridded_tones(coef, f_sorted, s_, rows).reshape(cube.shape)
             if skirt is not None:
-                idx, tau_s = skirt
-                lhs_s = lhs.reshape(c_, nrx, k)[:, :, idx] * tau_s[None, None, :]
-                pn = np.matmul(lhs_s.reshape(c_ * nrx, len(idx)), fast[idx]).reshape(c_, nrx, s_)
-                w = imp.frequency_noise.reshape(c_, ntx, s_)[:, tx, None, :]
-                cube[:, tx] += 1j * w * pn  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
+                rank = np.empty(k, np.int64)
+                rank[order] = np.arange(k)
+                idx, tau_s = rank[skirt[0]], skirt[1]
+                coef_s = (slow[idx] * spatial_k[idx] * tau_s[:, None, None, None]).reshape(len(idx), rows)
+                pn = _gridded_tones(coef_s, f_sorted[idx], s_)
+                w = imp.frequency_noise.reshape(c_, ntx, 1, s_)
+                cube += 1j * w * pn.reshape(cube.shape)  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
+        else:
+            raise ValueError(f"unknown synthesis {options.synthesis!r}; use 'gridded' or 'exact'")
     cube = cube.reshape(c_, ntx * nrx, s_)
     if rng is not None:
         if options.leakage:
@@ -340,6 +454,26 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
         mu, nu = (np.tile(x, ntx).astype(np.complex64)[None, :, None] for x in imp.iq)
         cube = mu * cube + nu * np.conj(cube)
     return cube
+
+
+def _dense_tones(cube, cycles, gain, f_norm, spatial, skirt, frequency_noise) -> None:
+    """The exact synthesis into ``cube`` (C, TX, RX, S): per TX one complex GEMM
+    ``(chirps*rx, K) @ (K, samples)``; the spatial phase rides on the smaller operand."""
+    c_, ntx, nrx, s_ = cube.shape
+    k = len(gain)
+    slow = _cis_cycles(cycles.T)  # (C*TX, K), the GEMM operand's layout
+    slow *= gain.astype(np.complex64)[None, :]
+    slow = slow.reshape(c_, ntx, k)
+    fast = _tone(f_norm, s_)  # (K, S)
+    for tx in range(ntx):
+        lhs = (slow[:, tx, None, :] * spatial[None, tx]).reshape(c_ * nrx, k)
+        cube[:, tx] = np.matmul(lhs, fast).reshape(c_, nrx, s_)
+        if skirt is not None:
+            idx, tau_s = skirt
+            lhs_s = lhs.reshape(c_, nrx, k)[:, :, idx] * tau_s[None, None, :]
+            pn = np.matmul(lhs_s.reshape(c_ * nrx, len(idx)), fast[idx]).reshape(c_, nrx, s_)
+            w = frequency_noise.reshape(c_, ntx, s_)[:, tx, None, :]
+            cube[:, tx] += 1j * w * pn  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
 
 
 def received_leakage_counts(config: RadarConfig, options: SimOptions) -> float:
