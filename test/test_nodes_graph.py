@@ -305,3 +305,21 @@ def test_bytes_per_frame_match_the_cdr_layout(bag):
     assert sizes[itf.TOPIC_RD] == sizes[itf.TOPIC_RA] == 256 * 128 * 4 + 56
     assert sizes[itf.TOPIC_LATENT] == 2 * 32 * 4 + 56
     assert sizes[itf.estimate_topic("distance")] < 64  # the radio-link argument: tens of bytes per estimate
+
+
+def test_use_sim_time_follows_the_replay_clock(bag, ctx):
+    """With use_sim_time the nodes' clocks are bag time from /clock; the graph still finishes
+    (its housekeeping timers run on the steady clock, not on a clock that stops with the replay)."""
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.nodes.graph import GraphSpec, InProcessGraph
+    sim = {"use_sim_time": True}
+    spec = GraphSpec(bags=[str(bag)], model=None, extra={"dsp_node": sim, "baseline_node": sim, "evaluator_node": sim})
+    graph = InProcessGraph(spec, context=ctx)
+    try:
+        assert graph.run(TIMEOUT)
+        now_ns = graph.evaluator.get_clock().now().nanoseconds
+        assert graph.evaluator.stage_counts()["baseline_node"]["processed"] == FRAMES
+    finally:
+        graph.close()
+    with RadarBagReader(bag) as r:
+        assert r.start_ns <= now_ns <= r.end_ns + 1  # bag time, not wall time (wall time is decades later)

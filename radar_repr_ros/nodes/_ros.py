@@ -51,6 +51,13 @@ def use_shm_profile() -> None:
     os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).with_name("fastdds_profiles.xml")))
 
 
+def wall_timer(node: Node, period_s: float, callback):
+    """A timer on the steady clock: with ``use_sim_time`` a node's own clock stops when the replay
+    stops publishing /clock, and its housekeeping (diagnostics, report, pacing) must not."""
+    from rclpy.clock import Clock, ClockType
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def limit_threads(n: int) -> None:
     """Use ``n`` intra-op threads in torch (and BLAS): one process per node on a small machine
     runs faster with 1 each than with every node fighting over all cores."""
@@ -74,7 +81,7 @@ class Diagnostics:
         self.extra: dict[str, str] = {}
         self._msg_type = DiagnosticArray
         self._pub = node.create_publisher(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, qos(itf.DIAGNOSTICS))
-        self._timer = node.create_timer(period_s, self.publish) if period_s > 0 else None
+        self._timer = wall_timer(node, period_s, self.publish) if period_s > 0 else None
 
     def count(self, key: str, n: int = 1) -> None:
         self.counters.add(key, n)

@@ -19,7 +19,7 @@ from std_msgs.msg import String
 
 from .. import interfaces as itf
 from ..codec import estimate_from_msg
-from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, qos, stamp_ns, topic_qos
+from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, qos, stamp_ns, topic_qos, wall_timer
 from .live_eval import LiveEvaluation
 
 
@@ -56,8 +56,8 @@ class EvaluatorNode(Node):
         self.create_subscription(String, itf.TOPIC_REPLAY_EVENTS, self._on_event, qos(itf.EVENTS))
         self.create_subscription(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, self._on_diagnostics, qos(itf.DIAGNOSTICS))
         self.pub_progress = self.create_publisher(String, itf.TOPIC_EVAL_PROGRESS, qos(itf.EVENTS))
-        self.create_timer(1.0, self._report_progress)
-        self.create_timer(0.25, self._maybe_finish)
+        wall_timer(self, 1.0, self._report_progress)
+        wall_timer(self, 0.25, self._maybe_finish)
 
     def _on_estimate(self, method: str, task: str, msg) -> None:
         status = self.live.add_estimate(method, task, stamp_ns(msg.header), estimate_from_msg(task, msg))

@@ -23,7 +23,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from .. import interfaces as itf
-from ._ros import Diagnostics, declare, main_loop, qos, topic_qos
+from ._ros import Diagnostics, declare, main_loop, qos, topic_qos, wall_timer
 from .core import FlowControl, Pacer
 from .playlist import BagPlaylist
 
@@ -62,7 +62,7 @@ class ReplayNode(Node):
         self._it = self._next = None
         self._since = time.monotonic()
         self._evaluator_ready = False
-        self.timer = self.create_timer(0.004, self._tick)
+        self.timer = wall_timer(self, 0.004, self._tick)  # bag time is paced against the wall clock
         if self.finished:
             self.get_logger().error("no bags given (parameter 'bags'): nothing to replay")
 
