@@ -181,6 +181,13 @@ def test_iter_maps_in_order_equal_to_maps(workers):
             bad[0, 0, 0, 0] = np.inf
             with pytest.raises(ValueError):
                 list(proc.iter_maps([_batch(2), bad, _batch(1), bad], workers=2))
+        if workers == 2:  # a worker that dies costs speed only: its batch is redone here
+            proc._worker.proc.kill()
+            proc._worker.proc.join(10)
+            again = list(proc.iter_maps(iter(batches), workers=2))
+            for (rd, ra), (rd0, ra0) in zip(again, out):
+                np.testing.assert_array_equal(rd, rd0)
+                np.testing.assert_array_equal(ra, ra0)
     with pytest.raises(ValueError, match="workers"):
         list(RadarDSP(CFG).iter_maps([POINTS], workers=0))
 

@@ -66,6 +66,10 @@ def _worker_main(conn, config: RadarConfig, settings: dict[str, Any]) -> None:  
             b.close()
 
 
+class _WorkerDied(RuntimeError):
+    """The worker process ended; its batch is recomputed in the caller's process."""
+
+
 class MapsWorker:
     """One spawned worker process plus its shared-memory blocks (grown on demand)."""
 
@@ -83,8 +87,17 @@ class MapsWorker:
         self.shm_in = self.shm_out = None
 
     def _poll_ready(self, timeout: float = 0.0) -> bool:
-        if not self.ready and self.proc.is_alive() and self.conn.poll(timeout):
-            self.ready = self.conn.recv() == "ready"
+        """True when the worker has started and is alive (a dead worker is never fed again:
+        the caller then computes every batch itself)."""
+        if not self.proc.is_alive():
+            self.ready = False
+            return False
+        if not self.ready:
+            try:
+                if self.conn.poll(timeout):
+                    self.ready = self.conn.recv() == "ready"
+            except (EOFError, OSError):  # died while starting
+                self.ready = False
         return self.ready
 
     def _ensure_capacity(self, n: int) -> None:
@@ -106,7 +119,12 @@ class MapsWorker:
         self.conn.send((self.shm_in.name, self.shm_out.name, n))
 
     def _collect(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        msg = self.conn.recv()
+        try:
+            msg = self.conn.recv()
+        except (EOFError, OSError):
+            self.ready = False  # the caller computes everything itself from now on
+            raise _WorkerDied(f"the DSP worker process ended unexpectedly (exit code "
+                              f"{self.proc.exitcode})") from None
         if msg != "done":
             kind, text = (msg[1], msg[2]) if isinstance(msg, tuple) else ("RuntimeError", str(msg))
             raise (ValueError if kind == "ValueError" else RuntimeError)(text)
@@ -130,10 +148,14 @@ class MapsWorker:
 
         def drain(block: bool) -> None:
             nonlocal busy
-            if busy is not None and (block or self.conn.poll()):
+            if busy is not None and (block or self.conn.poll() or not self.proc.is_alive()):
                 idx, n, batched = busy
                 busy = None
-                rd, ra = self._collect(n)
+                try:
+                    rd, ra = self._collect(n)
+                except _WorkerDied:  # only speed is lost: redo that batch here
+                    done[idx] = dsp.maps(get(held[idx]))
+                    return
                 done[idx] = (rd, ra) if batched else (rd[0], ra[0])
 
         try:
