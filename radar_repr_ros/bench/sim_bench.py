@@ -7,6 +7,9 @@ ranges at every chirp, the two complex GEMMs, leakage, noise, int16 quantization
 * the three scenarios (aisles, wall, target) as ``radar-repr simulate`` builds them.
 
 The goal is >= 20 frames/s on one core for ~2000 scatterers; it is printed, not asserted.
+On the synthetic scene it also times, in the same process and interleaved frame by frame, the
+exact dense-GEMM synthesis (``SimOptions(synthesis="exact")``, what the simulator did before the
+gridded one) and splits a gridded frame into its stages, so it says what bounds the speed.
 """
 from __future__ import annotations
 
@@ -50,17 +53,12 @@ def run(args) -> int:
     from radar_repr_ros.sim.synth import FrameSimulator, SimOptions
     from radar_repr_ros.sim.trajectory import Trajectory
 
-    frames = int(getattr(args, "frames", None) or 10)
-    repeats = int(getattr(args, "repeats", None) or 3)
-    n_points = int(getattr(args, "scatterers", None) or 2000)
+    frames = _count(args, "frames", 10)
+    repeats = _count(args, "repeats", 3)
+    n_points = _count(args, "scatterers", 2000)
     cfg = RadarConfig()
     rows = []
-    try:  # the GEMMs and the noise go through torch when it is installed: one thread there too
-        import torch
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
-    with threadpool_limits(1):
+    with threadpool_limits(1):  # the simulator is numpy-only (no torch)
         t = np.arange(0, 30, 0.01)
         traj = Trajectory(t, np.column_stack([0.3 * t, np.zeros_like(t), np.full_like(t, 1.4)]),
                           np.zeros((len(t), 3)))
@@ -69,22 +67,76 @@ def run(args) -> int:
         med, best = _time_frames(sim, frames, repeats)
         k = sim.frame(0)[2]["synthesized"]
         rows.append(("synthetic", n_points, k, med, best))
+        exact = FrameSimulator(cfg, _synthetic_scene(n_points), traj,
+                               options=SimOptions(cull_integrated_snr=0.0, synthesis="exact"), start_time_s=0.5)
+        paired = _paired(exact, sim, frames * repeats)
+        stages = _stages(sim, frames * repeats)
         for name in SCENARIOS:
             setup = build_scenario(name, 25, 1, cfg)
             sim = FrameSimulator(cfg, setup.scene, setup.trajectory, start_time_s=setup.first_frame_time_s)
             med, best = _time_frames(sim, frames, repeats)
             st = sim.frame(5)[2]
             rows.append((name, st["scatterers"], st["synthesized"], med, best))
-    print("simulator frames/s, one core (BLAS and torch limited to 1 thread), full 128 x 8 x 256 int16 frame")
+    print("simulator frames/s, one core (BLAS limited to 1 thread; the simulator is numpy-only), full 128 x 8 x 256 int16 frame")
     print(f"{'scene':<10} {'scatterers':>10} {'synthesized':>11} {'ms/frame':>9} {'frames/s':>9}")
     for name, n_scene, n_syn, med, best in rows:
         print(f"{name:<10} {n_scene:>10} {n_syn:>11} {med * 1e3:>9.1f} {1 / med:>9.1f}")
     fps = 1 / rows[0][3]
     verdict = "PASS" if fps >= 20 else f"MISS (x{20 / fps:.2f} short)"
     print(f"goal: >= 20 frames/s for {n_points} scatterers: {fps:.1f} frames/s -> {verdict}")
+    t_exact, t_grid = paired
+    print(f"paired, same process, interleaved ({frames * repeats} frames each): exact dense GEMM {t_exact * 1e3:.1f} ms,"
+          f" gridded {t_grid * 1e3:.1f} ms per frame -> x{t_exact / t_grid:.2f}")
+    total = sum(stages.values())
+    print("where a gridded frame's time goes (synthetic scene, medians): " + ", ".join(
+        f"{name} {t * 1e3:.1f} ms ({100 * t / total:.0f} %)" for name, t in stages.items()))
+    print(f"bound: {max(stages, key=stages.get)}")
     out = getattr(args, "json", None)
     if out:
         with open(out, "w", encoding="utf-8") as fh:
             json.dump([{"scene": r[0], "scatterers": r[1], "synthesized": r[2], "ms_per_frame": r[3] * 1e3,
                         "frames_per_s": 1 / r[3]} for r in rows], fh, indent=2)
     return 0
+
+
+def _count(args, name: str, default: int) -> int:
+    """A positive count from the command line (None: the default); anything else is refused."""
+    value = getattr(args, name, None)
+    if value is None:
+        return default
+    if int(value) < 1:
+        raise ValueError(f"--{name} must be >= 1, got {value}")
+    return int(value)
+
+
+def _paired(a, b, n: int) -> tuple[float, float]:
+    """Median seconds per frame of simulators ``a`` and ``b``, interleaved frame by frame."""
+    ta, tb = [], []
+    for k in range(n):
+        for sim, out in ((a, ta), (b, tb)):
+            t0 = time.perf_counter()
+            sim.frame(k % 20)
+            out.append(time.perf_counter() - t0)
+    return statistics.median(ta), statistics.median(tb)
+
+
+def _stages(sim, n: int) -> dict[str, float]:
+    """Median seconds of a frame's stages: geometry (poses, amplitudes, ranges at 256 chirps),
+    the gridded sum of tones (phasors, spreading GEMMs, FFT), and the rest (noise, leakage, I/Q,
+    int16 quantization) as the frame's remainder."""
+    from radar_repr_ros.sim.synth import synthesize_cube
+
+    geo, tones, whole = [], [], []
+    for k in range(n):
+        t0 = time.perf_counter()
+        scat, _ = sim.frame_scatterers(k % 20)
+        t1 = time.perf_counter()
+        synthesize_cube(sim.config, scat, None, sim.options)
+        t2 = time.perf_counter()
+        sim.frame(k % 20)
+        t3 = time.perf_counter()
+        geo.append(t1 - t0)
+        tones.append(t2 - t1)
+        whole.append(t3 - t2)
+    g, s, w = statistics.median(geo), statistics.median(tones), statistics.median(whole)
+    return {"scatterer geometry": g, "sum of tones (gridded)": s, "noise + leakage + quantization": max(w - g - s, 0.0)}

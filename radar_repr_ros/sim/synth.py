@@ -200,12 +200,16 @@ def _cis_cycles(cycles: np.ndarray) -> np.ndarray:
     The whole number of cycles is removed in float64 first (a 10 m range is ~5e3 cycles), so
     the float32 cos/sin only ever see a phase in [-pi, pi]."""
     cycles = np.asarray(cycles, float)
-    # x - round(x) by the 1.5 * 2**52 trick: two vector adds, much cheaper than np.floor here
-    frac = cycles - ((cycles + _ROUND) - _ROUND)
-    p = (frac * TWO_PI).astype(np.float32)
+    # x - round(x) by the 1.5 * 2**52 trick: two vector adds, much cheaper than np.floor here;
+    # in place in one buffer (fresh temporaries of this size cost page faults, ~3x the time)
+    frac = cycles + _ROUND
+    frac -= _ROUND
+    np.subtract(cycles, frac, out=frac)
+    frac *= TWO_PI
+    p = frac.astype(np.float32)
     out = np.empty(p.shape, np.complex64)
-    out.real = np.cos(p)
-    out.imag = np.sin(p)
+    np.cos(p, out=out.real)
+    np.sin(p, out=out.imag)
     return out
 
 
@@ -413,25 +417,27 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
             # tones in grid order (so the spreading reads contiguous slices); the sum is the same
             order = _gridded_order(f_norm, s_)
             f_sorted = f_norm[order]
+            # rows in (tx, rx, chirp) order: the per-tile product then runs along 128 chirps
+            slow = _cis_cycles(cycles[order].reshape(k, c_, ntx).transpose(0, 2, 1))  # (K, TX, C)
             # _gridded_tones' samples are n - N/2: exp(2j pi f N/2) puts them back at n
-            slow = _cis_cycles(cycles[order])  # (K, C*TX)
-            slow *= (gain[order] * _cis_cycles(f_sorted * (s_ // 2))).astype(np.complex64)[:, None]
-            slow = slow.reshape(k, c_, ntx, 1)
-            spatial_k = np.ascontiguousarray(np.moveaxis(spatial, 2, 0)[order])[:, None]  # (K, 1, TX, RX)
+            slow *= (gain[order] * _cis_cycles(f_sorted * (s_ // 2))).astype(np.complex64)[:, None, None]
+            slow = slow[:, :, None, :]  # (K, TX, 1, C)
+            spatial_k = np.ascontiguousarray(np.moveaxis(spatial, 2, 0)[order])[..., None]  # (K, TX, RX, 1)
             rows = c_ * ntx * nrx
 
-            def coef(a, b):  # (b - a, C*TX*RX): slow time x spatial phase of tones a..b-1
+            def coef(a, b):  # (b - a, TX*RX*C): slow time x spatial phase of tones a..b-1
                 return (slow[a:b] * spatial_k[a:b]).reshape(b - a, rows)
 
-            cube[:] = _gridded_tones(coef, f_sorted, s_, rows).reshape(cube.shape)
+            out = _gridded_tones(coef, f_sorted, s_, rows).reshape(ntx, nrx, c_, s_)
             if skirt is not None:
                 rank = np.empty(k, np.int64)
                 rank[order] = np.arange(k)
                 idx, tau_s = rank[skirt[0]], skirt[1]
                 coef_s = (slow[idx] * spatial_k[idx] * tau_s[:, None, None, None]).reshape(len(idx), rows)
-                pn = _gridded_tones(coef_s, f_sorted[idx], s_)
-                w = imp.frequency_noise.reshape(c_, ntx, 1, s_)
-                cube += 1j * w * pn.reshape(cube.shape)  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
+                pn = _gridded_tones(coef_s, f_sorted[idx], s_).reshape(ntx, nrx, c_, s_)
+                w = imp.frequency_noise.reshape(c_, ntx, s_).transpose(1, 0, 2)[:, None]  # (TX, 1, C, S)
+                out += 1j * w * pn  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
+            cube[:] = out.transpose(2, 0, 1, 3)
         else:
             raise ValueError(f"unknown synthesis {options.synthesis!r}; use 'gridded' or 'exact'")
     cube = cube.reshape(c_, ntx * nrx, s_)
