@@ -486,14 +486,19 @@ def received_leakage_counts(config: RadarConfig, options: SimOptions) -> float:
     return FULL_SCALE * math.sqrt(10 ** ((options.leakage_power_dbm - config.adc_full_scale_dbm) / 10))
 
 
-def quantize_iq(cube: np.ndarray) -> tuple[np.ndarray, int]:
+def quantize_iq(cube: np.ndarray, overwrite: bool = False) -> tuple[np.ndarray, int]:
     """Round a complex cube to int16 I/Q (..., 2) with clipping; returns (iq, number of clipped values).
 
-    Works on a float view of the complex64 data (I and Q interleaved), so no stacked copy is made."""
-    iq = np.ascontiguousarray(cube, dtype=np.complex64).view(np.float32).reshape(cube.shape + (2,)).copy()
+    Works on a float view of the complex64 data (I and Q interleaved), so no stacked copy is made;
+    ``overwrite=True`` rounds ``cube`` itself (the simulator's own buffer) instead of a copy."""
+    iq = np.ascontiguousarray(cube, dtype=np.complex64).view(np.float32).reshape(cube.shape + (2,))
+    if not (overwrite and np.shares_memory(iq, cube)):
+        iq = iq.copy()
     np.rint(iq, out=iq)
-    clipped = int(np.count_nonzero(iq > 32767) + np.count_nonzero(iq < -32768))
-    np.clip(iq, -32768, 32767, out=iq)
+    clipped = 0
+    if iq.max() > 32767 or iq.min() < -32768:  # two reductions; the masks only when needed
+        clipped = int(np.count_nonzero(iq > 32767) + np.count_nonzero(iq < -32768))
+        np.clip(iq, -32768, 32767, out=iq)
     return iq.astype(np.int16), clipped
 
 
@@ -737,7 +742,7 @@ class FrameSimulator:
         cube = synthesize_cube(self.config, scat, rng, self.options, imp)
         if not self.options.quantize:
             return cube, 0, stats
-        iq, clipped = quantize_iq(cube)
+        iq, clipped = quantize_iq(cube, overwrite=True)
         stats["clipped"] = clipped
         return iq, clipped, stats
 
