@@ -531,3 +531,14 @@ def test_evaluate_results_json_is_strict(wall_bag, tmp_path, capsys):
         raise AssertionError(f"results.json holds the non-JSON constant {name}")
     json.loads(text, parse_constant=no_constants)
     assert "null" in text  # the wall bag has no target tasks: NaN statistics became null
+
+
+# --- 3. bench sim (SIM's fix, 9d5c2d1) ---------------------------------------------------------
+
+@pytest.mark.parametrize("argv, words", [(["--frames", "-1"], ["--frames", "-1"]),     # printed -412201 frames/s
+                                         (["--frames", "0"], ["--frames", "got 0"]),   # silently meant 10
+                                         (["--repeats", "0"], ["--repeats"])])
+def test_bench_sim_refuses_frame_counts_below_one(capsys, argv, words):
+    rc, out, err = run_cli(capsys, "bench", "sim", *argv)
+    assert_one_line_error(rc, err, *words)
+    assert "frames/s" not in out
