@@ -667,8 +667,12 @@ class FrameSimulator:
             if len(idx):
                 p = sc.positions[idx]
                 # |p - o|^2 for every chirp, as one GEMM
-                r2 = (p * p).sum(1)[:, None] - 2 * p @ o_ch.T + (o_ch * o_ch).sum(1)[None, :]
-                ranges.append(np.sqrt(np.maximum(r2, 0)))
+                # (in place: fresh temporaries of (K, 256) float64 cost page faults)
+                r2 = 2 * p @ o_ch.T
+                np.subtract((p * p).sum(1)[:, None], r2, out=r2)
+                r2 += (o_ch * o_ch).sum(1)[None, :]
+                np.maximum(r2, 0, out=r2)
+                ranges.append(np.sqrt(r2, out=r2))
                 amps.append(amp[idx] * np.exp(1j * sc.phase[idx]))
                 uys.append(d_radar[idx, 1])
         # --- specular mirror returns and wall-drone-wall ghosts --------------------------------
