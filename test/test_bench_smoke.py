@@ -20,9 +20,26 @@ def test_bench_sim_prints_frames_per_second(tmp_path, capsys):
 @pytest.mark.filterwarnings("ignore:the matrix subclass is not the recommended way:PendingDeprecationWarning")
 def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
     out = tmp_path / "dsp.json"
-    assert main(["bench", "dsp", "--frames", "1", "--repeats", "2", "--json", str(out)]) == 0
+    assert main(["bench", "dsp", "--frames", "1", "--repeats", "2", "--blocks", "3",
+                 "--json", str(out)]) == 0
     text = capsys.readouterr().out
     for peer in ("xwr", "OpenRadar", "pyapril"):
         assert peer in text
     assert text.count("PASS") + text.count("MISS") == 4
-    assert out.stat().st_size > 100
+    assert "x peer" in text and "x limit" in text
+    res = json.loads(out.read_text())
+    assert res["blocks"] == 3 and res["frames"] == 1
+    assert set(res["stages"]) == {"rd", "capon", "ra", "rd_ra", "cfar"}
+    for stage in res["stages"].values():
+        assert stage["lower_bound_ms"] > 0
+        lim = stage["x_limit"]
+        assert 0 < lim["min"] <= lim["median"] <= lim["max"]
+        ours = [r for r in stage["rows"] if r["ours"]]
+        peers = [r for r in stage["rows"] if not r["ours"]]
+        assert len(ours) == 1 and peers
+        for row in stage["rows"]:  # every block's medians are kept, CPU and wall
+            assert len(row["cpu_ms_blocks"]) == len(row["wall_ms_blocks"]) == 3
+        for row in peers:
+            sp = row["x_peer"]
+            assert 0 < sp["min"] <= sp["median"] <= sp["max"]
+    assert res["limits"]["fft_range_gflops"] > 0 and res["limits"]["gemm_gflops"] > 0
