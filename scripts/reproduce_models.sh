@@ -32,12 +32,17 @@ OUT=${OUT:-bags/reproduce}
 EVAL_SEED0=300
 if [[ $PILOT == 1 ]]; then OUT=${OUT/reproduce/pilot}; EVAL_SEED0=400; SHIP=0; fi
 AISLES_BAGS=${AISLES_BAGS:-8};  AISLES_FRAMES=${AISLES_FRAMES:-200}
-HEAD_BAGS=${HEAD_BAGS:-4};      HEAD_FRAMES=${HEAD_FRAMES:-150}
-EVAL_BAGS=${EVAL_BAGS:-2};      EVAL_FRAMES=${EVAL_FRAMES:-150}
+HEAD_BAGS=${HEAD_BAGS:-6};      HEAD_FRAMES=${HEAD_FRAMES:-100}
+EVAL_BAGS=${EVAL_BAGS:-3};      EVAL_FRAMES=${EVAL_FRAMES:-100}
 MINUTES_RD=${MINUTES_RD:-6}; MINUTES_RA=${MINUTES_RA:-6}
-MINUTES_CHIRP=${MINUTES_CHIRP:-7}; MINUTES_CHIRP_FFT=${MINUTES_CHIRP_FFT:-7}
+MINUTES_CHIRP=${MINUTES_CHIRP:-6}; MINUTES_CHIRP_FFT=${MINUTES_CHIRP_FFT:-6}
 HEAD_EPOCHS=${HEAD_EPOCHS:-500}
 BATCH=${BATCH:-16}
+# Adam lr: the paper's 1e-4 is for 10k epochs; this CPU budget allows ~1/1000 of that, and in a
+# pilot (aisles seeds 100-101, heads fitted on seeds 200-201 and 250-251, 3 min of RD training)
+# 1e-3 gave lower head validation RMSE on every task than 1e-4 (velocity 0.051 vs 0.140 m/s,
+# distance 0.55 vs 0.70 m). The evaluation seeds played no part in the choice.
+LR=${LR:-1e-3}
 THREADS=${THREADS:-2}
 SHIP=${SHIP:-1}
 RESUME=${RESUME:-0}
@@ -64,8 +69,12 @@ for ((i = 0; i < EVAL_BAGS; i++)); do
 done
 stamp "simulate $(wc -l < "$jobs_file") bags, 2 at a time"
 # a finished bag (metadata.yaml present) made by the same recipe is reused; simulate writes atomically
+# SIM_SRC: simulate with the package sources in that folder (e.g. `git archive COMMIT radar_repr_ros`
+# unpacked), so bags come from one fixed simulator commit while the working tree moves on.
+export SIM_SRC=${SIM_SRC:-}
 xargs -P 2 -L 1 bash -c 'b=$3; if [[ -f $b/metadata.yaml ]]; then echo "reuse $b"; else
-  radar-repr simulate --scenario $0 --seed $1 --frames $2 --out $b --overwrite --quiet; fi' < "$jobs_file"
+  PYTHONPATH=${SIM_SRC:+$SIM_SRC:}${PYTHONPATH:-} python -m radar_repr_ros.cli.main simulate --scenario $0 \
+    --seed $1 --frames $2 --out $b --overwrite --quiet; fi' < "$jobs_file"
 stamp "simulation done"
 AISLES=$(ls -d "$OUT"/bags/aisles_* | sort)
 HEADS=$(ls -d "$OUT"/bags/head_* | sort)
@@ -84,7 +93,7 @@ for kind in rd ra chirp chirp_fft; do
   if [[ -f $W16/${kind}_heads.safetensors && $RESUME == 1 ]]; then stamp "reuse $kind"; continue; fi
   stamp "train $kind (budget ${MINUTES[$kind]} min)"
   radar-repr train "$kind" $AISLES --out "$dir" --epochs 1000 --max-minutes "${MINUTES[$kind]}" \
-    --batch-size "$BATCH" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
+    --batch-size "$BATCH" --lr "$LR" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
     "${resume[@]}" --quiet | tee "$OUT/logs/train_$kind.log"
   python -m radar_repr_ros.models.reproduce pack "$kind" "$dir" "$W32" "$W16"
   for w in "$W32" "$W16"; do
