@@ -323,3 +323,26 @@ def test_use_sim_time_follows_the_replay_clock(bag, ctx):
         graph.close()
     with RadarBagReader(bag) as r:
         assert r.start_ns <= now_ns <= r.end_ns + 1  # bag time, not wall time (wall time is decades later)
+
+
+def test_evaluator_node_process_writes_a_partial_report_on_sigint(tmp_path, ctx):
+    from std_msgs.msg import String
+
+    from radar_repr_ros.nodes._ros import qos
+    report = tmp_path / "ev"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ctx.get_domain_id()))
+    proc = subprocess.Popen([sys.executable, "-m", "radar_repr_ros.nodes.evaluator_node", "--ros-args",
+                             "-p", f"report_dir:={report}"], stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        ex = SingleThreadedExecutor(context=ctx)
+        probe = Probe(ctx, ex)
+        progress = []
+        probe.node.create_subscription(String, itf.TOPIC_EVAL_PROGRESS, progress.append, qos(itf.EVENTS))
+        probe.wait(lambda: len(progress) >= 2)  # its 1 s timer runs: the node is spinning
+        proc.send_signal(signal.SIGINT)
+        _out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0 and "Traceback" not in err, err[-2000:]
+    assert json.loads((report / "results.json").read_text())["partial"] is True

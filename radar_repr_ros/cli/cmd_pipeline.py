@@ -71,10 +71,13 @@ def run(args: argparse.Namespace) -> int:
         if not finished:
             graph.evaluator.finish(partial=True)
         return _final(graph.evaluator, finished, started, args)
-    except KeyboardInterrupt:
+    except BaseException as exc:  # Ctrl-C: KeyboardInterrupt, or rclpy's handler shut the context down
+        from rclpy.executors import ExternalShutdownException
+        if not isinstance(exc, (KeyboardInterrupt, ExternalShutdownException)):
+            raise
         graph.evaluator.finish(partial=True)
         print(live_table(graph.evaluator) + "\n(partial: interrupted)", flush=True)
-        raise
+        raise KeyboardInterrupt from None
     finally:
         graph.close()
 

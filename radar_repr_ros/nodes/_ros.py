@@ -178,6 +178,8 @@ def main_loop(node_class, args=None) -> int:
         node = node_class()
         while rclpy.ok() and not (getattr(node, "finished", False) and getattr(node, "exit_when_finished", False)):
             rclpy.spin_once(node, timeout_sec=0.1)
+        if not rclpy.ok():  # SIGINT between two spins: rclpy's handler shut the context down
+            raise ExternalShutdownException()
         for _ in range(5):  # let the last events and diagnostics go out
             rclpy.spin_once(node, timeout_sec=0.05)
     except SystemExit as exc:

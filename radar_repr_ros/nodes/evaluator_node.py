@@ -58,6 +58,7 @@ class EvaluatorNode(Node):
         self.pub_progress = self.create_publisher(String, itf.TOPIC_EVAL_PROGRESS, qos(itf.EVENTS))
         wall_timer(self, 1.0, self._report_progress)
         wall_timer(self, 0.25, self._maybe_finish)
+        self.get_logger().info(f"evaluating {', '.join(self.streams)} against /mocap/pose; report: {self.report_dir or 'none'}")
 
     def _on_estimate(self, method: str, task: str, msg) -> None:
         status = self.live.add_estimate(method, task, stamp_ns(msg.header), estimate_from_msg(task, msg))
@@ -146,10 +147,12 @@ class EvaluatorNode(Node):
         if self.finished:
             return
         self.finished = True
-        self.diag.publish()
         if self.report_dir:
             self.report_files = self.live.write(self.report_dir, partial=partial, stages=self.stage_counts())
-            self.get_logger().info(f"{'partial ' if partial else ''}report written to {self.report_dir}")
+            print(f"evaluator_node: {'partial ' if partial else ''}report written to {self.report_dir}",
+                  file=sys.stderr)  # the logger may be gone after Ctrl-C
+        if self.context.ok():  # after Ctrl-C the context is already shut down
+            self.diag.publish()
 
 
 def main(args=None) -> int:
