@@ -199,8 +199,11 @@ class TorchMapsPipeline:
         if self.ykcv.shape[0] < b:
             self.ykcv = torch.empty((b, c, v), dtype=torch.complex64)
         dst = self.ykcv[:b]
-        if yb.flags.writeable and all(st >= 0 for st in yb.strides):
-            dst.copy_(torch.from_numpy(yb).transpose(1, 2))  # (K, C, V): snapshots row-major
+        if yb.flags.writeable and all(st >= 0 for st in yb.strides) and yb.strides[-1] == 8:
+            # (K, C, V): snapshots row-major; moved as float64 (same 8 bytes per element):
+            # torch's strided float64 copy is ~25 % faster than its complex64 one
+            src = torch.from_numpy(yb.view(np.float64)).transpose(1, 2)
+            dst.view(torch.float64).copy_(src)
         else:  # torch cannot wrap read-only or negatively strided arrays
             np.copyto(dst.numpy(), yb.transpose(0, 2, 1))
         f = torch.view_as_real(dst).view(b, c, 2 * v)
