@@ -346,3 +346,44 @@ def test_evaluator_node_process_writes_a_partial_report_on_sigint(tmp_path, ctx)
             proc.kill()
     assert proc.returncode == 0 and "Traceback" not in err, err[-2000:]
     assert json.loads((report / "results.json").read_text())["partial"] is True
+
+
+def test_evaluator_excludes_and_counts_a_frame_in_a_mocap_gap(ctx):
+    """Radar at x = 1 + t facing a wall at x = 5; poses stop for 150 ms around the frame at 0.6 s."""
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import String
+
+    from radar_repr_ros.nodes._ros import EstimatePublishers, qos, topic_qos
+    from radar_repr_ros.nodes.evaluator_node import EvaluatorNode
+    from radar_repr_ros.sim.scene import Plane, Scene
+    wall = Plane(name="front", kind="wall", center=[5.0, 0.0, 1.5], normal=[-1.0, 0.0, 0.0],
+                 u_axis=[0.0, 1.0, 0.0], half_extent=[5.0, 2.0])
+    scene = Scene(name="gap", seed=0, planes=[wall], task_walls=["front"])
+    scene.radar_mount.translation = np.zeros(3)
+    cfg = RadarConfig()
+    ex = SingleThreadedExecutor(context=ctx)
+    node = EvaluatorNode(context=ctx, parameter_overrides=_params(evaluation=True, learned=""))
+    ex.add_node(node)
+    probe = Probe(ctx, ex)
+    events = probe.node.create_publisher(String, itf.TOPIC_REPLAY_EVENTS, qos(itf.EVENTS))
+    poses = probe.publisher(PoseStamped, itf.TOPIC_POSE)
+    out = EstimatePublishers(probe.node, itf.BASELINE_PREFIX, evaluation=True)
+    probe.wait(lambda: probe.node.count_subscribers(itf.TOPIC_POSE) > 0)
+    pose_t = [t for t in np.arange(0, 1.2, 0.01) if t < 0.555 or t > 0.695]
+    events.publish(String(data=json.dumps({"event": "bag_start", "index": 0, "path": "gap", "frames": 5,
+                                           "poses": len(pose_t), "scene": scene.to_dict(), "config": cfg.to_json()})))
+    for t in pose_t:
+        msg = PoseStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(round(t * 1e9)), 10**9)
+        msg.pose.position.x, msg.pose.position.z, msg.pose.orientation.w = 1.0 + t, 1.5, 1.0
+        poses.publish(msg)
+    from std_msgs.msg import Header
+    for k in range(5):
+        header = Header(frame_id="radar_link")
+        header.stamp.sec, header.stamp.nanosec = divmod(k * 200_000_000, 10**9)
+        out.publish(header, {"distance": np.array([4.0 - 0.2 * k]), "velocity": np.array([1.0])})
+    events.publish(String(data=json.dumps({"event": "bag_end", "index": 0, "frames": 5, "poses": len(pose_t)})))
+    probe.wait(lambda: probe.counter("evaluator_node", "pose_gap_frames") == 1 and node.live.bag_done(node.live.bags[0]))
+    st = node.live.results()["radar"]["distance"]
+    assert st.count == 4  # 5 frames, the one in the gap excluded
+    node.destroy_node()

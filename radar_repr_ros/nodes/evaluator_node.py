@@ -125,8 +125,17 @@ class EvaluatorNode(Node):
             self.finish(partial=False)
 
     def _report_progress(self) -> None:
+        from ..tasks.evaluate import combine
         self._send_progress()
-        for method, row in self.live.results().items():
+        try:
+            evaluations, gaps = self.live.evaluations()
+        except ValueError as exc:  # e.g. a scene without the planes its task_walls name
+            return self.diag.fault("eval_errors", f"cannot evaluate yet: {exc}")
+        if gaps > self.diag.counters["pose_gap_frames"]:
+            self.diag.fault("pose_gap_frames", f"{gaps - self.diag.counters['pose_gap_frames']} more frame(s) inside"
+                            " a MOCAP gap: excluded from the metrics")
+            self.diag.counters["pose_gap_frames"] = gaps
+        for method, row in (combine(evaluations) if evaluations else {}).items():
             for task, st in row.items():
                 self.diag.extra[f"{method}/{task}"] = f"n={st.count} rmse={st.rmse:.4g} median={st.median:.4g} iqr={st.iqr:.4g}"
 
@@ -148,7 +157,11 @@ class EvaluatorNode(Node):
             return
         self.finished = True
         if self.report_dir:
-            self.report_files = self.live.write(self.report_dir, partial=partial, stages=self.stage_counts())
+            try:
+                self.report_files = self.live.write(self.report_dir, partial=partial, stages=self.stage_counts())
+            except (ValueError, OSError) as exc:
+                print(f"evaluator_node: no report written to {self.report_dir}: {exc}", file=sys.stderr)
+                return
             print(f"evaluator_node: {'partial ' if partial else ''}report written to {self.report_dir}",
                   file=sys.stderr)  # the logger may be gone after Ctrl-C
         if self.context.ok():  # after Ctrl-C the context is already shut down
