@@ -141,12 +141,12 @@ def _capon_power(m: np.ndarray, lead: tuple, weights: np.ndarray, diagonal_loadi
     Shared by both backends (``sweep``: an in-place inverse with the signature of
     :func:`_inverse_sweep`, default that one).  Returns float32 ``(*lead, num_angles)``."""
     nv, b = m.shape[0], m.shape[-1]
-    idx = np.arange(nv)
-    trace = m[idx, idx].sum(axis=0).real  # (B,)
+    diag = m.reshape(nv * nv, b)[::nv + 1]  # (V, B) view of the diagonals (m is contiguous)
+    trace = diag.sum(axis=0).real  # (B,)
     if not np.all(np.isfinite(trace)):
         raise ValueError("cube contains NaN/Inf values (non-finite covariance)")
     if diagonal_loading > 0:
-        m[idx, idx] += diagonal_loading * trace / nv
+        diag += diagonal_loading * trace / nv
     # Empty range bins (all-zero data) have R = 0: invert the identity, report P = 0 there.
     empty = ~(trace > 0)
     any_empty = bool(np.any(empty))
@@ -158,12 +158,14 @@ def _capon_power(m: np.ndarray, lead: tuple, weights: np.ndarray, diagonal_loadi
     else:
         feats = m.reshape(nv * nv, b).T  # (B, V^2) transposed view: BLAS reads it as is
     denom = (feats @ weights).reshape(*lead, num_angles)
+    p = np.empty(denom.shape, dtype=np.float32)
     with np.errstate(divide="ignore", invalid="ignore"):
-        p = np.reciprocal(denom).astype(np.float32)
-    bad = ~(denom > 0)  # rank-deficient R with loading 0 (noise-free data): not invertible
+        np.reciprocal(denom, out=p, casting="same_kind")  # float64 1/x, rounded once
     empty = empty.reshape(lead)
-    if np.any(bad & ~empty[..., None]):
-        raise ValueError("covariance is singular (noise-free data?): use diagonal_loading > 0")
+    if not denom.min() > 0:  # one reduction in the common case; NaN lands here too
+        bad = ~(denom > 0)  # rank-deficient R with loading 0 (noise-free data): not invertible
+        if np.any(bad & ~empty[..., None]):
+            raise ValueError("covariance is singular (noise-free data?): use diagonal_loading > 0")
     if any_empty:
         p[empty] = 0.0
     return p
