@@ -78,12 +78,13 @@ def run(args) -> int:
             st = sim.frame(5)[2]
             rows.append((name, st["scatterers"], st["synthesized"], med, best))
     print("simulator frames/s, one core (BLAS limited to 1 thread; the simulator is numpy-only), full 128 x 8 x 256 int16 frame")
-    print(f"{'scene':<10} {'scatterers':>10} {'synthesized':>11} {'ms/frame':>9} {'frames/s':>9}")
+    print(f"{'scene':<10} {'scatterers':>10} {'synthesized':>11} {'ms/frame':>9} {'frames/s':>9} {'best pass':>10}")
     for name, n_scene, n_syn, med, best in rows:
-        print(f"{name:<10} {n_scene:>10} {n_syn:>11} {med * 1e3:>9.1f} {1 / med:>9.1f}")
-    fps = 1 / rows[0][3]
+        print(f"{name:<10} {n_scene:>10} {n_syn:>11} {med * 1e3:>9.1f} {1 / med:>9.1f} {1 / best:>10.1f}")
+    fps, fps_best = 1 / rows[0][3], 1 / rows[0][4]
     verdict = "PASS" if fps >= 20 else f"MISS (x{20 / fps:.2f} short)"
-    print(f"goal: >= 20 frames/s for {n_points} scatterers: {fps:.1f} frames/s -> {verdict}")
+    print(f"goal: >= 20 frames/s for {n_points} scatterers: {fps:.1f} frames/s (median pass; best pass"
+          f" {fps_best:.1f}, what a quiet core gives when other processes share this machine) -> {verdict}")
     t_exact, t_grid = paired
     print(f"paired, same process, interleaved ({frames * repeats} frames each): exact dense GEMM {t_exact * 1e3:.1f} ms,"
           f" gridded {t_grid * 1e3:.1f} ms per frame -> x{t_exact / t_grid:.2f}")
@@ -110,7 +111,8 @@ def _count(args, name: str, default: int) -> int:
 
 
 def _paired(a, b, n: int) -> tuple[float, float]:
-    """Median seconds per frame of simulators ``a`` and ``b``, interleaved frame by frame."""
+    """Median seconds per frame of simulators ``a`` and ``b``, interleaved frame by frame (so
+    both see the same load from other processes)."""
     ta, tb = [], []
     for k in range(n):
         for sim, out in ((a, ta), (b, tb)):
