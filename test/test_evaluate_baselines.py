@@ -27,7 +27,7 @@ def bags(tmp_path_factory):
     for scenario, frames, seed in (("wall", 40, 2), ("target", 40, 3)):
         paths[scenario] = root / scenario
         assert main(["simulate", "--scenario", scenario, "--frames", str(frames), "--seed", str(seed),
-                     "--out", str(paths[scenario]), "--quiet"]) == 0
+                     "--out", str(paths[scenario]), "--realism", "ideal", "--quiet"]) == 0
     return paths
 
 

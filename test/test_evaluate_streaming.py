@@ -50,10 +50,20 @@ def test_classical_estimator_is_an_estimator_and_matches_the_baselines(wall_bag)
 def test_batches_of_any_size_give_the_same_estimates(wall_bag):
     a = evaluate_bag(wall_bag, [ClassicalEstimator(), Constant()], batch_frames=3)
     b = evaluate_bag(wall_bag, [ClassicalEstimator(), Constant()], batch_frames=16)
+    pool = {}
+    try:  # the DSP's second-core worker gives the same numbers, and serves a second bag too
+        c = evaluate_bag(wall_bag, [ClassicalEstimator(), Constant()], batch_frames=2, workers=2, dsp_pool=pool)
+        c2 = evaluate_bag(wall_bag, [ClassicalEstimator()], batch_frames=2, workers=2, dsp_pool=pool)
+    finally:
+        for dsp in pool.values():
+            dsp.close()
+    assert len(pool) == 1
     assert list(a.estimates) == ["radar", "const"]
     for m in a.estimates:
         for t in a.tasks:
             np.testing.assert_array_equal(a.estimates[m][t], b.estimates[m][t])
+            np.testing.assert_array_equal(a.estimates[m][t], c.estimates[m][t])
+    np.testing.assert_array_equal(a.estimates["radar"]["distance"], c2.estimates["radar"]["distance"])
     np.testing.assert_array_equal(a.estimates["const"]["distance"], np.full(7, 2.0))
     # the example map is the middle frame (index 3), whatever the batching
     np.testing.assert_array_equal(a.example_maps[0], b.example_maps[0])

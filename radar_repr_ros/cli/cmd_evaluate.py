@@ -80,9 +80,15 @@ def run(args: argparse.Namespace) -> int:
         with RadarBagReader(bag) as reader:
             total += reader.frame_count
     evaluations = []
-    with tqdm(total=total, desc="evaluate", unit="frame", file=sys.stderr, disable=args.quiet) as bar:
-        for bag in args.bags:
-            evaluations.append(evaluate_bag(bag, estimators, progress=bar.update))
+    dsps: dict = {}  # one RadarDSP per config: its second-core worker process serves every bag
+    try:
+        with tqdm(total=total, desc="evaluate", unit="frame", file=sys.stderr, disable=args.quiet) as bar:
+            for bag in args.bags:
+                evaluations.append(evaluate_bag(bag, estimators, progress=bar.update, workers=2,
+                                                dsp_pool=dsps))
+    finally:
+        for dsp in dsps.values():
+            dsp.close()
     results = combine(evaluations)
     written = write_report(evaluations, results, args.out)
     for ev in evaluations:

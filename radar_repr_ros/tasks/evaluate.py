@@ -93,7 +93,8 @@ def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None
                  min_range_m: float = DEFAULT_MIN_RANGE_M,
                  target_max_range_m: float = TARGET_MAX_RANGE_M, dsp=None,
                  progress: Callable[[int], None] | None = None,
-                 batch_frames: int = BATCH_FRAMES) -> BagEvaluation:
+                 batch_frames: int = BATCH_FRAMES, workers: int = 1,
+                 dsp_pool: dict | None = None) -> BagEvaluation:
     """Every estimator of one bag against its ground truth, streamed batch by batch.
 
     ``estimators`` default to the classical baselines alone (``ClassicalEstimator(min_range_m,
@@ -121,16 +122,25 @@ def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None
             raise ValueError(f"bag {path} has no MOCAP pose stream (/mocap/pose): no ground truth")
         if dsp is None:  # also for the report's example map when no estimator needs maps
             from radar_repr_ros.dsp import RadarDSP
-            dsp = RadarDSP(cfg)
+            key = cfg.to_json()
+            if dsp_pool is None:
+                dsp = RadarDSP(cfg)
+            else:
+                dsp = dsp_pool.get(key) or dsp_pool.setdefault(key, RadarDSP(cfg))
         example_index = max(0, reader.frame_count // 2)
         stamps_parts: list[np.ndarray] = []
         parts: dict[str, dict[str, list[np.ndarray]]] = {e.name: {} for e in estimators}
         example = None
-        for first, stamps, cubes in iter_batches(reader, batch_frames):
-            batch = FrameBatch(cfg, stamps, cubes=cubes)
+        batches = ((first, FrameBatch(cfg, stamps, cubes=cubes))
+                   for first, stamps, cubes in iter_batches(reader, batch_frames))
+        if {"rd", "ra"} & needs:
+            stream = dsp.iter_maps(batches, workers, cubes=lambda item: item[1].cubes)
+        else:
+            stream = ((item, None, None) for item in batches)
+        for (first, batch), rd, ra in stream:
+            stamps, cubes = batch.stamps_ns, batch.cubes
+            batch.rd, batch.ra = rd, ra
             holds_example = first <= example_index < first + len(stamps)
-            if {"rd", "ra"} & needs:
-                batch.rd, batch.ra = dsp.maps(cubes)
             for est in estimators:
                 for task, values in est.estimate(batch).items():
                     values = np.asarray(values, np.float64)
