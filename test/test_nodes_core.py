@@ -209,3 +209,12 @@ def test_playlist_skips_unreadable_bags_and_never_loops_over_nothing(tmp_path):
     assert pl.next_bag() is None
     looping = BagPlaylist([str(tmp_path / "missing")], loop=True)
     assert looping.next_bag() is None  # a whole round failed: stop instead of spinning
+
+
+def test_graph_bench_plot_writes_a_png(tmp_path):
+    from radar_repr_ros.bench.graph_bench import plot
+    row = {"p50_ms": 20.0, "p99_ms": 40.0, "all_ms": [10.0, 20.0, 40.0]}
+    res = {"latency": {k: row for k in ("maps", "latent", "learned", "baseline")},
+           "bytes_per_frame": {"/radar/adc": 1048632, "/radar/latent": 312}}
+    path = plot(res, tmp_path / "g.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -141,7 +141,8 @@ def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
     out = {"frames_sent": frames, "cpu_percent_of_one_core": cpu}
     for row in ("maps", "latent", "learned", "baseline"):
         ms = [(got[row][s] - sent[s]) / 1e6 for s in sent if s in got[row]]
-        out[row] = {"received": len(ms), "p50_ms": _pct(ms, 50), "p99_ms": _pct(ms, 99), "max_ms": max(ms, default=float("nan"))}
+        out[row] = {"received": len(ms), "p50_ms": _pct(ms, 50), "p99_ms": _pct(ms, 99), "max_ms": max(ms, default=float("nan")),
+                    "all_ms": sorted(ms)}
     return out
 
 
@@ -257,7 +258,33 @@ def run(args) -> int:
     _print(res)
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2))
+        print(f"figures: {args.json}, plot: {plot(res, Path(args.json).with_suffix('.png'))}")
     return 0
+
+
+def plot(res: dict, path: Path) -> Path:
+    """Latency distribution per stage (left) and bytes per frame per topic (right), PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    for row, label in (("maps", "RD map"), ("latent", "latent"), ("learned", "RDVAE estimate"),
+                       ("baseline", "classical estimate")):
+        ms = res["latency"][row]["all_ms"]
+        if ms:
+            a.plot(ms, [(i + 1) / len(ms) for i in range(len(ms))], label=f"{label} (p50 {res['latency'][row]['p50_ms']:.0f} ms)")
+    a.axvline(30, ls="--", c="grey")
+    a.axvline(60, ls=":", c="grey")
+    a.set(xlabel="ADC publish -> arrival (ms)", ylabel="fraction of frames", title="latency at 5 Hz, one process per node")
+    a.legend(fontsize=8)
+    topics = {t.split(" ")[0]: v for t, v in res["bytes_per_frame"].items()}
+    b.barh(list(topics), list(topics.values()))
+    b.set_xscale("log")
+    b.set(xlabel="bytes per frame (CDR)", title="what each topic costs on the wire")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _print(res: dict) -> None:
