@@ -295,6 +295,7 @@ def _gridded_tones(coef_t, freq: np.ndarray, num: int, rows: int | None = None) 
     grid = np.zeros((ntiles * tile + w, 2 * rows), np.float32)
     real = None if block is not None else coef_t.view(np.float32)  # (K, 2R) interleaved re/im
     bounds = np.searchsorted(tile_of, np.arange(ntiles + 1))
+    prod = np.empty((tile + w, 2 * rows), np.float32)
     for t in range(ntiles):
         a, b = bounds[t], bounds[t + 1]
         if a == b:
@@ -304,7 +305,9 @@ def _gridded_tones(coef_t, freq: np.ndarray, num: int, rows: int | None = None) 
         off = c_sorted[a:b] - t * tile
         local[np.arange(b - a)[:, None], off[:, None] + np.arange(w)[None, :]] = weights[idx]
         rhs = block(a, b).view(np.float32) if block is not None else real[idx]
-        grid[t * tile:(t + 1) * tile + w] += local.T @ rhs
+        # into one reused buffer: a fresh (tile + W, 2R) result per tile is an mmap + page faults
+        np.matmul(local.T, rhs, out=prod)
+        grid[t * tile:(t + 1) * tile + w] += prod
     # fold the padded columns back onto grid points 0..G-1 (column c holds grid point c - W)
     full = grid[w:w + g]
     tail = grid[w + g:]
@@ -418,15 +421,21 @@ def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.G
             order = _gridded_order(f_norm, s_)
             f_sorted = f_norm[order]
             # rows in (tx, rx, chirp) order: the per-tile product then runs along 128 chirps
-            slow = _cis_cycles(cycles[order].reshape(k, c_, ntx).transpose(0, 2, 1))  # (K, TX, C)
+            slow = _cis_cycles(np.ascontiguousarray(cycles[order].reshape(k, c_, ntx).transpose(0, 2, 1)))  # (K, TX, C)
             # _gridded_tones' samples are n - N/2: exp(2j pi f N/2) puts them back at n
             slow *= (gain[order] * _cis_cycles(f_sorted * (s_ // 2))).astype(np.complex64)[:, None, None]
             slow = slow[:, :, None, :]  # (K, TX, 1, C)
             spatial_k = np.ascontiguousarray(np.moveaxis(spatial, 2, 0)[order])[..., None]  # (K, TX, RX, 1)
             rows = c_ * ntx * nrx
 
+            buf = []  # one reused block buffer (a fresh one per tile is an mmap + page faults)
+
             def coef(a, b):  # (b - a, TX*RX*C): slow time x spatial phase of tones a..b-1
-                return (slow[a:b] * spatial_k[a:b]).reshape(b - a, rows)
+                if not buf or len(buf[0]) < b - a:
+                    buf[:] = [np.empty((2 * (b - a), ntx, nrx, c_), np.complex64)]
+                block = buf[0][:b - a]
+                np.multiply(slow[a:b], spatial_k[a:b], out=block)
+                return block.reshape(b - a, rows)
 
             out = _gridded_tones(coef, f_sorted, s_, rows).reshape(ntx, nrx, c_, s_)
             if skirt is not None:
