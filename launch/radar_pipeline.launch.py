@@ -9,6 +9,7 @@ values below.  Live use on a drone: ``evaluation:=false`` and leave out replay/e
 publish /radar/adc and /radar/config themselves).
 """
 import os
+from typing import List
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -47,7 +48,7 @@ def generate_launch_description():
     return LaunchDescription([
         *[DeclareLaunchArgument(name, default_value=default, description=text)
           for name, (default, text) in ARGUMENTS.items()],
-        node("replay_node", {"bags": ParameterValue(arg["bags"], value_type=list[str]),
+        node("replay_node", {"bags": ParameterValue(arg["bags"], value_type=List[str]),
                              "rate": ParameterValue(arg["rate"], value_type=float),
                              "evaluation": evaluation, "use_sim_time": False},
              IfCondition(arg["replay"])),
