@@ -43,4 +43,4 @@ def test_same_bytes_with_and_without_torch_and_for_1_or_2_threads():
     with_torch = _run(block=False, threads=2)
     assert not blocked["torch_loaded"] and with_torch["torch_loaded"]
     assert blocked["sha256"] == with_torch["sha256"]
-    assert blocked["recipe"]["realism"] == "lab" and blocked["recipe"]["synthesis"].startswith("numpy")
+    assert blocked["recipe"]["realism"] == "lab" and blocked["recipe"]["synthesis"].startswith("gridded; numpy")

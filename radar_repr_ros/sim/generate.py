@@ -43,16 +43,18 @@ class SimulationSummary:
         return self.frames / self.seconds if self.seconds > 0 else float("inf")
 
 
-def generator_recipe(scenario: str, num_frames: int, seed: int, realism: str = "lab") -> dict:
+def generator_recipe(scenario: str, num_frames: int, seed: int, realism: str = "lab",
+                     synthesis: str = "gridded") -> dict:
     """What made a simulated bag; stored in its scene JSON under ``generator``.
 
-    ``synthesis`` names what decides the bytes: numpy's own GEMM, PCG64 streams and ziggurat
-    normals (no torch, independent of the thread count)."""
+    ``synthesis`` names what decides the bytes: numpy's PCG64 streams and ziggurat normals, the
+    gridded sum of tones (OpenBLAS sgemm + scipy's pocketfft, one thread); no torch, so neither
+    torch nor the thread count changes them."""
     from radar_repr_ros import __version__
     from radar_repr_ros.sim.realism import realism_profile
     return {"tool": "radar-repr simulate", "package_version": __version__, "sim_model": SIM_MODEL_VERSION,
             "scenario": scenario, "frames": int(num_frames), "seed": int(seed),
-            "realism": realism_profile(realism).name, "synthesis": "numpy (PCG64, ziggurat, BLAS cgemm)"}
+            "realism": realism_profile(realism).name, "synthesis": f"{synthesis}; numpy PCG64 + ziggurat, OpenBLAS + pocketfft on 1 thread"}
 
 
 def scenario_simulator(scenario: str, num_frames: int, seed: int, config: RadarConfig | None = None,
@@ -100,7 +102,7 @@ def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
     started = time.perf_counter()
     written_poses = 0
     scene = setup.scene.to_dict()
-    scene["generator"] = generator_recipe(scenario, num_frames, seed, realism)
+    scene["generator"] = generator_recipe(scenario, num_frames, seed, realism, options.synthesis)
     with RadarBagWriter(out, config, scene, radar_mount=setup.scene.radar_mount.to_dict(),
                         overwrite=overwrite) as writer:
         for k in range(num_frames):
