@@ -157,3 +157,42 @@ def test_lab_wall_flight_has_outliers_and_a_yaw_dependent_over_estimate(tmp_path
           f" median error {np.median(err[low]):.3f} m at <= {lo_cut:.0f} deg, {np.median(err[high]):.3f} m at >= {hi_cut:.0f} deg")
     assert np.corrcoef(off_deg[inl], err[inl])[0, 1] > 0.3  # was -0.10 before the lab profile
     assert np.median(err[high]) > np.median(err[low]) + 0.1
+
+
+def _tone_cube(r0, amp=2000.0, imp=None, rng=None):
+    t = CFG.chirp_start_times_s() + CFG.adc_start_time_s
+    scat = FrameScatterers(np.array([amp + 0j]), np.full((1,) + t.shape, r0), np.array([0.0]))
+    opts = SimOptions(thermal_noise=False, leakage=False, propellers=False, quantize=False)
+    return synthesize_cube(CFG.replace(if_highpass_hz=0.0), scat, rng, opts, imp)
+
+
+def test_phase_noise_is_range_correlated():
+    """The beat sees phi(t) - phi(t - tau) ~ tau w(t): the added skirt's rms is amplitude x tau x
+    sigma_w, so 8 m against 1 m gives 8x the rms (18 dB), and 1 m at 2000 counts gives
+    2000 * 6.67 ns * 2.79e5 rad/s = 3.7 counts."""
+    sigma = LAB.frequency_noise_std_rad_s(CFG.sample_rate_hz)
+    rng = np.random.default_rng(5)
+    w = rng.standard_normal((CFG.num_chirps * CFG.num_tx, CFG.num_samples)).astype(np.float32) * np.float32(sigma)
+    skirt = {}
+    for r0 in (1.0, 8.0):
+        clean = _tone_cube(r0)
+        noisy = _tone_cube(r0, imp=FrameImpairments(frequency_noise=w), rng=np.random.default_rng(0))
+        skirt[r0] = float(np.sqrt(np.mean(np.abs(noisy - clean) ** 2)))
+    tau1 = 2 * 1.0 / 299_792_458.0
+    assert skirt[1.0] == pytest.approx(2000 * tau1 * sigma, rel=0.03)
+    assert skirt[8.0] / skirt[1.0] == pytest.approx(8.0, rel=0.03)
+
+
+def test_chirp_start_jitter_turns_the_beat_phase_by_2_pi_f_if_dt():
+    """A chirp whose ramp starts 1.1 ns late meets the ADC 55 kHz lower: its beat phase turns by
+    -2 pi f_IF 1.1 ns, -0.0346 rad for a target at f_IF = 5 MHz (7.5 m), 0 for the others."""
+    r0 = 5e6 * 299_792_458.0 / (2 * CFG.slope_hz_per_s)
+    delay = np.zeros(CFG.num_chirps * CFG.num_tx)
+    delay[::3] = 1.1e-9
+    clean = _tone_cube(r0)
+    late = _tone_cube(r0, imp=FrameImpairments(chirp_delay_s=delay))
+    k = round(r0 / CFG.range_resolution_m)
+    ratio = np.fft.fft(late, axis=2)[:, :, k] / np.fft.fft(clean, axis=2)[:, :, k]  # (C, V)
+    turned = np.angle(ratio).reshape(CFG.num_chirps, CFG.num_tx, CFG.num_rx).reshape(-1, CFG.num_rx)
+    expected = -2 * math.pi * 5e6 * delay
+    np.testing.assert_allclose(turned, np.repeat(expected[:, None], CFG.num_rx, 1), atol=2e-4)
