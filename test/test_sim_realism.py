@@ -196,3 +196,25 @@ def test_chirp_start_jitter_turns_the_beat_phase_by_2_pi_f_if_dt():
     turned = np.angle(ratio).reshape(CFG.num_chirps, CFG.num_tx, CFG.num_rx).reshape(-1, CFG.num_rx)
     expected = -2 * math.pi * 5e6 * delay
     np.testing.assert_allclose(turned, np.repeat(expected[:, None], CFG.num_rx, 1), atol=2e-4)
+
+
+def test_lab_geometry_and_stamp_errors_are_hidden_from_the_bag():
+    """The lab mount is misaligned by degrees and the reflector's phase centre sits at its apex,
+    5.8 cm behind the MOCAP origin (along -axis), but the scene the bag records keeps the nominal
+    ones; frame stamps are late by the logger's latency (12 ms + jitter + spikes), never early."""
+    from radar_repr_ros.sim.generate import scenario_simulator
+
+    setup, sim, stamp_err = scenario_simulator("target", 200, 3, CFG)
+    nominal = setup.scene.radar_mount
+    assert sim.mount is not nominal and np.array_equal(setup.scene.to_dict()["radar_mount"]["rotation_xyzw"],
+                                                       nominal.rotation_xyzw)
+    rel = sim.mount.rotation.T @ nominal.rotation
+    angle = math.degrees(math.acos(np.clip((np.trace(rel) - 1) / 2, -1, 1)))
+    assert 0.2 < angle < 6 * LAB.mount_error_deg
+    pts = sim.scatterers.positions[[i for i, n in enumerate(sim.scatterers.names) if n == "corner_reflector"]]
+    assert len(pts) == LAB.reflector_facets
+    assert pts[0][0] == pytest.approx(-LAB.reflector_offset_m, abs=4 * LAB.reflector_offset_std_m)
+    assert np.all(stamp_err >= 0) and np.all(stamp_err <= 0.09)
+    assert np.median(stamp_err) == pytest.approx(LAB.stamp_latency_s, abs=0.004)
+    ideal = scenario_simulator("target", 200, 3, CFG, realism="ideal")
+    assert ideal[1].mount is ideal[0].scene.radar_mount and not np.any(ideal[2])
