@@ -276,10 +276,10 @@ def test_late_subscriber_gets_every_frame_in_evaluation_mode(bag, ctx):
 def test_sigint_mid_bag_writes_a_partial_report(bag, tmp_path):
     report = tmp_path / "partial"
     proc = subprocess.Popen([sys.executable, "-m", "radar_repr_ros.cli.main", "pipeline", str(bag), "--model", "none",
-                             "--rate", "0.4", "--report", str(report)], stdout=subprocess.PIPE,
+                             "--rate", "0.1", "--report", str(report)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
-        for line in proc.stderr:  # the live table ticks every 5 s; interrupt after the first evaluated frames
+        for line in proc.stderr:  # the live table ticks every 5 s, a frame comes every 2 s: interrupt mid-bag
             if line.startswith("[pipeline]") and int(line.split()[1]) >= 1:
                 break
         proc.send_signal(signal.SIGINT)
