@@ -58,6 +58,9 @@ def run(args) -> int:
     n_points = _count(args, "scatterers", 2000)
     cfg = RadarConfig()
     rows = []
+    if not getattr(args, "no_malloc_tuning", False):
+        from radar_repr_ros.dsp.allocator import tune_malloc
+        tune_malloc()  # as radar-repr simulate does: reuse freed heap instead of fresh mmap pages
     with threadpool_limits(1):  # the simulator is numpy-only (no torch)
         t = np.arange(0, 30, 0.01)
         traj = Trajectory(t, np.column_stack([0.3 * t, np.zeros_like(t), np.full_like(t, 1.4)]),

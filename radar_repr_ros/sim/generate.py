@@ -89,6 +89,11 @@ def simulate_bag(scenario: str, num_frames: int, seed: int, out: str | Path, *,
     ``realism``: "lab" (default; the documented real-world errors of ``sim.realism``) or "ideal"."""
     from radar_repr_ros.bag.writer import RadarBagWriter
 
+    from radar_repr_ros.dsp.allocator import tune_malloc
+
+    # a frame's ~50 MB of temporaries are otherwise fresh mmap pages every frame: ~6500 page
+    # faults, a quarter of a frame's time (process-wide, harmless for a batch job)
+    tune_malloc()
     config = config or RadarConfig()
     setup, sim, stamp_err_s = scenario_simulator(scenario, num_frames, seed, config, options, realism)
     rng = np.random.default_rng([seed, 99])
