@@ -79,16 +79,16 @@ class Realism:
     stamp_jitter_s: float = 0.0
     stamp_spike_probability: float = 0.0
     stamp_spike_s: float = 0.0
-    # --- flight (hand-flown, wall scenario) -----------------------------------------------------
-    # Yaw of a hand-flown drone against the ideal perpendicular: a per-leg offset (uniform +-,
-    # deg) plus slow Ornstein-Uhlenbeck wander (std deg, correlation s).
-    # The room's walls (wall scenario).  None keeps the ideal world's painted plaster (0.6 mm
-    # rms), which sits at the mirror / diffuse boundary; a building's painted block or concrete
-    # walls (~1 mm rms, Rayleigh factor exp(-(4 pi h / lambda)^2 / 2) < 1e-3 at 3.8 mm) give no
-    # coherent mirror return, only diffuse backscatter, strongest along the boresight.
+    # --- the room and the flight (wall scenario) ------------------------------------------------
+    # The room's walls.  None keeps the ideal world's painted plaster (0.6 mm rms), which sits at
+    # the mirror / diffuse boundary; painted block or concrete (~1 mm rms, Rayleigh factor
+    # exp(-(4 pi h / lambda)^2 / 2) < 1e-3 at 3.8 mm) gives no coherent mirror return, only
+    # diffuse backscatter.  (Tried for lab: the end wall then loses to clutter too often.)
     wall_material: str | None = None
+    # Yaw of a hand-flown drone against the ideal perpendicular: a per-leg offset (uniform in
+    # [min, max] deg with a random sign) plus slow Ornstein-Uhlenbeck wander (std deg, correlation s).
     leg_yaw_offset_deg: float = 0.0
-    leg_yaw_offset_min_deg: float = 0.0  # offsets are uniform in [min, max] with a random sign
+    leg_yaw_offset_min_deg: float = 0.0
     yaw_wander_deg: float = 0.0
     yaw_wander_tau_s: float = 3.0
 
