@@ -1,4 +1,4 @@
-"""RadarConfig: every derived quantity against the numbers derived by hand in design.md section 3."""
+"""RadarConfig: every derived quantity against the numbers derived by hand in docs/design.md section 3."""
 import json
 import math
 

@@ -1,5 +1,5 @@
 """Read radar bags written by :class:`~radar_repr_ros.bag.writer.RadarBagWriter` (or any rosbag2
-bag that follows the topic contract of design.md section 2), with rosbags only.
+bag that follows the topic contract of docs/design.md section 2), with rosbags only.
 
 Every failure is a :class:`~radar_repr_ros.bag.errors.BagError` with one clear sentence: missing
 path, a directory that is not a bag, a truncated or corrupt MCAP file, a contract topic with the

@@ -1,6 +1,6 @@
 """Write radar bags: rosbag2 (version 9) directories with one zstd-chunked MCAP file.
 
-Topics (design.md section 2)::
+Topics (docs/design.md section 2)::
 
     /radar/adc    sensor_msgs/msg/Image 16SC2   reliable, volatile, keep_last 10
     /radar/config std_msgs/msg/String (JSON)    reliable, transient_local, keep_last 1

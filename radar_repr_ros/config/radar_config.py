@@ -174,7 +174,7 @@ class RadarConfig:
             raise ConfigError(f"the configuration gives a non-finite or zero {bad[0]} ({derived[bad[0]]!r});"
                               " some value is far outside any radar's range")
 
-    # --- derived quantities (design.md section 3) -----------------------------------------
+    # --- derived quantities (docs/design.md section 3) -----------------------------------------
     @property
     def num_virtual(self) -> int:
         """Number of virtual antennas of the TDM-MIMO array (TX x RX)."""
@@ -315,7 +315,7 @@ class RadarConfig:
         return out
 
     def derived(self) -> dict[str, float]:
-        """The derived quantities of design.md section 3, for reports and ``radar-repr info``."""
+        """The derived quantities of docs/design.md section 3, for reports and ``radar-repr info``."""
         return {
             "sampling_time_s": self.sampling_time_s,
             "sampled_bandwidth_hz": self.sampled_bandwidth_hz,
