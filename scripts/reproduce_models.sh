@@ -1,7 +1,13 @@
 #!/usr/bin/env bash
 # Reproduce the shipped weights and the simulated Table II from scratch, on this CPU:
 #
-#   bash scripts/reproduce_models.sh            (logs to stdout; progress bars on stderr)
+#   bash scripts/reproduce_models.sh
+#
+# took 39 min 19 s on this 2-core machine (shared with other jobs) on 2026-12-14, with the
+# simulator of that evening (SIM_MODEL_VERSION 5, lab profile); that run also fitted a second set
+# of heads on the fp16 encoders (~5 min), which this script no longer does. SIM_SRC=DIR simulates
+# with the package sources unpacked in DIR (e.g. `git archive COMMIT radar_repr_ros | tar -x -C DIR`)
+# so the bags come from one fixed simulator commit while the working tree moves on.
 #
 # 1. simulate: aisles training bags (seeds 100-199, the VAEs' only data, as in the paper),
 #    wall + target head-fitting bags (seeds 200-299) and wall + target held-out evaluation bags
@@ -9,9 +15,9 @@
 # 2. cache: the DSP runs once per bag into memory-mapped arrays (bags/reproduce/cache).
 # 3. train the four encoders (RD, RA, chirp, chirp+FFT) with GECO, a time budget each, early
 #    stopping on a validation split of the aisles bags; held-out maps only for the report.
-# 4. store each encoder as fp32 and as fp16, and fit the heads (500 epochs, 5/6 : 1/6 contiguous
-#    segments) on the head-fitting bags for each stored encoder.
-# 5. ship: the fp16 encoders + their heads into radar_repr_ros/weights/ (SHIP=0: package untouched).
+# 4. fit the heads (500 epochs, 5/6 : 1/6 contiguous segments) on the head-fitting bags, on the
+#    fp32 encoder; store each encoder as fp32 and as fp16.
+# 5. ship: the fp16 encoders + the heads into radar_repr_ros/weights/ (SHIP=0: package untouched).
 # 6. evaluate Table II on the held-out bags with the fp32 and the shipped fp16 weights, bench the
 #    encoders, and write bags/reproduce/summary.{md,json} (Table II, reconstruction MSE, active
 #    latent dims, bandwidth, training frames/s, wall time) plus Fig. 6 / Fig. 7 PNGs.
@@ -69,20 +75,20 @@ for ((i = 0; i < EVAL_BAGS; i++)); do
 done
 stamp "simulate $(wc -l < "$jobs_file") bags, 2 at a time"
 # a finished bag (metadata.yaml present) made by the same recipe is reused; simulate writes atomically
-# SIM_SRC: simulate with the package sources in that folder (e.g. `git archive COMMIT radar_repr_ros`
-# unpacked), so bags come from one fixed simulator commit while the working tree moves on.
+# SIM_SRC (see the header): its sources go first on sys.path (`python -m` would put the cwd first).
 export SIM_SRC=${SIM_SRC:-}
 xargs -P 2 -L 1 bash -c 'b=$3; if [[ -f $b/metadata.yaml ]]; then echo "reuse $b"; else
-  PYTHONPATH=${SIM_SRC:+$SIM_SRC:}${PYTHONPATH:-} python -m radar_repr_ros.cli.main simulate --scenario $0 \
-    --seed $1 --frames $2 --out $b --overwrite --quiet; fi' < "$jobs_file"
+  python -c "import sys; sys.path.insert(0, \"${SIM_SRC:-.}\"); from radar_repr_ros.cli.main import main; sys.exit(main())" \
+    simulate --scenario $0 --seed $1 --frames $2 --out $b --overwrite --quiet; fi' < "$jobs_file"
 stamp "simulation done"
 AISLES=$(ls -d "$OUT"/bags/aisles_* | sort)
 HEADS=$(ls -d "$OUT"/bags/head_* | sort)
 EVAL=$(ls -d "$OUT"/bags/eval_* | sort)
 
-# --- 2.-5. cache, train, weights (fp32 and the fp16 that ships), heads ----------------------------
-# The heads are fitted on the encoder exactly as stored: once on the fp32 encoder (W32), once on
-# the fp16 one (W16, shipped), so the shipped encoder and heads belong together.
+# --- 2.-5. cache, train, heads, weights (fp32 and the fp16 encoders that ship) ------------------
+# The heads are fitted on the fp32 encoder; the shipped set is the fp16 encoder with those same
+# heads (storage rounding alone moved Table II's RMSEs by <= 0.07 %; refitting the heads on the
+# fp16 encoder instead moved them by up to 4.5 %: that is head-fitting noise, not precision).
 declare -A MINUTES=([rd]=$MINUTES_RD [ra]=$MINUTES_RA [chirp]=$MINUTES_CHIRP [chirp_fft]=$MINUTES_CHIRP_FFT)
 W32=$OUT/weights_fp32
 W16=$OUT/weights_fp16
@@ -96,12 +102,11 @@ for kind in rd ra chirp chirp_fft; do
     --batch-size "$BATCH" --lr "$LR" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
     "${resume[@]}" --quiet | tee "$OUT/logs/train_$kind.log"
   python -m radar_repr_ros.models.reproduce pack "$kind" "$dir" "$W32" "$W16"
-  for w in "$W32" "$W16"; do
-    stamp "fit heads $kind on $(basename "$w")"
-    radar-repr fit-heads "$kind" $HEADS --encoder "$w/${kind}_encoder.safetensors" \
-      --out "$w/${kind}_heads.safetensors" --epochs "$HEAD_EPOCHS" --seed 0 --threads "$THREADS" \
-      --cache "$CACHE" --quiet | tee "$OUT/logs/heads_${kind}_$(basename "$w").log"
-  done
+  stamp "fit heads $kind"
+  radar-repr fit-heads "$kind" $HEADS --encoder "$W32/${kind}_encoder.safetensors" \
+    --out "$W32/${kind}_heads.safetensors" --epochs "$HEAD_EPOCHS" --seed 0 --threads "$THREADS" \
+    --cache "$CACHE" --quiet | tee "$OUT/logs/heads_$kind.log"
+  cp "$W32/${kind}_heads.safetensors" "$W16/"
 done
 if [[ $SHIP == 1 ]]; then
   cp "$W16"/*.safetensors radar_repr_ros/weights/
