@@ -153,25 +153,32 @@ def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
                      evaluation=True)
     graph = ProcessGraph(spec)
     times: list[float] = []
+    started: list[float] = []
     live = graph.evaluator.live
-    add = live.add_estimate
+    add, start = live.add_estimate, live.start_bag
 
     def timed(*a):
         status = add(*a)
         if status == "complete":
             times.append(time.monotonic())
         return status
-    live.add_estimate = timed
+
+    def bag_start(*a, **kw):  # the replay announces the bag as it starts playing it
+        started.append(time.monotonic())
+        return start(*a, **kw)
+    live.add_estimate, live.start_bag = timed, bag_start
     try:
         ok = graph.run(600.0)
         stages = graph.evaluator.stage_counts()
     finally:
         graph.close()
     n = len(times)
-    rate = (n - 1) / (times[-1] - times[0]) if n > 1 and times[-1] > times[0] else float("nan")
+    # from the bag's start to the last evaluated frame (not first-to-last completion: the
+    # transient-local history can hand a late-matched evaluator several frames at once)
+    rate = n / (times[-1] - started[0]) if n and started and times[-1] > started[0] else float("nan")
     lost = {name: c.get("dropped", 0) for name, c in stages.items() if name != "replay_node"}
-    return {"finished": ok, "frames": n, "frames_per_s": rate, "lost_per_stage": lost,
-            "published": stages.get("replay_node", {}).get("published", 0)}
+    published = sum(b.expected_frames or 0 for b in live.bags)  # the replay's bag_end counts
+    return {"finished": ok, "frames": n, "frames_per_s": rate, "lost_per_stage": lost, "published": published}
 
 
 def message_bytes(bag: Path) -> dict:
