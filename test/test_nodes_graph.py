@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import sigint_default
+
 # A DDS domain of our own: other test sessions on this machine must not see our topics, nor we theirs.
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 rclpy = pytest.importorskip("rclpy")
@@ -276,12 +278,15 @@ def test_late_subscriber_gets_every_frame_in_evaluation_mode(bag, ctx):
 def test_sigint_mid_bag_writes_a_partial_report(bag, tmp_path):
     report = tmp_path / "partial"
     proc = subprocess.Popen([sys.executable, "-m", "radar_repr_ros.cli.main", "pipeline", str(bag), "--model", "none",
-                             "--rate", "0.1", "--report", str(report)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             "--rate", "0.1", "--every", "0.5", "--report", str(report)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     try:
-        for line in proc.stderr:  # the live table ticks every 5 s, a frame comes every 2 s: interrupt mid-bag
+        seen = False
+        for line in proc.stderr:  # the live table ticks every 0.5 s, a frame comes every 2 s: interrupt mid-bag
             if line.startswith("[pipeline]") and int(line.split()[1]) >= 1:
+                seen = True
                 break
+        assert seen, "the pipeline ended without printing a live table"
         proc.send_signal(signal.SIGINT)
         out, _err = proc.communicate(timeout=60)
     finally:
@@ -332,7 +337,8 @@ def test_evaluator_node_process_writes_a_partial_report_on_sigint(tmp_path, ctx)
     report = tmp_path / "ev"
     env = dict(os.environ, ROS_DOMAIN_ID=str(ctx.get_domain_id()))
     proc = subprocess.Popen([sys.executable, "-m", "radar_repr_ros.nodes.evaluator_node", "--ros-args",
-                             "-p", f"report_dir:={report}"], stderr=subprocess.PIPE, text=True, env=env)
+                             "-p", f"report_dir:={report}"], stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=sigint_default)
     try:
         ex = SingleThreadedExecutor(context=ctx)
         probe = Probe(ctx, ex)

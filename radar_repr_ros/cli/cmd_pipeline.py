@@ -27,6 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--processes", action="store_true",
                    help="one process per node (default: every node on one executor in this process)")
     p.add_argument("--timeout", type=float, default=1800.0, help="give up after this many seconds (default 1800)")
+    p.add_argument("--every", type=float, default=5.0, metavar="S",
+                   help="print the live table on stderr every S seconds (default 5)")
     p.add_argument("--quiet", action="store_true", help="no live table on stderr")
     p.set_defaults(func=run)
 
@@ -40,6 +42,8 @@ def _spec(args):
         RadarBagReader(bag).close()
     if not args.rate >= 0:
         raise UserError(f"--rate must be >= 0, got {args.rate}")
+    if not args.every > 0:
+        raise UserError(f"--every must be > 0 seconds, got {args.every}")
     model = None if args.model == "none" else args.model
     enc = heads = ""
     if model:
@@ -67,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
     tick = None if args.quiet else (lambda: print(live_table(graph.evaluator) + "\n", file=sys.stderr, flush=True))
     try:
-        finished = graph.run(args.timeout, on_tick=tick, tick_s=5.0)
+        finished = graph.run(args.timeout, on_tick=tick, tick_s=args.every)
         if not finished:
             graph.evaluator.finish(partial=True)
         return _final(graph.evaluator, finished, started, args)
