@@ -16,6 +16,7 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from conftest import sigint_default
 
 from radar_repr_ros.bag.errors import BagError
 from radar_repr_ros.bag.reader import RadarBagReader
@@ -358,7 +359,8 @@ def _simulate_in_subprocess(tmp_path: Path, *extra: str) -> subprocess.Popen:
     cfg.write_text(RadarConfig(num_chirps=16, num_samples=64).to_json())
     return subprocess.Popen([RADAR_REPR, "simulate", "--scenario", "target",
                              "--frames", "2000", "--out", str(tmp_path / "bag"), "--config", str(cfg), "--quiet",
-                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=sigint_default)
 
 
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated"),
