@@ -84,8 +84,19 @@ class Encoder:
 
     @torch.no_grad()
     def encode_inputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        mean, std = self.net(torch.from_numpy(np.ascontiguousarray(x, np.float32)).to(self.device))
-        return mean.cpu().numpy(), std.cpu().numpy()
+        """Latent mean and std (N, latent) float32 of network inputs (N, ...).
+
+        Frame by frame on purpose: conv and GEMM kernels pick different blockings for different
+        batch sizes, so a batch-16 pass differs from the live node's batch-1 pass by ~1e-5.
+        One frame at a time keeps the offline ``evaluate`` bit-identical to the graph."""
+        xt = torch.from_numpy(np.ascontiguousarray(x, np.float32)).to(self.device)
+        if len(xt) == 0:
+            empty = np.zeros((0, self.latent), np.float32)
+            return empty, empty.copy()
+        outs = [self.net(xt[i:i + 1]) for i in range(len(xt))]
+        mean = torch.cat([m for m, _ in outs]).cpu().numpy()
+        std = torch.cat([s for _, s in outs]).cpu().numpy()
+        return mean, std
 
     def encode(self, batch) -> tuple[np.ndarray, np.ndarray]:
         return self.encode_inputs(self.inputs(batch))
@@ -107,7 +118,10 @@ class Heads:
         z = torch.from_numpy(np.ascontiguousarray(mean, np.float32))
         if z.ndim != 2 or z.shape[1] != int(self.meta["latent"]):
             raise ValueError(f"heads need latents of shape (N, {self.meta['latent']}), got {tuple(z.shape)}")
-        return {t: v.double().numpy() for t, v in self.net(z).items()}
+        # one latent at a time, as the task node sees them (batch-size independent numbers)
+        rows = [self.net(z[i:i + 1]) for i in range(len(z))]
+        return {t: (torch.cat([r[t] for r in rows]) if rows else z.new_zeros(0)).double().numpy()
+                for t in self.tasks}
 
 
 class LearnedEstimator:
