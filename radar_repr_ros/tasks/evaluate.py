@@ -244,16 +244,20 @@ def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, 
             unit = TASK_UNITS.get(task, "")
             ests = {m: e[task] for m, e in ev.estimates.items()}
             written.append(plot_task_traces(ev.times_s, ev.truth[task], ests, out / f"{stem}_{task}_trace.png",
-                                            title=f"{stem}: {task}", unit=unit, mask=ev.valid[task]))
+                                            title=f"{stem}: {task}", unit=unit, mask=ev.valid[task],
+                                            quantity=task.replace("_", " ")))
             written.append(plot_error_histograms(ev.truth[task], ests, out / f"{stem}_{task}_errors.png",
                                                  title=f"{stem}: {task} error", unit=unit, mask=ev.valid[task]))
     for fig_name, (task, rows) in PAPER_FIGURES.items():
         ev = next((e for e in evaluations if task in e.tasks), None)
         if ev is None:
             continue
-        ests = {m: ev.estimates[m][task] for m in rows if m in ev.estimates}
+        shown = [m for m in rows if m in ev.estimates]
+        if not any(m != "radar" for m in shown):  # none of the paper's learned rows ran: show the ones that did
+            shown += [m for m in ev.estimates if m not in shown]
+        ests = {m: ev.estimates[m][task] for m in shown}
         written.append(Path(plot_task_traces(
             ev.times_s, ev.truth[task], ests, out / f"{fig_name}.png",
             title=f"{Path(ev.path).name}: {task} over time (simulated; paper Fig. {fig_name[3]})",
-            unit=TASK_UNITS.get(task, ""), mask=ev.valid[task])))
+            unit=TASK_UNITS.get(task, ""), mask=ev.valid[task], quantity=task.replace("_", " "))))
     return written

@@ -49,8 +49,10 @@ def _bin_edges(err: np.ndarray, bins: int, clip: float | None) -> np.ndarray:
 
 
 def plot_task_traces(times: Any, truth: Any, estimates: Mapping[str, Any], path_png: str,
-                     title: str = "", unit: str = "", mask: Any = None) -> str:
+                     title: str = "", unit: str = "", mask: Any = None, quantity: str = "") -> str:
     """Ground truth (black) and each method's estimate over time, one PNG.
+
+    The y axis is labelled ``quantity [unit]`` (``quantity`` defaults to ``title``).
 
     ``times`` (F,) s (e.g. frame stamps relative to the first), ``truth`` (F,), ``estimates``
     ``{method: (F,)}``; ``mask`` (bool (F,)) hides frames without valid ground truth (NaN values
@@ -71,7 +73,8 @@ def plot_task_traces(times: Any, truth: Any, estimates: Mapping[str, Any], path_
         e = _check_series(f"estimate {name!r}", est, n)
         ax.plot(t, np.where(keep, e, np.nan), lw=1.0, marker=".", ms=3, label=str(name))
     ax.set_xlabel("time [s]")
-    ax.set_ylabel(f"{title} [{unit}]" if unit else title)
+    label = quantity or title
+    ax.set_ylabel(f"{label} [{unit}]" if unit else label)
     if title:
         ax.set_title(title)
     ax.grid(True, alpha=0.3)
