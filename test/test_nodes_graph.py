@@ -157,6 +157,33 @@ def test_live_graph_equals_offline_evaluate(bag, weights, ctx, tmp_path):
     assert (tmp_path / "live" / "fig6_distance.png").is_file()
 
 
+def test_process_graph_loses_no_frame_and_equals_offline(bag, weights, tmp_path, monkeypatch):
+    """One process per node (``radar-repr pipeline --processes``): the replay starts only after
+    every stage has subscribed, so a slow-starting node process cannot miss the first frames."""
+    from radar_repr_ros.nodes.graph import GraphSpec, ProcessGraph
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next(_DOMAINS)))
+    spec = GraphSpec(bags=[str(bag)], model="rd", encoder_weights=str(weights / "rd_encoder.safetensors"),
+                     heads_weights=str(weights / "rd_heads.safetensors"), rate=0.0,
+                     report_dir=str(tmp_path / "live"))
+    (tmp_path / "logs").mkdir()
+    graph = ProcessGraph(spec, log_dir=tmp_path / "logs")
+    try:
+        assert graph.run(TIMEOUT)
+        stages = graph.evaluator.stage_counts()
+    finally:
+        graph.close()
+    assert stages["replay_node"]["published"] == FRAMES
+    for name in ("dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node"):
+        assert (stages[name]["seen"], stages[name]["processed"], stages[name]["dropped"]) == (FRAMES, FRAMES, 0), name
+    assert cli(["evaluate", str(bag), "--methods", "radar,RDVAE", "--weights-dir", str(weights),
+                "--out", str(tmp_path / "offline"), "--quiet"]) == 0
+    a = _flat(json.loads((tmp_path / "live" / "results.json").read_text())["results"])
+    b = _flat(json.loads((tmp_path / "offline" / "results.json").read_text())["results"])
+    assert a.keys() == b.keys() and len(a) > 20
+    for key, want in b.items():
+        assert a[key] == (pytest.approx(want, abs=1e-6) if isinstance(want, float) else want), key
+
+
 # --- faults --------------------------------------------------------------------------------------
 
 def test_dsp_node_drops_bad_duplicate_and_out_of_order_frames(ctx):

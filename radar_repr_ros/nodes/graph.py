@@ -179,7 +179,41 @@ class ProcessGraph(InProcessGraph):
         super().__init__(spec, only=["evaluator_node"])
         try:
             self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="radar_graph_"))
-            self.procs = spawn_nodes(params, [n for n in params if n != "evaluator_node"], log_dir=self.log_dir)
+            workers = [n for n in params if n not in ("evaluator_node", "replay_node")]
+            self.procs = spawn_nodes(params, workers, log_dir=self.log_dir)
+            # The replay starts only once every stage has subscribed: a node process that comes up
+            # late would otherwise get the latched map history before /radar/config and drop it.
+            self._wait_for_subscribers(expected_subscribers(spec))
+            self.procs.update(spawn_nodes(params, ["replay_node"], log_dir=self.log_dir))
         except BaseException:
             self.close()
             raise
+
+    def _wait_for_subscribers(self, expected: dict[str, int], timeout_s: float = 120.0) -> None:
+        """Spin until ``count_subscribers(topic) >= n`` for every topic (GraphError on timeout)."""
+        node = self.evaluator
+        deadline = time.monotonic() + timeout_s
+        while True:
+            missing = {t: n for t, n in expected.items() if node.count_subscribers(t) < n}
+            if not missing:
+                return
+            dead = [n for n, p in self.procs.items() if p.poll() is not None]
+            if dead:
+                raise GraphError(f"node {dead[0]} exited at start with status {self.procs[dead[0]].returncode}"
+                                 f" (log: {self.log_dir / (dead[0] + '.log')})")
+            if time.monotonic() > deadline:
+                raise GraphError(f"the node processes did not subscribe within {timeout_s:.0f} s: "
+                                 + ", ".join(f"{t} ({node.count_subscribers(t)} of {n})" for t, n in missing.items()))
+            self.executor.spin_once(timeout_sec=0.05)
+
+
+def expected_subscribers(spec: GraphSpec) -> dict[str, int]:
+    """Subscribers the worker nodes of ``spec`` open on the replay's and the DSP's topics."""
+    from .. import interfaces as itf
+    chirp = spec.model in ("chirp", "chirp_fft")
+    counts = {itf.TOPIC_ADC: 1 + int(chirp),
+              itf.TOPIC_RD: int(spec.baseline) + int(spec.model == "rd"),
+              itf.TOPIC_RA: int(spec.baseline) + int(spec.model == "ra")}
+    if spec.model:
+        counts[itf.TOPIC_LATENT] = 1
+    return {t: n for t, n in counts.items() if n}
