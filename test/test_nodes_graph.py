@@ -126,12 +126,16 @@ def _flat(results):
     return {(m, t, k): v for m, row in results.items() for t, st in row.items() for k, v in st.items()}
 
 
-def test_live_graph_equals_offline_evaluate(bag, weights, ctx, tmp_path):
-    from radar_repr_ros.nodes.graph import GraphSpec, InProcessGraph
-    spec = GraphSpec(bags=[str(bag)], model="rd", encoder_weights=str(weights / "rd_encoder.safetensors"),
+def _rd_spec(bag, weights, tmp_path):
+    from radar_repr_ros.nodes.graph import GraphSpec
+    return GraphSpec(bags=[str(bag)], model="rd", encoder_weights=str(weights / "rd_encoder.safetensors"),
                      heads_weights=str(weights / "rd_heads.safetensors"), rate=0.0,
                      report_dir=str(tmp_path / "live"))
-    graph = InProcessGraph(spec, context=ctx)
+
+
+def _run_and_check_against_offline(graph, bag, weights, tmp_path):
+    """Run ``graph`` to the end; every stage saw and processed every frame, and its report equals
+    ``radar-repr evaluate`` on the same bag within 1e-6."""
     try:
         assert graph.run(TIMEOUT)
         stages = graph.evaluator.stage_counts()
@@ -157,31 +161,20 @@ def test_live_graph_equals_offline_evaluate(bag, weights, ctx, tmp_path):
     assert (tmp_path / "live" / "fig6_distance.png").is_file()
 
 
+def test_live_graph_equals_offline_evaluate(bag, weights, ctx, tmp_path):
+    from radar_repr_ros.nodes.graph import InProcessGraph
+    graph = InProcessGraph(_rd_spec(bag, weights, tmp_path), context=ctx)
+    _run_and_check_against_offline(graph, bag, weights, tmp_path)
+
+
 def test_process_graph_loses_no_frame_and_equals_offline(bag, weights, tmp_path, monkeypatch):
     """One process per node (``radar-repr pipeline --processes``): the replay starts only after
     every stage has subscribed, so a slow-starting node process cannot miss the first frames."""
-    from radar_repr_ros.nodes.graph import GraphSpec, ProcessGraph
+    from radar_repr_ros.nodes.graph import ProcessGraph
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next(_DOMAINS)))
-    spec = GraphSpec(bags=[str(bag)], model="rd", encoder_weights=str(weights / "rd_encoder.safetensors"),
-                     heads_weights=str(weights / "rd_heads.safetensors"), rate=0.0,
-                     report_dir=str(tmp_path / "live"))
     (tmp_path / "logs").mkdir()
-    graph = ProcessGraph(spec, log_dir=tmp_path / "logs")
-    try:
-        assert graph.run(TIMEOUT)
-        stages = graph.evaluator.stage_counts()
-    finally:
-        graph.close()
-    assert stages["replay_node"]["published"] == FRAMES
-    for name in ("dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node"):
-        assert (stages[name]["seen"], stages[name]["processed"], stages[name]["dropped"]) == (FRAMES, FRAMES, 0), name
-    assert cli(["evaluate", str(bag), "--methods", "radar,RDVAE", "--weights-dir", str(weights),
-                "--out", str(tmp_path / "offline"), "--quiet"]) == 0
-    a = _flat(json.loads((tmp_path / "live" / "results.json").read_text())["results"])
-    b = _flat(json.loads((tmp_path / "offline" / "results.json").read_text())["results"])
-    assert a.keys() == b.keys() and len(a) > 20
-    for key, want in b.items():
-        assert a[key] == (pytest.approx(want, abs=1e-6) if isinstance(want, float) else want), key
+    graph = ProcessGraph(_rd_spec(bag, weights, tmp_path), log_dir=tmp_path / "logs")
+    _run_and_check_against_offline(graph, bag, weights, tmp_path)
 
 
 # --- faults --------------------------------------------------------------------------------------
