@@ -57,6 +57,11 @@ def fit_heads(kind: str, encoder_path: str | os.PathLike | None, bags: Sequence[
         y = np.concatenate([entries[i].truth[task] for i in with_task])
         valid = np.concatenate([entries[i].truth[f"{task}_valid"] for i in with_task]) & np.isfinite(y)
         test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
+        n_test, n_train = int(np.count_nonzero(test & valid)), int(np.count_nonzero(~test & valid))
+        if n_test == 0 or n_train == 0:
+            raise ValueError(f"{task}: the {SEGMENT_FRAMES}-frame contiguous split leaves {n_train} training and"
+                             f" {n_test} test frames with ground truth; give at least {2 * SEGMENT_FRAMES}"
+                             f" frames of {task} bags")
         fr = fit_head(z[valid], y[valid], test[valid], epochs=epochs, seed=seed)
         fits[task] = fr
         report[task] = {"train_rmse": fr.train_rmse, "test_rmse": fr.test_rmse,
