@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 
+from radar_repr_ros.models.paths import KINDS
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -11,7 +13,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "batch. Input: the network features of radar_repr_ros.models.inputs (scaled map "
                     "(N,1,R,C) or chirp features (N,2,V,S)); outputs: mean and std (N,32). Checked against "
                     "torch with onnxruntime when it is installed.")
-    p.add_argument("kind", choices=("rd", "ra", "chirp", "chirp_fft"), help="model kind")
+    p.add_argument("kind", choices=KINDS, help="model kind")
     p.add_argument("--encoder", default=None, help="encoder weights (default: the shipped one)")
     p.add_argument("--out", default=None, help="ONNX file (default <kind>_encoder.onnx)")
     p.set_defaults(func=run)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 
 from radar_repr_ros.cli.main import UserError
+from radar_repr_ros.models.paths import KINDS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -12,7 +13,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Encode wall bags (distance, velocity) and target bags (target distance, angle) with a "
                     "frozen encoder (latent mean) and fit one MLP (2 x 128) per task on a 5/6 : 1/6 split of "
                     "contiguous 5 s segments (seeded). Writes <kind>_heads.safetensors.")
-    p.add_argument("kind", choices=("rd", "ra", "chirp", "chirp_fft"), help="model kind")
+    p.add_argument("kind", choices=KINDS, help="model kind")
     p.add_argument("bags", nargs="+", metavar="BAG", help="head-fitting bags (wall and/or target)")
     p.add_argument("--encoder", default=None, help="encoder weights (default: the shipped one)")
     p.add_argument("--out", required=True, help="heads weights file to write (.safetensors)")

@@ -7,6 +7,7 @@ import sys
 import time
 
 from radar_repr_ros.cli.main import UserError
+from radar_repr_ros.models.paths import KINDS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -17,7 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "as the evaluator computes it. --report DIR gets the same results.json as "
                     "'radar-repr evaluate --out', plus live.json (frames per stage).")
     p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 bags (as for radar-repr evaluate)")
-    p.add_argument("--model", default="rd", choices=("rd", "ra", "chirp", "chirp_fft", "none"),
+    p.add_argument("--model", default="rd", choices=KINDS + ("none",),
                    help="learned row: encoder + heads kind (default rd = RDVAE; none = classical row only)")
     p.add_argument("--weights-dir", default=None, metavar="DIR",
                    help="folder with <kind>_encoder/_heads.safetensors (default: the shipped weights)")

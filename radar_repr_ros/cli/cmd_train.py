@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 
 from radar_repr_ros.cli.main import UserError
+from radar_repr_ros.models.paths import KINDS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -13,7 +14,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "reconstruction constraint, Adam lr 1e-4. The DSP runs once per bag into a memory-mapped "
                     "cache. Writes <kind>_encoder.safetensors, <kind>_vae.safetensors, metrics.csv/json, "
                     "curves.png and checkpoint.pt to --out. Runs unchanged under torchrun (DDP).")
-    p.add_argument("kind", choices=("rd", "ra", "chirp", "chirp_fft"), help="model kind")
+    p.add_argument("kind", choices=KINDS, help="model kind")
     p.add_argument("bags", nargs="+", metavar="BAG", help="training bags (the paper: aisles, scenario 1)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--epochs", type=int, default=100, help="maximum epochs (default 100)")

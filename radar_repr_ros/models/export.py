@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from radar_repr_ros.models.networks import shapes_for
+from radar_repr_ros.models.paths import KINDS
 
 
 def export_onnx(encoder, out_path: str | os.PathLike, opset: int = 17) -> Path:
@@ -32,7 +33,7 @@ def export_onnx(encoder, out_path: str | os.PathLike, opset: int = 17) -> Path:
     return out
 
 
-def bench_encoders(kinds=("rd", "ra", "chirp", "chirp_fft"), weights_dir=None, repeats: int = 50,
+def bench_encoders(kinds=KINDS, weights_dir=None, repeats: int = 50,
                    threads: int = 1) -> list[dict]:
     """Median ms per frame at batch 1 on ``threads`` threads: network alone and with preprocessing."""
     from radar_repr_ros.config import RadarConfig

@@ -14,6 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.models.paths import ROWS  # torch-free
 from radar_repr_ros.tasks.baselines import DEFAULT_MIN_RANGE_M, TARGET_MAX_RANGE_M, classical_baselines
 from radar_repr_ros.tasks.ground_truth import TASKS
 
@@ -22,7 +23,7 @@ __all__ = ["TASKS", "INPUTS", "FrameBatch", "Estimator", "ClassicalEstimator", "
 #: Inputs an estimator may need; ``FrameBatch`` fields of the same names.
 INPUTS = frozenset({"cubes", "rd", "ra"})
 #: Row names of the learned models, keyed by model kind (``radar_repr_ros.models``).
-LEARNED_ROWS = {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE", "chirp_fft": "CVAE+FFT"}
+LEARNED_ROWS = ROWS
 #: Table II row order.
 ROW_NAMES = ("radar",) + tuple(LEARNED_ROWS.values())
 
