@@ -111,14 +111,19 @@ class InProcessGraph:
         start = last = time.monotonic()
         while not self.evaluator.finished and time.monotonic() - start < timeout_s:
             self.executor.spin_once(timeout_sec=0.05)
-            dead = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
-            if dead:
-                raise GraphError(f"node {dead[0]} exited early with status {self.procs[dead[0]].returncode}"
-                                 f" (log: {self.log_dir / (dead[0] + '.log')})")
+            self._check_processes("early", clean_exit_ok=True)
             if on_tick is not None and time.monotonic() - last >= tick_s:
                 last = time.monotonic()
                 on_tick()
         return self.evaluator.finished
+
+    def _check_processes(self, when: str, clean_exit_ok: bool) -> None:
+        """GraphError naming the first node process that has exited (status 0 too, unless ok)."""
+        for name, proc in self.procs.items():
+            code = proc.poll()
+            if code is not None and not (clean_exit_ok and code == 0):
+                raise GraphError(f"node {name} exited {when} with status {code}"
+                                 f" (log: {self.log_dir / (name + '.log')})")
 
     def close(self) -> None:
         import rclpy
@@ -197,10 +202,7 @@ class ProcessGraph(InProcessGraph):
             missing = {t: n for t, n in expected.items() if node.count_subscribers(t) < n}
             if not missing:
                 return
-            dead = [n for n, p in self.procs.items() if p.poll() is not None]
-            if dead:
-                raise GraphError(f"node {dead[0]} exited at start with status {self.procs[dead[0]].returncode}"
-                                 f" (log: {self.log_dir / (dead[0] + '.log')})")
+            self._check_processes("at start", clean_exit_ok=False)
             if time.monotonic() > deadline:
                 raise GraphError(f"the node processes did not subscribe within {timeout_s:.0f} s: "
                                  + ", ".join(f"{t} ({node.count_subscribers(t)} of {n})" for t, n in missing.items()))
