@@ -81,6 +81,25 @@ def test_bad_options():
         RadarDSP(CFG).maps(np.zeros((3, 8, 256), np.complex64))
 
 
+def _capon_exact(cube):
+    """Capon power of one cube with every step in float64/complex128 (the defaults: Hann range
+    window, forward-backward, loading 1e-2), written out here independently of the package."""
+    c, v, s = CFG.cube_shape
+    n = np.arange(s)
+    w = (1.0 - np.cos(2 * np.pi * n / s)) / s  # periodic Hann, unit sum
+    y = np.fft.fft(cube.astype(np.complex128) * w, axis=-1)  # (C, V, S)
+    snaps = y.transpose(2, 1, 0)  # (S, V, C)
+    r = snaps @ snaps.conj().swapaxes(-1, -2) / c  # (S, V, V)
+    j = np.eye(v)[::-1]
+    r = 0.5 * (r + j @ r.conj() @ j)
+    r = r + 1e-2 * np.trace(r, axis1=-2, axis2=-1).real[:, None, None] / v * np.eye(v)
+    theta = CFG.angle_bins_rad
+    spacing = CFG.element_spacing_m / CFG.wavelength_m
+    a = np.exp(-2j * np.pi * spacing * np.sin(theta)[:, None] * np.arange(v)[None, :])  # (A, V)
+    q = np.einsum("av,kvw,aw->ka", a.conj(), np.linalg.inv(r), a).real
+    return (1.0 / q).astype(np.float32)
+
+
 def test_float32_pipeline_matches_float64_and_is_batch_invariant():
     """The default (float32 Gram, buffers reused frame by frame) against the float64 maps, and a
     frame gives bit-identical maps alone or anywhere in a batch (live node == offline)."""
@@ -93,7 +112,16 @@ def test_float32_pipeline_matches_float64_and_is_batch_invariant():
     rd64, ra64 = dsp.range_doppler_azimuth_maps(batch, CFG, backend="torch")
     assert rd.dtype == ra.dtype == np.float32
     assert np.abs(rd - rd64).max() <= 2e-7 * rd64.max()
+    # every path takes its covariance from a complex64 FFT (the "float64" module path too):
+    # on the 55 dB frame that rounding alone is 9.6e-5 of the exact Capon power (measured, the
+    # same for the module path, the torch engine and the fused engine), so both are held to
+    # the exact all-float64 Capon power with 1.5e-4, and to each other
+    exact = np.stack([_capon_exact(b) for b in batch])
+    np.testing.assert_allclose(ra, exact, rtol=1.5e-4)
+    np.testing.assert_allclose(ra64, exact, rtol=1.5e-4)
     np.testing.assert_allclose(ra, ra64, rtol=1e-4)
+    quiet = [0, 1, 2, 4]  # below 40 dB of dynamic range the float32 paths are within 5e-5
+    np.testing.assert_allclose(ra[quiet], exact[quiet], rtol=5e-5)
     np.testing.assert_array_equal(np.argmax(ra, axis=-1)[ra64.max(-1) > 10 * np.median(ra64)],
                                   np.argmax(ra64, axis=-1)[ra64.max(-1) > 10 * np.median(ra64)])
     for i in (0, 3, 4):
@@ -127,7 +155,8 @@ def test_single_stage_methods_equal_maps():
     y = dsp.range_fft(batch, CFG, backend="torch")  # (N, S, V, C)
     p = fast.capon_from_range_fft(y)
     np.testing.assert_allclose(p, dsp.capon_from_range_fft(y, CFG, backend="numpy"), rtol=1e-4)
-    np.testing.assert_allclose(p, ra, rtol=1e-5)
+    # from the chirps (range FFT) here, from the Doppler spectrum (Parseval) in maps()
+    np.testing.assert_allclose(p, ra, rtol=1e-4)
     exact = RadarDSP(CFG, precision="float64")
     np.testing.assert_array_equal(exact.rd(batch), dsp.range_doppler_map(batch, CFG))
     np.testing.assert_array_equal(exact.capon_from_range_fft(y),

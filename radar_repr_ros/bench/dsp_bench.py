@@ -269,11 +269,13 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
     c, nv, s = config.cube_shape
     cube_list = list(cubes)
     ours = RadarDSP(config)  # the object every entry point uses (default options)
+    prev = RadarDSP(config, engine="torch")  # the float32 torch engine (before the kernels)
     rfft_list = [dsp.range_fft(x, config, backend="numpy") for x in cube_list]  # (S, V, C)
     stages: dict[str, tuple[str, list[Impl], int]] = {}
 
     # RD map
-    rd_impls = [Impl(f"ours ({ours.backend}, RadarDSP.rd)", ours.rd, cube_list, ours=True)]
+    rd_impls = [Impl(f"ours ({ours.engine}, RadarDSP.rd)", ours.rd, cube_list, ours=True),
+                Impl("ours, torch engine", prev.rd, cube_list)]
     w_r = np.hanning(s).astype(np.float32)
     w_d = np.hanning(c).astype(np.float32)
     w2 = (w_d[:, None, None] * w_r[None, None, :]).astype(np.float32)
@@ -311,9 +313,11 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
     stages["rd"] = ("RD map", rd_impls, 1)
 
     # Capon from the range FFT, RA from the cube
-    capon_impls = [Impl("ours (RadarDSP.capon_from_range_fft)", ours.capon_from_range_fft,
-                        rfft_list, ours=True)]
-    ra_impls = [Impl("ours (RadarDSP.ra)", ours.ra, cube_list, ours=True)]
+    capon_impls = [Impl(f"ours ({ours.engine}, capon_from_range_fft)",
+                        ours.capon_from_range_fft, rfft_list, ours=True),
+                   Impl("ours, torch engine", prev.capon_from_range_fft, rfft_list)]
+    ra_impls = [Impl(f"ours ({ours.engine}, RadarDSP.ra)", ours.ra, cube_list, ours=True),
+                Impl("ours, torch engine", prev.ra, cube_list)]
     if mm is not None:
         from mmwave.dsp import angle_estimation as ae
         from mmwave.dsp.range_processing import range_processing
@@ -339,8 +343,8 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
     # RD + RA (shared range FFT)
     exact = RadarDSP(config, precision="float64")
     on_numpy = RadarDSP(config, backend="numpy")
-    both = [Impl(f"ours (RadarDSP.maps, {ours.backend} float32)", ours.maps, cube_list,
-                 ours=True),
+    both = [Impl(f"ours ({ours.engine}, RadarDSP.maps)", ours.maps, cube_list, ours=True),
+            Impl("ours, torch engine", prev.maps, cube_list),
             Impl("ours, float64 (module function)", exact.maps, cube_list),
             Impl("ours, numpy backend", on_numpy.maps, cube_list),
             Impl("ours, separate RD and RA calls", lambda x: (ours.rd(x), ours.ra(x)), cube_list)]
@@ -356,6 +360,17 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
     cfar = [Impl("ours (ca_cfar_2d)",
                  lambda p: dsp.ca_cfar_2d(p, guard=guard, train=train, pfa=pfa), power_maps,
                  ours=True)]
+    from radar_repr_ros.dsp import cfar as cfar_mod
+    if cfar_mod._ca_kernel() is not None:
+        def ca_numpy(p):  # the numpy sliding sums of ca_cfar_2d (its path without numba)
+            q = p[None]
+            cfar_mod._check_power_values(q)
+            counts, alpha = cfar_mod._ca_counts_alpha(s, c, guard, train, pfa, 1.0)
+            noise = cfar_mod._ca_ring_sums(q, guard, train)
+            noise *= (1.0 / counts).astype(np.float32)[None, :, None]
+            thr = noise * alpha.astype(np.float32)[None, :, None]
+            return q > thr, thr, noise
+        cfar.append(Impl("ours, numpy path (no numba)", ca_numpy, power_maps))
     try:
         from pyapril.caCfar import CA_CFAR
         # win_param = [est. window width, height, guard width, height] (half sizes)

@@ -25,7 +25,7 @@ from functools import lru_cache
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
-from radar_repr_ros.dsp.validation import validate_config, validate_cube, validate_map
+from radar_repr_ros.dsp.validation import check_finite, validate_config, validate_cube, validate_map
 
 __all__ = ["ca_cfar_alpha", "os_cfar_alpha", "ca_cfar_2d", "os_cfar_2d", "CfarResult",
            "DETECTION_DTYPE", "POINTCLOUD_DTYPE", "detections_from_mask", "detect",
@@ -247,6 +247,31 @@ def _ca_ring_sums(p: np.ndarray, guard: tuple[int, int], train: tuple[int, int])
     return ring
 
 
+def _ca_kernel():
+    """The compiled CA-CFAR kernel (:func:`radar_repr_ros.dsp._kernels.ca_cfar_kernel`), or
+    None without numba (then the numpy sliding sums below give the same numbers to float32
+    rounding: both add only non-negative terms)."""
+    from radar_repr_ros.dsp._fused import numba_available
+    if not numba_available():
+        return None
+    from radar_repr_ros.dsp._kernels import ca_cfar_kernel
+    return ca_cfar_kernel
+
+
+def _ca_row_factors(counts: np.ndarray, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    key = (counts.ctypes.data, alpha.ctypes.data)  # the lru-cached arrays of _ca_counts_alpha
+    hit = _ROW_FACTORS.get(key)
+    if hit is None or hit[0] is not counts or hit[1] is not alpha:
+        hit = (counts, alpha, (1.0 / counts).astype(np.float32), alpha.astype(np.float32))
+        if len(_ROW_FACTORS) > 64:
+            _ROW_FACTORS.clear()
+        _ROW_FACTORS[key] = hit
+    return hit[2], hit[3]
+
+
+_ROW_FACTORS: dict = {}
+
+
 def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
                train: tuple[int, int] = (4, 4), pfa: float = 1e-4,
                num_looks: float = 1.0) -> CfarResult:
@@ -267,16 +292,29 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
     cell, no cancellation).
     """
     g, t = _check_window(guard, train)
-    p, batched = _as_power(power)
+    kernel = _ca_kernel()
+    # the compiled kernel checks the values in its own (single) pass over the map
+    p, batched = _as_power(power, check_values=kernel is None)
     n, rows, cols = p.shape
     o0, o1 = g[0] + t[0], g[1] + t[1]
     if 2 * o1 + 1 > cols:
         raise ValueError(f"CFAR Doppler window {2 * o1 + 1} is wider than the map ({cols})")
     counts, alpha = _ca_counts_alpha(rows, cols, g, t, float(pfa), float(num_looks))
-    noise = _ca_ring_sums(p, g, t)
-    noise *= (1.0 / counts).astype(np.float32)[None, :, None]
-    thr = noise * alpha.astype(np.float32)[None, :, None]
-    mask = p > thr
+    if kernel is not None:  # compiled: one pass per map, the ring of row sums in L1
+        inv_counts, alpha32 = _ca_row_factors(counts, alpha)
+        noise = np.empty_like(p)
+        thr = np.empty_like(p)
+        mask = np.empty(p.shape, dtype=bool)
+        for i in range(n):
+            total, low = kernel(p[i], g[0], g[1], t[0], t[1], inv_counts, alpha32, thr[i],
+                                noise[i], mask[i])
+            if not (np.isfinite(total) and low >= 0):
+                _check_power_values(p)  # raises the precise message
+    else:
+        noise = _ca_ring_sums(p, g, t)
+        noise *= (1.0 / counts).astype(np.float32)[None, :, None]
+        thr = noise * alpha.astype(np.float32)[None, :, None]
+        mask = p > thr
     res = CfarResult(mask, thr, noise)
     return res if batched else CfarResult(*(a[0] for a in res))
 
@@ -314,15 +352,22 @@ def os_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
     return res if batched else CfarResult(*(a[0] for a in res))
 
 
-def _as_power(power: np.ndarray) -> tuple[np.ndarray, bool]:
+def _as_power(power: np.ndarray, check_values: bool = True) -> tuple[np.ndarray, bool]:
     if not isinstance(power, np.ndarray) or power.ndim not in (2, 3):
         shape = getattr(power, "shape", None)
         raise ValueError(f"power map must be a (rows, cols) or (N, rows, cols) ndarray, got "
                          f"{type(power).__name__} with shape {shape}")
-    p, batched = validate_map(power, power.shape[-2:], "power map")
+    p, batched = validate_map(power, power.shape[-2:], "power map", check_values=False)
+    if check_values:
+        _check_power_values(p)
+    return p, batched
+
+
+def _check_power_values(p: np.ndarray) -> None:
+    """NaN/Inf, then negative values: one clear ValueError each."""
+    check_finite(p, "power map")
     if np.any(p < 0):
         raise ValueError("power map must be non-negative (square the amplitude map first)")
-    return p, batched
 
 
 def detections_from_mask(mask: np.ndarray, power: np.ndarray, noise: np.ndarray,

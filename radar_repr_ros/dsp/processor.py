@@ -47,12 +47,14 @@ from radar_repr_ros.dsp.capon import DEFAULT_LOADING, _check_loading
 from radar_repr_ros.dsp.range_doppler import DEFAULT_WINDOW
 from radar_repr_ros.dsp.validation import ensure_finite_output, validate_config, validate_cube
 
-__all__ = ["RadarDSP", "CAPON_OPTIONS", "PRECISIONS"]
+__all__ = ["RadarDSP", "CAPON_OPTIONS", "PRECISIONS", "ENGINES"]
 
 #: Capon options accepted by :class:`RadarDSP` (those of ``range_azimuth_map``), with defaults.
 CAPON_OPTIONS = {"forward_backward": True, "diagonal_loading": DEFAULT_LOADING,
                  "doppler_compensation": False, "clutter_removal": False}
 PRECISIONS = ("float32", "float64")
+#: float32 engines of the torch backend: "auto" = "fused" where it applies, else "torch"
+ENGINES = ("auto", "fused", "torch")
 
 
 class RadarDSP:
@@ -78,7 +80,7 @@ class RadarDSP:
                  range_window: str | None = DEFAULT_WINDOW,
                  doppler_window: str | None = DEFAULT_WINDOW, precision: str = "float32",
                  threads: int | None = 1, tune_allocator: bool = True,
-                 **capon_options: Any) -> None:
+                 engine: str = "auto", **capon_options: Any) -> None:
         from radar_repr_ros.dsp.range_doppler import _doppler_weights_for, window
         self.config = validate_config(config)
         unknown = set(capon_options) - set(CAPON_OPTIONS)
@@ -91,6 +93,8 @@ class RadarDSP:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
         if threads is not None and (not isinstance(threads, (int, np.integer)) or threads < 1):
             raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         self.capon_options = opts
         self.backend = resolve_backend(backend)
         self.range_window = range_window
@@ -98,6 +102,7 @@ class RadarDSP:
         self.precision = precision
         self.threads = None if threads is None else int(threads)
         self.tune_allocator = bool(tune_allocator)
+        self.engine_request = engine
         # window() validates the names now rather than on the first frame
         self._w_range = window(range_window, self.config.num_samples)
         self._w_doppler = _doppler_weights_for(doppler_window, self.config)[0]
@@ -106,6 +111,7 @@ class RadarDSP:
             tune_malloc()
         self._pipeline = None
         self._worker = None
+        self.engine = self._resolve_engine()
 
     # -- construction helpers ------------------------------------------------------------------
     def _settings(self) -> dict[str, Any]:
@@ -113,19 +119,39 @@ class RadarDSP:
         return dict(backend=self.backend, range_window=self.range_window,
                     doppler_window=self.doppler_window, precision=self.precision,
                     threads=self.threads, tune_allocator=self.tune_allocator,
-                    **self.capon_options)
+                    engine=self.engine_request, **self.capon_options)
 
     def __repr__(self) -> str:
         return (f"RadarDSP(backend={self.backend!r}, precision={self.precision!r}, "
+                f"engine={self.engine!r}, "
                 f"threads={self.threads!r}, range_window={self.range_window!r}, "
                 f"doppler_window={self.doppler_window!r}, {self.capon_options})")
 
+    def _resolve_engine(self) -> str:
+        """``"fused"`` (numba kernels + one MKL 2-D FFT, :mod:`radar_repr_ros.dsp._fused`),
+        ``"torch"`` (the float32 torch pipeline, :mod:`radar_repr_ros.dsp._pipeline`) or
+        ``"reference"`` (the module functions: float64, numpy backend, other Capon options)."""
+        from radar_repr_ros.dsp._fused import fused_applies
+        from radar_repr_ros.dsp._pipeline import fast_path_applies
+        if self.precision != "float32" or self.backend != "torch":
+            if self.engine_request == "fused":
+                raise ValueError("engine='fused' needs precision='float32' and the torch backend")
+            return "reference"
+        fused = fused_applies(self.config, self.capon_options, self.range_window,
+                              self.doppler_window)
+        if self.engine_request == "fused" and not fused:
+            raise ValueError("engine='fused' does not apply here: it needs numba, a Hann or "
+                             "rectangular Doppler window and the float32 Capon options "
+                             "(forward-backward, loading >= 1e-3, no Doppler compensation "
+                             "or clutter removal)")
+        if fused and self.engine_request in ("auto", "fused"):
+            return "fused"
+        return "torch" if fast_path_applies(self.config, self.capon_options) else "reference"
+
     @property
     def uses_fast_path(self) -> bool:
-        """True when :meth:`maps` runs the float32 buffer-owning pipeline."""
-        from radar_repr_ros.dsp._pipeline import fast_path_applies
-        return (self.precision == "float32" and self.backend == "torch"
-                and fast_path_applies(self.config, self.capon_options))
+        """True when :meth:`maps` runs one of the float32 buffer-owning engines."""
+        return self.engine != "reference"
 
     def _threads(self):
         return _ThreadPin(self.threads, self.backend == "torch")
@@ -161,15 +187,22 @@ class RadarDSP:
 
     def _fast(self):
         if self._pipeline is None:
-            from radar_repr_ros.dsp._pipeline import TorchMapsPipeline
-            self._pipeline = TorchMapsPipeline(self.config, self._w_range, self._w_doppler,
-                                               self.capon_options["diagonal_loading"])
+            if self.engine == "fused":
+                from radar_repr_ros.dsp._fused import FusedMapsPipeline
+                self._pipeline = FusedMapsPipeline(self.config, self._w_range,
+                                                   self.doppler_window,
+                                                   self.capon_options["diagonal_loading"])
+            else:
+                from radar_repr_ros.dsp._pipeline import TorchMapsPipeline
+                self._pipeline = TorchMapsPipeline(self.config, self._w_range,
+                                                   self._w_doppler,
+                                                   self.capon_options["diagonal_loading"])
         return self._pipeline
 
     def rd(self, cubes: np.ndarray) -> np.ndarray:
-        """RD map alone, float32 ``(S, C)`` or ``(N, S, C)``: the ``rd`` of :meth:`maps` to
-        float32 rounding (<= 2e-7 of the peak; float32 fast path: one 2-D FFT, no covariance
-        layout)."""
+        """RD map alone, float32 ``(S, C)`` or ``(N, S, C)``: exactly the ``rd`` of :meth:`maps`
+        with the fused engine; to float32 rounding (<= 2e-7 of the peak) with the torch engine
+        (one 2-D FFT, no covariance layout)."""
         with self._threads():
             if self.backend != "torch" or self.precision != "float32":
                 from radar_repr_ros.dsp.range_doppler import range_doppler_map

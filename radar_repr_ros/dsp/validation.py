@@ -98,8 +98,12 @@ def ensure_finite_output(output: np.ndarray, cube: np.ndarray, name: str = "cube
 
 
 def validate_map(array: Any, expected_shape: tuple[int, int], name: str,
-                 allow_batch: bool = True) -> tuple[np.ndarray, bool]:
+                 allow_batch: bool = True, *, check_values: bool = True
+                 ) -> tuple[np.ndarray, bool]:
     """Validate a real 2-D map (or a batch of maps) of shape ``expected_shape``.
+
+    ``check_values=False`` skips the NaN/Inf scan (for a caller that checks the values in its
+    own pass over the map and calls :func:`check_finite` when they are not finite).
 
     Returns ``(maps3, batched)`` with ``maps3`` float32 ``(N, rows, cols)``.
     """
@@ -116,7 +120,8 @@ def validate_map(array: Any, expected_shape: tuple[int, int], name: str,
     if batched and array.shape[0] == 0:
         raise ValueError(f"{name} batch is empty (N = 0)")
     array = np.asarray(array, dtype=np.float32)
-    check_finite(array, name)
+    if check_values:
+        check_finite(array, name)
     return (array if batched else array[None]), batched
 
 

@@ -1,0 +1,183 @@
+"""Fused RD + Capon RA path of :class:`radar_repr_ros.dsp.RadarDSP`: one MKL 2-D FFT and one
+compiled pass per frame (:mod:`radar_repr_ros.dsp._kernels`, numba).
+
+Per frame ``(C, V, S)``:
+
+1. the range window on the samples (one compiled pass into an owned buffer) and one MKL 2-D
+   FFT (torch) over samples and chirps; MKL returns the spectrum as ``(V, C, S)`` (range rows
+   contiguous);
+2. ``fused_rd_gram``, one pass over that spectrum, every inner loop along the range bins:
+
+   * RD: the Doppler window applied *in the frequency domain* as a 3-tap circular stencil,
+     exact for the periodic Hann ``(1 - cos(2 pi c / C)) / C`` (``X[d] - (X[d-1] + X[d+1]) /
+     2``, times 1/C) and trivially for no window; |.|, the sum over antennas, the fftshift as
+     an index shift;
+   * Capon: the covariance from the range-windowed, *Doppler-un-windowed* spectrum, by
+     Parseval ``sum_d Z_d Z_d^H = C sum_c y_c y_c^H`` (the covariance of the chirps, exactly in
+     exact arithmetic), forward-backward averaged through the unitary transform as the real
+     8 x 8 Gram, float32 accumulation;
+
+3. ``capon_inverse``: loading, Cholesky and the packed inverse in float64, vectorised over the
+   range bins; the quadratic form of all 128 angles is one float64 GEMM with the packed
+   steering outer products.
+
+Which configurations: those of the float32 torch pipeline (FB on an even array, no Doppler
+compensation or clutter removal, loading >= ``FLOAT32_MIN_LOADING``) with a Hann or no
+Doppler window (any range window) and numba importable; otherwise :class:`RadarDSP` uses :mod:`radar_repr_ros.dsp._pipeline`.
+Numbers: RD to float32 rounding of the float64 maps (<= 2e-7 of the peak); Capon within 1e-4
+of the exact (all-float64) Capon power, measured 2.5e-5 on the test scenes and 7e-5 next to a
+55 dB target, where the "float64" module path, whose range FFT is complex64, is off by 9e-5;
+a frame gives the same bytes alone or inside a batch.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from radar_repr_ros.config.radar_config import RadarConfig
+
+__all__ = ["FusedMapsPipeline", "fused_applies", "numba_available", "WINDOW_STENCILS"]
+
+#: windows whose spectrum is the 3-tap circular stencil ``X[k] + w1 (X[k-1] + X[k+1])``
+#: (times 1/N; the package's windows are periodic with unit sum): window key -> w1.
+WINDOW_STENCILS = {"hann": -0.5, "hanning": -0.5, "rect": 0.0, "rectangular": 0.0,
+                   "none": 0.0, "boxcar": 0.0}
+
+_numba_ok: bool | None = None
+
+
+def numba_available() -> bool:
+    """True when the compiled kernels import (numba installed and working)."""
+    global _numba_ok
+    if _numba_ok is None:
+        try:
+            from radar_repr_ros.dsp import _kernels  # noqa: F401
+            _numba_ok = True
+        except Exception:  # ImportError, or an llvmlite that does not load
+            _numba_ok = False
+    return _numba_ok
+
+
+def fused_applies(config: RadarConfig, options: dict, range_window: str | None,
+                  doppler_window: str | None) -> bool:
+    """True when :class:`FusedMapsPipeline` computes these maps (see the module docstring)."""
+    from radar_repr_ros.dsp._pipeline import fast_path_applies
+    from radar_repr_ros.dsp.range_doppler import _window_key
+    return (fast_path_applies(config, options) and config.num_chirps % 2 == 0
+            and config.num_chirps >= 4 and _window_key(doppler_window) in WINDOW_STENCILS
+            and numba_available())
+
+
+class FusedMapsPipeline:
+    """RD (float32 ``(N, S, C)``) and Capon RA (float32 ``(N, S, A)``) of complex64 cubes
+    ``(N, C, V, S)``, frame by frame, every buffer owned and reused.  Not thread-safe: one
+    pipeline per thread (a :class:`RadarDSP` holds one)."""
+
+    def __init__(self, config: RadarConfig, w_range: np.ndarray, doppler_window: str | None,
+                 diagonal_loading: float) -> None:
+        from radar_repr_ros.dsp import _kernels
+        from radar_repr_ros.dsp import _torch_backend as tb
+        from radar_repr_ros.dsp.capon import _qf_weights_real
+        from radar_repr_ros.dsp.range_doppler import _window_key
+        self.k = _kernels
+        self.torch = tb._torch()
+        self.config = config
+        c, v, s = config.cube_shape
+        self.shape = (c, v, s)
+        self.loading = float(diagonal_loading)
+        self.w_range = np.ascontiguousarray(w_range, dtype=np.float32)  # unit sum
+        self.w_doppler = np.float32(WINDOW_STENCILS[_window_key(doppler_window)])
+        # the Doppler window's 1/C (its stencil is un-normalised) and the mean over antennas
+        self.rd_scale = 1.0 / (c * v)
+        # R = G_time * 0.5 / C and G_freq = C * G_time (Parseval)
+        self.gram_scale = 0.5 / (c * c)
+        npair = v * (v + 1) // 2
+        self.gram = np.empty((npair, s), dtype=np.float64)  # packed, one bin per column
+        self.packed = np.empty((npair, s), dtype=np.float64)
+        self.status = np.empty(s, dtype=np.int8)
+        self.rd_row = np.empty((s, c), dtype=np.float32)
+        self.u = np.empty((4, v, 2 * s), dtype=np.float32)
+        self.acc = np.empty((npair, 2 * s), dtype=np.float64)
+        self.rdt = np.empty((c, s), dtype=np.float32)
+        iu, ju = np.triu_indices(v)
+        self.pair_a = iu.astype(np.int64)
+        self.pair_b = ju.astype(np.int64)
+        self.windowed_t = self.torch.empty((c, v, s), dtype=self.torch.complex64)
+        self.windowed = self.windowed_t.numpy()
+        a = config.num_angle_bins
+        self.num_angles = a
+        self.denom = np.empty((s, a), dtype=np.float64)
+        w = np.asarray(_qf_weights_real(config)).reshape(v, v, a)
+        # q(theta) = sum_{i <= j} (2 - [i == j]) R^-1_ij b_i b_j: (P, A), used as packed^T @ w
+        self.w_packed = np.ascontiguousarray(w[iu, ju] * np.where(iu != ju, 2.0, 1.0)[:, None])
+
+    # -- one frame ---------------------------------------------------------------------------
+    def _spectrum(self, xi: np.ndarray) -> np.ndarray:
+        """Range-windowed 2-D spectrum of one cube (C, V, S) as the float32 view (V, C, 2 S) of
+        MKL's (V, C, S) output."""
+        self.k.window_samples(xi, self.w_range, self.windowed)
+        z = self.torch.fft.fft2(self.windowed_t, dim=(0, 2))
+        zv = z.permute(1, 0, 2)  # MKL writes (V, C, S)
+        if not zv.is_contiguous():  # pragma: no cover - other MKL/torch layouts
+            zv = zv.contiguous()
+        return zv.numpy().view(np.float32)
+
+    def _maps_frame(self, xi: np.ndarray, rd_out: np.ndarray, do_rd: bool, do_gram: bool
+                    ) -> None:
+        c = self.shape[0]
+        self.k.fused_rd_gram(self._spectrum(xi), self.w_doppler, c // 2, self.rd_scale, rd_out,
+                             self.gram, do_rd, do_gram, self.u, self.acc, self.rdt,
+                             self.pair_a, self.pair_b)
+
+    def _power(self, gram: np.ndarray, scale: float, out: np.ndarray) -> None:
+        """Capon power into ``out`` (B, A) float32 from packed raw Grams ``gram`` (P, B)
+        (overwritten)."""
+        k = self.k
+        b = gram.shape[1]
+        packed, status, denom = self.packed[:, :b], self.status[:b], self.denom[:b]
+        k.capon_inverse(gram, self.shape[1], scale, self.loading, packed, status)
+        flagged = bool(status.max() > k.STATUS_OK)
+        if flagged:  # same errors as capon._capon_power
+            if np.any(status == k.STATUS_NONFINITE):
+                raise ValueError("cube contains NaN/Inf values (non-finite covariance)")
+            if np.any(status == k.STATUS_SINGULAR):
+                raise ValueError("covariance is singular (noise-free data?): use "
+                                 "diagonal_loading > 0")
+        np.matmul(packed.T, self.w_packed, out=denom)  # (B, P) @ (P, A): one dgemm
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            np.reciprocal(denom, out=out, casting="same_kind")  # float64 1/x, rounded once
+        if flagged:  # all-zero range bins (identity written): P = 0, as the reference
+            out[status == k.STATUS_EMPTY] = 0.0
+
+    def compute(self, x: np.ndarray, rd_out: np.ndarray | None, capon: bool) -> np.ndarray | None:
+        """``x`` complex64 ``(N, C, V, S)`` (validated).  Writes the RD maps into ``rd_out``
+        ``(N, S, C)`` float32 (skipped when None) and returns the Capon power ``(N, S, A)``
+        float32 when ``capon``."""
+        n = x.shape[0]
+        c, v, s = self.shape
+        ra = np.empty((n, s, self.num_angles), dtype=np.float32) if capon else None
+        do_rd = rd_out is not None
+        with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf: reported by the caller
+            for i in range(n):
+                self._maps_frame(x[i], rd_out[i] if do_rd else self.rd_row, do_rd, capon)
+                if capon:
+                    self._power(self.gram, self.gram_scale, ra[i])
+        return ra
+
+    def run(self, x: np.ndarray, rd_out: np.ndarray | None) -> np.ndarray:
+        return self.compute(x, rd_out, capon=True)
+
+    def capon_from_range_fft(self, y: np.ndarray) -> np.ndarray:
+        """Capon power from a range FFT ``(..., K, V, C)`` complex64 (the public layout of
+        ``range_fft``) -> float32 ``(..., K, A)``, in blocks of S bins."""
+        c, v, s = self.shape
+        lead = y.shape[:-2]
+        yb = np.ascontiguousarray(y.reshape(-1, v, c), dtype=np.complex64)
+        b = yb.shape[0]
+        out = np.empty((b, self.num_angles), dtype=np.float32)
+        with np.errstate(invalid="ignore", over="ignore"):
+            for j in range(0, b, s):
+                blk = yb[j:j + s]
+                g = self.gram[:, :blk.shape[0]]
+                self.k.gram_from_kvc(blk, g)
+                self._power(g, 0.5 / c, out[j:j + s])
+        return out.reshape(*lead, self.num_angles)

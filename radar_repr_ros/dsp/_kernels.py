@@ -1,0 +1,504 @@
+"""Compiled (numba) kernels of the fused DSP path, :mod:`radar_repr_ros.dsp._fused`.
+
+Why compiled: after the FFTs (MKL, through torch) the rest of RD + Capon is a handful of
+small per-range-bin operations (windows, |.|, the sum over antennas, a 8 x 8 Gram, a 8 x 8
+inverse).  As numpy/torch calls each is one pass over the frame plus ~5-10 us of call
+overhead, and together they cost 4-10x the FFTs.  Here each range bin's data is brought into
+the L1 cache once and everything is computed from it.
+
+Conventions (shapes per frame, float32 unless stated):
+
+* spectrum: complex64 ``(V, C, S)`` = (virtual antenna, Doppler bin, range bin), MKL's
+  output layout of the 2-D FFT of the range-windowed cube, passed as its interleaved float32
+  view; by Parseval
+  ``sum_d Z_d Z_d^H = C sum_c y_c y_c^H`` exactly, so the Capon covariance is taken after the
+  Doppler FFT, from the un-windowed Doppler bins;
+* the Doppler window of the RD map applied in the frequency domain as a 3-tap circular
+  stencil ``X[d] + wd * (X[d-1] + X[d+1])``: exact for the periodic Hann
+  ``(1 - cos(2 pi n / N)) / N`` (``wd = -0.5``, times 1/N) and no window (``wd = 0``).  Not
+  the range window: in float32 the stencil cancels the rectangular window's -13 dB sidelobes
+  of a strong target in every far bin, which the Capon covariance of a weak bin would pick up
+  (3.8e-4 relative error next to a 55 dB target, against 7e-5 with the window applied to
+  the samples); the RD map is held to its peak, where that cancellation is harmless;
+* Gram: the real ``V x V`` matrix ``G = Re(Z_t Z_t^H)`` of the snapshots transformed by the
+  unitary centro-symmetric matrix (rows ``U_a = y_a + y_{V-1-a}``, ``j E_a`` with
+  ``E_a = y_{V-1-a} - y_a``; the forward-backward averaged covariance is ``G * 0.5 / C``),
+  accumulated in float32 over the snapshots and returned in float64, packed (upper triangle,
+  row-major) with one bin per column.
+
+numba specifics that matter for speed: an index such as ``x[m - 2]`` makes numba emit a
+negative-index check that stops SIMD (6x slower): shifted slices are used instead; LLVM
+vectorises the *inner* loop, so reductions that should stay in registers (the Gram of one
+bin) loop over the contiguous axis innermost.
+
+``fastmath`` is limited to re-association and FMA contraction (no finite-math assumption: a
+NaN/Inf in the input stays NaN/Inf in the output and is reported by the caller).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = ["fused_rd_gram", "gram_from_kvc", "capon_inverse", "ca_cfar_kernel",
+           "STATUS_OK", "STATUS_EMPTY", "STATUS_NONFINITE", "STATUS_SINGULAR"]
+
+_FM = {"reassoc", "contract", "nsz"}
+_jit = nb.njit(cache=True, nogil=True, fastmath=_FM, error_model="numpy", boundscheck=False)
+
+#: per-bin status of :func:`capon_inverse`
+STATUS_OK, STATUS_EMPTY, STATUS_NONFINITE, STATUS_SINGULAR = 0, 1, 2, 3
+
+@_jit
+def _transform_rows(rows, tr, ti):
+    """Unitary centro-symmetric transform of one bin's complex rows ``rows`` (V, A0) into the
+    de-interleaved ``tr, ti`` (V, A0) float32: rows ``a < V/2`` are ``U_a = y_a + y_{V-1-a}``,
+    rows ``V/2 + a`` are ``E_a = y_{V-1-a} - y_a`` (the transformed snapshot is ``j E_a``)."""
+    nv, na = rows.shape
+    h = nv // 2
+    for a in range(h):
+        ra = rows[a]
+        rb = rows[nv - 1 - a]
+        for c in range(na):
+            xa = ra[c]
+            xb = rb[c]
+            tr[a, c] = xa.real + xb.real
+            ti[a, c] = xa.imag + xb.imag
+            tr[h + a, c] = xb.real - xa.real
+            ti[h + a, c] = xb.imag - xa.imag
+
+
+@_jit
+def _gram_bin(rows, tr, ti, g, col):
+    """Packed Gram (upper triangle, row-major, i <= j) of one bin's complex rows ``rows``
+    (V, A0) into column ``col`` of ``g`` (V (V + 1) / 2, B) float64; ``tr, ti`` (V, A0)
+    float32 scratch.  Blocks: ``Re(U U^H)``, ``Re(E E^H)`` and the cross block
+    ``Re(U (j E)^H) = Im(U E^H)``."""
+    nv, na = rows.shape
+    _transform_rows(rows, tr, ti)
+    if nv == 8:
+        _gram8(tr, ti, g, col)
+        return
+    h = nv // 2
+    p = 0
+    for a in range(nv):
+        for b in range(a, nv):
+            s = np.float32(0.0)
+            if a < h <= b:
+                for c in range(na):
+                    s += ti[a, c] * tr[b, c] - tr[a, c] * ti[b, c]
+            else:
+                for c in range(na):
+                    s += tr[a, c] * tr[b, c] + ti[a, c] * ti[b, c]
+            g[p, col] = s
+            p += 1
+
+
+@_jit
+def _sym4(xr, xi, base, na):
+    """The 10 entries ``Re(x_a conj(x_b))``, a <= b, of rows ``base .. base + 3`` of the
+    de-interleaved ``xr, xi``: one loop with 10 register accumulators (SIMD over c), every
+    row chunk loaded once for all of its products."""
+    r0, r1, r2, r3 = xr[base], xr[base + 1], xr[base + 2], xr[base + 3]
+    i0, i1, i2, i3 = xi[base], xi[base + 1], xi[base + 2], xi[base + 3]
+    z = np.float32(0.0)
+    s00 = s01 = s02 = s03 = s11 = s12 = s13 = s22 = s23 = s33 = z
+    for c in range(na):
+        a0, a1, a2, a3 = r0[c], r1[c], r2[c], r3[c]
+        b0, b1, b2, b3 = i0[c], i1[c], i2[c], i3[c]
+        s00 += a0 * a0 + b0 * b0
+        s01 += a0 * a1 + b0 * b1
+        s02 += a0 * a2 + b0 * b2
+        s03 += a0 * a3 + b0 * b3
+        s11 += a1 * a1 + b1 * b1
+        s12 += a1 * a2 + b1 * b2
+        s13 += a1 * a3 + b1 * b3
+        s22 += a2 * a2 + b2 * b2
+        s23 += a2 * a3 + b2 * b3
+        s33 += a3 * a3 + b3 * b3
+    return s00, s01, s02, s03, s11, s12, s13, s22, s23, s33
+
+
+@_jit
+def _cross4(tr, ti, a, na):
+    """``Im(U_a conj(E_b))`` for b = 0..3 (rows 4..7 of ``tr, ti``): 4 accumulators."""
+    ur, ui = tr[a], ti[a]
+    e0r, e1r, e2r, e3r = tr[4], tr[5], tr[6], tr[7]
+    e0i, e1i, e2i, e3i = ti[4], ti[5], ti[6], ti[7]
+    z = np.float32(0.0)
+    s0 = s1 = s2 = s3 = z
+    for c in range(na):
+        xr = ur[c]
+        xi = ui[c]
+        s0 += xi * e0r[c] - xr * e0i[c]
+        s1 += xi * e1r[c] - xr * e1i[c]
+        s2 += xi * e2r[c] - xr * e2i[c]
+        s3 += xi * e3r[c] - xr * e3i[c]
+    return s0, s1, s2, s3
+
+
+@_jit
+def _gram8(tr, ti, g, col):
+    """V = 8 (2 TX x 4 RX): the 36 packed entries from register-blocked loops."""
+    na = tr.shape[1]
+    uu = _sym4(tr, ti, 0, na)
+    ee = _sym4(tr, ti, 4, na)
+    # packed row-major upper triangle of the 8 x 8: row i holds (i, i..7)
+    # top-left 4x4 block (U U), top-right (U, jE), bottom-right (E E)
+    start = (0, 8, 15, 21, 26, 30, 33, 35)  # packed index of (i, i)
+    tri = ((0, 1, 2, 3), (1, 4, 5, 6), (2, 5, 7, 8), (3, 6, 8, 9))  # (a, b) -> index in uu
+    for a in range(4):
+        cr = _cross4(tr, ti, a, na)
+        for b in range(a, 4):
+            g[start[a] + (b - a), col] = uu[tri[a][b]]
+            g[start[4 + a] + (b - a), col] = ee[tri[a][b]]
+        for b in range(4):
+            g[start[a] + (4 + b - a), col] = cr[b]
+
+
+@_jit
+def _accumulate_pairs(u, cnt, pa, pb, acc):
+    """``acc[p] += sum_t u[t, pa[p]] * u[t, pb[p]]`` over the first ``cnt`` slots: interleaved
+    (re, im) products, so ``acc[p, 2k] + acc[p, 2k + 1]`` is the entry of bin k.
+
+    The products and the sum of 4 Doppler bins are float32 (SIMD), the running sum ``acc``
+    is float64: a float32 running sum over 128 bins, dominated by the few bins of a strong
+    target, is 4x less accurate (3.8e-4 against 9.6e-5 relative Capon error next to a 55 dB
+    target; the all-float64 result is the reference).
+    """
+    n2 = u.shape[2]
+    for p in range(pa.shape[0]):
+        ap = acc[p]
+        if cnt == 4:  # the accumulators are read and written once per 4 Doppler bins
+            a0, b0 = u[0, pa[p]], u[0, pb[p]]
+            a1, b1 = u[1, pa[p]], u[1, pb[p]]
+            a2, b2 = u[2, pa[p]], u[2, pb[p]]
+            a3, b3 = u[3, pa[p]], u[3, pb[p]]
+            for m in range(n2):
+                ap[m] += (a0[m] * b0[m] + a1[m] * b1[m]) + (a2[m] * b2[m] + a3[m] * b3[m])
+        else:
+            for t in range(cnt):
+                at, bt = u[t, pa[p]], u[t, pb[p]]
+                for m in range(n2):
+                    ap[m] += at[m] * bt[m]
+
+
+@_jit
+def fused_rd_gram(zf, wd, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, acc, rdt, pa,
+                  pb):
+    """RD map and/or packed raw Capon Grams of one frame, in one pass over its spectrum.
+
+    Args:
+        zf: float32 (V, A0, 2 S): the range-windowed, Doppler-un-windowed 2-D spectrum
+            (antenna, Doppler bin, range bin as interleaved re/im), MKL's output layout.
+        wd: Doppler-window stencil coefficient (RD only: the Capon covariance is taken from
+            the un-windowed Doppler bins).
+        shift: Doppler index shift of the RD map (fftshift: A0 // 2).
+        rd_scale: factor of the RD map (the Doppler window's 1/A0 and 1/V).
+        rd_out: float32 (S, A0), written when ``do_rd``.
+        gram_out: float64 (V (V + 1) / 2, S) packed raw Grams (no 1/C scaling), one bin per
+            column, written when ``do_gram``.
+        u: float32 (4, V, 2 S) scratch: transformed rows of 4 consecutive Doppler bins.
+        acc: float64 (P, 2 S) scratch; rdt: float32 (A0, S) scratch.
+        pa, pb: int64 (P,): the row pairs (i <= j) of the packed Gram.
+
+    Every inner loop runs along the range bins (SIMD lanes): the spectrum is read row by row
+    and never transposed.  Gram rows: ``U_a = y_a + y_{V-1-a}``, and for ``j E_a``
+    (``E_a = y_{V-1-a} - y_a``) the interleaved pair ``(Im y_a - Im y_b, Re y_b - Re y_a)``:
+    with it every entry, ``Re(U U^H)``, ``Re(E E^H)`` and ``Im(U E^H)``, is a plain sum of
+    interleaved products.
+    """
+    nv, na, n2 = zf.shape
+    ns = n2 // 2
+    h = nv // 2
+    zc = zf.view(np.complex64)
+    uc = u.view(np.complex64)
+    if do_gram:
+        acc[:, :] = 0.0
+    if do_rd:
+        rdt[:, :] = 0.0
+    cnt = 0
+    for d in range(na):
+        if do_gram:
+            for a in range(h):
+                ra = zf[a, d]
+                rb = zf[nv - 1 - a, d]
+                ua = u[cnt, a]
+                for m in range(n2):
+                    ua[m] = ra[m] + rb[m]
+                rac = zc[a, d]
+                rbc = zc[nv - 1 - a, d]
+                ue = uc[cnt, h + a]
+                for c in range(ns):
+                    xa = rac[c]
+                    xb = rbc[c]
+                    ue[c] = complex(xa.imag - xb.imag, xb.real - xa.real)
+            cnt += 1
+            if cnt == 4 or d == na - 1:
+                _accumulate_pairs(u, cnt, pa, pb, acc)
+                cnt = 0
+        if do_rd:
+            dp = d - 1 if d > 0 else na - 1
+            dn = d + 1 if d + 1 < na else 0
+            j = d + shift
+            if j >= na:
+                j -= na
+            rr = rdt[j]
+            for v in range(nv):
+                c0 = zc[v, d]
+                cp = zc[v, dp]
+                cn = zc[v, dn]
+                for c in range(ns):
+                    re = c0[c].real + wd * (cp[c].real + cn[c].real)
+                    im = c0[c].imag + wd * (cp[c].imag + cn[c].imag)
+                    rr[c] += math.sqrt(re * re + im * im)
+    if do_gram:
+        accc = acc.view(np.complex128)
+        for p in range(pa.shape[0]):
+            ap = accc[p]
+            g = gram_out[p]
+            for k in range(ns):
+                g[k] = ap[k].real + ap[k].imag
+    if do_rd:
+        sc = np.float32(rd_scale)
+        for k0 in range(0, ns, 16):  # blocked transpose (A0, S) -> (S, A0)
+            k1 = min(k0 + 16, ns)
+            for j in range(na):
+                rj = rdt[j]
+                for k in range(k0, k1):
+                    rd_out[k, j] = rj[k] * sc
+
+
+@_jit
+def window_samples(x, w, out):
+    """``out[c, v, s] = x[c, v, s] * w[s]``: the range window, complex64 (C, V, S)."""
+    nc, nv, ns = x.shape
+    for c in range(nc):
+        for v in range(nv):
+            xr = x[c, v]
+            orow = out[c, v]
+            for s in range(ns):
+                orow[s] = xr[s] * w[s]
+
+
+@_jit
+def gram_from_kvc(y, gram_out):
+    """Packed raw Grams of a range FFT in the public layout ``y`` complex64 (K, V, C) into
+    ``gram_out`` float64 (V (V + 1) / 2, K)."""
+    nk, nv, nc = y.shape
+    tr = np.empty((nv, nc), dtype=np.float32)
+    ti = np.empty((nv, nc), dtype=np.float32)
+    for k in range(nk):
+        _gram_bin(y[k], tr, ti, gram_out, k)
+
+
+@_jit
+def capon_inverse(gram, nv, scale, loading, packed_out, status):
+    """Loaded inverse of every raw Gram, vectorised over the bins (structure of arrays).
+
+    Args:
+        gram: float64 (P, B), P = V (V + 1) / 2: packed upper triangles (row-major, i <= j)
+            of B matrices, one per column (overwritten: scratch).
+        nv: V.
+        scale: factor that turns a raw Gram into the covariance R.
+        loading: ``R + loading * tr(R) / V * I`` (as ``capon._capon_power``).
+        packed_out: float64 (P, B): the packed upper triangle of each ``R^-1``.
+        status: int8 (B,): STATUS_OK; STATUS_EMPTY (trace <= 0, all-zero data: the identity
+            is inverted); STATUS_NONFINITE (NaN/Inf trace); STATUS_SINGULAR (a Cholesky pivot
+            <= 0: not positive definite).
+
+    Cholesky ``R = L L^T``, ``X = L^-1``, ``R^-1 = X^T X``; every step is a loop over the B
+    bins (SIMD), each bin's numbers follow the same operations as alone.
+    """
+    npk, nb_ = gram.shape
+    # packed index of (i, j), i <= j
+    idx = np.empty((nv, nv), dtype=np.int64)
+    q = 0
+    for i in range(nv):
+        for j in range(i, nv):
+            idx[i, j] = q
+            idx[j, i] = q
+            q += 1
+    tr = np.zeros(nb_, dtype=np.float64)
+    for i in range(nv):
+        gi = gram[idx[i, i]]
+        for b in range(nb_):
+            tr[b] += gi[b]
+    for b in range(nb_):
+        t = tr[b] * scale
+        if not math.isfinite(t):
+            status[b] = STATUS_NONFINITE
+        elif not t > 0.0:
+            status[b] = STATUS_EMPTY
+        else:
+            status[b] = STATUS_OK
+        tr[b] = t
+    # R (scaled, loaded; the identity for empty and non-finite bins) into L's storage
+    ell = np.empty((nv, nv, nb_), dtype=np.float64)
+    for i in range(nv):
+        for j in range(i + 1):
+            gij = gram[idx[i, j]]
+            lij = ell[i, j]
+            for b in range(nb_):
+                lij[b] = gij[b] * scale
+        lii = ell[i, i]
+        for b in range(nb_):
+            lii[b] += loading * tr[b] / nv
+    for b in range(nb_):
+        if status[b] != STATUS_OK:
+            for i in range(nv):
+                for j in range(i + 1):
+                    ell[i, j, b] = 1.0 if i == j else 0.0
+    # Cholesky, column by column
+    inv_d = np.empty((nv, nb_), dtype=np.float64)
+    bad = np.zeros(nb_, dtype=np.bool_)
+    for j in range(nv):
+        ljj = ell[j, j]
+        for p in range(j):
+            ljp = ell[j, p]
+            for b in range(nb_):
+                ljj[b] -= ljp[b] * ljp[b]
+        idj = inv_d[j]
+        for b in range(nb_):
+            d = ljj[b]
+            ok = d > 0.0
+            bad[b] |= not ok
+            d = math.sqrt(d) if ok else 1.0
+            ljj[b] = d
+            idj[b] = 1.0 / d
+        for i in range(j + 1, nv):
+            lij = ell[i, j]
+            for p in range(j):
+                lip = ell[i, p]
+                ljp = ell[j, p]
+                for b in range(nb_):
+                    lij[b] -= lip[b] * ljp[b]
+            for b in range(nb_):
+                lij[b] *= idj[b]
+    # X = L^-1 (lower), column by column: X[j, j] = 1 / L[j, j],
+    # X[i, j] = -(sum_{p=j}^{i-1} L[i, p] X[p, j]) / L[i, i]
+    x = np.zeros((nv, nv, nb_), dtype=np.float64)
+    for j in range(nv):
+        xjj = x[j, j]
+        idj = inv_d[j]
+        for b in range(nb_):
+            xjj[b] = idj[b]
+        for i in range(j + 1, nv):
+            xij = x[i, j]
+            for p in range(j, i):
+                lip = ell[i, p]
+                xpj = x[p, j]
+                for b in range(nb_):
+                    xij[b] -= lip[b] * xpj[b]
+            idi = inv_d[i]
+            for b in range(nb_):
+                xij[b] *= idi[b]
+    # R^-1 = X^T X: (i, j) = sum_{p >= max(i, j)} X[p, i] X[p, j]
+    for i in range(nv):
+        for j in range(i, nv):
+            out = packed_out[idx[i, j]]
+            for b in range(nb_):
+                out[b] = 0.0
+            for p in range(j, nv):
+                xpi = x[p, i]
+                xpj = x[p, j]
+                for b in range(nb_):
+                    out[b] += xpi[b] * xpj[b]
+    for b in range(nb_):
+        if bad[b] and status[b] == STATUS_OK:
+            status[b] = STATUS_SINGULAR
+
+
+@_jit
+def _cfar_row_sums(pr, o1, g1, t1, ext, orow, srow):
+    """Doppler (circular) window sums of one power row ``pr``: ``orow`` = the 2 o1 + 1 outer
+    columns, ``srow`` = the two t1-wide side windows beyond the guard columns (``ext``
+    (cols + 2 o1,) scratch).  Returns the row's (sum, min): NaN/Inf propagate into the sum, a
+    negative power shows in the min.  (Doubling the windows, as the numpy path does, was
+    1.4x slower here: the direct shifted adds are all SIMD passes over one L1 row.)"""
+    cols = pr.shape[0]
+    for j in range(o1):
+        ext[j] = pr[cols - o1 + j]
+        ext[cols + o1 + j] = pr[j]
+    total = 0.0
+    low = math.inf
+    for j in range(cols):
+        x = pr[j]
+        ext[o1 + j] = x
+        total += x
+        low = min(low, x)
+    for d in range(cols):
+        orow[d] = 0.0
+        srow[d] = 0.0
+    for j in range(2 * o1 + 1):
+        for d in range(cols):
+            orow[d] += ext[d + j]
+    for j in range(t1):
+        for d in range(cols):
+            srow[d] += ext[d + j] + ext[d + o1 + g1 + 1 + j]
+    return total, low
+
+
+@_jit
+def ca_cfar_kernel(p, g0, g1, t0, t1, inv_counts, alpha, thr_out, noise_out, mask_out):
+    """2-D CA-CFAR of one power map ``p`` (rows, cols) float32: Doppler (cols) circular, range
+    (rows) truncated; training ring = outer box minus guard box, summed as disjoint
+    rectangles of non-negative terms (no cancellation next to strong targets).
+
+    ``inv_counts``, ``alpha``: float32 (rows,) per-row 1/(training cells) and multiplier.
+    Writes ``noise_out`` (mean of the ring), ``thr_out`` = alpha * noise, ``mask_out`` =
+    p > thr.  The Doppler sums of the 2 o0 + 1 rows a cell needs live in a ring buffer of
+    that many rows (~7 KiB: L1), so the map is read once and the outputs written once.
+
+    Returns ``(sum, min)`` of the map (float64): the caller's value check (a non-finite sum:
+    NaN/Inf somewhere; a negative min) without a second pass over the map.
+    """
+    rows, cols = p.shape
+    o0 = g0 + t0
+    o1 = g1 + t1
+    nring = 2 * o0 + 1
+    outer = np.empty((nring, cols), dtype=np.float32)
+    side = np.empty((nring, cols), dtype=np.float32)
+    ext = np.empty(cols + 2 * o1, dtype=np.float32)
+    acc = np.empty(cols, dtype=np.float32)
+    total = 0.0
+    low = math.inf
+    for q in range(min(o0, rows)):
+        t, m = _cfar_row_sums(p[q], o1, g1, t1, ext, outer[q % nring], side[q % nring])
+        total += t
+        low = min(low, m)
+    for r in range(rows):
+        q = r + o0
+        if q < rows:  # the slot of row r - o0 - 1, no longer needed
+            t, m = _cfar_row_sums(p[q], o1, g1, t1, ext, outer[q % nring], side[q % nring])
+            total += t
+            low = min(low, m)
+        for d in range(cols):
+            acc[d] = 0.0
+        # t0 rows above and below the guard rows (outer width), 2 g0 + 1 guard rows (sides)
+        for q in range(max(r - o0, 0), max(r - g0, 0)):
+            oq = outer[q % nring]
+            for d in range(cols):
+                acc[d] += oq[d]
+        for q in range(r + g0 + 1, min(r + o0 + 1, rows)):
+            oq = outer[q % nring]
+            for d in range(cols):
+                acc[d] += oq[d]
+        for q in range(max(r - g0, 0), min(r + g0 + 1, rows)):
+            sq = side[q % nring]
+            for d in range(cols):
+                acc[d] += sq[d]
+        ic = inv_counts[r]
+        al = alpha[r]
+        pr = p[r]
+        nr = noise_out[r]
+        tr = thr_out[r]
+        mr = mask_out[r]
+        for d in range(cols):
+            n = acc[d] * ic
+            t = n * al
+            nr[d] = n
+            tr[d] = t
+            mr[d] = pr[d] > t
+    return total, low

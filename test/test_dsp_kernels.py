@@ -1,0 +1,160 @@
+"""The compiled kernels (numba) and the fused engine of RadarDSP, against independent numpy."""
+import math
+
+import numpy as np
+import pytest
+
+from radar_repr_ros import dsp
+from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.dsp import RadarDSP
+from test_dsp_range_doppler import point_cube, reference_rd
+
+pytest.importorskip("numba")
+from radar_repr_ros.dsp import _fused, _kernels  # noqa: E402
+
+CFG = RadarConfig()
+
+
+def _spd(rng, b, v, rank=None):
+    """b random symmetric positive (semi-)definite v x v matrices, (b, v, v) float64."""
+    a = rng.standard_normal((b, v, rank or 2 * v))
+    return a @ a.swapaxes(1, 2)
+
+
+def _pack(m):
+    iu, ju = np.triu_indices(m.shape[-1])
+    return np.ascontiguousarray(m[:, iu, ju].T)  # (P, B)
+
+
+def test_capon_inverse_equals_numpy_inverse_and_flags_bad_bins():
+    rng = np.random.default_rng(0)
+    v, b = 8, 37  # an odd number of bins: the SIMD tail runs
+    r = _spd(rng, b, v)
+    r[3] = 0.0  # empty bin: all-zero data
+    r[5, 2, 2] = np.nan  # non-finite
+    r[7] = _spd(rng, 1, v, rank=3)[0]  # rank 3: singular without loading
+    scale, loading = 0.25, 1e-2
+    g = _pack(r)
+    packed = np.empty_like(g)
+    status = np.empty(b, np.int8)
+    _kernels.capon_inverse(g.copy(), v, scale, loading, packed, status)
+    want = np.full(b, _kernels.STATUS_OK)
+    want[3], want[5] = _kernels.STATUS_EMPTY, _kernels.STATUS_NONFINITE
+    np.testing.assert_array_equal(status, want)  # rank 3 is fine *with* loading
+    for i in range(b):
+        if want[i] != _kernels.STATUS_OK:
+            continue
+        rs = r[i] * scale
+        ref = np.linalg.inv(rs + loading * np.trace(rs) / v * np.eye(v))
+        np.testing.assert_allclose(_pack(ref[None])[:, 0], packed[:, i], rtol=1e-9,
+                                   atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_array_equal(packed[:, 3], _pack(np.eye(v)[None])[:, 0])
+    # without loading the rank-3 bin is not positive definite
+    _kernels.capon_inverse(g.copy(), v, scale, 0.0, packed, status)
+    assert status[7] == _kernels.STATUS_SINGULAR and status[0] == _kernels.STATUS_OK
+
+
+def test_gram_from_kvc_is_the_forward_backward_covariance():
+    """Packed raw Gram * 0.5 / C == Re(Q^H R_fb Q), R_fb written out from its definition."""
+    rng = np.random.default_rng(1)
+    k, v, c = 5, 8, 16
+    y = (rng.standard_normal((k, v, c)) + 1j * rng.standard_normal((k, v, c))).astype(np.complex64)
+    g = np.empty((v * (v + 1) // 2, k))
+    _kernels.gram_from_kvc(y, g)
+    y64 = y.astype(np.complex128)
+    r = y64 @ y64.conj().swapaxes(1, 2) / c
+    j = np.eye(v)[::-1]
+    r_fb = 0.5 * (r + j @ r.conj() @ j)
+    h = v // 2
+    q = np.zeros((v, v), complex)  # unitary centro-symmetric Q = [[I, jI], [J, -jJ]] / sqrt(2)
+    q[:h, :h], q[:h, h:] = np.eye(h), 1j * np.eye(h)
+    q[h:, :h], q[h:, h:] = np.eye(h)[::-1], -1j * np.eye(h)[::-1]
+    q /= math.sqrt(2)
+    real = q.conj().T @ r_fb @ q
+    assert np.abs(real.imag).max() < 1e-9 * np.abs(real).max()  # real, as the theory says
+    # the kernel's rows U_a = y_a + y_{V-1-a}, j E_a = j (y_{V-1-a} - y_a) are sqrt(2) Q^H y
+    want = _pack(real.real)
+    got = g * 0.5 / c
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=2e-6 * np.abs(want).max())
+
+
+def test_fused_capon_from_the_doppler_spectrum_equals_capon_from_the_chirps():
+    """Parseval: the covariance taken after the Doppler FFT (maps) is the chirps' one
+    (capon_from_range_fft), and both match the reference path."""
+    rng = np.random.default_rng(2)
+    cube = (rng.standard_normal(CFG.cube_shape) + 1j * rng.standard_normal(CFG.cube_shape)) * 2
+    cube = (cube + point_cube(CFG, [(4.0, 1.2, 0.5, 40.0), (7.0, -0.7, -0.3, 15.0)])).astype(
+        np.complex64)
+    fused = RadarDSP(CFG)
+    assert fused.engine == "fused"
+    _, ra = fused.maps(cube)
+    y = dsp.range_fft(cube, CFG, backend="numpy")
+    np.testing.assert_allclose(fused.capon_from_range_fft(y), ra, rtol=5e-5)
+    np.testing.assert_allclose(ra, dsp.range_azimuth_map(cube, CFG, backend="numpy"), rtol=5e-5)
+
+
+@pytest.mark.parametrize("doppler_window", ["hann", None])
+def test_fused_rd_with_frequency_domain_doppler_window(doppler_window):
+    """The Doppler window applied as a spectral stencil equals the window on the chirps, and
+    the targets land on the bins derived by hand."""
+    targets = [(2.0, 0.0, 0.0, 20.0), (6.0, 1.5, 0.3, 10.0)]
+    cube = point_cube(CFG, targets, noise=0.3, seed=3)
+    fused = RadarDSP(CFG, doppler_window=doppler_window)
+    assert fused.engine == "fused"
+    rd = fused.rd(cube)
+    ref = dsp.range_doppler_map(cube, CFG, doppler_window=doppler_window, backend="numpy")
+    assert np.abs(rd - ref).max() <= 2e-7 * ref.max()
+    if doppler_window == "hann":
+        assert np.abs(rd - reference_rd(cube)).max() <= 1e-6 * ref.max()
+    k = int(np.argmax(rd.max(axis=1)))
+    assert k == round(2.0 / CFG.range_resolution_m)  # 2.0 m in bin round(2.0 / dR)
+    assert int(np.argmax(rd[k])) == CFG.num_chirps // 2  # 0 m/s in the centre bin
+    k6 = round(6.0 / CFG.range_resolution_m)
+    d6 = int(np.argmax(rd[k6 - 1:k6 + 2].max(axis=0)))
+    dv = CFG.doppler_bins_mps[1] - CFG.doppler_bins_mps[0]
+    assert abs(CFG.doppler_bins_mps[d6] - 1.5) <= dv
+    np.testing.assert_array_equal(rd, fused.maps(cube)[0])  # rd() is maps()' RD, exactly
+
+
+def test_fused_zero_cube_gives_zero_maps_like_the_reference():
+    zero = np.zeros(CFG.cube_shape, np.complex64)
+    rd, ra = RadarDSP(CFG).maps(zero)
+    rd0, ra0 = dsp.range_doppler_azimuth_maps(zero, CFG, backend="numpy")
+    assert not rd.any() and not ra.any() and not rd0.any() and not ra0.any()
+
+
+def test_engine_choice_and_fallbacks(monkeypatch):
+    assert RadarDSP(CFG).engine == "fused"
+    assert RadarDSP(CFG, engine="torch").engine == "torch"
+    assert RadarDSP(CFG, doppler_window="hamming").engine == "torch"  # no 3-tap spectrum
+    assert RadarDSP(CFG, range_window="blackman").engine == "fused"  # any range window
+    assert RadarDSP(CFG, diagonal_loading=0.0).engine == "reference"
+    assert RadarDSP(CFG, precision="float64").engine == "reference"
+    with pytest.raises(ValueError, match="engine='fused' does not apply"):
+        RadarDSP(CFG, engine="fused", doppler_window="hamming")
+    with pytest.raises(ValueError, match="engine must be"):
+        RadarDSP(CFG, engine="gpu")
+    cube = point_cube(CFG, [(5.0, 0.5, 0.2, 30.0)], noise=1.0, seed=4)
+    fused = RadarDSP(CFG).maps(cube)
+    power = fused[0].astype(np.float32) ** 2
+    with_kernel = dsp.ca_cfar_2d(power, pfa=1e-3)
+    # without numba: the torch engine and the numpy CFAR, the same numbers to rounding
+    monkeypatch.setattr(_fused, "_numba_ok", False)
+    dsp_no_numba = RadarDSP(CFG)
+    assert dsp_no_numba.engine == "torch"
+    rd, ra = dsp_no_numba.maps(cube)
+    assert np.abs(rd - fused[0]).max() <= 2e-7 * rd.max()
+    np.testing.assert_allclose(ra, fused[1], rtol=1e-4)
+    without = dsp.ca_cfar_2d(power, pfa=1e-3)
+    np.testing.assert_allclose(without.noise, with_kernel.noise, rtol=1e-6)
+    np.testing.assert_array_equal(without.mask, with_kernel.mask)
+    assert with_kernel.mask.sum() >= 1
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -1.0])
+def test_cfar_kernel_checks_values_in_its_own_pass(bad):
+    p = np.random.default_rng(5).exponential(size=(2, 64, 32)).astype(np.float32)
+    p[1, 10, 3] = bad
+    with pytest.raises(ValueError, match="NaN/Inf|non-negative"):
+        dsp.ca_cfar_2d(p)
+    dsp.ca_cfar_2d(p[:1])  # the clean map alone passes
