@@ -9,6 +9,8 @@ replay_node:
     loop: false
     # evaluation mode: frames the evaluator may lag behind
     max_lag_frames: 20
+    # evaluation mode: matched /radar/config subscriptions to wait for (0: as many as the graph shows)
+    min_config_subscribers: 0
     # evaluation mode: matched /radar/adc subscriptions to wait for
     min_subscribers: 1
     # playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed

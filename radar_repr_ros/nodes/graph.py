@@ -55,7 +55,9 @@ def node_parameters(spec: GraphSpec) -> dict[str, dict]:
     n_subs = 1 + (1 if spec.model in ("chirp", "chirp_fft") else 0)
     params = {
         "replay_node": {"bags": [str(b) for b in spec.bags], "rate": float(spec.rate), "evaluation": ev,
-                        "min_subscribers": n_subs},
+                        "min_subscribers": n_subs,
+                        # every other node reads /radar/config
+                        "min_config_subscribers": len(spec.nodes()) - 1},
         "dsp_node": {"evaluation": ev, "backend": spec.backend},
         "encoder_node": {"evaluation": ev, "model": spec.model or "rd", "weights": spec.encoder_weights},
         "task_node": {"evaluation": ev, "model": spec.model or "rd", "weights": spec.heads_weights},

@@ -6,8 +6,9 @@ Publishes the recorded CDR bytes as they are (no decode/encode): ``/radar/adc`` 
 ``tf2_msgs`` imports, and JSON events on ``/replay/events`` (bag_start / bag_end / done).
 
 Evaluation mode (``evaluation: true``): reliable, transient-local QoS; the replay waits until
-``/radar/adc`` has ``min_subscribers`` matched subscriptions (and ``/mocap/pose`` one, when
-``wait_for_evaluator``), holds frames back while the evaluator lags more than ``max_lag_frames``,
+``/radar/adc`` has ``min_subscribers`` matched subscriptions, ``/radar/config`` every one the
+graph shows (a node whose config reader matches late would get maps before its config), and
+``/mocap/pose`` one, when ``wait_for_evaluator``; holds frames back while the evaluator lags more than ``max_lag_frames``,
 and waits at each bag end until the evaluator has every frame (``/evaluator/progress``).
 """
 from __future__ import annotations
@@ -40,6 +41,7 @@ class ReplayNode(Node):
         self.loop = declare(self, "loop", False, "start again after the last bag (ignored in evaluation mode)")
         self.evaluation = declare(self, "evaluation", False, "lossless replay: reliable QoS, waits for subscribers and the evaluator")
         self.min_subscribers = declare(self, "min_subscribers", 1, "evaluation mode: matched /radar/adc subscriptions to wait for")
+        self.min_config_subscribers = declare(self, "min_config_subscribers", 0, "evaluation mode: matched /radar/config subscriptions to wait for (0: as many as the graph shows)")
         self.wait_for_evaluator = declare(self, "wait_for_evaluator", True, "evaluation mode: also wait for the evaluator (pose subscription, progress)")
         self.max_lag_frames = declare(self, "max_lag_frames", 20, "evaluation mode: frames the evaluator may lag behind")
         self.wait_timeout_s = declare(self, "wait_timeout_s", 60.0, "evaluation mode: give up waiting for subscribers/evaluator after this")
@@ -107,6 +109,9 @@ class ReplayNode(Node):
 
     def _ready(self) -> bool:
         if self.pubs[itf.TOPIC_ADC].get_subscription_count() < self.min_subscribers:
+            return False
+        config_readers = self.min_config_subscribers or self.count_subscribers(itf.TOPIC_CONFIG)
+        if self.pubs[itf.TOPIC_CONFIG].get_subscription_count() < config_readers:
             return False
         if self.wait_for_evaluator and self.count_subscribers(itf.TOPIC_POSE) > 0:
             return self.pubs[itf.TOPIC_POSE].get_subscription_count() > 0 and self._evaluator_ready
