@@ -158,3 +158,31 @@ def test_cfar_kernel_checks_values_in_its_own_pass(bad):
     with pytest.raises(ValueError, match="NaN/Inf|non-negative"):
         dsp.ca_cfar_2d(p)
     dsp.ca_cfar_2d(p[:1])  # the clean map alone passes
+
+
+def test_fused_engine_on_the_numpy_backend_needs_no_torch():
+    """backend="numpy": the same kernels after a scipy.fft 2-D FFT (pocketfft), the same numbers
+    to float32 rounding; in a process where torch cannot be imported it still runs fused."""
+    import subprocess
+    import sys
+    cube = point_cube(CFG, [(3.0, 0.8, 0.2, 25.0)], noise=1.0, seed=6)
+    on_numpy = RadarDSP(CFG, backend="numpy")
+    assert on_numpy.engine == "fused"
+    rd, ra = on_numpy.maps(cube)
+    rd_t, ra_t = RadarDSP(CFG).maps(cube)
+    assert np.abs(rd - rd_t).max() <= 2e-7 * rd_t.max()
+    np.testing.assert_allclose(ra, ra_t, rtol=1e-4)
+    np.testing.assert_array_equal(on_numpy.maps(cube[None])[1][0], ra)  # batch == alone
+    with pytest.raises(ValueError, match="torch backend"):
+        RadarDSP(CFG, backend="numpy", engine="torch")
+    code = (
+        "import sys; sys.modules['torch'] = None\n"  # import torch raises ImportError
+        "import numpy as np\n"
+        "from radar_repr_ros.config.radar_config import RadarConfig\n"
+        "from radar_repr_ros.dsp import RadarDSP\n"
+        "d = RadarDSP(RadarConfig())\n"
+        "rd, ra = d.maps(np.ones(RadarConfig().cube_shape, np.complex64))\n"
+        "print(d.backend, d.engine, rd.shape, ra.shape)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[:2] == ["numpy", "fused"]

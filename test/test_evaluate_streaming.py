@@ -117,3 +117,25 @@ def test_unknown_method_is_one_line(wall_bag, capsys):
     rc = main(["evaluate", str(wall_bag), "--methods", "radar,FOO", "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "FOO" in err[0]
+
+
+def test_numpy_backend_gives_the_same_table_without_torch(wall_bag, tmp_path):
+    """``evaluate --backend numpy`` (scipy.fft, no torch import) gives the torch backend's
+    figures: the baselines pick peaks, which float32 rounding of the maps does not move."""
+    import subprocess
+    import sys
+    out_np, out_auto = tmp_path / "np", tmp_path / "auto"
+    code = ("import sys; sys.modules['torch'] = None\n"  # import torch raises ImportError
+            "from radar_repr_ros.cli.main import main\n"
+            f"sys.exit(main(['evaluate', {str(wall_bag)!r}, '--out', {str(out_np)!r}, "
+            "'--quiet', '--methods', 'radar', '--backend', 'numpy']))\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert main(["evaluate", str(wall_bag), "--out", str(out_auto), "--quiet", "--methods",
+                 "radar"]) == 0
+    a = json.loads((out_np / "results.json").read_text())["results"]["radar"]
+    b = json.loads((out_auto / "results.json").read_text())["results"]["radar"]
+    for task in ("distance", "velocity"):
+        assert a[task]["count"] == b[task]["count"] > 0
+        for key in ("rmse", "median", "iqr"):
+            assert a[task][key] == pytest.approx(b[task][key], abs=1e-9)

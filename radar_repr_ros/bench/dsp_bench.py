@@ -14,8 +14,9 @@ Why a limit: "x peer" only says we beat slow code.  "x limit" compares with what
 can do at best, measured in the same process: the FFT throughput of MKL (torch.fft) on
 contiguous batches of exactly the stage's transform lengths, the GEMM throughput of a
 cache-resident 256x256 sgemm, and the element-wise throughput of a float32 add over one map,
-each the best of a measurement before and after the stages (the load changes under us).
-A stage's lower bound is its arithmetic at those rates:
+each measured (hot, 15 calls, median) before every block and after the last one, the best of
+them taken (on a shared host the speed drifts by tens of per cent during a run).  A stage's
+lower bound is its arithmetic at those rates:
 
 * RD: ``C*V`` range FFTs of length S + ``S*V`` Doppler FFTs of length C (``5 n log2 n`` flops);
 * Capon from the range FFT: per range bin the real V x V forward-backward Gram of the ``(V, 2C)``
@@ -116,23 +117,34 @@ class Impl:
 def paired_blocks(impls: list[Impl], blocks: int, repeats: int) -> None:
     """Call every implementation on every frame, interleaved with a rotating order, ``repeats``
     times per block; fills ``impl.cpu`` / ``impl.wall`` (per block, seconds per call)."""
-    for im in impls:
-        im.fn(im.inputs[0])  # warm-up: plans, caches, buffers
-        im.cpu, im.wall = [[] for _ in range(blocks)], [[] for _ in range(blocks)]
-    frames = len(impls[0].inputs)
-    turn = 0
+    start_blocks(impls, blocks)
     for b in range(blocks):
-        for _ in range(repeats):
-            for k in range(frames):
-                order = impls[turn % len(impls):] + impls[:turn % len(impls)]
-                turn += 1
-                for im in order:
-                    x = im.inputs[k]
-                    w0, c0 = time.perf_counter(), time.thread_time()
-                    im.fn(x)
-                    c1, w1 = time.thread_time(), time.perf_counter()
-                    im.cpu[b].append(c1 - c0)
-                    im.wall[b].append(w1 - w0)
+        paired_block(impls, b, repeats)
+
+
+def start_blocks(impls: list[Impl], blocks: int) -> None:
+    """Warm every implementation up (plans, caches, buffers) and empty its per-block samples."""
+    for im in impls:
+        im.fn(im.inputs[0])
+        im.cpu, im.wall = [[] for _ in range(blocks)], [[] for _ in range(blocks)]
+
+
+def paired_block(impls: list[Impl], b: int, repeats: int) -> None:
+    """Block ``b``: ``repeats`` rounds over the frames, the implementations interleaved call by
+    call in a rotating order."""
+    frames = len(impls[0].inputs)
+    turn = b * repeats * frames
+    for _ in range(repeats):
+        for k in range(frames):
+            order = impls[turn % len(impls):] + impls[:turn % len(impls)]
+            turn += 1
+            for im in order:
+                x = im.inputs[k]
+                w0, c0 = time.perf_counter(), time.thread_time()
+                im.fn(x)
+                c1, w1 = time.thread_time(), time.perf_counter()
+                im.cpu[b].append(c1 - c0)
+                im.wall[b].append(w1 - w0)
 
 
 def _block_medians(samples: list[list[float]]) -> list[float]:
@@ -143,9 +155,11 @@ def _spread(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
-def summarize(impls: list[Impl], lower_bound_s: float | None) -> dict[str, Any]:
+def summarize(impls: list[Impl], lower_bound_s: float | list[float] | None) -> dict[str, Any]:
     """Medians (ms) of ours and each peer, per-block ratios, and "x peer" / "x limit" as
-    median with min..max over blocks (CPU time; wall time kept alongside)."""
+    median with min..max over blocks (CPU time; wall time kept alongside).
+    ``lower_bound_s``: one bound, or one per block (measured in that block: then "x limit"
+    pairs ours with the machine's rate of the same minutes)."""
     ours = next(im for im in impls if im.ours)
     ours_cpu = _block_medians(ours.cpu)
     ours_wall = _block_medians(ours.wall)
@@ -165,8 +179,11 @@ def summarize(impls: list[Impl], lower_bound_s: float | None) -> dict[str, Any]:
         rows.append(row)
     out: dict[str, Any] = {"rows": rows}
     if lower_bound_s:
-        out["lower_bound_ms"] = 1e3 * lower_bound_s
-        out["x_limit"] = _spread([o / lower_bound_s for o in ours_cpu])
+        per_block = (list(lower_bound_s) if isinstance(lower_bound_s, (list, tuple))
+                     else [lower_bound_s] * len(ours_cpu))
+        out["lower_bound_ms"] = 1e3 * statistics.median(per_block)
+        out["lower_bound_ms_blocks"] = [1e3 * v for v in per_block]
+        out["x_limit"] = _spread([o / lb for o, lb in zip(ours_cpu, per_block)])
     return out
 
 
@@ -346,7 +363,8 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
     both = [Impl(f"ours ({ours.engine}, RadarDSP.maps)", ours.maps, cube_list, ours=True),
             Impl("ours, torch engine", prev.maps, cube_list),
             Impl("ours, float64 (module function)", exact.maps, cube_list),
-            Impl("ours, numpy backend", on_numpy.maps, cube_list),
+            Impl(f"ours, numpy backend ({on_numpy.engine}, scipy.fft)", on_numpy.maps,
+                 cube_list),
             Impl("ours, separate RD and RA calls", lambda x: (ours.rd(x), ours.ra(x)), cube_list)]
     if mm is not None and "xwr" not in notes:
         both.append(Impl("xwr RD + OpenRadar Capon", lambda x: (rd_xwr(x), ra_openradar(x)),
@@ -507,14 +525,25 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
     config = RadarConfig()
     cubes = bench_cubes(config, frames)
     notes: dict[str, str] = {}
-    limits_before = measure_limits(config, blocks)
     stages = build_stages(config, cubes, notes)
-    for title, impls, slow in stages.values():
-        paired_blocks(impls, blocks, max(1, repeats // slow))
-    limits_after = measure_limits(config, blocks)  # the machine's load changes under us
-    # the limit is the best this machine did: the higher rate of the two measurements
-    limits = {k: (max(v, limits_after[k]) if k.endswith("_gflops") or k.endswith("_gops")
-                  else v) for k, v in limits_before.items()}
+    for _, impls, _ in stages.values():
+        start_blocks(impls, blocks)
+    # The machine's FFT/GEMM/element-wise rates are measured before every block and after the
+    # last one; the limit is the best rate of all of them (the machine's speed drifts by tens
+    # of per cent over a run on a shared host: a single measurement may catch a slow minute).
+    limits_blocks = []
+    for b in range(blocks):
+        limits_blocks.append(measure_limits(config, 1))
+        for _, impls, slow in stages.values():
+            paired_block(impls, b, max(1, repeats // slow))
+    limits_blocks.append(measure_limits(config, 1))
+    rate_keys = [k for k in limits_blocks[0] if k.endswith("_gflops") or k.endswith("_gops")]
+    best = {k: max(lb[k] for lb in limits_blocks) for k in rate_keys}
+    by = {k: limits_blocks[0][k] for k in limits_blocks[0] if k.endswith("_by")}
+    for key in ("fft_range", "fft_doppler", "gemm"):  # which library gave the best rate
+        by[f"{key}_by"] = next(lb[f"{key}_by"] for lb in limits_blocks
+                               if lb[f"{key}_gflops"] == best[f"{key}_gflops"])
+    limits = {**best, **by}
     bounds = lower_bounds(config, limits)
     out_stages = {key: {"title": title, **summarize(impls, bounds.get(key))}
                   for key, (title, impls, _) in stages.items()}
@@ -539,7 +568,8 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
                    "workers=1, FFTW 1 thread)",
         "machine": f"{platform.machine()} {platform.processor() or ''} python "
                    f"{platform.python_version()} {versions}",
-        "limits": limits, "limits_before": limits_before, "limits_after": limits_after,
+        "limits": limits,
+        "limits_blocks": [{k: lb[k] for k in rate_keys} for lb in limits_blocks],
         "lower_bounds_ms": {k: 1e3 * v for k, v in bounds.items()},
         "stages": out_stages, "goals": goals, "goal_text": GOALS, "notes": notes,
     }
@@ -554,6 +584,11 @@ def _goal_peer(stage: dict, peer: str, target: float) -> bool | None:
         if peer in row["label"] and "x_peer" in row:
             return bool(row["x_peer"]["median"] >= target)
     return None
+
+
+def _range_of(r: dict[str, Any], key: str) -> str:
+    vals = [lb[key] for lb in r["limits_blocks"]]
+    return f"{min(vals):.1f}-{max(vals):.1f}"
 
 
 def _fmt_spread(sp: dict | None) -> str:
@@ -571,10 +606,9 @@ def _print_table(r: dict[str, Any]) -> None:
     print(f"  measured limits: FFT {lim['fft_range_gflops']:.1f} GFLOP/s (n=256, "
           f"{lim['fft_range_by']}), {lim['fft_doppler_gflops']:.1f} GFLOP/s (n=128, "
           f"{lim['fft_doppler_by']}), GEMM {lim['gemm_gflops']:.1f} GFLOP/s ({lim['gemm_by']}), "
-          f"element-wise {lim['elementwise_gops']:.2f} Gop/s (best of before/after the run: "
-          f"FFT n=256 {r['limits_before']['fft_range_gflops']:.1f}/"
-          f"{r['limits_after']['fft_range_gflops']:.1f}, GEMM "
-          f"{r['limits_before']['gemm_gflops']:.1f}/{r['limits_after']['gemm_gflops']:.1f})")
+          f"element-wise {lim['elementwise_gops']:.2f} Gop/s (best of {len(r['limits_blocks'])} "
+          f"measurements, one before each block and one after: FFT n=256 "
+          f"{_range_of(r, 'fft_range_gflops')}, GEMM {_range_of(r, 'gemm_gflops')})")
     print(f"  {'stage':<24}{'implementation':<40}{'CPU ms':>8}{'wall ms':>9}"
           f"{'x peer [spread]':>22}{'bound ms':>10}{'x limit [spread]':>22}")
     for st in r["stages"].values():

@@ -27,6 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weights-dir", default=None, metavar="DIR",
                    help="folder with <kind>_encoder.safetensors / <kind>_heads.safetensors (default: the "
                         "weights shipped in the package)")
+    p.add_argument("--backend", choices=("auto", "torch", "numpy"), default="auto",
+                   help="FFT backend of the DSP: auto (torch's MKL when torch imports, as the DSP "
+                        "node), numpy (scipy.fft: no torch import when only the radar row runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -85,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         with tqdm(total=total, desc="evaluate", unit="frame", file=sys.stderr, disable=args.quiet) as bar:
             for bag in args.bags:
                 evaluations.append(evaluate_bag(bag, estimators, progress=bar.update, workers=2,
-                                                dsp_pool=dsps))
+                                                dsp_pool=dsps, backend=args.backend))
     finally:
         for dsp in dsps.values():
             dsp.close()

@@ -3,9 +3,10 @@ compiled pass per frame (:mod:`radar_repr_ros.dsp._kernels`, numba).
 
 Per frame ``(C, V, S)``:
 
-1. the range window on the samples (one compiled pass into an owned buffer) and one MKL 2-D
-   FFT (torch) over samples and chirps; MKL returns the spectrum as ``(V, C, S)`` (range rows
-   contiguous);
+1. the range window on the samples (one compiled pass into an owned buffer) and one 2-D FFT
+   over samples and chirps: MKL through torch (``backend="torch"``), which returns the spectrum
+   as ``(V, C, S)``, or scipy.fft (``backend="numpy"``, no torch import, ~2.5x slower FFT),
+   which keeps ``(C, V, S)``; range rows are contiguous either way;
 2. ``fused_rd_gram``, one pass over that spectrum, every inner loop along the range bins:
 
    * RD: the Doppler window applied *in the frequency domain* as a 3-tap circular stencil,
@@ -15,7 +16,7 @@ Per frame ``(C, V, S)``:
    * Capon: the covariance from the range-windowed, *Doppler-un-windowed* spectrum, by
      Parseval ``sum_d Z_d Z_d^H = C sum_c y_c y_c^H`` (the covariance of the chirps, exactly in
      exact arithmetic), forward-backward averaged through the unitary transform as the real
-     8 x 8 Gram, float32 accumulation;
+     8 x 8 Gram (float32 products, float64 running sum);
 
 3. ``capon_inverse``: loading, Cholesky and the packed inverse in float64, vectorised over the
    range bins; the quadratic form of all 128 angles is one float64 GEMM with the packed
@@ -23,11 +24,13 @@ Per frame ``(C, V, S)``:
 
 Which configurations: those of the float32 torch pipeline (FB on an even array, no Doppler
 compensation or clutter removal, loading >= ``FLOAT32_MIN_LOADING``) with a Hann or no
-Doppler window (any range window) and numba importable; otherwise :class:`RadarDSP` uses :mod:`radar_repr_ros.dsp._pipeline`.
-Numbers: RD to float32 rounding of the float64 maps (<= 2e-7 of the peak); Capon within 1e-4
-of the exact (all-float64) Capon power, measured 2.5e-5 on the test scenes and 7e-5 next to a
-55 dB target, where the "float64" module path, whose range FFT is complex64, is off by 9e-5;
-a frame gives the same bytes alone or inside a batch.
+Doppler window (any range window) and numba importable; otherwise :class:`RadarDSP` uses
+:mod:`radar_repr_ros.dsp._pipeline` (torch backend) or the module functions.
+Numbers: RD to float32 rounding of the float64 maps (<= 2e-7 of the peak, measured 1.1e-7);
+Capon against the exact all-float64 Capon power (``test/test_dsp_processor.py``): <= 1.5e-5
+on the test scenes, 9.6e-5 next to a 55 dB target, the same 9.6e-5 as the "float64" module
+path (its range FFT is complex64) and the torch engine: what a complex64 FFT of that frame
+allows.  A frame gives the same bytes alone or inside a batch.
 """
 from __future__ import annotations
 
@@ -73,13 +76,18 @@ class FusedMapsPipeline:
     pipeline per thread (a :class:`RadarDSP` holds one)."""
 
     def __init__(self, config: RadarConfig, w_range: np.ndarray, doppler_window: str | None,
-                 diagonal_loading: float) -> None:
+                 diagonal_loading: float, *, backend: str = "torch") -> None:
         from radar_repr_ros.dsp import _kernels
-        from radar_repr_ros.dsp import _torch_backend as tb
         from radar_repr_ros.dsp.capon import _qf_weights_real
         from radar_repr_ros.dsp.range_doppler import _window_key
         self.k = _kernels
-        self.torch = tb._torch()
+        if backend == "torch":  # MKL's FFT: ~2.5x faster than pocketfft here
+            from radar_repr_ros.dsp import _torch_backend as tb
+            self.torch = tb._torch()
+        else:  # scipy.fft (pocketfft), one thread: no torch import
+            import scipy.fft
+            self.torch = None
+            self.sfft = scipy.fft
         self.config = config
         c, v, s = config.cube_shape
         self.shape = (c, v, s)
@@ -101,8 +109,11 @@ class FusedMapsPipeline:
         iu, ju = np.triu_indices(v)
         self.pair_a = iu.astype(np.int64)
         self.pair_b = ju.astype(np.int64)
-        self.windowed_t = self.torch.empty((c, v, s), dtype=self.torch.complex64)
-        self.windowed = self.windowed_t.numpy()
+        if self.torch is not None:
+            self.windowed_t = self.torch.empty((c, v, s), dtype=self.torch.complex64)
+            self.windowed = self.windowed_t.numpy()
+        else:
+            self.windowed = np.empty((c, v, s), dtype=np.complex64)
         a = config.num_angle_bins
         self.num_angles = a
         self.denom = np.empty((s, a), dtype=np.float64)
@@ -113,8 +124,11 @@ class FusedMapsPipeline:
     # -- one frame ---------------------------------------------------------------------------
     def _spectrum(self, xi: np.ndarray) -> np.ndarray:
         """Range-windowed 2-D spectrum of one cube (C, V, S) as the float32 view (V, C, 2 S) of
-        MKL's (V, C, S) output."""
+        the FFT output."""
         self.k.window_samples(xi, self.w_range, self.windowed)
+        if self.torch is None:  # pocketfft keeps the (C, V, S) layout: rows still contiguous
+            z = self.sfft.fft2(self.windowed, axes=(0, 2), workers=1, overwrite_x=True)
+            return z.transpose(1, 0, 2).view(np.float32)
         z = self.torch.fft.fft2(self.windowed_t, dim=(0, 2))
         zv = z.permute(1, 0, 2)  # MKL writes (V, C, S)
         if not zv.is_contiguous():  # pragma: no cover - other MKL/torch layouts

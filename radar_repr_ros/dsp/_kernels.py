@@ -1,30 +1,27 @@
 """Compiled (numba) kernels of the fused DSP path, :mod:`radar_repr_ros.dsp._fused`.
 
-Why compiled: after the FFTs (MKL, through torch) the rest of RD + Capon is a handful of
-small per-range-bin operations (windows, |.|, the sum over antennas, a 8 x 8 Gram, a 8 x 8
-inverse).  As numpy/torch calls each is one pass over the frame plus ~5-10 us of call
-overhead, and together they cost 4-10x the FFTs.  Here each range bin's data is brought into
-the L1 cache once and everything is computed from it.
+Why compiled: after the FFT (MKL through torch, or scipy.fft) the rest of RD + Capon is a
+handful of small operations per range bin (windows, |.|, the sum over antennas, an 8 x 8
+Gram, an 8 x 8 inverse).  As numpy/torch calls each is one pass over the frame plus ~5-10 us
+of call overhead; together they cost 4-10x the FFT.  Here the spectrum is read once, row by
+row, and everything is computed from it.
 
 Conventions (shapes per frame, float32 unless stated):
 
 * spectrum: complex64 ``(V, C, S)`` = (virtual antenna, Doppler bin, range bin), MKL's
   output layout of the 2-D FFT of the range-windowed cube, passed as its interleaved float32
-  view; by Parseval
-  ``sum_d Z_d Z_d^H = C sum_c y_c y_c^H`` exactly, so the Capon covariance is taken after the
-  Doppler FFT, from the un-windowed Doppler bins;
+  view; by Parseval ``sum_d Z_d Z_d^H = C sum_c y_c y_c^H`` exactly, so the Capon covariance
+  is taken after the Doppler FFT, from the un-windowed Doppler bins;
 * the Doppler window of the RD map applied in the frequency domain as a 3-tap circular
   stencil ``X[d] + wd * (X[d-1] + X[d+1])``: exact for the periodic Hann
-  ``(1 - cos(2 pi n / N)) / N`` (``wd = -0.5``, times 1/N) and no window (``wd = 0``).  Not
-  the range window: in float32 the stencil cancels the rectangular window's -13 dB sidelobes
-  of a strong target in every far bin, which the Capon covariance of a weak bin would pick up
-  (3.8e-4 relative error next to a 55 dB target, against 7e-5 with the window applied to
-  the samples); the RD map is held to its peak, where that cancellation is harmless;
+  ``(1 - cos(2 pi n / N)) / N`` (``wd = -0.5``, times 1/N) and no window (``wd = 0``).  The
+  range window stays on the samples: as a stencil (tried) it saved 2-8 % per frame and moved
+  the Capon error next to a 55 dB target from 9.6e-5 to 1.0e-4 of the exact power;
 * Gram: the real ``V x V`` matrix ``G = Re(Z_t Z_t^H)`` of the snapshots transformed by the
   unitary centro-symmetric matrix (rows ``U_a = y_a + y_{V-1-a}``, ``j E_a`` with
-  ``E_a = y_{V-1-a} - y_a``; the forward-backward averaged covariance is ``G * 0.5 / C``),
-  accumulated in float32 over the snapshots and returned in float64, packed (upper triangle,
-  row-major) with one bin per column.
+  ``E_a = y_{V-1-a} - y_a``; the forward-backward averaged covariance is ``G * 0.5 / C``):
+  float32 products summed over 4 snapshots, a float64 running sum, returned in float64,
+  packed (upper triangle, row-major) with one bin per column.
 
 numba specifics that matter for speed: an index such as ``x[m - 2]`` makes numba emit a
 negative-index check that stops SIMD (6x slower): shifted slices are used instead; LLVM
@@ -185,6 +182,41 @@ def _accumulate_pairs(u, cnt, pa, pb, acc):
 
 
 @_jit
+def _doppler_step(src, srcc, dc, dp, dn, j, cnt, wd, u, rdt, do_gram, do_rd):
+    """One Doppler bin ``dc``: its transformed rows into slot ``cnt`` of ``u`` (Gram) and its RD
+    contribution (Doppler stencil with the bins ``dp``, ``dn``) into row ``j`` of ``rdt``.
+    ``src`` float32 (V, A0, 2 S) and its complex view ``srcc``."""
+    nv = src.shape[0]
+    ns = src.shape[2] // 2
+    h = nv // 2
+    if do_gram:
+        uc = u.view(np.complex64)
+        for a in range(h):
+            ra = src[a, dc]
+            rb = src[nv - 1 - a, dc]
+            ua = u[cnt, a]
+            for m in range(2 * ns):
+                ua[m] = ra[m] + rb[m]
+            rac = srcc[a, dc]
+            rbc = srcc[nv - 1 - a, dc]
+            ue = uc[cnt, h + a]
+            for c in range(ns):
+                xa = rac[c]
+                xb = rbc[c]
+                ue[c] = complex(xa.imag - xb.imag, xb.real - xa.real)
+    if do_rd:
+        rr = rdt[j]
+        for v in range(nv):
+            c0 = srcc[v, dc]
+            cp = srcc[v, dp]
+            cn = srcc[v, dn]
+            for c in range(ns):
+                re = c0[c].real + wd * (cp[c].real + cn[c].real)
+                im = c0[c].imag + wd * (cp[c].imag + cn[c].imag)
+                rr[c] += math.sqrt(re * re + im * im)
+
+
+@_jit
 def fused_rd_gram(zf, wd, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, acc, rdt, pa,
                   pb):
     """RD map and/or packed raw Capon Grams of one frame, in one pass over its spectrum.
@@ -195,7 +227,7 @@ def fused_rd_gram(zf, wd, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, 
         wd: Doppler-window stencil coefficient (RD only: the Capon covariance is taken from
             the un-windowed Doppler bins).
         shift: Doppler index shift of the RD map (fftshift: A0 // 2).
-        rd_scale: factor of the RD map (the Doppler window's 1/A0 and 1/V).
+        rd_scale: factor of the RD map (window normalisations and 1/V).
         rd_out: float32 (S, A0), written when ``do_rd``.
         gram_out: float64 (V (V + 1) / 2, S) packed raw Grams (no 1/C scaling), one bin per
             column, written when ``do_gram``.
@@ -211,48 +243,24 @@ def fused_rd_gram(zf, wd, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, 
     """
     nv, na, n2 = zf.shape
     ns = n2 // 2
-    h = nv // 2
     zc = zf.view(np.complex64)
-    uc = u.view(np.complex64)
     if do_gram:
         acc[:, :] = 0.0
     if do_rd:
         rdt[:, :] = 0.0
     cnt = 0
     for d in range(na):
+        dp = d - 1 if d > 0 else na - 1
+        dn = d + 1 if d + 1 < na else 0
+        j = d + shift
+        if j >= na:
+            j -= na
+        _doppler_step(zf, zc, d, dp, dn, j, cnt, wd, u, rdt, do_gram, do_rd)
         if do_gram:
-            for a in range(h):
-                ra = zf[a, d]
-                rb = zf[nv - 1 - a, d]
-                ua = u[cnt, a]
-                for m in range(n2):
-                    ua[m] = ra[m] + rb[m]
-                rac = zc[a, d]
-                rbc = zc[nv - 1 - a, d]
-                ue = uc[cnt, h + a]
-                for c in range(ns):
-                    xa = rac[c]
-                    xb = rbc[c]
-                    ue[c] = complex(xa.imag - xb.imag, xb.real - xa.real)
             cnt += 1
             if cnt == 4 or d == na - 1:
                 _accumulate_pairs(u, cnt, pa, pb, acc)
                 cnt = 0
-        if do_rd:
-            dp = d - 1 if d > 0 else na - 1
-            dn = d + 1 if d + 1 < na else 0
-            j = d + shift
-            if j >= na:
-                j -= na
-            rr = rdt[j]
-            for v in range(nv):
-                c0 = zc[v, d]
-                cp = zc[v, dp]
-                cn = zc[v, dn]
-                for c in range(ns):
-                    re = c0[c].real + wd * (cp[c].real + cn[c].real)
-                    im = c0[c].imag + wd * (cp[c].imag + cn[c].imag)
-                    rr[c] += math.sqrt(re * re + im * im)
     if do_gram:
         accc = acc.view(np.complex128)
         for p in range(pa.shape[0]):

@@ -14,15 +14,21 @@ windows and the Capon options once, owns the buffers, then computes per frame or
 
 Numbers.  ``maps`` gives the raw maps of
 :func:`radar_repr_ros.dsp.capon.range_doppler_azimuth_maps` (RD mean amplitude in ADC counts,
-Capon power in counts^2).  With ``precision="float64"`` (and always for the numpy backend, or
-Capon options other than FB + loading >= 1e-3) they are *exactly* that function's output.  The
-default ``precision="float32"`` on the torch backend runs the buffer-owning pipeline of
-:mod:`radar_repr_ros.dsp._pipeline` (float32 Gram): RD identical to float32 rounding (<= 2e-7
-of the peak), Capon within 1e-4 relative of the float64 result (measured <= 5e-5 on the test
-scenes; 0.0004 dB).  It costs the same per frame at any batch size (the float64 batch-wide path
-grows with N: 2.2x slower at N = 16 in ``radar-repr bench dsp --scaling``; 1.1x at N = 1), and
-a frame gives bit-identical maps alone or inside a batch (the live node equals offline
-evaluation).
+Capon power in counts^2).  With ``precision="float64"`` (or Capon options other than FB +
+loading >= 1e-3) they are *exactly* that function's output (engine ``"reference"``).  The
+default ``precision="float32"`` runs a buffer-owning engine (``engine="auto"``):
+
+* ``"fused"`` (numba importable, Hann or no Doppler window; both backends): one 2-D FFT (MKL
+  with the torch backend, scipy.fft with the numpy backend) and one compiled pass per frame,
+  :mod:`radar_repr_ros.dsp._fused`;
+* ``"torch"`` (torch backend, otherwise): the float32 torch pipeline of
+  :mod:`radar_repr_ros.dsp._pipeline`.
+
+Both give RD to float32 rounding (<= 2e-7 of the peak) and Capon within 1.5e-4 of the exact
+all-float64 power (9.6e-5 next to a 55 dB target, like the float64 module path whose range FFT
+is complex64; <= 1.5e-5 elsewhere: 0.0001 dB).  They cost the same per frame at any batch size
+(the float64 batch-wide path grows with N), and a frame gives bit-identical maps alone or
+inside a batch (the live node equals offline evaluation).
 ``detect`` returns exactly :func:`radar_repr_ros.dsp.cfar.detect` with the object's options.
 
 Threads.  ``threads=1`` (default) pins torch's intra-op pool and the BLAS pool to one thread
@@ -53,7 +59,8 @@ __all__ = ["RadarDSP", "CAPON_OPTIONS", "PRECISIONS", "ENGINES"]
 CAPON_OPTIONS = {"forward_backward": True, "diagonal_loading": DEFAULT_LOADING,
                  "doppler_compensation": False, "clutter_removal": False}
 PRECISIONS = ("float32", "float64")
-#: float32 engines of the torch backend: "auto" = "fused" where it applies, else "torch"
+#: float32 engines: "auto" = "fused" where it applies, else "torch" (torch backend), else the
+#: module functions (the attribute ``engine`` says which one runs: "fused", "torch", "reference")
 ENGINES = ("auto", "fused", "torch")
 
 
@@ -64,10 +71,12 @@ class RadarDSP:
         config: the radar configuration of every cube passed in.
         backend: "auto" (torch when importable), "numpy" or "torch"; resolved once here.
         range_window, doppler_window: window names (default periodic Hann, unit coherent gain).
-        precision: "float32" (default; fast pipeline, see the module docstring) or "float64"
+        precision: "float32" (default; fast engines, see the module docstring) or "float64"
             (exactly ``range_doppler_azimuth_maps``).
         threads: BLAS/torch threads during this object's calls (default 1), None = untouched.
         tune_allocator: raise glibc's mmap/trim thresholds once (default True).
+        engine: float32 engine, "auto" (default), "fused" or "torch" (ValueError where the
+            requested one does not apply); ``self.engine`` tells which one runs.
         **capon_options: ``forward_backward``, ``diagonal_loading``, ``doppler_compensation``,
             ``clutter_removal`` (see :func:`radar_repr_ros.dsp.capon.range_azimuth_map`).
 
@@ -133,9 +142,9 @@ class RadarDSP:
         ``"reference"`` (the module functions: float64, numpy backend, other Capon options)."""
         from radar_repr_ros.dsp._fused import fused_applies
         from radar_repr_ros.dsp._pipeline import fast_path_applies
-        if self.precision != "float32" or self.backend != "torch":
-            if self.engine_request == "fused":
-                raise ValueError("engine='fused' needs precision='float32' and the torch backend")
+        if self.precision != "float32":
+            if self.engine_request != "auto":
+                raise ValueError(f"engine={self.engine_request!r} needs precision='float32'")
             return "reference"
         fused = fused_applies(self.config, self.capon_options, self.range_window,
                               self.doppler_window)
@@ -144,9 +153,13 @@ class RadarDSP:
                              "rectangular Doppler window and the float32 Capon options "
                              "(forward-backward, loading >= 1e-3, no Doppler compensation "
                              "or clutter removal)")
+        if self.engine_request == "torch" and self.backend != "torch":
+            raise ValueError("engine='torch' needs the torch backend")
         if fused and self.engine_request in ("auto", "fused"):
-            return "fused"
-        return "torch" if fast_path_applies(self.config, self.capon_options) else "reference"
+            return "fused"  # its FFT: torch's MKL, or scipy.fft with backend="numpy"
+        if self.backend == "torch" and fast_path_applies(self.config, self.capon_options):
+            return "torch"
+        return "reference"
 
     @property
     def uses_fast_path(self) -> bool:
@@ -191,7 +204,8 @@ class RadarDSP:
                 from radar_repr_ros.dsp._fused import FusedMapsPipeline
                 self._pipeline = FusedMapsPipeline(self.config, self._w_range,
                                                    self.doppler_window,
-                                                   self.capon_options["diagonal_loading"])
+                                                   self.capon_options["diagonal_loading"],
+                                                   backend=self.backend)
             else:
                 from radar_repr_ros.dsp._pipeline import TorchMapsPipeline
                 self._pipeline = TorchMapsPipeline(self.config, self._w_range,
@@ -204,7 +218,8 @@ class RadarDSP:
         with the fused engine; to float32 rounding (<= 2e-7 of the peak) with the torch engine
         (one 2-D FFT, no covariance layout)."""
         with self._threads():
-            if self.backend != "torch" or self.precision != "float32":
+            if self.engine != "fused" and (self.backend != "torch"
+                                           or self.precision != "float32"):
                 from radar_repr_ros.dsp.range_doppler import range_doppler_map
                 return range_doppler_map(cubes, self.config, range_window=self.range_window,
                                          doppler_window=self.doppler_window,

@@ -94,11 +94,12 @@ def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None
                  target_max_range_m: float = TARGET_MAX_RANGE_M, dsp=None,
                  progress: Callable[[int], None] | None = None,
                  batch_frames: int = BATCH_FRAMES, workers: int = 1,
-                 dsp_pool: dict | None = None) -> BagEvaluation:
+                 dsp_pool: dict | None = None, backend: str = "auto") -> BagEvaluation:
     """Every estimator of one bag against its ground truth, streamed batch by batch.
 
     ``estimators`` default to the classical baselines alone (``ClassicalEstimator(min_range_m,
-    target_max_range_m)``).  ``dsp``: a :class:`RadarDSP` for the bag's config (default: a new one).
+    target_max_range_m)``).  ``dsp``: a :class:`RadarDSP` for the bag's config (default: a new one
+    with ``backend``: "auto", "torch" or "numpy", see :mod:`radar_repr_ros.dsp.backend`).
     Raises ValueError (naming the bag) when the bag has no task scene, no pose stream, frames out
     of stamp order, or no frame with a valid ground truth."""
     from radar_repr_ros.bag.reader import RadarBagReader
@@ -124,9 +125,9 @@ def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None
             from radar_repr_ros.dsp import RadarDSP
             key = cfg.to_json()
             if dsp_pool is None:
-                dsp = RadarDSP(cfg)
+                dsp = RadarDSP(cfg, backend=backend)
             else:
-                dsp = dsp_pool.get(key) or dsp_pool.setdefault(key, RadarDSP(cfg))
+                dsp = dsp_pool.get(key) or dsp_pool.setdefault(key, RadarDSP(cfg, backend=backend))
         example_index = max(0, reader.frame_count // 2)
         stamps_parts: list[np.ndarray] = []
         parts: dict[str, dict[str, list[np.ndarray]]] = {e.name: {} for e in estimators}
