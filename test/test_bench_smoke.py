@@ -34,6 +34,8 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
         assert stage["lower_bound_ms"] > 0
         lim = stage["x_limit"]
         assert 0 < lim["min"] <= lim["median"] <= lim["max"]
+        warm = stage["x_limit_warm"]  # ours back to back, once per block
+        assert 0 < warm["min"] <= warm["median"] <= warm["max"] and stage["warm_ms"] > 0
         ours = [r for r in stage["rows"] if r["ours"]]
         peers = [r for r in stage["rows"] if not r["ours"]]
         assert len(ours) == 1 and peers

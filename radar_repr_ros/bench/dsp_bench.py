@@ -26,6 +26,12 @@ lower bound is its arithmetic at those rates:
 * CA-CFAR: 11 element-wise operations per cell (summed-area table: 2; two box sums: 6; ring,
   scale, compare: 3) at the element-wise rate.
 
+Warm and interleaved: a peer's call touches tens of MiB, so in the interleaved timing every
+call of ours starts with cold caches (the cube, the buffers, the code), while the limits are
+measured warm.  After each block, ours is also timed back to back on one frame ("warm", 12
+calls, median): "x limit (warm)" compares like with like; "x limit" (interleaved) is what a
+node sees when other work runs between frames, and is the figure the goals are judged on.
+
 Threads: one (BLAS/OpenMP pools limited with threadpoolctl, ``torch.set_num_threads(1)``,
 scipy.fft ``workers=1``, xwr's FFTW one thread); glibc malloc tuned (``--no-malloc-tuning``
 keeps the default).  ``--json OUT`` keeps every figure, every block's medians and ratios.
@@ -112,6 +118,20 @@ class Impl:
     ours: bool = False
     cpu: list = field(default_factory=list)   # per block: list of seconds
     wall: list = field(default_factory=list)
+    warm: list = field(default_factory=list)  # ours only: per block, back-to-back median
+
+
+def warm_block(im: Impl, calls: int = 12) -> None:
+    """Ours called back to back on one frame (caches warm, as when the limits are measured):
+    appends the block's median thread CPU time to ``im.warm``."""
+    x = im.inputs[0]
+    im.fn(x)
+    ts = []
+    for _ in range(calls):
+        c0 = time.thread_time()
+        im.fn(x)
+        ts.append(time.thread_time() - c0)
+    im.warm.append(statistics.median(ts))
 
 
 def paired_blocks(impls: list[Impl], blocks: int, repeats: int) -> None:
@@ -184,6 +204,9 @@ def summarize(impls: list[Impl], lower_bound_s: float | list[float] | None) -> d
         out["lower_bound_ms"] = 1e3 * statistics.median(per_block)
         out["lower_bound_ms_blocks"] = [1e3 * v for v in per_block]
         out["x_limit"] = _spread([o / lb for o, lb in zip(ours_cpu, per_block)])
+        if ours.warm:
+            out["warm_ms"] = 1e3 * statistics.median(ours.warm)
+            out["x_limit_warm"] = _spread([w / lb for w, lb in zip(ours.warm, per_block)])
     return out
 
 
@@ -536,6 +559,7 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
         limits_blocks.append(measure_limits(config, 1))
         for _, impls, slow in stages.values():
             paired_block(impls, b, max(1, repeats // slow))
+            warm_block(next(im for im in impls if im.ours))
     limits_blocks.append(measure_limits(config, 1))
     rate_keys = [k for k in limits_blocks[0] if k.endswith("_gflops") or k.endswith("_gops")]
     best = {k: max(lb[k] for lb in limits_blocks) for k in rate_keys}
@@ -622,6 +646,10 @@ def _print_table(r: dict[str, Any]) -> None:
                   f"{row['wall_ms']:>9.3f}{peer:>22}{bound:>10}{xl:>22}")
             first = False
     print("  x peer = peer CPU time / ours (>1: ours faster); x limit = ours / lower bound")
+    print("  warm (ours called back to back on one frame, caches warm like the limit "
+          "measurement): " + "; ".join(
+              f"{st['title']} {st['warm_ms']:.3f} ms = {_fmt_spread(st['x_limit_warm'])} limit"
+              for st in r["stages"].values() if "warm_ms" in st))
     print("  goals:")
     for key, text in r["goal_text"].items():
         ok = r["goals"].get(key)
