@@ -186,3 +186,14 @@ def test_fused_engine_on_the_numpy_backend_needs_no_torch():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[:2] == ["numpy", "fused"]
+
+
+def test_warm_up_runs_a_zero_frame_and_changes_nothing():
+    cube = point_cube(CFG, [(4.0, 0.5, 0.1, 20.0)], noise=1.0, seed=7)
+    cold = RadarDSP(CFG)
+    first = cold.maps(cube)
+    warm = RadarDSP(CFG)
+    assert warm.warm_up(detect=True) > 0
+    again = warm.maps(cube)
+    np.testing.assert_array_equal(first[0], again[0])
+    np.testing.assert_array_equal(first[1], again[1])

@@ -269,6 +269,19 @@ class RadarDSP:
                           backend=self.backend, range_window=self.range_window,
                           doppler_window=self.doppler_window, **self.capon_options)
 
+    def warm_up(self, detect: bool = False) -> float:
+        """Run one all-zero frame through :meth:`maps` (and :meth:`detect` when ``detect``), so
+        that the first real frame runs at full speed: it loads (or, on a fresh install,
+        compiles once: ~8 s, then cached) the numba kernels and builds the FFT plans.  Returns
+        the seconds it took."""
+        import time
+        t0 = time.perf_counter()
+        zero = np.zeros(self.config.cube_shape, dtype=np.complex64)
+        self.maps(zero)
+        if detect:
+            self.detect(zero)
+        return time.perf_counter() - t0
+
     # -- streaming over batches, optionally on a second core -------------------------------------
     def iter_maps(self, cube_batches: Iterable[Any], workers: int = 1, *,
                   cubes: Callable[[Any], np.ndarray] | None = None) -> Iterator[tuple]:

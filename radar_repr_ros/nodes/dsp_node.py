@@ -43,8 +43,10 @@ class DspNode(Node):
     def _on_config(self, config) -> None:
         from ..dsp import RadarDSP
         self.dsp = RadarDSP(config, backend=self.backend)
-        self.diag.extra["backend"] = self.dsp.backend
-        self.get_logger().info(f"radar config received; DSP backend {self.dsp.backend}")
+        ready_s = self.dsp.warm_up(detect=self.pub_det is not None)  # kernels before frame 1
+        self.diag.extra.update(backend=self.dsp.backend, engine=self.dsp.engine)
+        self.get_logger().info(f"radar config received; DSP backend {self.dsp.backend}, engine "
+                               f"{self.dsp.engine} (ready in {ready_s:.1f} s)")
 
     def _on_adc(self, msg: Image) -> None:
         self.diag.count("seen")

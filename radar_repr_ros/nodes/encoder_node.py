@@ -52,6 +52,7 @@ class EncoderNode(Node):
         if self.from_adc and self.model in ("rd", "ra"):
             from ..dsp import RadarDSP
             self.dsp = RadarDSP(config, backend=self.backend)
+            self.dsp.warm_up()  # kernels and FFT plans before the first frame
 
     def _inputs(self, msg: Image, cfg) -> dict:
         """FrameBatch fields of one message (CodecError on a bad one)."""
