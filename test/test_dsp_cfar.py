@@ -109,11 +109,18 @@ def test_cfar_bad_arguments():
         detect(noise_cubes(1)[0], CFG, method="xx")
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("guard,train", [((2, 2), (4, 4)), ((0, 1), (3, 0)), ((1, 0), (0, 2)),
                                          ((3, 1), (2, 5))])
-def test_ca_noise_equals_brute_force_ring_mean(guard, train):
+def test_ca_noise_equals_brute_force_ring_mean(guard, train, compiled, monkeypatch):
     """Noise estimate = mean of the training ring, cell by cell (Doppler wraps, range is
-    truncated), on a map with 60 dB outliers (a cancellation trap for running sums)."""
+    truncated), on a map with 60 dB outliers (a cancellation trap for running sums); the
+    compiled kernel and the numpy path (without numba) alike."""
+    from radar_repr_ros.dsp import _fused
+    if compiled:
+        pytest.importorskip("numba")
+    else:
+        monkeypatch.setattr(_fused, "_numba_ok", False)
     rng = np.random.default_rng(3)
     rows, cols = 23, 17
     p = rng.exponential(size=(2, rows, cols)) * np.where(rng.random((2, rows, cols)) < 0.05, 1e6, 1)

@@ -160,7 +160,7 @@ def test_cfar_kernel_checks_values_in_its_own_pass(bad):
     dsp.ca_cfar_2d(p[:1])  # the clean map alone passes
 
 
-def test_fused_engine_on_the_numpy_backend_needs_no_torch():
+def test_fused_engine_on_the_numpy_backend_needs_no_torch(tmp_path):
     """backend="numpy": the same kernels after a scipy.fft 2-D FFT (pocketfft), the same numbers
     to float32 rounding; in a process where torch cannot be imported it still runs fused."""
     import subprocess
@@ -175,25 +175,84 @@ def test_fused_engine_on_the_numpy_backend_needs_no_torch():
     np.testing.assert_array_equal(on_numpy.maps(cube[None])[1][0], ra)  # batch == alone
     with pytest.raises(ValueError, match="torch backend"):
         RadarDSP(CFG, backend="numpy", engine="torch")
+    with pytest.raises(ValueError, match="engine='torch' does not apply"):
+        RadarDSP(CFG, engine="torch", diagonal_loading=0.0)
+    np.save(tmp_path / "cube.npy", cube)
     code = (
         "import sys; sys.modules['torch'] = None\n"  # import torch raises ImportError
         "import numpy as np\n"
         "from radar_repr_ros.config.radar_config import RadarConfig\n"
         "from radar_repr_ros.dsp import RadarDSP\n"
         "d = RadarDSP(RadarConfig())\n"
-        "rd, ra = d.maps(np.ones(RadarConfig().cube_shape, np.complex64))\n"
-        "print(d.backend, d.engine, rd.shape, ra.shape)\n")
+        f"rd, ra = d.maps(np.load({str(tmp_path / 'cube.npy')!r}))\n"
+        f"np.savez({str(tmp_path / 'maps.npz')!r}, rd=rd, ra=ra)\n"
+        "print(d.backend, d.engine)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split()[:2] == ["numpy", "fused"]
+    assert out.stdout.split() == ["numpy", "fused"]
+    saved = np.load(tmp_path / "maps.npz")  # the same bytes as this process's numpy backend
+    np.testing.assert_array_equal(saved["rd"], rd)
+    np.testing.assert_array_equal(saved["ra"], ra)
 
 
-def test_warm_up_runs_a_zero_frame_and_changes_nothing():
+def test_warm_up_compiles_the_kernels_before_the_first_frame_and_changes_nothing():
+    """In a fresh process no kernel has a compiled signature until warm_up() runs one zero
+    frame (maps and, with detect=True, the CFAR); the maps of the next real frame are those
+    of an object that was never warmed up."""
+    import subprocess
+    import sys
+    code = (
+        "import numpy as np\n"
+        "from radar_repr_ros.config.radar_config import RadarConfig\n"
+        "from radar_repr_ros.dsp import RadarDSP, _kernels as k\n"
+        "names = ['window_samples', 'fused_rd_gram', 'capon_inverse', 'ca_cfar_kernel']\n"
+        "before = [len(getattr(k, n).signatures) for n in names]\n"
+        "RadarDSP(RadarConfig()).warm_up(detect=True)\n"
+        "after = [len(getattr(k, n).signatures) for n in names]\n"
+        "print(before, after)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    before, after = out.stdout.strip().split("] [")
+    assert before == "[0, 0, 0, 0" and all(int(n) >= 1 for n in after.strip("]").split(","))
     cube = point_cube(CFG, [(4.0, 0.5, 0.1, 20.0)], noise=1.0, seed=7)
-    cold = RadarDSP(CFG)
-    first = cold.maps(cube)
+    first = RadarDSP(CFG).maps(cube)
     warm = RadarDSP(CFG)
-    assert warm.warm_up(detect=True) > 0
+    warm.warm_up()
     again = warm.maps(cube)
     np.testing.assert_array_equal(first[0], again[0])
     np.testing.assert_array_equal(first[1], again[1])
+
+
+def test_other_array_sizes_take_the_generic_paths():
+    """V = 12 (3 TX: the generic Gram, not the V = 8 one), C = 32, S = 64, and a range FFT of
+    300 bins (not a multiple of the block of S bins) against the float64 module functions."""
+    cfg = RadarConfig(num_tx=3, num_chirps=32, num_samples=64)
+    rng = np.random.default_rng(8)
+    cube = ((rng.standard_normal(cfg.cube_shape) + 1j * rng.standard_normal(cfg.cube_shape))
+            + point_cube(cfg, [(1.5, 0.4, 0.3, 20.0)])).astype(np.complex64)
+    fused = RadarDSP(cfg)
+    assert fused.engine == "fused"
+    rd, ra = fused.maps(cube)
+    rd64, ra64 = dsp.range_doppler_azimuth_maps(cube, cfg, backend="numpy")
+    assert np.abs(rd - rd64).max() <= 2e-7 * rd64.max()
+    np.testing.assert_allclose(ra, ra64, rtol=5e-5)
+    y = (rng.standard_normal((300, 12, 32)) + 1j * rng.standard_normal((300, 12, 32))).astype(
+        np.complex64)
+    np.testing.assert_allclose(fused.capon_from_range_fft(y),
+                               dsp.capon_from_range_fft(y, cfg, backend="numpy"), rtol=5e-5)
+
+
+def test_huge_finite_input_scales_like_the_maps_or_fails_with_the_right_message():
+    """The Gram rows and the RD values carry an exact 1/C before squaring, so cubes of ~1e16
+    counts stay finite, as with the torch engine (without that factor the fused RD overflowed
+    at this scale); far beyond, the error says the values are too large, not NaN/Inf."""
+    cube = point_cube(CFG, [(5.0, 0.5, 0.2, 30.0)], noise=1.0, seed=9)
+    fused = RadarDSP(CFG)
+    rd, ra = fused.maps(cube)
+    big = (cube.astype(np.complex128) * 1e16).astype(np.complex64)
+    rd_big, ra_big = fused.maps(big)  # ~3e17 counts in RD, ~1e35 counts^2 in RA
+    np.testing.assert_allclose(rd_big, rd * np.float32(1e16), rtol=1e-5,
+                               atol=1e-7 * float(rd.max()) * 1e16)
+    np.testing.assert_allclose(ra_big, ra * np.float32(1e32), rtol=1e-4)
+    with pytest.raises(ValueError, match="too large"):
+        fused.maps((cube.astype(np.complex128) * 1e30).astype(np.complex64))

@@ -128,7 +128,8 @@ def test_float32_pipeline_matches_float64_and_is_batch_invariant():
         one = fast.maps(batch[i])
         np.testing.assert_array_equal(one[0], rd[i])
         np.testing.assert_array_equal(one[1], ra[i])
-    # read-only and non-contiguous inputs take the copying branch, same numbers
+    # read-only and non-contiguous inputs (other numba specialisations, or the torch engine's
+    # copying branch): the same numbers
     ro = batch.copy()
     ro.setflags(write=False)
     np.testing.assert_array_equal(fast.maps(ro)[1], ra)

@@ -55,7 +55,13 @@ def numba_available() -> bool:
         try:
             from radar_repr_ros.dsp import _kernels  # noqa: F401
             _numba_ok = True
-        except Exception:  # ImportError, or an llvmlite that does not load
+        except ImportError:  # numba not installed: the documented fallback, silently
+            _numba_ok = False
+        except Exception as exc:  # installed but broken (llvmlite, CPU): say why, then fall back
+            import warnings
+            warnings.warn(f"radar_repr_ros: the compiled DSP kernels do not load ({exc}); "
+                          f"using the torch engine and the numpy CFAR", RuntimeWarning,
+                          stacklevel=2)
             _numba_ok = False
     return _numba_ok
 
@@ -72,8 +78,10 @@ def fused_applies(config: RadarConfig, options: dict, range_window: str | None,
 
 class FusedMapsPipeline:
     """RD (float32 ``(N, S, C)``) and Capon RA (float32 ``(N, S, A)``) of complex64 cubes
-    ``(N, C, V, S)``, frame by frame, every buffer owned and reused.  Not thread-safe: one
-    pipeline per thread (a :class:`RadarDSP` holds one)."""
+    ``(N, C, V, S)``, frame by frame, the frame-sized buffers owned and reused (torch's FFT
+    output is one 2 MiB allocation per frame, which the tuned allocator recycles; the inverse
+    allocates its small per-bin arrays).  Not thread-safe: one pipeline per thread (a
+    :class:`RadarDSP` holds one)."""
 
     def __init__(self, config: RadarConfig, w_range: np.ndarray, doppler_window: str | None,
                  diagonal_loading: float, *, backend: str = "torch") -> None:
@@ -94,10 +102,15 @@ class FusedMapsPipeline:
         self.loading = float(diagonal_loading)
         self.w_range = np.ascontiguousarray(w_range, dtype=np.float32)  # unit sum
         self.w_doppler = np.float32(WINDOW_STENCILS[_window_key(doppler_window)])
-        # the Doppler window's 1/C (its stencil is un-normalised) and the mean over antennas
-        self.rd_scale = 1.0 / (c * v)
-        # R = G_time * 0.5 / C and G_freq = C * G_time (Parseval)
-        self.gram_scale = 0.5 / (c * c)
+        # the Doppler window's 1/C (its stencil is un-normalised) and the mean over antennas;
+        # 1/gs: the kernel scales the values by gs before squaring (below)
+        self.gs = np.float32(2.0 ** -round(np.log2(c)))
+        self.rd_scale = 1.0 / (c * v) / float(self.gs)
+        # R = G_time * 0.5 / C and G_freq = C * G_time (Parseval); the kernel multiplies the
+        # Gram rows by gs = 2**-round(log2 C) (exact), which takes the FFT's gain back out
+        # before the float32 products (overflow at the torch engine's input range, not 100x
+        # below it)
+        self.gram_scale = 0.5 / (c * c) / float(self.gs) ** 2
         npair = v * (v + 1) // 2
         self.gram = np.empty((npair, s), dtype=np.float64)  # packed, one bin per column
         self.packed = np.empty((npair, s), dtype=np.float64)
@@ -138,8 +151,8 @@ class FusedMapsPipeline:
     def _maps_frame(self, xi: np.ndarray, rd_out: np.ndarray, do_rd: bool, do_gram: bool
                     ) -> None:
         c = self.shape[0]
-        self.k.fused_rd_gram(self._spectrum(xi), self.w_doppler, c // 2, self.rd_scale, rd_out,
-                             self.gram, do_rd, do_gram, self.u, self.acc, self.rdt,
+        self.k.fused_rd_gram(self._spectrum(xi), self.w_doppler, self.gs, c // 2, self.rd_scale,
+                             rd_out, self.gram, do_rd, do_gram, self.u, self.acc, self.rdt,
                              self.pair_a, self.pair_b)
 
     def _power(self, gram: np.ndarray, scale: float, out: np.ndarray) -> None:
@@ -151,8 +164,9 @@ class FusedMapsPipeline:
         k.capon_inverse(gram, self.shape[1], scale, self.loading, packed, status)
         flagged = bool(status.max() > k.STATUS_OK)
         if flagged:  # same errors as capon._capon_power
-            if np.any(status == k.STATUS_NONFINITE):
-                raise ValueError("cube contains NaN/Inf values (non-finite covariance)")
+            if np.any(status == k.STATUS_NONFINITE):  # the caller reports NaN/Inf input first
+                raise ValueError("cube gives a non-finite covariance (values too large, or "
+                                 "NaN/Inf)")
             if np.any(status == k.STATUS_SINGULAR):
                 raise ValueError("covariance is singular (noise-free data?): use "
                                  "diagonal_loading > 0")

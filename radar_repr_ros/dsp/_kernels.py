@@ -28,8 +28,13 @@ negative-index check that stops SIMD (6x slower): shifted slices are used instea
 vectorises the *inner* loop, so reductions that should stay in registers (the Gram of one
 bin) loop over the contiguous axis innermost.
 
-``fastmath`` is limited to re-association and FMA contraction (no finite-math assumption: a
-NaN/Inf in the input stays NaN/Inf in the output and is reported by the caller).
+``fastmath`` is limited to re-association, FMA contraction and ignoring the sign of zero (no
+finite-math assumption: a NaN/Inf in the input stays NaN/Inf in the output and is reported by
+the caller).
+
+Caching: ``cache=True`` when numba finds a writable cache directory (next to this file, or
+``NUMBA_CACHE_DIR`` / the user cache); otherwise the kernels compile in every process (a
+warning says so) instead of failing to import.
 """
 from __future__ import annotations
 
@@ -42,7 +47,28 @@ __all__ = ["fused_rd_gram", "gram_from_kvc", "capon_inverse", "ca_cfar_kernel",
            "STATUS_OK", "STATUS_EMPTY", "STATUS_NONFINITE", "STATUS_SINGULAR"]
 
 _FM = {"reassoc", "contract", "nsz"}
-_jit = nb.njit(cache=True, nogil=True, fastmath=_FM, error_model="numpy", boundscheck=False)
+
+
+def _cache_works() -> bool:
+    """numba raises at decoration time when ``cache=True`` finds no writable cache location
+    (a read-only install without ``NUMBA_CACHE_DIR``): probe it once."""
+    try:
+        nb.njit(cache=True)(_probe)
+        return True
+    except Exception as exc:  # RuntimeError: "cannot cache function ...: no locator available"
+        import warnings
+        warnings.warn(f"radar_repr_ros: numba cannot cache the DSP kernels here ({exc}); they "
+                      f"compile in every process (~8 s): set NUMBA_CACHE_DIR to a writable "
+                      f"folder", RuntimeWarning, stacklevel=2)
+        return False
+
+
+def _probe():  # pragma: no cover - only decorated, never called
+    return 0
+
+
+_jit = nb.njit(cache=_cache_works(), nogil=True, fastmath=_FM, error_model="numpy",
+               boundscheck=False)
 
 #: per-bin status of :func:`capon_inverse`
 STATUS_OK, STATUS_EMPTY, STATUS_NONFINITE, STATUS_SINGULAR = 0, 1, 2, 3
@@ -182,10 +208,13 @@ def _accumulate_pairs(u, cnt, pa, pb, acc):
 
 
 @_jit
-def _doppler_step(src, srcc, dc, dp, dn, j, cnt, wd, u, rdt, do_gram, do_rd):
+def _doppler_step(src, srcc, dc, dp, dn, j, cnt, wd, gs, u, rdt, do_gram, do_rd):
     """One Doppler bin ``dc``: its transformed rows into slot ``cnt`` of ``u`` (Gram) and its RD
     contribution (Doppler stencil with the bins ``dp``, ``dn``) into row ``j`` of ``rdt``.
-    ``src`` float32 (V, A0, 2 S) and its complex view ``srcc``."""
+    ``src`` float32 (V, A0, 2 S) and its complex view ``srcc``.  ``gs``: a power of two (an
+    exact factor) applied to the transformed rows and to the RD values before squaring, which
+    undoes the Doppler FFT's gain of C so that float32 squares and products do not overflow
+    before the torch engine's would."""
     nv = src.shape[0]
     ns = src.shape[2] // 2
     h = nv // 2
@@ -196,29 +225,29 @@ def _doppler_step(src, srcc, dc, dp, dn, j, cnt, wd, u, rdt, do_gram, do_rd):
             rb = src[nv - 1 - a, dc]
             ua = u[cnt, a]
             for m in range(2 * ns):
-                ua[m] = ra[m] + rb[m]
+                ua[m] = (ra[m] + rb[m]) * gs
             rac = srcc[a, dc]
             rbc = srcc[nv - 1 - a, dc]
             ue = uc[cnt, h + a]
             for c in range(ns):
                 xa = rac[c]
                 xb = rbc[c]
-                ue[c] = complex(xa.imag - xb.imag, xb.real - xa.real)
+                ue[c] = complex((xa.imag - xb.imag) * gs, (xb.real - xa.real) * gs)
     if do_rd:
         rr = rdt[j]
         for v in range(nv):
             c0 = srcc[v, dc]
             cp = srcc[v, dp]
             cn = srcc[v, dn]
-            for c in range(ns):
-                re = c0[c].real + wd * (cp[c].real + cn[c].real)
-                im = c0[c].imag + wd * (cp[c].imag + cn[c].imag)
+            for c in range(ns):  # scaled by gs before squaring: |.| without overflow
+                re = (c0[c].real + wd * (cp[c].real + cn[c].real)) * gs
+                im = (c0[c].imag + wd * (cp[c].imag + cn[c].imag)) * gs
                 rr[c] += math.sqrt(re * re + im * im)
 
 
 @_jit
-def fused_rd_gram(zf, wd, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, acc, rdt, pa,
-                  pb):
+def fused_rd_gram(zf, wd, gs, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, acc, rdt,
+                  pa, pb):
     """RD map and/or packed raw Capon Grams of one frame, in one pass over its spectrum.
 
     Args:
@@ -226,6 +255,8 @@ def fused_rd_gram(zf, wd, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, 
             (antenna, Doppler bin, range bin as interleaved re/im), MKL's output layout.
         wd: Doppler-window stencil coefficient (RD only: the Capon covariance is taken from
             the un-windowed Doppler bins).
+        gs: exact power-of-two factor of the Gram rows and the RD values (see
+            :func:`_doppler_step`); the raw Grams carry ``gs**2``, ``rd_scale`` must hold 1/gs.
         shift: Doppler index shift of the RD map (fftshift: A0 // 2).
         rd_scale: factor of the RD map (window normalisations and 1/V).
         rd_out: float32 (S, A0), written when ``do_rd``.
@@ -255,7 +286,7 @@ def fused_rd_gram(zf, wd, shift, rd_scale, rd_out, gram_out, do_rd, do_gram, u, 
         j = d + shift
         if j >= na:
             j -= na
-        _doppler_step(zf, zc, d, dp, dn, j, cnt, wd, u, rdt, do_gram, do_rd)
+        _doppler_step(zf, zc, d, dp, dn, j, cnt, wd, gs, u, rdt, do_gram, do_rd)
         if do_gram:
             cnt += 1
             if cnt == 4 or d == na - 1:
