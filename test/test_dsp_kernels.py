@@ -256,3 +256,29 @@ def test_huge_finite_input_scales_like_the_maps_or_fails_with_the_right_message(
     np.testing.assert_allclose(ra_big, ra * np.float32(1e32), rtol=1e-4)
     with pytest.raises(ValueError, match="too large"):
         fused.maps((cube.astype(np.complex128) * 1e30).astype(np.complex64))
+
+
+def test_no_writable_numba_cache_still_runs_the_kernels_with_a_warning():
+    """A read-only install without NUMBA_CACHE_DIR: numba's cache probe fails (simulated by
+    a TemporaryFile that cannot be created); the kernels then compile per process, with one
+    warning, instead of the package silently falling back to the slower paths."""
+    import os
+    import subprocess
+    import sys
+    code = (
+        "import tempfile\n"
+        "def deny(*a, **k):\n"
+        "    raise PermissionError(13, 'read-only (simulated)')\n"
+        "tempfile.TemporaryFile = deny\n"
+        "import numpy as np\n"
+        "from radar_repr_ros.config.radar_config import RadarConfig\n"
+        "from radar_repr_ros.dsp import RadarDSP, ca_cfar_2d, cfar\n"
+        "p = np.random.default_rng(0).exponential(size=(64, 32)).astype(np.float32)\n"
+        "ca_cfar_2d(p)\n"
+        "print(RadarDSP(RadarConfig()).engine, cfar._ca_kernel() is not None)\n")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["fused", "True"]
+    assert out.stderr.count("numba cannot cache the DSP kernels") == 1
