@@ -134,14 +134,6 @@ def warm_block(im: Impl, calls: int = 12) -> None:
     im.warm.append(statistics.median(ts))
 
 
-def paired_blocks(impls: list[Impl], blocks: int, repeats: int) -> None:
-    """Call every implementation on every frame, interleaved with a rotating order, ``repeats``
-    times per block; fills ``impl.cpu`` / ``impl.wall`` (per block, seconds per call)."""
-    start_blocks(impls, blocks)
-    for b in range(blocks):
-        paired_block(impls, b, repeats)
-
-
 def start_blocks(impls: list[Impl], blocks: int) -> None:
     """Warm every implementation up (plans, caches, buffers) and empty its per-block samples."""
     for im in impls:
@@ -403,14 +395,11 @@ def build_stages(config: RadarConfig, cubes: np.ndarray, notes: dict[str, str]
                  ours=True)]
     from radar_repr_ros.dsp import cfar as cfar_mod
     if cfar_mod._ca_kernel() is not None:
-        def ca_numpy(p):  # the numpy sliding sums of ca_cfar_2d (its path without numba)
+        def ca_numpy(p):  # ca_cfar_2d's path without numba, with its value check
             q = p[None]
             cfar_mod._check_power_values(q)
-            counts, alpha = cfar_mod._ca_counts_alpha(s, c, guard, train, pfa, 1.0)
-            noise = cfar_mod._ca_ring_sums(q, guard, train)
-            noise *= (1.0 / counts).astype(np.float32)[None, :, None]
-            thr = noise * alpha.astype(np.float32)[None, :, None]
-            return q > thr, thr, noise
+            return cfar_mod._ca_numpy(q, guard, train,
+                                      *cfar_mod._ca_counts_alpha(s, c, guard, train, pfa, 1.0))
         cfar.append(Impl("ours, numpy path (no numba)", ca_numpy, power_maps))
     try:
         from pyapril.caCfar import CA_CFAR

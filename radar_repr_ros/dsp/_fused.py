@@ -102,14 +102,13 @@ class FusedMapsPipeline:
         self.loading = float(diagonal_loading)
         self.w_range = np.ascontiguousarray(w_range, dtype=np.float32)  # unit sum
         self.w_doppler = np.float32(WINDOW_STENCILS[_window_key(doppler_window)])
-        # the Doppler window's 1/C (its stencil is un-normalised) and the mean over antennas;
-        # 1/gs: the kernel scales the values by gs before squaring (below)
+        # gs = 2**-round(log2 C), exact: the kernel multiplies the RD values and the Gram rows
+        # by it before squaring, which takes the Doppler FFT's gain back out (float32 then
+        # overflows at the torch engine's input range, not ~100x below it); undone here
         self.gs = np.float32(2.0 ** -round(np.log2(c)))
+        # RD: the Doppler window's 1/C (its stencil is un-normalised), the mean over antennas
         self.rd_scale = 1.0 / (c * v) / float(self.gs)
-        # R = G_time * 0.5 / C and G_freq = C * G_time (Parseval); the kernel multiplies the
-        # Gram rows by gs = 2**-round(log2 C) (exact), which takes the FFT's gain back out
-        # before the float32 products (overflow at the torch engine's input range, not 100x
-        # below it)
+        # Capon: R = G_time * 0.5 / C and G_freq = C * G_time (Parseval)
         self.gram_scale = 0.5 / (c * c) / float(self.gs) ** 2
         npair = v * (v + 1) // 2
         self.gram = np.empty((npair, s), dtype=np.float64)  # packed, one bin per column

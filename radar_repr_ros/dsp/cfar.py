@@ -258,18 +258,23 @@ def _ca_kernel():
     return ca_cfar_kernel
 
 
-def _ca_row_factors(counts: np.ndarray, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    key = (counts.ctypes.data, alpha.ctypes.data)  # the lru-cached arrays of _ca_counts_alpha
-    hit = _ROW_FACTORS.get(key)
-    if hit is None or hit[0] is not counts or hit[1] is not alpha:
-        hit = (counts, alpha, (1.0 / counts).astype(np.float32), alpha.astype(np.float32))
-        if len(_ROW_FACTORS) > 64:
-            _ROW_FACTORS.clear()
-        _ROW_FACTORS[key] = hit
-    return hit[2], hit[3]
+@lru_cache(maxsize=32)
+def _ca_row_factors32(rows: int, cols: int, guard: tuple[int, int], train: tuple[int, int],
+                      pfa: float, num_looks: float) -> tuple[np.ndarray, np.ndarray]:
+    """float32 (rows,) 1 / training-cell count and alpha of :func:`_ca_counts_alpha`, as the
+    compiled kernel takes them."""
+    counts, alpha = _ca_counts_alpha(rows, cols, guard, train, pfa, num_looks)
+    return (1.0 / counts).astype(np.float32), alpha.astype(np.float32)
 
 
-_ROW_FACTORS: dict = {}
+def _ca_numpy(p: np.ndarray, guard: tuple[int, int], train: tuple[int, int], counts: np.ndarray,
+              alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(mask, threshold, noise)`` of power maps ``p`` (N, rows, cols) with numpy's sliding
+    sums (the path without numba)."""
+    noise = _ca_ring_sums(p, guard, train)
+    noise *= (1.0 / counts).astype(np.float32)[None, :, None]
+    thr = noise * alpha.astype(np.float32)[None, :, None]
+    return p > thr, thr, noise
 
 
 def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
@@ -287,9 +292,10 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
     Returns:
         :class:`CfarResult` ``(mask, threshold, noise)`` of the input's shape.
 
-    The training sum (:func:`_ca_ring_sums`) comes from separable float32 sliding sums over
-    disjoint rectangles of the ring (a few vectorised additions per axis, O(log width) per
-    cell, no cancellation).
+    The training sum covers disjoint rectangles of the ring with non-negative float32 terms
+    only (no cancellation next to a strong target): in one compiled pass per map with numba
+    (:func:`radar_repr_ros.dsp._kernels.ca_cfar_kernel`), else by numpy's separable sliding
+    sums (:func:`_ca_ring_sums`, O(log width) per cell); both agree to float32 rounding.
     """
     g, t = _check_window(guard, train)
     kernel = _ca_kernel()
@@ -299,9 +305,8 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
     o0, o1 = g[0] + t[0], g[1] + t[1]
     if 2 * o1 + 1 > cols:
         raise ValueError(f"CFAR Doppler window {2 * o1 + 1} is wider than the map ({cols})")
-    counts, alpha = _ca_counts_alpha(rows, cols, g, t, float(pfa), float(num_looks))
     if kernel is not None:  # compiled: one pass per map, the ring of row sums in L1
-        inv_counts, alpha32 = _ca_row_factors(counts, alpha)
+        inv_counts, alpha32 = _ca_row_factors32(rows, cols, g, t, float(pfa), float(num_looks))
         noise = np.empty_like(p)
         thr = np.empty_like(p)
         mask = np.empty(p.shape, dtype=bool)
@@ -311,10 +316,8 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
             if not (np.isfinite(total) and low >= 0):
                 _check_power_values(p)  # raises the precise message
     else:
-        noise = _ca_ring_sums(p, g, t)
-        noise *= (1.0 / counts).astype(np.float32)[None, :, None]
-        thr = noise * alpha.astype(np.float32)[None, :, None]
-        mask = p > thr
+        counts, alpha = _ca_counts_alpha(rows, cols, g, t, float(pfa), float(num_looks))
+        mask, thr, noise = _ca_numpy(p, g, t, counts, alpha)
     res = CfarResult(mask, thr, noise)
     return res if batched else CfarResult(*(a[0] for a in res))
 
