@@ -175,6 +175,25 @@ def test_process_graph_loses_no_frame_and_equals_offline(bag, weights, tmp_path,
     (tmp_path / "logs").mkdir()
     graph = ProcessGraph(_rd_spec(bag, weights, tmp_path), log_dir=tmp_path / "logs")
     _run_and_check_against_offline(graph, bag, weights, tmp_path)
+    # a log folder the caller gave is the caller's: kept, one log per node process
+    assert graph.finished and not graph.own_log_dir
+    assert (tmp_path / "logs" / "dsp_node.log").is_file()
+    assert (tmp_path / "logs" / "replay_node.log").is_file()
+
+
+def test_own_node_logs_go_only_after_a_clean_complete_run():
+    """``radar-repr pipeline --processes`` without a log folder: its temporary folder is removed
+    after a complete run whose node processes all exited 0, kept otherwise (errors name it)."""
+    from types import SimpleNamespace
+
+    from radar_repr_ros.nodes.graph import remove_logs
+    clean = dict(own_log_dir=True, finished=True, exit_codes={"dsp_node": 0, "replay_node": 0})
+    assert remove_logs(SimpleNamespace(**clean))
+    assert not remove_logs(SimpleNamespace(**{**clean, "own_log_dir": False}))  # the caller's
+    assert not remove_logs(SimpleNamespace(**{**clean, "finished": False}))  # timed out
+    assert not remove_logs(SimpleNamespace(**{**clean, "exit_codes": {"dsp_node": 0,
+                                                                      "replay_node": -11}}))
+    assert not remove_logs(SimpleNamespace(own_log_dir=True, finished=True))  # never stopped
 
 
 # --- faults --------------------------------------------------------------------------------------

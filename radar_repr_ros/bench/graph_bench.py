@@ -80,7 +80,8 @@ def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
               "task_node": {"model": model, "weights": heads}, "baseline_node": {}}
     from radar_repr_ros.nodes._ros import use_shm_profile
     use_shm_profile()
-    procs = spawn_nodes(params, list(params))
+    log_dir = Path(tempfile.mkdtemp(prefix="radar_bench_graph_"))
+    procs = spawn_nodes(params, list(params), log_dir=log_dir)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("graph_bench", context=ctx)
@@ -137,7 +138,9 @@ def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        stop_processes(procs)
+        if all(code == 0 for code in stop_processes(procs).values()):
+            import shutil
+            shutil.rmtree(log_dir, ignore_errors=True)  # kept for the post mortem otherwise
     out = {"frames_sent": frames, "cpu_percent_of_one_core": cpu}
     for row in ("maps", "latent", "learned", "baseline"):
         ms = [(got[row][s] - sent[s]) / 1e6 for s in sent if s in got[row]]

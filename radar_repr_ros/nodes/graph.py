@@ -117,7 +117,8 @@ class InProcessGraph:
             if on_tick is not None and time.monotonic() - last >= tick_s:
                 last = time.monotonic()
                 on_tick()
-        return self.evaluator.finished
+        self.finished = self.evaluator.finished
+        return self.finished
 
     def _check_processes(self, when: str, clean_exit_ok: bool) -> None:
         """GraphError naming the first node process that has exited (status 0 too, unless ok)."""
@@ -132,6 +133,9 @@ class InProcessGraph:
         if self.procs:
             self.exit_codes = stop_processes(self.procs)
             self.procs = {}
+            if remove_logs(self):
+                import shutil
+                shutil.rmtree(self.log_dir, ignore_errors=True)
         for node in self.nodes.values():
             self.executor.remove_node(node)
             node.destroy_node()
@@ -141,6 +145,14 @@ class InProcessGraph:
             rclpy.try_shutdown(context=self.context)
 
 
+def remove_logs(graph) -> bool:
+    """True when a graph's node logs can go: its own temporary folder (no ``log_dir`` given),
+    a complete run and every node process exited 0.  Otherwise they stay for the post mortem
+    (errors name them)."""
+    return (bool(getattr(graph, "own_log_dir", False)) and bool(getattr(graph, "finished", False))
+            and all(code == 0 for code in getattr(graph, "exit_codes", {1: 1}).values()))
+
+
 def write_params_file(params: dict[str, dict], path: Path) -> Path:
     """A ROS 2 parameter YAML file ``{node: {ros__parameters: {...}}}``."""
     import yaml
@@ -148,14 +160,15 @@ def write_params_file(params: dict[str, dict], path: Path) -> Path:
     return path
 
 
-def spawn_nodes(params: dict[str, dict], names: Sequence[str], *, env: dict | None = None,
-                log_dir: Path | None = None) -> dict[str, subprocess.Popen]:
-    """Start ``names`` as separate processes (``python -m radar_repr_ros.nodes.<name>``)."""
-    tmp = Path(tempfile.mkdtemp(prefix="radar_graph_"))
-    params_file = write_params_file(params, tmp / "params.yaml")
+def spawn_nodes(params: dict[str, dict], names: Sequence[str], *, log_dir: Path,
+                env: dict | None = None) -> dict[str, subprocess.Popen]:
+    """Start ``names`` as separate processes (``python -m radar_repr_ros.nodes.<name>``), their
+    parameter file and one log per node in ``log_dir`` (the caller's folder)."""
+    log_dir = Path(log_dir)
+    params_file = write_params_file(params, log_dir / f"params_{names[0]}.yaml")
     procs = {}
     for name in names:
-        log = open((log_dir or tmp) / f"{name}.log", "w")
+        log = open(log_dir / f"{name}.log", "w")
         procs[name] = subprocess.Popen(
             [sys.executable, "-m", f"radar_repr_ros.nodes.{name}", "--ros-args", "--params-file", str(params_file)],
             stdout=log, stderr=subprocess.STDOUT, env=env or dict(os.environ))
@@ -183,9 +196,12 @@ class ProcessGraph(InProcessGraph):
 
     def __init__(self, spec: GraphSpec, *, log_dir: Path | None = None) -> None:
         params = node_parameters(spec)
+        # a folder of our own (no log_dir given) is removed after a clean, complete run
+        self.own_log_dir = log_dir is None
+        self.finished = False
+        self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="radar_graph_"))
         super().__init__(spec, only=["evaluator_node"])
         try:
-            self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="radar_graph_"))
             workers = [n for n in params if n not in ("evaluator_node", "replay_node")]
             self.procs = spawn_nodes(params, workers, log_dir=self.log_dir)
             # The replay starts only once every stage has subscribed: a node process that comes up
