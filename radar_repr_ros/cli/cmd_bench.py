@@ -1,7 +1,7 @@
-"""``radar-repr bench {dsp,sim}``: timing benchmarks (not tests).
+"""``radar-repr bench {dsp,sim,encoder,graph}``: timing benchmarks (not tests).
 
-``dsp`` runs :mod:`radar_repr_ros.bench.dsp_bench`; ``sim`` dispatches to
-``radar_repr_ros.bench.sim_bench.run(args)`` when that module exists.
+Each target is a module with ``run(args)`` (``TARGETS``); ``--frames`` means what the help says
+per target.
 """
 from __future__ import annotations
 
@@ -15,10 +15,15 @@ TARGETS["graph"] = "radar_repr_ros.bench.graph_bench"  # the ROS 2 node graph: l
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "bench", help="benchmark the pure core against peer libraries",
-        description="Single-threaded timing benchmarks: 'dsp' (RD map, Capon RA, CA-CFAR vs "
-                    "OpenRadar, xwr, scipy.fft, pyapril) or 'sim' (the simulator).")
+        description="Timing benchmarks that print figures and ratios: 'dsp' (RD map, Capon RA, "
+                    "CA-CFAR, paired with OpenRadar, xwr, scipy.fft, pyapril and this machine's "
+                    "FFT/GEMM limits), 'sim' (the simulator), 'encoder' (the learned encoders, "
+                    "batch 1, 1 thread) or 'graph' (the ROS 2 node graph: latency, rate, CPU).")
     p.add_argument("target", choices=sorted(TARGETS), help="what to benchmark")
-    p.add_argument("--frames", type=int, default=4, help="distinct cubes per figure (default 4)")
+    p.add_argument("--frames", type=int, default=4,
+                   help="dsp: distinct cubes per figure; sim: frames per figure; graph: the "
+                        "latency run publishes 10 x this many frames; encoder: not used "
+                        "(default 4)")
     p.add_argument("--repeats", type=int, default=None,
                    help="runs over the cubes per block/figure; figures are medians "
                         "(default: dsp 8 per block, sim 20)")
