@@ -66,9 +66,9 @@ def numba_available() -> bool:
     return _numba_ok
 
 
-def fused_applies(config: RadarConfig, options: dict, range_window: str | None,
-                  doppler_window: str | None) -> bool:
-    """True when :class:`FusedMapsPipeline` computes these maps (see the module docstring)."""
+def fused_applies(config: RadarConfig, options: dict, doppler_window: str | None) -> bool:
+    """True when :class:`FusedMapsPipeline` computes these maps (see the module docstring; the
+    range window is applied on the samples, so any one does)."""
     from radar_repr_ros.dsp._pipeline import fast_path_applies
     from radar_repr_ros.dsp.range_doppler import _window_key
     return (fast_path_applies(config, options) and config.num_chirps % 2 == 0

@@ -26,9 +26,9 @@ default ``precision="float32"`` runs a buffer-owning engine (``engine="auto"``):
 
 Both give RD to float32 rounding (<= 2e-7 of the peak) and Capon within 1.5e-4 of the exact
 all-float64 power (9.6e-5 next to a 55 dB target, like the float64 module path whose range FFT
-is complex64; elsewhere <= 1.5e-5 fused, <= 4e-5 torch: 0.0002 dB).  They cost the same per frame at any batch size
-(the float64 batch-wide path grows with N), and a frame gives bit-identical maps alone or
-inside a batch (the live node equals offline evaluation).
+is complex64; elsewhere <= 1.5e-5 fused, <= 4e-5 torch: 0.0002 dB).  They cost the same per
+frame at any batch size (the float64 batch-wide path grows with N), and a frame gives
+bit-identical maps alone or inside a batch (the live node equals offline evaluation).
 ``detect`` returns exactly :func:`radar_repr_ros.dsp.cfar.detect` with the object's options.
 
 Threads.  ``threads=1`` (default) pins torch's intra-op pool and the BLAS pool to one thread
@@ -146,23 +146,20 @@ class RadarDSP:
             if self.engine_request != "auto":
                 raise ValueError(f"engine={self.engine_request!r} needs precision='float32'")
             return "reference"
-        fused = fused_applies(self.config, self.capon_options, self.range_window,
-                              self.doppler_window)
+        fused = fused_applies(self.config, self.capon_options, self.doppler_window)
+        torch_ok = self.backend == "torch" and fast_path_applies(self.config, self.capon_options)
         if self.engine_request == "fused" and not fused:
             raise ValueError("engine='fused' does not apply here: it needs numba, a Hann or "
                              "rectangular Doppler window and the float32 Capon options "
                              "(forward-backward, loading >= 1e-3, no Doppler compensation "
                              "or clutter removal)")
-        if self.engine_request == "torch" and not (
-                self.backend == "torch" and fast_path_applies(self.config, self.capon_options)):
+        if self.engine_request == "torch" and not torch_ok:
             raise ValueError("engine='torch' does not apply here: it needs the torch backend "
                              "and the float32 Capon options (forward-backward, loading >= "
                              "1e-3, no Doppler compensation or clutter removal)")
         if fused and self.engine_request in ("auto", "fused"):
             return "fused"  # its FFT: torch's MKL, or scipy.fft with backend="numpy"
-        if self.backend == "torch" and fast_path_applies(self.config, self.capon_options):
-            return "torch"
-        return "reference"
+        return "torch" if torch_ok else "reference"
 
     @property
     def uses_fast_path(self) -> bool:
