@@ -37,7 +37,8 @@ def test_capon_inverse_equals_numpy_inverse_and_flags_bad_bins():
     g = _pack(r)
     packed = np.empty_like(g)
     status = np.empty(b, np.int8)
-    _kernels.capon_inverse(g.copy(), v, scale, loading, packed, status)
+    worst = _kernels.capon_inverse(g.copy(), v, scale, loading, packed, status)
+    assert worst == _kernels.STATUS_NONFINITE  # the largest status of all bins
     want = np.full(b, _kernels.STATUS_OK)
     want[3], want[5] = _kernels.STATUS_EMPTY, _kernels.STATUS_NONFINITE
     np.testing.assert_array_equal(status, want)  # rank 3 is fine *with* loading
@@ -52,6 +53,45 @@ def test_capon_inverse_equals_numpy_inverse_and_flags_bad_bins():
     # without loading the rank-3 bin is not positive definite
     _kernels.capon_inverse(g.copy(), v, scale, 0.0, packed, status)
     assert status[7] == _kernels.STATUS_SINGULAR and status[0] == _kernels.STATUS_OK
+    good = np.delete(np.arange(b), [3, 5, 7])
+    assert _kernels.capon_inverse(g[:, good].copy(), v, scale, 0.0, packed[:, :good.size],
+                                  status[:good.size]) == _kernels.STATUS_OK
+
+
+def test_reciprocal_f32_rounds_once_more_than_float64():
+    """1 / float32(q) within 2 float32 ulps of the float64 reciprocal; 0 -> Inf, NaN stays."""
+    rng = np.random.default_rng(3)
+    q = np.exp(rng.uniform(-60, 60, size=(37, 19)))  # 1e-26 .. 1e26, an odd SIMD tail
+    q[0, 0], q[1, 1], q[2, 2] = 0.0, np.nan, 4.0
+    out = np.empty(q.shape, np.float32)
+    _kernels.reciprocal_f32(q, out)
+    ref = 1.0 / q[3:]
+    assert np.max(np.abs(out[3:] / ref - 1.0)) <= 2.0 ** -23
+    assert out[0, 0] == np.inf and np.isnan(out[1, 1]) and out[2, 2] == 0.25
+
+
+def test_quadratic_form_trig_factorisation_is_exact():
+    """On the ULA the 36 packed steering products are an exact integer map of the 15 terms
+    (1, cos k psi, sin k psi), psi = pi sin(theta): worked out by hand for two entries."""
+    from radar_repr_ros.dsp._fused import _trig_factorisation
+    from radar_repr_ros.dsp.capon import _qf_weights_real
+    v, a = CFG.num_virtual, CFG.num_angle_bins
+    w = np.asarray(_qf_weights_real(CFG)).reshape(v, v, a)
+    iu, ju = np.triu_indices(v)
+    w_packed = w[iu, ju] * np.where(iu != ju, 2.0, 1.0)[:, None]
+    qf_map, basis = _trig_factorisation(w_packed, CFG)
+    assert qf_map.shape == (36, 15) and basis.shape == (15, a)
+    np.testing.assert_allclose(qf_map @ basis, w_packed, atol=1e-13)
+    np.testing.assert_array_equal(qf_map, np.round(qf_map))  # small integers
+    # (0, 0): b_0^2 = 2 cos^2(3.5 psi) = 1 + cos(7 psi): basis rows 0 and 7
+    np.testing.assert_array_equal(np.flatnonzero(qf_map[0]), [0, 7])
+    np.testing.assert_array_equal(qf_map[0, [0, 7]], [1.0, 1.0])
+    psi = np.pi * np.sin(CFG.angle_bins_rad)
+    np.testing.assert_allclose(basis[7], np.cos(7 * psi), atol=1e-15)
+    # the steering outer products of a non-uniform array are not such a map: no factorisation
+    bent = w_packed.copy()
+    bent[1] += 0.01 * np.sin(np.linspace(0, 40, a) ** 2)
+    assert _trig_factorisation(bent, CFG) == (None, None)
 
 
 def test_gram_from_kvc_is_the_forward_backward_covariance():

@@ -20,7 +20,9 @@ Per frame ``(C, V, S)``:
 
 3. ``capon_inverse``: loading, Cholesky and the packed inverse in float64, vectorised over the
    range bins; the quadratic form of all 128 angles is one float64 GEMM with the packed
-   steering outer products.
+   steering outer products (float64: at a strong target's angle the 36 terms cancel to
+   ~1/SNR of their size, 3e-6 at 55 dB), its reciprocal taken in float32
+   (``reciprocal_f32``).
 
 Which configurations: those of the float32 torch pipeline (FB on an even array, no Doppler
 compensation or clutter removal, loading >= ``FLOAT32_MIN_LOADING``) with a Hann or no
@@ -74,6 +76,35 @@ def fused_applies(config: RadarConfig, options: dict, doppler_window: str | None
     return (fast_path_applies(config, options) and config.num_chirps % 2 == 0
             and config.num_chirps >= 4 and _window_key(doppler_window) in WINDOW_STENCILS
             and numba_available())
+
+
+def _trig_factorisation(w_packed: np.ndarray, config: RadarConfig
+                        ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Factor the quadratic-form weights ``w_packed`` (P, A) as ``map @ basis``.
+
+    On a uniform linear array, ``a(theta)^H R^-1 a(theta)`` depends on R^-1 only through its
+    2V - 1 diagonal sums: it is the trigonometric polynomial ``r_0 + 2 sum_k (Re r_k cos k psi
+    - Im r_k sin k psi)``, ``psi = 2 pi (d / lambda) sin theta``, k = 1 .. V - 1.  So ``w_packed
+    = map @ basis`` with the basis ``(1, cos k psi, sin k psi)`` (2V - 1, A) and a sparse map
+    (P, 2V - 1) of small integers (the 36 x 15 of the 8-element array has 68 entries of +-1,
+    +-2): the 128-angle GEMM shrinks from P = 36 to 15 inner terms (2.3x faster), in float64
+    as before.  The map is solved for by least squares, rounded to the integers, and used only
+    when it reproduces ``w_packed`` to 1e-12 (it does for a ULA; otherwise ``(None, None)``:
+    the one GEMM).
+    """
+    v = config.num_virtual
+    psi = 2 * np.pi * (config.element_spacing_m / config.wavelength_m) * np.sin(
+        config.angle_bins_rad)
+    k = np.arange(1, v)[:, None]
+    basis = np.concatenate([np.ones((1, psi.size)), np.cos(k * psi), np.sin(k * psi)])
+    if basis.shape[0] >= w_packed.shape[0]:  # no fewer terms: nothing to gain
+        return None, None
+    sol = np.linalg.lstsq(basis.T, w_packed.T, rcond=None)[0].T  # (P, 2V - 1)
+    tol = 1e-12 * np.abs(w_packed).max()
+    for qf_map in (np.round(sol), sol):  # the integers themselves where they reproduce it
+        if np.abs(qf_map @ basis - w_packed).max() <= tol:
+            return np.ascontiguousarray(qf_map), np.ascontiguousarray(basis)
+    return None, None
 
 
 class FusedMapsPipeline:
@@ -132,6 +163,9 @@ class FusedMapsPipeline:
         w = np.asarray(_qf_weights_real(config)).reshape(v, v, a)
         # q(theta) = sum_{i <= j} (2 - [i == j]) R^-1_ij b_i b_j: (P, A), used as packed^T @ w
         self.w_packed = np.ascontiguousarray(w[iu, ju] * np.where(iu != ju, 2.0, 1.0)[:, None])
+        self.qf_map, self.qf_basis = _trig_factorisation(self.w_packed, config)
+        if self.qf_map is not None:
+            self.qf_coef = np.empty((s, self.qf_map.shape[1]), dtype=np.float64)
 
     # -- one frame ---------------------------------------------------------------------------
     def _spectrum(self, xi: np.ndarray) -> np.ndarray:
@@ -160,8 +194,8 @@ class FusedMapsPipeline:
         k = self.k
         b = gram.shape[1]
         packed, status, denom = self.packed[:, :b], self.status[:b], self.denom[:b]
-        k.capon_inverse(gram, self.shape[1], scale, self.loading, packed, status)
-        flagged = bool(status.max() > k.STATUS_OK)
+        flagged = k.capon_inverse(gram, self.shape[1], scale, self.loading, packed,
+                                  status) != k.STATUS_OK
         if flagged:  # same errors as capon._capon_power
             if np.any(status == k.STATUS_NONFINITE):  # the caller reports NaN/Inf input first
                 raise ValueError("cube gives a non-finite covariance (values too large, or "
@@ -169,9 +203,13 @@ class FusedMapsPipeline:
             if np.any(status == k.STATUS_SINGULAR):
                 raise ValueError("covariance is singular (noise-free data?): use "
                                  "diagonal_loading > 0")
-        np.matmul(packed.T, self.w_packed, out=denom)  # (B, P) @ (P, A): one dgemm
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            np.reciprocal(denom, out=out, casting="same_kind")  # float64 1/x, rounded once
+        if self.qf_map is not None:  # (B, P) @ (P, 2V - 1), then @ (2V - 1, A)
+            coef = self.qf_coef[:b]
+            np.matmul(packed.T, self.qf_map, out=coef)
+            np.matmul(coef, self.qf_basis, out=denom)
+        else:  # (B, P) @ (P, A): one dgemm
+            np.matmul(packed.T, self.w_packed, out=denom)
+        k.reciprocal_f32(denom, out)  # 1 / float32(q): <= 1.2e-7 relative, float32 SIMD
         if flagged:  # all-zero range bins (identity written): P = 0, as the reference
             out[status == k.STATUS_EMPTY] = 0.0
 

@@ -43,7 +43,8 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["fused_rd_gram", "gram_from_kvc", "capon_inverse", "ca_cfar_kernel",
+__all__ = ["fused_rd_gram", "gram_from_kvc", "capon_inverse", "reciprocal_f32",
+           "ca_cfar_kernel",
            "STATUS_OK", "STATUS_EMPTY", "STATUS_NONFINITE", "STATUS_SINGULAR"]
 
 _FM = {"reassoc", "contract", "nsz"}
@@ -181,14 +182,17 @@ def _gram8(tr, ti, g, col):
 
 
 @_jit
-def _accumulate_pairs(u, cnt, pa, pb, acc):
+def _accumulate_pairs(u, cnt, pa, pb, acc, tmp):
     """``acc[p] += sum_t u[t, pa[p]] * u[t, pb[p]]`` over the first ``cnt`` slots: interleaved
     (re, im) products, so ``acc[p, 2k] + acc[p, 2k + 1]`` is the entry of bin k.
 
     The products and the sum of 4 Doppler bins are float32 (SIMD), the running sum ``acc``
     is float64: a float32 running sum over 128 bins, dominated by the few bins of a strong
     target, is 4x less accurate (3.8e-4 against 9.6e-5 relative Capon error next to a 55 dB
-    target; the all-float64 result is the reference).
+    target; the all-float64 result is the reference).  The float32 sum goes through the
+    row ``tmp`` (2 S,) float32 first: a loop that mixes float32 and float64 is vectorised at
+    the float64 width (4 lanes), the split one runs its float32 part at 8 (the pass ~10 % faster,
+    the same bits).
     """
     n2 = u.shape[2]
     for p in range(pa.shape[0]):
@@ -199,7 +203,9 @@ def _accumulate_pairs(u, cnt, pa, pb, acc):
             a2, b2 = u[2, pa[p]], u[2, pb[p]]
             a3, b3 = u[3, pa[p]], u[3, pb[p]]
             for m in range(n2):
-                ap[m] += (a0[m] * b0[m] + a1[m] * b1[m]) + (a2[m] * b2[m] + a3[m] * b3[m])
+                tmp[m] = (a0[m] * b0[m] + a1[m] * b1[m]) + (a2[m] * b2[m] + a3[m] * b3[m])
+            for m in range(n2):
+                ap[m] += tmp[m]
         else:
             for t in range(cnt):
                 at, bt = u[t, pa[p]], u[t, pb[p]]
@@ -275,6 +281,7 @@ def fused_rd_gram(zf, wd, gs, shift, rd_scale, rd_out, gram_out, do_rd, do_gram,
     nv, na, n2 = zf.shape
     ns = n2 // 2
     zc = zf.view(np.complex64)
+    tmp = np.empty(n2, dtype=np.float32)
     if do_gram:
         acc[:, :] = 0.0
     if do_rd:
@@ -290,7 +297,7 @@ def fused_rd_gram(zf, wd, gs, shift, rd_scale, rd_out, gram_out, do_rd, do_gram,
         if do_gram:
             cnt += 1
             if cnt == 4 or d == na - 1:
-                _accumulate_pairs(u, cnt, pa, pb, acc)
+                _accumulate_pairs(u, cnt, pa, pb, acc, tmp)
                 cnt = 0
     if do_gram:
         accc = acc.view(np.complex128)
@@ -346,6 +353,8 @@ def capon_inverse(gram, nv, scale, loading, packed_out, status):
         status: int8 (B,): STATUS_OK; STATUS_EMPTY (trace <= 0, all-zero data: the identity
             is inverted); STATUS_NONFINITE (NaN/Inf trace); STATUS_SINGULAR (a Cholesky pivot
             <= 0: not positive definite).
+
+    Returns the largest status (STATUS_OK: every bin inverted).
 
     Cholesky ``R = L L^T``, ``X = L^-1``, ``R^-1 = X^T X``; every step is a loop over the B
     bins (SIMD), each bin's numbers follow the same operations as alone.
@@ -444,9 +453,26 @@ def capon_inverse(gram, nv, scale, loading, packed_out, status):
                 xpj = x[p, j]
                 for b in range(nb_):
                     out[b] += xpi[b] * xpj[b]
+    worst = STATUS_OK
     for b in range(nb_):
         if bad[b] and status[b] == STATUS_OK:
             status[b] = STATUS_SINGULAR
+        worst = max(worst, status[b])
+    return worst
+
+
+@_jit
+def reciprocal_f32(denom, out):
+    """``out = 1 / float32(denom)``: the Capon power from the quadratic forms, float64
+    ``(B, A)`` -> float32 ``(B, A)``.  Rounding to float32 first (<= 1.2e-7 relative with the
+    division's own rounding) lets the division run at the float32 SIMD width: 3x faster than
+    numpy's float64 reciprocal with a cast.  0 -> Inf, NaN -> NaN (``error_model="numpy"``)."""
+    one = np.float32(1.0)
+    for i in range(denom.shape[0]):
+        d = denom[i]
+        o = out[i]
+        for j in range(d.shape[0]):
+            o[j] = one / np.float32(d[j])
 
 
 @_jit
