@@ -20,8 +20,9 @@ Conventions (shapes per frame, float32 unless stated):
 * Gram: the real ``V x V`` matrix ``G = Re(Z_t Z_t^H)`` of the snapshots transformed by the
   unitary centro-symmetric matrix (rows ``U_a = y_a + y_{V-1-a}``, ``j E_a`` with
   ``E_a = y_{V-1-a} - y_a``; the forward-backward averaged covariance is ``G * 0.5 / C``):
-  float32 products summed over 4 snapshots, a float64 running sum, returned in float64,
-  packed (upper triangle, row-major) with one bin per column.
+  in ``fused_rd_gram`` float32 products summed over 4 Doppler bins and a float64 running
+  sum, in ``gram_from_kvc`` float32 SIMD sums over the chirps; returned in float64, packed
+  (upper triangle, row-major) with one bin per column.
 
 numba specifics that matter for speed: an index such as ``x[m - 2]`` makes numba emit a
 negative-index check that stops SIMD (6x slower): shifted slices are used instead; LLVM
@@ -75,110 +76,114 @@ _jit = nb.njit(cache=_cache_works(), nogil=True, fastmath=_FM, error_model="nump
 STATUS_OK, STATUS_EMPTY, STATUS_NONFINITE, STATUS_SINGULAR = 0, 1, 2, 3
 
 @_jit
-def _transform_rows(rows, tr, ti):
-    """Unitary centro-symmetric transform of one bin's complex rows ``rows`` (V, A0) into the
-    de-interleaved ``tr, ti`` (V, A0) float32: rows ``a < V/2`` are ``U_a = y_a + y_{V-1-a}``,
-    rows ``V/2 + a`` are ``E_a = y_{V-1-a} - y_a`` (the transformed snapshot is ``j E_a``)."""
-    nv, na = rows.shape
+def _snapshot_rows(rows, w):
+    """The transformed snapshots of one bin's complex rows ``rows`` (V, C) as interleaved
+    float32 rows ``w`` (V, 2 C): rows ``a < V/2`` hold ``U_a = y_a + y_{V-1-a}``, rows ``V/2 + a``
+    hold ``j E_a`` with ``E_a = y_{V-1-a} - y_a``, i.e. the pairs ``(Im y_a - Im y_b, Re y_b -
+    Re y_a)``.  With them every entry of ``Re(Z Z^H)`` is a plain dot product of two rows."""
+    nv, nc = rows.shape
     h = nv // 2
+    rf = rows.view(np.float32)
+    wc = w.view(np.complex64)
     for a in range(h):
-        ra = rows[a]
-        rb = rows[nv - 1 - a]
-        for c in range(na):
-            xa = ra[c]
-            xb = rb[c]
-            tr[a, c] = xa.real + xb.real
-            ti[a, c] = xa.imag + xb.imag
-            tr[h + a, c] = xb.real - xa.real
-            ti[h + a, c] = xb.imag - xa.imag
+        ra = rf[a]
+        rb = rf[nv - 1 - a]
+        wa = w[a]
+        for m in range(2 * nc):
+            wa[m] = ra[m] + rb[m]
+        rac = rows[a]
+        rbc = rows[nv - 1 - a]
+        we = wc[h + a]
+        for c in range(nc):
+            xa = rac[c]
+            xb = rbc[c]
+            we[c] = complex(xa.imag - xb.imag, xb.real - xa.real)
 
 
 @_jit
-def _gram_bin(rows, tr, ti, g, col):
-    """Packed Gram (upper triangle, row-major, i <= j) of one bin's complex rows ``rows``
-    (V, A0) into column ``col`` of ``g`` (V (V + 1) / 2, B) float64; ``tr, ti`` (V, A0)
-    float32 scratch.  Blocks: ``Re(U U^H)``, ``Re(E E^H)`` and the cross block
-    ``Re(U (j E)^H) = Im(U E^H)``."""
-    nv, na = rows.shape
-    _transform_rows(rows, tr, ti)
-    if nv == 8:
-        _gram8(tr, ti, g, col)
-        return
-    h = nv // 2
-    p = 0
-    for a in range(nv):
-        for b in range(a, nv):
-            s = np.float32(0.0)
-            if a < h <= b:
-                for c in range(na):
-                    s += ti[a, c] * tr[b, c] - tr[a, c] * ti[b, c]
-            else:
-                for c in range(na):
-                    s += tr[a, c] * tr[b, c] + ti[a, c] * ti[b, c]
-            g[p, col] = s
-            p += 1
-
-
-@_jit
-def _sym4(xr, xi, base, na):
-    """The 10 entries ``Re(x_a conj(x_b))``, a <= b, of rows ``base .. base + 3`` of the
-    de-interleaved ``xr, xi``: one loop with 10 register accumulators (SIMD over c), every
-    row chunk loaded once for all of its products."""
-    r0, r1, r2, r3 = xr[base], xr[base + 1], xr[base + 2], xr[base + 3]
-    i0, i1, i2, i3 = xi[base], xi[base + 1], xi[base + 2], xi[base + 3]
+def _dots4(w, base, n):
+    """The 10 dot products ``w[base + i] . w[base + j]``, i <= j < 4: one loop with 10 register
+    accumulators (SIMD over m), every row chunk loaded once for all of its products."""
+    r0, r1, r2, r3 = w[base], w[base + 1], w[base + 2], w[base + 3]
     z = np.float32(0.0)
     s00 = s01 = s02 = s03 = s11 = s12 = s13 = s22 = s23 = s33 = z
-    for c in range(na):
-        a0, a1, a2, a3 = r0[c], r1[c], r2[c], r3[c]
-        b0, b1, b2, b3 = i0[c], i1[c], i2[c], i3[c]
-        s00 += a0 * a0 + b0 * b0
-        s01 += a0 * a1 + b0 * b1
-        s02 += a0 * a2 + b0 * b2
-        s03 += a0 * a3 + b0 * b3
-        s11 += a1 * a1 + b1 * b1
-        s12 += a1 * a2 + b1 * b2
-        s13 += a1 * a3 + b1 * b3
-        s22 += a2 * a2 + b2 * b2
-        s23 += a2 * a3 + b2 * b3
-        s33 += a3 * a3 + b3 * b3
+    for m in range(n):
+        a0, a1, a2, a3 = r0[m], r1[m], r2[m], r3[m]
+        s00 += a0 * a0
+        s01 += a0 * a1
+        s02 += a0 * a2
+        s03 += a0 * a3
+        s11 += a1 * a1
+        s12 += a1 * a2
+        s13 += a1 * a3
+        s22 += a2 * a2
+        s23 += a2 * a3
+        s33 += a3 * a3
     return s00, s01, s02, s03, s11, s12, s13, s22, s23, s33
 
 
 @_jit
-def _cross4(tr, ti, a, na):
-    """``Im(U_a conj(E_b))`` for b = 0..3 (rows 4..7 of ``tr, ti``): 4 accumulators."""
-    ur, ui = tr[a], ti[a]
-    e0r, e1r, e2r, e3r = tr[4], tr[5], tr[6], tr[7]
-    e0i, e1i, e2i, e3i = ti[4], ti[5], ti[6], ti[7]
+def _dots2x4(w, a, n):
+    """``w[a'] . w[4 + b]`` for a' = a, a + 1 and b = 0..3: 8 accumulators."""
+    u0, u1 = w[a], w[a + 1]
+    e0, e1, e2, e3 = w[4], w[5], w[6], w[7]
     z = np.float32(0.0)
-    s0 = s1 = s2 = s3 = z
-    for c in range(na):
-        xr = ur[c]
-        xi = ui[c]
-        s0 += xi * e0r[c] - xr * e0i[c]
-        s1 += xi * e1r[c] - xr * e1i[c]
-        s2 += xi * e2r[c] - xr * e2i[c]
-        s3 += xi * e3r[c] - xr * e3i[c]
-    return s0, s1, s2, s3
+    s0 = s1 = s2 = s3 = t0 = t1 = t2 = t3 = z
+    for m in range(n):
+        x = u0[m]
+        y = u1[m]
+        f0, f1, f2, f3 = e0[m], e1[m], e2[m], e3[m]
+        s0 += x * f0
+        s1 += x * f1
+        s2 += x * f2
+        s3 += x * f3
+        t0 += y * f0
+        t1 += y * f1
+        t2 += y * f2
+        t3 += y * f3
+    return (s0, s1, s2, s3), (t0, t1, t2, t3)
 
 
 @_jit
-def _gram8(tr, ti, g, col):
+def _gram8(w, g, col):
     """V = 8 (2 TX x 4 RX): the 36 packed entries from register-blocked loops."""
-    na = tr.shape[1]
-    uu = _sym4(tr, ti, 0, na)
-    ee = _sym4(tr, ti, 4, na)
+    n = w.shape[1]
+    uu = _dots4(w, 0, n)
+    ee = _dots4(w, 4, n)
     # packed row-major upper triangle of the 8 x 8: row i holds (i, i..7)
-    # top-left 4x4 block (U U), top-right (U, jE), bottom-right (E E)
     start = (0, 8, 15, 21, 26, 30, 33, 35)  # packed index of (i, i)
     tri = ((0, 1, 2, 3), (1, 4, 5, 6), (2, 5, 7, 8), (3, 6, 8, 9))  # (a, b) -> index in uu
     for a in range(4):
-        cr = _cross4(tr, ti, a, na)
         for b in range(a, 4):
             g[start[a] + (b - a), col] = uu[tri[a][b]]
             g[start[4 + a] + (b - a), col] = ee[tri[a][b]]
+    for a in range(0, 4, 2):
+        cr, cs = _dots2x4(w, a, n)
         for b in range(4):
             g[start[a] + (4 + b - a), col] = cr[b]
+            g[start[a + 1] + (3 + b - a), col] = cs[b]
+
+
+@_jit
+def _gram_bin(rows, w, g, col):
+    """Packed Gram (upper triangle, row-major, i <= j) of one bin's complex rows ``rows``
+    (V, C) into column ``col`` of ``g`` (V (V + 1) / 2, B) float64; ``w`` (V, 2 C) float32
+    scratch (:func:`_snapshot_rows`)."""
+    nv = rows.shape[0]
+    _snapshot_rows(rows, w)
+    if nv == 8:
+        _gram8(w, g, col)
+        return
+    p = 0
+    for a in range(nv):
+        wa = w[a]
+        for b in range(a, nv):
+            wb = w[b]
+            s = np.float32(0.0)
+            for m in range(w.shape[1]):
+                s += wa[m] * wb[m]
+            g[p, col] = s
+            p += 1
 
 
 @_jit
@@ -333,10 +338,9 @@ def gram_from_kvc(y, gram_out):
     """Packed raw Grams of a range FFT in the public layout ``y`` complex64 (K, V, C) into
     ``gram_out`` float64 (V (V + 1) / 2, K)."""
     nk, nv, nc = y.shape
-    tr = np.empty((nv, nc), dtype=np.float32)
-    ti = np.empty((nv, nc), dtype=np.float32)
+    w = np.empty((nv, 2 * nc), dtype=np.float32)
     for k in range(nk):
-        _gram_bin(y[k], tr, ti, gram_out, k)
+        _gram_bin(y[k], w, gram_out, k)
 
 
 @_jit
