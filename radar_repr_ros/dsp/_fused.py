@@ -3,10 +3,10 @@ compiled pass per frame (:mod:`radar_repr_ros.dsp._kernels`, numba).
 
 Per frame ``(C, V, S)``:
 
-1. the range window on the samples (one compiled pass into an owned buffer) and one 2-D FFT
-   over samples and chirps: MKL through torch (``backend="torch"``), which returns the spectrum
-   as ``(V, C, S)``, or scipy.fft (``backend="numpy"``, no torch import, ~2.5x slower FFT),
-   which keeps ``(C, V, S)``; range rows are contiguous either way;
+1. the range window on the samples (one compiled pass into an owned ``(V, C, S)`` buffer,
+   antennas outermost) and one 2-D FFT over samples and chirps of each antenna: MKL through
+   torch (``backend="torch"``) or scipy.fft (``backend="numpy"``, no torch import, ~2.5x
+   slower FFT); the spectrum is ``(V, C, S)``, range rows contiguous;
 2. ``fused_rd_gram``, one pass over that spectrum, every inner loop along the range bins:
 
    * RD: the Doppler window applied *in the frequency domain* as a 3-tap circular stencil,
@@ -153,10 +153,10 @@ class FusedMapsPipeline:
         self.pair_a = iu.astype(np.int64)
         self.pair_b = ju.astype(np.int64)
         if self.torch is not None:
-            self.windowed_t = self.torch.empty((c, v, s), dtype=self.torch.complex64)
+            self.windowed_t = self.torch.empty((v, c, s), dtype=self.torch.complex64)
             self.windowed = self.windowed_t.numpy()
         else:
-            self.windowed = np.empty((c, v, s), dtype=np.complex64)
+            self.windowed = np.empty((v, c, s), dtype=np.complex64)
         a = config.num_angle_bins
         self.num_angles = a
         self.denom = np.empty((s, a), dtype=np.float64)
@@ -170,16 +170,17 @@ class FusedMapsPipeline:
     # -- one frame ---------------------------------------------------------------------------
     def _spectrum(self, xi: np.ndarray) -> np.ndarray:
         """Range-windowed 2-D spectrum of one cube (C, V, S) as the float32 view (V, C, 2 S) of
-        the FFT output."""
+        the FFT output.  The window pass writes the antennas outermost, (V, C, S) (whole rows
+        move, nothing is transposed), so the FFT is 8 contiguous 2-D transforms (MKL: 6 %
+        faster than over axes 0 and 2 of (C, V, S)) and returns that layout."""
         self.k.window_samples(xi, self.w_range, self.windowed)
-        if self.torch is None:  # pocketfft keeps the (C, V, S) layout: rows still contiguous
-            z = self.sfft.fft2(self.windowed, axes=(0, 2), workers=1, overwrite_x=True)
-            return z.transpose(1, 0, 2).view(np.float32)
-        z = self.torch.fft.fft2(self.windowed_t, dim=(0, 2))
-        zv = z.permute(1, 0, 2)  # MKL writes (V, C, S)
-        if not zv.is_contiguous():  # pragma: no cover - other MKL/torch layouts
-            zv = zv.contiguous()
-        return zv.numpy().view(np.float32)
+        if self.torch is None:  # pocketfft, one thread
+            z = self.sfft.fft2(self.windowed, axes=(1, 2), workers=1, overwrite_x=True)
+            return z.view(np.float32)
+        z = self.torch.fft.fft2(self.windowed_t, dim=(1, 2))
+        if not z.is_contiguous():  # pragma: no cover - other MKL/torch layouts
+            z = z.contiguous()
+        return z.numpy().view(np.float32)
 
     def _maps_frame(self, xi: np.ndarray, rd_out: np.ndarray, do_rd: bool, do_gram: bool
                     ) -> None:

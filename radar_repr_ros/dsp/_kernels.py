@@ -8,9 +8,9 @@ row, and everything is computed from it.
 
 Conventions (shapes per frame, float32 unless stated):
 
-* spectrum: complex64 ``(V, C, S)`` = (virtual antenna, Doppler bin, range bin), MKL's
-  output layout of the 2-D FFT of the range-windowed cube, passed as its interleaved float32
-  view; by Parseval ``sum_d Z_d Z_d^H = C sum_c y_c y_c^H`` exactly, so the Capon covariance
+* spectrum: complex64 ``(V, C, S)`` = (virtual antenna, Doppler bin, range bin), the 2-D
+  FFT of the range-windowed cube (``window_samples`` writes it antennas outermost), passed as
+  its interleaved float32 view; by Parseval ``sum_d Z_d Z_d^H = C sum_c y_c y_c^H`` exactly, so the Capon covariance
   is taken after the Doppler FFT, from the un-windowed Doppler bins;
 * the Doppler window of the RD map applied in the frequency domain as a 3-tap circular
   stencil ``X[d] + wd * (X[d-1] + X[d+1])``: exact for the periodic Hann
@@ -263,7 +263,7 @@ def fused_rd_gram(zf, wd, gs, shift, rd_scale, rd_out, gram_out, do_rd, do_gram,
 
     Args:
         zf: float32 (V, A0, 2 S): the range-windowed, Doppler-un-windowed 2-D spectrum
-            (antenna, Doppler bin, range bin as interleaved re/im), MKL's output layout.
+            (antenna, Doppler bin, range bin as interleaved re/im).
         wd: Doppler-window stencil coefficient (RD only: the Capon covariance is taken from
             the un-windowed Doppler bins).
         gs: exact power-of-two factor of the Gram rows and the RD values (see
@@ -323,12 +323,13 @@ def fused_rd_gram(zf, wd, gs, shift, rd_scale, rd_out, gram_out, do_rd, do_gram,
 
 @_jit
 def window_samples(x, w, out):
-    """``out[c, v, s] = x[c, v, s] * w[s]``: the range window, complex64 (C, V, S)."""
+    """``out[v, c, s] = x[c, v, s] * w[s]``: the range window, complex64 (C, V, S) in,
+    (V, C, S) out (the antennas outermost, for the FFT)."""
     nc, nv, ns = x.shape
     for c in range(nc):
         for v in range(nv):
             xr = x[c, v]
-            orow = out[c, v]
+            orow = out[v, c]
             for s in range(ns):
                 orow[s] = xr[s] * w[s]
 
