@@ -88,6 +88,13 @@ def test_quadratic_form_trig_factorisation_is_exact():
     np.testing.assert_array_equal(qf_map[0, [0, 7]], [1.0, 1.0])
     psi = np.pi * np.sin(CFG.angle_bins_rad)
     np.testing.assert_allclose(basis[7], np.cos(7 * psi), atol=1e-15)
+    # the kernel's sparse product equals the dense map
+    packed = np.random.default_rng(4).standard_normal((36, 21))
+    nz_p, nz_t = np.nonzero(qf_map)
+    coef = np.empty((15, 21))
+    _kernels.trig_coefficients(packed, nz_p.astype(np.int64), nz_t.astype(np.int64),
+                               qf_map[nz_p, nz_t].copy(), coef)
+    np.testing.assert_allclose(coef, qf_map.T @ packed, rtol=1e-13, atol=1e-13)
     # the steering outer products of a non-uniform array are not such a map: no factorisation
     bent = w_packed.copy()
     bent[1] += 0.01 * np.sin(np.linspace(0, 40, a) ** 2)

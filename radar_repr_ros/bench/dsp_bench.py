@@ -26,11 +26,21 @@ lower bound is its arithmetic at those rates:
 * CA-CFAR: 11 element-wise operations per cell (summed-area table: 2; two box sums: 6; ring,
   scale, compare: 3) at the element-wise rate.
 
-Warm and interleaved: a peer's call touches tens of MiB, so in the interleaved timing every
-call of ours starts with cold caches (the cube, the buffers, the code), while the limits are
-measured warm.  After each block, ours is also timed back to back on one frame ("warm", 12
-calls, median): "x limit (warm)" compares like with like; "x limit" (interleaved) is what a
-node sees when other work runs between frames, and is the figure the goals are judged on.
+Warm, idle and interleaved.  The limits are measured warm (each kernel called back to back
+on the same data), so after each block ours is timed the same way ("warm": 12 calls on one
+frame, median) and **the goals are judged on "x limit warm" = ours warm / the bound, like
+with like**.  Two colder conditions are printed next to it, over the same warm bound:
+
+* "interl.": ours in the paired rotation, after a peer's call (tens of MiB touched: the cube,
+  our buffers and the code start cold): what a node sees when other work runs between
+  frames;
+* "idle": ours after a 5 ms ``time.sleep`` with nothing run in between (12 calls, median):
+  a 5 Hz node's thread sleeps between frames.
+
+The limit kernels are not timed cold: a cold library call is no lower bound (tried: in the
+rotation, numpy's element-wise add over one map took longer than our whole CA-CFAR, and MKL's
+FFT slowed down 2-3x against 1.7x for our RD map), so a cold figure over the warm bound mixes
+two conditions.  It is kept (``x_limit``, ``x_limit_idle`` in the JSON) as what a node sees.
 
 Threads: one (BLAS/OpenMP pools limited with threadpoolctl, ``torch.set_num_threads(1)``,
 scipy.fft ``workers=1``, xwr's FFTW one thread); glibc malloc tuned (``--no-malloc-tuning``
@@ -119,6 +129,7 @@ class Impl:
     cpu: list = field(default_factory=list)   # per block: list of seconds
     wall: list = field(default_factory=list)
     warm: list = field(default_factory=list)  # ours only: per block, back-to-back median
+    idle: list = field(default_factory=list)  # ours only: per block, median after a sleep
 
 
 def warm_block(im: Impl, calls: int = 12) -> None:
@@ -132,6 +143,20 @@ def warm_block(im: Impl, calls: int = 12) -> None:
         im.fn(x)
         ts.append(time.thread_time() - c0)
     im.warm.append(statistics.median(ts))
+
+
+def idle_block(im: Impl, calls: int = 12, sleep_s: float = 0.005) -> None:
+    """Ours after ``sleep_s`` of sleep before every call, nothing else run in between (a node
+    at 5 Hz sleeps between frames): appends the block's median thread CPU time to
+    ``im.idle``."""
+    x = im.inputs[0]
+    ts = []
+    for _ in range(calls):
+        time.sleep(sleep_s)
+        c0 = time.thread_time()
+        im.fn(x)
+        ts.append(time.thread_time() - c0)
+    im.idle.append(statistics.median(ts))
 
 
 def start_blocks(impls: list[Impl], blocks: int) -> None:
@@ -199,6 +224,9 @@ def summarize(impls: list[Impl], lower_bound_s: float | list[float] | None) -> d
         if ours.warm:
             out["warm_ms"] = 1e3 * statistics.median(ours.warm)
             out["x_limit_warm"] = _spread([w / lb for w, lb in zip(ours.warm, per_block)])
+        if ours.idle:
+            out["idle_ms"] = 1e3 * statistics.median(ours.idle)
+            out["x_limit_idle"] = _spread([w / lb for w, lb in zip(ours.idle, per_block)])
     return out
 
 
@@ -548,7 +576,9 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
         limits_blocks.append(measure_limits(config, 1))
         for _, impls, slow in stages.values():
             paired_block(impls, b, max(1, repeats // slow))
-            warm_block(next(im for im in impls if im.ours))
+            ours_impl = next(im for im in impls if im.ours)
+            warm_block(ours_impl)
+            idle_block(ours_impl)
     limits_blocks.append(measure_limits(config, 1))
     rate_keys = [k for k in limits_blocks[0] if k.endswith("_gflops") or k.endswith("_gops")]
     best = {k: max(lb[k] for lb in limits_blocks) for k in rate_keys}
@@ -561,9 +591,9 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
     out_stages = {key: {"title": title, **summarize(impls, bounds.get(key))}
                   for key, (title, impls, _) in stages.items()}
     goals = {
-        "rd_ra_limit": _goal_le(out_stages["rd_ra"].get("x_limit"), 3.0),
-        "capon_limit": _goal_le(out_stages["capon"].get("x_limit"), 4.0),
-        "cfar_limit": _goal_le(out_stages["cfar"].get("x_limit"), 4.0),
+        "rd_ra_limit": _goal_le(out_stages["rd_ra"].get("x_limit_warm"), 3.0),
+        "capon_limit": _goal_le(out_stages["capon"].get("x_limit_warm"), 4.0),
+        "cfar_limit": _goal_le(out_stages["cfar"].get("x_limit_warm"), 4.0),
         "capon_peer": _goal_peer(out_stages["capon"], "OpenRadar", 8.0),
     }
     versions = f"numpy {np.__version__} scipy {scipy.__version__}"
@@ -585,6 +615,7 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
         "limits_blocks": [{k: lb[k] for k in rate_keys} for lb in limits_blocks],
         "lower_bounds_ms": {k: 1e3 * v for k, v in bounds.items()},
         "stages": out_stages, "goals": goals, "goal_text": GOALS, "notes": notes,
+        "goal_basis": "x_limit_warm: ours warm / the bound at the warm rates (like with like)",
     }
 
 
@@ -623,26 +654,37 @@ def _print_table(r: dict[str, Any]) -> None:
           f"measurements, one before each block and one after: FFT n=256 "
           f"{_range_of(r, 'fft_range_gflops')}, GEMM {_range_of(r, 'gemm_gflops')})")
     print(f"  {'stage':<24}{'implementation':<40}{'CPU ms':>8}{'wall ms':>9}"
-          f"{'x peer [spread]':>22}{'bound ms':>10}{'x limit [spread]':>22}")
+          f"{'x peer [spread]':>22}{'bound ms':>10}{'warm ms':>9}{'x limit warm':>22}"
+          f"{'interl.':>9}{'idle':>8}")
     for st in r["stages"].values():
         first = True
         for row in st["rows"]:
             stage = st["title"] if first else ""
             peer = _fmt_spread(row.get("x_peer")) if not row["ours"] else ""
-            bound = f"{st['lower_bound_ms']:.3f}" if row["ours"] and "lower_bound_ms" in st else ""
-            xl = _fmt_spread(st.get("x_limit")) if row["ours"] else ""
+            bound = warm = xl = xi = xd = ""
+            if row["ours"] and "lower_bound_ms" in st:
+                bound = f"{st['lower_bound_ms']:.3f}"
+                warm = f"{st['warm_ms']:.3f}" if "warm_ms" in st else ""
+                xl = _fmt_spread(st.get("x_limit_warm"))
+                xi = f"{st['x_limit']['median']:.2f}x"
+                xd = f"{st['x_limit_idle']['median']:.2f}x" if "x_limit_idle" in st else ""
             print(f"  {stage:<24}{row['label'][:39]:<40}{row['cpu_ms']:>8.3f}"
-                  f"{row['wall_ms']:>9.3f}{peer:>22}{bound:>10}{xl:>22}")
+                  f"{row['wall_ms']:>9.3f}{peer:>22}{bound:>10}{warm:>9}{xl:>22}{xi:>9}{xd:>8}")
             first = False
-    print("  x peer = peer CPU time / ours (>1: ours faster); x limit = ours / lower bound")
-    print("  warm (ours called back to back on one frame, caches warm like the limit "
-          "measurement): " + "; ".join(
-              f"{st['title']} {st['warm_ms']:.3f} ms = {_fmt_spread(st['x_limit_warm'])} limit"
-              for st in r["stages"].values() if "warm_ms" in st))
-    print("  goals:")
+    print("  x peer = peer CPU time / ours (>1: ours faster), interleaved; x limit warm = ours "
+          "called back to back on one frame / the lower bound at the warm rates (like with "
+          "like: the goals); interl. = ours interleaved (CPU ms column) / the same bound; idle "
+          "= ours after a 5 ms sleep / the same bound")
+    print("  goals (x limit warm; interleaved in brackets):")
+    stage_of = {"rd_ra_limit": "rd_ra", "capon_limit": "capon", "cfar_limit": "cfar"}
     for key, text in r["goal_text"].items():
         ok = r["goals"].get(key)
         word = "n/a " if ok is None else ("PASS" if ok else "MISS")
-        print(f"    {word}  {text}")
+        st = r["stages"].get(stage_of.get(key, ""), {})
+        detail = ""
+        if "x_limit_warm" in st:
+            detail = (f": {_fmt_spread(st['x_limit_warm'])} "
+                      f"[interleaved {st['x_limit']['median']:.2f}x]")
+        print(f"    {word}  {text}{detail}")
     for k, v in r["notes"].items():
         print(f"  note ({k}): {v}")

@@ -164,8 +164,11 @@ class FusedMapsPipeline:
         # q(theta) = sum_{i <= j} (2 - [i == j]) R^-1_ij b_i b_j: (P, A), used as packed^T @ w
         self.w_packed = np.ascontiguousarray(w[iu, ju] * np.where(iu != ju, 2.0, 1.0)[:, None])
         self.qf_map, self.qf_basis = _trig_factorisation(self.w_packed, config)
-        if self.qf_map is not None:
-            self.qf_coef = np.empty((s, self.qf_map.shape[1]), dtype=np.float64)
+        if self.qf_map is not None:  # its nonzeros, for the kernel; coefficients (T, S)
+            nz_p, nz_t = np.nonzero(self.qf_map)
+            self.qf_nonzeros = (nz_p.astype(np.int64), nz_t.astype(np.int64),
+                                np.ascontiguousarray(self.qf_map[nz_p, nz_t]))
+            self.qf_coef = np.empty((self.qf_map.shape[1], s), dtype=np.float64)
 
     # -- one frame ---------------------------------------------------------------------------
     def _spectrum(self, xi: np.ndarray) -> np.ndarray:
@@ -204,10 +207,10 @@ class FusedMapsPipeline:
             if np.any(status == k.STATUS_SINGULAR):
                 raise ValueError("covariance is singular (noise-free data?): use "
                                  "diagonal_loading > 0")
-        if self.qf_map is not None:  # (B, P) @ (P, 2V - 1), then @ (2V - 1, A)
-            coef = self.qf_coef[:b]
-            np.matmul(packed.T, self.qf_map, out=coef)
-            np.matmul(coef, self.qf_basis, out=denom)
+        if self.qf_map is not None:  # (P, B) -> (2V - 1, B) sparse, then (B, 2V - 1) @ basis
+            coef = self.qf_coef[:, :b]
+            k.trig_coefficients(packed, *self.qf_nonzeros, coef)
+            np.matmul(coef.T, self.qf_basis, out=denom)
         else:  # (B, P) @ (P, A): one dgemm
             np.matmul(packed.T, self.w_packed, out=denom)
         k.reciprocal_f32(denom, out)  # 1 / float32(q): <= 1.2e-7 relative, float32 SIMD

@@ -45,7 +45,7 @@ import numba as nb
 import numpy as np
 
 __all__ = ["fused_rd_gram", "gram_from_kvc", "capon_inverse", "reciprocal_f32",
-           "ca_cfar_kernel",
+           "trig_coefficients", "ca_cfar_kernel",
            "STATUS_OK", "STATUS_EMPTY", "STATUS_NONFINITE", "STATUS_SINGULAR"]
 
 _FM = {"reassoc", "contract", "nsz"}
@@ -464,6 +464,21 @@ def capon_inverse(gram, nv, scale, loading, packed_out, status):
             status[b] = STATUS_SINGULAR
         worst = max(worst, status[b])
     return worst
+
+
+@_jit
+def trig_coefficients(packed, nz_p, nz_t, nz_w, coef_out):
+    """``coef_out[t, b] = sum_q nz_w[q] packed[nz_p[q], b]`` over the nonzeros ``q`` with
+    ``nz_t[q] == t``: the sparse map from the packed ``R^-1`` (P, B) float64 to the
+    trigonometric coefficients (T, B) of the quadratic form (``_fused._trig_factorisation``),
+    vectorised over the bins (a BLAS GEMM of this size costs ~20x more in call overhead)."""
+    coef_out[:, :] = 0.0
+    for q in range(nz_p.shape[0]):
+        src = packed[nz_p[q]]
+        dst = coef_out[nz_t[q]]
+        wq = nz_w[q]
+        for b in range(src.shape[0]):
+            dst[b] += wq * src[b]
 
 
 @_jit
