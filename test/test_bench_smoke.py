@@ -34,8 +34,13 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
         assert stage["lower_bound_ms"] > 0
         lim = stage["x_limit"]
         assert 0 < lim["min"] <= lim["median"] <= lim["max"]
-        warm = stage["x_limit_warm"]  # ours back to back, once per block
+        warm = stage["x_limit_warm"]  # ours back to back, once per block: the goals' figure
         assert 0 < warm["min"] <= warm["median"] <= warm["max"] and stage["warm_ms"] > 0
+        idle = stage["x_limit_idle"]  # ours after a sleep, once per block
+        assert 0 < idle["min"] <= idle["median"] <= idle["max"] and stage["idle_ms"] > 0
+        # all three over the same warm bound
+        assert stage["x_limit_warm"]["median"] == pytest.approx(
+            stage["warm_ms"] / stage["lower_bound_ms"], rel=0.5)
         ours = [r for r in stage["rows"] if r["ours"]]
         peers = [r for r in stage["rows"] if not r["ours"]]
         assert len(ours) == 1 and peers
@@ -45,3 +50,6 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
             sp = row["x_peer"]
             assert 0 < sp["min"] <= sp["median"] <= sp["max"]
     assert res["limits"]["fft_range_gflops"] > 0 and res["limits"]["gemm_gflops"] > 0
+    assert res["goal_basis"].startswith("x_limit_warm")
+    st = res["stages"]["rd_ra"]  # the verdict is the warm ratio against its goal
+    assert res["goals"]["rd_ra_limit"] == (st["x_limit_warm"]["median"] <= 3.0)

@@ -14,9 +14,12 @@ Why a limit: "x peer" only says we beat slow code.  "x limit" compares with what
 can do at best, measured in the same process: the FFT throughput of MKL (torch.fft) on
 contiguous batches of exactly the stage's transform lengths, the GEMM throughput of a
 cache-resident 256x256 sgemm, and the element-wise throughput of a float32 add over one map,
-each measured (hot, 15 calls, median) before every block and after the last one, the best of
-them taken (on a shared host the speed drifts by tens of per cent during a run).  A stage's
-lower bound is its arithmetic at those rates:
+each measured hot (15 calls back to back, median).  They are measured in every block right
+before ours is timed warm, so that a block's bound and ours come from the same seconds (on a
+shared host the speed drifts by tens of per cent during a run), and before every block and
+after the last one for the best-of-run rates printed in the header.  A stage's lower bound is
+its textbook arithmetic at those rates (the fused engine does about half of it: a real Gram
+through the unitary transform, a 15-term quadratic form):
 
 * RD: ``C*V`` range FFTs of length S + ``S*V`` Doppler FFTs of length C (``5 n log2 n`` flops);
 * Capon from the range FFT: per range bin the real V x V forward-backward Gram of the ``(V, 2C)``
@@ -192,11 +195,16 @@ def _spread(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
-def summarize(impls: list[Impl], lower_bound_s: float | list[float] | None) -> dict[str, Any]:
+def summarize(impls: list[Impl], lower_bound_s: float | None,
+              block_bounds_s: list[float] | None = None) -> dict[str, Any]:
     """Medians (ms) of ours and each peer, per-block ratios, and "x peer" / "x limit" as
     median with min..max over blocks (CPU time; wall time kept alongside).
-    ``lower_bound_s``: one bound, or one per block (measured in that block: then "x limit"
-    pairs ours with the machine's rate of the same minutes)."""
+
+    ``lower_bound_s``: the stage's bound at the best rates of the whole run;
+    ``block_bounds_s``: per block, the bound at the rates measured right before ours was
+    timed warm in that block.  "x limit" per block is ours (warm: ``x_limit_warm``, the goals;
+    interleaved: ``x_limit``; after a sleep: ``x_limit_idle``) over that block's bound;
+    ``x_limit_warm_vs_best`` is ours warm over the best-of-run bound."""
     ours = next(im for im in impls if im.ours)
     ours_cpu = _block_medians(ours.cpu)
     ours_wall = _block_medians(ours.wall)
@@ -216,14 +224,15 @@ def summarize(impls: list[Impl], lower_bound_s: float | list[float] | None) -> d
         rows.append(row)
     out: dict[str, Any] = {"rows": rows}
     if lower_bound_s:
-        per_block = (list(lower_bound_s) if isinstance(lower_bound_s, (list, tuple))
-                     else [lower_bound_s] * len(ours_cpu))
+        per_block = list(block_bounds_s) if block_bounds_s else [lower_bound_s] * len(ours_cpu)
+        out["lower_bound_best_ms"] = 1e3 * lower_bound_s
         out["lower_bound_ms"] = 1e3 * statistics.median(per_block)
         out["lower_bound_ms_blocks"] = [1e3 * v for v in per_block]
         out["x_limit"] = _spread([o / lb for o, lb in zip(ours_cpu, per_block)])
         if ours.warm:
             out["warm_ms"] = 1e3 * statistics.median(ours.warm)
             out["x_limit_warm"] = _spread([w / lb for w, lb in zip(ours.warm, per_block)])
+            out["x_limit_warm_vs_best"] = min(ours.warm) / lower_bound_s
         if ours.idle:
             out["idle_ms"] = 1e3 * statistics.median(ours.idle)
             out["x_limit_idle"] = _spread([w / lb for w, lb in zip(ours.idle, per_block)])
@@ -237,9 +246,10 @@ def fft_flops(n: int, batch: int) -> float:
     return 5.0 * n * math.log2(n) * batch
 
 
-def measure_limits(config: RadarConfig, blocks: int) -> dict[str, Any]:
-    """FFT (MKL via torch, else scipy), GEMM (sgemm 256^3) and element-wise (float32 add over
-    one map) throughput, best block median of ``blocks`` blocks, in this process."""
+def limit_kernels(config: RadarConfig) -> dict[str, tuple[Callable[[], Any], float]]:
+    """The kernels the limits are measured with: rate key -> (call, flops or element operations
+    per call): FFT (MKL via torch, and scipy), GEMM (sgemm 256^3: torch, numpy) and a float32
+    add over one map."""
     import scipy.fft as sfft
     c, v, s = config.cube_shape
     rng = np.random.default_rng(1)
@@ -262,6 +272,15 @@ def measure_limits(config: RadarConfig, blocks: int) -> dict[str, Any]:
     fns["fft_doppler_scipy"] = (lambda: sfft.fft(a_d, axis=-1, workers=1), fft_flops(c, s * v))
     fns["gemm_numpy"] = (lambda: g @ g, 2.0 * 256 ** 3)
     fns["elementwise"] = (lambda: np.add(m1, m2, out=m3), float(s * c))
+    return fns
+
+
+def measure_limits(config: RadarConfig, blocks: int,
+                   fns: dict[str, tuple[Callable[[], Any], float]] | None = None
+                   ) -> dict[str, Any]:
+    """FFT, GEMM and element-wise throughput of :func:`limit_kernels` (15 calls back to back,
+    median), best block of ``blocks`` blocks, in this process."""
+    fns = fns or limit_kernels(config)
     rates: dict[str, list[float]] = {k: [] for k in fns}
     for fn, _ in fns.values():
         fn()
@@ -571,15 +590,22 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
     # The machine's FFT/GEMM/element-wise rates are measured before every block and after the
     # last one; the limit is the best rate of all of them (the machine's speed drifts by tens
     # of per cent over a run on a shared host: a single measurement may catch a slow minute).
+    # Like with like: right before ours is timed warm in a block, the limit kernels are timed
+    # warm too (the same seconds of a drifting machine): that block's bound of the stage.
+    kernels = limit_kernels(config)
     limits_blocks = []
+    warm_bounds: dict[str, list[float]] = {key: [] for key in stages}
     for b in range(blocks):
-        limits_blocks.append(measure_limits(config, 1))
-        for _, impls, slow in stages.values():
+        limits_blocks.append(measure_limits(config, 1, kernels))
+        for key, (_, impls, slow) in stages.items():
             paired_block(impls, b, max(1, repeats // slow))
             ours_impl = next(im for im in impls if im.ours)
+            lim = measure_limits(config, 1, kernels)
+            if key in ("rd", "capon", "ra", "rd_ra", "cfar"):
+                warm_bounds[key].append(lower_bounds(config, lim)[key])
             warm_block(ours_impl)
             idle_block(ours_impl)
-    limits_blocks.append(measure_limits(config, 1))
+    limits_blocks.append(measure_limits(config, 1, kernels))
     rate_keys = [k for k in limits_blocks[0] if k.endswith("_gflops") or k.endswith("_gops")]
     best = {k: max(lb[k] for lb in limits_blocks) for k in rate_keys}
     by = {k: limits_blocks[0][k] for k in limits_blocks[0] if k.endswith("_by")}
@@ -588,7 +614,7 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
                                if lb[f"{key}_gflops"] == best[f"{key}_gflops"])
     limits = {**best, **by}
     bounds = lower_bounds(config, limits)
-    out_stages = {key: {"title": title, **summarize(impls, bounds.get(key))}
+    out_stages = {key: {"title": title, **summarize(impls, bounds.get(key), warm_bounds[key])}
                   for key, (title, impls, _) in stages.items()}
     goals = {
         "rd_ra_limit": _goal_le(out_stages["rd_ra"].get("x_limit_warm"), 3.0),
@@ -672,9 +698,12 @@ def _print_table(r: dict[str, Any]) -> None:
                   f"{row['wall_ms']:>9.3f}{peer:>22}{bound:>10}{warm:>9}{xl:>22}{xi:>9}{xd:>8}")
             first = False
     print("  x peer = peer CPU time / ours (>1: ours faster), interleaved; x limit warm = ours "
-          "called back to back on one frame / the lower bound at the warm rates (like with "
-          "like: the goals); interl. = ours interleaved (CPU ms column) / the same bound; idle "
-          "= ours after a 5 ms sleep / the same bound")
+          "called back to back on one frame / the lower bound at the rates measured warm right "
+          "before, per block (like with like: the goals); interl. = ours interleaved (CPU ms "
+          "column) / the same bound; idle = ours after a 5 ms sleep / the same bound")
+    print("  best against best (ours' fastest warm block / the bound at the run's best rates): "
+          + "; ".join(f"{st['title']} {st['x_limit_warm_vs_best']:.2f}x"
+                      for st in r["stages"].values() if "x_limit_warm_vs_best" in st))
     print("  goals (x limit warm; interleaved in brackets):")
     stage_of = {"rd_ra_limit": "rd_ra", "capon_limit": "capon", "cfar_limit": "cfar"}
     for key, text in r["goal_text"].items():

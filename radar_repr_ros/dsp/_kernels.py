@@ -71,44 +71,43 @@ def _probe():  # pragma: no cover - only decorated, never called
 
 _jit = nb.njit(cache=_cache_works(), nogil=True, fastmath=_FM, error_model="numpy",
                boundscheck=False)
+#: helpers called per row or per bin: inlined at numba's IR level, so that the reference
+#: counts of the array views they take are pruned with the caller's (as separate functions
+#: every view cost an NRT_incref/NRT_decref call pair)
+_inline = nb.njit(cache=False, nogil=True, fastmath=_FM, error_model="numpy",
+                  boundscheck=False, inline="always")
 
 #: per-bin status of :func:`capon_inverse`
 STATUS_OK, STATUS_EMPTY, STATUS_NONFINITE, STATUS_SINGULAR = 0, 1, 2, 3
 
-@_jit
-def _snapshot_rows(rows, w):
-    """The transformed snapshots of one bin's complex rows ``rows`` (V, C) as interleaved
-    float32 rows ``w`` (V, 2 C): rows ``a < V/2`` hold ``U_a = y_a + y_{V-1-a}``, rows ``V/2 + a``
-    hold ``j E_a`` with ``E_a = y_{V-1-a} - y_a``, i.e. the pairs ``(Im y_a - Im y_b, Re y_b -
-    Re y_a)``.  With them every entry of ``Re(Z Z^H)`` is a plain dot product of two rows."""
-    nv, nc = rows.shape
+@_inline
+def _snapshot_rows(y, yf, k, w, wc):
+    """The transformed snapshots of bin ``k`` of ``y`` complex64 (K, V, C) (``yf``: its float32
+    view) as interleaved float32 rows ``w`` (V, 2 C) (``wc``: its complex64 view): rows
+    ``a < V/2`` hold ``U_a = y_a + y_{V-1-a}``, rows ``V/2 + a`` hold ``j E_a`` with ``E_a =
+    y_{V-1-a} - y_a``, i.e. the pairs ``(Im y_a - Im y_b, Re y_b - Re y_a)``.  With them every
+    entry of ``Re(Z Z^H)`` is a plain dot product of two rows.  (Indices into the whole arrays,
+    no row views: a view per row cost a reference-count call pair per bin.)"""
+    nv, nc = y.shape[1], y.shape[2]
     h = nv // 2
-    rf = rows.view(np.float32)
-    wc = w.view(np.complex64)
     for a in range(h):
-        ra = rf[a]
-        rb = rf[nv - 1 - a]
-        wa = w[a]
+        b = nv - 1 - a
         for m in range(2 * nc):
-            wa[m] = ra[m] + rb[m]
-        rac = rows[a]
-        rbc = rows[nv - 1 - a]
-        we = wc[h + a]
+            w[a, m] = yf[k, a, m] + yf[k, b, m]
         for c in range(nc):
-            xa = rac[c]
-            xb = rbc[c]
-            we[c] = complex(xa.imag - xb.imag, xb.real - xa.real)
+            xa = y[k, a, c]
+            xb = y[k, b, c]
+            wc[h + a, c] = complex(xa.imag - xb.imag, xb.real - xa.real)
 
 
-@_jit
+@_inline
 def _dots4(w, base, n):
     """The 10 dot products ``w[base + i] . w[base + j]``, i <= j < 4: one loop with 10 register
     accumulators (SIMD over m), every row chunk loaded once for all of its products."""
-    r0, r1, r2, r3 = w[base], w[base + 1], w[base + 2], w[base + 3]
     z = np.float32(0.0)
     s00 = s01 = s02 = s03 = s11 = s12 = s13 = s22 = s23 = s33 = z
     for m in range(n):
-        a0, a1, a2, a3 = r0[m], r1[m], r2[m], r3[m]
+        a0, a1, a2, a3 = w[base, m], w[base + 1, m], w[base + 2, m], w[base + 3, m]
         s00 += a0 * a0
         s01 += a0 * a1
         s02 += a0 * a2
@@ -122,29 +121,27 @@ def _dots4(w, base, n):
     return s00, s01, s02, s03, s11, s12, s13, s22, s23, s33
 
 
-@_jit
+@_inline
 def _dots2x4(w, a, n):
     """``w[a'] . w[4 + b]`` for a' = a, a + 1 and b = 0..3: 8 accumulators."""
-    u0, u1 = w[a], w[a + 1]
-    e0, e1, e2, e3 = w[4], w[5], w[6], w[7]
     z = np.float32(0.0)
     s0 = s1 = s2 = s3 = t0 = t1 = t2 = t3 = z
     for m in range(n):
-        x = u0[m]
-        y = u1[m]
-        f0, f1, f2, f3 = e0[m], e1[m], e2[m], e3[m]
-        s0 += x * f0
-        s1 += x * f1
-        s2 += x * f2
-        s3 += x * f3
-        t0 += y * f0
-        t1 += y * f1
-        t2 += y * f2
-        t3 += y * f3
+        x0 = w[a, m]
+        x1 = w[a + 1, m]
+        f0, f1, f2, f3 = w[4, m], w[5, m], w[6, m], w[7, m]
+        s0 += x0 * f0
+        s1 += x0 * f1
+        s2 += x0 * f2
+        s3 += x0 * f3
+        t0 += x1 * f0
+        t1 += x1 * f1
+        t2 += x1 * f2
+        t3 += x1 * f3
     return (s0, s1, s2, s3), (t0, t1, t2, t3)
 
 
-@_jit
+@_inline
 def _gram8(w, g, col):
     """V = 8 (2 TX x 4 RX): the 36 packed entries from register-blocked loops."""
     n = w.shape[1]
@@ -164,29 +161,21 @@ def _gram8(w, g, col):
             g[start[a + 1] + (3 + b - a), col] = cs[b]
 
 
-@_jit
-def _gram_bin(rows, w, g, col):
-    """Packed Gram (upper triangle, row-major, i <= j) of one bin's complex rows ``rows``
-    (V, C) into column ``col`` of ``g`` (V (V + 1) / 2, B) float64; ``w`` (V, 2 C) float32
-    scratch (:func:`_snapshot_rows`)."""
-    nv = rows.shape[0]
-    _snapshot_rows(rows, w)
-    if nv == 8:
-        _gram8(w, g, col)
-        return
+@_inline
+def _gram_any(w, g, col):
+    """Any V: the packed entries one dot product at a time."""
+    nv, n = w.shape
     p = 0
     for a in range(nv):
-        wa = w[a]
         for b in range(a, nv):
-            wb = w[b]
             s = np.float32(0.0)
-            for m in range(w.shape[1]):
-                s += wa[m] * wb[m]
+            for m in range(n):
+                s += w[a, m] * w[b, m]
             g[p, col] = s
             p += 1
 
 
-@_jit
+@_inline
 def _accumulate_pairs(u, cnt, pa, pb, acc, tmp):
     """``acc[p] += sum_t u[t, pa[p]] * u[t, pb[p]]`` over the first ``cnt`` slots: interleaved
     (re, im) products, so ``acc[p, 2k] + acc[p, 2k + 1]`` is the entry of bin k.
@@ -201,59 +190,50 @@ def _accumulate_pairs(u, cnt, pa, pb, acc, tmp):
     """
     n2 = u.shape[2]
     for p in range(pa.shape[0]):
-        ap = acc[p]
+        i = pa[p]
+        j = pb[p]
         if cnt == 4:  # the accumulators are read and written once per 4 Doppler bins
-            a0, b0 = u[0, pa[p]], u[0, pb[p]]
-            a1, b1 = u[1, pa[p]], u[1, pb[p]]
-            a2, b2 = u[2, pa[p]], u[2, pb[p]]
-            a3, b3 = u[3, pa[p]], u[3, pb[p]]
             for m in range(n2):
-                tmp[m] = (a0[m] * b0[m] + a1[m] * b1[m]) + (a2[m] * b2[m] + a3[m] * b3[m])
+                tmp[m] = ((u[0, i, m] * u[0, j, m] + u[1, i, m] * u[1, j, m])
+                          + (u[2, i, m] * u[2, j, m] + u[3, i, m] * u[3, j, m]))
             for m in range(n2):
-                ap[m] += tmp[m]
+                acc[p, m] += tmp[m]
         else:
             for t in range(cnt):
-                at, bt = u[t, pa[p]], u[t, pb[p]]
                 for m in range(n2):
-                    ap[m] += at[m] * bt[m]
+                    acc[p, m] += u[t, i, m] * u[t, j, m]
 
 
-@_jit
-def _doppler_step(src, srcc, dc, dp, dn, j, cnt, wd, gs, u, rdt, do_gram, do_rd):
-    """One Doppler bin ``dc``: its transformed rows into slot ``cnt`` of ``u`` (Gram) and its RD
-    contribution (Doppler stencil with the bins ``dp``, ``dn``) into row ``j`` of ``rdt``.
-    ``src`` float32 (V, A0, 2 S) and its complex view ``srcc``.  ``gs``: a power of two (an
-    exact factor) applied to the transformed rows and to the RD values before squaring, which
-    undoes the Doppler FFT's gain of C so that float32 squares and products do not overflow
-    before the torch engine's would."""
+@_inline
+def _doppler_step(src, srcc, dc, dp, dn, j, cnt, wd, gs, u, uc, rdt, do_gram, do_rd):
+    """One Doppler bin ``dc``: its transformed rows into slot ``cnt`` of ``u`` (Gram; ``uc`` its
+    complex64 view) and its RD contribution (Doppler stencil with the bins ``dp``, ``dn``) into
+    row ``j`` of ``rdt``.  ``src`` float32 (V, A0, 2 S) and its complex view ``srcc``.  ``gs``:
+    a power of two (an exact factor) applied to the transformed rows and to the RD values
+    before squaring, which undoes the Doppler FFT's gain of C so that float32 squares and
+    products do not overflow before the torch engine's would.  (Indices into the whole arrays,
+    no row views: see :func:`_snapshot_rows`.)"""
     nv = src.shape[0]
     ns = src.shape[2] // 2
     h = nv // 2
     if do_gram:
-        uc = u.view(np.complex64)
         for a in range(h):
-            ra = src[a, dc]
-            rb = src[nv - 1 - a, dc]
-            ua = u[cnt, a]
+            b = nv - 1 - a
             for m in range(2 * ns):
-                ua[m] = (ra[m] + rb[m]) * gs
-            rac = srcc[a, dc]
-            rbc = srcc[nv - 1 - a, dc]
-            ue = uc[cnt, h + a]
+                u[cnt, a, m] = (src[a, dc, m] + src[b, dc, m]) * gs
             for c in range(ns):
-                xa = rac[c]
-                xb = rbc[c]
-                ue[c] = complex((xa.imag - xb.imag) * gs, (xb.real - xa.real) * gs)
+                xa = srcc[a, dc, c]
+                xb = srcc[b, dc, c]
+                uc[cnt, h + a, c] = complex((xa.imag - xb.imag) * gs, (xb.real - xa.real) * gs)
     if do_rd:
-        rr = rdt[j]
         for v in range(nv):
-            c0 = srcc[v, dc]
-            cp = srcc[v, dp]
-            cn = srcc[v, dn]
             for c in range(ns):  # scaled by gs before squaring: |.| without overflow
-                re = (c0[c].real + wd * (cp[c].real + cn[c].real)) * gs
-                im = (c0[c].imag + wd * (cp[c].imag + cn[c].imag)) * gs
-                rr[c] += math.sqrt(re * re + im * im)
+                x0 = srcc[v, dc, c]
+                xp = srcc[v, dp, c]
+                xn = srcc[v, dn, c]
+                re = (x0.real + wd * (xp.real + xn.real)) * gs
+                im = (x0.imag + wd * (xp.imag + xn.imag)) * gs
+                rdt[j, c] += math.sqrt(re * re + im * im)
 
 
 @_jit
@@ -286,6 +266,7 @@ def fused_rd_gram(zf, wd, gs, shift, rd_scale, rd_out, gram_out, do_rd, do_gram,
     nv, na, n2 = zf.shape
     ns = n2 // 2
     zc = zf.view(np.complex64)
+    uc = u.view(np.complex64)
     tmp = np.empty(n2, dtype=np.float32)
     if do_gram:
         acc[:, :] = 0.0
@@ -298,7 +279,7 @@ def fused_rd_gram(zf, wd, gs, shift, rd_scale, rd_out, gram_out, do_rd, do_gram,
         j = d + shift
         if j >= na:
             j -= na
-        _doppler_step(zf, zc, d, dp, dn, j, cnt, wd, gs, u, rdt, do_gram, do_rd)
+        _doppler_step(zf, zc, d, dp, dn, j, cnt, wd, gs, u, uc, rdt, do_gram, do_rd)
         if do_gram:
             cnt += 1
             if cnt == 4 or d == na - 1:
@@ -336,12 +317,19 @@ def window_samples(x, w, out):
 
 @_jit
 def gram_from_kvc(y, gram_out):
-    """Packed raw Grams of a range FFT in the public layout ``y`` complex64 (K, V, C) into
-    ``gram_out`` float64 (V (V + 1) / 2, K)."""
+    """Packed raw Grams (upper triangle, row-major, i <= j) of a range FFT in the public layout
+    ``y`` complex64 (K, V, C) into ``gram_out`` float64 (V (V + 1) / 2, K), one bin per
+    column."""
     nk, nv, nc = y.shape
     w = np.empty((nv, 2 * nc), dtype=np.float32)
+    wc = w.view(np.complex64)
+    yf = y.view(np.float32)
     for k in range(nk):
-        _gram_bin(y[k], w, gram_out, k)
+        _snapshot_rows(y, yf, k, w, wc)
+        if nv == 8:
+            _gram8(w, gram_out, k)
+        else:
+            _gram_any(w, gram_out, k)
 
 
 @_jit
@@ -495,7 +483,7 @@ def reciprocal_f32(denom, out):
             o[j] = one / np.float32(d[j])
 
 
-@_jit
+@_inline
 def _cfar_row_sums(pr, o1, g1, t1, ext, orow, srow):
     """Doppler (circular) window sums of one power row ``pr``: ``orow`` = the 2 o1 + 1 outer
     columns, ``srow`` = the two t1-wide side windows beyond the guard columns (``ext``
