@@ -14,8 +14,9 @@ Why a limit: "x peer" only says we beat slow code.  "x limit" compares with what
 can do at best, measured in the same process: the FFT throughput of MKL (torch.fft) on
 contiguous batches of exactly the stage's transform lengths, the GEMM throughput of a
 cache-resident 256x256 sgemm, and the element-wise throughput of a float32 add over one map,
-each measured hot (15 calls back to back, median).  They are measured in every block right
-before ours is timed warm, so that a block's bound and ours come from the same seconds (on a
+each measured hot (15 calls back to back, median; the add's arrays 64-byte aligned).  They
+are measured in every block right before ours is timed warm (best of 3 such measurements), so
+that a block's bound and ours come from the same seconds (on a
 shared host the speed drifts by tens of per cent during a run), and before every block and
 after the last one for the best-of-run rates printed in the header.  A stage's lower bound is
 its textbook arithmetic at those rates (the fused engine does about half of it: a real Gram
@@ -246,6 +247,14 @@ def fft_flops(n: int, batch: int) -> float:
     return 5.0 * n * math.log2(n) * batch
 
 
+def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
+    """An uninitialised float32 array whose data start on an ``align``-byte boundary."""
+    n = int(np.prod(shape))
+    raw = np.empty(n + align // 4, dtype=np.float32)
+    skip = (-raw.ctypes.data % align) // 4
+    return raw[skip:skip + n].reshape(shape)
+
+
 def limit_kernels(config: RadarConfig) -> dict[str, tuple[Callable[[], Any], float]]:
     """The kernels the limits are measured with: rate key -> (call, flops or element operations
     per call): FFT (MKL via torch, and scipy), GEMM (sgemm 256^3: torch, numpy) and a float32
@@ -256,9 +265,11 @@ def limit_kernels(config: RadarConfig) -> dict[str, tuple[Callable[[], Any], flo
     a_r = (rng.standard_normal((c * v, s)) + 1j * rng.standard_normal((c * v, s))).astype(np.complex64)
     a_d = (rng.standard_normal((s * v, c)) + 1j * rng.standard_normal((s * v, c))).astype(np.complex64)
     g = rng.standard_normal((256, 256)).astype(np.float32)
-    m1 = rng.standard_normal((s, c)).astype(np.float32)
-    m2 = rng.standard_normal((s, c)).astype(np.float32)
-    m3 = np.empty_like(m1)
+    # 64-byte aligned: numpy's 16-byte alignment halves the add's rate (split cache-line
+    # loads; measured 4.1-4.7 against 8.2 Gop/s), and the bound is the machine's best
+    m1, m2, m3 = (_aligned((s, c)) for _ in range(3))
+    m1[:] = rng.standard_normal((s, c))
+    m2[:] = rng.standard_normal((s, c))
     fns: dict[str, tuple[Callable[[], Any], float]] = {}
     try:
         import torch
@@ -600,9 +611,8 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
         for key, (_, impls, slow) in stages.items():
             paired_block(impls, b, max(1, repeats // slow))
             ours_impl = next(im for im in impls if im.ours)
-            lim = measure_limits(config, 1, kernels)
-            if key in ("rd", "capon", "ra", "rd_ra", "cfar"):
-                warm_bounds[key].append(lower_bounds(config, lim)[key])
+            lim = measure_limits(config, 3, kernels)  # best of 3: a 4 us add is noisy
+            warm_bounds[key].append(lower_bounds(config, lim)[key])
             warm_block(ours_impl)
             idle_block(ours_impl)
     limits_blocks.append(measure_limits(config, 1, kernels))
