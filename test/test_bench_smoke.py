@@ -25,7 +25,7 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
     text = capsys.readouterr().out
     for peer in ("xwr", "OpenRadar", "pyapril"):
         assert peer in text
-    assert text.count("PASS") + text.count("MISS") == 4
+    assert text.count("PASS") + text.count("MISS") == 7  # 3 limit goals judged two ways, 1 peer
     assert "x peer" in text and "x limit" in text
     res = json.loads(out.read_text())
     assert res["blocks"] == 3 and res["frames"] == 1
@@ -51,5 +51,12 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
             assert 0 < sp["min"] <= sp["median"] <= sp["max"]
     assert res["limits"]["fft_range_gflops"] > 0 and res["limits"]["gemm_gflops"] > 0
     assert res["goal_basis"].startswith("x_limit_warm")
-    st = res["stages"]["rd_ra"]  # the verdict is the warm ratio against its goal
+    st = res["stages"]["rd_ra"]  # the verdicts: the warm ratio, and interleaved over best
     assert res["goals"]["rd_ra_limit"] == (st["x_limit_warm"]["median"] <= 3.0)
+    assert res["goals_interleaved"]["rd_ra_limit"] == (
+        st["x_limit_interleaved_vs_best"]["median"] <= 3.0)
+    for stage in res["stages"].values():  # one bound per block, lined up with the blocks
+        assert len(stage["lower_bound_ms_blocks"]) == 3 and stage["lower_bound_best_ms"] > 0
+        ours = next(r for r in stage["rows"] if r["ours"])
+        per_block = [o / b for o, b in zip(ours["cpu_ms_blocks"], stage["lower_bound_ms_blocks"])]
+        assert stage["x_limit"]["median"] == pytest.approx(sorted(per_block)[1])

@@ -68,6 +68,13 @@ def test_reciprocal_f32_rounds_once_more_than_float64():
     ref = 1.0 / q[3:]
     assert np.max(np.abs(out[3:] / ref - 1.0)) <= 2.0 ** -23
     assert out[0, 0] == np.inf and np.isnan(out[1, 1]) and out[2, 2] == 0.25
+    # outside float32's range: q above it rounds to Inf (power 0), q below its normal range
+    # still within 2e-7 of the float64 reciprocal where that is representable
+    edge = np.array([[3.5e38, 1e300, 3e-39, -2.0, -np.inf]])
+    out = np.empty(edge.shape, np.float32)
+    _kernels.reciprocal_f32(edge, out)
+    assert out[0, 0] == 0.0 and out[0, 1] == 0.0 and out[0, 3] == -0.5 and out[0, 4] == 0.0
+    assert abs(out[0, 2] / (1.0 / 3e-39) - 1.0) < 2e-7
 
 
 def test_quadratic_form_trig_factorisation_is_exact():
@@ -95,6 +102,11 @@ def test_quadratic_form_trig_factorisation_is_exact():
     _kernels.trig_coefficients(packed, nz_p.astype(np.int64), nz_t.astype(np.int64),
                                qf_map[nz_p, nz_t].copy(), coef)
     np.testing.assert_allclose(coef, qf_map.T @ packed, rtol=1e-13, atol=1e-13)
+    # fewer angles than terms (underdetermined) or no fewer terms (V = 2): the one GEMM
+    few = RadarConfig(num_angle_bins=8)
+    w_few = np.asarray(_qf_weights_real(few)).reshape(v, v, 8)[iu, ju] * np.where(
+        iu != ju, 2.0, 1.0)[:, None]
+    assert _trig_factorisation(w_few, few) == (None, None)
     # the steering outer products of a non-uniform array are not such a map: no factorisation
     bent = w_packed.copy()
     bent[1] += 0.01 * np.sin(np.linspace(0, 40, a) ** 2)
@@ -287,6 +299,24 @@ def test_other_array_sizes_take_the_generic_paths():
         np.complex64)
     np.testing.assert_allclose(fused.capon_from_range_fft(y),
                                dsp.capon_from_range_fft(y, cfg, backend="numpy"), rtol=5e-5)
+    assert fused._fast().qf_map.shape == (78, 23)  # 12 elements: 2 * 12 - 1 terms
+
+
+def test_two_elements_and_a_coarse_angle_grid_keep_the_one_gemm():
+    """V = 2 (3 terms for 3 packed products) and 8 angles (fewer than 15 terms): the
+    quadratic form is the plain GEMM, and the maps still match the float64 module path."""
+    rng = np.random.default_rng(9)
+    for cfg in (RadarConfig(num_tx=1, num_rx=2, num_chirps=16, num_samples=32),
+                RadarConfig(num_angle_bins=8, num_chirps=16, num_samples=32)):
+        cube = ((rng.standard_normal(cfg.cube_shape) + 1j * rng.standard_normal(cfg.cube_shape))
+                + point_cube(cfg, [(1.0, 0.2, -0.4, 15.0)])).astype(np.complex64)
+        fused = RadarDSP(cfg)
+        assert fused.engine == "fused"
+        rd, ra = fused.maps(cube)
+        assert fused._fast().qf_map is None
+        rd64, ra64 = dsp.range_doppler_azimuth_maps(cube, cfg, backend="numpy")
+        assert np.abs(rd - rd64).max() <= 2e-7 * rd64.max()
+        np.testing.assert_allclose(ra, ra64, rtol=5e-5)
 
 
 def test_huge_finite_input_scales_like_the_maps_or_fails_with_the_right_message():

@@ -32,8 +32,8 @@ through the unitary transform, a 15-term quadratic form):
 
 Warm, idle and interleaved.  The limits are measured warm (each kernel called back to back
 on the same data), so after each block ours is timed the same way ("warm": 12 calls on one
-frame, median) and **the goals are judged on "x limit warm" = ours warm / the bound, like
-with like**.  Two colder conditions are printed next to it, over the same warm bound:
+frame, median): "x limit warm" = ours warm / the bound, like with like.  Two colder
+conditions are printed next to it, over the same warm bound:
 
 * "interl.": ours in the paired rotation, after a peer's call (tens of MiB touched: the cube,
   our buffers and the code start cold): what a node sees when other work runs between
@@ -45,6 +45,11 @@ The limit kernels are not timed cold: a cold library call is no lower bound (tri
 rotation, numpy's element-wise add over one map took longer than our whole CA-CFAR, and MKL's
 FFT slowed down 2-3x against 1.7x for our RD map), so a cold figure over the warm bound mixes
 two conditions.  It is kept (``x_limit``, ``x_limit_idle`` in the JSON) as what a node sees.
+
+Each limit goal gets two verdicts, printed side by side so that neither is read alone: warm
+(ours warm over the bound measured right before it in the same block) and, as in earlier
+releases, ours interleaved over the best-of-run bound (the strictest: the coldest condition
+over the fastest minute).
 
 Threads: one (BLAS/OpenMP pools limited with threadpoolctl, ``torch.set_num_threads(1)``,
 scipy.fft ``workers=1``, xwr's FFTW one thread); glibc malloc tuned (``--no-malloc-tuning``
@@ -205,7 +210,9 @@ def summarize(impls: list[Impl], lower_bound_s: float | None,
     ``block_bounds_s``: per block, the bound at the rates measured right before ours was
     timed warm in that block.  "x limit" per block is ours (warm: ``x_limit_warm``, the goals;
     interleaved: ``x_limit``; after a sleep: ``x_limit_idle``) over that block's bound;
-    ``x_limit_warm_vs_best`` is ours warm over the best-of-run bound."""
+    ``x_limit_warm_vs_best`` is ours' fastest warm block over the best-of-run bound and
+    ``x_limit_interleaved_vs_best`` ours interleaved over it (the earlier releases' criterion).
+    Every "x limit" is a median of per-block ratios (not the ratio of the printed medians)."""
     ours = next(im for im in impls if im.ours)
     ours_cpu = _block_medians(ours.cpu)
     ours_wall = _block_medians(ours.wall)
@@ -234,6 +241,8 @@ def summarize(impls: list[Impl], lower_bound_s: float | None,
             out["warm_ms"] = 1e3 * statistics.median(ours.warm)
             out["x_limit_warm"] = _spread([w / lb for w, lb in zip(ours.warm, per_block)])
             out["x_limit_warm_vs_best"] = min(ours.warm) / lower_bound_s
+        # the criterion of the earlier releases: ours interleaved over the best-of-run bound
+        out["x_limit_interleaved_vs_best"] = _spread([o / lower_bound_s for o in ours_cpu])
         if ours.idle:
             out["idle_ms"] = 1e3 * statistics.median(ours.idle)
             out["x_limit_idle"] = _spread([w / lb for w, lb in zip(ours.idle, per_block)])
@@ -632,6 +641,12 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
         "cfar_limit": _goal_le(out_stages["cfar"].get("x_limit_warm"), 4.0),
         "capon_peer": _goal_peer(out_stages["capon"], "OpenRadar", 8.0),
     }
+    # the same goals by the earlier releases' criterion (ours interleaved / the best-of-run
+    # bound): printed next to the warm verdict, so that neither is read alone
+    goals_interleaved = {
+        key: _goal_le(out_stages[stage].get("x_limit_interleaved_vs_best"), target)
+        for key, stage, target in (("rd_ra_limit", "rd_ra", 3.0), ("capon_limit", "capon", 4.0),
+                                   ("cfar_limit", "cfar", 4.0))}
     versions = f"numpy {np.__version__} scipy {scipy.__version__}"
     try:
         import torch
@@ -650,7 +665,8 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
         "limits": limits,
         "limits_blocks": [{k: lb[k] for k in rate_keys} for lb in limits_blocks],
         "lower_bounds_ms": {k: 1e3 * v for k, v in bounds.items()},
-        "stages": out_stages, "goals": goals, "goal_text": GOALS, "notes": notes,
+        "stages": out_stages, "goals": goals, "goals_interleaved": goals_interleaved,
+        "goal_text": GOALS, "notes": notes,
         "goal_basis": "x_limit_warm: ours warm / the bound at the warm rates (like with like)",
     }
 
@@ -709,21 +725,27 @@ def _print_table(r: dict[str, Any]) -> None:
             first = False
     print("  x peer = peer CPU time / ours (>1: ours faster), interleaved; x limit warm = ours "
           "called back to back on one frame / the lower bound at the rates measured warm right "
-          "before, per block (like with like: the goals); interl. = ours interleaved (CPU ms "
-          "column) / the same bound; idle = ours after a 5 ms sleep / the same bound")
-    print("  best against best (ours' fastest warm block / the bound at the run's best rates): "
-          + "; ".join(f"{st['title']} {st['x_limit_warm_vs_best']:.2f}x"
-                      for st in r["stages"].values() if "x_limit_warm_vs_best" in st))
-    print("  goals (x limit warm; interleaved in brackets):")
+          "before, per block; interl. = ours interleaved (CPU ms column) / the same bound; idle "
+          "= ours after a 5 ms sleep / the same bound; every x limit is the median of per-block "
+          "ratios")
+    print("  over the header's best-of-run bound: ours' fastest warm block " + "; ".join(
+        f"{st['title']} {st['x_limit_warm_vs_best']:.2f}x" for st in r["stages"].values()
+        if "x_limit_warm_vs_best" in st))
+    print("  goals: warm (like with like) | interleaved over the best-of-run bound (the "
+          "criterion of earlier releases):")
     stage_of = {"rd_ra_limit": "rd_ra", "capon_limit": "capon", "cfar_limit": "cfar"}
+
+    def word(ok):
+        return "n/a " if ok is None else ("PASS" if ok else "MISS")
+
     for key, text in r["goal_text"].items():
-        ok = r["goals"].get(key)
-        word = "n/a " if ok is None else ("PASS" if ok else "MISS")
         st = r["stages"].get(stage_of.get(key, ""), {})
-        detail = ""
         if "x_limit_warm" in st:
-            detail = (f": {_fmt_spread(st['x_limit_warm'])} "
-                      f"[interleaved {st['x_limit']['median']:.2f}x]")
-        print(f"    {word}  {text}{detail}")
+            inter = st["x_limit_interleaved_vs_best"]
+            print(f"    {word(r['goals'].get(key))} warm {_fmt_spread(st['x_limit_warm'])} | "
+                  f"{word(r['goals_interleaved'].get(key))} interleaved "
+                  f"{_fmt_spread(inter)}  {text}")
+        else:
+            print(f"    {word(r['goals'].get(key))}  {text}")
     for k, v in r["notes"].items():
         print(f"  note ({k}): {v}")

@@ -88,23 +88,22 @@ def _trig_factorisation(w_packed: np.ndarray, config: RadarConfig
     = map @ basis`` with the basis ``(1, cos k psi, sin k psi)`` (2V - 1, A) and a sparse map
     (P, 2V - 1) of small integers (the 36 x 15 of the 8-element array has 68 entries of +-1,
     +-2): the 128-angle GEMM shrinks from P = 36 to 15 inner terms (2.3x faster), in float64
-    as before.  The map is solved for by least squares, rounded to the integers, and used only
-    when it reproduces ``w_packed`` to 1e-12 (it does for a ULA; otherwise ``(None, None)``:
-    the one GEMM).
+    as before.  The map is solved for by least squares over the angles (at least 2V - 1 of
+    them), rounded to the integers, and used only when it reproduces ``w_packed`` to 1e-12
+    (it does for a ULA; otherwise ``(None, None)``: the one GEMM).
     """
     v = config.num_virtual
     psi = 2 * np.pi * (config.element_spacing_m / config.wavelength_m) * np.sin(
         config.angle_bins_rad)
     k = np.arange(1, v)[:, None]
     basis = np.concatenate([np.ones((1, psi.size)), np.cos(k * psi), np.sin(k * psi)])
-    if basis.shape[0] >= w_packed.shape[0]:  # no fewer terms: nothing to gain
-        return None, None
+    if basis.shape[0] >= w_packed.shape[0] or basis.shape[0] > psi.size:
+        return None, None  # no fewer terms (nothing to gain), or fewer angles than terms
     sol = np.linalg.lstsq(basis.T, w_packed.T, rcond=None)[0].T  # (P, 2V - 1)
-    tol = 1e-12 * np.abs(w_packed).max()
-    for qf_map in (np.round(sol), sol):  # the integers themselves where they reproduce it
-        if np.abs(qf_map @ basis - w_packed).max() <= tol:
-            return np.ascontiguousarray(qf_map), np.ascontiguousarray(basis)
-    return None, None
+    qf_map = np.round(sol)  # the exact map is integer: anything else is not this structure
+    if np.abs(qf_map @ basis - w_packed).max() > 1e-12 * np.abs(w_packed).max():
+        return None, None
+    return np.ascontiguousarray(qf_map), np.ascontiguousarray(basis)
 
 
 class FusedMapsPipeline:

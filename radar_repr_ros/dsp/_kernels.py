@@ -318,8 +318,9 @@ def window_samples(x, w, out):
 @_jit
 def gram_from_kvc(y, gram_out):
     """Packed raw Grams (upper triangle, row-major, i <= j) of a range FFT in the public layout
-    ``y`` complex64 (K, V, C) into ``gram_out`` float64 (V (V + 1) / 2, K), one bin per
-    column."""
+    ``y`` complex64 (K, V, C), C-contiguous, V even (the forward-backward transform pairs the
+    rows), into ``gram_out`` float64 (V (V + 1) / 2, K), one bin per column.  The caller
+    passes ``np.ascontiguousarray(y)`` (the float32 view needs a contiguous last axis)."""
     nk, nv, nc = y.shape
     w = np.empty((nv, 2 * nc), dtype=np.float32)
     wc = w.view(np.complex64)
@@ -473,8 +474,9 @@ def trig_coefficients(packed, nz_p, nz_t, nz_w, coef_out):
 def reciprocal_f32(denom, out):
     """``out = 1 / float32(denom)``: the Capon power from the quadratic forms, float64
     ``(B, A)`` -> float32 ``(B, A)``.  Rounding to float32 first (<= 1.2e-7 relative with the
-    division's own rounding) lets the division run at the float32 SIMD width: 3x faster than
-    numpy's float64 reciprocal with a cast.  0 -> Inf, NaN -> NaN (``error_model="numpy"``)."""
+    division's own rounding, for q and 1/q in float32's normal range) lets the division run
+    at the float32 SIMD width: 3x faster than numpy's float64 reciprocal with a cast.  0 ->
+    Inf, NaN -> NaN (``error_model="numpy"``); q above float32's range -> 0."""
     one = np.float32(1.0)
     for i in range(denom.shape[0]):
         d = denom[i]
