@@ -72,6 +72,10 @@ import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
 
+#: the "x limit" goals: goal key -> (stage key, the most x its lower bound)
+LIMIT_GOALS = {"rd_ra_limit": ("rd_ra", 3.0), "capon_limit": ("capon", 4.0),
+               "cfar_limit": ("cfar", 4.0)}
+
 GOALS = {
     "rd_ra_limit": "RD + RA <= 3x its lower bound",
     "capon_limit": "Capon (from the range FFT) <= 4x its lower bound",
@@ -141,31 +145,31 @@ class Impl:
     idle: list = field(default_factory=list)  # ours only: per block, median after a sleep
 
 
+def _median_call(im: Impl, calls: int, sleep_s: float) -> float:
+    """Median thread CPU time of ``calls`` calls of ``im`` on its first frame, each after
+    ``sleep_s`` of sleep (0: back to back), nothing else run in between."""
+    x = im.inputs[0]
+    ts = []
+    for _ in range(calls):
+        if sleep_s:
+            time.sleep(sleep_s)
+        c0 = time.thread_time()
+        im.fn(x)
+        ts.append(time.thread_time() - c0)
+    return statistics.median(ts)
+
+
 def warm_block(im: Impl, calls: int = 12) -> None:
     """Ours called back to back on one frame (caches warm, as when the limits are measured):
     appends the block's median thread CPU time to ``im.warm``."""
-    x = im.inputs[0]
-    im.fn(x)
-    ts = []
-    for _ in range(calls):
-        c0 = time.thread_time()
-        im.fn(x)
-        ts.append(time.thread_time() - c0)
-    im.warm.append(statistics.median(ts))
+    im.fn(im.inputs[0])
+    im.warm.append(_median_call(im, calls, 0.0))
 
 
 def idle_block(im: Impl, calls: int = 12, sleep_s: float = 0.005) -> None:
-    """Ours after ``sleep_s`` of sleep before every call, nothing else run in between (a node
-    at 5 Hz sleeps between frames): appends the block's median thread CPU time to
-    ``im.idle``."""
-    x = im.inputs[0]
-    ts = []
-    for _ in range(calls):
-        time.sleep(sleep_s)
-        c0 = time.thread_time()
-        im.fn(x)
-        ts.append(time.thread_time() - c0)
-    im.idle.append(statistics.median(ts))
+    """Ours after ``sleep_s`` of sleep before every call (a node at 5 Hz sleeps between
+    frames): appends the block's median thread CPU time to ``im.idle``."""
+    im.idle.append(_median_call(im, calls, sleep_s))
 
 
 def start_blocks(impls: list[Impl], blocks: int) -> None:
@@ -635,18 +639,14 @@ def _run(frames: int, repeats: int, blocks: int) -> dict[str, Any]:
     bounds = lower_bounds(config, limits)
     out_stages = {key: {"title": title, **summarize(impls, bounds.get(key), warm_bounds[key])}
                   for key, (title, impls, _) in stages.items()}
-    goals = {
-        "rd_ra_limit": _goal_le(out_stages["rd_ra"].get("x_limit_warm"), 3.0),
-        "capon_limit": _goal_le(out_stages["capon"].get("x_limit_warm"), 4.0),
-        "cfar_limit": _goal_le(out_stages["cfar"].get("x_limit_warm"), 4.0),
-        "capon_peer": _goal_peer(out_stages["capon"], "OpenRadar", 8.0),
-    }
+    goals = {key: _goal_le(out_stages[stage].get("x_limit_warm"), target)
+             for key, (stage, target) in LIMIT_GOALS.items()}
+    goals["capon_peer"] = _goal_peer(out_stages["capon"], "OpenRadar", 8.0)
     # the same goals by the earlier releases' criterion (ours interleaved / the best-of-run
     # bound): printed next to the warm verdict, so that neither is read alone
     goals_interleaved = {
         key: _goal_le(out_stages[stage].get("x_limit_interleaved_vs_best"), target)
-        for key, stage, target in (("rd_ra_limit", "rd_ra", 3.0), ("capon_limit", "capon", 4.0),
-                                   ("cfar_limit", "cfar", 4.0))}
+        for key, (stage, target) in LIMIT_GOALS.items()}
     versions = f"numpy {np.__version__} scipy {scipy.__version__}"
     try:
         import torch
@@ -733,13 +733,11 @@ def _print_table(r: dict[str, Any]) -> None:
         if "x_limit_warm_vs_best" in st))
     print("  goals: warm (like with like) | interleaved over the best-of-run bound (the "
           "criterion of earlier releases):")
-    stage_of = {"rd_ra_limit": "rd_ra", "capon_limit": "capon", "cfar_limit": "cfar"}
-
     def word(ok):
         return "n/a " if ok is None else ("PASS" if ok else "MISS")
 
     for key, text in r["goal_text"].items():
-        st = r["stages"].get(stage_of.get(key, ""), {})
+        st = r["stages"].get(LIMIT_GOALS.get(key, ("",))[0], {})
         if "x_limit_warm" in st:
             inter = st["x_limit_interleaved_vs_best"]
             print(f"    {word(r['goals'].get(key))} warm {_fmt_spread(st['x_limit_warm'])} | "

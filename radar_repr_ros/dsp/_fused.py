@@ -19,9 +19,11 @@ Per frame ``(C, V, S)``:
      8 x 8 Gram (float32 products, float64 running sum);
 
 3. ``capon_inverse``: loading, Cholesky and the packed inverse in float64, vectorised over the
-   range bins; the quadratic form of all 128 angles is one float64 GEMM with the packed
-   steering outer products (float64: at a strong target's angle the 36 terms cancel to
-   ~1/SNR of their size, 3e-6 at 55 dB), its reciprocal taken in float32
+   range bins; the quadratic form of all 128 angles through its 2V - 1 trigonometric terms
+   (``_trig_factorisation``: the packed inverse mapped to 15 coefficients by
+   ``trig_coefficients``, then one 15-term float64 GEMM; the one 36-term GEMM with the packed
+   steering products where the array is no ULA), float64 because at a strong target's angle
+   the terms cancel to ~1/SNR of their size (3e-6 at 55 dB); its reciprocal taken in float32
    (``reciprocal_f32``).
 
 Which configurations: those of the float32 torch pipeline (FB on an even array, no Doppler

@@ -80,6 +80,7 @@ _inline = nb.njit(cache=False, nogil=True, fastmath=_FM, error_model="numpy",
 #: per-bin status of :func:`capon_inverse`
 STATUS_OK, STATUS_EMPTY, STATUS_NONFINITE, STATUS_SINGULAR = 0, 1, 2, 3
 
+
 @_inline
 def _snapshot_rows(y, yf, k, w, wc):
     """The transformed snapshots of bin ``k`` of ``y`` complex64 (K, V, C) (``yf``: its float32
