@@ -110,19 +110,22 @@ def test_cfar_bad_arguments():
 
 
 @pytest.mark.parametrize("compiled", [True, False])
-@pytest.mark.parametrize("guard,train", [((2, 2), (4, 4)), ((0, 1), (3, 0)), ((1, 0), (0, 2)),
-                                         ((3, 1), (2, 5))])
-def test_ca_noise_equals_brute_force_ring_mean(guard, train, compiled, monkeypatch):
+@pytest.mark.parametrize("guard,train,cols", [((2, 2), (4, 4), 17), ((0, 1), (3, 0), 17),
+                                              ((1, 0), (0, 2), 17), ((3, 1), (2, 5), 17),
+                                              ((0, 0), (1, 1), 17), ((1, 4), (6, 11), 41)])
+def test_ca_noise_equals_brute_force_ring_mean(guard, train, cols, compiled, monkeypatch):
     """Noise estimate = mean of the training ring, cell by cell (Doppler wraps, range is
     truncated), on a map with 60 dB outliers (a cancellation trap for running sums); the
-    compiled kernel and the numpy path (without numba) alike."""
+    compiled kernel and the numpy path (without numba) alike.  (1, 4) / (6, 11): a 31-column
+    window (5 binary terms: 2 passes of 4), 11-wide sides (3 terms each) and a 15-row ring
+    (4 passes of 4 rows, the last padded)."""
     from radar_repr_ros.dsp import _fused
     if compiled:
         pytest.importorskip("numba")
     else:
         monkeypatch.setattr(_fused, "_numba_ok", False)
     rng = np.random.default_rng(3)
-    rows, cols = 23, 17
+    rows = 23
     p = rng.exponential(size=(2, rows, cols)) * np.where(rng.random((2, rows, cols)) < 0.05, 1e6, 1)
     res = ca_cfar_2d(p.astype(np.float32), guard=guard, train=train, pfa=1e-3, num_looks=2.0)
     p32 = p.astype(np.float32).astype(np.float64)

@@ -311,9 +311,9 @@ def ca_cfar_2d(power: np.ndarray, *, guard: tuple[int, int] = (2, 2),
         thr = np.empty_like(p)
         mask = np.empty(p.shape, dtype=bool)
         for i in range(n):
-            total, low = kernel(p[i], g[0], g[1], t[0], t[1], inv_counts, alpha32, thr[i],
-                                noise[i], mask[i])
-            if not (np.isfinite(total) and low >= 0):
+            total, negatives = kernel(p[i], g[0], g[1], t[0], t[1], inv_counts, alpha32,
+                                      thr[i], noise[i], mask[i])
+            if not (np.isfinite(total) and negatives == 0):
                 _check_power_values(p)  # raises the precise message
     else:
         counts, alpha = _ca_counts_alpha(rows, cols, g, t, float(pfa), float(num_looks))
