@@ -82,19 +82,21 @@ STATUS_OK, STATUS_EMPTY, STATUS_NONFINITE, STATUS_SINGULAR = 0, 1, 2, 3
 
 
 @_inline
-def _snapshot_rows(y, yf, k, w, wc):
+def _snapshot_rows(y, yf, k, w, wc, with_u):
     """The transformed snapshots of bin ``k`` of ``y`` complex64 (K, V, C) (``yf``: its float32
     view) as interleaved float32 rows ``w`` (V, 2 C) (``wc``: its complex64 view): rows
-    ``a < V/2`` hold ``U_a = y_a + y_{V-1-a}``, rows ``V/2 + a`` hold ``j E_a`` with ``E_a =
-    y_{V-1-a} - y_a``, i.e. the pairs ``(Im y_a - Im y_b, Re y_b - Re y_a)``.  With them every
-    entry of ``Re(Z Z^H)`` is a plain dot product of two rows.  (Indices into the whole arrays,
-    no row views: a view per row cost a reference-count call pair per bin.)"""
+    ``a < V/2`` hold ``U_a = y_a + y_{V-1-a}`` (only when ``with_u``), rows ``V/2 + a`` hold
+    ``j E_a`` with ``E_a = y_{V-1-a} - y_a``, i.e. the pairs ``(Im y_a - Im y_b, Re y_b - Re
+    y_a)``.  With them every entry of ``Re(Z Z^H)`` is a plain dot product of two rows.
+    (Indices into the whole arrays, no row views: a view per row cost a reference-count call
+    pair per bin.)"""
     nv, nc = y.shape[1], y.shape[2]
     h = nv // 2
     for a in range(h):
         b = nv - 1 - a
-        for m in range(2 * nc):
-            w[a, m] = yf[k, a, m] + yf[k, b, m]
+        if with_u:
+            for m in range(2 * nc):
+                w[a, m] = yf[k, a, m] + yf[k, b, m]
         for c in range(nc):
             xa = y[k, a, c]
             xb = y[k, b, c]
@@ -123,13 +125,39 @@ def _dots4(w, base, n):
 
 
 @_inline
-def _dots2x4(w, a, n):
-    """``w[a'] . w[4 + b]`` for a' = a, a + 1 and b = 0..3: 8 accumulators."""
+def _dots4_u8(yf, k, n):
+    """:func:`_dots4` of the rows ``U_a = y_a + y_{7-a}`` of bin ``k`` (V = 8), each U chunk
+    formed in registers from the input instead of stored and reloaded (the same float32 sums,
+    so the same bits)."""
+    z = np.float32(0.0)
+    s00 = s01 = s02 = s03 = s11 = s12 = s13 = s22 = s23 = s33 = z
+    for m in range(n):
+        a0 = yf[k, 0, m] + yf[k, 7, m]
+        a1 = yf[k, 1, m] + yf[k, 6, m]
+        a2 = yf[k, 2, m] + yf[k, 5, m]
+        a3 = yf[k, 3, m] + yf[k, 4, m]
+        s00 += a0 * a0
+        s01 += a0 * a1
+        s02 += a0 * a2
+        s03 += a0 * a3
+        s11 += a1 * a1
+        s12 += a1 * a2
+        s13 += a1 * a3
+        s22 += a2 * a2
+        s23 += a2 * a3
+        s33 += a3 * a3
+    return s00, s01, s02, s03, s11, s12, s13, s22, s23, s33
+
+
+@_inline
+def _dots2x4_u8(yf, w, k, a, n):
+    """``U_a' . w[4 + b]`` for a' = a, a + 1 and b = 0..3 (V = 8; U formed in registers, the
+    ``j E`` rows from ``w``): 8 accumulators."""
     z = np.float32(0.0)
     s0 = s1 = s2 = s3 = t0 = t1 = t2 = t3 = z
     for m in range(n):
-        x0 = w[a, m]
-        x1 = w[a + 1, m]
+        x0 = yf[k, a, m] + yf[k, 7 - a, m]
+        x1 = yf[k, a + 1, m] + yf[k, 6 - a, m]
         f0, f1, f2, f3 = w[4, m], w[5, m], w[6, m], w[7, m]
         s0 += x0 * f0
         s1 += x0 * f1
@@ -143,10 +171,13 @@ def _dots2x4(w, a, n):
 
 
 @_inline
-def _gram8(w, g, col):
-    """V = 8 (2 TX x 4 RX): the 36 packed entries from register-blocked loops."""
+def _gram8(y, yf, w, wc, g, col):
+    """V = 8 (2 TX x 4 RX): the 36 packed entries of bin ``col`` from register-blocked loops;
+    only the 4 ``j E`` rows go through ``w`` (the swap of re/im needs them), the U rows are
+    formed in registers (1.12x faster than storing all 8 rows, the same bits)."""
     n = w.shape[1]
-    uu = _dots4(w, 0, n)
+    _snapshot_rows(y, yf, col, w, wc, False)
+    uu = _dots4_u8(yf, col, n)
     ee = _dots4(w, 4, n)
     # packed row-major upper triangle of the 8 x 8: row i holds (i, i..7)
     start = (0, 8, 15, 21, 26, 30, 33, 35)  # packed index of (i, i)
@@ -156,7 +187,7 @@ def _gram8(w, g, col):
             g[start[a] + (b - a), col] = uu[tri[a][b]]
             g[start[4 + a] + (b - a), col] = ee[tri[a][b]]
     for a in range(0, 4, 2):
-        cr, cs = _dots2x4(w, a, n)
+        cr, cs = _dots2x4_u8(yf, w, col, a, n)
         for b in range(4):
             g[start[a] + (4 + b - a), col] = cr[b]
             g[start[a + 1] + (3 + b - a), col] = cs[b]
@@ -327,10 +358,10 @@ def gram_from_kvc(y, gram_out):
     wc = w.view(np.complex64)
     yf = y.view(np.float32)
     for k in range(nk):
-        _snapshot_rows(y, yf, k, w, wc)
         if nv == 8:
-            _gram8(w, gram_out, k)
+            _gram8(y, yf, w, wc, gram_out, k)
         else:
+            _snapshot_rows(y, yf, k, w, wc, True)
             _gram_any(w, gram_out, k)
 
 
