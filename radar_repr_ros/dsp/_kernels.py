@@ -174,7 +174,7 @@ def _dots2x4_u8(yf, w, k, a, n):
 def _gram8(y, yf, w, wc, g, col):
     """V = 8 (2 TX x 4 RX): the 36 packed entries of bin ``col`` from register-blocked loops;
     only the 4 ``j E`` rows go through ``w`` (the swap of re/im needs them), the U rows are
-    formed in registers (1.12x faster than storing all 8 rows, the same bits)."""
+    formed in registers (1.08x faster than storing all 8 rows, paired; the same bits)."""
     n = w.shape[1]
     _snapshot_rows(y, yf, col, w, wc, False)
     uu = _dots4_u8(yf, col, n)
@@ -602,9 +602,11 @@ def ca_cfar_kernel(p, g0, g1, t0, t1, inv_counts, alpha, thr_out, noise_out, mas
     ``inv_counts``, ``alpha``: float32 (rows,) per-row 1/(training cells) and multiplier.
     Writes ``noise_out`` (mean of the ring), ``thr_out`` = alpha * noise, ``mask_out`` =
     p > thr.  The Doppler sums (``_cfar_row_sums``) of the 2 o0 + 1 rows a cell needs live in
-    a ring buffer of that many rows (outer and side sums, and one zero row: ~14 KiB, L1), so
-    the map is read once and the outputs written once; a cell's ring is the sum of 2 t0 outer
-    rows and 2 g0 + 1 side rows, 4 rows a SIMD pass (rows beyond the map: the zero row).
+    a ring buffer (2 o0 + 1 rows of outer sums, as many of side sums and one zero row: 2 (2 o0
+    + 1) + 1 rows, ~14 KiB at 128 columns, L1), so the map is read once and the outputs
+    written once; a cell's ring is the sum of 2 t0 outer rows and 2 g0 + 1 side rows, 4 rows
+    a SIMD pass (rows beyond the map: the zero row).  Needs 2 o1 + 1 <= cols (checked by
+    ``cfar.ca_cfar_2d``).
 
     Returns ``(sum, negatives)`` of the map: the caller's value check (a non-finite sum:
     NaN/Inf somewhere, or a sum beyond float32; a negative count) without a second pass.
