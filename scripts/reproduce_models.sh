@@ -92,7 +92,7 @@ EVAL=$(ls -d "$OUT"/bags/eval_* | sort)
 declare -A MINUTES=([rd]=$MINUTES_RD [ra]=$MINUTES_RA [chirp]=$MINUTES_CHIRP [chirp_fft]=$MINUTES_CHIRP_FFT)
 W32=$OUT/weights_fp32
 W16=$OUT/weights_fp16
-resume=()
+resume=(--overwrite)  # a re-run replaces the previous models; RESUME=1 continues them
 [[ $RESUME == 1 ]] && resume=(--resume)
 for kind in rd ra chirp chirp_fft; do
   dir=$OUT/models/$kind
@@ -104,7 +104,7 @@ for kind in rd ra chirp chirp_fft; do
   python -m radar_repr_ros.models.reproduce pack "$kind" "$dir" "$W32" "$W16"
   stamp "fit heads $kind"
   radar-repr fit-heads "$kind" $HEADS --encoder "$W32/${kind}_encoder.safetensors" \
-    --out "$W32/${kind}_heads.safetensors" --epochs "$HEAD_EPOCHS" --seed 0 --threads "$THREADS" \
+    --out "$W32/${kind}_heads.safetensors" --overwrite --epochs "$HEAD_EPOCHS" --seed 0 --threads "$THREADS" \
     --cache "$CACHE" --quiet | tee "$OUT/logs/heads_$kind.log"
   cp "$W32/${kind}_heads.safetensors" "$W16/"
 done

@@ -241,9 +241,9 @@ def test_ddp_two_cpu_processes_hold_identical_weights(tiny_bags, tmp_path):
 def test_fit_heads_refuses_a_bag_too_short_for_the_split(tiny_bags, tmp_path, capsys):
     """12 wall frames are fewer than one 25-frame segment: no test split, so no honest test RMSE."""
     enc, _heads = tiny_weights(tmp_path / "w", "rd", TINY)
-    rc = main(["fit-heads", "rd", str(tiny_bags["wall"]), "--encoder", str(enc), "--out", str(tmp_path / "h"),
+    rc = main(["fit-heads", "rd", str(tiny_bags["wall"]), "--encoder", str(enc), "--out", str(tmp_path / "h.safetensors"),
                "--epochs", "2", "--cache", str(tiny_bags["cache"]), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1
     assert err[0].startswith("radar-repr: error: distance:") and "0 test frames" in err[0]
-    assert not (tmp_path / "h").exists()
+    assert not (tmp_path / "h.safetensors").exists()

@@ -15,10 +15,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "forward velocity) and the learned encoders + heads (RDVAE, RAVAE, CVAE, CVAE+FFT); compute "
                     "the ground truth from each bag's own MOCAP poses and scene, and print RMSE, median and "
                     "inter-quartile range of the error per task. Writes the table, a JSON of the figures and "
-                    "PNG plots (traces and error histograms) to --out.")
+                    "PNG plots (traces and error histograms) to --out. Frames without a MOCAP pose are "
+                    "excluded with a warning and counted in results.json (pose_gap_frames).")
     p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 bags (wall scenario: tasks i-ii, "
                                                            "target scenario: tasks iii-iv)")
-    p.add_argument("--out", default="reports/evaluate", help="report folder (default reports/evaluate)")
+    p.add_argument("--out", default="reports/evaluate",
+                   help="report folder (default reports/evaluate); the files of a previous report there (those its "
+                        "results.json lists) are removed first, other files are left alone; bags sharing a folder "
+                        "name get their parent folder's name in front of their plots' names")
     p.add_argument("--min-range", type=float, default=None, metavar="M",
                    help="range gate of the baselines in metres (default 0.3: self-leakage, DC, propellers)")
     p.add_argument("--methods", default=None, metavar="LIST",

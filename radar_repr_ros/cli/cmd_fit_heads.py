@@ -16,7 +16,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("kind", choices=KINDS, help="model kind")
     p.add_argument("bags", nargs="+", metavar="BAG", help="head-fitting bags (wall and/or target)")
     p.add_argument("--encoder", default=None, help="encoder weights (default: the shipped one)")
-    p.add_argument("--out", required=True, help="heads weights file to write (.safetensors)")
+    p.add_argument("--out", required=True, help="heads weights file to write (.safetensors; an existing file is "
+                                                "refused unless --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file (atomically)")
     p.add_argument("--epochs", type=int, default=500, help="epochs per head (default 500, the paper's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the split and the init (default 0)")
     p.add_argument("--threads", type=int, default=None, help="torch threads")
@@ -34,6 +36,6 @@ def run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     report = fit_heads(args.kind, args.encoder, args.bags, args.out, epochs=args.epochs, seed=args.seed,
-                       cache_dir=args.cache, progress=not args.quiet)
+                       cache_dir=args.cache, progress=not args.quiet, overwrite=args.overwrite)
     print(f"wrote {args.out}: heads for {', '.join(report)}")
     return 0

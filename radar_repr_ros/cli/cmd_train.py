@@ -16,7 +16,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "curves.png and checkpoint.pt to --out. Runs unchanged under torchrun (DDP).")
     p.add_argument("kind", choices=KINDS, help="model kind")
     p.add_argument("bags", nargs="+", metavar="BAG", help="training bags (the paper: aisles, scenario 1)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True, help="output folder (one holding a previous run is refused unless "
+                                                "--resume or --overwrite)")
     p.add_argument("--epochs", type=int, default=100, help="maximum epochs (default 100)")
     p.add_argument("--batch-size", type=int, default=32, help="frames per step and process (default 32)")
     p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the paper's)")
@@ -33,7 +34,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--report-bags", nargs="*", default=[], metavar="BAG",
                    help="held-out bags: reconstruction MSE and active latent dims after training (no decision "
                         "is taken on them)")
-    p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
+    p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt (read with "
+                                                           "weights_only: tensors and plain data only)")
+    p.add_argument("--overwrite", action="store_true", help="replace a previous run in --out (its checkpoint, "
+                                                              "weights, metrics and curves are removed when "
+                                                              "training starts)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -49,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     from radar_repr_ros.models.train import TrainOptions, train_vae
     opts = TrainOptions(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                         device=args.device, kappa_fraction=args.kappa_fraction, max_minutes=args.max_minutes,
-                        patience=args.patience, resume=args.resume, num_threads=args.threads,
+                        patience=args.patience, resume=args.resume, overwrite=args.overwrite,
+                        num_threads=args.threads,
                         progress=not args.quiet)
     s = train_vae(args.kind, args.bags, args.out, opts, cache_dir=args.cache, report_bags=args.report_bags)
     print(f"{args.kind}: {s['epochs_run']} epochs, {s['steps']} steps ({s['stop_reason']}), best validation "

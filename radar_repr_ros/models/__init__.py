@@ -8,7 +8,8 @@ Public API (imported lazily, so ``import radar_repr_ros.models.paths`` does not 
     mean, std = enc.encode(batch)                      # FrameBatch -> (N, 32) float32 each
     heads = load_heads("rd")
     heads.predict(mean)                                # {task: (N,) float64}
-    LearnedEstimator(enc, heads)                       # an Estimator, row "RDVAE"
+    check_heads_match(enc, heads)                      # WeightsError: heads fitted on another encoder
+    LearnedEstimator(enc, heads)                       # an Estimator, row "RDVAE" (runs the same check)
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ _EXPORTS = {
     "Encoder": "radar_repr_ros.models.inference",
     "Heads": "radar_repr_ros.models.inference",
     "LearnedEstimator": "radar_repr_ros.models.inference",
+    "check_heads_match": "radar_repr_ros.models.inference",
     "build_vae": "radar_repr_ros.models.networks",
     "KINDS": "radar_repr_ros.models.paths",
     "ROWS": "radar_repr_ros.models.paths",

@@ -23,6 +23,7 @@ import hashlib
 import json
 import os
 import shutil
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -59,11 +60,20 @@ class CacheEntry:
 
     @classmethod
     def open(cls, root: Path) -> "CacheEntry":
-        meta = json.loads((root / "meta.json").read_text())
-        with np.load(root / "truth.npz") as z:
-            truth = {k: z[k] for k in z.files}
-        return cls(root, meta, np.load(root / "rd.npy", mmap_mode="r"), np.load(root / "ra.npy", mmap_mode="r"),
-                   np.load(root / "pair.npy", mmap_mode="r"), np.load(root / "stamps.npy"), truth)
+        """Open an entry; arrays are read with ``allow_pickle=False`` (an object array is refused,
+        never unpickled).  ValueError naming the entry when one of its files is unreadable."""
+        try:
+            meta = json.loads((root / "meta.json").read_text())
+            with np.load(root / "truth.npz", allow_pickle=False) as z:
+                truth = {k: z[k] for k in z.files}
+            rd, ra, pair = (np.load(root / f"{name}.npy", mmap_mode="r", allow_pickle=False)
+                            for name in ("rd", "ra", "pair"))
+            stamps = np.load(root / "stamps.npy", allow_pickle=False)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            from radar_repr_ros.models.weights import exception_reason
+            raise ValueError(f"cache entry {root} is unreadable ({exception_reason(exc)}); delete it to rebuild it"
+                             ) from None
+        return cls(root, meta, rd, ra, pair, stamps, truth)
 
 
 def build_cache(bag: str | os.PathLike, cache_dir: str | os.PathLike | None = None, *,
@@ -85,9 +95,10 @@ def build_cache(bag: str | os.PathLike, cache_dir: str | os.PathLike | None = No
         key = hashlib.sha256(key_src.encode()).hexdigest()[:16]
         root = cache_dir / f"{bag.name}-{key}"
         if (root / "meta.json").is_file():
+            entry = CacheEntry.open(root)
             if progress is not None:
-                progress(len(np.load(root / "stamps.npy")))
-            return CacheEntry.open(root)
+                progress(len(entry))
+            return entry
         tmp = cache_dir / f".{root.name}.{os.getpid()}.partial"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)

@@ -18,18 +18,22 @@ from radar_repr_ros.models.networks import shapes_for
 from radar_repr_ros.models.paths import KINDS
 
 
-def export_onnx(encoder, out_path: str | os.PathLike, opset: int = 17) -> Path:
-    """Write ``encoder`` (an :class:`~radar_repr_ros.models.inference.Encoder`) to ONNX."""
+def export_onnx(encoder, out_path: str | os.PathLike, opset: int = 17, *, overwrite: bool = False) -> Path:
+    """Write ``encoder`` (an :class:`~radar_repr_ros.models.inference.Encoder`) to ONNX.
+
+    ``out_path`` must end in .onnx and, unless ``overwrite``, not exist; the graph is exported to a
+    temporary sibling and renamed into place, so a failed export leaves no partial file."""
     from radar_repr_ros.models.inference import _config_from_meta
+    from radar_repr_ros.outputs import atomic_output, check_output_file
+    out = check_output_file(out_path, ".onnx", overwrite=overwrite)
     cfg = _config_from_meta(encoder.meta, encoder.path)
     shape = shapes_for(encoder.kind, cfg)["input"]
     net = encoder.net.to("cpu").eval()
     dummy = torch.zeros((1,) + tuple(shape))
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    torch.onnx.export(net, (dummy,), str(out), input_names=["input"], output_names=["mean", "std"],
-                      dynamic_axes={"input": {0: "batch"}, "mean": {0: "batch"}, "std": {0: "batch"}},
-                      opset_version=opset, dynamo=False)
+    with atomic_output(out) as tmp:
+        torch.onnx.export(net, (dummy,), str(tmp), input_names=["input"], output_names=["mean", "std"],
+                          dynamic_axes={"input": {0: "batch"}, "mean": {0: "batch"}, "std": {0: "batch"}},
+                          opset_version=opset, dynamo=False)
     return out
 
 

@@ -33,14 +33,21 @@ def encode_entry(encoder, entry, batch_frames: int = 64) -> np.ndarray:
 
 
 def fit_heads(kind: str, encoder_path: str | os.PathLike | None, bags: Sequence[str], out_path: str | os.PathLike,
-              *, epochs: int = 500, seed: int = 0, cache_dir: str | None = None, progress: bool = True) -> dict:
-    """Fit and save the heads of ``kind``; returns ``{task: {train_rmse, test_rmse, constant_test_rmse, ...}}``."""
+              *, epochs: int = 500, seed: int = 0, cache_dir: str | None = None, progress: bool = True,
+              overwrite: bool = False) -> dict:
+    """Fit and save the heads of ``kind``; returns ``{task: {train_rmse, test_rmse, constant_test_rmse, ...}}``.
+
+    ``out_path`` must end in .safetensors and, unless ``overwrite``, not exist (checked before any
+    work); it is written atomically.  The heads record the hash of the encoder's stored tensors
+    as ``encoder_id`` (:func:`~radar_repr_ros.models.inference.check_heads_match`)."""
     from tqdm import tqdm
 
     from radar_repr_ros.models.cache import build_cache
     from radar_repr_ros.models.inference import load_encoder
     from radar_repr_ros.models.weights import check_config, code_revision, save_weights
+    from radar_repr_ros.outputs import check_output_file
 
+    out_path = check_output_file(out_path, ".safetensors", overwrite=overwrite)
     enc = load_encoder(kind, encoder_path)
     entries = []
     for b in tqdm(bags, desc="cache", unit="bag", disable=not progress):
@@ -75,7 +82,7 @@ def fit_heads(kind: str, encoder_path: str | os.PathLike | None, bags: Sequence[
         raise ValueError("none of the bags has a task scene (wall or target): no head to fit")
     heads = HeadSet.from_fits(fits, enc.latent)
     meta = {"kind": kind, "part": "heads", "latent": enc.latent, "tasks": list(fits),
-            "encoder_id": enc.weights_id, "config_hash": enc.config_hash, "code_revision": code_revision(),
+            "encoder_id": enc.stored_id, "config_hash": enc.config_hash, "code_revision": code_revision(),
             "split": {"segment_frames": SEGMENT_FRAMES, "test_fraction": TEST_FRACTION, "seed": seed,
                       "rule": "contiguous segments per bag, round(n/6) drawn with default_rng([seed, bag])"},
             "epochs": epochs, "fit": report,

@@ -17,7 +17,7 @@ from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
 from radar_repr_ros.models.paths import ROWS, check_kind, weights_path
 from radar_repr_ros.models.weights import WeightsError, check_config, config_hash, load_state, read_weights
 
-__all__ = ["Encoder", "Heads", "LearnedEstimator", "load_encoder", "load_heads", "load_vae",
+__all__ = ["Encoder", "Heads", "LearnedEstimator", "check_heads_match", "load_encoder", "load_heads", "load_vae",
            "tensors_id", "resolve_device"]
 
 
@@ -49,9 +49,16 @@ def _config_from_meta(meta: dict, path) -> "object":
 
 
 class Encoder:
-    """A frozen encoder: ``encode(batch) -> (mean, std)``, (N, 32) float32 numpy each."""
+    """A frozen encoder: ``encode(batch) -> (mean, std)``, (N, 32) float32 numpy each.
 
-    def __init__(self, kind: str, net: torch.nn.Module, meta: dict, device: torch.device, path: str) -> None:
+    Two ids (16 hex digits of :func:`tensors_id`): ``stored_id`` hashes the tensors of the file as
+    loaded (widened to float32); ``weights_id`` is the metadata's id, equal to ``stored_id`` for a
+    float32 file (checked by :func:`load_encoder`) and, for a float16 file (``stored_dtype``; its
+    values are checked to be float16 values), the id of the float32 encoder it was rounded from
+    (declared by ``reproduce pack``, which the file alone cannot prove)."""
+
+    def __init__(self, kind: str, net: torch.nn.Module, meta: dict, device: torch.device, path: str,
+                 stored_id: str = "") -> None:
         self.kind = kind
         self.net = net.eval().to(device)
         self.meta = meta
@@ -61,6 +68,8 @@ class Encoder:
         self.params = meta["preprocessing"]
         self.config_hash = meta["config_hash"]
         self.weights_id = meta.get("weights_id", "")
+        self.stored_id = stored_id or tensors_id(self.net.state_dict())
+        self.stored_dtype = meta.get("dtype", "float32")
         self._checked_configs: set[int] = set()
 
     @property
@@ -124,15 +133,28 @@ class Heads:
                 for t in self.tasks}
 
 
+def check_heads_match(encoder: Encoder, heads: Heads) -> None:
+    """WeightsError unless ``heads`` were fitted on ``encoder``: the same kind, and the heads'
+    ``encoder_id`` is the hash of the encoder's stored tensors (``stored_id``) or, for a float16
+    encoder, the id of the float32 encoder it was rounded from (``weights_id``: the shipped set,
+    whose heads were fitted on the float32 encoder).  Heads without an ``encoder_id`` pass."""
+    if encoder.kind != heads.kind:
+        raise WeightsError(f"heads {heads.path} are for kind {heads.kind!r}, the encoder is {encoder.kind!r}")
+    if not heads.encoder_id:
+        return
+    fp16 = encoder.stored_dtype == "float16"
+    if heads.encoder_id == encoder.stored_id or (fp16 and heads.encoder_id == encoder.weights_id):
+        return
+    lineage = f", rounded to float16 from {encoder.weights_id or 'an unrecorded encoder'}" if fp16 else ""
+    raise WeightsError(f"heads {heads.path} were fitted on encoder {heads.encoder_id}, not on "
+                       f"{encoder.path} (stored tensors {encoder.stored_id}{lineage})")
+
+
 class LearnedEstimator:
     """Encoder + heads as a :class:`radar_repr_ros.tasks.estimators.Estimator` (row "RDVAE" etc.)."""
 
     def __init__(self, encoder: Encoder, heads: Heads) -> None:
-        if encoder.kind != heads.kind:
-            raise WeightsError(f"heads {heads.path} are for kind {heads.kind!r}, the encoder is {encoder.kind!r}")
-        if heads.encoder_id and encoder.weights_id and heads.encoder_id != encoder.weights_id:
-            raise WeightsError(f"heads {heads.path} were fitted on encoder {heads.encoder_id}, not on "
-                               f"{encoder.path} ({encoder.weights_id})")
+        check_heads_match(encoder, heads)
         self.encoder = encoder
         self.heads = heads
         self.name = encoder.name
@@ -161,7 +183,14 @@ def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Enco
         check_config(meta, config, p)
     net = build_encoder(kind, cfg, int(meta.get("latent", 32)))
     load_state(net, tensors, p)
-    return Encoder(kind, net, meta, resolve_device(device), str(p))
+    stored_id = tensors_id(tensors)
+    if meta.get("dtype") == "float16":  # its weights_id names the float32 source: the values must be float16's
+        if not all(torch.equal(t, t.half().float()) for t in tensors.values() if t.is_floating_point()):
+            raise WeightsError(f"weights file {p}: its metadata says float16 but its tensors are not float16 values")
+    elif meta.get("weights_id") not in (None, "", stored_id):
+        raise WeightsError(f"weights file {p}: its tensors hash to {stored_id}, its metadata claims weights_id "
+                           f"{meta['weights_id']} (edited or corrupt)")
+    return Encoder(kind, net, meta, resolve_device(device), str(p), stored_id)
 
 
 def load_heads(kind: str, path=None) -> Heads:

@@ -9,8 +9,13 @@
   targets (the MSE of predicting the mean map), i.e. a reconstruction ``1/kappa_fraction`` times
   better than the mean map;
 * every step: loss, reconstruction MSE, KL, lambda, frames/s to ``metrics.csv``; every epoch the
-  validation MSE, a checkpoint (``checkpoint.pt``: model, optimizer, GECO, RNG, epoch) and the
-  PNG curves; ``--resume`` continues from the checkpoint;
+  validation MSE, a checkpoint (``checkpoint.pt``: model, optimizer, GECO, RNG, epoch; written to a
+  temporary sibling and renamed, so an interrupt never leaves half a checkpoint) and the PNG
+  curves; ``--resume`` continues from the checkpoint, which is read with ``weights_only=True``
+  (tensors, containers, numbers and strings only: a file holding any other object is refused,
+  never unpickled, so a planted checkpoint cannot run code);
+* ``--out`` holding a previous run (:func:`previous_run_files`) is refused unless ``--resume``
+  continues it or ``--overwrite`` replaces it (its files are then removed before the first write);
 * DDP: under ``torchrun`` (``WORLD_SIZE`` > 1) the model is wrapped in ``DistributedDataParallel``
   (gloo on CPU, nccl on CUDA), the loader uses a ``DistributedSampler`` and the GECO constraint
   is all-reduced, so every rank holds identical weights and lambda; rank 0 writes the files.
@@ -24,7 +29,9 @@ import csv
 import json
 import math
 import os
+import re
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -35,6 +42,9 @@ from torch.utils.data import DataLoader, Dataset
 
 from radar_repr_ros.models.geco import GECO
 from radar_repr_ros.models.networks import LATENT, build_vae, kl_per_dim, shapes_for
+from radar_repr_ros.models.paths import KINDS
+from radar_repr_ros.models.weights import exception_reason
+from radar_repr_ros.outputs import atomic_output
 
 ACTIVE_KL_NATS = 0.01
 
@@ -89,6 +99,7 @@ class TrainOptions:
     max_minutes: float | None = None
     patience: int = 10
     resume: bool = False
+    overwrite: bool = False            # replace a previous run in the output folder
     num_threads: int | None = None
     max_steps: int | None = None       # tests: stop after this many optimizer steps
     progress: bool = True
@@ -178,6 +189,108 @@ def plot_curves(rows: list[dict], path: Path) -> None:
     _save(fig, str(path))
 
 
+CHECKPOINT_NAME = "checkpoint.pt"
+#: What :func:`train_vae` writes into its output folder (any kind): the marks of a previous run.
+RUN_FILES = (CHECKPOINT_NAME, "metrics.csv", "metrics.json", "curves.png",
+             *(f"{k}_{part}.safetensors" for k in KINDS for part in ("encoder", "vae")))
+#: checkpoint key -> the type its value must have (``best_state`` may also be None).
+CHECKPOINT_TYPES = {"model": dict, "optim": dict, "geco": dict, "epoch": int, "step": int, "best": (int, float),
+                    "stale": int, "best_state": dict, "rng": torch.Tensor, "rows": list, "kind": str}
+
+
+def previous_run_files(out: Path) -> list[Path]:
+    """The files of :data:`RUN_FILES` that exist in ``out`` (an earlier training run's outputs)."""
+    return [out / name for name in RUN_FILES if os.path.lexists(out / name)]
+
+
+def check_output_folder(out: Path, *, resume: bool, overwrite: bool) -> list[Path]:
+    """The previous run's files in ``out``; ValueError when ``out`` is a file, or holds a previous
+    run that neither ``resume`` (continue it) nor ``overwrite`` (replace it) allows."""
+    if resume and overwrite:
+        raise ValueError("--resume continues the run in --out and --overwrite replaces it: pass only one")
+    if os.path.lexists(out) and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    previous = previous_run_files(out)
+    if previous and not (resume or overwrite):
+        names = ", ".join(p.name for p in previous[:3]) + (", ..." if len(previous) > 3 else "")
+        raise ValueError(f"--out {out} holds a previous training run ({names}); pass --resume to continue it"
+                         " or --overwrite to replace it")
+    return previous
+
+
+def _load_failure(exc: Exception) -> str:
+    """A few words on why ``torch.load(..., weights_only=True)`` refused or failed."""
+    text = str(exc)
+    refused = re.search(r"GLOBAL (\S+)", text)
+    if refused:
+        return f"it refers to {refused.group(1)}, not a tensor, container or number: loading it could run code"
+    unsupported = re.search(r"WeightsUnpickler error:\s*(.+)", text)
+    if unsupported:
+        return f"not a torch checkpoint: {unsupported.group(1).strip().lower()}"
+    if isinstance(exc, EOFError):
+        return "the file ends early"
+    return exception_reason(exc).split(". ")[0]
+
+
+def _checkpoint_problem(ck, kind: str) -> str:
+    """What is wrong with the structure of a loaded checkpoint ("" when nothing)."""
+    if not isinstance(ck, dict):
+        return f"it holds a {type(ck).__name__}, not a dict"
+    missing = [k for k in CHECKPOINT_TYPES if k not in ck]
+    if missing:
+        return f"keys {', '.join(missing)} are missing"
+    for key, types in CHECKPOINT_TYPES.items():
+        if key == "best_state" and ck[key] is None:
+            continue
+        if not isinstance(ck[key], types) or isinstance(ck[key], bool):
+            return f"{key!r} is a {type(ck[key]).__name__}"
+    if ck["kind"] != kind:
+        return f"it is a checkpoint of kind {ck['kind']!r}, not {kind!r}"
+    for key in ("model", "best_state"):
+        if ck[key] is not None and not all(isinstance(v, torch.Tensor) for v in ck[key].values()):
+            return f"{key!r} holds values that are not tensors"
+    if not all(isinstance(r, dict) for r in ck["rows"]):
+        return "'rows' holds entries that are not dicts"
+    if ck["epoch"] < 0 or ck["step"] < 0 or ck["stale"] < 0:
+        return "epoch, step or stale is negative"
+    return ""
+
+
+def read_checkpoint(path: Path, kind: str) -> dict:
+    """The training state in ``path``, loaded with ``weights_only=True`` (no object in the file is
+    constructed beyond tensors, dicts, lists, tuples, numbers and strings, so none can run code).
+    ValueError naming the file when it cannot be loaded so, or lacks a key of
+    :data:`CHECKPOINT_TYPES`, or is of another kind."""
+    try:
+        with warnings.catch_warnings():  # torch warns about pickle protocols on foreign files
+            warnings.simplefilter("ignore")
+            ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError, EOFError, OSError...
+        raise ValueError(f"checkpoint {path} was refused ({_load_failure(exc)}); delete it or train without"
+                         " --resume") from None
+    problem = _checkpoint_problem(ck, kind)
+    if problem:
+        raise ValueError(f"checkpoint {path} is not a usable training checkpoint ({problem})")
+    return ck
+
+
+def restore_checkpoint(ck: dict, path: Path, model, optim) -> GECO:
+    """Load a :func:`read_checkpoint` state into ``model`` and ``optim`` and the torch RNG; returns
+    its GECO.  ValueError naming the file when a tensor name or shape does not fit the model."""
+    try:
+        model.load_state_dict(ck["model"])
+        optim.load_state_dict(ck["optim"])
+        geco = GECO.from_state(ck["geco"])
+        torch.set_rng_state(ck["rng"])
+        if ck["best_state"] is not None:
+            expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+            if {k: tuple(v.shape) for k, v in ck["best_state"].items()} != expected:
+                raise ValueError("its best_state does not match the model's tensors")
+    except (RuntimeError, ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise ValueError(f"checkpoint {path} does not fit this model ({exception_reason(exc)})") from None
+    return geco
+
+
 def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: TrainOptions,
               cache_dir: str | None = None, report_bags: Sequence[str] = ()) -> dict:
     """Train the VAE of ``kind`` on ``bags``; returns the summary written to ``metrics.json``."""
@@ -194,12 +307,19 @@ def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: 
     if opts.num_threads:
         torch.set_num_threads(int(opts.num_threads))
     torch.set_flush_denormal(True)  # tiny activations late in training must not hit the slow denormal path
+    out = Path(out_dir)
+    ckpt_path = out / CHECKPOINT_NAME
+    previous = check_output_folder(out, resume=opts.resume, overwrite=opts.overwrite)
+    if opts.resume and not ckpt_path.is_file():
+        raise ValueError(f"--resume: no checkpoint at {ckpt_path}")
+    ck = read_checkpoint(ckpt_path, kind) if opts.resume else None
     dist, rank, world = _dist()
+    if dist is not None:
+        dist.barrier()  # every rank has checked --out before rank 0 writes into it
     device = resolve_device(opts.device)
     if device.type == "cuda" and world > 1:
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
-    out = Path(out_dir)
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
     # rank 0 builds missing cache entries, the others wait and open them
@@ -230,19 +350,15 @@ def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: 
     kappa = opts.kappa_fraction * float(np.mean([v for _m, v in stats.values()])) + 1e-8
     geco = GECO(kappa=kappa, speed=opts.geco_speed)
     start_epoch, step, best, best_state, stale = 0, 0, math.inf, None, 0
-    ckpt_path = out / "checkpoint.pt"
     rows: list[dict] = []
-    if opts.resume and ckpt_path.is_file():
-        ck = torch.load(ckpt_path, map_location=device, weights_only=False)
-        model.load_state_dict(ck["model"])
-        optim.load_state_dict(ck["optim"])
-        geco = GECO.from_state(ck["geco"])
-        start_epoch, step, best, stale = ck["epoch"], ck["step"], ck["best"], ck["stale"]
+    if ck is not None:
+        geco = restore_checkpoint(ck, ckpt_path, model, optim)
+        start_epoch, step, best, stale = ck["epoch"], ck["step"], float(ck["best"]), ck["stale"]
         best_state = ck["best_state"]
-        torch.set_rng_state(ck["rng"])
-        rows = ck.get("rows", [])
-    elif opts.resume:
-        raise ValueError(f"--resume: no checkpoint at {ckpt_path}")
+        rows = ck["rows"]
+    elif rank == 0 and opts.overwrite:
+        for path in previous:  # a crash before the first checkpoint must not leave the old run's files
+            path.unlink()
     net = model
     if dist is not None:
         from torch.nn.parallel import DistributedDataParallel
@@ -305,9 +421,10 @@ def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: 
             stale += 1
         elapsed_min = (time.perf_counter() - t0) / 60
         if rank == 0:
-            torch.save({"model": model.state_dict(), "optim": optim.state_dict(), "geco": geco.state_dict(),
-                        "epoch": epoch + 1, "step": step, "best": best, "stale": stale, "best_state": best_state,
-                        "rng": torch.get_rng_state(), "rows": rows, "kind": kind}, ckpt_path)
+            with atomic_output(ckpt_path) as tmp:
+                torch.save({"model": model.state_dict(), "optim": optim.state_dict(), "geco": geco.state_dict(),
+                            "epoch": epoch + 1, "step": step, "best": best, "stale": stale, "best_state": best_state,
+                            "rng": torch.get_rng_state(), "rows": rows, "kind": kind}, tmp)
             plot_curves(rows, out / "curves.png")
         bar.update(1)
         bar.set_postfix(val=f"{val:.2e}", lam=f"{geco.lam:.2g}")

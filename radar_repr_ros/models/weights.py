@@ -23,12 +23,21 @@ import subprocess
 from pathlib import Path
 from typing import Any, Mapping
 
+from radar_repr_ros.outputs import atomic_output
+
 FORMAT = 1
 META_KEY = "radar_repr"
 
 
 class WeightsError(ValueError):
     """A weights file that cannot be used: unreadable, wrong kind/part, shape or config mismatch."""
+
+
+def exception_reason(exc: BaseException) -> str:
+    """The first line of an exception's message (its type name when the message is empty), for
+    the parenthesis of a one-line error."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def config_hash(config) -> str:
@@ -57,7 +66,6 @@ def save_weights(path: str | os.PathLike, tensors: Mapping[str, Any], meta: Mapp
     from safetensors.torch import save_file
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     out = {}
     for name, t in tensors.items():
         t = t.detach().to("cpu").contiguous()
@@ -67,13 +75,8 @@ def save_weights(path: str | os.PathLike, tensors: Mapping[str, Any], meta: Mapp
     full = dict(meta)
     full.setdefault("format", FORMAT)
     full["dtype"] = "float16" if fp16 else "float32"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_output(path) as tmp:
         save_file(out, str(tmp), metadata={META_KEY: json.dumps(full, sort_keys=True, default=str)})
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -91,8 +94,8 @@ def read_weights(path: str | os.PathLike, *, kind: str | None = None, part: str 
             raw_meta = (f.metadata() or {}).get(META_KEY)
             tensors = {k: f.get_tensor(k) for k in f.keys()}
     except Exception as exc:  # safetensors raises its own error types for truncated / corrupt files
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise WeightsError(f"weights file {path} is not a readable safetensors file ({reason})") from None
+        raise WeightsError(f"weights file {path} is not a readable safetensors file ({exception_reason(exc)})"
+                           ) from None
     if raw_meta is None:
         raise WeightsError(f"weights file {path} has no '{META_KEY}' metadata: not a radar_repr_ros weights file")
     try:

@@ -7,13 +7,18 @@ runs on the batch, and the cubes and maps are dropped.  Only per-frame estimates
 and one example map pair (the middle frame, for the report) outlive a batch, so peak memory does
 not grow with the bag.  The ground truth comes from the bag's own poses and scene.  Which tasks a
 bag supports follows from its scene: wall distance and forward velocity where ``task_walls`` is
-set (scenario 2), target distance and angle where ``target`` is set (scenario 3).
+set (scenario 2), target distance and angle where ``target`` is set (scenario 3).  Frames without
+a MOCAP pose (after the last pose, before the first, inside a gap over 50 ms) are excluded from
+the metrics with one warning per bag, and counted (``pose_gap_frames``, as the live evaluator).
 Pure core, no rclpy (learned estimators import torch, lazily, through radar_repr_ros.models).
 """
 from __future__ import annotations
 
 import json
 import math
+import os
+import warnings
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -22,7 +27,8 @@ import numpy as np
 
 from radar_repr_ros.tasks.baselines import DEFAULT_MIN_RANGE_M, TARGET_MAX_RANGE_M
 from radar_repr_ros.tasks.estimators import ClassicalEstimator, Estimator, FrameBatch
-from radar_repr_ros.tasks.ground_truth import _clean_pose_stream, ground_truth
+from radar_repr_ros.outputs import atomic_output
+from radar_repr_ros.tasks.ground_truth import DEFAULT_MAX_GAP_S, _clean_pose_stream, ground_truth
 from radar_repr_ros.tasks.metrics import TASK_UNITS, TASKS, ErrorStats, error_stats, table2
 
 BATCH_FRAMES = 16
@@ -41,6 +47,7 @@ class BagEvaluation:
     estimates: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     example_maps: tuple[np.ndarray, np.ndarray] | None = None  # (rd, ra) of the middle frame
     config: object | None = None
+    pose_gap_frames: int = 0  # frames excluded for lack of a MOCAP pose (outside the stream or in a gap)
 
 
 def bag_tasks(scene: dict | None) -> list[str]:
@@ -87,6 +94,20 @@ def _no_truth_reason(pose_ns, positions, quats, stamps: np.ndarray, tasks: Seque
                 f" ({stamps[0] * 1e-9:.3f}-{stamps[-1] * 1e-9:.3f} s)")
     return (f"no frame has a valid ground truth for {', '.join(tasks)} (MOCAP gaps over 50 ms, "
             "or no task wall in front of the radar)")
+
+
+def _pose_gap_warning(path, pose_ns, positions, quats, eval_ns: np.ndarray, pose_valid: np.ndarray) -> str:
+    """One sentence: how many frames of a bag have no MOCAP pose, and where they lie."""
+    t, _p, _q = _clean_pose_stream(pose_ns, positions, quats)
+    missing = ~pose_valid
+    after = int(np.count_nonzero(missing & (eval_ns > t[-1])))
+    before = int(np.count_nonzero(missing & (eval_ns < t[0])))
+    inside = int(np.count_nonzero(missing)) - after - before
+    where = [f"{n} {label}" for n, label in ((after, "after the last pose"), (before, "before the first pose"),
+                                             (inside, f"inside gaps over {DEFAULT_MAX_GAP_S * 1e3:.0f} ms"))
+             if n]
+    return (f"bag {path}: {int(np.count_nonzero(missing))} of {len(pose_valid)} frames have no MOCAP pose"
+            f" ({', '.join(where)}) and are excluded from the metrics")
 
 
 def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None, *,
@@ -167,6 +188,10 @@ def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None
     if not any(np.any(gt[f"{t}_valid"]) for t in tasks):
         raise ValueError(f"bag {path}: zero evaluable frames of {len(stamps)}:"
                          f" {_no_truth_reason(pose_ns, positions, quats, stamps, tasks)}")
+    pose_gap_frames = int(np.count_nonzero(~gt["pose_valid"]))
+    if pose_gap_frames:
+        warnings.warn(_pose_gap_warning(path, pose_ns, positions, quats, gt["eval_stamps_ns"], gt["pose_valid"]),
+                      stacklevel=2)
     nan = np.full(len(stamps), np.nan)
     estimates = {name: {t: (np.concatenate(per[t]) if t in per else nan.copy()) for t in tasks}
                  for name, per in parts.items()}
@@ -174,7 +199,7 @@ def evaluate_bag(path: str | Path, estimators: Sequence[Estimator] | None = None
         path=str(path), scenario=str(scene.get("name", "?")), tasks=tasks,
         times_s=(stamps - stamps[0]) / 1e9,
         truth={t: gt[t] for t in tasks}, valid={t: gt[f"{t}_valid"] for t in tasks},
-        estimates=estimates, example_maps=example, config=cfg)
+        estimates=estimates, example_maps=example, config=cfg, pose_gap_frames=pose_gap_frames)
 
 
 def combine(evaluations: Iterable[BagEvaluation]) -> dict[str, dict[str, ErrorStats]]:
@@ -218,37 +243,73 @@ PAPER_FIGURES = {"fig6_distance": ("distance", ("radar", "CVAE", "RDVAE")),
                  "fig7_angle": ("target_angle", ("radar", "CVAE", "RAVAE"))}
 
 
+#: Suffixes of the files :func:`write_report` writes (the only ones it ever removes).
+REPORT_SUFFIXES = (".png", ".txt", ".md", ".json")
+
+
+def report_stems(paths: Sequence[str]) -> list[str]:
+    """A distinct file-name stem per bag: the bag's name; its parent folder's name in front where
+    two bags share a name (``d1/B``, ``d2/B`` -> ``d1_B``, ``d2_B``); its 1-based position
+    appended where that still collides (the same bag twice)."""
+    names = [Path(os.path.abspath(p)).name or "bag" for p in paths]
+    counts = Counter(names)
+    stems = [f"{Path(os.path.abspath(p)).parent.name}_{n}" if counts[n] > 1 else n for p, n in zip(paths, names)]
+    unique: list[str] = []
+    for i, stem in enumerate(stems):
+        while stem in unique:
+            stem = f"{stem}_{i + 1}"
+        unique.append(stem)
+    return unique
+
+
+def previous_report_files(out: Path) -> list[Path]:
+    """The files an earlier :func:`write_report` listed in ``out/results.json`` (its ``files``):
+    plain names inside ``out`` with a :data:`REPORT_SUFFIXES` suffix; [] without a readable list."""
+    try:
+        listed = json.loads((out / "results.json").read_text(encoding="utf-8")).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return []
+    if not isinstance(listed, list):
+        return []
+    return [out / name for name in listed if isinstance(name, str) and name == Path(name).name
+            and name not in ("", ".", "..") and name.endswith(REPORT_SUFFIXES) and (out / name).is_file()]
+
+
 def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, ErrorStats]],
                  out_dir: str | Path) -> list[Path]:
     """Table II (text, markdown, JSON), one trace + histogram PNG per bag and task, an example map
-    per bag, and the paper's Fig. 6 / Fig. 7 (first bag with the task) into ``out_dir``."""
+    per bag, and the paper's Fig. 6 / Fig. 7 (first bag with the task) into ``out_dir``.
+
+    Each bag's PNGs carry a stem of its own (:func:`report_stems`).  The files of a previous report
+    in ``out_dir`` (those its ``results.json`` lists under ``files``) are removed first; no other
+    file there is touched.  ``results.json`` is written last, atomically, with ``files`` (every
+    name written, itself included) and ``pose_gap_frames`` (the bags' frames without a MOCAP pose).
+    Returns the paths written, each once."""
     from radar_repr_ros.config import RadarConfig
     from radar_repr_ros.tasks.report import plot_error_histograms, plot_maps, plot_task_traces
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    for stale in previous_report_files(out):
+        stale.unlink()
     written = []
     (out / "table2.txt").write_text(table2(results) + "\n", encoding="utf-8")
     (out / "table2.md").write_text(table2(results, fmt="markdown") + "\n", encoding="utf-8")
-    payload = {"bags": [{"path": e.path, "scenario": e.scenario, "frames": len(e.times_s), "tasks": e.tasks}
-                        for e in evaluations],
-               "results": {m: {t: s.as_dict() for t, s in per.items()} for m, per in results.items()}}
-    (out / "results.json").write_text(json.dumps(json_safe(payload), indent=2, allow_nan=False),
-                                      encoding="utf-8")
-    written += [out / "table2.txt", out / "table2.md", out / "results.json"]
-    for ev in evaluations:
-        stem = Path(ev.path).name
+    written += [out / "table2.txt", out / "table2.md"]
+    stems = report_stems([e.path for e in evaluations])
+    for ev, stem in zip(evaluations, stems):
         if ev.example_maps is not None:
             written.append(Path(plot_maps(*ev.example_maps, ev.config or RadarConfig(), out / f"{stem}_maps.png",
                                           title=f"{stem}: frame {len(ev.times_s) // 2}")))
         for task in ev.tasks:
             unit = TASK_UNITS.get(task, "")
             ests = {m: e[task] for m, e in ev.estimates.items()}
-            written.append(plot_task_traces(ev.times_s, ev.truth[task], ests, out / f"{stem}_{task}_trace.png",
-                                            title=f"{stem}: {task}", unit=unit, mask=ev.valid[task],
-                                            quantity=task.replace("_", " ")))
-            written.append(plot_error_histograms(ev.truth[task], ests, out / f"{stem}_{task}_errors.png",
-                                                 title=f"{stem}: {task} error", unit=unit, mask=ev.valid[task]))
+            written.append(Path(plot_task_traces(ev.times_s, ev.truth[task], ests, out / f"{stem}_{task}_trace.png",
+                                                 title=f"{stem}: {task}", unit=unit, mask=ev.valid[task],
+                                                 quantity=task.replace("_", " "))))
+            written.append(Path(plot_error_histograms(ev.truth[task], ests, out / f"{stem}_{task}_errors.png",
+                                                      title=f"{stem}: {task} error", unit=unit,
+                                                      mask=ev.valid[task])))
     for fig_name, (task, rows) in PAPER_FIGURES.items():
         ev = next((e for e in evaluations if task in e.tasks), None)
         if ev is None:
@@ -261,4 +322,13 @@ def write_report(evaluations: list[BagEvaluation], results: dict[str, dict[str, 
             ev.times_s, ev.truth[task], ests, out / f"{fig_name}.png",
             title=f"{Path(ev.path).name}: {task} over time (simulated; paper Fig. {fig_name[3]})",
             unit=TASK_UNITS.get(task, ""), mask=ev.valid[task], quantity=task.replace("_", " "))))
+    written.append(out / "results.json")
+    written = list(dict.fromkeys(written))
+    payload = {"bags": [{"path": e.path, "scenario": e.scenario, "frames": len(e.times_s), "tasks": e.tasks,
+                         "report_stem": stem} for e, stem in zip(evaluations, stems)],
+               "results": {m: {t: s.as_dict() for t, s in per.items()} for m, per in results.items()},
+               "pose_gap_frames": sum(int(e.pose_gap_frames) for e in evaluations),
+               "files": [p.name for p in written]}
+    with atomic_output(out / "results.json") as tmp:
+        tmp.write_text(json.dumps(json_safe(payload), indent=2, allow_nan=False), encoding="utf-8")
     return written
