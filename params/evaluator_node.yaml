@@ -7,6 +7,8 @@ evaluator_node:
     evaluation: false
     # stop the node once the report is written
     exit_on_done: false
+    # count every publisher beyond the graph's own on the run's topics as foreign_publishers (the run is then not complete)
+    exclusive_topics: false
     # Table II row of the estimates on /radar/... ('' = none)
     learned: RDVAE
     # write the report here at the end of the replay or on SIGINT ('' = none)

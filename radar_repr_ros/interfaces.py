@@ -91,6 +91,9 @@ class QosSpec:
 EVAL_DEPTH = 100          #: 20 s of 5 Hz frames: a stage may lag that far behind without a loss
 EVAL_ADC_DEPTH = 30       #: 30 MiB of ADC history in the replay; above its max_lag_frames (20)
 LATCHED = QosSpec("reliable", "transient_local", 1)
+#: the readers of latched topics keep 10: with a depth of 1, a burst of other messages (forged,
+#: or a second publisher) could replace the replay's config in the queue before it is read
+LATCHED_READER = QosSpec("reliable", "transient_local", 10)
 SENSOR_DATA = QosSpec("best_effort", "volatile", 5)   # = rclpy.qos.qos_profile_sensor_data
 RELIABLE_EVAL = QosSpec("reliable", "transient_local", EVAL_DEPTH)
 EVENTS = QosSpec("reliable", "transient_local", 100)

@@ -322,7 +322,8 @@ def test_sigint_mid_bag_writes_a_partial_report(bag, tmp_path):
     try:
         seen = False
         for line in proc.stderr:  # the live table ticks every 0.5 s, a frame comes every 2 s: interrupt mid-bag
-            if line.startswith("[pipeline]") and int(line.split()[1]) >= 1:
+            words = line.split()
+            if line.startswith("[pipeline]") and words[1].isdigit() and int(words[1]) >= 1:
                 seen = True
                 break
         assert seen, "the pipeline ended without printing a live table"

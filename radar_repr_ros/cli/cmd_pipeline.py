@@ -28,6 +28,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--processes", action="store_true",
                    help="one process per node (default: every node on one executor in this process)")
     p.add_argument("--timeout", type=float, default=1800.0, help="give up after this many seconds (default 1800)")
+    p.add_argument("--stall-timeout", type=float, default=10.0, metavar="S",
+                   help="stop with an error naming the stage when no frame has moved for S seconds while "
+                        "every node is alive (default 10; 0 = wait for --timeout)")
+    p.add_argument("--domain-id", default="auto", metavar="auto|N",
+                   help="ROS domain of the run: auto (default) reserves a private one (1..101) so that two runs on "
+                        "a host never mix; N joins domain N (e.g. to watch it) and refuses to start when that "
+                        "domain already carries the graph's topics")
     p.add_argument("--every", type=float, default=5.0, metavar="S",
                    help="print the live table on stderr every S seconds (default 5)")
     p.add_argument("--quiet", action="store_true", help="no live table on stderr")
@@ -37,14 +44,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _spec(args):
     from pathlib import Path
 
-    from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.nodes.graph import GraphSpec
-    for bag in args.bags:  # a bad bag fails here, with one line, before any node starts
-        RadarBagReader(bag).close()
     if not args.rate >= 0:
         raise UserError(f"--rate must be >= 0, got {args.rate}")
     if not args.every > 0:
         raise UserError(f"--every must be > 0 seconds, got {args.every}")
+    if not args.stall_timeout >= 0:
+        raise UserError(f"--stall-timeout must be >= 0 seconds, got {args.stall_timeout}")
+    domain = _domain_arg(args.domain_id)
+    config = _bags_config(args.bags)
     model = None if args.model == "none" else args.model
     enc = heads = ""
     if model:
@@ -53,8 +61,46 @@ def _spec(args):
         missing = [p for p in (enc, heads) if not Path(p).is_file()]
         if missing:
             raise UserError(f"no {model} weights: {missing[0]} does not exist (train them, or pass --weights-dir)")
+        _check_weights(model, enc, heads, config)
     return GraphSpec(bags=list(args.bags), model=model, encoder_weights=enc, heads_weights=heads,
-                     rate=args.rate, report_dir=str(args.report or ""))
+                     rate=args.rate, report_dir=str(args.report or ""), domain_id=domain,
+                     check_domain=domain is not None)
+
+
+def _domain_arg(text: str) -> int | None:
+    """``--domain-id``: None for auto (reserved in :func:`run`), else an id 0..232."""
+    if text == "auto":
+        return None
+    if not text.isdigit() or int(text) > 232:
+        raise UserError(f"--domain-id must be auto or an integer 0..232, got {text!r}")
+    return int(text)
+
+
+def _bags_config(bags):
+    """The radar config all ``bags`` share; a bad bag, a bag without frames or two configs fail
+    here with one line, before any node starts (the nodes refuse a config that changes)."""
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.models.weights import config_hash
+    configs = {}
+    for bag in bags:
+        reader = RadarBagReader(bag)
+        try:
+            if reader.frame_count == 0:
+                raise UserError(f"bag {bag} has no radar frames")
+            configs.setdefault(config_hash(reader.config), (bag, reader.config))
+        finally:
+            reader.close()
+    if len(configs) > 1:
+        (b1, _), (b2, _) = list(configs.values())[:2]
+        raise UserError(f"bags {b1} and {b2} have different radar configs: run them separately")
+    return next(iter(configs.values()))[1]
+
+
+def _check_weights(model: str, encoder_path: str, heads_path: str, config) -> None:
+    """The checks of ``radar-repr evaluate``: heads fitted on this encoder, weights trained for
+    the bags' radar config (WeightsError, a ValueError: one line, exit 2)."""
+    from radar_repr_ros.models import check_heads_match, load_encoder, load_heads
+    check_heads_match(load_encoder(model, encoder_path, config=config), load_heads(model, heads_path))
 
 
 def live_table(evaluator) -> str:
@@ -66,25 +112,49 @@ def live_table(evaluator) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from radar_repr_ros.nodes.graph import InProcessGraph, ProcessGraph
+    from radar_repr_ros.nodes.domain import reserve_domain
+    from radar_repr_ros.nodes.graph import GraphError, InProcessGraph, ProcessGraph
     spec = _spec(args)
+    reservation = None
+    if spec.domain_id is None:
+        reservation = reserve_domain()
+        spec.domain_id = reservation.domain_id
     started = time.monotonic()
-    graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
+    try:
+        graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
+    except BaseException:
+        if reservation is not None:
+            reservation.release()
+        raise
+    if not args.quiet:
+        print(f"[pipeline] ROS domain {spec.domain_id}" + (" (private)" if reservation else ""),
+              file=sys.stderr, flush=True)
     tick = None if args.quiet else (lambda: print(live_table(graph.evaluator) + "\n", file=sys.stderr, flush=True))
     try:
-        finished = graph.run(args.timeout, on_tick=tick, tick_s=args.every)
+        finished = graph.run(args.timeout, on_tick=tick, tick_s=args.every, stall_s=args.stall_timeout or None)
         if not finished:
             graph.evaluator.finish(partial=True)
         return _final(graph.evaluator, finished, started, args)
-    except BaseException as exc:  # Ctrl-C: KeyboardInterrupt, or rclpy's handler shut the context down
+    except GraphError:  # a stage stalled or died: the partial report, then one error line
+        graph.evaluator.finish(partial=True)
+        print(live_table(graph.evaluator) + "\n(partial)", flush=True)
+        raise
+    except BaseException as exc:  # Ctrl-C, SIGTERM (Terminated), or a context shut down from outside
         from rclpy.executors import ExternalShutdownException
         if not isinstance(exc, (KeyboardInterrupt, ExternalShutdownException)):
             raise
+        graph.interrupted = True
         graph.evaluator.finish(partial=True)
         print(live_table(graph.evaluator) + "\n(partial: interrupted)", flush=True)
+        if isinstance(exc, KeyboardInterrupt):
+            raise  # keeps Terminated apart from Ctrl-C (exit 143 / 130)
         raise KeyboardInterrupt from None
     finally:
         graph.close()
+        if reservation is not None:
+            reservation.release()
+        if getattr(graph, "kept_logs", None):
+            print(f"radar-repr: warning: node logs kept in {graph.kept_logs}", file=sys.stderr)
 
 
 def _final(evaluator, finished: bool, started: float, args) -> int:
@@ -92,6 +162,10 @@ def _final(evaluator, finished: bool, started: float, args) -> int:
     stages = evaluator.stage_counts()
     print("frames per stage: " + ", ".join(f"{n} {c['published'] if n == 'replay_node' else c.get('processed', 0)}"
                                            for n, c in stages.items()))
-    print(f"{'complete' if finished else 'PARTIAL (timeout)'} in {time.monotonic() - started:.1f} s"
-          + (f"; report: {args.report}" if args.report else ""))
+    faults = evaluator.integrity_faults()
+    state = "NOT COMPLETE (foreign or forged input)" if faults else "complete" if finished else "PARTIAL (timeout)"
+    print(f"{state} in {time.monotonic() - started:.1f} s" + (f"; report: {args.report}" if args.report else ""))
+    if faults:
+        raise UserError("the run saw foreign or forged input, its table is not trustworthy: "
+                        + ", ".join(f"{k} {v}" for k, v in faults.items()))
     return 0 if finished else 1

@@ -91,12 +91,15 @@ class Diagnostics:
         self.counters.add(key)
         self.node.get_logger().warning(f"{text} [{key}: {self.counters[key]}]", throttle_duration_sec=2.0)
 
-    def admit(self, gate, header, what: str) -> bool:
-        """Pass a frame through a :class:`~.core.StampGate`; a duplicate or out-of-order frame is
-        counted, logged and refused (False).  A big jump back (new bag, loop) is admitted."""
-        verdict = gate.check(stamp_ns(header))
-        if verdict in ("duplicate", "out_of_order"):
-            self.fault(verdict, f"{what} at {stamp_ns(header)} ns is {verdict.replace('_', ' ')}: dropped")
+    def admit(self, gate, header, what: str, payload=None) -> bool:
+        """Pass a frame through a :class:`~.core.StampGate`; a duplicate, conflicting (same stamp,
+        other ``payload``) or out-of-order frame is counted, logged and refused (False).  A big
+        jump back (new bag, loop) is admitted.  Call it after the frame was validated, so that a
+        malformed message never takes a good frame's stamp."""
+        verdict = gate.check(stamp_ns(header), payload)
+        if verdict in ("duplicate", "conflict", "out_of_order"):
+            text = {"conflict": "a second, different message for an admitted stamp"}.get(verdict, verdict.replace("_", " "))
+            self.fault(verdict, f"{what} at {stamp_ns(header)} ns is {text}: dropped")
             return False
         self.count("time_resets", verdict == "reset")
         return True
@@ -114,7 +117,10 @@ class Diagnostics:
 
 
 class ConfigListener:
-    """Holds the RadarConfig from the latched ``/radar/config`` (JSON); ``on_config`` runs on change."""
+    """Holds the RadarConfig from the latched ``/radar/config`` (JSON); ``on_config`` runs once,
+    for the first valid config.  A later, different config is refused (counted as
+    ``config_changed``, an error logged): maps, latents and estimates of two configs must never
+    mix, so a radar that changes its configuration needs its nodes restarted."""
 
     def __init__(self, node: Node, diag: Diagnostics, on_config: Callable[[Any], None] | None = None) -> None:
         from std_msgs.msg import String
@@ -122,7 +128,7 @@ class ConfigListener:
         self._text = None
         self._diag = diag
         self._on_config = on_config
-        node.create_subscription(String, itf.TOPIC_CONFIG, self._cb, qos(itf.LATCHED))
+        node.create_subscription(String, itf.TOPIC_CONFIG, self._cb, qos(itf.LATCHED_READER))
 
     def _cb(self, msg) -> None:
         from ..config.radar_config import RadarConfig
@@ -132,6 +138,14 @@ class ConfigListener:
             config = RadarConfig.from_json(msg.data)
         except ValueError as exc:
             self._diag.fault("bad_config", f"ignoring an invalid /radar/config: {exc}")
+            return
+        if self.config is not None:
+            if config != self.config:
+                self._diag.counters.add("config_changed")
+                self._diag.node.get_logger().error(
+                    "refusing a second, different /radar/config: this node keeps the first; restart it "
+                    f"for a new radar configuration [config_changed: {self._diag.counters['config_changed']}]",
+                    throttle_duration_sec=2.0)
             return
         self._text, self.config = msg.data, config
         if self._on_config is not None:
@@ -163,6 +177,24 @@ class EstimatePublishers:
             pub.publish(fill_estimate(task, self._types[task](header=header), value, max_range_m=max_range_m))
 
 
+def die_with_parent() -> bool:
+    """A node started by the graph runner (``RADAR_REPR_PARENT_PID`` set) asks Linux for SIGTERM
+    when that process dies, even by ``kill -9`` (``PR_SET_PDEATHSIG``); rclpy's handler then
+    shuts the node down.  Returns False when the parent is already gone (the node must not
+    start: nobody would stop it)."""
+    import ctypes
+    import os
+    import signal
+    parent = os.environ.get("RADAR_REPR_PARENT_PID", "")
+    if not parent.isdigit():
+        return True
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        return True
+    return os.getppid() == int(parent)
+
+
 def main_loop(node_class, args=None) -> int:
     """The nodes' ``main()`` (demo_nodes_py style): init, spin, and on Ctrl-C or an external
     shutdown destroy the node and ``try_shutdown``.  A node whose constructor raises
@@ -172,6 +204,9 @@ def main_loop(node_class, args=None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     use_shm_profile()
+    if not die_with_parent():
+        print(f"{node_class.__name__}: the process that started this node is gone: not starting", file=sys.stderr)
+        return 1
     rclpy.init(args=args)
     node = None
     try:

@@ -16,7 +16,7 @@ from sensor_msgs.msg import Image
 from .. import interfaces as itf
 from ..codec import CodecError, map_from_msg
 from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, stamp_ns, topic_qos
-from .core import StampJoiner
+from .core import StampGate, StampJoiner
 
 
 class BaselineNode(Node):
@@ -33,6 +33,7 @@ class BaselineNode(Node):
         self.diag = Diagnostics(self)
         self.config = ConfigListener(self, self.diag)
         self.joiner = StampJoiner(("rd", "ra"))
+        self.gates = {"rd": StampGate(), "ra": StampGate()}  # a repeated stamp must not replace a map
         self.out = EstimatePublishers(self, itf.BASELINE_PREFIX, self.evaluation)
         for name, topic in (("rd", itf.TOPIC_RD), ("ra", itf.TOPIC_RA)):
             self.create_subscription(Image, topic, lambda msg, n=name: self._on_map(n, msg),
@@ -51,6 +52,8 @@ class BaselineNode(Node):
             return self.diag.fault("bad_map", f"bad {name.upper()} map dropped: {exc}")
         if not np.isfinite(arr).all():
             return self.diag.fault("nan_map", f"{name.upper()} map with NaN/inf dropped")
+        if not self.diag.admit(self.gates[name], msg.header, f"{name.upper()} map", msg.data):
+            return
         evicted = self.joiner.evicted
         pair = self.joiner.add(name, stamp_ns(msg.header), (msg.header, arr))
         if self.joiner.evicted > evicted:

@@ -11,6 +11,23 @@ from typing import Any, Hashable, Iterable
 #: counters that describe the flow, not a fault (``dropped`` = seen - processed is derived)
 FLOW_KEYS = frozenset({"seen", "processed", "published", "time_resets"})
 
+#: faults that mean foreign or forged input may have reached a stage or the metrics: a run that
+#: counts any of them is not complete (the other faults are rejected messages, which cannot)
+INTEGRITY_KEYS = frozenset({
+    "conflict",            # a second message for a frame's stamp with different content
+    "config_changed",      # a second, different /radar/config (refused: never mixed)
+    "scene_changed",       # a second, different /scene
+    "unexpected_stamp",    # an estimate for a stamp the replay never published
+    "extra_poses",         # more /mocap/pose messages than the bag announced
+    "pose_order",          # a pose stamp that repeats or goes backwards
+    "foreign_publishers",  # a publisher on the run's topics that is not the run's own node
+})
+
+
+def integrity_faults(counters: dict) -> dict[str, int]:
+    """The :data:`INTEGRITY_KEYS` entries of ``counters`` that are non-zero."""
+    return {k: int(v) for k, v in sorted(counters.items()) if k in INTEGRITY_KEYS and int(v)}
+
 
 class Counters(dict):
     """``{key: int}`` with :meth:`add`; keys outside :data:`FLOW_KEYS` are faults."""
@@ -37,24 +54,29 @@ class Counters(dict):
 class StampGate:
     """Admit frames in strictly increasing stamp order.
 
-    :meth:`check` returns ``"ok"``, ``"duplicate"`` (same stamp as the last admitted frame),
-    ``"out_of_order"`` (older, by less than ``reset_jump_ns``) or ``"reset"`` (older by at least
-    ``reset_jump_ns``: a new bag or a loop of the replay; admitted, the order starts again).
+    :meth:`check` returns ``"ok"``, ``"duplicate"`` (same stamp and the same ``payload`` as the
+    last admitted frame), ``"conflict"`` (same stamp, different payload: one of the two is
+    forged, and neither first nor last may silently win), ``"out_of_order"`` (older, by less
+    than ``reset_jump_ns``) or ``"reset"`` (older by at least ``reset_jump_ns``: a new bag or a
+    loop of the replay; admitted, the order starts again).  Only the last admitted payload is
+    kept (a reference, compared only when a stamp repeats).
     """
 
     def __init__(self, reset_jump_ns: int = 1_000_000_000) -> None:
         self.reset_jump_ns = int(reset_jump_ns)
         self.last: int | None = None
+        self._payload = None
 
-    def check(self, stamp_ns: int) -> str:
+    def check(self, stamp_ns: int, payload=None) -> str:
         stamp_ns = int(stamp_ns)
         if self.last is None or stamp_ns > self.last:
-            self.last = stamp_ns
+            self.last, self._payload = stamp_ns, payload
             return "ok"
         if stamp_ns == self.last:
-            return "duplicate"
+            same = payload is None or self._payload is None or bytes(payload) == bytes(self._payload)
+            return "duplicate" if same else "conflict"
         if self.last - stamp_ns >= self.reset_jump_ns:
-            self.last = stamp_ns
+            self.last, self._payload = stamp_ns, payload
             return "reset"
         return "out_of_order"
 
@@ -119,6 +141,7 @@ class FlowControl:
         self.complete = 0
         self.done = False
         self.bag = -1
+        self.overclaims = 0
 
     def new_bag(self, index: int) -> None:
         self.bag, self.published, self.complete, self.done = int(index), 0, 0, False
@@ -132,15 +155,22 @@ class FlowControl:
 
     def progress_json(self, text: str) -> bool:
         """Apply an ``/evaluator/progress`` message (JSON); returns its ``ready`` flag.
-        Raises ValueError for a malformed one."""
+        Raises ValueError for a malformed one; one that claims more frames or poses of the
+        current bag than were published is clamped and counted in :attr:`overclaims`."""
         import json
         try:
             p = json.loads(text)
-            self.progress(int(p.get("bag", -1)), int(p.get("complete", 0)), bool(p.get("done", False)),
-                          int(p.get("poses", 0)))
-            return bool(p.get("ready", False))
+            bag, complete, poses = int(p.get("bag", -1)), int(p.get("complete", 0)), int(p.get("poses", 0))
+            done, ready = bool(p.get("done", False)), bool(p.get("ready", False))
         except (TypeError, AttributeError) as exc:
             raise ValueError(f"malformed progress message: {exc}") from None
+        if bag == self.bag and (complete > self.published or poses > self.poses_published):
+            # more than was published: forged progress, or forged frames or poses the evaluator
+            # counted; clamped (so the flow goes on) and counted in ``overclaims``
+            self.overclaims += 1
+            complete, poses = min(complete, self.published), min(poses, self.poses_published)
+        self.progress(bag, complete, done, poses)
+        return ready
 
     def may_publish(self, active: bool, frame: bool = True) -> bool:
         """May the next frame (``frame``) or pose go out now?"""
@@ -153,3 +183,59 @@ class FlowControl:
     def drained(self) -> bool:
         """The evaluator has the whole current bag (frames and poses)."""
         return self.done
+
+
+class StallWatch:
+    """Notices a graph that stopped moving.
+
+    :meth:`update` takes a signature of every counter (None: not started yet), the time now and
+    the time of the stalest stage's last report; it returns True once the signature has not
+    changed for ``stall_s`` seconds and every stage has reported since it last changed (alive
+    and idle: a stage busy in one long callback, such as a first kernel compile, reports nothing
+    and is not called stalled)."""
+
+    def __init__(self, stall_s: float) -> None:
+        self.stall_s = float(stall_s)
+        self._signature = None
+        self._since = 0.0
+
+    def update(self, signature, now: float, oldest_report: float) -> bool:
+        if signature is None or signature != self._signature:
+            self._signature, self._since = signature, now
+            return False
+        return now - self._since >= self.stall_s and oldest_report > self._since
+
+
+#: each stage of the graph and the stage it reads frames from (chirp models read the replay)
+_UPSTREAM = {"dsp_node": "replay_node", "encoder_node": "dsp_node", "task_node": "encoder_node",
+             "baseline_node": "dsp_node"}
+
+
+def stalled_stage(stages: dict[str, dict[str, int]], model: str | None) -> str:
+    """One sentence naming the first stage (in graph order) that processed fewer frames than its
+    input stage delivered, with its fault counters; ``stages`` as the evaluator's
+    ``stage_counts()`` (``published`` for the replay, ``processed`` and faults for the others)."""
+    def out(name: str) -> int:
+        c = stages.get(name, {})
+        return int(c.get("published", 0) if name == "replay_node" else c.get("processed", 0))
+
+    upstream = dict(_UPSTREAM)
+    if model in ("chirp", "chirp_fft"):
+        upstream["encoder_node"] = "replay_node"
+    rows = [n for n in ("task_node", "baseline_node") if n in stages]
+    chain = [n for n in ("dsp_node", "encoder_node", "task_node", "baseline_node") if n in stages]
+    for name in chain:
+        if out(name) < out(upstream[name]):
+            return _stage_sentence(name, stages[name], out(name), out(upstream[name]))
+    expected = min((out(n) for n in rows), default=out("replay_node"))
+    ev = next((n for n in stages if n.startswith("evaluator")), None)
+    if ev is not None and out(ev) < expected:
+        return _stage_sentence(ev, stages[ev], out(ev), expected)
+    return (f"every stage processed what it received ({out('replay_node')} frames published); "
+            "the replay waits (for subscribers or the evaluator)")
+
+
+def _stage_sentence(name: str, counters: dict, done: int, delivered: int) -> str:
+    faults = {k: v for k, v in counters.items() if k not in FLOW_KEYS and k != "dropped" and v}
+    why = ", ".join(f"{k} {v}" for k, v in sorted(faults.items())) or "no fault counted"
+    return f"{name} processed {done} of {delivered} frames ({why})"

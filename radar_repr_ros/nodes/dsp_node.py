@@ -56,7 +56,7 @@ class DspNode(Node):
             iq = adc_from_msg(msg, self.dsp.config)
         except CodecError as exc:
             return self.diag.fault("bad_adc", f"bad ADC frame dropped: {exc}")
-        if not self.diag.admit(self.gate, msg.header, "ADC frame"):
+        if not self.diag.admit(self.gate, msg.header, "ADC frame", msg.data):
             return
         cube = int16_iq_to_complex(iq)
         rd, ra = self.dsp.maps(cube)

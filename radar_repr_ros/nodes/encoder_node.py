@@ -75,15 +75,15 @@ class EncoderNode(Node):
         cfg = self.config.config
         if cfg is None:
             return self.diag.fault("no_config", "frame before /radar/config: dropped")
-        try:
+        try:  # decode and encode before the order check: a frame that fails must not take a stamp
             batch = FrameBatch(cfg, np.array([stamp_ns(msg.header)], np.int64), **self._inputs(msg, cfg))
-            if not self.diag.admit(self.gate, msg.header, "frame"):
-                return
             mean, std = self.encoder.encode(batch)
         except CodecError as exc:
             return self.diag.fault("bad_input", f"bad input dropped: {exc}")
         except WeightsError as exc:
             return self.diag.fault("config_mismatch", f"frame dropped: {exc}")
+        if not self.diag.admit(self.gate, msg.header, "frame", msg.data):
+            return
         self.pub.publish(fill_image(Image(header=msg.header), latent_image_fields(mean[0], std[0])))
         self.diag.count("processed")
 

@@ -23,6 +23,18 @@ from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main
 from .live_eval import LiveEvaluation
 
 
+#: add_estimate / add_pose statuses that are faults -> (counter, log text)
+_ESTIMATE_FAULTS = {"duplicate": ("duplicate_estimates", "repeated: ignored"),
+                    "conflict": ("conflict", "differs from the one received for that frame: refused"),
+                    "unexpected": ("unexpected_stamp", "is for no frame the replay published: ignored")}
+_POSE_FAULTS = {"bad_pose": "a non-finite value or a quaternion that is not unit length",
+                "pose_order": "its stamp repeats or goes back",
+                "extra_poses": "the bag announced fewer poses"}
+#: topics that one node of the graph publishes (estimates are added per row)
+_EXCLUSIVE_TOPICS = (itf.TOPIC_ADC, itf.TOPIC_POSE, itf.TOPIC_CONFIG, itf.TOPIC_SCENE, itf.TOPIC_RD,
+                     itf.TOPIC_RA, itf.TOPIC_LATENT, itf.TOPIC_REPLAY_EVENTS, itf.TOPIC_EVAL_PROGRESS)
+
+
 class EvaluatorNode(Node):
     """Live Table II of the learned row and the classical row against MOCAP ground truth."""
 
@@ -33,6 +45,8 @@ class EvaluatorNode(Node):
         baseline = declare(self, "baseline", True, "also evaluate the classical row 'radar' on /radar/baseline/...")
         self.report_dir = declare(self, "report_dir", "", "write the report here at the end of the replay or on SIGINT ('' = none)")
         self.exit_when_finished = declare(self, "exit_on_done", False, "stop the node once the report is written")
+        self.exclusive = declare(self, "exclusive_topics", False, "count every publisher beyond the graph's own "
+                                 "on the run's topics as foreign_publishers (the run is then not complete)")
         rows = (("radar" if baseline else "", itf.BASELINE_PREFIX), (learned, itf.LEARNED_PREFIX))  # Table II order
         self.streams = {m: p for m, p in rows if m}
         self.live = LiveEvaluation(self.streams)
@@ -52,20 +66,24 @@ class EvaluatorNode(Node):
                 self.create_subscription(types[task], topic, lambda m, me=method, t=task: self._on_estimate(me, t, m),
                                          topic_qos(topic, self.evaluation))
         self.create_subscription(PoseStamped, itf.TOPIC_POSE, self._on_pose, topic_qos(itf.TOPIC_POSE, self.evaluation))
-        self.create_subscription(String, itf.TOPIC_SCENE, self._on_scene, qos(itf.LATCHED))
+        self.create_subscription(String, itf.TOPIC_SCENE, self._on_scene, qos(itf.LATCHED_READER))
         self.create_subscription(String, itf.TOPIC_REPLAY_EVENTS, self._on_event, qos(itf.EVENTS))
         self.create_subscription(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, self._on_diagnostics, qos(itf.DIAGNOSTICS))
         self.pub_progress = self.create_publisher(String, itf.TOPIC_EVAL_PROGRESS, qos(itf.EVENTS))
         wall_timer(self, 1.0, self._report_progress)
         wall_timer(self, 0.25, self._maybe_finish)
+        self._foreign: dict[str, int] = {}
+        if self.exclusive:
+            wall_timer(self, 1.0, self._check_publishers)
         self.get_logger().info(f"evaluating {', '.join(self.streams)} against /mocap/pose; report: {self.report_dir or 'none'}")
 
     def _on_estimate(self, method: str, task: str, msg) -> None:
         status = self.live.add_estimate(method, task, stamp_ns(msg.header), estimate_from_msg(task, msg))
         if status == "new_frame":
             self.diag.count("seen")
-        if status == "duplicate":
-            return self.diag.fault("duplicate_estimates", f"duplicate {method} {task} estimate ignored")
+        if status in _ESTIMATE_FAULTS:
+            key, text = _ESTIMATE_FAULTS[status]
+            return self.diag.fault(key, f"{method} {task} estimate at {stamp_ns(msg.header)} ns {text}")
         self.diag.count(f"{method}/{task}")
         if status == "complete":
             self.diag.count("processed")
@@ -73,29 +91,47 @@ class EvaluatorNode(Node):
 
     def _on_pose(self, msg) -> None:
         p, q = msg.pose.position, msg.pose.orientation
-        self.live.add_pose(stamp_ns(msg.header), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+        status = self.live.add_pose(stamp_ns(msg.header), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+        if status != "ok":
+            return self.diag.fault(status, f"MOCAP pose at {stamp_ns(msg.header)} ns refused: {_POSE_FAULTS[status]}")
         self._poses += 1
         if self._poses % 50 == 0 or (self.live.bags and self.live.bag_done(self.live.bags[-1])):
             self._send_progress()  # the replay holds poses back while we lag (flow control)
 
     def _on_scene(self, msg: String) -> None:
         try:
-            self.live.set_scene(json.loads(msg.data))
+            scene = json.loads(msg.data)
+            if not isinstance(scene, dict):
+                raise ValueError("not an object")
         except ValueError:
-            self.diag.fault("bad_scene", "ignoring a /scene that is not JSON")
+            return self.diag.fault("bad_scene", "ignoring a /scene that is not a JSON object")
+        known = self.live.current.scene if self.live.bags else self.live.scene
+        if known is not None and scene != known:
+            return self.diag.fault("scene_changed", "refusing a second, different /scene for the bag being evaluated")
+        self.live.set_scene(scene)
 
     def _on_event(self, msg: String) -> None:
         from ..config.radar_config import RadarConfig
         try:
             ev = json.loads(msg.data)
+            last = self.live.bags[-1].index if self.live.bags else -1
             if ev["event"] == "bag_start":
+                if int(ev["index"]) not in (last, last + 1) or self.replay_done:
+                    raise ValueError(f"bag_start of bag {ev['index']} after bag {last}")
                 self.live.start_bag(ev["index"], ev["path"], ev["frames"], scene=ev.get("scene"),
-                                    config=RadarConfig.from_json(ev["config"]) if ev.get("config") else None)
+                                    config=RadarConfig.from_json(ev["config"]) if ev.get("config") else None,
+                                    poses=ev.get("poses"))
             elif ev["event"] == "bag_end":
-                self.live.end_bag(ev["index"], ev["frames"], ev.get("poses"))
+                if int(ev["index"]) != last or self.live.bags[-1].ended:
+                    raise ValueError(f"bag_end of bag {ev['index']} while bag {last} is playing")
+                removed = self.live.end_bag(ev["index"], ev["frames"], ev.get("poses"), ev.get("stamps"))
+                if removed:
+                    self.diag.fault("unexpected_stamp", f"{removed} estimate(s) at stamps the replay never"
+                                    " published: excluded from the metrics")
+                    self.diag.counters.add("unexpected_stamp", removed - 1)  # one per estimate
             elif ev["event"] == "done":
                 self.replay_done = True
-        except (ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError, IndexError) as exc:
             return self.diag.fault("bad_events", f"ignoring a malformed /replay/events message: {exc}")
         self._send_progress()
 
@@ -128,7 +164,7 @@ class EvaluatorNode(Node):
         from ..tasks.evaluate import combine
         self._send_progress()
         try:
-            evaluations, gaps = self.live.evaluations()
+            evaluations, gaps = self.live.evaluations(settled_gaps=True)
         except ValueError as exc:  # e.g. a scene without the planes its task_walls name
             return self.diag.fault("eval_errors", f"cannot evaluate yet: {exc}")
         if gaps > self.diag.counters["pose_gap_frames"]:
@@ -138,6 +174,32 @@ class EvaluatorNode(Node):
         for method, row in (combine(evaluations) if evaluations else {}).items():
             for task, st in row.items():
                 self.diag.extra[f"{method}/{task}"] = f"n={st.count} rmse={st.rmse:.4g} median={st.median:.4g} iqr={st.iqr:.4g}"
+
+    def _check_publishers(self) -> None:
+        """Count publishers beyond the graph's own (one per topic) on the run's topics."""
+        for topic in _EXCLUSIVE_TOPICS + tuple(itf.estimate_topic(t, p) for p in self.streams.values()
+                                               for t in itf.ESTIMATE_TOPICS):
+            excess = self.count_publishers(topic) - 1
+            if excess > self._foreign.get(topic, 0):
+                self.diag.counters.add("foreign_publishers", excess - self._foreign.get(topic, 0))
+                self._foreign[topic] = excess
+                self.get_logger().error(f"{excess} foreign publisher(s) on {topic}: the run is not complete "
+                                        "(another run in this ROS domain, or forged input)")
+
+    def integrity_faults(self) -> dict[str, int]:
+        """Faults of any stage that mean foreign or forged input (:data:`~.core.INTEGRITY_KEYS`),
+        as ``{"stage/key": count}``; empty for a clean run."""
+        from .core import integrity_faults
+        counters = dict(self.diag.counters)
+        frames, poses = self.live.strays()
+        if frames:
+            counters["unexpected_stamp"] = counters.get("unexpected_stamp", 0) + frames
+        if poses:
+            counters["extra_poses"] = counters.get("extra_poses", 0) + poses
+        found = {f"{self.get_name()}/{k}": v for k, v in integrity_faults(counters).items()}
+        for name, c in sorted(self.stages.items()):
+            found.update({f"{name}/{k}": v for k, v in integrity_faults(c).items()})
+        return found
 
     def stage_counts(self) -> dict[str, dict[str, int]]:
         stages = {name: {k: c.get(k, 0) for k in ("seen", "processed")} | {"dropped": c.get("seen", 0) - c.get("processed", 0)}
@@ -156,9 +218,11 @@ class EvaluatorNode(Node):
         if self.finished:
             return
         self.finished = True
+        faults = self.integrity_faults()
         if self.report_dir:
             try:
-                self.report_files = self.live.write(self.report_dir, partial=partial, stages=self.stage_counts())
+                self.report_files = self.live.write(self.report_dir, partial=partial or bool(faults),
+                                                    stages=self.stage_counts(), integrity_faults=faults)
             except (ValueError, OSError) as exc:
                 print(f"evaluator_node: no report written to {self.report_dir}: {exc}", file=sys.stderr)
                 return

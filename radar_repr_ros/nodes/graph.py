@@ -38,6 +38,9 @@ class GraphSpec:
     report_dir: str = ""
     backend: str = "auto"
     extra: dict = field(default_factory=dict)   # node name -> extra parameters
+    domain_id: int | None = None   # ROS domain of the run (None: ROS_DOMAIN_ID or 0)
+    check_domain: bool = False     # refuse to start when the domain already carries the run's topics
+    exclusive: bool = True         # count foreign publishers on the run's topics (run not complete)
 
     def nodes(self) -> list[str]:
         names = ["replay_node", "dsp_node"]
@@ -63,7 +66,8 @@ def node_parameters(spec: GraphSpec) -> dict[str, dict]:
         "task_node": {"evaluation": ev, "model": spec.model or "rd", "weights": spec.heads_weights},
         "baseline_node": {"evaluation": ev},
         "evaluator_node": {"evaluation": ev, "learned": LEARNED_ROWS[spec.model] if spec.model else "",
-                           "baseline": bool(spec.baseline), "report_dir": spec.report_dir},
+                           "baseline": bool(spec.baseline), "report_dir": spec.report_dir,
+                           "exclusive_topics": bool(spec.exclusive)},
     }
     for name, extra in spec.extra.items():
         params.setdefault(name, {}).update(extra)
@@ -84,16 +88,25 @@ class InProcessGraph:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
+        from rclpy.signals import SignalHandlerOptions
+
         from ._ros import use_shm_profile
         use_shm_profile()  # before the first participant of this process (and the node processes)
+        self.spec = spec
+        self.started_at = time.time()
         self.own_context = context is None
         self.context = context or rclpy.Context()
         if self.own_context:
-            rclpy.init(context=self.context)
+            # no rclpy signal handlers: Ctrl-C and SIGTERM reach Python as KeyboardInterrupt and
+            # Terminated, so the CLI tells them apart (exit 130 / 143)
+            rclpy.init(context=self.context, domain_id=spec.domain_id,
+                       signal_handler_options=SignalHandlerOptions.NO)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = {}
         self.procs: dict[str, subprocess.Popen] = {}
         try:
+            if spec.check_domain:
+                self._refuse_busy_domain()
             for name, values in node_parameters(spec).items():
                 if only is not None and name not in only:
                     continue
@@ -104,21 +117,70 @@ class InProcessGraph:
             self.close()
             raise
 
+    def _refuse_busy_domain(self, listen_s: float = 1.5) -> None:
+        """GraphError when another participant of this domain already has the run's topics."""
+        import rclpy
+
+        from .. import interfaces as itf
+        probe = rclpy.create_node("radar_repr_domain_check", context=self.context)
+        try:
+            deadline = time.monotonic() + listen_s  # discovery of the participants already there
+            while time.monotonic() < deadline:
+                self.executor.spin_once(timeout_sec=0.05)
+                busy = sorted(t for t, _ in probe.get_topic_names_and_types()
+                              if t in itf.TOPIC_TYPES and t not in (itf.TOPIC_DIAGNOSTICS, itf.TOPIC_CLOCK)
+                              and probe.count_publishers(t))
+                if busy:
+                    raise GraphError(f"ROS domain {self.context.get_domain_id()} already carries {busy[0]}"
+                                     " (another run, or a live radar): choose another --domain-id, or auto")
+        finally:
+            probe.destroy_node()
+
     @property
     def evaluator(self):
         return self.nodes["evaluator_node"]
 
-    def run(self, timeout_s: float = 600.0, on_tick: Callable[[], None] | None = None, tick_s: float = 2.0) -> bool:
-        """Spin until the evaluator has written its report (True) or ``timeout_s`` (False)."""
+    def run(self, timeout_s: float = 600.0, on_tick: Callable[[], None] | None = None, tick_s: float = 2.0,
+            stall_s: float | None = None) -> bool:
+        """Spin until the evaluator has written its report (True) or ``timeout_s`` (False).
+
+        ``stall_s``: GraphError once the replay has started and no counter of any stage has moved
+        for ``stall_s`` seconds while every stage keeps reporting (alive, but nothing arrives:
+        a stage drops every frame, or waits for one that never comes); it names that stage."""
+        from .core import StallWatch, stalled_stage
         start = last = time.monotonic()
+        watch = StallWatch(stall_s) if stall_s else None
         while not self.evaluator.finished and time.monotonic() - start < timeout_s:
             self.executor.spin_once(timeout_sec=0.05)
             self._check_processes("early", clean_exit_ok=True)
-            if on_tick is not None and time.monotonic() - last >= tick_s:
-                last = time.monotonic()
+            now = time.monotonic()
+            if watch is not None and watch.update(self._progress_signature(), now, self._oldest_report()):
+                faults = self.evaluator.integrity_faults()
+                raise GraphError(f"the graph stalled: nothing moved for {stall_s:g} s; "
+                                 + stalled_stage(self.evaluator.stage_counts(), self.spec.model)
+                                 + ("; foreign or forged input: " + ", ".join(f"{k} {v}" for k, v in faults.items())
+                                    if faults else ""))
+            if on_tick is not None and now - last >= tick_s:
+                last = now
                 on_tick()
         self.finished = self.evaluator.finished
         return self.finished
+
+    def _progress_signature(self):
+        """Everything that moves while frames flow (None before the replay published a frame)."""
+        ev = self.evaluator
+        if not ev.stages.get("replay_node", {}).get("published", 0):
+            return None
+        flow = ("seen", "processed", "published")  # a fault counter that keeps rising is no progress
+        return (tuple(sorted((n, tuple(c.get(k, 0) for k in flow)) for n, c in ev.stages.items())),
+                tuple(ev.diag.counters.get(k, 0) for k in flow), sum(len(b.poses) for b in ev.live.bags),
+                sum(b.complete for b in ev.live.bags))
+
+    def _oldest_report(self) -> float:
+        """The monotonic time of the stalest stage's last /diagnostics (-inf: a stage never reported)."""
+        seen = self.evaluator._stage_seen
+        names = [n for n in node_parameters(self.spec) if n != "evaluator_node"]
+        return min((seen.get(n, float("-inf")) for n in names), default=float("-inf"))
 
     def _check_processes(self, when: str, clean_exit_ok: bool) -> None:
         """GraphError naming the first node process that has exited (status 0 too, unless ok)."""
@@ -130,12 +192,17 @@ class InProcessGraph:
 
     def close(self) -> None:
         import rclpy
+
+        from .shm import remove_dead_segments
+        self.kept_logs = None
         if self.procs:
             self.exit_codes = stop_processes(self.procs)
             self.procs = {}
             if remove_logs(self):
                 import shutil
                 shutil.rmtree(self.log_dir, ignore_errors=True)
+            elif getattr(self, "own_log_dir", False):
+                self.kept_logs = self.log_dir  # the caller names it (a node failed)
         for node in self.nodes.values():
             self.executor.remove_node(node)
             node.destroy_node()
@@ -143,13 +210,17 @@ class InProcessGraph:
         self.executor.shutdown(timeout_sec=1.0)
         if self.own_context:
             rclpy.try_shutdown(context=self.context)
+        # shared memory of this run's participants that died without cleaning up (kill -9)
+        self.removed_segments = remove_dead_segments(since=self.started_at - 1.0)
 
 
 def remove_logs(graph) -> bool:
-    """True when a graph's node logs can go: its own temporary folder (no ``log_dir`` given),
-    a complete run and every node process exited 0.  Otherwise they stay for the post mortem
-    (errors name them)."""
-    return (bool(getattr(graph, "own_log_dir", False)) and bool(getattr(graph, "finished", False))
+    """True when a graph's node logs can go: its own temporary folder (no ``log_dir`` given), a
+    complete run or one the user interrupted (``graph.interrupted``), and every node process
+    exited 0.  Otherwise (a timeout, a stall, a failed node) they stay for the post mortem, and
+    ``graph.kept_logs`` names the folder."""
+    ended = bool(getattr(graph, "finished", False)) or bool(getattr(graph, "interrupted", False))
+    return (bool(getattr(graph, "own_log_dir", False)) and ended
             and all(code == 0 for code in getattr(graph, "exit_codes", {1: 1}).values()))
 
 
@@ -167,11 +238,13 @@ def spawn_nodes(params: dict[str, dict], names: Sequence[str], *, log_dir: Path,
     log_dir = Path(log_dir)
     params_file = write_params_file(params, log_dir / f"params_{names[0]}.yaml")
     procs = {}
+    # the nodes end with this process, even on kill -9 (radar_repr_ros.nodes._ros.die_with_parent)
+    env = dict(env or os.environ, RADAR_REPR_PARENT_PID=str(os.getpid()))
     for name in names:
-        log = open(log_dir / f"{name}.log", "w")
-        procs[name] = subprocess.Popen(
-            [sys.executable, "-m", f"radar_repr_ros.nodes.{name}", "--ros-args", "--params-file", str(params_file)],
-            stdout=log, stderr=subprocess.STDOUT, env=env or dict(os.environ))
+        with open(log_dir / f"{name}.log", "w") as log:
+            procs[name] = subprocess.Popen(
+                [sys.executable, "-m", f"radar_repr_ros.nodes.{name}", "--ros-args", "--params-file", str(params_file)],
+                stdout=log, stderr=subprocess.STDOUT, env=env)
     return procs
 
 
@@ -202,12 +275,13 @@ class ProcessGraph(InProcessGraph):
         self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="radar_graph_"))
         super().__init__(spec, only=["evaluator_node"])
         try:
+            env = dict(os.environ, ROS_DOMAIN_ID=str(self.context.get_domain_id()))
             workers = [n for n in params if n not in ("evaluator_node", "replay_node")]
-            self.procs = spawn_nodes(params, workers, log_dir=self.log_dir)
+            self.procs = spawn_nodes(params, workers, log_dir=self.log_dir, env=env)
             # The replay starts only once every stage has subscribed: a node process that comes up
             # late would otherwise get the latched map history before /radar/config and drop it.
             self._wait_for_subscribers(expected_subscribers(spec))
-            self.procs.update(spawn_nodes(params, ["replay_node"], log_dir=self.log_dir))
+            self.procs.update(spawn_nodes(params, ["replay_node"], log_dir=self.log_dir, env=env))
         except BaseException:
             self.close()
             raise

@@ -27,6 +27,8 @@ class BagSegment:
     ended: bool = False
     scene: dict | None = None
     config: Any = None
+    announced_poses: int | None = None                         # the bag_start's pose count
+    stamps: frozenset | None = None                            # frame stamps the replay played (bag_end)
     poses: list = field(default_factory=list)                  # (stamp_ns, x, y, z, qx, qy, qz, qw)
     estimates: dict = field(default_factory=dict)              # stamp -> {(method, task): value}
     complete: int = 0                                          # frames with every (method, task)
@@ -56,8 +58,9 @@ class LiveEvaluation:
         return self._pending if self.bag_done(self.bags[-1]) else self.bags[-1]
 
     def start_bag(self, index: int, path: str, frames: int | None = None, *, scene: dict | None = None,
-                  config=None) -> None:
-        """A new bag (``scene`` / ``config`` as the replay announced them; default: the last seen)."""
+                  config=None, poses: int | None = None) -> None:
+        """A new bag (``scene`` / ``config`` as the replay announced them; default: the last seen;
+        ``poses``: the number of MOCAP poses it holds, more are refused as ``extra_poses``)."""
         self.scene = scene if scene is not None else self.scene
         self.config = config if config is not None else self.config
         if self.bags and self.bags[-1].index == index:
@@ -71,11 +74,23 @@ class LiveEvaluation:
                 for (m, t), v in slot.items():
                     self.add_estimate(m, t, stamp, v)
         bag.path, bag.expected_frames, bag.scene, bag.config = str(path), frames, self.scene, self.config
+        bag.announced_poses = None if poses is None else int(poses)
 
-    def end_bag(self, index: int, frames: int, poses: int | None = None) -> None:
+    def end_bag(self, index: int, frames: int, poses: int | None = None, stamps=None) -> int:
+        """The replay finished bag ``index``: ``frames`` frames and ``poses`` poses published, with
+        frame ``stamps`` (ns).  Estimates of any other stamp are removed from the bag (they came
+        from no frame of it); returns how many such estimates were removed."""
+        removed = 0
         for bag in self.bags:
             if bag.index == index:
                 bag.ended, bag.expected_frames, bag.expected_poses = True, int(frames), poses
+                if stamps is not None:
+                    bag.stamps = frozenset(int(s) for s in stamps)
+                    foreign = [s for s in bag.estimates if s not in bag.stamps]
+                    for s in foreign:
+                        removed += len(bag.estimates.pop(s))
+                    bag.complete = sum(1 for slot in bag.estimates.values() if self.keys <= slot.keys())
+        return removed
 
     def set_scene(self, scene: dict) -> None:
         """A live ``/scene`` (no replay events): applies to the bag being received."""
@@ -88,18 +103,36 @@ class LiveEvaluation:
         if self.current.index >= 0 and self.current.config is None:
             self.current.config = config
 
-    def add_pose(self, stamp_ns: int, position, quat_xyzw) -> None:
-        self.current.poses.append((int(stamp_ns), *map(float, position), *map(float, quat_xyzw)))
+    def add_pose(self, stamp_ns: int, position, quat_xyzw) -> str:
+        """Record one MOCAP pose: ``"ok"``, or (the pose is not recorded) ``"bad_pose"`` (a
+        non-finite value or a quaternion that is not unit length), ``"pose_order"`` (its stamp
+        repeats or goes back), ``"extra_poses"`` (the bag already has every pose it announced)."""
+        bag = self.current
+        pose = (int(stamp_ns), *map(float, position), *map(float, quat_xyzw))
+        if not np.all(np.isfinite(pose[1:])) or abs(float(np.linalg.norm(pose[4:])) - 1.0) > 1e-2:
+            return "bad_pose"
+        if bag.poses and pose[0] <= bag.poses[-1][0]:
+            return "pose_order"
+        if bag.announced_poses is not None and len(bag.poses) >= bag.announced_poses:
+            return "extra_poses"
+        bag.poses.append(pose)
+        return "ok"
 
     def add_estimate(self, method: str, task: str, stamp_ns: int, value: float) -> str:
-        """Record one estimate: ``"duplicate"`` (already have it for this frame, ignored),
-        ``"complete"`` (the frame now has every method and task), ``"new_frame"`` (the first
-        estimate of a frame) or ``"added"``."""
+        """Record one estimate: ``"duplicate"`` (the same value again, ignored), ``"conflict"``
+        (another value for a (method, task) the frame has: kept out, the first stays),
+        ``"unexpected"`` (the stamp of no frame of the ended bag, ignored), ``"complete"`` (the
+        frame now has every method and task), ``"new_frame"`` (the first estimate of a frame) or
+        ``"added"``."""
         bag = self.current
+        if bag.stamps is not None and int(stamp_ns) not in bag.stamps:
+            return "unexpected"
         new = int(stamp_ns) not in bag.estimates
         slot = bag.estimates.setdefault(int(stamp_ns), {})
         if (method, task) in slot:
-            return "duplicate"
+            old = slot[(method, task)]
+            same = old == float(value) or (np.isnan(old) and np.isnan(float(value)))
+            return "duplicate" if same else "conflict"
         slot[(method, task)] = float(value)
         if (method, task) in self.keys and self.keys <= slot.keys():
             bag.complete += 1
@@ -133,22 +166,29 @@ class LiveEvaluation:
                            config=bag.config)
         return ev, int(np.count_nonzero(~gt["pose_valid"]))
 
-    def evaluations(self) -> tuple[list, int]:
-        """Every evaluable bag's BagEvaluation, and the frames excluded for pose gaps in all."""
+    def evaluations(self, settled_gaps: bool = False) -> tuple[list, int]:
+        """Every evaluable bag's BagEvaluation, and the frames excluded for pose gaps in all
+        (``settled_gaps``: only in bags that are done; in a bag still arriving, the frames after
+        its last pose so far are not a gap yet, the replay may be holding those poses back)."""
         out, gaps = [], 0
         for bag in self.bags:
             ev, g = self.evaluation(bag)
             if ev is not None:
                 out.append(ev)
-                gaps += g
+                gaps += g if (self.bag_done(bag) or not settled_gaps) else 0
         return out, gaps
+
+    def strays(self) -> tuple[int, int]:
+        """(estimates, poses) received after the last bag was done: of no bag."""
+        return sum(len(slot) for slot in self._pending.estimates.values()), len(self._pending.poses)
 
     def results(self) -> dict:
         from ..tasks.evaluate import combine
         evs, _ = self.evaluations()
         return combine(evs) if evs else {}
 
-    def write(self, out_dir: str | Path, *, partial: bool, stages: dict[str, dict[str, int]]) -> list[Path]:
+    def write(self, out_dir: str | Path, *, partial: bool, stages: dict[str, dict[str, int]],
+              integrity_faults: dict[str, int] | None = None) -> list[Path]:
         """The ``radar-repr evaluate --out`` report (results.json, Table II text/Markdown, PNGs)
         plus ``live.json`` (partial flag, frames seen/processed/dropped per stage, pose gaps).
         ``results.json`` gains ``"partial"`` and ``"stages"`` keys; its other keys are unchanged."""
@@ -159,13 +199,16 @@ class LiveEvaluation:
         written = write_report(evs, combine(evs) if evs else {}, out)
         payload = json.loads((out / "results.json").read_text(encoding="utf-8"))
         payload.update(partial=bool(partial), stages=stages, pose_gap_frames=gaps,
+                       integrity_faults=dict(integrity_faults or {}),
+                       files=sorted(set(payload.get("files", [])) | {"live.json"}),  # the next run removes it
                        expected_frames={b.path: b.expected_frames for b in self.bags})
         (out / "results.json").write_text(json.dumps(payload, indent=2, allow_nan=False), encoding="utf-8")
         if partial:
             for name in ("table2.txt", "table2.md"):
                 p = out / name
-                p.write_text("PARTIAL (interrupted before the end of the bag)\n\n" + p.read_text(encoding="utf-8"),
-                             encoding="utf-8")
+                why = ("foreign or forged input: " + ", ".join(f"{k} {v}" for k, v in integrity_faults.items())
+                       if integrity_faults else "interrupted before the end of the bag")
+                p.write_text(f"PARTIAL ({why})\n\n" + p.read_text(encoding="utf-8"), encoding="utf-8")
         (out / "live.json").write_text(json.dumps({"partial": bool(partial), "stages": stages,
                                                    "pose_gap_frames": gaps}, indent=2), encoding="utf-8")
         return written + [out / "live.json"]

@@ -3,11 +3,22 @@
 bytes, and describe each bag for the ``/replay/events`` ``bag_start`` event."""
 from __future__ import annotations
 
+import struct
 from typing import Iterator, Sequence
 
 from .. import interfaces as itf
 
 STREAM_TOPICS = (itf.TOPIC_ADC, itf.TOPIC_POSE)
+
+
+def cdr_header_stamp_ns(raw: bytes) -> int:
+    """``header.stamp`` (ns) of a serialized message whose first field is a ``std_msgs/Header``
+    (Image, PoseStamped, ...), read from the CDR bytes without deserializing: a 4-byte
+    encapsulation header (byte 1: 1 = little endian), then ``int32 sec``, ``uint32 nanosec``."""
+    if len(raw) < 12:
+        raise ValueError(f"a {len(raw)}-byte message has no header stamp")
+    sec, nanosec = struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 class BagPlaylist:

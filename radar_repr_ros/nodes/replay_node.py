@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from .. import interfaces as itf
 from ._ros import Diagnostics, declare, main_loop, qos, topic_qos, wall_timer
 from .core import FlowControl, Pacer
-from .playlist import BagPlaylist
+from .playlist import BagPlaylist, cdr_header_stamp_ns
 
 _MAX_PER_TICK = 200  # keep the executor responsive when many messages are due at once
 
@@ -76,10 +76,13 @@ class ReplayNode(Node):
         return self.create_publisher(TFMessage, itf.TOPIC_TF_STATIC, qos(itf.LATCHED))
 
     def _on_progress(self, msg: String) -> None:
+        overclaims = self.flow.overclaims
         try:
             self._evaluator_ready = self.flow.progress_json(msg.data)
         except ValueError:
-            self.diag.fault("bad_progress", "ignoring malformed /evaluator/progress message")
+            return self.diag.fault("bad_progress", "ignoring malformed /evaluator/progress message")
+        if self.flow.overclaims > overclaims:
+            self.diag.fault("bad_progress", "/evaluator/progress claims more than was published: clamped")
 
     def _event(self, **payload) -> None:
         self.pub_events.publish(String(data=json.dumps(payload)))
@@ -123,6 +126,7 @@ class ReplayNode(Node):
         for topic, raw in self.playlist.latched_messages():
             self.pubs[topic].publish(raw)
         self.flow.new_bag(self.playlist.index)
+        self._stamps: list[int] = []
         self._event(**self.playlist.describe())
         self._it = self.playlist.stream()
         self._next = next(self._it, None)
@@ -135,8 +139,9 @@ class ReplayNode(Node):
         flow_on = self._evaluator_active()
         for _ in range(_MAX_PER_TICK):
             if self._next is None:
+                # the stamps of the frames played: the evaluator rejects estimates of any other stamp
                 self._event(event="bag_end", index=self.playlist.index, frames=self.flow.published,
-                            poses=self.flow.poses_published)
+                            poses=self.flow.poses_published, stamps=self._stamps)
                 self.state, self._since = "draining", time.monotonic()
                 return
             topic, t_ns, raw = self._next
@@ -145,6 +150,7 @@ class ReplayNode(Node):
             if not self.flow.may_publish(flow_on, frame=topic == itf.TOPIC_ADC):
                 return
             if topic == itf.TOPIC_ADC:
+                self._stamps.append(cdr_header_stamp_ns(raw))
                 self.flow.published += 1
                 self.frames_total += 1
                 self.diag.count("published")

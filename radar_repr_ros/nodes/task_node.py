@@ -42,14 +42,14 @@ class TaskNode(Node):
 
     def _on_latent(self, msg: Image) -> None:
         self.diag.count("seen")
-        if not self.diag.admit(self.gate, msg.header, "latent"):
-            return
-        try:
+        try:  # validate before the order check: a bad latent must not take a good latent's stamp
             mean, _std = decode_latent(msg)
             if not np.isfinite(mean).all():
                 raise CodecError("latent mean contains NaN/inf")
         except CodecError as exc:
             return self.diag.fault("bad_latent", f"bad latent dropped: {exc}")
+        if not self.diag.admit(self.gate, msg.header, "latent", msg.data):
+            return
         cfg = self.config.config
         self.out.publish(msg.header, self.heads.predict(mean[None]), cfg.max_range_m if cfg else float("inf"))
         self.diag.count("processed")
