@@ -47,14 +47,6 @@ def bag(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def weights(tmp_path_factory):
-    from radar_repr_ros.models.testing import tiny_weights
-    root = tmp_path_factory.mktemp("fuzz_weights")
-    tiny_weights(root, "rd")
-    return root
-
-
-@pytest.fixture(scope="module")
 def offline(bag, weights, tmp_path_factory):
     out = tmp_path_factory.mktemp("fuzz_offline")
     assert cli(["evaluate", str(bag), "--methods", "radar,RDVAE", "--weights-dir", str(weights),

@@ -41,14 +41,6 @@ def bags(tmp_path_factory):
     return root
 
 
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory):
-    from radar_repr_ros.models.testing import tiny_weights
-    root = tmp_path_factory.mktemp("weights")
-    tiny_weights(root, "rd")
-    return root
-
-
 @pytest.fixture
 def ctx():
     context = rclpy.Context()

@@ -113,21 +113,24 @@ def live_table(evaluator) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from radar_repr_ros.nodes.domain import reserve_domain
-    from radar_repr_ros.nodes.graph import GraphError, InProcessGraph, ProcessGraph
     spec = _spec(args)
     reservation = None
-    if spec.domain_id is None:
+    if spec.domain_id is None:  # --domain-id auto: a domain no other run of ours holds meanwhile
         reservation = reserve_domain()
         spec.domain_id = reservation.domain_id
-    started = time.monotonic()
     try:
-        graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
-    except BaseException:
+        return _run_graph(spec, args, private=reservation is not None)
+    finally:
         if reservation is not None:
             reservation.release()
-        raise
+
+
+def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
+    from radar_repr_ros.nodes.graph import GraphError, InProcessGraph, ProcessGraph
+    started = time.monotonic()
+    graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
     if not args.quiet:
-        print(f"[pipeline] ROS domain {spec.domain_id}" + (" (private)" if reservation else ""),
+        print(f"[pipeline] ROS domain {spec.domain_id}" + (" (private)" if private else ""),
               file=sys.stderr, flush=True)
     tick = None if args.quiet else (lambda: print(live_table(graph.evaluator) + "\n", file=sys.stderr, flush=True))
     try:
@@ -151,8 +154,6 @@ def run(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt from None
     finally:
         graph.close()
-        if reservation is not None:
-            reservation.release()
         if getattr(graph, "kept_logs", None):
             print(f"radar-repr: warning: node logs kept in {graph.kept_logs}", file=sys.stderr)
 
@@ -166,6 +167,6 @@ def _final(evaluator, finished: bool, started: float, args) -> int:
     state = "NOT COMPLETE (foreign or forged input)" if faults else "complete" if finished else "PARTIAL (timeout)"
     print(f"{state} in {time.monotonic() - started:.1f} s" + (f"; report: {args.report}" if args.report else ""))
     if faults:
-        raise UserError("the run saw foreign or forged input, its table is not trustworthy: "
-                        + ", ".join(f"{k} {v}" for k, v in faults.items()))
+        from radar_repr_ros.nodes.core import describe_faults
+        raise UserError("the run saw foreign or forged input, its table is not trustworthy: " + describe_faults(faults))
     return 0 if finished else 1

@@ -86,10 +86,15 @@ class Diagnostics:
     def count(self, key: str, n: int = 1) -> None:
         self.counters.add(key, n)
 
-    def fault(self, key: str, text: str) -> None:
-        """Count fault ``key`` and log ``text`` (at most every 2 s per node)."""
-        self.counters.add(key)
-        self.node.get_logger().warning(f"{text} [{key}: {self.counters[key]}]", throttle_duration_sec=2.0)
+    def fault(self, key: str, text: str, n: int = 1, *, error: bool = False) -> None:
+        """Count ``n`` of fault ``key`` and log ``text`` (a warning, or with ``error`` an error;
+        at most one of each every 2 s per node)."""
+        self.counters.add(key, n)
+        text = f"{text} [{key}: {self.counters[key]}]"
+        if error:  # two call sites: rclpy ties a throttled log's severity to the line that logs it
+            self.node.get_logger().error(text, throttle_duration_sec=2.0)
+        else:
+            self.node.get_logger().warning(text, throttle_duration_sec=2.0)
 
     def admit(self, gate, header, what: str, payload=None) -> bool:
         """Pass a frame through a :class:`~.core.StampGate`; a duplicate, conflicting (same stamp,
@@ -141,11 +146,8 @@ class ConfigListener:
             return
         if self.config is not None:
             if config != self.config:
-                self._diag.counters.add("config_changed")
-                self._diag.node.get_logger().error(
-                    "refusing a second, different /radar/config: this node keeps the first; restart it "
-                    f"for a new radar configuration [config_changed: {self._diag.counters['config_changed']}]",
-                    throttle_duration_sec=2.0)
+                self._diag.fault("config_changed", "refusing a second, different /radar/config: this node keeps"
+                                 " the first; restart it for a new radar configuration", error=True)
             return
         self._text, self.config = msg.data, config
         if self._on_config is not None:

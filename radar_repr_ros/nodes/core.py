@@ -29,6 +29,11 @@ def integrity_faults(counters: dict) -> dict[str, int]:
     return {k: int(v) for k, v in sorted(counters.items()) if k in INTEGRITY_KEYS and int(v)}
 
 
+def describe_faults(faults: dict[str, int]) -> str:
+    """``{"key": n, ...}`` as ``"key n, key n"`` (for one-line messages)."""
+    return ", ".join(f"{k} {v}" for k, v in faults.items())
+
+
 class Counters(dict):
     """``{key: int}`` with :meth:`add`; keys outside :data:`FLOW_KEYS` are faults."""
 
@@ -237,5 +242,5 @@ def stalled_stage(stages: dict[str, dict[str, int]], model: str | None) -> str:
 
 def _stage_sentence(name: str, counters: dict, done: int, delivered: int) -> str:
     faults = {k: v for k, v in counters.items() if k not in FLOW_KEYS and k != "dropped" and v}
-    why = ", ".join(f"{k} {v}" for k, v in sorted(faults.items())) or "no fault counted"
+    why = describe_faults(dict(sorted(faults.items()))) or "no fault counted"
     return f"{name} processed {done} of {delivered} frames ({why})"

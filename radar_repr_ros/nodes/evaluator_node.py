@@ -53,7 +53,7 @@ class EvaluatorNode(Node):
         self.diag = Diagnostics(self)
         self.config = ConfigListener(self, self.diag, self.live.set_config)
         self.stages: dict[str, dict[str, int]] = {}
-        self._stage_seen: dict[str, float] = {}
+        self.stage_seen: dict[str, float] = {}  # stage -> monotonic time of its last /diagnostics
         self._closing: float | None = None
         self.finished = self.replay_done = False
         self.report_files = []
@@ -125,10 +125,9 @@ class EvaluatorNode(Node):
                 if int(ev["index"]) != last or self.live.bags[-1].ended:
                     raise ValueError(f"bag_end of bag {ev['index']} while bag {last} is playing")
                 removed = self.live.end_bag(ev["index"], ev["frames"], ev.get("poses"), ev.get("stamps"))
-                if removed:
+                if removed:  # one count per estimate
                     self.diag.fault("unexpected_stamp", f"{removed} estimate(s) at stamps the replay never"
-                                    " published: excluded from the metrics")
-                    self.diag.counters.add("unexpected_stamp", removed - 1)  # one per estimate
+                                    " published: excluded from the metrics", removed)
             elif ev["event"] == "done":
                 self.replay_done = True
         except (ValueError, KeyError, TypeError, IndexError) as exc:
@@ -140,7 +139,7 @@ class EvaluatorNode(Node):
             name = status.name.rsplit("/", 1)[-1]
             if name != self.get_name() and status.name.startswith("radar_repr_ros/"):
                 self.stages[name] = {kv.key: int(kv.value) for kv in status.values if kv.value.lstrip("-").isdigit()}
-                self._stage_seen[name] = time.monotonic()
+                self.stage_seen[name] = time.monotonic()
 
     def _send_progress(self) -> None:
         bag = self.live.bags[-1] if self.live.bags else None
@@ -156,7 +155,7 @@ class EvaluatorNode(Node):
     def _maybe_finish(self) -> None:
         if self._closing is None or self.finished:
             return
-        fresh = all(t > self._closing for t in self._stage_seen.values())
+        fresh = all(t > self._closing for t in self.stage_seen.values())
         if fresh or time.monotonic() - self._closing > 3.0:
             self.finish(partial=False)
 
@@ -181,21 +180,19 @@ class EvaluatorNode(Node):
                                                for t in itf.ESTIMATE_TOPICS):
             excess = self.count_publishers(topic) - 1
             if excess > self._foreign.get(topic, 0):
-                self.diag.counters.add("foreign_publishers", excess - self._foreign.get(topic, 0))
+                self.diag.fault("foreign_publishers", f"{excess} foreign publisher(s) on {topic}: the run is not "
+                                "complete (another run in this ROS domain, or forged input)",
+                                excess - self._foreign.get(topic, 0), error=True)
                 self._foreign[topic] = excess
-                self.get_logger().error(f"{excess} foreign publisher(s) on {topic}: the run is not complete "
-                                        "(another run in this ROS domain, or forged input)")
 
     def integrity_faults(self) -> dict[str, int]:
         """Faults of any stage that mean foreign or forged input (:data:`~.core.INTEGRITY_KEYS`),
         as ``{"stage/key": count}``; empty for a clean run."""
-        from .core import integrity_faults
-        counters = dict(self.diag.counters)
-        frames, poses = self.live.strays()
-        if frames:
-            counters["unexpected_stamp"] = counters.get("unexpected_stamp", 0) + frames
-        if poses:
-            counters["extra_poses"] = counters.get("extra_poses", 0) + poses
+        from .core import Counters, integrity_faults
+        counters = Counters(self.diag.counters)
+        stray_estimates, stray_poses = self.live.strays()  # arrived after the last bag was done
+        counters.add("unexpected_stamp", stray_estimates)
+        counters.add("extra_poses", stray_poses)
         found = {f"{self.get_name()}/{k}": v for k, v in integrity_faults(counters).items()}
         for name, c in sorted(self.stages.items()):
             found.update({f"{name}/{k}": v for k, v in integrity_faults(c).items()})

@@ -147,7 +147,7 @@ class InProcessGraph:
         ``stall_s``: GraphError once the replay has started and no counter of any stage has moved
         for ``stall_s`` seconds while every stage keeps reporting (alive, but nothing arrives:
         a stage drops every frame, or waits for one that never comes); it names that stage."""
-        from .core import StallWatch, stalled_stage
+        from .core import StallWatch, describe_faults, stalled_stage
         start = last = time.monotonic()
         watch = StallWatch(stall_s) if stall_s else None
         while not self.evaluator.finished and time.monotonic() - start < timeout_s:
@@ -158,8 +158,7 @@ class InProcessGraph:
                 faults = self.evaluator.integrity_faults()
                 raise GraphError(f"the graph stalled: nothing moved for {stall_s:g} s; "
                                  + stalled_stage(self.evaluator.stage_counts(), self.spec.model)
-                                 + ("; foreign or forged input: " + ", ".join(f"{k} {v}" for k, v in faults.items())
-                                    if faults else ""))
+                                 + ("; foreign or forged input: " + describe_faults(faults) if faults else ""))
             if on_tick is not None and now - last >= tick_s:
                 last = now
                 on_tick()
@@ -178,9 +177,9 @@ class InProcessGraph:
 
     def _oldest_report(self) -> float:
         """The monotonic time of the stalest stage's last /diagnostics (-inf: a stage never reported)."""
-        seen = self.evaluator._stage_seen
-        names = [n for n in node_parameters(self.spec) if n != "evaluator_node"]
-        return min((seen.get(n, float("-inf")) for n in names), default=float("-inf"))
+        seen = self.evaluator.stage_seen
+        return min((seen.get(n, float("-inf")) for n in self.spec.nodes() if n != "evaluator_node"),
+                   default=float("-inf"))
 
     def _check_processes(self, when: str, clean_exit_ok: bool) -> None:
         """GraphError naming the first node process that has exited (status 0 too, unless ok)."""

@@ -13,7 +13,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..outputs import atomic_output
 from ..tasks.ground_truth import TASKS
+from .core import describe_faults
 
 
 @dataclass
@@ -202,11 +204,12 @@ class LiveEvaluation:
                        integrity_faults=dict(integrity_faults or {}),
                        files=sorted(set(payload.get("files", [])) | {"live.json"}),  # the next run removes it
                        expected_frames={b.path: b.expected_frames for b in self.bags})
-        (out / "results.json").write_text(json.dumps(payload, indent=2, allow_nan=False), encoding="utf-8")
+        with atomic_output(out / "results.json") as tmp:  # as write_report writes it: never half a file
+            tmp.write_text(json.dumps(payload, indent=2, allow_nan=False), encoding="utf-8")
         if partial:
             for name in ("table2.txt", "table2.md"):
                 p = out / name
-                why = ("foreign or forged input: " + ", ".join(f"{k} {v}" for k, v in integrity_faults.items())
+                why = ("foreign or forged input: " + describe_faults(integrity_faults)
                        if integrity_faults else "interrupted before the end of the bag")
                 p.write_text(f"PARTIAL ({why})\n\n" + p.read_text(encoding="utf-8"), encoding="utf-8")
         (out / "live.json").write_text(json.dumps({"partial": bool(partial), "stages": stages,

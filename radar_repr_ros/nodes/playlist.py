@@ -7,6 +7,7 @@ import struct
 from typing import Iterator, Sequence
 
 from .. import interfaces as itf
+from ..codec import sec_nsec_to_stamp
 
 STREAM_TOPICS = (itf.TOPIC_ADC, itf.TOPIC_POSE)
 
@@ -17,8 +18,7 @@ def cdr_header_stamp_ns(raw: bytes) -> int:
     encapsulation header (byte 1: 1 = little endian), then ``int32 sec``, ``uint32 nanosec``."""
     if len(raw) < 12:
         raise ValueError(f"a {len(raw)}-byte message has no header stamp")
-    sec, nanosec = struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, 4)
-    return sec * 1_000_000_000 + nanosec
+    return sec_nsec_to_stamp(*struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, 4))
 
 
 class BagPlaylist:
