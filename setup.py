@@ -1,4 +1,5 @@
 """ament_python package radar_repr_ros (colcon build / pip install -e .)."""
+
 import os
 from glob import glob
 
@@ -30,18 +31,26 @@ setup(
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=data_files(),
     # the shipped model weights (radar_repr_ros/weights/, see radar_repr_ros.models.paths)
-    package_data={package_name: ["weights/*.safetensors", "weights/*.json", "weights/*.md",
-                                 "nodes/fastdds_profiles.xml"]},
+    package_data={
+        package_name: [
+            "weights/*.safetensors",
+            "weights/*.json",
+            "weights/*.md",
+            "nodes/fastdds_profiles.xml",
+        ]
+    },
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="radar_repr_ros developers",
     maintainer_email="radar-repr-ros@example.org",
-    description="Learned FMCW radar representations for indoor drones: simulator, DSP, VAEs and ROS 2 nodes.",
+    description="Learned FMCW radar representations for indoor drones: simulator, DSP, VAEs and "
+    "ROS 2 nodes.",
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "radar-repr = radar_repr_ros.cli.main:main",
-        ] + [f"{node} = radar_repr_ros.nodes.{node}:main" for node in NODES],
+        ]
+        + [f"{node} = radar_repr_ros.nodes.{node}:main" for node in NODES],
     },
 )

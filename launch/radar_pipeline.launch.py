@@ -8,16 +8,17 @@ node first loads its shipped parameter file (share/radar_repr_ros/params/<node>.
 values below.  Live use on a drone: ``evaluation:=false`` and leave out replay/evaluator (drivers
 publish /radar/adc and /radar/config themselves).
 """
+
 import os
-from typing import List
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+
+from launch import LaunchDescription
 
 ARGUMENTS = {
     "bags": ("['bags/wall_demo']", "bags to replay (YAML list)"),
@@ -41,24 +42,60 @@ def generate_launch_description():
     sim_time = ParameterValue(arg["use_sim_time"], value_type=bool)
 
     def node(executable, params, condition=None):
-        return Node(package="radar_repr_ros", executable=executable, name=executable, output="screen",
-                    parameters=[os.path.join(share, "params", f"{executable}.yaml"), params],
-                    condition=condition)
+        return Node(
+            package="radar_repr_ros",
+            executable=executable,
+            name=executable,
+            output="screen",
+            parameters=[os.path.join(share, "params", f"{executable}.yaml"), params],
+            condition=condition,
+        )
 
-    return LaunchDescription([
-        *[DeclareLaunchArgument(name, default_value=default, description=text)
-          for name, (default, text) in ARGUMENTS.items()],
-        node("replay_node", {"bags": ParameterValue(arg["bags"], value_type=List[str]),
-                             "rate": ParameterValue(arg["rate"], value_type=float),
-                             "evaluation": evaluation, "use_sim_time": False},
-             IfCondition(arg["replay"])),
-        node("dsp_node", {"evaluation": evaluation, "use_sim_time": sim_time}),
-        node("encoder_node", {"model": arg["model"], "weights": arg["encoder_weights"],
-                              "evaluation": evaluation, "use_sim_time": sim_time}),
-        node("task_node", {"model": arg["model"], "weights": arg["heads_weights"],
-                           "evaluation": evaluation, "use_sim_time": sim_time}),
-        node("baseline_node", {"evaluation": evaluation, "use_sim_time": sim_time}),
-        node("evaluator_node", {"learned": arg["learned"], "report_dir": arg["report_dir"],
-                                "evaluation": evaluation, "use_sim_time": sim_time},
-             IfCondition(arg["evaluate"])),
-    ])
+    return LaunchDescription(
+        [
+            *[
+                DeclareLaunchArgument(name, default_value=default, description=text)
+                for name, (default, text) in ARGUMENTS.items()
+            ],
+            node(
+                "replay_node",
+                {
+                    "bags": ParameterValue(arg["bags"], value_type=list[str]),
+                    "rate": ParameterValue(arg["rate"], value_type=float),
+                    "evaluation": evaluation,
+                    "use_sim_time": False,
+                },
+                IfCondition(arg["replay"]),
+            ),
+            node("dsp_node", {"evaluation": evaluation, "use_sim_time": sim_time}),
+            node(
+                "encoder_node",
+                {
+                    "model": arg["model"],
+                    "weights": arg["encoder_weights"],
+                    "evaluation": evaluation,
+                    "use_sim_time": sim_time,
+                },
+            ),
+            node(
+                "task_node",
+                {
+                    "model": arg["model"],
+                    "weights": arg["heads_weights"],
+                    "evaluation": evaluation,
+                    "use_sim_time": sim_time,
+                },
+            ),
+            node("baseline_node", {"evaluation": evaluation, "use_sim_time": sim_time}),
+            node(
+                "evaluator_node",
+                {
+                    "learned": arg["learned"],
+                    "report_dir": arg["report_dir"],
+                    "evaluation": evaluation,
+                    "use_sim_time": sim_time,
+                },
+                IfCondition(arg["evaluate"]),
+            ),
+        ]
+    )

@@ -1,7 +1,7 @@
 # dsp_node: parameters with their defaults (ros2 run radar_repr_ros dsp_node --ros-args --params-file THIS)
 dsp_node:
   ros__parameters:
-    # DSP backend: auto (torch when importable), numpy or torch
+    # FFT of the fused DSP engine: auto (torch's MKL when importable), numpy (scipy.fft) or torch
     backend: auto
     # CFAR detector: ca (cell averaging) or os (ordered statistic)
     cfar_method: ca

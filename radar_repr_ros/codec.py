@@ -24,13 +24,12 @@ those fields (an rclpy or a rosbags ``sensor_msgs/msg/Image``).  No path goes th
 lists: decoding is ``np.frombuffer`` on ``msg.data`` and encoding is one memcpy into an
 ``array.array('B')`` (``radar-repr bench graph`` measures both against a list path).
 """
+
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
-
-
 
 
 class CodecError(ValueError):
@@ -43,15 +42,31 @@ INT16_MIN = -32768
 INT16_MAX = 32767
 
 __all__ = [
-    "ADC_ENCODING", "MAP_ENCODING", "complex_to_int16_iq", "count_clipped", "int16_iq_to_complex",
-    "adc_image_fields", "adc_from_image_fields", "map_image_fields", "map_from_image_fields",
-    "stamp_to_sec_nsec", "sec_nsec_to_stamp", "to_byte_array", "CodecError", "LATENT_DIM",
-    "latent_image_fields", "latent_from_image_fields", "adc_from_msg", "map_from_msg", "decode_latent",
+    "ADC_ENCODING",
+    "MAP_ENCODING",
+    "complex_to_int16_iq",
+    "count_clipped",
+    "int16_iq_to_complex",
+    "adc_image_fields",
+    "adc_from_image_fields",
+    "map_image_fields",
+    "map_from_image_fields",
+    "stamp_to_sec_nsec",
+    "sec_nsec_to_stamp",
+    "to_byte_array",
+    "CodecError",
+    "LATENT_DIM",
+    "latent_image_fields",
+    "latent_from_image_fields",
+    "adc_from_msg",
+    "map_from_msg",
+    "decode_latent",
     "fill_image",
 ]
 
 
 # --- time ----------------------------------------------------------------------------------
+
 
 def stamp_to_sec_nsec(stamp_ns: int) -> tuple[int, int]:
     """Split a stamp in integer nanoseconds into ``builtin_interfaces/Time`` (sec, nanosec)."""
@@ -60,7 +75,9 @@ def stamp_to_sec_nsec(stamp_ns: int) -> tuple[int, int]:
         raise ValueError(f"stamps must be non-negative nanoseconds, got {stamp_ns}")
     sec, nsec = divmod(stamp_ns, 1_000_000_000)
     if sec > 2**31 - 1:
-        raise ValueError(f"stamp {stamp_ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
+        raise ValueError(
+            f"stamp {stamp_ns} ns does not fit builtin_interfaces/Time (int32 seconds)"
+        )
     return sec, nsec
 
 
@@ -77,12 +94,14 @@ def to_byte_array(data: Any):
     set ``msg.data = to_byte_array(fields["data"])``, never the numpy view itself.
     """
     import array
+
     out = array.array("B")
-    out.frombytes(memoryview(np.ascontiguousarray(_as_byte_array(data))))
+    out.frombytes(np.ascontiguousarray(_as_byte_array(data)).data)  # the array's memoryview
     return out
 
 
 # --- ADC cube --------------------------------------------------------------------------------
+
 
 def _as_float_iq(cube: np.ndarray) -> np.ndarray:
     """View a complex array (..., S) as real (..., S, 2) without copying when possible."""
@@ -158,39 +177,61 @@ def _as_byte_array(data: Any) -> np.ndarray:
     """Flat uint8 view of a message ``data`` field (numpy array, bytes, array.array, list)."""
     try:
         if isinstance(data, np.ndarray):
-            return data.reshape(-1).view(np.uint8) if data.dtype.itemsize == 1 else data.view(np.uint8).reshape(-1)
+            return (
+                data.reshape(-1).view(np.uint8)
+                if data.dtype.itemsize == 1
+                else data.view(np.uint8).reshape(-1)
+            )
         try:
             return np.frombuffer(data, dtype=np.uint8)
         except TypeError:
             return np.asarray(data, dtype=np.uint8).reshape(-1)
-    except (TypeError, ValueError, OverflowError):  # None, str, ragged or out-of-range lists, strided views
-        raise CodecError(f"image data must be a buffer of bytes, got {type(data).__name__}") from None
+    except (
+        TypeError,
+        ValueError,
+        OverflowError,
+    ):  # None, str, ragged or out-of-range lists, strided views
+        raise CodecError(
+            f"image data must be a buffer of bytes, got {type(data).__name__}"
+        ) from None
 
 
 def _size_field(value: Any, name: str, what: str) -> int:
-    """A height/width/step/is_bigendian field as a non-negative int, or CodecError (never TypeError)."""
+    """A height/width/step/is_bigendian field as a non-negative int, or CodecError (never
+    TypeError)."""
     if not isinstance(value, (int, np.integer)) or value < 0:
         shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
-        raise CodecError(f"{what}: {name} must be a non-negative integer, got {shown} ({type(value).__name__})")
+        raise CodecError(
+            f"{what}: {name} must be a non-negative integer, got {shown} ({type(value).__name__})"
+        )
     return int(value)
 
 
-def _rows(height: int, width: int, step: int, bytes_per_pixel: int, data: Any, what: str) -> np.ndarray:
+def _rows(
+    height: int, width: int, step: int, bytes_per_pixel: int, data: Any, what: str
+) -> np.ndarray:
     """(height, width * bytes_per_pixel) uint8 view of an image buffer, honouring row padding."""
-    height, width, step = (_size_field(v, n, what) for v, n in ((height, "height"), (width, "width"), (step, "step")))
+    height, width, step = (
+        _size_field(v, n, what) for v, n in ((height, "height"), (width, "width"), (step, "step"))
+    )
     row_bytes = width * bytes_per_pixel
     if step < row_bytes:
-        raise CodecError(f"{what}: step {step} is smaller than width {width} x {bytes_per_pixel} bytes")
+        raise CodecError(
+            f"{what}: step {step} is smaller than width {width} x {bytes_per_pixel} bytes"
+        )
     buf = _as_byte_array(data)
     if buf.size != height * step:
-        raise CodecError(f"{what}: data has {buf.size} bytes, expected height {height} x step {step}"
-                       f" = {height * step}")
+        raise CodecError(
+            f"{what}: data has {buf.size} bytes, expected height {height} x step {step}"
+            f" = {height * step}"
+        )
     rows = buf.reshape(height, step)
     return rows if step == row_bytes else rows[:, :row_bytes]
 
 
-def adc_from_image_fields(height: int, width: int, encoding: str, step: int, data: Any, config,
-                          *, is_bigendian: int = 0) -> np.ndarray:
+def adc_from_image_fields(
+    height: int, width: int, encoding: str, step: int, data: Any, config, *, is_bigendian: int = 0
+) -> np.ndarray:
     """Decode ``16SC2`` image fields into int16 I/Q ``(C, V, S, 2)``, validated against ``config``.
 
     Raises :class:`CodecError` (a ``ValueError``) when the encoding, the size or the byte order
@@ -203,8 +244,10 @@ def adc_from_image_fields(height: int, width: int, encoding: str, step: int, dat
     if is_bigendian:
         raise CodecError("ADC image is big-endian; only little-endian 16SC2 is supported")
     if height != c * v or width != s:
-        raise CodecError(f"ADC image is {height} x {width}, but the radar config needs {c * v} x {s}"
-                       f" ({c} chirps x {v} virtual antennas, {s} samples)")
+        raise CodecError(
+            f"ADC image is {height} x {width}, but the radar config needs {c * v} x {s}"
+            f" ({c} chirps x {v} virtual antennas, {s} samples)"
+        )
     rows = _rows(height, width, step, 4, data, "ADC image")
     if not rows.flags.c_contiguous:  # padded rows: one copy
         rows = np.ascontiguousarray(rows)
@@ -212,6 +255,7 @@ def adc_from_image_fields(height: int, width: int, encoding: str, step: int, dat
 
 
 # --- 32FC1 maps -----------------------------------------------------------------------------
+
 
 def map_image_fields(array2d: np.ndarray) -> dict[str, Any]:
     """``sensor_msgs/msg/Image`` fields (``32FC1``) for a 2-D float array (rows = height)."""
@@ -230,16 +274,26 @@ def map_image_fields(array2d: np.ndarray) -> dict[str, Any]:
     }
 
 
-def map_from_image_fields(height: int, width: int, encoding: str, step: int, data: Any,
-                          *, is_bigendian: int = 0, expected_shape: tuple[int, int] | None = None
-                          ) -> np.ndarray:
-    """Decode ``32FC1`` image fields into a float32 array ``(height, width)`` (a view if unpadded)."""
+def map_from_image_fields(
+    height: int,
+    width: int,
+    encoding: str,
+    step: int,
+    data: Any,
+    *,
+    is_bigendian: int = 0,
+    expected_shape: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """Decode ``32FC1`` image fields into a float32 array ``(height, width)`` (a view if
+    unpadded)."""
     if encoding != MAP_ENCODING:
         raise CodecError(f"map image has encoding {encoding!r}, expected {MAP_ENCODING!r}")
     if is_bigendian:
         raise CodecError("map image is big-endian; only little-endian 32FC1 is supported")
     if expected_shape is not None and (height, width) != tuple(expected_shape):
-        raise CodecError(f"map image is {height} x {width}, expected {expected_shape[0]} x {expected_shape[1]}")
+        raise CodecError(
+            f"map image is {height} x {width}, expected {expected_shape[0]} x {expected_shape[1]}"
+        )
     rows = _rows(height, width, step, 4, data, "map image")
     if not rows.flags.c_contiguous:
         rows = np.ascontiguousarray(rows)
@@ -252,22 +306,41 @@ LATENT_DIM = 32
 
 
 def latent_image_fields(mean: np.ndarray, std: np.ndarray) -> dict[str, Any]:
-    """``32FC1`` image fields (height 2, width D) for one latent: row 0 ``mean`` (D,), row 1 ``std`` (D,)."""
+    """``32FC1`` image fields (height 2, width D) for one latent: row 0 ``mean`` (D,), row 1
+    ``std`` (D,)."""
     mean = np.asarray(mean, dtype=np.float32).reshape(-1)
     std = np.asarray(std, dtype=np.float32).reshape(-1)
     if mean.shape != std.shape or mean.size == 0:
-        raise CodecError(f"latent mean and std must be equal, non-empty vectors; got {mean.shape} and {std.shape}")
+        raise CodecError(
+            "latent mean and std must be equal, non-empty vectors; "
+            f"got {mean.shape} and {std.shape}"
+        )
     return map_image_fields(np.stack([mean, std]))
 
 
-def latent_from_image_fields(height: int, width: int, encoding: str, step: int, data: Any,
-                             *, is_bigendian: int = 0, dim: int | None = LATENT_DIM
-                             ) -> tuple[np.ndarray, np.ndarray]:
-    """Decode a latent image into ``(mean (D,), std (D,))`` float32 views; ``dim`` None accepts any D."""
+def latent_from_image_fields(
+    height: int,
+    width: int,
+    encoding: str,
+    step: int,
+    data: Any,
+    *,
+    is_bigendian: int = 0,
+    dim: int | None = LATENT_DIM,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Decode a latent image into ``(mean (D,), std (D,))`` float32 views; ``dim`` None accepts
+    any D."""
     if height != 2:
         raise CodecError(f"latent image has {height} rows, expected 2 (mean, std)")
-    arr = map_from_image_fields(height, width, encoding, step, data, is_bigendian=is_bigendian,
-                                expected_shape=None if dim is None else (2, dim))
+    arr = map_from_image_fields(
+        height,
+        width,
+        encoding,
+        step,
+        data,
+        is_bigendian=is_bigendian,
+        expected_shape=None if dim is None else (2, dim),
+    )
     return arr[0], arr[1]
 
 
@@ -276,9 +349,14 @@ def _fields(msg: Any) -> tuple[int, int, str, int, Any, int]:
     encoding = msg.encoding
     if not isinstance(encoding, str):
         raise CodecError(f"{what}: encoding must be a string, got {type(encoding).__name__}")
-    return (_size_field(msg.height, "height", what), _size_field(msg.width, "width", what), encoding,
-            _size_field(msg.step, "step", what), msg.data,
-            _size_field(getattr(msg, "is_bigendian", 0), "is_bigendian", what))
+    return (
+        _size_field(msg.height, "height", what),
+        _size_field(msg.width, "width", what),
+        encoding,
+        _size_field(msg.step, "step", what),
+        msg.data,
+        _size_field(getattr(msg, "is_bigendian", 0), "is_bigendian", what),
+    )
 
 
 def adc_from_msg(msg: Any, config) -> np.ndarray:
@@ -293,17 +371,21 @@ def adc_from_msg(msg: Any, config) -> np.ndarray:
 def map_from_msg(msg: Any, expected_shape: tuple[int, int] | None = None) -> np.ndarray:
     """float32 ``(height, width)`` view of a ``32FC1`` map ``Image`` message."""
     h, w, enc, step, data, big = _fields(msg)
-    return map_from_image_fields(h, w, enc, step, data, is_bigendian=big, expected_shape=expected_shape)
+    return map_from_image_fields(
+        h, w, enc, step, data, is_bigendian=big, expected_shape=expected_shape
+    )
 
 
 def decode_latent(msg: Any, dim: int | None = LATENT_DIM) -> tuple[np.ndarray, np.ndarray]:
-    """``(mean (D,), std (D,))`` float32 of a ``/radar/latent`` message (the package's decode helper)."""
+    """``(mean (D,), std (D,))`` float32 of a ``/radar/latent`` message (the package's decode
+    helper)."""
     h, w, enc, step, data, big = _fields(msg)
     return latent_from_image_fields(h, w, enc, step, data, is_bigendian=big, dim=dim)
 
 
 def fill_image(msg: Any, fields: dict[str, Any]) -> Any:
-    """Copy image ``fields`` (from ``*_image_fields``) into ``msg`` in one memcpy; returns ``msg``."""
+    """Copy image ``fields`` (from ``*_image_fields``) into ``msg`` in one memcpy; returns
+    ``msg``."""
     msg.height = int(fields["height"])
     msg.width = int(fields["width"])
     msg.encoding = fields["encoding"]
@@ -316,8 +398,16 @@ def fill_image(msg: Any, fields: dict[str, Any]) -> Any:
 # --- PointCloud2 ----------------------------------------------------------------------------
 
 #: numpy dtype -> sensor_msgs/msg/PointField datatype constant
-POINTFIELD_TYPES = {np.dtype("int8"): 1, np.dtype("uint8"): 2, np.dtype("int16"): 3, np.dtype("uint16"): 4,
-                    np.dtype("int32"): 5, np.dtype("uint32"): 6, np.dtype("float32"): 7, np.dtype("float64"): 8}
+POINTFIELD_TYPES = {
+    np.dtype("int8"): 1,
+    np.dtype("uint8"): 2,
+    np.dtype("int16"): 3,
+    np.dtype("uint16"): 4,
+    np.dtype("int32"): 5,
+    np.dtype("uint32"): 6,
+    np.dtype("float32"): 7,
+    np.dtype("float64"): 8,
+}
 
 
 def pointcloud_fields(points: np.ndarray) -> dict[str, Any]:
@@ -330,18 +420,28 @@ def pointcloud_fields(points: np.ndarray) -> dict[str, Any]:
     if pts.dtype.names is None or pts.ndim != 1:
         raise CodecError("a point cloud needs a 1-D structured array")
     fields = []
+    field_types = pts.dtype.fields
+    assert field_types is not None  # a structured dtype (names checked above)
     for name in pts.dtype.names:
-        dt, offset = pts.dtype.fields[name][:2]
+        dt, offset = field_types[name][:2]
         base = np.dtype(dt.base).newbyteorder("=")
         if base not in POINTFIELD_TYPES:
             raise CodecError(f"point field {name!r} has dtype {dt}, which PointField cannot carry")
         fields.append((name, int(offset), POINTFIELD_TYPES[base], int(np.prod(dt.shape) or 1)))
-    return {"height": 1, "width": int(pts.shape[0]), "fields": fields, "is_bigendian": False,
-            "point_step": int(pts.dtype.itemsize), "row_step": int(pts.dtype.itemsize * pts.shape[0]),
-            "data": pts.view(np.uint8).reshape(-1), "is_dense": True}
+    return {
+        "height": 1,
+        "width": int(pts.shape[0]),
+        "fields": fields,
+        "is_bigendian": False,
+        "point_step": int(pts.dtype.itemsize),
+        "row_step": int(pts.dtype.itemsize * pts.shape[0]),
+        "data": pts.view(np.uint8).reshape(-1),
+        "is_dense": True,
+    }
 
 
 # --- estimates (sensor_msgs/Range, geometry_msgs/TwistStamped, geometry_msgs/PointStamped) ----
+
 
 def fill_estimate(task: str, msg: Any, value: float, *, max_range_m: float = float("inf")) -> Any:
     """Write one task estimate into its message (types of ``interfaces.ESTIMATE_TOPICS``).

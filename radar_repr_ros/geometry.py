@@ -1,4 +1,5 @@
-"""Rotations and the mount schema shared by the simulator, the bag layer, ground truth and the nodes.
+"""Rotations and the mount schema shared by the simulator, the bag layer, ground truth and the
+nodes.
 
 Pure numpy, no ROS.  Conventions: quaternions are ``xyzw`` (ROS order), unit norm; rotation
 matrices ``(..., 3, 3)`` map child-frame vectors into the parent frame; Euler angles are
@@ -10,16 +11,24 @@ Mount schema (``/scene`` ``radar_mount``, and ``/tf_static``)::
      "translation": [x, y, z] (m, radar_link origin in base_link),
      "rotation_xyzw": [x, y, z, w] (radar_link orientation in base_link)}
 """
+
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from .interfaces import BASE_FRAME_ID, RADAR_FRAME_ID
 
-__all__ = ["quat_to_matrix", "euler_to_quat", "slerp", "rotation_matrix_to_quat_xyzw",
-           "normalize_radar_mount", "yaw_of_quat"]
+__all__ = [
+    "quat_to_matrix",
+    "euler_to_quat",
+    "slerp",
+    "rotation_matrix_to_quat_xyzw",
+    "normalize_radar_mount",
+    "yaw_of_quat",
+]
 
 
 def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
@@ -41,14 +50,20 @@ def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
 
 
 def euler_to_quat(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Quaternion(s) (..., 4) xyzw of intrinsic Z-Y-X (yaw, then pitch, then roll) Euler angles, rad."""
+    """Quaternion(s) (..., 4) xyzw of intrinsic Z-Y-X (yaw, then pitch, then roll) Euler angles,
+    rad."""
     cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
     cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
     cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
-    return np.stack([sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy,
-                     cr * cp * cy + sr * sp * sy], axis=-1)
+    return np.stack(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ],
+        axis=-1,
+    )
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -80,7 +95,10 @@ def rotation_matrix_to_quat_xyzw(rot: np.ndarray) -> np.ndarray:
     r = np.asarray(rot, dtype=np.float64)
     m00, m11, m22 = r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]
     # Four candidate squared magnitudes; take the largest for numerical stability.
-    cand = np.stack([1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + m00 + m11 + m22], axis=1)
+    cand = np.stack(
+        [1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + m00 + m11 + m22],
+        axis=1,
+    )
     k = np.argmax(cand, axis=1)
     q = np.empty((r.shape[0], 4))
     for idx in range(4):
@@ -91,24 +109,55 @@ def rotation_matrix_to_quat_xyzw(rot: np.ndarray) -> np.ndarray:
         t = np.sqrt(np.maximum(cand[sel, idx], 1e-300))
         half = 0.5 / t
         if idx == 0:
-            q[sel] = np.stack([0.5 * t, (rs[:, 0, 1] + rs[:, 1, 0]) * half, (rs[:, 0, 2] + rs[:, 2, 0]) * half,
-                               (rs[:, 2, 1] - rs[:, 1, 2]) * half], axis=1)
+            q[sel] = np.stack(
+                [
+                    0.5 * t,
+                    (rs[:, 0, 1] + rs[:, 1, 0]) * half,
+                    (rs[:, 0, 2] + rs[:, 2, 0]) * half,
+                    (rs[:, 2, 1] - rs[:, 1, 2]) * half,
+                ],
+                axis=1,
+            )
         elif idx == 1:
-            q[sel] = np.stack([(rs[:, 0, 1] + rs[:, 1, 0]) * half, 0.5 * t, (rs[:, 1, 2] + rs[:, 2, 1]) * half,
-                               (rs[:, 0, 2] - rs[:, 2, 0]) * half], axis=1)
+            q[sel] = np.stack(
+                [
+                    (rs[:, 0, 1] + rs[:, 1, 0]) * half,
+                    0.5 * t,
+                    (rs[:, 1, 2] + rs[:, 2, 1]) * half,
+                    (rs[:, 0, 2] - rs[:, 2, 0]) * half,
+                ],
+                axis=1,
+            )
         elif idx == 2:
-            q[sel] = np.stack([(rs[:, 0, 2] + rs[:, 2, 0]) * half, (rs[:, 1, 2] + rs[:, 2, 1]) * half, 0.5 * t,
-                               (rs[:, 1, 0] - rs[:, 0, 1]) * half], axis=1)
+            q[sel] = np.stack(
+                [
+                    (rs[:, 0, 2] + rs[:, 2, 0]) * half,
+                    (rs[:, 1, 2] + rs[:, 2, 1]) * half,
+                    0.5 * t,
+                    (rs[:, 1, 0] - rs[:, 0, 1]) * half,
+                ],
+                axis=1,
+            )
         else:
-            q[sel] = np.stack([(rs[:, 2, 1] - rs[:, 1, 2]) * half, (rs[:, 0, 2] - rs[:, 2, 0]) * half,
-                               (rs[:, 1, 0] - rs[:, 0, 1]) * half, 0.5 * t], axis=1)
+            q[sel] = np.stack(
+                [
+                    (rs[:, 2, 1] - rs[:, 1, 2]) * half,
+                    (rs[:, 0, 2] - rs[:, 2, 0]) * half,
+                    (rs[:, 1, 0] - rs[:, 0, 1]) * half,
+                    0.5 * t,
+                ],
+                axis=1,
+            )
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q[q[:, 3] < 0] *= -1
     return q
 
 
-def normalize_radar_mount(mount: Mapping[str, Any], default_child: str = RADAR_FRAME_ID) -> dict[str, Any]:
-    """Validate a mount dict ``{parent, child, translation[3], rotation_xyzw[4]}`` and fill defaults.
+def normalize_radar_mount(
+    mount: Mapping[str, Any], default_child: str = RADAR_FRAME_ID
+) -> dict[str, Any]:
+    """Validate a mount dict ``{parent, child, translation[3], rotation_xyzw[4]}`` and fill
+    defaults.
 
     Raises ``ValueError`` with one sentence for a malformed mount.
     """
@@ -116,8 +165,10 @@ def normalize_radar_mount(mount: Mapping[str, Any], default_child: str = RADAR_F
         raise ValueError(f"radar_mount must be a mapping, got {type(mount).__name__}")
     missing = [k for k in ("translation", "rotation_xyzw") if k not in mount]
     if missing:
-        raise ValueError(f"radar_mount lacks {' and '.join(missing)} (keys: parent, child, translation,"
-                       " rotation_xyzw)")
+        raise ValueError(
+            f"radar_mount lacks {' and '.join(missing)} (keys: parent, child, translation,"
+            " rotation_xyzw)"
+        )
     try:
         translation = [float(x) for x in mount["translation"]]
         rotation = [float(x) for x in mount["rotation_xyzw"]]
@@ -131,7 +182,12 @@ def normalize_radar_mount(mount: Mapping[str, Any], default_child: str = RADAR_F
     child = str(mount.get("child", default_child))
     if not parent or not child:
         raise ValueError("radar_mount parent and child frames must be non-empty")
-    return {"parent": parent, "child": child, "translation": translation, "rotation_xyzw": rotation}
+    return {
+        "parent": parent,
+        "child": child,
+        "translation": translation,
+        "rotation_xyzw": rotation,
+    }
 
 
 def yaw_of_quat(q_xyzw: np.ndarray) -> np.ndarray:

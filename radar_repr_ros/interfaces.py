@@ -19,14 +19,15 @@ QoS is described by :class:`QosSpec` (plain strings and ints); the nodes turn a 
 Latched topics (``/radar/config``, ``/scene``, ``/tf_static``) are reliable + transient-local,
 depth 1, in both families, so a subscriber that starts late still gets them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 # --- frame ids (REP 103 / REP 105) ------------------------------------------------------------
-RADAR_FRAME_ID = "radar_link"   #: x forward (boresight), y left, z up
-BASE_FRAME_ID = "base_link"     #: drone body; parent of radar_link on /tf_static
-MOCAP_FRAME_ID = "mocap"        #: world frame of /mocap/pose and the scene
+RADAR_FRAME_ID = "radar_link"  #: x forward (boresight), y left, z up
+BASE_FRAME_ID = "base_link"  #: drone body; parent of radar_link on /tf_static
+MOCAP_FRAME_ID = "mocap"  #: world frame of /mocap/pose and the scene
 
 # --- message types (ROS 2 names, "pkg/msg/Type") -------------------------------------------------
 TYPE_IMAGE = "sensor_msgs/msg/Image"
@@ -41,26 +42,34 @@ TYPE_CLOCK = "rosgraph_msgs/msg/Clock"
 TYPE_DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
 
 # --- topics -------------------------------------------------------------------------------------
-TOPIC_ADC = "/radar/adc"                    #: Image 16SC2, (C*V) x S, one radar frame
-TOPIC_CONFIG = "/radar/config"              #: String, RadarConfig JSON (latched)
-TOPIC_SCENE = "/scene"                      #: String, scene JSON (latched)
-TOPIC_POSE = "/mocap/pose"                  #: PoseStamped of base_link in mocap, ~100 Hz
-TOPIC_TF_STATIC = "/tf_static"              #: TFMessage, radar_link in base_link (latched)
-TOPIC_CLOCK = "/clock"                      #: Clock, sim time from the replay
-TOPIC_DIAGNOSTICS = "/diagnostics"          #: DiagnosticArray, per-node counters
-TOPIC_RD = "/radar/range_doppler"           #: Image 32FC1, range bins x Doppler bins
-TOPIC_RA = "/radar/range_azimuth"           #: Image 32FC1, range bins x angle bins
-TOPIC_DETECTIONS = "/radar/detections"      #: PointCloud2 (CFAR detections, radar_link)
-TOPIC_LATENT = "/radar/latent"              #: Image 32FC1, 2 x 32: row 0 mean, row 1 std
-TOPIC_REPLAY_EVENTS = "/replay/events"      #: String JSON: bag_start / bag_end / done events of the replay
-TOPIC_EVAL_PROGRESS = "/evaluator/progress"  #: String JSON: {"ready", "bag", "complete"} (replay flow control)
+TOPIC_ADC = "/radar/adc"  #: Image 16SC2, (C*V) x S, one radar frame
+TOPIC_CONFIG = "/radar/config"  #: String, RadarConfig JSON (latched)
+TOPIC_SCENE = "/scene"  #: String, scene JSON (latched)
+TOPIC_POSE = "/mocap/pose"  #: PoseStamped of base_link in mocap, ~100 Hz
+TOPIC_TF_STATIC = "/tf_static"  #: TFMessage, radar_link in base_link (latched)
+TOPIC_CLOCK = "/clock"  #: Clock, sim time from the replay
+TOPIC_DIAGNOSTICS = "/diagnostics"  #: DiagnosticArray, per-node counters
+TOPIC_RD = "/radar/range_doppler"  #: Image 32FC1, range bins x Doppler bins
+TOPIC_RA = "/radar/range_azimuth"  #: Image 32FC1, range bins x angle bins
+TOPIC_DETECTIONS = "/radar/detections"  #: PointCloud2 (CFAR detections, radar_link)
+TOPIC_LATENT = "/radar/latent"  #: Image 32FC1, 2 x 32: row 0 mean, row 1 std
+TOPIC_REPLAY_EVENTS = (
+    "/replay/events"  #: String JSON: bag_start / bag_end / done events of the replay
+)
+TOPIC_EVAL_PROGRESS = (
+    "/evaluator/progress"  #: String JSON: {"ready", "bag", "complete"} (replay flow control)
+)
 
-#: estimate name -> (topic suffix, message type); learned under /radar/, classical under /radar/baseline/
+#: estimate name -> (topic suffix, message type); learned under /radar/, classical under
+#: /radar/baseline/
 ESTIMATE_TOPICS: dict[str, tuple[str, str]] = {
-    "distance": ("wall_distance", TYPE_RANGE),           # Range.range, m
-    "velocity": ("velocity", TYPE_TWIST),                # twist.linear.x, m/s (forward, radar_link)
+    "distance": ("wall_distance", TYPE_RANGE),  # Range.range, m
+    "velocity": ("velocity", TYPE_TWIST),  # twist.linear.x, m/s (forward, radar_link)
     "target_distance": ("target_distance", TYPE_RANGE),  # Range.range, m
-    "target_angle": ("target_bearing", TYPE_POINT),      # unit vector (cos a, sin a, 0); a = atan2(y, x), rad
+    "target_angle": (
+        "target_bearing",
+        TYPE_POINT,
+    ),  # unit vector (cos a, sin a, 0); a = atan2(y, x), rad
 }
 LEARNED_PREFIX = "/radar"
 BASELINE_PREFIX = "/radar/baseline"
@@ -79,6 +88,7 @@ def estimate_topic(task: str, prefix: str = LEARNED_PREFIX) -> str:
 class QosSpec:
     """A QoS profile as plain data: ``reliability`` 'reliable'|'best_effort', ``durability``
     'volatile'|'transient_local', ``depth`` (keep-last history)."""
+
     reliability: str = "reliable"
     durability: str = "volatile"
     depth: int = 10
@@ -88,13 +98,13 @@ class QosSpec:
         return self.durability == "transient_local"
 
 
-EVAL_DEPTH = 100          #: 20 s of 5 Hz frames: a stage may lag that far behind without a loss
-EVAL_ADC_DEPTH = 30       #: 30 MiB of ADC history in the replay; above its max_lag_frames (20)
+EVAL_DEPTH = 100  #: 20 s of 5 Hz frames: a stage may lag that far behind without a loss
+EVAL_ADC_DEPTH = 30  #: 30 MiB of ADC history in the replay; above its max_lag_frames (20)
 LATCHED = QosSpec("reliable", "transient_local", 1)
 #: the readers of latched topics keep 10: with a depth of 1, a burst of other messages (forged,
 #: or a second publisher) could replace the replay's config in the queue before it is read
 LATCHED_READER = QosSpec("reliable", "transient_local", 10)
-SENSOR_DATA = QosSpec("best_effort", "volatile", 5)   # = rclpy.qos.qos_profile_sensor_data
+SENSOR_DATA = QosSpec("best_effort", "volatile", 5)  # = rclpy.qos.qos_profile_sensor_data
 RELIABLE_EVAL = QosSpec("reliable", "transient_local", EVAL_DEPTH)
 EVENTS = QosSpec("reliable", "transient_local", 100)
 POSE_LIVE = QosSpec("reliable", "volatile", 100)
@@ -132,18 +142,31 @@ def stream_qos(topic: str, evaluation: bool) -> QosSpec:
     if topic == TOPIC_POSE:
         return POSE_LIVE
     if topic == TOPIC_ADC:
-        # 1 MiB frames travel in ~16 fragments: best effort loses about half of them at 5 Hz between
-        # processes here (radar-repr bench graph), so reliable, with a short queue (no stale frames)
+        # 1 MiB frames travel in ~16 fragments: best effort loses about half of them at 5 Hz
+        # between processes here (radar-repr bench graph), so reliable, with a short queue (no
+        # stale frames)
         return QosSpec("reliable", "volatile", 2)
     return SENSOR_DATA
 
 
 #: every topic of the contract -> message type (for the README table and the launch test)
 TOPIC_TYPES: dict[str, str] = {
-    TOPIC_ADC: TYPE_IMAGE, TOPIC_CONFIG: TYPE_STRING, TOPIC_SCENE: TYPE_STRING, TOPIC_POSE: TYPE_POSE,
-    TOPIC_TF_STATIC: TYPE_TF, TOPIC_CLOCK: TYPE_CLOCK, TOPIC_DIAGNOSTICS: TYPE_DIAGNOSTICS,
-    TOPIC_RD: TYPE_IMAGE, TOPIC_RA: TYPE_IMAGE, TOPIC_DETECTIONS: TYPE_POINTCLOUD2,
-    TOPIC_LATENT: TYPE_IMAGE, TOPIC_REPLAY_EVENTS: TYPE_STRING, TOPIC_EVAL_PROGRESS: TYPE_STRING,
-    **{estimate_topic(t, p): spec[1] for t, spec in ESTIMATE_TOPICS.items()
-       for p in (LEARNED_PREFIX, BASELINE_PREFIX)},
+    TOPIC_ADC: TYPE_IMAGE,
+    TOPIC_CONFIG: TYPE_STRING,
+    TOPIC_SCENE: TYPE_STRING,
+    TOPIC_POSE: TYPE_POSE,
+    TOPIC_TF_STATIC: TYPE_TF,
+    TOPIC_CLOCK: TYPE_CLOCK,
+    TOPIC_DIAGNOSTICS: TYPE_DIAGNOSTICS,
+    TOPIC_RD: TYPE_IMAGE,
+    TOPIC_RA: TYPE_IMAGE,
+    TOPIC_DETECTIONS: TYPE_POINTCLOUD2,
+    TOPIC_LATENT: TYPE_IMAGE,
+    TOPIC_REPLAY_EVENTS: TYPE_STRING,
+    TOPIC_EVAL_PROGRESS: TYPE_STRING,
+    **{
+        estimate_topic(t, p): spec[1]
+        for t, spec in ESTIMATE_TOPICS.items()
+        for p in (LEARNED_PREFIX, BASELINE_PREFIX)
+    },
 }

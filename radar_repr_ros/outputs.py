@@ -1,4 +1,5 @@
-"""Output files the commands write: refuse an existing one without ``--overwrite``, replace atomically.
+"""Output files the commands write: refuse an existing one without ``--overwrite``, replace
+atomically.
 
 * :func:`check_output_file` runs before any work: a wrong suffix, a directory in the way, or an
   existing file without ``overwrite`` raises ValueError (the CLI prints one line, exit 2).
@@ -10,15 +11,18 @@
 
 Pure Python, no torch, no rclpy.
 """
+
 from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 
-def check_output_file(path: str | os.PathLike, suffix: str, *, overwrite: bool, option: str = "--out") -> Path:
+def check_output_file(
+    path: str | os.PathLike, suffix: str, *, overwrite: bool, option: str = "--out"
+) -> Path:
     """``path`` as a Path when it may be written: it ends in ``suffix`` (e.g. ".onnx"), is not a
     directory, and does not exist unless ``overwrite``; otherwise ValueError naming ``option``."""
     out = Path(path)

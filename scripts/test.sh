@@ -1,8 +1,24 @@
 #!/usr/bin/env bash
-# (B) The whole test suite: sets up .venv if needed, then runs pytest on 2 cores' worth of
-# tiny models and tiny bags.
+# (B) The whole test suite: sets up .venv if needed, runs the linters (scripts/lint.sh: a failure
+# stops here), then pytest with --strict-markers on 2 cores' worth of tiny models and tiny bags.
+#
+#   bash scripts/test.sh              everything (what CI runs, through .ci/run)
+#   bash scripts/test.sh --fast       all but the tests marked slow, ros or compile (under a
+#                                     minute on 2 cores; the markers: test/conftest.py)
+#   bash scripts/test.sh ARGS...      ARGS go to pytest as they are (-k NAME, -x, a test file...)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 source "$root/scripts/bootstrap.sh"
 cd "$root"
-exec python -m pytest -q test "$@"
+
+pytest_args=()
+for arg in "$@"; do
+  if [[ "$arg" == --fast ]]; then
+    pytest_args+=(-m "not slow and not ros and not compile")
+  else
+    pytest_args+=("$arg")
+  fi
+done
+
+bash "$root/scripts/lint.sh"
+exec python -m pytest -q --strict-markers test "${pytest_args[@]}"

@@ -1,4 +1,5 @@
 """Bag layer: codec, RadarBagWriter, RadarBagReader, checked with an independent MCAP reader."""
+
 from __future__ import annotations
 
 import json
@@ -7,62 +8,22 @@ import os
 import numpy as np
 import pytest
 import yaml
+from helpers.bags import (
+    CFG,
+    FRAME_STAMPS,
+    MOUNT,
+    SCENE,
+    expected_int16,
+    make_bad_bags,
+    make_cubes,
+    write_bag,
+)
 
 from radar_repr_ros.bag import codec
 from radar_repr_ros.bag.errors import BagError
 from radar_repr_ros.bag.reader import RadarBagReader, bag_summary
-from radar_repr_ros.bag.writer import RadarBagWriter, typestore
+from radar_repr_ros.bag.writer import RadarBagWriter
 from radar_repr_ros.config.radar_config import RadarConfig
-
-CFG = RadarConfig(num_chirps=8, num_samples=32)
-SCENE = {"name": "corridor", "seed": 7, "planes": [{"normal": [1, 0, 0], "offset": 3.0}],
-         "points": [[0.0, 0.0, 0.0], [1.0, 2.0, 0.5]], "nested": {"a": [1, 2, 3], "b": None}}
-MOUNT = {"parent": "base_link", "child": "radar_link", "translation": [0.1, -0.02, 0.05],
-         "rotation_xyzw": [0.0, 0.0, 0.38268343, 0.92387953]}
-FRAME_STAMPS = [1_000_000_000 + k * 200_000_000 for k in range(4)]
-
-
-def make_cubes(n=4, seed=0):
-    rng = np.random.default_rng(seed)
-    shape = CFG.cube_shape
-    cubes = []
-    for _ in range(n):
-        cube = (rng.normal(size=shape) + 1j * rng.normal(size=shape)) * 15000.0
-        cube[0, 0, 0] = 40000.0 - 50000.0j     # clips both ways
-        cube[0, 0, 1] = 32767.5 + 0.5j         # rint -> 32768 clips; 0.5 -> 0 (ties to even)
-        cube[0, 0, 2] = -32768.4 - 32768.6j    # -32768 stays, -32769 clips
-        cubes.append(cube.astype(np.complex128))
-    return cubes
-
-
-def expected_int16(cube):
-    iq = np.stack([cube.real, cube.imag], axis=-1)
-    return np.clip(np.rint(iq), -32768, 32767).astype(np.int16)
-
-
-def make_poses(n_frames=4):
-    """Poses at 20 Hz, from 0.9 s to the last frame + 0.1 s."""
-    stamps = np.arange(900_000_000, FRAME_STAMPS[n_frames - 1] + 100_000_001, 50_000_000, dtype=np.int64)
-    t = (stamps - stamps[0]) / 1e9
-    pos = np.stack([np.cos(t), np.sin(t), 0.1 * t + 1.0], axis=1)
-    yaw = 0.3 * t
-    quat = np.stack([np.zeros_like(t), np.zeros_like(t), np.sin(yaw / 2), np.cos(yaw / 2)], axis=1)
-    return stamps, pos, quat
-
-
-def write_bag(path, cubes=None, poses=None, **kw):
-    cubes = make_cubes() if cubes is None else cubes
-    stamps, pos, quat = make_poses(len(cubes)) if poses is None else poses
-    written = 0
-    with RadarBagWriter(path, CFG, kw.pop("scene", SCENE), radar_mount=kw.pop("radar_mount", MOUNT), **kw) as w:
-        for stamp, cube in zip(FRAME_STAMPS, cubes):
-            upto = int(np.searchsorted(stamps, stamp, side="right"))
-            w.write_poses(stamps[written:upto], pos[written:upto], quat[written:upto])
-            written = upto
-            w.write_frame(stamp, cube)
-        w.write_poses(stamps[written:], pos[written:], quat[written:])
-        clipped = w.clipped_values
-    return cubes, (stamps, pos, quat), clipped
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +34,7 @@ def bag(tmp_path_factory):
 
 
 # --- codec ----------------------------------------------------------------------------------
+
 
 def test_quantization_rounds_clips_and_counts():
     cube = make_cubes(1)[0]
@@ -87,7 +49,9 @@ def test_quantization_rounds_clips_and_counts():
     assert tuple(iq[0, 0, 2]) == (-32768, -32768)
     back = codec.int16_iq_to_complex(iq)
     assert back.dtype == np.complex64 and back.shape == CFG.cube_shape
-    np.testing.assert_array_equal(back.real, iq[..., 0]) and np.testing.assert_array_equal(back.imag, iq[..., 1])
+    np.testing.assert_array_equal(back.real, iq[..., 0]) and np.testing.assert_array_equal(
+        back.imag, iq[..., 1]
+    )
     with pytest.raises(ValueError, match="NaN"):
         codec.complex_to_int16_iq(np.full(CFG.cube_shape, np.nan + 0j))
 
@@ -96,14 +60,22 @@ def test_adc_image_fields_layout_and_zero_copy():
     c, v, s = CFG.cube_shape
     iq = np.arange(c * v * s * 2, dtype=np.int16).reshape(c, v, s, 2)
     f = codec.adc_image_fields(iq)
-    assert (f["height"], f["width"], f["encoding"], f["is_bigendian"], f["step"]) == (c * v, s, "16SC2", 0, s * 4)
+    assert (f["height"], f["width"], f["encoding"], f["is_bigendian"], f["step"]) == (
+        c * v,
+        s,
+        "16SC2",
+        0,
+        s * 4,
+    )
     assert f["data"].dtype == np.uint8 and f["data"].size == c * v * s * 4
     assert np.shares_memory(f["data"], iq)
     # row r = chirp * V + virtual antenna, interleaved I, Q little-endian
     row = 3 * v + 5
-    first = np.frombuffer(f["data"][row * s * 4: row * s * 4 + 4].tobytes(), "<i2")
+    first = np.frombuffer(f["data"][row * s * 4 : row * s * 4 + 4].tobytes(), "<i2")
     assert tuple(first) == tuple(iq[3, 5, 0])
-    back = codec.adc_from_image_fields(f["height"], f["width"], f["encoding"], f["step"], f["data"], CFG)
+    back = codec.adc_from_image_fields(
+        f["height"], f["width"], f["encoding"], f["step"], f["data"], CFG
+    )
     np.testing.assert_array_equal(back, iq)
     assert np.shares_memory(back, iq)
     as_bytes = codec.adc_from_image_fields(c * v, s, "16SC2", s * 4, f["data"].tobytes(), CFG)
@@ -111,34 +83,54 @@ def test_adc_image_fields_layout_and_zero_copy():
     # padded rows are honoured
     padded = np.zeros((c * v, s * 4 + 8), np.uint8)
     padded[:, : s * 4] = f["data"].reshape(c * v, s * 4)
-    np.testing.assert_array_equal(codec.adc_from_image_fields(c * v, s, "16SC2", s * 4 + 8, padded, CFG), iq)
+    np.testing.assert_array_equal(
+        codec.adc_from_image_fields(c * v, s, "16SC2", s * 4 + 8, padded, CFG), iq
+    )
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(encoding="mono16"), "encoding 'mono16'"),
-    (dict(height=10), "radar config needs 64 x 32"),
-    (dict(step=64), "step 64 is smaller"),
-    (dict(data_len=100), "data has 100 bytes"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(encoding="mono16"), "encoding 'mono16'"),
+        (dict(height=10), "radar config needs 64 x 32"),
+        (dict(step=64), "step 64 is smaller"),
+        (dict(data_len=100), "data has 100 bytes"),
+    ],
+)
 def test_adc_from_image_fields_rejects_mismatch(kw, match):
     c, v, s = CFG.cube_shape
     fields = dict(height=c * v, width=s, encoding="16SC2", step=s * 4)
     data_len = kw.pop("data_len", c * v * s * 4)
     fields.update(kw)
     with pytest.raises(BagError, match=match):
-        codec.adc_from_image_fields(fields["height"], fields["width"], fields["encoding"], fields["step"],
-                                    np.zeros(data_len, np.uint8), CFG)
+        codec.adc_from_image_fields(
+            fields["height"],
+            fields["width"],
+            fields["encoding"],
+            fields["step"],
+            np.zeros(data_len, np.uint8),
+            CFG,
+        )
     with pytest.raises(BagError, match="big-endian"):
-        codec.adc_from_image_fields(c * v, s, "16SC2", s * 4, np.zeros(c * v * s * 4, np.uint8), CFG,
-                                    is_bigendian=1)
+        codec.adc_from_image_fields(
+            c * v, s, "16SC2", s * 4, np.zeros(c * v * s * 4, np.uint8), CFG, is_bigendian=1
+        )
 
 
 def test_map_helpers_round_trip():
     arr = np.random.default_rng(1).normal(size=(32, 16)).astype(np.float32)
     f = codec.map_image_fields(arr)
-    assert (f["height"], f["width"], f["encoding"], f["step"], f["is_bigendian"]) == (32, 16, "32FC1", 64, 0)
+    assert (f["height"], f["width"], f["encoding"], f["step"], f["is_bigendian"]) == (
+        32,
+        16,
+        "32FC1",
+        64,
+        0,
+    )
     assert np.shares_memory(f["data"], arr)
-    back = codec.map_from_image_fields(32, 16, "32FC1", 64, f["data"].tobytes(), expected_shape=(32, 16))
+    back = codec.map_from_image_fields(
+        32, 16, "32FC1", 64, f["data"].tobytes(), expected_shape=(32, 16)
+    )
     np.testing.assert_array_equal(back, arr)
     assert back.dtype == np.float32
     f64 = codec.map_image_fields(arr.astype(np.float64))  # converted to float32
@@ -158,17 +150,21 @@ def test_stamp_split():
 
 # --- independent decode of every topic ------------------------------------------------------
 
+
 def decode_independently(path):
     """Read the .mcap with the mcap library + mcap_ros2 decoder (not rosbags)."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+
     mcaps = [p for p in os.listdir(path) if p.endswith(".mcap")]
     assert len(mcaps) == 1
     with open(path / mcaps[0], "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        msgs = [(ch.topic, schema.name, m.log_time, dec, ch.metadata)
-                for schema, ch, m, dec in reader.iter_decoded_messages(log_time_order=True)]
+        msgs = [
+            (ch.topic, schema.name, m.log_time, dec, ch.metadata)
+            for schema, ch, m, dec in reader.iter_decoded_messages(log_time_order=True)
+        ]
     return summary, msgs
 
 
@@ -195,22 +191,28 @@ def test_every_topic_decodes_independently(bag):
     adc = by_topic["/radar/adc"]
     assert len(adc) == len(cubes)
     c, v, s = CFG.cube_shape
-    for (schema, log_time, img, _), cube, stamp in zip(adc, cubes, FRAME_STAMPS):
+    for (schema, log_time, img, _), cube, stamp in zip(adc, cubes, FRAME_STAMPS, strict=True):
         assert schema == "sensor_msgs/msg/Image"
-        assert (img.encoding, img.height, img.width, img.step, img.is_bigendian) == ("16SC2", c * v, s, s * 4, 0)
+        assert (img.encoding, img.height, img.width, img.step, img.is_bigendian) == (
+            "16SC2",
+            c * v,
+            s,
+            s * 4,
+            0,
+        )
         assert bytes(img.data) == expected_int16(cube).astype("<i2").tobytes()
         assert img.header.stamp.sec * 10**9 + img.header.stamp.nanosec == stamp == log_time
         assert img.header.frame_id == "radar_link"
 
     # latched topics: once, at the first stamp written (the first pose, 0.9 s)
     first = int(p_stamps[0])
-    (schema, t_cfg, cfg_msg, _), = by_topic["/radar/config"]
+    ((schema, t_cfg, cfg_msg, _),) = by_topic["/radar/config"]
     assert schema == "std_msgs/msg/String" and t_cfg == first
     assert json.loads(cfg_msg.data) == json.loads(CFG.to_json())
     assert RadarConfig.from_json(cfg_msg.data) == CFG
-    (_, t_scene, scene_msg, _), = by_topic["/scene"]
+    ((_, t_scene, scene_msg, _),) = by_topic["/scene"]
     assert t_scene == first and json.loads(scene_msg.data) == SCENE
-    (schema, t_tf, tf_msg, _), = by_topic["/tf_static"]
+    ((schema, t_tf, tf_msg, _),) = by_topic["/tf_static"]
     assert schema == "tf2_msgs/msg/TFMessage" and t_tf == first
     (tfs,) = tf_msg.transforms
     assert tfs.header.frame_id == "base_link" and tfs.child_frame_id == "radar_link"
@@ -222,7 +224,9 @@ def test_every_topic_decodes_independently(bag):
     # /mocap/pose
     poses = by_topic["/mocap/pose"]
     assert len(poses) == len(p_stamps)
-    for (schema, log_time, msg, _), stamp, p, q in zip(poses, p_stamps, p_pos, p_quat):
+    for (schema, log_time, msg, _), stamp, p, q in zip(
+        poses, p_stamps, p_pos, p_quat, strict=True
+    ):
         assert schema == "geometry_msgs/msg/PoseStamped"
         assert msg.header.frame_id == "mocap"
         assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp == log_time
@@ -243,20 +247,38 @@ def test_metadata_yaml(bag):
     assert meta["storage_identifier"] == "mcap"
     assert meta["relative_file_paths"] == ["good_bag.mcap"]
     assert meta["compression_mode"] == "" and meta["compression_format"] == ""  # chunks carry zstd
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts == {"/radar/adc": 4, "/radar/config": 1, "/scene": 1, "/tf_static": 1,
-                      "/mocap/pose": len(p_stamps)}
+    counts = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]
+    }
+    assert counts == {
+        "/radar/adc": 4,
+        "/radar/config": 1,
+        "/scene": 1,
+        "/tf_static": 1,
+        "/mocap/pose": len(p_stamps),
+    }
     assert meta["message_count"] == sum(counts.values())
     assert meta["starting_time"]["nanoseconds_since_epoch"] == int(p_stamps[0])
     assert meta["duration"]["nanoseconds"] == int(p_stamps[-1] - p_stamps[0])
-    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
-           for t in meta["topics_with_message_count"]}
+    qos = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+        for t in meta["topics_with_message_count"]
+    }
     for topic in ("/radar/config", "/scene", "/tf_static"):
         assert qos[topic][0]["durability"] == "transient_local" and qos[topic][0]["depth"] == 1
     for topic in ("/radar/adc", "/mocap/pose"):
-        assert qos[topic][0]["durability"] == "volatile" and qos[topic][0]["reliability"] == "reliable"
-    types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in meta["topics_with_message_count"]}
-    assert types["/radar/adc"] == "sensor_msgs/msg/Image" and types["/tf_static"] == "tf2_msgs/msg/TFMessage"
+        assert (
+            qos[topic][0]["durability"] == "volatile"
+            and qos[topic][0]["reliability"] == "reliable"
+        )
+    types = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
+        for t in meta["topics_with_message_count"]
+    }
+    assert (
+        types["/radar/adc"] == "sensor_msgs/msg/Image"
+        and types["/tf_static"] == "tf2_msgs/msg/TFMessage"
+    )
     for t in meta["topics_with_message_count"]:
         assert t["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
     assert meta["custom_data"]["radar_repr_ros.clipped_values"] == str(clipped)
@@ -276,25 +298,36 @@ def test_reader_round_trip(bag):
         assert r.chunk_compression() == ["zstd"]
         frames = list(r.iter_frames())
         assert [s for s, _ in frames] == FRAME_STAMPS
-        for (_, cube), original in zip(frames, cubes):
+        for (_, cube), original in zip(frames, cubes, strict=True):
             assert cube.dtype == np.complex64 and cube.shape == CFG.cube_shape
             q = expected_int16(original)
             np.testing.assert_array_equal(cube.real, q[..., 0])
             np.testing.assert_array_equal(cube.imag, q[..., 1])
         raw = list(r.iter_frames(complex_=False))
-        for (_, iq), original in zip(raw, cubes):
+        for (_, iq), original in zip(raw, cubes, strict=True):
             assert iq.dtype == np.int16
             np.testing.assert_array_equal(iq, expected_int16(original))
         stamps, pos, quat = r.read_poses()
-        assert stamps.dtype == np.int64 and pos.shape == (len(p_stamps), 3) and quat.shape == (len(p_stamps), 4)
+        assert (
+            stamps.dtype == np.int64
+            and pos.shape == (len(p_stamps), 3)
+            and quat.shape == (len(p_stamps), 4)
+        )
         np.testing.assert_array_equal(stamps, p_stamps)
         np.testing.assert_array_equal(pos, p_pos)
         np.testing.assert_array_equal(quat, p_quat)
         topics = [t for t, _, _, _ in r.iter_raw()]
-        assert topics[:3] == ["/radar/config", "/scene", "/tf_static"] and len(topics) == r.message_count
+        assert (
+            topics[:3] == ["/radar/config", "/scene", "/tf_static"]
+            and len(topics) == r.message_count
+        )
     s = bag_summary(path)
     assert s["frame_count"] == 4 and s["frame_rate_hz"] == pytest.approx(5.0)
-    assert s["scene"]["name"] == "corridor" and s["scene"]["num_planes"] == 1 and s["scene"]["num_points"] == 2
+    assert (
+        s["scene"]["name"] == "corridor"
+        and s["scene"]["num_planes"] == 1
+        and s["scene"]["num_points"] == 2
+    )
     assert s["chunk_compression"] == ["zstd"]
 
 
@@ -305,11 +338,13 @@ def test_int16_input_and_single_pose(tmp_path):
         assert w.write_frame(10, iq) == 0
     with RadarBagReader(tmp_path / "b") as r:
         assert r.scene is None and r.radar_mount is None
-        (stamp, back), = list(r.iter_frames(complex_=False))
+        ((stamp, back),) = list(r.iter_frames(complex_=False))
         assert stamp == 10
         np.testing.assert_array_equal(back, iq)
         s, p, q = r.read_poses()
-        assert s.tolist() == [5] and p.tolist() == [[1.0, 2.0, 3.0]] and q.tolist() == [[0, 0, 0, 1]]
+        assert (
+            s.tolist() == [5] and p.tolist() == [[1.0, 2.0, 3.0]] and q.tolist() == [[0, 0, 0, 1]]
+        )
 
 
 def test_writer_rejects_bad_frames(tmp_path):
@@ -325,12 +360,15 @@ def test_writer_rejects_bad_frames(tmp_path):
 def test_full_size_frame_is_one_mib(tmp_path):
     cfg = RadarConfig()
     rng = np.random.default_rng(3)
-    cube = (rng.normal(size=cfg.cube_shape) + 1j * rng.normal(size=cfg.cube_shape)).astype(np.complex64) * 50
+    cube = (rng.normal(size=cfg.cube_shape) + 1j * rng.normal(size=cfg.cube_shape)).astype(
+        np.complex64
+    ) * 50
     f = codec.adc_image_fields(codec.complex_to_int16_iq(cube))
     assert f["data"].size == 2**20 and (f["height"], f["width"]) == (1024, 256)
 
 
 # --- atomicity ------------------------------------------------------------------------------
+
 
 def test_exception_leaves_no_bag(tmp_path):
     target = tmp_path / "out"
@@ -364,46 +402,6 @@ def test_output_exists_and_overwrite(tmp_path, bag):
 
 # --- bad inputs -----------------------------------------------------------------------------
 
-def _rosbags_bag(path, topics):
-    """Write a bag with rosbags directly: topics = [(topic, msgtype, message)]."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    ts = typestore()
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        for i, (topic, msgtype, msg) in enumerate(topics):
-            conn = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conn, i, ts.serialize_cdr(msg, msgtype))
-
-
-def make_bad_bags(root):
-    """Paths of bags that must each raise BagError (name -> path)."""
-    ts = typestore().types
-    string = ts["std_msgs/msg/String"]
-    bags = {}
-    bags["missing"] = root / "does_not_exist"
-    bags["not_a_bag"] = root / "plain_dir"
-    bags["not_a_bag"].mkdir()
-    (bags["not_a_bag"] / "notes.txt").write_text("hello")
-
-    good = root / "to_truncate"
-    write_bag(good)
-    mcap = good / "to_truncate.mcap"
-    data = mcap.read_bytes()
-    mcap.write_bytes(data[: len(data) // 2])
-    bags["truncated"] = good
-
-    wrong = root / "wrong_type"
-    _rosbags_bag(wrong, [("/radar/config", "std_msgs/msg/String", string(data=CFG.to_json())),
-                         ("/radar/adc", "std_msgs/msg/String", string(data="not an image"))])
-    bags["wrong_type"] = wrong
-
-    no_cfg = root / "no_config"
-    iq = expected_int16(make_cubes(1)[0])
-    hdr = ts["std_msgs/msg/Header"](stamp=ts["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="radar_link")
-    img = ts["sensor_msgs/msg/Image"](header=hdr, **codec.adc_image_fields(iq))
-    _rosbags_bag(no_cfg, [("/radar/adc", "sensor_msgs/msg/Image", img)])
-    bags["no_config"] = no_cfg
-    return bags
-
 
 EXPECTED_MESSAGES = {
     "missing": "does not exist",
@@ -433,7 +431,9 @@ def test_corrupt_chunk_raises_bag_error(tmp_path):
     mcap = path / "corrupt.mcap"
     data = bytearray(mcap.read_bytes())
     mid = len(data) // 2
-    data[mid: mid + 64] = bytes(64)  # zero a stretch inside the compressed chunk, length unchanged
+    data[mid : mid + 64] = bytes(
+        64
+    )  # zero a stretch inside the compressed chunk, length unchanged
     mcap.write_bytes(bytes(data))
     with pytest.raises(BagError, match="corrupt"):
         with RadarBagReader(path) as r:
@@ -472,4 +472,6 @@ def test_to_byte_array_for_rclpy():
     arr = codec.to_byte_array(f["data"])
     assert arr.typecode == "B" and arr.tobytes() == iq.astype("<i2").tobytes()
     c, v, s = CFG.cube_shape
-    np.testing.assert_array_equal(codec.adc_from_image_fields(c * v, s, "16SC2", s * 4, arr, CFG), iq)
+    np.testing.assert_array_equal(
+        codec.adc_from_image_fields(c * v, s, "16SC2", s * 4, arr, CFG), iq
+    )

@@ -1,13 +1,21 @@
 """Classical baselines on synthetic maps with planted peaks at known bins."""
+
 import math
 
 import numpy as np
 import pytest
 
 from radar_repr_ros.config.radar_config import RadarConfig
-from radar_repr_ros.tasks.baselines import (classical_baselines, forward_velocity, peak_bins,
-                                            range_gate, target_angle, target_distance, target_peak,
-                                            wall_distance)
+from radar_repr_ros.tasks.baselines import (
+    classical_baselines,
+    forward_velocity,
+    peak_bins,
+    range_gate,
+    target_angle,
+    target_distance,
+    target_peak,
+    wall_distance,
+)
 
 CFG = RadarConfig()
 DR = CFG.range_resolution_m  # 0.0731 m
@@ -165,7 +173,8 @@ def test_bad_input_raises():
 
 
 def test_end_to_end_against_ground_truth_geometry():
-    """Maps planted at the true wall range / Doppler: the baseline error is the bin quantization."""
+    """Maps planted at the true wall range / Doppler: the baseline error is the bin
+    quantization."""
     from radar_repr_ros.tasks.metrics import error_stats
 
     rng = np.random.default_rng(5)

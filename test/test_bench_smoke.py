@@ -1,4 +1,6 @@
-"""The benchmark commands run end to end (tiny sizes; they print figures, nothing is timed here)."""
+"""The benchmark commands run end to end (tiny sizes; they print figures, nothing is timed
+here)."""
+
 import json
 
 import pytest
@@ -17,11 +19,28 @@ def test_bench_sim_prints_frames_per_second(tmp_path, capsys):
 
 
 # OpenRadar's aoa_capon builds np.matrix objects: not ours, ignore only that warning.
-@pytest.mark.filterwarnings("ignore:the matrix subclass is not the recommended way:PendingDeprecationWarning")
+@pytest.mark.filterwarnings(
+    "ignore:the matrix subclass is not the recommended way:PendingDeprecationWarning"
+)
 def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
     out = tmp_path / "dsp.json"
-    assert main(["bench", "dsp", "--frames", "1", "--repeats", "2", "--blocks", "3",
-                 "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "dsp",
+                "--frames",
+                "1",
+                "--repeats",
+                "2",
+                "--blocks",
+                "3",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     for peer in ("xwr", "OpenRadar", "pyapril"):
         assert peer in text
@@ -40,7 +59,8 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
         assert 0 < idle["min"] <= idle["median"] <= idle["max"] and stage["idle_ms"] > 0
         # all three over the same warm bound
         assert stage["x_limit_warm"]["median"] == pytest.approx(
-            stage["warm_ms"] / stage["lower_bound_ms"], rel=0.5)
+            stage["warm_ms"] / stage["lower_bound_ms"], rel=0.5
+        )
         ours = [r for r in stage["rows"] if r["ours"]]
         peers = [r for r in stage["rows"] if not r["ours"]]
         assert len(ours) == 1 and peers
@@ -54,9 +74,13 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
     st = res["stages"]["rd_ra"]  # the verdicts: the warm ratio, and interleaved over best
     assert res["goals"]["rd_ra_limit"] == (st["x_limit_warm"]["median"] <= 3.0)
     assert res["goals_interleaved"]["rd_ra_limit"] == (
-        st["x_limit_interleaved_vs_best"]["median"] <= 3.0)
+        st["x_limit_interleaved_vs_best"]["median"] <= 3.0
+    )
     for stage in res["stages"].values():  # one bound per block, lined up with the blocks
         assert len(stage["lower_bound_ms_blocks"]) == 3 and stage["lower_bound_best_ms"] > 0
         ours = next(r for r in stage["rows"] if r["ours"])
-        per_block = [o / b for o, b in zip(ours["cpu_ms_blocks"], stage["lower_bound_ms_blocks"])]
+        per_block = [
+            o / b
+            for o, b in zip(ours["cpu_ms_blocks"], stage["lower_bound_ms_blocks"], strict=True)
+        ]
         assert stage["x_limit"]["median"] == pytest.approx(sorted(per_block)[1])

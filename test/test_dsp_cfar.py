@@ -1,12 +1,20 @@
 """CFAR: thresholds, planted targets, false-alarm rate on noise-only cubes, detection list."""
+
 import numpy as np
 import pytest
+from helpers.cubes import point_cube
 
 from radar_repr_ros.config.radar_config import RadarConfig
-from radar_repr_ros.dsp import (DETECTION_DTYPE, ca_cfar_2d, ca_cfar_alpha, detect,
-                                detections_to_pointcloud_fields, os_cfar_2d, os_cfar_alpha,
-                                range_doppler_map)
-from test_dsp_range_doppler import point_cube
+from radar_repr_ros.dsp import (
+    DETECTION_DTYPE,
+    ca_cfar_2d,
+    ca_cfar_alpha,
+    detect,
+    detections_to_pointcloud_fields,
+    os_cfar_2d,
+    os_cfar_alpha,
+    range_doppler_map,
+)
 
 CFG = RadarConfig()
 
@@ -14,7 +22,9 @@ CFG = RadarConfig()
 def noise_cubes(n, seed=0):
     rng = np.random.default_rng(seed)
     shape = (n, *CFG.cube_shape)
-    return ((rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) * 9.0).astype(np.complex64)
+    return ((rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) * 9.0).astype(
+        np.complex64
+    )
 
 
 def test_alpha_formulas():
@@ -22,6 +32,7 @@ def test_alpha_formulas():
     np.testing.assert_allclose(ca_cfar_alpha(n, pfa), n * (pfa ** (-1.0 / n) - 1))
     # the Beta form at L = 1 equals the closed form
     from scipy import special
+
     t = 1 / special.betaincinv(n * 1.0, 1.0, pfa) - 1
     np.testing.assert_allclose(n * t, ca_cfar_alpha(n, pfa), rtol=1e-8)
     # OS, L = 1: prod (N-i)/(N-i+alpha) = Pfa
@@ -49,9 +60,13 @@ def test_false_alarm_rate_on_noise_only_cubes(method):
     power = range_doppler_map(cubes, CFG) ** 2
     pfa = 1e-3
     if method == "ca":
-        mask = ca_cfar_2d(power, guard=(2, 2), train=(4, 4), pfa=pfa, num_looks=CFG.num_virtual).mask
+        mask = ca_cfar_2d(
+            power, guard=(2, 2), train=(4, 4), pfa=pfa, num_looks=CFG.num_virtual
+        ).mask
     else:
-        mask = os_cfar_2d(power, guard=(2, 2), train=(3, 3), pfa=pfa, num_looks=CFG.num_virtual).mask
+        mask = os_cfar_2d(
+            power, guard=(2, 2), train=(3, 3), pfa=pfa, num_looks=CFG.num_virtual
+        ).mask
     fa = mask.mean()
     assert pfa / 2 < fa < 2 * pfa, f"{method}: false-alarm rate {fa:.2e} vs design {pfa:.0e}"
 
@@ -95,8 +110,13 @@ def test_pointcloud_fields():
 
 def test_cfar_bad_arguments():
     p = np.ones((256, 128), np.float32)
-    for kwargs in (dict(pfa=0.0), dict(pfa=1.5), dict(guard=(-1, 0)), dict(train=(0, 0)),
-                   dict(num_looks=0)):
+    for kwargs in (
+        dict(pfa=0.0),
+        dict(pfa=1.5),
+        dict(guard=(-1, 0)),
+        dict(train=(0, 0)),
+        dict(num_looks=0),
+    ):
         with pytest.raises(ValueError):
             ca_cfar_2d(p, **kwargs)
     with pytest.raises(ValueError):
@@ -110,23 +130,34 @@ def test_cfar_bad_arguments():
 
 
 @pytest.mark.parametrize("compiled", [True, False])
-@pytest.mark.parametrize("guard,train,cols", [((2, 2), (4, 4), 17), ((0, 1), (3, 0), 17),
-                                              ((1, 0), (0, 2), 17), ((3, 1), (2, 5), 17),
-                                              ((0, 0), (1, 1), 17), ((1, 4), (6, 11), 41)])
+@pytest.mark.parametrize(
+    "guard,train,cols",
+    [
+        ((2, 2), (4, 4), 17),
+        ((0, 1), (3, 0), 17),
+        ((1, 0), (0, 2), 17),
+        ((3, 1), (2, 5), 17),
+        ((0, 0), (1, 1), 17),
+        ((1, 4), (6, 11), 41),
+    ],
+)
 def test_ca_noise_equals_brute_force_ring_mean(guard, train, cols, compiled, monkeypatch):
     """Noise estimate = mean of the training ring, cell by cell (Doppler wraps, range is
     truncated), on a map with 60 dB outliers (a cancellation trap for running sums); the
     compiled kernel and the numpy path (without numba) alike.  (1, 4) / (6, 11): a 31-column
     window (5 binary terms: 2 passes of 4), 11-wide sides (3 terms each) and a 15-row ring
     (4 passes of 4 rows, the last padded)."""
-    from radar_repr_ros.dsp import _fused
+    from radar_repr_ros.dsp import fused
+
     if compiled:
         pytest.importorskip("numba")
     else:
-        monkeypatch.setattr(_fused, "_numba_ok", False)
+        monkeypatch.setattr(fused, "_numba_ok", False)
     rng = np.random.default_rng(3)
     rows = 23
-    p = rng.exponential(size=(2, rows, cols)) * np.where(rng.random((2, rows, cols)) < 0.05, 1e6, 1)
+    p = rng.exponential(size=(2, rows, cols)) * np.where(
+        rng.random((2, rows, cols)) < 0.05, 1e6, 1
+    )
     res = ca_cfar_2d(p.astype(np.float32), guard=guard, train=train, pfa=1e-3, num_looks=2.0)
     p32 = p.astype(np.float32).astype(np.float64)
     (g0, g1), (t0, t1) = guard, train
@@ -134,12 +165,37 @@ def test_ca_noise_equals_brute_force_ring_mean(guard, train, cols, compiled, mon
     for f in range(2):
         for k in range(rows):
             for d in range(cols):
-                cells = [p32[f, r, dd % cols] for r in range(max(0, k - o0), min(rows, k + o0 + 1))
-                         for dd in range(d - o1, d + o1 + 1)
-                         if abs(r - k) > g0 or abs(dd - d) > g1]
+                cells = [
+                    p32[f, r, dd % cols]
+                    for r in range(max(0, k - o0), min(rows, k + o0 + 1))
+                    for dd in range(d - o1, d + o1 + 1)
+                    if abs(r - k) > g0 or abs(dd - d) > g1
+                ]
                 mean = sum(cells) / len(cells)
                 assert abs(res.noise[f, k, d] - mean) <= 1e-6 * mean, (f, k, d)
                 alpha = ca_cfar_alpha(len(cells), 1e-3, 2.0)
                 assert abs(res.threshold[f, k, d] - alpha * mean) <= 1e-6 * alpha * mean
-                assert res.mask[f, k, d] == (p32[f, k, d] > alpha * mean) or \
-                    abs(p32[f, k, d] - alpha * mean) <= 1e-6 * alpha * mean
+                assert (
+                    res.mask[f, k, d] == (p32[f, k, d] > alpha * mean)
+                    or abs(p32[f, k, d] - alpha * mean) <= 1e-6 * alpha * mean
+                )
+
+
+@pytest.mark.parametrize("side", [-1, 1])
+def test_target_at_the_doppler_wrap_is_one_detection(side):
+    """A target between the last and the first Doppler bin (|v| just above v_max aliases
+    there): its main lobe straddles columns C-1 and 0, which are neighbours on the circular
+    Doppler axis, so the 3x3 local-maximum grouping must keep exactly one cell, the larger.
+    (Grouping with the Doppler edge treated as an edge keeps both.)"""
+    dv, c = CFG.velocity_resolution_mps, CFG.num_chirps
+    v_max = c // 2 * dv
+    # 0.4 bin beyond the edge: the peak is 0.4 bin from column 0 (side -1) or column C-1
+    v = -v_max - 0.4 * dv if side < 0 else v_max - 0.6 * dv
+    r = 3.0
+    cube = point_cube(CFG, [(r, v, 0.1, 30.0)], noise=1.0, seed=11)
+    det = detect(cube, CFG, pfa=1e-4)
+    k = round(r / CFG.range_resolution_m)
+    near = det[np.abs(det["range_bin"] - k) <= 1]
+    assert len(near) == 1, near[["range_bin", "doppler_bin"]]
+    assert near["doppler_bin"][0] == (0 if side < 0 else c - 1)
+    assert abs(near["range_bin"][0] - k) <= 1

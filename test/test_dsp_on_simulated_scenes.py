@@ -1,9 +1,11 @@
 """The DSP on the simulator's own scenes (walls, clutter, leakage, propellers, noise, int16):
 Capon against OpenRadar, and CFAR finding planted targets inside a cluttered room."""
+
 import math
 
 import numpy as np
 import pytest
+from helpers.openradar import OPENRADAR_MATRIX
 
 from radar_repr_ros.config import RadarConfig
 from radar_repr_ros.dsp import range_azimuth_map, range_fft
@@ -12,7 +14,6 @@ from radar_repr_ros.sim.scenarios import build_scenario
 from radar_repr_ros.sim.scene import PointScatterer, RadarMount, Scene
 from radar_repr_ros.sim.synth import FrameSimulator
 from radar_repr_ros.sim.trajectory import Trajectory
-from test_dsp_capon import OPENRADAR_MATRIX, openradar  # noqa: F401  (fixture)
 
 CFG = RadarConfig()
 
@@ -66,8 +67,15 @@ def test_cfar_finds_planted_targets_in_a_cluttered_room():
         det = detect(cube, CFG, method=method, pfa=1e-4, doppler_compensation=True)
         for r, az in planted:
             k = round(r / CFG.range_resolution_m)
-            d = CFG.num_chirps // 2 + round(-math.cos(math.radians(az)) / CFG.velocity_resolution_mps)
+            d = CFG.num_chirps // 2 + round(
+                -math.cos(math.radians(az)) / CFG.velocity_resolution_mps
+            )
             hit = det[(abs(det["range_bin"] - k) <= 1) & (abs(det["doppler_bin"] - d) <= 1)]
             assert hit.size >= 1, (method, r, az)
             best = hit[np.argmax(hit["snr_db"])]
-            assert abs(best["angle_rad"] - math.radians(az)) < math.radians(6), (method, r, az, best)
+            assert abs(best["angle_rad"] - math.radians(az)) < math.radians(6), (
+                method,
+                r,
+                az,
+                best,
+            )

@@ -1,12 +1,19 @@
 """Map preprocessing: sigmoid squash, inverse, serialisation, fitting, defaults."""
+
 import json
 
 import numpy as np
 import pytest
 
 from radar_repr_ros.config.radar_config import RadarConfig
-from radar_repr_ros.dsp import (MapScaling, default_scaling, expected_noise_floor_db,
-                                fit_from_maps, range_azimuth_map, range_doppler_map)
+from radar_repr_ros.dsp import (
+    MapScaling,
+    default_scaling,
+    expected_noise_floor_db,
+    fit_from_maps,
+    range_azimuth_map,
+    range_doppler_map,
+)
 
 CFG = RadarConfig()
 
@@ -39,9 +46,15 @@ def test_defaults_match_simulated_noise_floor():
     """The noise floor of noise-only maps (sim noise level) lands near sigmoid(-3)."""
     sigma = 32767 * np.sqrt(10 ** ((CFG.noise_power_dbm - CFG.adc_full_scale_dbm) / 10))
     rng = np.random.default_rng(0)
-    cube = ((rng.standard_normal(CFG.cube_shape) + 1j * rng.standard_normal(CFG.cube_shape))
-            * sigma / np.sqrt(2)).astype(np.complex64)
-    for modality, m in (("rd", range_doppler_map(cube, CFG)), ("ra", range_azimuth_map(cube, CFG))):
+    cube = (
+        (rng.standard_normal(CFG.cube_shape) + 1j * rng.standard_normal(CFG.cube_shape))
+        * sigma
+        / np.sqrt(2)
+    ).astype(np.complex64)
+    for modality, m in (
+        ("rd", range_doppler_map(cube, CFG)),
+        ("ra", range_azimuth_map(cube, CFG)),
+    ):
         s = default_scaling(modality, CFG)
         gain = 20 if modality == "rd" else 10
         measured = gain * np.log10(np.mean(m))

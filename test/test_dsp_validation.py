@@ -1,21 +1,37 @@
 """Every DSP entry point rejects bad input with ValueError; the bench CLI dispatches."""
+
 import numpy as np
 import pytest
 
-from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros import dsp
+from radar_repr_ros.config.radar_config import RadarConfig
 
 CFG = RadarConfig()
 GOOD = np.zeros(CFG.cube_shape, np.complex64)
 
+
+def _on_engine(kind, method):
+    """``fn(cube, cfg)`` calling ``RadarDSP(cfg, ...).method(cube)`` (a bad config raises in
+    the constructor, as it should)."""
+    engine, _, backend = kind.partition("-")
+
+    def fn(cube, cfg):
+        return getattr(dsp.RadarDSP(cfg, engine=engine, backend=backend or "auto"), method)(cube)
+
+    return fn
+
+
 ENTRY_POINTS = [
-    (lambda be: lambda c, cfg: dsp.range_fft(c, cfg, backend=be)),
-    (lambda be: lambda c, cfg: dsp.range_doppler_map(c, cfg, backend=be)),
-    (lambda be: lambda c, cfg: dsp.range_azimuth_map(c, cfg, backend=be)),
-    (lambda be: lambda c, cfg: dsp.range_doppler_azimuth_maps(c, cfg, backend=be)),
-    (lambda be: lambda c, cfg: dsp.detect(c, cfg, backend=be)),
+    dsp.range_fft,
+    dsp.range_doppler_map,
+    dsp.range_azimuth_map,
+    dsp.range_doppler_azimuth_maps,
+    dsp.detect,
+] + [
+    _on_engine(kind, method)
+    for kind in ("reference", "fused-torch", "fused-numpy")
+    for method in ("maps", "rd", "ra", "detect")
 ]
-ENTRY_POINTS = [make(be) for make in ENTRY_POINTS for be in ("numpy", "torch")]
 
 
 def _nan():
@@ -74,7 +90,9 @@ def test_complex128_accepted_and_other_configs():
     assert out.dtype == np.float32 and out.shape == (256, 128)
     cfg = CFG.replace(num_chirps=64, num_samples=128, num_angle_bins=64)
     rng = np.random.default_rng(0)
-    cube = (rng.standard_normal(cfg.cube_shape) + 1j * rng.standard_normal(cfg.cube_shape)).astype(np.complex64)
+    cube = (rng.standard_normal(cfg.cube_shape) + 1j * rng.standard_normal(cfg.cube_shape)).astype(
+        np.complex64
+    )
     rd, ra = dsp.range_doppler_azimuth_maps(cube, cfg)
     assert rd.shape == (128, 64) and ra.shape == (128, 64)
 
@@ -90,6 +108,7 @@ def test_map_validation():
 
 def test_bench_cli_parser():
     from radar_repr_ros.cli.main import build_parser, main
+
     args = build_parser().parse_args(["bench", "dsp", "--frames", "2", "--repeats", "3"])
     assert args.target == "dsp" and args.frames == 2 and args.repeats == 3
     try:

@@ -13,6 +13,7 @@ payloads.  Every case must end in one of two ways:
 Never another exception, never fewer frames without an error.  ``RADAR_REPR_FUZZ_CASES``
 (default 200) sets the number of cases; ``RADAR_REPR_FUZZ_SEED`` the base seed.
 """
+
 from __future__ import annotations
 
 import os
@@ -22,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.bags import write_small_bag
+from helpers.mcap import data_records, mcap_file, summary_records
 
 from radar_repr_ros.bag.errors import BagError
 from radar_repr_ros.bag.reader import RadarBagReader, bag_summary
-
-from reliability_support import data_records, mcap_file, summary_records, write_small_bag
 
 CASES = int(os.environ.get("RADAR_REPR_FUZZ_CASES", "200"))
 SEED = int(os.environ.get("RADAR_REPR_FUZZ_SEED", "9"))
@@ -35,7 +36,12 @@ SEED = int(os.environ.get("RADAR_REPR_FUZZ_SEED", "9"))
 def read_everything(bag: Path) -> dict:
     """All a consumer can get from a bag (the reader and ``radar-repr info``), as plain values."""
     with RadarBagReader(bag) as r:
-        out = {"config": r.config, "scene": r.scene, "mount": r.radar_mount, "frame_count": r.frame_count}
+        out = {
+            "config": r.config,
+            "scene": r.scene,
+            "mount": r.radar_mount,
+            "frame_count": r.frame_count,
+        }
         frames = [(stamp, np.array(iq)) for stamp, iq in r.iter_frames(complex_=False)]
         out["stamps"] = [s for s, _ in frames]
         out["frames"] = [iq for _, iq in frames]
@@ -49,9 +55,9 @@ def assert_same(got: dict, good: dict) -> None:
     for key in ("config", "scene", "mount", "frame_count", "stamps", "info_frames"):
         assert got[key] == good[key], key
     assert len(got["frames"]) == len(good["frames"])
-    for a, b in zip(got["frames"], good["frames"]):
+    for a, b in zip(got["frames"], good["frames"], strict=True):
         np.testing.assert_array_equal(a, b)
-    for a, b in zip(got["poses"], good["poses"]):
+    for a, b in zip(got["poses"], good["poses"], strict=True):
         np.testing.assert_array_equal(a, b)
 
 
@@ -71,17 +77,36 @@ def structural_regions(mcap: bytes) -> list[tuple[str, int, int]]:
             regions.append(("chunk header", pos, pos + 9 + 40 + 4))
             regions.append(("chunk payload", pos + 9 + 40 + 4, pos + 9 + length))
         else:
-            regions.append(({0x01: "header", 0x07: "message index", 0x0C: "rosbag2 metadata",
-                             0x0F: "data end"}.get(op, f"record {op:#x}"), pos, pos + 9 + length))
+            regions.append(
+                (
+                    {
+                        0x01: "header",
+                        0x07: "message index",
+                        0x0C: "rosbag2 metadata",
+                        0x0F: "data end",
+                    }.get(op, f"record {op:#x}"),
+                    pos,
+                    pos + 9 + length,
+                )
+            )
     for op, pos, length in summary_records(mcap):
-        name = {0x03: "schema", 0x04: "channel", 0x08: "chunk index", 0x0B: "statistics",
-                0x0D: "metadata index", 0x0E: "summary offset", 0x02: "footer"}.get(op, f"summary {op:#x}")
+        name = {
+            0x03: "schema",
+            0x04: "channel",
+            0x08: "chunk index",
+            0x0B: "statistics",
+            0x0D: "metadata index",
+            0x0E: "summary offset",
+            0x02: "footer",
+        }.get(op, f"summary {op:#x}")
         regions.append((name, pos, pos + 9 + length))
     regions.append(("end magic", len(mcap) - 8, len(mcap)))
     return regions
 
 
-def mutate(rng: np.random.Generator, mcap: bytes, meta: bytes, regions) -> tuple[str, bytes, bytes]:
+def mutate(
+    rng: np.random.Generator, mcap: bytes, meta: bytes, regions
+) -> tuple[str, bytes, bytes]:
     """One random corruption: (description, new mcap bytes, new metadata.yaml bytes)."""
     target = rng.choice(["mcap", "yaml"], p=[0.8, 0.2])
     kind = rng.choice(["flip", "byte", "run", "truncate"], p=[0.5, 0.2, 0.15, 0.15])
@@ -106,7 +131,9 @@ def mutate(rng: np.random.Generator, mcap: bytes, meta: bytes, regions) -> tuple
         what = f"set byte {pos} to {value}"
     elif kind == "run":
         n = int(rng.integers(2, 17))
-        buf[pos:pos + n] = rng.integers(0, 256, size=len(buf[pos:pos + n]), dtype=np.uint8).tobytes()
+        buf[pos : pos + n] = rng.integers(
+            0, 256, size=len(buf[pos : pos + n]), dtype=np.uint8
+        ).tobytes()
         what = f"random run of {n} bytes at {pos}"
     else:
         del buf[pos:]
@@ -115,10 +142,13 @@ def mutate(rng: np.random.Generator, mcap: bytes, meta: bytes, regions) -> tuple
     return (desc, bytes(buf), meta) if target == "mcap" else (desc, mcap, bytes(buf))
 
 
+@pytest.mark.slow
 def test_fuzz_structural_corruption(good, tmp_path):
     bag, mcap, meta, reference = good
     regions = structural_regions(mcap)
-    assert {"chunk index", "channel", "statistics", "footer", "message index"} <= {r[0] for r in regions}
+    assert {"chunk index", "channel", "statistics", "footer", "message index"} <= {
+        r[0] for r in regions
+    }
     outcomes = {"error": 0, "identical": 0}
     kinds_with_errors: dict[str, int] = {}
     case_bag = tmp_path / "case" / bag.name  # same name: metadata.yaml's file list stays valid
@@ -136,7 +166,9 @@ def test_fuzz_structural_corruption(good, tmp_path):
                 got = read_everything(case_bag)
         except BagError as exc:
             message = str(exc)
-            assert "\n" not in message and str(case_bag) in message, f"case {i} ({desc}): {message!r}"
+            assert "\n" not in message and str(case_bag) in message, (
+                f"case {i} ({desc}): {message!r}"
+            )
             outcomes["error"] += 1
             region = desc.split(":")[0]
             kinds_with_errors[region] = kinds_with_errors.get(region, 0) + 1
@@ -148,7 +180,8 @@ def test_fuzz_structural_corruption(good, tmp_path):
         except AssertionError as exc:
             pytest.fail(f"case {i} ({desc}): read succeeded but differs from the good bag: {exc}")
         outcomes["identical"] += 1
-    print(f"\nbag fuzz: {CASES} cases, {outcomes}, errors by region: {dict(sorted(kinds_with_errors.items()))}")
+    by_region = dict(sorted(kinds_with_errors.items()))
+    print(f"\nbag fuzz: {CASES} cases, {outcomes}, errors by region: {by_region}")
     assert outcomes["error"] > 0  # the corruption does reach the reader
 
 
@@ -163,11 +196,17 @@ def test_good_bag_is_read_identically_by_the_oracle(good):
         assert_same(altered, reference)
 
 
-@pytest.mark.parametrize("old, new", [(b"\n  message_count: 13", b"\n  message_count: q3"),        # found by the fuzz
-                                      (b"message_count: 5", b"message_count: five"),
-                                      (b"\n    nanoseconds_since_epoch: ", b"\n    nanoseconds_since_epoch: 1.5")])
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        (b"\n  message_count: 13", b"\n  message_count: q3"),  # found by the fuzz
+        (b"message_count: 5", b"message_count: five"),
+        (b"\n    nanoseconds_since_epoch: ", b"\n    nanoseconds_since_epoch: 1.5"),
+    ],
+)
 def test_fuzz_findings_stay_fixed(good, tmp_path, old, new):
-    """metadata.yaml counts or times that are not integers: a BagError, not a ValueError from int()."""
+    """metadata.yaml counts or times that are not integers: a BagError, not a ValueError from
+    int()."""
     bag, mcap, meta, _ = good
     assert old in meta
     case = tmp_path / bag.name

@@ -4,14 +4,17 @@ Each dictionary goes through ``from_dict`` and, where it can be written, through
 text (``from_json`` / ``from_yaml``, as ``--config FILE`` and a bag's ``/radar/config`` do).  Every
 case must end in a :class:`ConfigError` with one line naming the offending field or key, or in a
 config whose fields are plain ints/floats/strings, whose derived values are finite, and that
-survives ``to_json`` -> ``from_json`` unchanged.  ``RADAR_REPR_FUZZ_CASES`` (default 200) scales it.
+survives ``to_json`` -> ``from_json`` unchanged.  ``RADAR_REPR_FUZZ_CASES`` (default 200) scales
+it.
 """
+
 from __future__ import annotations
 
 import json
 import math
 import os
 from dataclasses import fields
+from functools import partial
 
 import numpy as np
 import pytest
@@ -29,13 +32,34 @@ def wrong_value(rng: np.random.Generator, name: str):
     """A value of a random wrong (or borderline) kind for field ``name``."""
     good = DEFAULTS.get(name, 1.0)
     choices = [
-        lambda: str(good), lambda: "", lambda: "abc", lambda: True, lambda: False, lambda: None,
-        lambda: [good], lambda: {"v": good}, lambda: float("nan"), lambda: float("inf"), lambda: -float("inf"),
-        lambda: 0, lambda: -1, lambda: 10**400, lambda: -(10**30), lambda: 1e300, lambda: 0.5,
-        lambda: np.float32(good) if isinstance(good, float) else np.int32(good if isinstance(good, int) else 7),
+        lambda: str(good),
+        lambda: "",
+        lambda: "abc",
+        lambda: True,
+        lambda: False,
+        lambda: None,
+        lambda: [good],
+        lambda: {"v": good},
+        lambda: float("nan"),
+        lambda: float("inf"),
+        lambda: -float("inf"),
+        lambda: 0,
+        lambda: -1,
+        lambda: 10**400,
+        lambda: -(10**30),
+        lambda: 1e300,
+        lambda: 0.5,
+        lambda: (
+            np.float32(good)
+            if isinstance(good, float)
+            else np.int32(good if isinstance(good, int) else 7)
+        ),
         lambda: np.bool_(True),
-        lambda: b"12", lambda: complex(1, 1), lambda: int(rng.integers(-5, 4096)),
-        lambda: float(rng.normal() * 10.0 ** int(rng.integers(-12, 13))), lambda: 3,
+        lambda: b"12",
+        lambda: complex(1, 1),
+        lambda: int(rng.integers(-5, 4096)),
+        lambda: float(rng.normal() * 10.0 ** int(rng.integers(-12, 13))),
+        lambda: 3,
     ]
     return choices[int(rng.integers(len(choices)))]()
 
@@ -43,20 +67,35 @@ def wrong_value(rng: np.random.Generator, name: str):
 def random_dict(rng: np.random.Generator) -> dict:
     data = {} if rng.random() < 0.3 else dict(DEFAULTS)
     for _ in range(int(rng.integers(1, 4))):
-        action = rng.choice(["wrong", "drop", "unknown", "extra", "odd"], p=[0.55, 0.1, 0.15, 0.1, 0.1])
+        action = rng.choice(
+            ["wrong", "drop", "unknown", "extra", "odd"], p=[0.55, 0.1, 0.15, 0.1, 0.1]
+        )
         if action == "wrong":
             name = FIELDS[int(rng.integers(len(FIELDS)))]
             data[name] = wrong_value(rng, name)
         elif action == "drop" and data:
             data.pop(list(data)[int(rng.integers(len(data)))])
         elif action == "unknown":
-            key = [lambda: "bogus_field", lambda: 1, lambda: 2.5, lambda: None, lambda: True, lambda: (1, 2),
-                   lambda: "num_chirps "][int(rng.integers(7))]()
+            key = [
+                lambda: "bogus_field",
+                lambda: 1,
+                lambda: 2.5,
+                lambda: None,
+                lambda: True,
+                lambda: (1, 2),
+                lambda: "num_chirps ",
+            ][int(rng.integers(7))]()
             data[key] = wrong_value(rng, "frame_rate_hz")
         elif action == "extra":
-            data["extra"] = [lambda: 5, lambda: {"note": "x"}, lambda: {"a": float("nan")}, lambda: {1: 2},
-                             lambda: {"s": {1, 2}}, lambda: [1, 2], lambda: {"deep": {"ok": [1, "b"]}}
-                             ][int(rng.integers(7))]()
+            data["extra"] = [
+                lambda: 5,
+                lambda: {"note": "x"},
+                lambda: {"a": float("nan")},
+                lambda: {1: 2},
+                lambda: {"s": {1, 2}},
+                lambda: [1, 2],
+                lambda: {"deep": {"ok": [1, "b"]}},
+            ][int(rng.integers(7))]()
         elif action == "odd":
             data["num_chirps"] = int(rng.choice([1, 3, 63, 127, 129]))
     return data
@@ -88,25 +127,35 @@ def test_fuzz_config_dicts():
         rng = np.random.default_rng([SEED, 1000 + i])
         data = random_dict(rng)
         desc = f"case {i} {data!r}"[:300]
-        counts[check_outcome(lambda: RadarConfig.from_dict(data), desc)] += 1
+        counts[check_outcome(partial(RadarConfig.from_dict, data), desc)] += 1
         try:
             text = json.dumps(data, allow_nan=True)
         except (TypeError, ValueError):
             text = None
         if text is not None:
-            counts[check_outcome(lambda: RadarConfig.from_json(text), desc + " via JSON")] += 1
+            counts[check_outcome(partial(RadarConfig.from_json, text), desc + " via JSON")] += 1
         try:
             ytext = yaml.safe_dump(data)
         except yaml.YAMLError:
             ytext = None
         if ytext is not None:
-            counts[check_outcome(lambda: RadarConfig.from_yaml(ytext), desc + " via YAML")] += 1
+            counts[check_outcome(partial(RadarConfig.from_yaml, ytext), desc + " via YAML")] += 1
     print(f"\nconfig fuzz: {CASES} dicts, {sum(counts.values())} parses: {counts}")
     assert counts["error"] > 0 and counts["valid"] > 0
 
 
-@pytest.mark.parametrize("text", ["[1, 2]", "5", "null", '"frame_rate_hz"', "{", "{\"frame_rate_hz\": NaN}",
-                                  "{\"num_chirps\": 1e999}"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[1, 2]",
+        "5",
+        "null",
+        '"frame_rate_hz"',
+        "{",
+        '{"frame_rate_hz": NaN}',
+        '{"num_chirps": 1e999}',
+    ],
+)
 def test_json_that_is_not_a_config(text):
     with pytest.raises(ConfigError):
         RadarConfig.from_json(text)

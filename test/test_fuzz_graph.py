@@ -13,45 +13,48 @@ Three properties hold for every seed:
 ``RADAR_REPR_FUZZ_SCALE`` (default 1) multiplies the number of seeds and of messages per run;
 CI runs the default in well under a minute.
 """
+
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import time
 
 import numpy as np
 import pytest
+from helpers.graph import (
+    domain_ids,
+    evaluate_offline,
+    flat_results,
+    isolate_ros_domain,
+    rd_spec,
+    ros_context,
+    simulate_bag,
+)
 
-os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+_DOMAINS = domain_ids(isolate_ros_domain() * 11 + 157)
 rclpy = pytest.importorskip("rclpy")
 
 from radar_repr_ros import codec  # noqa: E402
 from radar_repr_ros import interfaces as itf  # noqa: E402
-from radar_repr_ros.cli.main import main as cli  # noqa: E402
 from radar_repr_ros.nodes.core import FLOW_KEYS  # noqa: E402
+
+pytestmark = pytest.mark.ros  # every test runs a fuzzed in-process graph
 
 SCALE = max(1, int(os.environ.get("RADAR_REPR_FUZZ_SCALE", "1")))
 FRAMES = 6
-MESSAGES = 24 * SCALE           # per run
-BOUND_S = 60.0                  # a run ends within this (stall watch at 4 s)
-_DOMAINS = ((int(os.environ["ROS_DOMAIN_ID"]) * 11 + 157 + i) % 230 for i in itertools.count())
+MESSAGES = 24 * SCALE  # per run
+BOUND_S = 60.0  # a run ends within this (stall watch at 4 s)
 
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory):
-    path = tmp_path_factory.mktemp("fuzz") / "wall"
-    assert cli(["simulate", "--scenario", "wall", "--frames", str(FRAMES), "--seed", "9", "--out", str(path),
-                "--quiet"]) == 0
-    return path
+    return simulate_bag(tmp_path_factory.mktemp("fuzz") / "wall", "wall", FRAMES, seed=9)
 
 
 @pytest.fixture(scope="module")
 def offline(bag, weights, tmp_path_factory):
-    out = tmp_path_factory.mktemp("fuzz_offline")
-    assert cli(["evaluate", str(bag), "--methods", "radar,RDVAE", "--weights-dir", str(weights),
-                "--out", str(out), "--quiet"]) == 0
-    return json.loads((out / "results.json").read_text())["results"]
+    return evaluate_offline(bag, weights, tmp_path_factory.mktemp("fuzz_offline"))["results"]
 
 
 def _stamp(msg, ns: int):
@@ -69,11 +72,20 @@ class Fuzzer:
     def stamp(self) -> int:
         """A real frame's stamp, one near it, or one far away."""
         s = int(self.rng.choice(self.stamps))
-        return int(self.rng.choice([s, s + int(self.rng.integers(1, 10**8)), s - int(self.rng.integers(1, 10**8)),
-                                    2**31 * 10**9]))
+        return int(
+            self.rng.choice(
+                [
+                    s,
+                    s + int(self.rng.integers(1, 10**8)),
+                    s - int(self.rng.integers(1, 10**8)),
+                    2**31 * 10**9,
+                ]
+            )
+        )
 
     def image(self, fields, ns):
         from sensor_msgs.msg import Image
+
         msg = codec.fill_image(Image(), fields)
         msg.header.frame_id = itf.RADAR_FRAME_ID
         return _stamp(msg, ns)
@@ -100,21 +112,30 @@ class Fuzzer:
             arr = rd if topic == itf.TOPIC_RD else ra
             bad = arr[:, :-1].copy() if self.rng.random() < 0.5 else np.full_like(arr, np.nan)
             return [(topic, self.image(codec.map_image_fields(bad), ns))]
-        return [(itf.TOPIC_RD, self.image(codec.map_image_fields(rd), ns)),   # a pair, as the DSP sends
-                (itf.TOPIC_RA, self.image(codec.map_image_fields(ra), ns))]
+        return [
+            (itf.TOPIC_RD, self.image(codec.map_image_fields(rd), ns)),  # a pair, as the DSP sends
+            (itf.TOPIC_RA, self.image(codec.map_image_fields(ra), ns)),
+        ]
 
     def latent(self, malformed):
         mean = self.rng.normal(size=32).astype(np.float32)
         if malformed:
             mean[int(self.rng.integers(32))] = np.nan
-        return [(itf.TOPIC_LATENT, self.image(codec.latent_image_fields(mean, np.ones(32, np.float32)),
-                                              self.stamp()))]
+        return [
+            (
+                itf.TOPIC_LATENT,
+                self.image(codec.latent_image_fields(mean, np.ones(32, np.float32)), self.stamp()),
+            )
+        ]
 
     def pose(self, malformed):
         from geometry_msgs.msg import PoseStamped
+
         msg = _stamp(PoseStamped(), self.stamp())
         msg.header.frame_id = itf.MOCAP_FRAME_ID
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = self.rng.normal(size=3).tolist()
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = self.rng.normal(
+            size=3
+        ).tolist()
         msg.pose.orientation.w = 1.0
         if malformed:
             if self.rng.random() < 0.5:
@@ -125,29 +146,55 @@ class Fuzzer:
 
     def text(self, malformed, topic):
         from std_msgs.msg import String
+
         if malformed or topic == itf.TOPIC_EVAL_PROGRESS:
-            choices = {itf.TOPIC_CONFIG: ["{", "[]", '{"num_chirps": "x"}'],
-                       itf.TOPIC_SCENE: ["{", "[1, 2]", "null"],
-                       itf.TOPIC_REPLAY_EVENTS: ["{", '{"event": "bag_end", "index": 99, "frames": 1}',
-                                                 '{"event": "bag_start", "index": 7, "path": "x", "frames": 1}'],
-                       itf.TOPIC_EVAL_PROGRESS: ["{", '{"bag": 0, "complete": 100000, "poses": 0}']}[topic]
+            choices = {
+                itf.TOPIC_CONFIG: ["{", "[]", '{"num_chirps": "x"}'],
+                itf.TOPIC_SCENE: ["{", "[1, 2]", "null"],
+                itf.TOPIC_REPLAY_EVENTS: [
+                    "{",
+                    '{"event": "bag_end", "index": 99, "frames": 1}',
+                    '{"event": "bag_start", "index": 7, "path": "x", "frames": 1}',
+                ],
+                itf.TOPIC_EVAL_PROGRESS: ["{", '{"bag": 0, "complete": 100000, "poses": 0}'],
+            }[topic]
             return [(topic, String(data=str(self.rng.choice(choices))))]
         if topic == itf.TOPIC_CONFIG:  # another valid config
-            return [(topic, String(data=self.cfg.replace(slope_hz_per_s=self.cfg.slope_hz_per_s * 0.5).to_json()))]
+            return [
+                (
+                    topic,
+                    String(
+                        data=self.cfg.replace(
+                            slope_hz_per_s=self.cfg.slope_hz_per_s * 0.5
+                        ).to_json()
+                    ),
+                )
+            ]
         if topic == itf.TOPIC_SCENE:
             return [(topic, String(data=json.dumps({"name": "forged", "walls": []})))]
         return [(topic, String(data='{"event": "bag_end", "index": 42, "frames": 3}'))]
 
     def estimate(self, malformed, topic, task):
         from radar_repr_ros.nodes._ros import EstimatePublishers
+
         msg_type = EstimatePublishers.message_types()[task]
         msg = codec.fill_estimate(task, _stamp(msg_type(), self.stamp()), float(self.rng.normal()))
         msg.header.frame_id = itf.RADAR_FRAME_ID
         return [(topic, msg)]
 
     def makers(self, streams, malformed_only: bool):
-        out = {itf.TOPIC_ADC: self.adc, "maps": self.maps, itf.TOPIC_LATENT: self.latent, itf.TOPIC_POSE: self.pose}
-        for t in (itf.TOPIC_CONFIG, itf.TOPIC_SCENE, itf.TOPIC_REPLAY_EVENTS, itf.TOPIC_EVAL_PROGRESS):
+        out = {
+            itf.TOPIC_ADC: self.adc,
+            "maps": self.maps,
+            itf.TOPIC_LATENT: self.latent,
+            itf.TOPIC_POSE: self.pose,
+        }
+        for t in (
+            itf.TOPIC_CONFIG,
+            itf.TOPIC_SCENE,
+            itf.TOPIC_REPLAY_EVENTS,
+            itf.TOPIC_EVAL_PROGRESS,
+        ):
             out[t] = lambda m, t=t: self.text(m, t)
         if malformed_only:  # an estimate has no malformed form (NaN means "no estimate")
             return out
@@ -164,9 +211,19 @@ def _types():
     from std_msgs.msg import String
 
     from radar_repr_ros.nodes._ros import EstimatePublishers
+
     types = {t: Image for t in (itf.TOPIC_ADC, itf.TOPIC_RD, itf.TOPIC_RA, itf.TOPIC_LATENT)}
-    types.update({t: String for t in (itf.TOPIC_CONFIG, itf.TOPIC_SCENE, itf.TOPIC_REPLAY_EVENTS,
-                                      itf.TOPIC_EVAL_PROGRESS)})
+    types.update(
+        {
+            t: String
+            for t in (
+                itf.TOPIC_CONFIG,
+                itf.TOPIC_SCENE,
+                itf.TOPIC_REPLAY_EVENTS,
+                itf.TOPIC_EVAL_PROGRESS,
+            )
+        }
+    )
     types[itf.TOPIC_POSE] = PoseStamped
     msg_types = EstimatePublishers.message_types()
     for prefix in (itf.LEARNED_PREFIX, itf.BASELINE_PREFIX):
@@ -177,22 +234,31 @@ def _types():
 
 def _faults(graph) -> int:
     """Every fault counted by every node of the graph, plus the evaluator's strays."""
-    total = sum(v for node in graph.nodes.values() for k, v in node.diag.counters.items()
-                if k not in FLOW_KEYS and k not in ("foreign_publishers", "pose_gap_frames"))
+    total = sum(
+        v
+        for node in graph.nodes.values()
+        for k, v in node.diag.counters.items()
+        if k not in FLOW_KEYS and k not in ("foreign_publishers", "pose_gap_frames")
+    )
     return total + sum(graph.evaluator.live.strays())
 
 
 def _run(bag, weights, report, seed, malformed_only):
+    """A fuzzed evaluation run in a Context of its own: (outcome, seconds, messages sent,
+    faults counted, integrity faults)."""
+    with ros_context(next(_DOMAINS)) as ctx:
+        return _run_in(ctx, bag, weights, report, seed, malformed_only)
+
+
+def _run_in(ctx, bag, weights, report, seed, malformed_only):
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.nodes._ros import qos, topic_qos
-    from radar_repr_ros.nodes.graph import GraphError, GraphSpec, InProcessGraph
+    from radar_repr_ros.nodes.graph import GraphError, InProcessGraph
+
     with RadarBagReader(bag) as r:
         cfg = r.config
         stamps = [int(s) for s, _iq in r.iter_frames(complex_=False)]
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=next(_DOMAINS))
-    spec = GraphSpec(bags=[str(bag)], model="rd", encoder_weights=str(weights / "rd_encoder.safetensors"),
-                     heads_weights=str(weights / "rd_heads.safetensors"), report_dir=str(report), rate=2.0)
+    spec = rd_spec(bag, weights, report, rate=2.0)
     rng = np.random.default_rng(seed)
     fuzz = Fuzzer(rng, cfg, stamps)
     makers = fuzz.makers((itf.LEARNED_PREFIX, itf.BASELINE_PREFIX), malformed_only)
@@ -201,9 +267,16 @@ def _run(bag, weights, report, seed, malformed_only):
     graph.executor.add_node(node)
     types = _types()
     latched = (itf.TOPIC_CONFIG, itf.TOPIC_SCENE)
-    pubs = {t: node.create_publisher(types[t], t, qos(itf.LATCHED) if t in latched else topic_qos(t, True))
-            for t in types}
-    plan = [(str(rng.choice(list(makers))), malformed_only or bool(rng.random() < 0.5)) for _ in range(MESSAGES)]
+    pubs = {
+        t: node.create_publisher(
+            types[t], t, qos(itf.LATCHED) if t in latched else topic_qos(t, True)
+        )
+        for t in types
+    }
+    plan = [
+        (str(rng.choice(list(makers))), malformed_only or bool(rng.random() < 0.5))
+        for _ in range(MESSAGES)
+    ]
     sent = []
 
     def inject():  # once the bag plays, a few messages per tick, spread over the run
@@ -217,6 +290,7 @@ def _run(bag, weights, report, seed, malformed_only):
                 for topic, msg in msgs:
                     pubs[topic].publish(msg)
                 sent.append((key, bad, len(msgs)))
+
     node.create_timer(0.1, inject)
     started = time.monotonic()
     outcome = "complete"
@@ -231,7 +305,6 @@ def _run(bag, weights, report, seed, malformed_only):
         faults, integrity = _faults(graph), graph.evaluator.integrity_faults()
     finally:
         graph.close()
-        rclpy.try_shutdown(context=ctx)
     return outcome, elapsed, sent, faults, integrity
 
 
@@ -240,7 +313,9 @@ SEEDS = list(range(2 * SCALE))
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_fuzzed_graph_ends_and_counts_every_injected_message(bag, weights, tmp_path, seed):
-    outcome, elapsed, sent, faults, integrity = _run(bag, weights, tmp_path / "r", seed, malformed_only=False)
+    outcome, elapsed, sent, faults, integrity = _run(
+        bag, weights, tmp_path / "r", seed, malformed_only=False
+    )
     assert elapsed < BOUND_S and outcome != "timeout", outcome
     injected = sum(n for _k, _bad, n in sent)
     assert len(sent) == MESSAGES
@@ -251,15 +326,18 @@ def test_fuzzed_graph_ends_and_counts_every_injected_message(bag, weights, tmp_p
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_malformed_messages_leave_the_table_equal_to_evaluate(bag, weights, offline, tmp_path, seed):
-    outcome, elapsed, sent, faults, integrity = _run(bag, weights, tmp_path / "r", 100 + seed, malformed_only=True)
+def test_malformed_messages_leave_the_table_equal_to_evaluate(
+    bag, weights, offline, tmp_path, seed
+):
+    outcome, elapsed, sent, faults, integrity = _run(
+        bag, weights, tmp_path / "r", 100 + seed, malformed_only=True
+    )
     assert outcome == "complete", outcome
     injected = sum(n for _k, _bad, n in sent)
     assert faults >= injected, (faults, injected, sent)
     assert set(integrity) == {"evaluator_node/foreign_publishers"}, integrity
     live = json.loads((tmp_path / "r" / "results.json").read_text())["results"]
-    flat = lambda res: {(m, t, k): v for m, row in res.items() for t, st in row.items() for k, v in st.items()}  # noqa: E731
-    a, b = flat(live), flat(offline)
+    a, b = flat_results(live), flat_results(offline)
     assert a.keys() == b.keys() and len(a) > 20
     for key, want in b.items():
         assert a[key] == (pytest.approx(want, abs=1e-6) if isinstance(want, float) else want), key

@@ -1,12 +1,19 @@
 """Ground truth of the four tasks on hand-built trajectories (values derived by hand)."""
+
 import math
 
 import numpy as np
 import pytest
 
 from radar_repr_ros.config.radar_config import RadarConfig
-from radar_repr_ros.sim.scene import (Plane, PointScatterer, RadarMount, Scene, euler_to_quat,
-                                      quat_to_matrix)
+from radar_repr_ros.sim.scene import (
+    Plane,
+    PointScatterer,
+    RadarMount,
+    Scene,
+    euler_to_quat,
+    quat_to_matrix,
+)
 from radar_repr_ros.tasks.ground_truth import ground_truth, interpolate_poses, slerp
 
 T0 = 1_700_000_000_000_000_000  # an epoch-like stamp, ns: float64 of it would lose ~100 ns
@@ -16,14 +23,26 @@ HALF_BURST_S = 128 * 2 * 108e-6 / 2  # 13.824 ms: middle of the chirp burst (Tab
 
 
 def make_scene(mount=None, task_walls=("east", "west"), target="reflector", walls=None):
-    walls = walls if walls is not None else [
-        Plane("east", "wall", [5, 0, 1.5], [-1, 0, 0], [0, 1, 0], [5, 1.5]),
-        Plane("west", "wall", [-5, 0, 1.5], [1, 0, 0], [0, 1, 0], [5, 1.5]),
+    walls = (
+        walls
+        if walls is not None
+        else [
+            Plane("east", "wall", [5, 0, 1.5], [-1, 0, 0], [0, 1, 0], [5, 1.5]),
+            Plane("west", "wall", [-5, 0, 1.5], [1, 0, 0], [0, 1, 0], [5, 1.5]),
+        ]
+    )
+    planes = walls + [
+        Plane("floor", "floor", [0, 0, 0], [0, 0, 1], [1, 0, 0], [6, 6], material="floor")
     ]
-    planes = walls + [Plane("floor", "floor", [0, 0, 0], [0, 0, 1], [1, 0, 0], [6, 6], material="floor")]
-    scene = Scene("test", 0, planes=planes,
-                  points=[PointScatterer("reflector", "corner_reflector", [0, 0, 0], 10.0)],
-                  radar_mount=mount or RadarMount(), task_walls=list(task_walls), target=target)
+    scene = Scene(
+        "test",
+        0,
+        planes=planes,
+        points=[PointScatterer("reflector", "corner_reflector", [0, 0, 0], 10.0)],
+        radar_mount=mount or RadarMount(),
+        task_walls=list(task_walls),
+        target=target,
+    )
     return scene.to_dict()  # exercise the bag path (dict -> Scene.from_dict)
 
 
@@ -31,7 +50,7 @@ def pose_stream(func, duration_s=3.0, rate_hz=100.0):
     """Poses sampled at rate_hz from func(t) -> (position (3,), yaw rad)."""
     t = np.arange(int(round(duration_s * rate_hz)) + 1) / rate_hz
     stamps = T0 + np.round(t * 1e9).astype(np.int64)
-    pos, yaw = zip(*(func(ti) for ti in t))
+    pos, yaw = zip(*(func(ti) for ti in t), strict=True)
     quats = euler_to_quat(np.zeros(len(t)), np.zeros(len(t)), np.array(yaw))
     return stamps, np.array(pos, float), quats
 
@@ -45,6 +64,7 @@ FRAMES = T0 + 100 * MS + 200 * MS * np.arange(14)  # 5 FPS, 0.1 .. 2.7 s
 
 # --- interpolation -------------------------------------------------------------------------
 
+
 def test_linear_position_and_slerp_orientation():
     stamps = np.array([T0, T0 + 10 * MS], np.int64)
     pos = np.array([[0.0, 0, 0], [1.0, 2.0, -4.0]])
@@ -56,8 +76,9 @@ def test_linear_position_and_slerp_orientation():
     half = math.radians(22.5) / 2
     np.testing.assert_allclose(q[0], [0, 0, math.sin(half), math.cos(half)], atol=1e-12)
     # the same rotation with the second quaternion's sign flipped: shortest arc, same result.
-    _p, q2, _ok = interpolate_poses(stamps, pos, quats * np.array([[1], [-1]]),
-                                    np.array([T0 + 2_500_000], np.int64))
+    _p, q2, _ok = interpolate_poses(
+        stamps, pos, quats * np.array([[1], [-1]]), np.array([T0 + 2_500_000], np.int64)
+    )
     assert abs(float(q2[0] @ q[0])) == pytest.approx(1.0, abs=1e-12)
 
 
@@ -105,12 +126,17 @@ def test_interpolation_input_validation():
     with pytest.raises(ValueError):
         interpolate_poses(stamps, np.zeros((3, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), stamps)
     with pytest.raises(ValueError):
-        interpolate_poses(stamps.astype(float), np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), stamps)
+        interpolate_poses(
+            stamps.astype(float), np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), stamps
+        )
     with pytest.raises(ValueError):
-        interpolate_poses(stamps, np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), stamps, max_gap_s=0)
+        interpolate_poses(
+            stamps, np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), stamps, max_gap_s=0
+        )
 
 
 # --- (i) distance and (ii) forward velocity --------------------------------------------------
+
 
 def test_straight_flight_towards_wall():
     # base_link at x = 0.5 + 1.2 t, z = 1, yaw 0; radar mount 0.12 m ahead, 0.04 m below.
@@ -138,7 +164,9 @@ def test_straight_flight_towards_wall():
 def test_velocity_over_uneven_frame_steps_uses_stamps():
     # a dropped frame: stamps 0.1, 0.3, 0.7 s; x = 2 t^2 -> central difference is exact for the
     # mean slope: (x(0.7+o) - x(0.1+o)) / 0.6 = 2 (0.7+o + 0.1+o)
-    stamps, pos, quats = pose_stream(lambda t: ([2.0 * t * t, 0.0, 1.0], 0.0), duration_s=1.0, rate_hz=1000)
+    stamps, pos, quats = pose_stream(
+        lambda t: ([2.0 * t * t, 0.0, 1.0], 0.0), duration_s=1.0, rate_hz=1000
+    )
     frames = T0 + np.array([100, 300, 700]) * MS
     gt = ground_truth(stamps, pos, quats, frames, make_scene(), CFG, time_offset_s=0.0)
     assert gt["velocity"][1] == pytest.approx(2.0 * (0.7 + 0.1), rel=1e-5)
@@ -164,19 +192,25 @@ def test_u_turn_switches_to_the_faced_wall():
     assert gt["wall_index"][0] == 1 and gt["wall_names"][1] == "west"
     assert gt["distance"][0] == pytest.approx(5.88, abs=1e-12)
     # only the east wall listed: it is behind the radar -> invalid, not a negative/rear distance
-    gt_e = ground_truth(stamps, pos, quats, T0 + np.array([300]) * MS,
-                        make_scene(task_walls=("east",)), CFG)
+    gt_e = ground_truth(
+        stamps, pos, quats, T0 + np.array([300]) * MS, make_scene(task_walls=("east",)), CFG
+    )
     assert not gt_e["distance_valid"][0] and np.isnan(gt_e["distance"][0])
 
 
 def test_rotated_mount_uses_radar_boresight_and_default_walls():
     # radar mounted looking left (+y); base flies +y at 1 m/s with yaw 0; north wall at y = 4.
-    mount = RadarMount(translation=[0.12, 0.0, -0.04],
-                       rotation_xyzw=euler_to_quat(0.0, 0.0, math.pi / 2))
-    walls = [Plane("east", "wall", [5, 0, 1.5], [-1, 0, 0], [0, 1, 0], [5, 1.5]),
-             Plane("north", "wall", [0, 4, 1.5], [0, -1, 0], [1, 0, 0], [5, 1.5])]
+    mount = RadarMount(
+        translation=[0.12, 0.0, -0.04], rotation_xyzw=euler_to_quat(0.0, 0.0, math.pi / 2)
+    )
+    walls = [
+        Plane("east", "wall", [5, 0, 1.5], [-1, 0, 0], [0, 1, 0], [5, 1.5]),
+        Plane("north", "wall", [0, 4, 1.5], [0, -1, 0], [1, 0, 0], [5, 1.5]),
+    ]
     stamps, pos, quats = pose_stream(lambda t: ([0.0, -1.0 + t, 1.0], 0.0))
-    gt = ground_truth(stamps, pos, quats, FRAMES, make_scene(mount, task_walls=(), walls=walls), CFG)
+    gt = ground_truth(
+        stamps, pos, quats, FRAMES, make_scene(mount, task_walls=(), walls=walls), CFG
+    )
     t_eval = 0.1 + 0.2 * np.arange(14) + HALF_BURST_S
     np.testing.assert_array_equal(gt["wall_index"], 1)
     np.testing.assert_allclose(gt["distance"], 4.0 - (-1.0 + t_eval), atol=1e-9)
@@ -206,18 +240,27 @@ def test_frames_outside_pose_stream_are_invalid():
 
 # --- (iii) target distance and (iv) target angle --------------------------------------------
 
-def base_for_radar_at(radar_xyz, yaw, mount=RadarMount()):
+
+def base_for_radar_at(radar_xyz, yaw, mount=None):
+    mount = mount or RadarMount()
     r = quat_to_matrix(euler_to_quat(0.0, 0.0, yaw))
     return np.asarray(radar_xyz, float) - r @ mount.translation
 
 
-@pytest.mark.parametrize("radar_xyz, dist, angle", [
-    ([2.0, 2.0, 0.0], math.sqrt(8.0), math.pi / 4),    # facing -x, reflector on its left (-y side)
-    ([2.0, -2.0, 0.0], math.sqrt(8.0), -math.pi / 4),  # reflector to the right: negative angle
-    ([2.0, 0.0, 1.0], math.sqrt(5.0), 0.0),            # straight ahead, 1 m above: slant range
-    ([2.0 * math.sqrt(3.0), -2.0, 0.0], 4.0, -math.pi / 6),  # 30 deg right, 4 m
-    ([2.0, -2.0 * math.sqrt(3.0), 0.0], 4.0, -math.pi / 3),  # 60 deg right, 4 m
-])
+@pytest.mark.parametrize(
+    "radar_xyz, dist, angle",
+    [
+        (
+            [2.0, 2.0, 0.0],
+            math.sqrt(8.0),
+            math.pi / 4,
+        ),  # facing -x, reflector on its left (-y side)
+        ([2.0, -2.0, 0.0], math.sqrt(8.0), -math.pi / 4),  # reflector to the right: negative angle
+        ([2.0, 0.0, 1.0], math.sqrt(5.0), 0.0),  # straight ahead, 1 m above: slant range
+        ([2.0 * math.sqrt(3.0), -2.0, 0.0], 4.0, -math.pi / 6),  # 30 deg right, 4 m
+        ([2.0, -2.0 * math.sqrt(3.0), 0.0], 4.0, -math.pi / 3),  # 60 deg right, 4 m
+    ],
+)
 def test_target_distance_and_azimuth(radar_xyz, dist, angle):
     base = base_for_radar_at(radar_xyz, math.pi)
     stamps, pos, quats = static(base, math.pi)
@@ -230,8 +273,14 @@ def test_target_distance_and_azimuth(radar_xyz, dist, angle):
 
 def test_no_target_and_no_walls_give_invalid_tasks():
     stamps, pos, quats = static([1.0, 0.0, 1.0], 0.0)
-    gt = ground_truth(stamps, pos, quats, T0 + np.array([300]) * MS,
-                      make_scene(task_walls=(), walls=[], target=None), CFG)
+    gt = ground_truth(
+        stamps,
+        pos,
+        quats,
+        T0 + np.array([300]) * MS,
+        make_scene(task_walls=(), walls=[], target=None),
+        CFG,
+    )
     assert gt["pose_valid"][0]
     for task in ("distance", "target_distance", "target_angle"):
         assert not gt[task + "_valid"].any() and np.isnan(gt[task]).all()
@@ -242,8 +291,12 @@ def test_ground_truth_input_validation():
     with pytest.raises(ValueError, match="strictly increasing"):
         ground_truth(stamps, pos, quats, T0 + np.array([300, 200]) * MS, make_scene(), CFG)
     with pytest.raises(ValueError, match="task_walls"):
-        ground_truth(stamps, pos, quats, T0 + np.array([300]) * MS, make_scene(task_walls=("nope",)), CFG)
+        ground_truth(
+            stamps, pos, quats, T0 + np.array([300]) * MS, make_scene(task_walls=("nope",)), CFG
+        )
     with pytest.raises(ValueError, match="target"):
-        ground_truth(stamps, pos, quats, T0 + np.array([300]) * MS, make_scene(target="ghost"), CFG)
+        ground_truth(
+            stamps, pos, quats, T0 + np.array([300]) * MS, make_scene(target="ghost"), CFG
+        )
     with pytest.raises(ValueError):
         ground_truth(stamps, pos, quats, T0 + np.array([300]) * MS, {"name": "broken"}, CFG)

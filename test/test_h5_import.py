@@ -1,48 +1,21 @@
 """import-h5 core: HDF5 files in the dommel FilePool layout -> radar bag -> RadarBagReader."""
+
 from __future__ import annotations
 
-import h5py
 import numpy as np
 import pytest
+from helpers.h5 import CFG, T, quantized, sequence_data, write_h5
 
 from radar_repr_ros.bag.errors import BagError
-from radar_repr_ros.bag.h5_import import (import_h5, parse_keys, parse_poses, radar_layout,
-                                          rotation_matrix_to_quat_xyzw, select_sequence)
+from radar_repr_ros.bag.h5_import import (
+    import_h5,
+    parse_keys,
+    parse_poses,
+    radar_layout,
+    rotation_matrix_to_quat_xyzw,
+    select_sequence,
+)
 from radar_repr_ros.bag.reader import RadarBagReader
-from radar_repr_ros.config.radar_config import RadarConfig
-
-CFG = RadarConfig(num_chirps=8, num_samples=32)
-T = 4
-
-
-def sequence_data(seed=0):
-    rng = np.random.default_rng(seed)
-    shape = (T,) + CFG.cube_shape
-    radar = ((rng.normal(size=shape) + 1j * rng.normal(size=shape)) * 3000).astype(np.complex64)
-    radar[1, 0, 0, 0] = 50000 + 0j  # clips
-    t = 12.5 + 0.2 * np.arange(T)  # seconds
-    yaw = 0.1 * np.arange(T)
-    pose = np.column_stack([np.arange(T) * 0.1, np.ones(T), np.full(T, 1.5),
-                            np.zeros(T), np.zeros(T), np.sin(yaw / 2), np.cos(yaw / 2)])
-    return radar, pose, t
-
-
-def write_h5(path, datasets, attrs=None):
-    """dommel FilePool style: one gzip dataset per key, time first; scalars for metadata."""
-    with h5py.File(path, "w") as f:
-        for key, value in datasets.items():
-            value = np.asarray(value)
-            if value.shape == ():
-                f.create_dataset(key, data=value)
-            else:
-                f.create_dataset(key, data=value, compression="gzip", compression_opts=9)
-        for k, v in (attrs or {}).items():
-            f.attrs[k] = v
-
-
-def quantized(cube):
-    iq = np.stack([cube.real, cube.imag], -1)
-    return np.clip(np.rint(iq), -32768, 32767).astype(np.int16)
 
 
 def check_bag(bag, radar, stamps_ns, pose_stamps_ns=None, pose=None):
@@ -50,7 +23,7 @@ def check_bag(bag, radar, stamps_ns, pose_stamps_ns=None, pose=None):
         assert r.config == CFG
         frames = list(r.iter_frames(complex_=False))
         assert [s for s, _ in frames] == list(stamps_ns)
-        for (_, iq), cube in zip(frames, radar):
+        for (_, iq), cube in zip(frames, radar, strict=True):
             np.testing.assert_array_equal(iq, quantized(cube))
         s, p, q = r.read_poses()
         if pose is not None:
@@ -64,11 +37,19 @@ def test_default_keys_round_trip(tmp_path):
     radar, pose, t = sequence_data()
     src = tmp_path / "pool"
     src.mkdir()
-    write_h5(src / "1.h5", {"radar": radar, "pose": pose, "timestamp": t, "fps": np.float64(5.0)},
-             attrs={"room": "lab"})
+    write_h5(
+        src / "1.h5",
+        {"radar": radar, "pose": pose, "timestamp": t, "fps": np.float64(5.0)},
+        attrs={"room": "lab"},
+    )
     result = import_h5(src, tmp_path / "bag", config=CFG, progress=False)
     assert result["frames"] == T and result["poses"] == T and result["clipped_values"] == 1
-    assert result["keys"] == {"radar": "radar", "pose": "pose", "stamp": "timestamp", "pose_stamp": None}
+    assert result["keys"] == {
+        "radar": "radar",
+        "pose": "pose",
+        "stamp": "timestamp",
+        "pose_stamp": None,
+    }
     assert result["warnings"] == []
     stamps_ns = np.rint(t * 1e9).astype(np.int64)
     scene = check_bag(tmp_path / "bag", radar, stamps_ns, stamps_ns, pose)
@@ -85,11 +66,19 @@ def test_iq_int16_rows_layout_custom_keys_and_pose_stamps(tmp_path):
     pose_ns = np.array([5, 15, 25, 35, 45, 55], dtype=np.int64) * 10**8
     pose6 = np.vstack([pose, pose[:2]])
     pose6_wxyz = pose6[:, [0, 1, 2, 6, 3, 4, 5]]
-    write_h5(tmp_path / "seq.h5", {"adc_rows": rows, "mocap_wxyz": pose6_wxyz, "t_ns": stamps_ns,
-                                   "t_pose": pose_ns})
+    write_h5(
+        tmp_path / "seq.h5",
+        {"adc_rows": rows, "mocap_wxyz": pose6_wxyz, "t_ns": stamps_ns, "t_pose": pose_ns},
+    )
     keys = parse_keys("radar=adc_rows,pose=mocap_wxyz,stamp=t_ns,pose_stamp=t_pose")
-    result = import_h5(tmp_path / "seq.h5", tmp_path / "bag", keys=keys, config=CFG, progress=False,
-                       pose_layout="wxyz")
+    result = import_h5(
+        tmp_path / "seq.h5",
+        tmp_path / "bag",
+        keys=keys,
+        config=CFG,
+        progress=False,
+        pose_layout="wxyz",
+    )
     assert result["layout"] == "iq_rows" and result["frames"] == T and result["poses"] == 6
     check_bag(tmp_path / "bag", radar, stamps_ns, pose_ns, pose6)
     # the bag is written in time order: poses interleaved with the frames
@@ -103,7 +92,12 @@ def test_txrx_layout_homogeneous_poses_and_synthesized_stamps(tmp_path):
     txrx = radar.reshape(T, CFG.num_chirps, CFG.num_tx, CFG.num_rx, CFG.num_samples)
     yaw = np.arctan2(pose[:, 5], pose[:, 6]) * 2
     mats = np.tile(np.eye(4), (T, 1, 1))
-    mats[:, 0, 0], mats[:, 0, 1], mats[:, 1, 0], mats[:, 1, 1] = np.cos(yaw), -np.sin(yaw), np.sin(yaw), np.cos(yaw)
+    mats[:, 0, 0], mats[:, 0, 1], mats[:, 1, 0], mats[:, 1, 1] = (
+        np.cos(yaw),
+        -np.sin(yaw),
+        np.sin(yaw),
+        np.cos(yaw),
+    )
     mats[:, :3, 3] = pose[:, :3]
     mats[2, 0, 0] = np.nan  # a MOCAP drop-out: skipped
     write_h5(tmp_path / "a.h5", {"mmwave": txrx, "mocap": mats})
@@ -111,14 +105,20 @@ def test_txrx_layout_homogeneous_poses_and_synthesized_stamps(tmp_path):
     with pytest.raises(BagError, match="holds 2 sequences .a, b.; choose one with --sequence"):
         import_h5(tmp_path, tmp_path / "bag", config=CFG, progress=False)
     result = import_h5(tmp_path, tmp_path / "bag", config=CFG, sequence="b", progress=False)
-    assert result["layout"] == "complex_txrx" and result["poses"] == T - 1 and result["poses_skipped"] == 1
+    assert (
+        result["layout"] == "complex_txrx"
+        and result["poses"] == T - 1
+        and result["poses_skipped"] == 1
+    )
     assert any("stamps synthesized at 5 Hz" in w for w in result["warnings"])
     stamps_ns = np.arange(T, dtype=np.int64) * 200_000_000
     keep = np.array([True, True, False, True])
     with RadarBagReader(tmp_path / "bag") as r:
         assert [s for s, _ in r.iter_frames()] == stamps_ns.tolist()
-        for (_, cube), original in zip(r.iter_frames(), radar):
-            np.testing.assert_array_equal(cube, quantized(original)[..., 0] + 1j * quantized(original)[..., 1])
+        for (_, cube), original in zip(r.iter_frames(), radar, strict=True):
+            np.testing.assert_array_equal(
+                cube, quantized(original)[..., 0] + 1j * quantized(original)[..., 1]
+            )
         s, p, q = r.read_poses()
     np.testing.assert_array_equal(s, stamps_ns[keep])
     np.testing.assert_allclose(p, pose[keep, :3])
@@ -130,11 +130,19 @@ def test_float_iq_scale_and_no_pose(tmp_path):
     radar, _, t = sequence_data(3)
     iq = np.stack([radar.real, radar.imag], -1).astype(np.float32) / 32768.0  # normalized
     write_h5(tmp_path / "n.h5", {"radar": iq, "timestamp": t})
-    result = import_h5(tmp_path / "n.h5", tmp_path / "bag", keys={"pose": ""}, config=CFG,
-                       progress=False, scale=32768.0)
+    result = import_h5(
+        tmp_path / "n.h5",
+        tmp_path / "bag",
+        keys={"pose": ""},
+        config=CFG,
+        progress=False,
+        scale=32768.0,
+    )
     assert result["poses"] == 0 and result["warnings"] == []
     check_bag(tmp_path / "bag", radar, np.rint(t * 1e9).astype(np.int64))
-    result = import_h5(tmp_path / "n.h5", tmp_path / "bag2", keys={"pose": ""}, config=CFG, progress=False)
+    result = import_h5(
+        tmp_path / "n.h5", tmp_path / "bag2", keys={"pose": ""}, config=CFG, progress=False
+    )
     assert any("look normalized" in w for w in result["warnings"])
 
 
@@ -144,12 +152,19 @@ def test_missing_key_lists_available(tmp_path):
     with pytest.raises(BagError) as info:
         import_h5(tmp_path / "s.h5", tmp_path / "bag", config=CFG, progress=False)
     msg = str(info.value)
-    assert "no radar dataset found" in msg and "available: imu (4,) float64, lidar (4, 7) float64" in msg
+    assert (
+        "no radar dataset found" in msg
+        and "available: imu (4,) float64, lidar (4, 7) float64" in msg
+    )
     assert "\n" not in msg
     write_h5(tmp_path / "r.h5", {"radar": radar, "timestamp": t})
     with pytest.raises(BagError, match="no dataset 'nope' for pose; available: radar"):
-        import_h5(tmp_path / "r.h5", tmp_path / "bag", keys={"pose": "nope"}, config=CFG, progress=False)
-    with pytest.raises(BagError, match="no pose dataset found .*pass --keys pose=NAME, or pose= for none"):
+        import_h5(
+            tmp_path / "r.h5", tmp_path / "bag", keys={"pose": "nope"}, config=CFG, progress=False
+        )
+    with pytest.raises(
+        BagError, match="no pose dataset found .*pass --keys pose=NAME, or pose= for none"
+    ):
         import_h5(tmp_path / "r.h5", tmp_path / "bag", config=CFG, progress=False)
     assert not (tmp_path / "bag").exists()
 
@@ -157,7 +172,9 @@ def test_missing_key_lists_available(tmp_path):
 def test_wrong_shapes(tmp_path):
     radar, pose, t = sequence_data()
     write_h5(tmp_path / "w.h5", {"radar": radar[:, :, :, :16], "pose": pose, "timestamp": t})
-    with pytest.raises(BagError, match=r"shape \(4, 8, 8, 16\) complex64, which does not fit the radar config"):
+    with pytest.raises(
+        BagError, match=r"shape \(4, 8, 8, 16\) complex64, which does not fit the radar config"
+    ):
         import_h5(tmp_path / "w.h5", tmp_path / "bag", config=CFG, progress=False)
     write_h5(tmp_path / "p.h5", {"radar": radar, "pose": pose[:, :5], "timestamp": t})
     with pytest.raises(BagError, match=r"pose dataset 'pose' has shape \(4, 5\)"):
@@ -175,7 +192,9 @@ def test_existing_output_fails_before_reading(tmp_path):
     (tmp_path / "bag").mkdir()
     with pytest.raises(BagError, match="output path .*bag exists"):
         import_h5(_tiny(tmp_path), tmp_path / "bag", config=CFG, progress=False)
-    (tmp_path / "garbage.h5").write_bytes(b"not hdf5")  # never opened: the output check comes first
+    (tmp_path / "garbage.h5").write_bytes(
+        b"not hdf5"
+    )  # never opened: the output check comes first
     with pytest.raises(BagError, match="output path .*bag exists"):
         import_h5(tmp_path / "garbage.h5", tmp_path / "bag", config=CFG, progress=False)
     assert list((tmp_path / "bag").iterdir()) == []
@@ -204,9 +223,14 @@ def test_helpers():
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q[q[:, 3] < 0] *= -1
     x, y, z, w = q.T
-    rot = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-                    np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-                    np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
+    rot = np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        1,
+    )
     np.testing.assert_allclose(rotation_matrix_to_quat_xyzw(rot), q, atol=1e-12)
     pos, quat = parse_poses(np.ones((2, 3)), "xyzw", "f", "k")
     assert quat.tolist() == [[0, 0, 0, 1]] * 2

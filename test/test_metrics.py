@@ -1,4 +1,5 @@
 """Error statistics on hand-computed arrays; Table II formatting; report figures."""
+
 import math
 
 import numpy as np
@@ -56,12 +57,20 @@ def test_error_stats_validation():
 
 
 def test_evaluate_methods_uses_validity_masks():
-    truth = {"distance": np.array([1.0, 2.0, 3.0]), "distance_valid": np.array([True, True, False]),
-             "velocity": np.array([0.5, 0.5, 0.5]), "velocity_valid": np.array([False, True, True])}
-    est = {"radar": {"distance": np.array([1.5, 2.5, 99.0]), "velocity": np.array([9.0, 0.4, 0.6])},
-           "vae": {"distance": np.array([1.0, 2.0, 3.0])}}
+    truth = {
+        "distance": np.array([1.0, 2.0, 3.0]),
+        "distance_valid": np.array([True, True, False]),
+        "velocity": np.array([0.5, 0.5, 0.5]),
+        "velocity_valid": np.array([False, True, True]),
+    }
+    est = {
+        "radar": {"distance": np.array([1.5, 2.5, 99.0]), "velocity": np.array([9.0, 0.4, 0.6])},
+        "vae": {"distance": np.array([1.0, 2.0, 3.0])},
+    }
     res = evaluate_methods(est, truth, mask=np.array([True, True, True]))
-    assert res["radar"]["distance"].count == 2 and res["radar"]["distance"].median == pytest.approx(0.5)
+    assert res["radar"]["distance"].count == 2 and res["radar"][
+        "distance"
+    ].median == pytest.approx(0.5)
     assert res["radar"]["velocity"].rmse == pytest.approx(0.1)
     assert "velocity" not in res["vae"] and res["vae"]["distance"].rmse == 0.0
     split = evaluate_methods(est, truth, mask=np.array([False, True, True]))
@@ -75,15 +84,20 @@ def test_table2_layout():
     lines = text.splitlines()
     assert "Distance (i)" in lines[0] and "Target Angle (iv)" in lines[0]
     assert [w for w in lines[1].split() if w != "|"] == ["RMSE", "Med.", "IntQuart."] * 4
-    radar = [l for l in lines if l.startswith("radar")][0]
+    radar = [line for line in lines if line.startswith("radar")][0]
     # RMSE sqrt(2) -> 1.41, median 0.00, IQR 2.00; missing tasks print "-"
     assert radar.split()[:8] == ["radar", "|", "1.41", "0.00", "2.00", "|", "1.41", "0.00"]
     assert radar.count("-") == 6
     md = table2_markdown(results)
     md_lines = md.splitlines()
-    assert md_lines[0].startswith("| model | Distance (i) RMSE | Distance (i) Med. | Distance (i) IntQuart.")
-    assert md_lines[2] == "| radar | 1.41 | 0.00 | 2.00 | 1.41 | 0.00 | 2.00 | - | - | - | - | - | - |"
-    assert len(md_lines) == 4 and all(l.count("|") == 14 for l in md_lines)
+    assert md_lines[0].startswith(
+        "| model | Distance (i) RMSE | Distance (i) Med. | Distance (i) IntQuart."
+    )
+    assert (
+        md_lines[2]
+        == "| radar | 1.41 | 0.00 | 2.00 | 1.41 | 0.00 | 2.00 | - | - | - | - | - | - |"
+    )
+    assert len(md_lines) == 4 and all(line.count("|") == 14 for line in md_lines)
     with pytest.raises(ValueError):
         table2(results, fmt="latex")
 
@@ -95,8 +109,9 @@ def test_report_figures_are_written(tmp_path):
     truth = 5.0 - 0.4 * t
     est = {"radar": truth + 0.1, "RDVAE": np.where(t > 8, np.nan, truth - 0.05)}
     p1 = plot_task_traces(t, truth, est, str(tmp_path / "traces.png"), "distance to wall", "m")
-    p2 = plot_error_histograms(truth, est, str(tmp_path / "sub" / "hist.png"), "distance", "m",
-                               mask=t > 1, clip=1.0)
+    p2 = plot_error_histograms(
+        truth, est, str(tmp_path / "sub" / "hist.png"), "distance", "m", mask=t > 1, clip=1.0
+    )
     for p in (p1, p2):
         with open(p, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"

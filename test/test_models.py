@@ -2,6 +2,7 @@
 
 The tiny config (32 range bins, 16 chirps, 16 angle bins) runs the paper's exact layer stack;
 only the map sizes shrink, so every test stays within seconds on 2 cores."""
+
 import json
 import os
 import subprocess
@@ -36,8 +37,25 @@ def tiny_bags(tmp_path_factory):
     bags = {}
     for scenario, frames in (("aisles", 30), ("wall", 12)):
         bags[scenario] = root / scenario
-        assert main(["simulate", "--scenario", scenario, "--frames", str(frames), "--seed", "4", "--config",
-                     str(cfg), "--out", str(bags[scenario]), "--quiet"]) == 0
+        assert (
+            main(
+                [
+                    "simulate",
+                    "--scenario",
+                    scenario,
+                    "--frames",
+                    str(frames),
+                    "--seed",
+                    "4",
+                    "--config",
+                    str(cfg),
+                    "--out",
+                    str(bags[scenario]),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
     bags["cache"] = root / "cache"
     return bags
 
@@ -46,27 +64,41 @@ def test_paper_architecture_on_table_i():
     cfg = RadarConfig()
     vae = build_vae("rd", cfg)
     convs = [m for m in vae.encoder.modules() if isinstance(m, torch.nn.Conv2d)]
-    assert [c.out_channels for c in convs] == [16, 16, 32, 32] and all(c.kernel_size == (3, 3) for c in convs)
+    assert [c.out_channels for c in convs] == [16, 16, 32, 32] and all(
+        c.kernel_size == (3, 3) for c in convs
+    )
     lin = [m for m in vae.encoder.modules() if isinstance(m, torch.nn.Linear)]
-    assert [(l.in_features, l.out_features) for l in lin] == [(4096, 1024), (1024, 64)]
+    assert [(m.in_features, m.out_features) for m in lin] == [(4096, 1024), (1024, 64)]
     dec = vae.decoders["rd"]
     dconv = [m for m in dec.modules() if isinstance(m, torch.nn.Conv2d)]
     assert [c.out_channels for c in dconv] == [32, 32, 16, 16, 1]
     assert all(c.stride == (1, 1) and c.padding == (1, 1) for c in dconv)
-    assert [l.out_features for l in dec.modules() if isinstance(l, torch.nn.Linear)] == [1024, 4096]
+    assert [m.out_features for m in dec.modules() if isinstance(m, torch.nn.Linear)] == [
+        1024,
+        4096,
+    ]
     chirp = build_vae("chirp", cfg)
     cconv = [m.out_channels for m in chirp.encoder.modules() if isinstance(m, torch.nn.Conv2d)]
     assert cconv == [512, 512, 32] and sorted(chirp.decoders) == ["ra", "rd"]
-    assert shapes_for("chirp", cfg)["input"] == (2, 8, 256)  # TX1 + TX2 first chirps: 8 elements x 256
+    assert shapes_for("chirp", cfg)["input"] == (
+        2,
+        8,
+        256,
+    )  # TX1 + TX2 first chirps: 8 elements x 256
     with torch.no_grad():
         rec, mean, std = vae(torch.rand(2, 1, 256, 128))
         ra_rec, _, _ = build_vae("ra", cfg)(torch.rand(1, 1, 256, 128))
-    assert rec["rd"].shape == (2, 1, 256, 128) and mean.shape == std.shape == (2, 32) and bool((std > 0).all())
+    assert (
+        rec["rd"].shape == (2, 1, 256, 128)
+        and mean.shape == std.shape == (2, 32)
+        and bool((std > 0).all())
+    )
     assert float(ra_rec["ra"].min()) >= 0 and float(ra_rec["ra"].max()) <= 1  # RA: sigmoid output
 
 
 def test_kl_per_dim_hand_values():
-    # KL(N(m, s^2) || N(0, 1)) = (m^2 + s^2 - 1)/2 - ln s: 0 at (0, 1); 0.5 at (1, 1); ln2 - 3/8 at (0, 1/2)
+    # KL(N(m, s^2) || N(0, 1)) = (m^2 + s^2 - 1)/2 - ln s:
+    # 0 at (0, 1); 0.5 at (1, 1); ln2 - 3/8 at (0, 1/2)
     kl = kl_per_dim(torch.tensor([0.0, 1.0, 0.0]), torch.tensor([1.0, 1.0, 0.5]))
     np.testing.assert_allclose(kl.numpy(), [0.0, 0.5, np.log(2) - 0.375], atol=1e-6)
 
@@ -88,11 +120,15 @@ def test_geco_moves_lambda_the_right_way():
         GECO(kappa=0.0)
 
 
+@pytest.mark.slow
 def test_vae_lowers_its_reconstruction_loss(tiny_bags, tmp_path):
     out = tmp_path / "train"
-    opts = TrainOptions(epochs=20, batch_size=8, lr=1e-3, max_steps=18, progress=False, patience=100)
+    opts = TrainOptions(
+        epochs=20, batch_size=8, lr=1e-3, max_steps=18, progress=False, patience=100
+    )
     s = train_vae("rd", [tiny_bags["aisles"]], out, opts, cache_dir=tiny_bags["cache"])
     import csv
+
     rows = list(csv.DictReader(open(out / "metrics.csv")))
     mse = np.array([float(r["mse"]) for r in rows])
     assert len(rows) == 18 and s["steps"] == 18
@@ -101,15 +137,20 @@ def test_vae_lowers_its_reconstruction_loss(tiny_bags, tmp_path):
     enc = load_encoder("rd", out / "rd_encoder.safetensors", config=TINY)
     assert enc.meta["training"]["scenarios"] == ["aisles"] and enc.meta["code_revision"]
     # resume continues from the checkpoint, not from scratch
-    s2 = train_vae("rd", [tiny_bags["aisles"]], out, TrainOptions(epochs=20, batch_size=8, lr=1e-3, max_steps=21,
-                                                                   progress=False, resume=True),
-                   cache_dir=tiny_bags["cache"])
+    s2 = train_vae(
+        "rd",
+        [tiny_bags["aisles"]],
+        out,
+        TrainOptions(epochs=20, batch_size=8, lr=1e-3, max_steps=21, progress=False, resume=True),
+        cache_dir=tiny_bags["cache"],
+    )
     assert s2["steps"] == 21
 
 
 def test_cache_is_built_once_and_matches_the_dsp(tiny_bags):
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.dsp import RadarDSP, default_scaling
+
     a = build_cache(tiny_bags["wall"], tiny_bags["cache"])
     mtime = (a.root / "rd.npy").stat().st_mtime_ns
     b = build_cache(tiny_bags["wall"], tiny_bags["cache"])
@@ -126,9 +167,9 @@ def test_cache_is_built_once_and_matches_the_dsp(tiny_bags):
 def test_heads_beat_a_constant_on_a_latent_carrying_the_signal():
     rng = np.random.default_rng(0)
     n = 600
-    y = np.cumsum(rng.normal(0, 0.2, n)) + 3.0           # a slowly varying target (like a distance)
+    y = np.cumsum(rng.normal(0, 0.2, n)) + 3.0  # a slowly varying target (like a distance)
     z = rng.normal(0, 1, (n, 32)).astype(np.float32)
-    z[:, 5] = y + rng.normal(0, 0.05, n)                  # one latent dim carries it
+    z[:, 5] = y + rng.normal(0, 0.05, n)  # one latent dim carries it
     test = contiguous_split([n], seed=1)
     fr = fit_head(z, y, test, epochs=60, seed=0)
     assert fr.test_rmse < 0.5 * fr.constant_test_rmse, (fr.test_rmse, fr.constant_test_rmse)
@@ -139,7 +180,7 @@ def test_split_is_contiguous_seeded_and_one_sixth():
     assert m.shape == (450,) and np.array_equal(m, contiguous_split([300, 150], seed=3))
     assert not np.array_equal(m, contiguous_split([300, 150], seed=4))
     assert abs(m.mean() - 1 / 6) < 0.05
-    first = m[:300].reshape(12, 25)                       # whole 25-frame segments go to test
+    first = m[:300].reshape(12, 25)  # whole 25-frame segments go to test
     assert all(row.all() or not row.any() for row in first)
 
 
@@ -153,9 +194,16 @@ def test_save_load_round_trip_is_bit_exact(kind, tmp_path):
     assert tensors_id(enc.net.state_dict()) == meta["weights_id"]
     heads = load_heads(kind, heads_path)
     est = LearnedEstimator(enc, heads)
-    assert isinstance(est, Estimator) and est.name == {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE",
-                                                       "chirp_fft": "CVAE+FFT"}[kind]
-    x = np.random.default_rng(0).uniform(0, 1, (3,) + shapes_for(kind, TINY)["input"]).astype(np.float32)
+    assert (
+        isinstance(est, Estimator)
+        and est.name
+        == {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE", "chirp_fft": "CVAE+FFT"}[kind]
+    )
+    x = (
+        np.random.default_rng(0)
+        .uniform(0, 1, (3,) + shapes_for(kind, TINY)["input"])
+        .astype(np.float32)
+    )
     m1, s1 = enc.encode_inputs(x)
     again = load_encoder(kind, enc_path)
     m2, s2 = again.encode_inputs(x)
@@ -207,27 +255,68 @@ def test_onnx_export_matches_torch(kind, tmp_path, capsys):
     out = tmp_path / f"{kind}.onnx"
     assert main(["export-onnx", kind, "--encoder", str(enc_path), "--out", str(out)]) == 0
     from radar_repr_ros.models.export import onnx_max_error
+
     err = onnx_max_error(load_encoder(kind, enc_path), out, np.random.default_rng(1), batch=3)
     assert err is not None and err < 1e-4
 
 
+@pytest.mark.compile
 def test_learned_estimator_through_evaluate(tiny_bags, tmp_path, capsys):
     wdir = tmp_path / "w"
     tiny_weights(wdir, "chirp_fft", TINY)
     out = tmp_path / "rep"
-    assert main(["evaluate", str(tiny_bags["wall"]), "--weights-dir", str(wdir), "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                str(tiny_bags["wall"]),
+                "--weights-dir",
+                str(wdir),
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     res = json.loads((out / "results.json").read_text())["results"]
     assert list(res) == ["radar", "CVAE+FFT"] and res["CVAE+FFT"]["distance"]["count"] > 0
 
 
+@pytest.mark.slow
 def test_ddp_two_cpu_processes_hold_identical_weights(tiny_bags, tmp_path):
     build_cache(tiny_bags["aisles"], tiny_bags["cache"])  # both ranks then open the same entry
     out = tmp_path / "ddp"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517",
-           "-m", "radar_repr_ros.cli.main", "train", "rd", str(tiny_bags["aisles"]), "--out", str(out),
-           "--epochs", "1", "--batch-size", "4", "--lr", "1e-3", "--device", "cpu", "--threads", "1",
-           "--cache", str(tiny_bags["cache"]), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        "29517",
+        "-m",
+        "radar_repr_ros.cli.main",
+        "train",
+        "rd",
+        str(tiny_bags["aisles"]),
+        "--out",
+        str(out),
+        "--epochs",
+        "1",
+        "--batch-size",
+        "4",
+        "--lr",
+        "1e-3",
+        "--device",
+        "cpu",
+        "--threads",
+        "1",
+        "--cache",
+        str(tiny_bags["cache"]),
+        "--quiet",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / "metrics.json").read_text())
@@ -239,10 +328,25 @@ def test_ddp_two_cpu_processes_hold_identical_weights(tiny_bags, tmp_path):
 
 
 def test_fit_heads_refuses_a_bag_too_short_for_the_split(tiny_bags, tmp_path, capsys):
-    """12 wall frames are fewer than one 25-frame segment: no test split, so no honest test RMSE."""
+    """12 wall frames are fewer than one 25-frame segment: no test split, so no honest test
+    RMSE."""
     enc, _heads = tiny_weights(tmp_path / "w", "rd", TINY)
-    rc = main(["fit-heads", "rd", str(tiny_bags["wall"]), "--encoder", str(enc), "--out", str(tmp_path / "h.safetensors"),
-               "--epochs", "2", "--cache", str(tiny_bags["cache"]), "--quiet"])
+    rc = main(
+        [
+            "fit-heads",
+            "rd",
+            str(tiny_bags["wall"]),
+            "--encoder",
+            str(enc),
+            "--out",
+            str(tmp_path / "h.safetensors"),
+            "--epochs",
+            "2",
+            "--cache",
+            str(tiny_bags["cache"]),
+            "--quiet",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1
     assert err[0].startswith("radar-repr: error: distance:") and "0 test frames" in err[0]

@@ -1,5 +1,6 @@
 """The nodes' pure core (no rclpy): codec helpers, stamp gate, joiner, pacing, flow control,
 the live evaluation against hand-derived numbers, and the topic contract."""
+
 import array
 import math
 
@@ -31,21 +32,33 @@ def test_latent_round_trip_is_a_view_of_the_message_bytes():
     np.testing.assert_array_equal(s, std)
     assert np.shares_memory(m, np.frombuffer(msg.data, np.uint8))  # no copy, no Python list
     with pytest.raises(codec.CodecError, match="expected 2 x 32"):
-        codec.decode_latent(codec.fill_image(Msg(), codec.latent_image_fields(mean[:16], std[:16])))
+        codec.decode_latent(
+            codec.fill_image(Msg(), codec.latent_image_fields(mean[:16], std[:16]))
+        )
     with pytest.raises(codec.CodecError, match="3 rows"):
         codec.decode_latent(codec.fill_image(Msg(), codec.map_image_fields(np.zeros((3, 32)))))
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(encoding="mono16"), "encoding 'mono16'"),
-    (dict(height=7), "needs 1024 x 256"),
-    (dict(data=b""), "data has 0 bytes"),
-    (dict(data=b"\0" * 100), "data has 100 bytes"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(encoding="mono16"), "encoding 'mono16'"),
+        (dict(height=7), "needs 1024 x 256"),
+        (dict(data=b""), "data has 0 bytes"),
+        (dict(data=b"\0" * 100), "data has 100 bytes"),
+    ],
+)
 def test_adc_from_msg_rejects_bad_frames_with_codec_error(kw, match):
     cfg = RadarConfig()
     c, v, s = cfg.cube_shape
-    fields = dict(height=c * v, width=s, encoding="16SC2", step=s * 4, is_bigendian=0, data=bytes(c * v * s * 4))
+    fields = dict(
+        height=c * v,
+        width=s,
+        encoding="16SC2",
+        step=s * 4,
+        is_bigendian=0,
+        data=bytes(c * v * s * 4),
+    )
     fields.update(kw)
     with pytest.raises(codec.CodecError, match=match):
         codec.adc_from_msg(Msg(**fields), cfg)
@@ -66,17 +79,24 @@ def test_estimate_messages_carry_si_values():
     codec.fill_estimate("distance", rng, 2.5, max_range_m=18.7)
     assert (rng.range, rng.max_range) == (2.5, 18.7)
     twist = Msg(twist=Msg(linear=Msg(x=0.0)))
-    assert codec.estimate_from_msg("velocity", codec.fill_estimate("velocity", twist, -1.25)) == -1.25
+    assert (
+        codec.estimate_from_msg("velocity", codec.fill_estimate("velocity", twist, -1.25)) == -1.25
+    )
     point = Msg(point=Msg(x=0.0, y=0.0, z=0.0))
     codec.fill_estimate("target_angle", point, math.radians(30))
-    assert (point.point.x, point.point.y) == pytest.approx((math.sqrt(3) / 2, 0.5))  # unit bearing, left positive
-    assert codec.estimate_from_msg("target_angle", point) == pytest.approx(math.radians(30), abs=1e-15)
+    assert (point.point.x, point.point.y) == pytest.approx(
+        (math.sqrt(3) / 2, 0.5)
+    )  # unit bearing, left positive
+    assert codec.estimate_from_msg("target_angle", point) == pytest.approx(
+        math.radians(30), abs=1e-15
+    )
     codec.fill_estimate("target_angle", point, float("nan"))
     assert math.isnan(codec.estimate_from_msg("target_angle", point))
 
 
 def test_pointcloud_fields_describe_the_structured_array():
     from radar_repr_ros.dsp.cfar import POINTCLOUD_DTYPE
+
     pts = np.zeros(3, POINTCLOUD_DTYPE)
     pts["x"] = [1, 2, 3]
     f = codec.pointcloud_fields(pts)
@@ -86,9 +106,32 @@ def test_pointcloud_fields_describe_the_structured_array():
 
 def test_stamp_gate_orders_frames_and_resets_on_a_new_bag():
     gate = StampGate(reset_jump_ns=1_000_000_000)
-    assert [gate.check(t) for t in (100, 200, 200, 150, 300)] == ["ok", "ok", "duplicate", "out_of_order", "ok"]
+    assert [gate.check(t) for t in (100, 200, 200, 150, 300)] == [
+        "ok",
+        "ok",
+        "duplicate",
+        "out_of_order",
+        "ok",
+    ]
     assert gate.check(300 - 2_000_000_000 + 10**10) == "ok"
     assert gate.check(5) == "reset" and gate.check(6) == "ok"
+
+
+def test_stamp_gate_resets_on_a_jump_back_of_exactly_reset_jump_ns():
+    """The boundary of ``last - stamp >= reset_jump_ns``: a jump back by exactly the threshold is
+    a reset (admitted, the order starts again from it), one nanosecond less is out of order."""
+    jump = 1_000_000_000
+    last = 5 * jump
+    on_boundary = StampGate(reset_jump_ns=jump)
+    assert on_boundary.check(last) == "ok"
+    assert on_boundary.check(last - jump) == "reset"
+    assert on_boundary.last == last - jump and on_boundary.check(last - jump + 1) == "ok"
+
+    just_inside = StampGate(reset_jump_ns=jump)
+    assert just_inside.check(last) == "ok"
+    assert just_inside.check(last - jump + 1) == "out_of_order"
+    assert just_inside.last == last  # not admitted: the order still runs from ``last``
+    assert just_inside.check(last - jump) == "reset"
 
 
 def test_stamp_joiner_pairs_rd_and_ra_and_evicts_orphans():
@@ -132,8 +175,15 @@ def test_counters_separate_flow_from_faults():
 
 def _wall_scene():
     from radar_repr_ros.sim.scene import Plane, Scene
-    wall = Plane(name="front", kind="wall", center=[5.0, 0.0, 1.5], normal=[-1.0, 0.0, 0.0],
-                 u_axis=[0.0, 1.0, 0.0], half_extent=[5.0, 2.0])
+
+    wall = Plane(
+        name="front",
+        kind="wall",
+        center=[5.0, 0.0, 1.5],
+        normal=[-1.0, 0.0, 0.0],
+        u_axis=[0.0, 1.0, 0.0],
+        half_extent=[5.0, 2.0],
+    )
     scene = Scene(name="t", seed=0, planes=[wall], task_walls=["front"])
     scene.radar_mount.translation = np.zeros(3)
     return scene.to_dict()
@@ -147,7 +197,9 @@ def test_live_evaluation_matches_hand_derived_errors_and_excludes_pose_gaps():
     live.start_bag(0, "bag", frames=5, scene=_wall_scene(), config=cfg)
     off = cfg.active_frame_time_s / 2
     pose_t = np.arange(0, 1.2, 0.01)
-    pose_t = pose_t[(pose_t < 0.555) | (pose_t > 0.695)]  # a 150 ms gap covers the frame at 0.6 s only
+    pose_t = pose_t[
+        (pose_t < 0.555) | (pose_t > 0.695)
+    ]  # a 150 ms gap covers the frame at 0.6 s only
     for t in pose_t:
         live.add_pose(int(round(t * 1e9)), (1.0 + t, 0.0, 1.5), (0, 0, 0, 1))
     frames = [0.0, 0.2, 0.4, 0.6, 0.8]
@@ -161,9 +213,13 @@ def test_live_evaluation_matches_hand_derived_errors_and_excludes_pose_gaps():
     ev, gaps = live.evaluation(live.bags[0])
     assert gaps == 1 and not ev.valid["distance"][3]
     st = live.results()["radar"]["distance"]
-    assert st.count == 4 and st.rmse == pytest.approx(0.1, abs=1e-9) and st.iqr == pytest.approx(0, abs=1e-9)
-    # velocity: central difference over frames k-1, k+1; frames 0 and 4 lack a neighbour, frames 2 and 4
-    # have the gapped frame 3 as one: only frame 1 remains, with the true 1 m/s
+    assert (
+        st.count == 4
+        and st.rmse == pytest.approx(0.1, abs=1e-9)
+        and st.iqr == pytest.approx(0, abs=1e-9)
+    )
+    # velocity: central difference over frames k-1, k+1; frames 0 and 4 lack a neighbour,
+    # frames 2 and 4 have the gapped frame 3 as one: only frame 1 remains, with the true 1 m/s
     assert live.results()["radar"]["velocity"].count == 1
     assert live.results()["radar"]["velocity"].rmse == pytest.approx(0.0, abs=1e-9)
 
@@ -173,8 +229,8 @@ def test_data_after_a_finished_bag_waits_for_the_next_bag():
     live.start_bag(0, "a", frames=1, scene=_wall_scene())
     live.add_estimate("radar", "distance", 10, 1.0)
     live.end_bag(0, frames=1, poses=0)
-    live.add_pose(5, (0, 0, 0), (0, 0, 0, 1))            # arrives before bag 1's start event
-    live.add_estimate("radar", "distance", 10, 2.0)      # same stamp, next bag: not a duplicate
+    live.add_pose(5, (0, 0, 0), (0, 0, 0, 1))  # arrives before bag 1's start event
+    live.add_estimate("radar", "distance", 10, 2.0)  # same stamp, next bag: not a duplicate
     live.start_bag(1, "b", frames=1, scene=_wall_scene())
     assert [len(b.poses) for b in live.bags] == [0, 1]
     assert live.bags[1].estimates == {10: {("radar", "distance"): 2.0}}
@@ -194,14 +250,36 @@ def test_topic_contract():
 def test_playlist_skips_unreadable_bags_and_never_loops_over_nothing(tmp_path):
     from radar_repr_ros.cli.main import main as cli
     from radar_repr_ros.nodes.playlist import BagPlaylist
+
     good = tmp_path / "good"
-    assert cli(["simulate", "--scenario", "target", "--frames", "2", "--seed", "1", "--out", str(good), "--quiet"]) == 0
+    assert (
+        cli(
+            [
+                "simulate",
+                "--scenario",
+                "target",
+                "--frames",
+                "2",
+                "--seed",
+                "1",
+                "--out",
+                str(good),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     skipped = []
-    pl = BagPlaylist([str(tmp_path / "missing"), str(good), ""], latched=[itf.TOPIC_CONFIG, itf.TOPIC_TF_STATIC],
-                     on_skip=lambda path, exc: skipped.append(path))
+    pl = BagPlaylist(
+        [str(tmp_path / "missing"), str(good), ""],
+        latched=[itf.TOPIC_CONFIG, itf.TOPIC_TF_STATIC],
+        on_skip=lambda path, exc: skipped.append(path),
+    )
     assert pl.next_bag() is not None and skipped == [str(tmp_path / "missing")]
     info = pl.describe()
-    assert (info["index"], info["frames"], info["path"]) == (1, 2, str(good)) and info["scene"]["target"]
+    assert (info["index"], info["frames"], info["path"]) == (1, 2, str(good)) and info["scene"][
+        "target"
+    ]
     assert [t for t, _ in pl.latched_messages()] == [itf.TOPIC_CONFIG, itf.TOPIC_TF_STATIC]
     stream = list(pl.stream())
     times = [t for _, t, _ in stream]
@@ -213,8 +291,11 @@ def test_playlist_skips_unreadable_bags_and_never_loops_over_nothing(tmp_path):
 
 def test_graph_bench_plot_writes_a_png(tmp_path):
     from radar_repr_ros.bench.graph_bench import plot
+
     row = {"p50_ms": 20.0, "p99_ms": 40.0, "all_ms": [10.0, 20.0, 40.0]}
-    res = {"latency": {k: row for k in ("maps", "latent", "learned", "baseline")},
-           "bytes_per_frame": {"/radar/adc": 1048632, "/radar/latent": 312}}
+    res = {
+        "latency": {k: row for k in ("maps", "latent", "learned", "baseline")},
+        "bytes_per_frame": {"/radar/adc": 1048632, "/radar/latent": 312},
+    }
     path = plot(res, tmp_path / "g.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

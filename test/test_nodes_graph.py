@@ -1,27 +1,34 @@
-"""The ROS 2 node graph (rclpy, own Context, SingleThreadedExecutor): live equals offline, and every
-fault ends in a log line plus a /diagnostics counter, never a crash.  Tiny bags, tiny models."""
-import itertools
+"""The ROS 2 node graph (rclpy, own Context, SingleThreadedExecutor): live equals offline, and
+every fault ends in a log line plus a /diagnostics counter, never a crash.  Tiny bags, tiny
+models."""
+
 import json
 import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.graph import (
+    adc_msg,
+    domain_ids,
+    evaluate_offline,
+    flat_results,
+    isolate_ros_domain,
+    rd_spec,
+    ros_context,
+    simulate_bag,
+)
+from helpers.process import sigint_default
 
-from conftest import sigint_default
-
-# A DDS domain of our own: other test sessions on this machine must not see our topics, nor we theirs.
-os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+_DOMAINS = domain_ids(isolate_ros_domain() + 101)
 rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from radar_repr_ros import codec  # noqa: E402
 from radar_repr_ros import interfaces as itf  # noqa: E402
-from radar_repr_ros.cli.main import main as cli  # noqa: E402
 from radar_repr_ros.config import RadarConfig  # noqa: E402
 
 FRAMES = 6
@@ -30,32 +37,25 @@ TIMEOUT = 120.0
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory):
-    path = tmp_path_factory.mktemp("graph") / "wall"
-    assert cli(["simulate", "--scenario", "wall", "--frames", str(FRAMES), "--seed", "2", "--out", str(path),
-                "--quiet"]) == 0
-    return path
+    return simulate_bag(tmp_path_factory.mktemp("graph") / "wall", "wall", FRAMES, seed=2)
 
 
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory):
     from radar_repr_ros.models.testing import tiny_weights
+
     root = tmp_path_factory.mktemp("weights")
     tiny_weights(root, "rd")
     tiny_weights(root, "ra")
     return root
 
 
-_DOMAINS = ((int(os.environ["ROS_DOMAIN_ID"]) + 101 + i) % 230 for i in itertools.count())
-
-
 @pytest.fixture
 def ctx():
     """A Context in a DDS domain of its own: nothing a previous test left behind (transient-local
     history of a node not yet collected) can reach this test's nodes."""
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=next(_DOMAINS))
-    yield context
-    rclpy.try_shutdown(context=context)
+    with ros_context(next(_DOMAINS)) as context:
+        yield context
 
 
 def _params(**kw):
@@ -67,6 +67,7 @@ class Probe:
 
     def __init__(self, ctx, executor, evaluation=True):
         from diagnostic_msgs.msg import DiagnosticArray
+
         self.node = rclpy.create_node("probe", context=ctx)
         self.executor = executor
         executor.add_node(self.node)
@@ -81,12 +82,16 @@ class Probe:
 
     def publisher(self, msg_type, topic):
         from radar_repr_ros.nodes._ros import topic_qos
+
         return self.node.create_publisher(msg_type, topic, topic_qos(topic, self.evaluation))
 
     def record(self, msg_type, topic):
         from radar_repr_ros.nodes._ros import topic_qos
+
         self.received[topic] = []
-        self.node.create_subscription(msg_type, topic, self.received[topic].append, topic_qos(topic, self.evaluation))
+        self.node.create_subscription(
+            msg_type, topic, self.received[topic].append, topic_qos(topic, self.evaluation)
+        )
 
     def wait(self, condition, timeout=TIMEOUT):
         """Spin until ``condition()`` holds (a future completes) or fail after ``timeout`` s."""
@@ -95,6 +100,7 @@ class Probe:
         def check():
             if not future.done() and condition():
                 future.set_result(True)
+
         timer = self.node.create_timer(0.05, check)
         self.executor.spin_until_future_complete(future, timeout_sec=timeout)
         self.node.destroy_timer(timer)
@@ -106,31 +112,15 @@ class Probe:
 
 def _config_msg(cfg):
     from std_msgs.msg import String
+
     return String(data=cfg.to_json())
-
-
-def _adc_msg(cfg, stamp_ns, seed=0, **override):
-    from sensor_msgs.msg import Image
-    iq = np.random.default_rng(seed).integers(-500, 500, cfg.cube_shape + (2,), dtype=np.int16)
-    msg = codec.fill_image(Image(), codec.adc_image_fields(iq))
-    msg.header.frame_id = cfg.frame_id
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-    for k, v in override.items():
-        setattr(msg, k, v)
-    return msg
 
 
 # --- live equals offline ----------------------------------------------------------------------
 
-def _flat(results):
-    return {(m, t, k): v for m, row in results.items() for t, st in row.items() for k, v in st.items()}
-
 
 def _rd_spec(bag, weights, tmp_path):
-    from radar_repr_ros.nodes.graph import GraphSpec
-    return GraphSpec(bags=[str(bag)], model="rd", encoder_weights=str(weights / "rd_encoder.safetensors"),
-                     heads_weights=str(weights / "rd_heads.safetensors"), rate=0.0,
-                     report_dir=str(tmp_path / "live"))
+    return rd_spec(bag, weights, tmp_path / "live", rate=0.0)
 
 
 def _run_and_check_against_offline(graph, bag, weights, tmp_path):
@@ -143,14 +133,16 @@ def _run_and_check_against_offline(graph, bag, weights, tmp_path):
         graph.close()
     assert stages["replay_node"]["published"] == FRAMES
     for name in ("dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node"):
-        assert (stages[name]["seen"], stages[name]["processed"], stages[name]["dropped"]) == (FRAMES, FRAMES, 0), name
+        assert (stages[name]["seen"], stages[name]["processed"], stages[name]["dropped"]) == (
+            FRAMES,
+            FRAMES,
+            0,
+        ), name
 
-    assert cli(["evaluate", str(bag), "--methods", "radar,RDVAE", "--weights-dir", str(weights),
-                "--out", str(tmp_path / "offline"), "--quiet"]) == 0
+    offline = evaluate_offline(bag, weights, tmp_path / "offline")
     live = json.loads((tmp_path / "live" / "results.json").read_text())
-    offline = json.loads((tmp_path / "offline" / "results.json").read_text())
     assert live["partial"] is False and live["bags"] == offline["bags"]
-    a, b = _flat(live["results"]), _flat(offline["results"])
+    a, b = flat_results(live["results"]), flat_results(offline["results"])
     assert a.keys() == b.keys() and len(a) > 20
     for key, want in b.items():
         got = a[key]
@@ -161,16 +153,21 @@ def _run_and_check_against_offline(graph, bag, weights, tmp_path):
     assert (tmp_path / "live" / "fig6_distance.png").is_file()
 
 
+@pytest.mark.ros
 def test_live_graph_equals_offline_evaluate(bag, weights, ctx, tmp_path):
     from radar_repr_ros.nodes.graph import InProcessGraph
+
     graph = InProcessGraph(_rd_spec(bag, weights, tmp_path), context=ctx)
     _run_and_check_against_offline(graph, bag, weights, tmp_path)
 
 
+@pytest.mark.ros
+@pytest.mark.compile
 def test_process_graph_loses_no_frame_and_equals_offline(bag, weights, tmp_path, monkeypatch):
     """One process per node (``radar-repr pipeline --processes``): the replay starts only after
     every stage has subscribed, so a slow-starting node process cannot miss the first frames."""
     from radar_repr_ros.nodes.graph import ProcessGraph
+
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next(_DOMAINS)))
     (tmp_path / "logs").mkdir()
     graph = ProcessGraph(_rd_spec(bag, weights, tmp_path), log_dir=tmp_path / "logs")
@@ -187,23 +184,28 @@ def test_own_node_logs_go_only_after_a_clean_complete_run():
     from types import SimpleNamespace
 
     from radar_repr_ros.nodes.graph import remove_logs
+
     clean = dict(own_log_dir=True, finished=True, exit_codes={"dsp_node": 0, "replay_node": 0})
     assert remove_logs(SimpleNamespace(**clean))
     assert not remove_logs(SimpleNamespace(**{**clean, "own_log_dir": False}))  # the caller's
     assert not remove_logs(SimpleNamespace(**{**clean, "finished": False}))  # timed out
-    assert not remove_logs(SimpleNamespace(**{**clean, "exit_codes": {"dsp_node": 0,
-                                                                      "replay_node": -11}}))
+    assert not remove_logs(
+        SimpleNamespace(**{**clean, "exit_codes": {"dsp_node": 0, "replay_node": -11}})
+    )
     assert not remove_logs(SimpleNamespace(own_log_dir=True, finished=True))  # never stopped
 
 
 # --- faults --------------------------------------------------------------------------------------
 
+
+@pytest.mark.ros
 def test_dsp_node_drops_bad_duplicate_and_out_of_order_frames(ctx):
     from sensor_msgs.msg import Image
     from std_msgs.msg import String
 
     from radar_repr_ros.nodes._ros import qos
     from radar_repr_ros.nodes.dsp_node import DspNode
+
     cfg = RadarConfig()
     ex = SingleThreadedExecutor(context=ctx)
     node = DspNode(context=ctx, parameter_overrides=_params(evaluation=True, backend="numpy"))
@@ -211,28 +213,46 @@ def test_dsp_node_drops_bad_duplicate_and_out_of_order_frames(ctx):
     probe = Probe(ctx, ex)
     probe.record(Image, itf.TOPIC_RD)
     adc = probe.publisher(Image, itf.TOPIC_ADC)
-    probe.node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(_config_msg(cfg))
+    probe.node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
+        _config_msg(cfg)
+    )
     probe.wait(lambda: node.dsp is not None)
     s = 10**9
-    frames = [_adc_msg(cfg, s), _adc_msg(cfg, s), _adc_msg(cfg, s - 1000),                  # ok, duplicate, older
-              _adc_msg(cfg, 2 * s, encoding="mono16"), _adc_msg(cfg, 2 * s, height=7),     # encoding, dims
-              _adc_msg(cfg, 2 * s, data=b""), _adc_msg(cfg, 2 * s, data=b"\0" * 1000),      # empty, size
-              _adc_msg(cfg, 3 * s, seed=1)]                                                # ok
+    frames = [
+        adc_msg(cfg, s),
+        adc_msg(cfg, s),
+        adc_msg(cfg, s - 1000),  # ok, duplicate, older
+        adc_msg(cfg, 2 * s, encoding="mono16"),
+        adc_msg(cfg, 2 * s, height=7),  # encoding, dims
+        adc_msg(cfg, 2 * s, data=b""),
+        adc_msg(cfg, 2 * s, data=b"\0" * 1000),  # empty, size
+        adc_msg(cfg, 3 * s, seed=1),
+    ]  # ok
     for f in frames:
         adc.publish(f)
     probe.wait(lambda: probe.counter("dsp_node", "seen") == len(frames))
-    assert [codec.sec_nsec_to_stamp(m.header.stamp.sec, m.header.stamp.nanosec) for m in probe.received[itf.TOPIC_RD]] \
-        == [s, 3 * s]
+    assert [
+        codec.sec_nsec_to_stamp(m.header.stamp.sec, m.header.stamp.nanosec)
+        for m in probe.received[itf.TOPIC_RD]
+    ] == [s, 3 * s]
     assert all(m.header.frame_id == cfg.frame_id for m in probe.received[itf.TOPIC_RD])
-    assert (probe.counter("dsp_node", "bad_adc"), probe.counter("dsp_node", "duplicate"),
-            probe.counter("dsp_node", "out_of_order"), probe.counter("dsp_node", "processed")) == (4, 1, 1, 2)
+    assert (
+        probe.counter("dsp_node", "bad_adc"),
+        probe.counter("dsp_node", "duplicate"),
+        probe.counter("dsp_node", "out_of_order"),
+        probe.counter("dsp_node", "processed"),
+    ) == (4, 1, 1, 2)
     rd = codec.map_from_msg(probe.received[itf.TOPIC_RD][0], (cfg.num_samples, cfg.num_chirps))
     from radar_repr_ros.dsp import RadarDSP
-    want, _ = RadarDSP(cfg, backend="numpy").maps(codec.int16_iq_to_complex(codec.adc_from_msg(frames[0], cfg)))
+
+    want, _ = RadarDSP(cfg, backend="numpy").maps(
+        codec.int16_iq_to_complex(codec.adc_from_msg(frames[0], cfg))
+    )
     np.testing.assert_array_equal(rd, want)  # the node's map is the core's map, bit for bit
     node.destroy_node()
 
 
+@pytest.mark.ros
 def test_nan_maps_are_dropped_by_the_baseline_and_encoder_nodes(ctx, weights):
     from sensor_msgs.msg import Image, Range
     from std_msgs.msg import String
@@ -240,17 +260,26 @@ def test_nan_maps_are_dropped_by_the_baseline_and_encoder_nodes(ctx, weights):
     from radar_repr_ros.nodes._ros import qos
     from radar_repr_ros.nodes.baseline_node import BaselineNode
     from radar_repr_ros.nodes.encoder_node import EncoderNode
+
     cfg = RadarConfig()
     ex = SingleThreadedExecutor(context=ctx)
-    nodes = [BaselineNode(context=ctx, parameter_overrides=_params(evaluation=True)),
-             EncoderNode(context=ctx, parameter_overrides=_params(
-                 evaluation=True, weights=str(weights / "rd_encoder.safetensors")))]
+    nodes = [
+        BaselineNode(context=ctx, parameter_overrides=_params(evaluation=True)),
+        EncoderNode(
+            context=ctx,
+            parameter_overrides=_params(
+                evaluation=True, weights=str(weights / "rd_encoder.safetensors")
+            ),
+        ),
+    ]
     for n in nodes:
         ex.add_node(n)
     probe = Probe(ctx, ex)
     probe.record(Range, itf.estimate_topic("distance", itf.BASELINE_PREFIX))
     probe.record(Image, itf.TOPIC_LATENT)
-    probe.node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(_config_msg(cfg))
+    probe.node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
+        _config_msg(cfg)
+    )
     rd_pub, ra_pub = probe.publisher(Image, itf.TOPIC_RD), probe.publisher(Image, itf.TOPIC_RA)
     probe.wait(lambda: all(n.config.config is not None for n in nodes))
     rng = np.random.default_rng(0)
@@ -263,8 +292,14 @@ def test_nan_maps_are_dropped_by_the_baseline_and_encoder_nodes(ctx, weights):
             msg = codec.fill_image(Image(), codec.map_image_fields(arr))
             msg.header.stamp.sec, msg.header.frame_id = k, "radar_link"
             pub.publish(msg)
-    probe.wait(lambda: probe.received[itf.TOPIC_LATENT] and probe.received["/radar/baseline/wall_distance"]
-               and probe.counter("baseline_node", "nan_map") and probe.counter("encoder_node", "bad_input"))
+    probe.wait(
+        lambda: (
+            probe.received[itf.TOPIC_LATENT]
+            and probe.received["/radar/baseline/wall_distance"]
+            and probe.counter("baseline_node", "nan_map")
+            and probe.counter("encoder_node", "bad_input")
+        )
+    )
     assert [m.header.stamp.sec for m in probe.received[itf.TOPIC_LATENT]] == [2]
     assert [m.header.stamp.sec for m in probe.received["/radar/baseline/wall_distance"]] == [2]
     mean, std = codec.decode_latent(probe.received[itf.TOPIC_LATENT][0])
@@ -273,55 +308,106 @@ def test_nan_maps_are_dropped_by_the_baseline_and_encoder_nodes(ctx, weights):
         n.destroy_node()
 
 
+@pytest.mark.ros
 def test_bad_weights_stop_the_encoder_with_one_line_and_exit_1(tmp_path, weights, ctx):
     from radar_repr_ros.nodes.encoder_node import EncoderNode
     from radar_repr_ros.nodes.task_node import TaskNode
+
     corrupt = tmp_path / "rd_encoder.safetensors"
     corrupt.write_bytes(os.urandom(256))
-    for path, match in ((corrupt, "cannot load the 'rd' encoder"),
-                        (weights / "ra_encoder.safetensors", "cannot load the 'rd' encoder")):  # kind mismatch
+    for path, match in (
+        (corrupt, "cannot load the 'rd' encoder"),
+        (weights / "ra_encoder.safetensors", "cannot load the 'rd' encoder"),
+    ):  # kind mismatch
         with pytest.raises(SystemExit, match=match):
             EncoderNode(context=ctx, parameter_overrides=_params(weights=str(path)))
     with pytest.raises(SystemExit, match="cannot load the 'rd' heads"):
-        TaskNode(context=ctx, parameter_overrides=_params(weights=str(tmp_path / "missing.safetensors")))
-    proc = subprocess.run([sys.executable, "-m", "radar_repr_ros.nodes.encoder_node", "--ros-args", "-p",
-                           f"weights:={tmp_path / 'missing.safetensors'}"], capture_output=True, text=True, timeout=120)
+        TaskNode(
+            context=ctx, parameter_overrides=_params(weights=str(tmp_path / "missing.safetensors"))
+        )
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "radar_repr_ros.nodes.encoder_node",
+            "--ros-args",
+            "-p",
+            f"weights:={tmp_path / 'missing.safetensors'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 1
     assert "cannot load the 'rd' encoder" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.ros
 def test_late_subscriber_gets_every_frame_in_evaluation_mode(bag, ctx):
     from sensor_msgs.msg import Image
 
     from radar_repr_ros.nodes.dsp_node import DspNode
     from radar_repr_ros.nodes.replay_node import ReplayNode
+
     ex = SingleThreadedExecutor(context=ctx)
-    replay = ReplayNode(context=ctx, parameter_overrides=_params(bags=[str(bag)], evaluation=True, rate=0.0))
+    replay = ReplayNode(
+        context=ctx, parameter_overrides=_params(bags=[str(bag)], evaluation=True, rate=0.0)
+    )
     ex.add_node(replay)
     probe = Probe(ctx, ex)
     for _ in range(40):  # no subscriber yet: the replay must hold every frame back
         ex.spin_once(timeout_sec=0.01)
     assert replay.state == "waiting" and replay.frames_total == 0
     probe.record(Image, itf.TOPIC_RD)
-    dsp = DspNode(context=ctx, parameter_overrides=_params(evaluation=True))  # starts late, needs the latched config
+    dsp = DspNode(
+        context=ctx, parameter_overrides=_params(evaluation=True)
+    )  # starts late, needs the latched config
     ex.add_node(dsp)
     probe.wait(lambda: len(probe.received[itf.TOPIC_RD]) == FRAMES and replay.finished)
-    stamps = [codec.sec_nsec_to_stamp(m.header.stamp.sec, m.header.stamp.nanosec) for m in probe.received[itf.TOPIC_RD]]
+    stamps = [
+        codec.sec_nsec_to_stamp(m.header.stamp.sec, m.header.stamp.nanosec)
+        for m in probe.received[itf.TOPIC_RD]
+    ]
     from radar_repr_ros.bag.reader import RadarBagReader
+
     with RadarBagReader(bag) as r:
-        assert stamps == [s for s, _ in r.iter_frames(complex_=False)]  # frame k's stamp on frame k's map
+        assert stamps == [
+            s for s, _ in r.iter_frames(complex_=False)
+        ]  # frame k's stamp on frame k's map
     dsp.destroy_node()
     replay.destroy_node()
 
 
+@pytest.mark.ros
+@pytest.mark.compile
 def test_sigint_mid_bag_writes_a_partial_report(bag, tmp_path):
     report = tmp_path / "partial"
-    proc = subprocess.Popen([sys.executable, "-m", "radar_repr_ros.cli.main", "pipeline", str(bag), "--model", "none",
-                             "--rate", "0.1", "--every", "0.5", "--report", str(report)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "radar_repr_ros.cli.main",
+            "pipeline",
+            str(bag),
+            "--model",
+            "none",
+            "--rate",
+            "0.1",
+            "--every",
+            "0.5",
+            "--report",
+            str(report),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=sigint_default,
+    )
     try:
         seen = False
-        for line in proc.stderr:  # the live table ticks every 0.5 s, a frame comes every 2 s: interrupt mid-bag
+        for line in (
+            proc.stderr
+        ):  # the live table ticks every 0.5 s, a frame comes every 2 s: interrupt mid-bag
             words = line.split()
             if line.startswith("[pipeline]") and words[1].isdigit() and int(words[1]) >= 1:
                 seen = True
@@ -345,20 +431,30 @@ def test_bytes_per_frame_match_the_cdr_layout(bag):
     height 4 + width 4 + encoding (4 + 6) + is_bigendian 1 + pad 1 + step 4 + data (4 + n):
     an ADC frame is 1 MiB + 56 bytes, a latent 256 + 56, a map 131072 + 56."""
     from radar_repr_ros.bench.graph_bench import message_bytes
+
     sizes = message_bytes(bag)
     assert sizes[itf.TOPIC_ADC] == 1_048_576 + 56
     assert sizes[itf.TOPIC_RD] == sizes[itf.TOPIC_RA] == 256 * 128 * 4 + 56
     assert sizes[itf.TOPIC_LATENT] == 2 * 32 * 4 + 56
-    assert sizes[itf.estimate_topic("distance")] < 64  # the radio-link argument: tens of bytes per estimate
+    assert (
+        sizes[itf.estimate_topic("distance")] < 64
+    )  # the radio-link argument: tens of bytes per estimate
 
 
+@pytest.mark.ros
 def test_use_sim_time_follows_the_replay_clock(bag, ctx):
     """With use_sim_time the nodes' clocks are bag time from /clock; the graph still finishes
-    (its housekeeping timers run on the steady clock, not on a clock that stops with the replay)."""
+    (its housekeeping timers run on the steady clock, not on a clock that stops with the
+    replay)."""
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.nodes.graph import GraphSpec, InProcessGraph
+
     sim = {"use_sim_time": True}
-    spec = GraphSpec(bags=[str(bag)], model=None, extra={"dsp_node": sim, "baseline_node": sim, "evaluator_node": sim})
+    spec = GraphSpec(
+        bags=[str(bag)],
+        model=None,
+        extra={"dsp_node": sim, "baseline_node": sim, "evaluator_node": sim},
+    )
     graph = InProcessGraph(spec, context=ctx)
     try:
         assert graph.run(TIMEOUT)
@@ -367,23 +463,40 @@ def test_use_sim_time_follows_the_replay_clock(bag, ctx):
     finally:
         graph.close()
     with RadarBagReader(bag) as r:
-        assert r.start_ns <= now_ns <= r.end_ns + 1  # bag time, not wall time (wall time is decades later)
+        assert (
+            r.start_ns <= now_ns <= r.end_ns + 1
+        )  # bag time, not wall time (wall time is decades later)
 
 
+@pytest.mark.ros
 def test_evaluator_node_process_writes_a_partial_report_on_sigint(tmp_path, ctx):
     from std_msgs.msg import String
 
     from radar_repr_ros.nodes._ros import qos
+
     report = tmp_path / "ev"
     env = dict(os.environ, ROS_DOMAIN_ID=str(ctx.get_domain_id()))
-    proc = subprocess.Popen([sys.executable, "-m", "radar_repr_ros.nodes.evaluator_node", "--ros-args",
-                             "-p", f"report_dir:={report}"], stderr=subprocess.PIPE, text=True, env=env,
-                            preexec_fn=sigint_default)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "radar_repr_ros.nodes.evaluator_node",
+            "--ros-args",
+            "-p",
+            f"report_dir:={report}",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=sigint_default,
+    )
     try:
         ex = SingleThreadedExecutor(context=ctx)
         probe = Probe(ctx, ex)
         progress = []
-        probe.node.create_subscription(String, itf.TOPIC_EVAL_PROGRESS, progress.append, qos(itf.EVENTS))
+        probe.node.create_subscription(
+            String, itf.TOPIC_EVAL_PROGRESS, progress.append, qos(itf.EVENTS)
+        )
         probe.wait(lambda: len(progress) >= 2)  # its 1 s timer runs: the node is spinning
         proc.send_signal(signal.SIGINT)
         _out, err = proc.communicate(timeout=60)
@@ -394,16 +507,25 @@ def test_evaluator_node_process_writes_a_partial_report_on_sigint(tmp_path, ctx)
     assert json.loads((report / "results.json").read_text())["partial"] is True
 
 
+@pytest.mark.ros
 def test_evaluator_excludes_and_counts_a_frame_in_a_mocap_gap(ctx):
-    """Radar at x = 1 + t facing a wall at x = 5; poses stop for 150 ms around the frame at 0.6 s."""
+    """Radar at x = 1 + t facing a wall at x = 5; poses stop for 150 ms around the frame at
+    0.6 s."""
     from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import String
 
-    from radar_repr_ros.nodes._ros import EstimatePublishers, qos, topic_qos
+    from radar_repr_ros.nodes._ros import EstimatePublishers, qos
     from radar_repr_ros.nodes.evaluator_node import EvaluatorNode
     from radar_repr_ros.sim.scene import Plane, Scene
-    wall = Plane(name="front", kind="wall", center=[5.0, 0.0, 1.5], normal=[-1.0, 0.0, 0.0],
-                 u_axis=[0.0, 1.0, 0.0], half_extent=[5.0, 2.0])
+
+    wall = Plane(
+        name="front",
+        kind="wall",
+        center=[5.0, 0.0, 1.5],
+        normal=[-1.0, 0.0, 0.0],
+        u_axis=[0.0, 1.0, 0.0],
+        half_extent=[5.0, 2.0],
+    )
     scene = Scene(name="gap", seed=0, planes=[wall], task_walls=["front"])
     scene.radar_mount.translation = np.zeros(3)
     cfg = RadarConfig()
@@ -416,20 +538,43 @@ def test_evaluator_excludes_and_counts_a_frame_in_a_mocap_gap(ctx):
     out = EstimatePublishers(probe.node, itf.BASELINE_PREFIX, evaluation=True)
     probe.wait(lambda: probe.node.count_subscribers(itf.TOPIC_POSE) > 0)
     pose_t = [t for t in np.arange(0, 1.2, 0.01) if t < 0.555 or t > 0.695]
-    events.publish(String(data=json.dumps({"event": "bag_start", "index": 0, "path": "gap", "frames": 5,
-                                           "poses": len(pose_t), "scene": scene.to_dict(), "config": cfg.to_json()})))
+    events.publish(
+        String(
+            data=json.dumps(
+                {
+                    "event": "bag_start",
+                    "index": 0,
+                    "path": "gap",
+                    "frames": 5,
+                    "poses": len(pose_t),
+                    "scene": scene.to_dict(),
+                    "config": cfg.to_json(),
+                }
+            )
+        )
+    )
     for t in pose_t:
         msg = PoseStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(round(t * 1e9)), 10**9)
         msg.pose.position.x, msg.pose.position.z, msg.pose.orientation.w = 1.0 + t, 1.5, 1.0
         poses.publish(msg)
     from std_msgs.msg import Header
+
     for k in range(5):
         header = Header(frame_id="radar_link")
         header.stamp.sec, header.stamp.nanosec = divmod(k * 200_000_000, 10**9)
         out.publish(header, {"distance": np.array([4.0 - 0.2 * k]), "velocity": np.array([1.0])})
-    events.publish(String(data=json.dumps({"event": "bag_end", "index": 0, "frames": 5, "poses": len(pose_t)})))
-    probe.wait(lambda: probe.counter("evaluator_node", "pose_gap_frames") == 1 and node.live.bag_done(node.live.bags[0]))
+    events.publish(
+        String(
+            data=json.dumps({"event": "bag_end", "index": 0, "frames": 5, "poses": len(pose_t)})
+        )
+    )
+    probe.wait(
+        lambda: (
+            probe.counter("evaluator_node", "pose_gap_frames") == 1
+            and node.live.bag_done(node.live.bags[0])
+        )
+    )
     st = node.live.results()["radar"]["distance"]
     assert st.count == 4  # 5 frames, the one in the gap excluded
     node.destroy_node()

@@ -1,6 +1,7 @@
-"""launch/radar_pipeline.launch.py, checked by parsing (launch/launch_ros are not on PyPI): it starts
-only executables that setup.py installs, with only parameters that the nodes declare, and the
-shipped YAML parameter files hold exactly the declared parameters with their defaults."""
+"""launch/radar_pipeline.launch.py, checked by parsing (launch/launch_ros are not on PyPI): it
+starts only executables that setup.py installs, with only parameters that the nodes declare, and
+the shipped YAML parameter files hold exactly the declared parameters with their defaults."""
+
 import ast
 import os
 from pathlib import Path
@@ -9,15 +10,20 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-# A DDS domain of our own (the nodes are created, never connected, but stay off other sessions' graph).
+# A DDS domain of our own (the nodes are created, never connected, but stay off other sessions'
+# graph).
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 LAUNCH = ROOT / "launch" / "radar_pipeline.launch.py"
+#: both tests create every node (in one Context) to read the parameters it declares
+pytestmark = pytest.mark.ros
 
 
 def _setup_nodes():
     tree = ast.parse((ROOT / "setup.py").read_text())
     for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "NODES" for t in node.targets):
+        if isinstance(node, ast.Assign) and any(
+            getattr(t, "id", "") == "NODES" for t in node.targets
+        ):
             return set(ast.literal_eval(node.value))
     raise AssertionError("setup.py has no NODES tuple")
 
@@ -43,6 +49,7 @@ def _declared():
 
     from radar_repr_ros.models.testing import tiny_weights
     from radar_repr_ros.nodes.graph import MODULES
+
     enc, heads = tiny_weights(tempfile.mkdtemp(), "rd")
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -51,9 +58,14 @@ def _declared():
         for name, cls in MODULES.items():
             over = {"encoder_node": enc, "task_node": heads}.get(name)
             node = getattr(importlib.import_module(f"radar_repr_ros.nodes.{name}"), cls)(
-                context=ctx, parameter_overrides=[Parameter("weights", value=str(over))] if over else [])
-            out[name] = {p: node.get_parameter(p).value for p in node._parameters
-                         if p != "start_type_description_service"}
+                context=ctx,
+                parameter_overrides=[Parameter("weights", value=str(over))] if over else [],
+            )
+            out[name] = {
+                p: node.get_parameter(p).value
+                for p in node._parameters
+                if p != "start_type_description_service"
+            }
             if over:
                 out[name]["weights"] = ""
             node.destroy_node()

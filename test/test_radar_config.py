@@ -1,4 +1,6 @@
-"""RadarConfig: every derived quantity against the numbers derived by hand in docs/design.md section 3."""
+"""RadarConfig: every derived quantity against the numbers derived by hand in docs/design.md
+section 3."""
+
 import json
 import math
 
@@ -41,24 +43,33 @@ def test_axes_and_grids():
     ang = cfg.angle_bins_rad
     assert len(ang) == 128 and ang[64] == 0.0
     assert ang[0] == pytest.approx(-math.pi / 2) and np.all(np.diff(ang) > 0)
-    assert cfg.virtual_positions_m[4] == pytest.approx(2 * cfg.wavelength_m)  # TX1 sits 2 lambda away
+    assert cfg.virtual_positions_m[4] == pytest.approx(
+        2 * cfg.wavelength_m
+    )  # TX1 sits 2 lambda away
     assert cfg.beat_frequency_hz(2.0) == pytest.approx(2 * 50e12 * 2.0 / C)
     t = cfg.chirp_start_times_s()
-    assert t.shape == (128, 2) and t[1, 0] == pytest.approx(216e-6) and t[0, 1] == pytest.approx(108e-6)
+    assert (
+        t.shape == (128, 2)
+        and t[1, 0] == pytest.approx(216e-6)
+        and t[0, 1] == pytest.approx(108e-6)
+    )
     # thermal noise per complex sample: kT0 (-173.98 dBm/Hz) + 10 log10(6.24e6) + NF 15 dB
     assert cfg.noise_power_dbm == pytest.approx(-173.98 + 10 * math.log10(6.24e6) + 15.0, abs=0.02)
 
 
-@pytest.mark.parametrize("changes, words", [
-    ({"num_samples": 400}, "beyond the ramp end"),
-    ({"adc_start_time_s": 30e-6}, "beyond the ramp end"),
-    ({"slope_hz_per_s": 0.0}, "slope_hz_per_s must be positive"),
-    ({"slope_hz_per_s": -50e12}, "slope_hz_per_s must be positive"),
-    ({"num_chirps": 0}, "num_chirps must be a positive integer"),
-    ({"num_rx": 2.5}, "num_rx must be a positive integer"),
-    ({"sample_rate_hz": float("nan")}, "sample_rate_hz must be a positive finite"),
-    ({"frame_rate_hz": 50.0}, "exceeds the frame period"),
-])
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({"num_samples": 400}, "beyond the ramp end"),
+        ({"adc_start_time_s": 30e-6}, "beyond the ramp end"),
+        ({"slope_hz_per_s": 0.0}, "slope_hz_per_s must be positive"),
+        ({"slope_hz_per_s": -50e12}, "slope_hz_per_s must be positive"),
+        ({"num_chirps": 0}, "num_chirps must be a positive integer"),
+        ({"num_rx": 2.5}, "num_rx must be a positive integer"),
+        ({"sample_rate_hz": float("nan")}, "sample_rate_hz must be a positive finite"),
+        ({"frame_rate_hz": 50.0}, "exceeds the frame period"),
+    ],
+)
 def test_impossible_configs_are_rejected(changes, words):
     with pytest.raises(ConfigError, match=words):
         RadarConfig(**changes)

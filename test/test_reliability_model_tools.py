@@ -12,6 +12,7 @@
    encoders: against the float32 encoder they were rounded from).
 
 Tiny radar config and 6-frame bags: every test runs in a few seconds."""
+
 from __future__ import annotations
 
 import json
@@ -23,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers.cli import assert_one_line_error, run_cli
 
 from radar_repr_ros.config import RadarConfig
-from reliability_support import assert_one_line_error, run_cli
 
 TINY = RadarConfig(num_samples=32, num_chirps=16, num_angle_bins=16)
 
@@ -52,21 +53,65 @@ def tiny(tmp_path_factory):
     cfg = root / "tiny.json"
     cfg.write_text(json.dumps(TINY.to_dict()))
     paths = {"root": root, "cache": root / "cache"}
-    for name, scenario, frames in (("aisles", "aisles", 6), ("wall", "wall", 6), ("wall50", "wall", 50)):
+    for name, scenario, frames in (
+        ("aisles", "aisles", 6),
+        ("wall", "wall", 6),
+        ("wall50", "wall", 50),
+    ):
         paths[name] = root / name
         from radar_repr_ros.cli.main import main
-        assert main(["simulate", "--scenario", scenario, "--frames", str(frames), "--seed", "5", "--config",
-                     str(cfg), "--out", str(paths[name]), "--quiet"]) == 0
+
+        assert (
+            main(
+                [
+                    "simulate",
+                    "--scenario",
+                    scenario,
+                    "--frames",
+                    str(frames),
+                    "--seed",
+                    "5",
+                    "--config",
+                    str(cfg),
+                    "--out",
+                    str(paths[name]),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
     paths["run"] = root / "run"
     from radar_repr_ros.models.train import TrainOptions, train_vae
-    train_vae("rd", [paths["aisles"]], paths["run"], TrainOptions(epochs=1, batch_size=4, progress=False),
-              cache_dir=paths["cache"])
+
+    train_vae(
+        "rd",
+        [paths["aisles"]],
+        paths["run"],
+        TrainOptions(epochs=1, batch_size=4, progress=False),
+        cache_dir=paths["cache"],
+    )
     return paths
 
 
 def _train(capsys, tiny, out, *extra, kind="rd"):
-    return run_cli(capsys, "train", kind, tiny["aisles"], "--out", out, "--epochs", "1", "--batch-size", "4",
-                   "--device", "cpu", "--cache", tiny["cache"], "--quiet", *extra)
+    return run_cli(
+        capsys,
+        "train",
+        kind,
+        tiny["aisles"],
+        "--out",
+        out,
+        "--epochs",
+        "1",
+        "--batch-size",
+        "4",
+        "--device",
+        "cpu",
+        "--cache",
+        tiny["cache"],
+        "--quiet",
+        *extra,
+    )
 
 
 def _checkpoint_folder(tmp_path: Path, payload=None, data: bytes | None = None) -> Path:
@@ -79,10 +124,12 @@ def _checkpoint_folder(tmp_path: Path, payload=None, data: bytes | None = None) 
     return out
 
 
-# --- 1. checkpoints: weights_only, one line, atomic ------------------------------------------------
+# --- 1. checkpoints: weights_only, one line, atomic ----------------------------------------------
+
 
 def test_resume_never_runs_the_code_of_a_planted_checkpoint(tiny, tmp_path, capsys):
-    """Old code: torch.load(weights_only=False) ran the command (the marker appeared), then crashed."""
+    """Old code: torch.load(weights_only=False) ran the command (the marker appeared), then
+    crashed."""
     marker = tmp_path / "marker"
     out = _checkpoint_folder(tmp_path, {"model": _touch_command(marker), "kind": "rd"})
     rc, _, err = _train(capsys, tiny, out, "--resume")
@@ -94,14 +141,17 @@ def _real_checkpoint(tiny) -> dict:
     return torch.load(tiny["run"] / "checkpoint.pt", weights_only=True)
 
 
-@pytest.mark.parametrize("case, words", [
-    ("missing keys", ["keys", "missing"]),       # old: RuntimeError traceback from load_state_dict
-    ("a list", ["holds a list"]),                 # old: TypeError traceback
-    ("truncated", ["refused"]),                   # old: RuntimeError traceback (zip archive)
-    ("random bytes", ["refused", "not a torch checkpoint"]),  # old: UnpicklingError traceback
-    ("another kind", ["kind 'rd', not 'ra'"]),    # old: RuntimeError traceback (shapes)
-    ("wrong shapes", ["does not fit this model"]),  # old: RuntimeError traceback
-])
+@pytest.mark.parametrize(
+    "case, words",
+    [
+        ("missing keys", ["keys", "missing"]),  # old: RuntimeError traceback from load_state_dict
+        ("a list", ["holds a list"]),  # old: TypeError traceback
+        ("truncated", ["refused"]),  # old: RuntimeError traceback (zip archive)
+        ("random bytes", ["refused", "not a torch checkpoint"]),  # old: UnpicklingError traceback
+        ("another kind", ["kind 'rd', not 'ra'"]),  # old: RuntimeError traceback (shapes)
+        ("wrong shapes", ["does not fit this model"]),  # old: RuntimeError traceback
+    ],
+)
 def test_a_bad_checkpoint_is_one_line_naming_the_file(tiny, tmp_path, capsys, case, words):
     real = (tiny["run"] / "checkpoint.pt").read_bytes()
     kind = "rd"
@@ -124,13 +174,19 @@ def test_a_bad_checkpoint_is_one_line_naming_the_file(tiny, tmp_path, capsys, ca
     assert_one_line_error(rc, err, str(out / "checkpoint.pt"), *words)
 
 
-def test_the_checkpoint_holds_plain_data_and_an_interrupted_save_keeps_the_previous_one(tiny, tmp_path, monkeypatch):
-    """Old code: torch.save wrote straight onto checkpoint.pt, so the interrupted save left it partial."""
+def test_the_checkpoint_holds_plain_data_and_an_interrupted_save_keeps_the_previous_one(
+    tiny, tmp_path, monkeypatch
+):
+    """Old code: torch.save wrote straight onto checkpoint.pt, so the interrupted save left it
+    partial."""
     from radar_repr_ros.models.train import TrainOptions, train_vae
+
     out = tmp_path / "run"
     shutil.copytree(tiny["run"], out)
     before = (out / "checkpoint.pt").read_bytes()
-    ck = torch.load(out / "checkpoint.pt", weights_only=True)  # rows, GECO, RNG, optimizer: all plain
+    ck = torch.load(
+        out / "checkpoint.pt", weights_only=True
+    )  # rows, GECO, RNG, optimizer: all plain
     assert ck["kind"] == "rd" and isinstance(ck["rows"], list) and ck["rng"].dtype == torch.uint8
     real_save = torch.save
 
@@ -140,16 +196,25 @@ def test_the_checkpoint_holds_plain_data_and_an_interrupted_save_keeps_the_previ
 
     monkeypatch.setattr(torch, "save", interrupted_save)
     with pytest.raises(KeyboardInterrupt):
-        train_vae("rd", [tiny["aisles"]], out, TrainOptions(epochs=2, batch_size=4, progress=False, resume=True),
-                  cache_dir=tiny["cache"])
+        train_vae(
+            "rd",
+            [tiny["aisles"]],
+            out,
+            TrainOptions(epochs=2, batch_size=4, progress=False, resume=True),
+            cache_dir=tiny["cache"],
+        )
     monkeypatch.setattr(torch, "save", real_save)
     assert (out / "checkpoint.pt").read_bytes() == before
-    assert not [p.name for p in out.iterdir() if p.name.startswith(".")], "a temporary file was left behind"
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")], (
+        "a temporary file was left behind"
+    )
 
 
 def test_a_cache_entry_holding_a_pickle_is_refused_naming_the_entry(tiny, tmp_path):
-    """Audit of np.load: allow_pickle stays False (nothing runs); old code's error did not name the entry."""
+    """Audit of np.load: allow_pickle stays False (nothing runs); old code's error did not name
+    the entry."""
     from radar_repr_ros.models.cache import build_cache
+
     cache = tmp_path / "cache"
     entry = build_cache(tiny["wall"], cache)
     marker = tmp_path / "marker"
@@ -160,46 +225,89 @@ def test_a_cache_entry_holding_a_pickle_is_refused_naming_the_entry(tiny, tmp_pa
     assert not marker.exists()
 
 
-# --- 2. outputs: refused without --overwrite, suffix checked, replaced atomically --------------------
+# --- 2. outputs: refused without --overwrite, suffix checked, replaced atomically ----------------
 
-@pytest.mark.parametrize("name, exists, words", [
-    ("heads.safetensors", True, ["exists", "--overwrite"]),  # old: replaced it silently
-    ("heads.bin", True, [".safetensors"]),                    # old: replaced a file of any suffix
-    ("heads", False, [".safetensors"]),
-])
-def test_fit_heads_refuses_an_existing_or_misnamed_out(tiny, tmp_path, capsys, name, exists, words):
+
+@pytest.mark.parametrize(
+    "name, exists, words",
+    [
+        ("heads.safetensors", True, ["exists", "--overwrite"]),  # old: replaced it silently
+        ("heads.bin", True, [".safetensors"]),  # old: replaced a file of any suffix
+        ("heads", False, [".safetensors"]),
+    ],
+)
+def test_fit_heads_refuses_an_existing_or_misnamed_out(
+    tiny, tmp_path, capsys, name, exists, words
+):
     from radar_repr_ros.models.testing import tiny_weights
+
     enc, _ = tiny_weights(tmp_path / "w", "rd", TINY)
     out = tmp_path / name
     if exists:
         out.write_bytes(b"keep")
-    rc, _, err = run_cli(capsys, "fit-heads", "rd", tiny["wall50"], "--encoder", enc, "--out", out, "--epochs", "2",
-                         "--cache", tiny["cache"], "--quiet")
+    rc, _, err = run_cli(
+        capsys,
+        "fit-heads",
+        "rd",
+        tiny["wall50"],
+        "--encoder",
+        enc,
+        "--out",
+        out,
+        "--epochs",
+        "2",
+        "--cache",
+        tiny["cache"],
+        "--quiet",
+    )
     assert_one_line_error(rc, err, str(out), *words)
     assert (out.read_bytes() == b"keep") if exists else not out.exists()
 
 
-def test_fit_heads_overwrite_replaces_the_file_and_records_the_stored_encoder(tiny, tmp_path, capsys):
+def test_fit_heads_overwrite_replaces_the_file_and_records_the_stored_encoder(
+    tiny, tmp_path, capsys
+):
     """Old code: no --overwrite option (argparse error, exit 2)."""
     from radar_repr_ros.models import load_encoder, load_heads
     from radar_repr_ros.models.testing import tiny_weights
+
     enc_path, _ = tiny_weights(tmp_path / "w", "rd", TINY, fp16=True)
     out = tmp_path / "heads.safetensors"
     out.write_bytes(b"old heads")
-    rc, _, err = run_cli(capsys, "fit-heads", "rd", tiny["wall50"], "--encoder", enc_path, "--out", out,
-                         "--epochs", "2", "--cache", tiny["cache"], "--quiet", "--overwrite")
+    rc, _, err = run_cli(
+        capsys,
+        "fit-heads",
+        "rd",
+        tiny["wall50"],
+        "--encoder",
+        enc_path,
+        "--out",
+        out,
+        "--epochs",
+        "2",
+        "--cache",
+        tiny["cache"],
+        "--quiet",
+        "--overwrite",
+    )
     assert rc == 0, err
     heads, enc = load_heads("rd", out), load_encoder("rd", enc_path)
-    assert heads.encoder_id == enc.stored_id != enc.weights_id  # fitted on the float16 tensors themselves
+    assert (
+        heads.encoder_id == enc.stored_id != enc.weights_id
+    )  # fitted on the float16 tensors themselves
     assert sorted(p.name for p in tmp_path.iterdir()) == ["heads.safetensors", "w"]
 
 
-@pytest.mark.parametrize("name, exists, words", [
-    ("enc.onnx", True, ["exists", "--overwrite"]),  # old: replaced it silently
-    ("enc.txt", False, [".onnx"]),                  # old: wrote ONNX under any name
-])
+@pytest.mark.parametrize(
+    "name, exists, words",
+    [
+        ("enc.onnx", True, ["exists", "--overwrite"]),  # old: replaced it silently
+        ("enc.txt", False, [".onnx"]),  # old: wrote ONNX under any name
+    ],
+)
 def test_export_onnx_refuses_an_existing_or_misnamed_out(tmp_path, capsys, name, exists, words):
     from radar_repr_ros.models.testing import tiny_weights
+
     enc, _ = tiny_weights(tmp_path / "w", "rd", TINY)
     out = tmp_path / name
     if exists:
@@ -210,8 +318,10 @@ def test_export_onnx_refuses_an_existing_or_misnamed_out(tmp_path, capsys, name,
 
 
 def test_export_onnx_overwrite_is_atomic(tmp_path, capsys, monkeypatch):
-    """Old code: no --overwrite; and the export wrote straight onto --out (a failure left it partial)."""
+    """Old code: no --overwrite; and the export wrote straight onto --out (a failure left it
+    partial)."""
     from radar_repr_ros.models.testing import tiny_weights
+
     enc, _ = tiny_weights(tmp_path / "w", "rd", TINY)
     out = tmp_path / "enc.onnx"
     out.write_bytes(b"previous export")
@@ -222,11 +332,15 @@ def test_export_onnx_overwrite_is_atomic(tmp_path, capsys, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(torch.onnx, "export", failing_export)
-    rc, _, err = run_cli(capsys, "export-onnx", "rd", "--encoder", enc, "--out", out, "--overwrite")
+    rc, _, err = run_cli(
+        capsys, "export-onnx", "rd", "--encoder", enc, "--out", out, "--overwrite"
+    )
     assert_one_line_error(rc, err, "disk full")
     assert out.read_bytes() == b"previous export"
     monkeypatch.setattr(torch.onnx, "export", real_export)
-    rc, _, err = run_cli(capsys, "export-onnx", "rd", "--encoder", enc, "--out", out, "--overwrite")
+    rc, _, err = run_cli(
+        capsys, "export-onnx", "rd", "--encoder", enc, "--out", out, "--overwrite"
+    )
     assert rc == 0, err
     assert out.read_bytes()[:8] != b"previous" and out.stat().st_size > 10_000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["enc.onnx", "w"]
@@ -245,7 +359,8 @@ def test_train_refuses_a_previous_run_without_resume_or_overwrite(tiny, tmp_path
 
 
 def test_train_overwrite_replaces_the_previous_run(tiny, tmp_path, capsys):
-    """Old code: no --overwrite option; the other kind's stale weights stayed next to the new run."""
+    """Old code: no --overwrite option; the other kind's stale weights stayed next to the new
+    run."""
     out = tmp_path / "run"
     shutil.copytree(tiny["run"], out)
     (out / "ra_encoder.safetensors").write_bytes(b"an older run of another kind")
@@ -256,7 +371,8 @@ def test_train_overwrite_replaces_the_previous_run(tiny, tmp_path, capsys):
     assert torch.load(out / "checkpoint.pt", weights_only=True)["step"] >= 1
 
 
-# --- 3. evaluate's report ---------------------------------------------------------------------------
+# --- 3. evaluate's report ------------------------------------------------------------------------
+
 
 def _evaluate(capsys, out, *bags):
     return run_cli(capsys, "evaluate", *bags, "--out", out, "--methods", "radar", "--quiet")
@@ -267,6 +383,7 @@ def _report_count(stdout: str) -> int:
     return int(line.split("(")[1].split()[0])
 
 
+@pytest.mark.compile
 def test_two_bags_of_the_same_name_get_their_own_plots_and_a_true_count(tiny, tmp_path, capsys):
     """Old code: d1/B and d2/B wrote the same 5 PNGs twice and printed 14 files where 9 existed."""
     bags = [tmp_path / d / "B" for d in ("d1", "d2")]
@@ -278,9 +395,15 @@ def test_two_bags_of_the_same_name_get_their_own_plots_and_a_true_count(tiny, tm
     names = sorted(p.name for p in out.iterdir())
     manifest = json.loads((out / "results.json").read_text())["files"]
     assert _report_count(stdout) == len(names) == len(manifest) == 14 and sorted(manifest) == names
-    assert {"d1_B_maps.png", "d2_B_maps.png", "d1_B_distance_trace.png", "d2_B_distance_trace.png"} <= set(names)
+    assert {
+        "d1_B_maps.png",
+        "d2_B_maps.png",
+        "d1_B_distance_trace.png",
+        "d2_B_distance_trace.png",
+    } <= set(names)
 
 
+@pytest.mark.compile
 def test_a_reused_out_keeps_no_plot_of_the_previous_run(tiny, tmp_path, capsys):
     """Old code: the first bag's plots stayed next to the second run's results.json."""
     other = tmp_path / "other"
@@ -296,42 +419,67 @@ def test_a_reused_out_keeps_no_plot_of_the_previous_run(tiny, tmp_path, capsys):
     assert sorted(manifest + ["notes.txt"]) == names and _report_count(stdout) == len(manifest)
 
 
-def test_frames_after_the_last_mocap_pose_are_a_warning_and_counted(tiny, tmp_path, capsys, monkeypatch):
+@pytest.mark.compile
+def test_frames_after_the_last_mocap_pose_are_a_warning_and_counted(
+    tiny, tmp_path, capsys, monkeypatch
+):
     """Old code: the 2 frames after the MOCAP's end were excluded without a word, and no count."""
     from radar_repr_ros.bag.reader import RadarBagReader
+
     with RadarBagReader(tiny["wall"]) as r:
         stamps = [s for s, _ in r.iter_frames(complex_=False)]
         pose_ns, pos, quat = r.read_poses()
         half_burst_ns = int(r.config.active_frame_time_s / 2 * 1e9)
-    end = stamps[3] + half_burst_ns + 20_000_000  # poses stop 20 ms after frame 3's evaluation time
+    end = (
+        stamps[3] + half_burst_ns + 20_000_000
+    )  # poses stop 20 ms after frame 3's evaluation time
     keep = pose_ns <= end
-    monkeypatch.setattr(RadarBagReader, "read_poses", lambda self: (pose_ns[keep], pos[keep], quat[keep]))
+    monkeypatch.setattr(
+        RadarBagReader, "read_poses", lambda self: (pose_ns[keep], pos[keep], quat[keep])
+    )
     out = tmp_path / "rep"
     rc, _, err = _evaluate(capsys, out, tiny["wall"])
     assert rc == 0, err
     warnings = [line for line in err.splitlines() if line.startswith("radar-repr: warning: ")]
     assert len(warnings) == 1, err
-    assert str(tiny["wall"]) in warnings[0] and "2 of 6 frames" in warnings[0] and "after the last pose" in warnings[0]
+    assert (
+        str(tiny["wall"]) in warnings[0]
+        and "2 of 6 frames" in warnings[0]
+        and "after the last pose" in warnings[0]
+    )
     assert json.loads((out / "results.json").read_text())["pose_gap_frames"] == 2
 
 
-# --- 4. heads against the encoder's stored tensors ---------------------------------------------------
+# --- 4. heads against the encoder's stored tensors -----------------------------------------------
+
 
 def _edited_encoder(src: Path, dst: Path, **meta_changes) -> Path:
-    """A copy of an encoder file with its metadata changed (tensors as stored, dtype field kept)."""
+    """A copy of an encoder file with its metadata changed (tensors as stored, dtype field
+    kept)."""
     from safetensors.torch import save_file
 
     from radar_repr_ros.models.weights import META_KEY, read_weights
+
     tensors, meta = read_weights(src)
-    save_file({k: v.contiguous() for k, v in tensors.items()}, str(dst),
-              metadata={META_KEY: json.dumps({**meta, **meta_changes}, sort_keys=True)})
+    save_file(
+        {k: v.contiguous() for k, v in tensors.items()},
+        str(dst),
+        metadata={META_KEY: json.dumps({**meta, **meta_changes}, sort_keys=True)},
+    )
     return dst
 
 
 def test_heads_are_checked_against_the_stored_tensors_not_the_metadata_id(tmp_path):
     """Old code: compared the metadata ids only, so an encoder claiming the heads' id passed."""
-    from radar_repr_ros.models import LearnedEstimator, WeightsError, check_heads_match, load_encoder, load_heads
+    from radar_repr_ros.models import (
+        LearnedEstimator,
+        WeightsError,
+        check_heads_match,
+        load_encoder,
+        load_heads,
+    )
     from radar_repr_ros.models.testing import tiny_weights
+
     enc0, heads0 = tiny_weights(tmp_path / "a", "rd", TINY, seed=0)
     enc1, _ = tiny_weights(tmp_path / "b", "rd", TINY, seed=1)
     heads = load_heads("rd", heads0)
@@ -341,8 +489,11 @@ def test_heads_are_checked_against_the_stored_tensors_not_the_metadata_id(tmp_pa
     claimed = _edited_encoder(enc1, tmp_path / "claimed.safetensors", weights_id=heads.encoder_id)
     with pytest.raises(WeightsError, match="hash to"):
         LearnedEstimator(load_encoder("rd", claimed), heads)
-    # a float32 file calling itself float16 (whose weights_id the check would then trust as lineage)
-    forged = _edited_encoder(enc1, tmp_path / "forged.safetensors", weights_id=heads.encoder_id, dtype="float16")
+    # a float32 file calling itself float16 (whose weights_id the check would then trust as
+    # lineage)
+    forged = _edited_encoder(
+        enc1, tmp_path / "forged.safetensors", weights_id=heads.encoder_id, dtype="float16"
+    )
     with pytest.raises(WeightsError, match="not float16 values"):
         load_encoder("rd", forged)
 
@@ -351,11 +502,17 @@ def test_a_float16_encoder_matches_the_heads_of_its_float32_source(tmp_path):
     from radar_repr_ros.models import check_heads_match, load_encoder, load_heads
     from radar_repr_ros.models.paths import available_kinds
     from radar_repr_ros.models.testing import tiny_weights
+
     enc16, heads = tiny_weights(tmp_path, "ra", TINY, fp16=True)
     enc = load_encoder("ra", enc16)
-    assert enc.stored_dtype == "float16" and enc.stored_id != enc.weights_id == load_heads("ra", heads).encoder_id
+    assert (
+        enc.stored_dtype == "float16"
+        and enc.stored_id != enc.weights_id == load_heads("ra", heads).encoder_id
+    )
     check_heads_match(enc, load_heads("ra", heads))
-    for kind in available_kinds():  # the shipped set: fp16 encoders, heads fitted on their fp32 source
+    for (
+        kind
+    ) in available_kinds():  # the shipped set: fp16 encoders, heads fitted on their fp32 source
         shipped = load_encoder(kind)
         assert shipped.stored_dtype == "float16" and shipped.stored_id != shipped.weights_id
         check_heads_match(shipped, load_heads(kind))

@@ -1,11 +1,14 @@
 """`radar-repr bench sim` refuses counts it cannot honour with one line and exit 2 (0 used to mean
 10 silently, -1 divided by zero)."""
+
 import pytest
 
 from radar_repr_ros.cli.main import main
 
 
-@pytest.mark.parametrize("flag, value", [("--frames", "-1"), ("--frames", "0"), ("--repeats", "0")])
+@pytest.mark.parametrize(
+    "flag, value", [("--frames", "-1"), ("--frames", "0"), ("--repeats", "0")]
+)
 def test_bench_sim_bad_count_is_one_error_line(capsys, flag, value):
     try:
         rc = main(["bench", "sim", flag, value])

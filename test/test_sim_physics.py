@@ -3,6 +3,7 @@
 Every check uses a plain FFT written here (not the package's DSP), so a wrong sign or scale in
 the simulator cannot be hidden by the same mistake in the processing.
 """
+
 import math
 
 import numpy as np
@@ -10,15 +11,30 @@ import pytest
 
 from radar_repr_ros.config import SPEED_OF_LIGHT, RadarConfig
 from radar_repr_ros.sim.scene import Plane, PointScatterer, RadarMount, Scene
-from radar_repr_ros.sim.synth import (FrameScatterers, FrameSimulator, SimOptions, noise_std_counts,
-                                      quantize_iq, received_amplitude_counts, synthesize_cube)
+from radar_repr_ros.sim.synth import (
+    FrameScatterers,
+    FrameSimulator,
+    SimOptions,
+    noise_std_counts,
+    quantize_iq,
+    received_amplitude_counts,
+    synthesize_cube,
+)
 from radar_repr_ros.sim.trajectory import Trajectory
 
 CFG = RadarConfig()
 DR = CFG.range_resolution_m
 DV = CFG.velocity_resolution_mps
-NOTHING = SimOptions(thermal_noise=False, diffuse=True, specular=False, multipath=False, leakage=False,
-                     propellers=False, quantize=False, cull_integrated_snr=0.0)
+NOTHING = SimOptions(
+    thermal_noise=False,
+    diffuse=True,
+    specular=False,
+    multipath=False,
+    leakage=False,
+    propellers=False,
+    quantize=False,
+    cull_integrated_snr=0.0,
+)
 
 
 def plain_fft_peaks(cube, cfg=CFG, fd_hz=0.0):
@@ -30,21 +46,34 @@ def plain_fft_peaks(cube, cfg=CFG, fd_hz=0.0):
     # angle: TX1's elements are sampled one chirp period later; undo that Doppler phase,
     # then a fine Bartlett scan with the steering exp(-j pi v sin(theta))
     x = rf[:, :, k_r].copy()
-    x[:, cfg.num_rx:] *= np.exp(-2j * np.pi * fd_hz * cfg.chirp_period_s)
+    x[:, cfg.num_rx :] *= np.exp(-2j * np.pi * fd_hz * cfg.chirp_period_s)
     theta = np.linspace(-np.pi / 2, np.pi / 2, 3601)
     steer = np.exp(-1j * np.pi * np.arange(cfg.num_virtual)[:, None] * np.sin(theta)[None])
     power = (np.abs(x @ steer.conj()) ** 2).sum(axis=0)
     return k_r, k_d, float(theta[np.argmax(power)])
 
 
-def point_cube(r0, v, theta, amp=1000.0, cfg=CFG.replace(if_highpass_hz=0.0)):
+#: the config without the IF high-pass (point_cube's default)
+NO_HPF = CFG.replace(if_highpass_hz=0.0)
+
+
+def point_cube(r0, v, theta, amp=1000.0, cfg=NO_HPF):
     t = cfg.chirp_start_times_s() + cfg.adc_start_time_s
     scat = FrameScatterers(np.array([amp + 0j]), (r0 + v * t)[None], np.array([math.sin(theta)]))
     return synthesize_cube(cfg, scat, None, NOTHING)
 
 
-@pytest.mark.parametrize("r0, v, theta_deg", [
-    (2.0, 0.0, 0.0), (2.0, 0.5, 20.0), (5.3, -1.2, -35.0), (0.9, 3.0, 45.0), (11.0, -4.0, -10.0), (7.7, 1.0, 60.0)])
+@pytest.mark.parametrize(
+    "r0, v, theta_deg",
+    [
+        (2.0, 0.0, 0.0),
+        (2.0, 0.5, 20.0),
+        (5.3, -1.2, -35.0),
+        (0.9, 3.0, 45.0),
+        (11.0, -4.0, -10.0),
+        (7.7, 1.0, 60.0),
+    ],
+)
 def test_point_target_lands_in_the_hand_derived_bins(r0, v, theta_deg):
     theta = math.radians(theta_deg)
     cube = point_cube(r0, v, theta)
@@ -68,7 +97,9 @@ def test_if_highpass_filter_is_3db_down_at_its_corner():
         ratio = np.vdot(without, with_hpf) / np.vdot(without, without)
         assert 20 * np.log10(abs(ratio)) == pytest.approx(gain_db, abs=0.02)
     assert np.angle(CFG.if_highpass_response(CFG.if_highpass_hz)) == pytest.approx(np.pi / 4)
-    assert 20 * np.log10(abs(CFG.if_highpass_response(CFG.beat_frequency_hz(0.05)))) == pytest.approx(-20.4, abs=0.2)
+    assert 20 * np.log10(
+        abs(CFG.if_highpass_response(CFG.beat_frequency_hz(0.05)))
+    ) == pytest.approx(-20.4, abs=0.2)
 
 
 def test_tdm_doppler_phase_between_tx_slots():
@@ -88,16 +119,21 @@ def test_amplitude_follows_the_radar_equation():
     ranges = [10 * DR, 20 * DR, 40 * DR]
     peaks = []
     for r in ranges:
-        amp = received_amplitude_counts(CFG, 1.0, r, 10 ** (CFG.antenna_gain_dbi / 10))  # HPF off here
+        amp = received_amplitude_counts(
+            CFG, 1.0, r, 10 ** (CFG.antenna_gain_dbi / 10)
+        )  # HPF off here
         rf = np.fft.fft(point_cube(r, 0.0, 0.0, amp=float(amp)), axis=2)
         peaks.append(np.abs(rf[0, 0]).max())
     # 1/R^2 in amplitude: doubling the range divides the peak by 4
     assert peaks[0] / peaks[1] == pytest.approx(4.0, rel=0.01)
     assert peaks[1] / peaks[2] == pytest.approx(4.0, rel=0.01)
-    # absolute value by hand: P = Pt G^2 lambda^2 sigma / ((4 pi)^3 R^4), counts = 32767 sqrt(P / P_fs)
+    # absolute value by hand: P = Pt G^2 lambda^2 sigma / ((4 pi)^3 R^4),
+    # counts = 32767 sqrt(P / P_fs)
     r = ranges[0]
-    p_mw = 10 ** 1.2 * (10 ** 0.9) ** 2 * CFG.wavelength_m ** 2 * 1.0 / ((4 * math.pi) ** 3 * r ** 4)
-    assert peaks[0] / CFG.num_samples == pytest.approx(32767 * math.sqrt(p_mw / 10 ** -2.0), rel=0.01)
+    p_mw = 10**1.2 * (10**0.9) ** 2 * CFG.wavelength_m**2 * 1.0 / ((4 * math.pi) ** 3 * r**4)
+    assert peaks[0] / CFG.num_samples == pytest.approx(
+        32767 * math.sqrt(p_mw / 10**-2.0), rel=0.01
+    )
     # sqrt(sigma): four times the RCS doubles the amplitude
     a1 = received_amplitude_counts(CFG, 1.0, 2.0, 1.0)
     a4 = received_amplitude_counts(CFG, 4.0, 2.0, 1.0)
@@ -119,7 +155,7 @@ def test_noise_floor_matches_the_noise_figure_within_1_db():
     iq, clipped, _ = sim.frame(0)
     assert clipped == 0
     x = iq[..., 0].astype(float) + 1j * iq[..., 1]
-    measured_dbm = 10 * math.log10(np.mean(np.abs(x) ** 2) / 32767 ** 2) + CFG.adc_full_scale_dbm
+    measured_dbm = 10 * math.log10(np.mean(np.abs(x) ** 2) / 32767**2) + CFG.adc_full_scale_dbm
     # k T0 = -173.98 dBm/Hz at 290 K, bandwidth fs = 6.24 MHz (complex sampling), NF = 15 dB
     expected = -173.98 + 10 * math.log10(6.24e6) + 15.0
     assert abs(measured_dbm - expected) < 1.0
@@ -137,8 +173,13 @@ def test_moving_drone_sees_the_doppler_of_its_own_motion():
     radar_mid = start + np.array([1.0 * t_mid, 0, 0]) + mount.translation
     target = radar_mid + 4.0 * np.array([math.cos(theta), math.sin(theta), 0.0])
     scene = Scene("one", 1, [], [PointScatterer("p", "clutter", target, 1.0)], mount)
-    sim = FrameSimulator(CFG, scene, _static_trajectory(pos=start, velocity=(1.0, 0, 0)), options=NOTHING,
-                         start_time_s=0.5)
+    sim = FrameSimulator(
+        CFG,
+        scene,
+        _static_trajectory(pos=start, velocity=(1.0, 0, 0)),
+        options=NOTHING,
+        start_time_s=0.5,
+    )
     cube, _, _ = sim.frame(0)
     v_radial = -1.0 * math.cos(theta)  # approaching: range decreases
     k_r, k_d, th = plain_fft_peaks(cube, fd_hz=2 * v_radial / CFG.wavelength_m)
@@ -151,7 +192,9 @@ def test_yawed_drone_sees_the_target_at_the_rotated_angle():
     """A yaw of +20 deg (left) moves a target straight ahead in mocap to -20 deg in radar_link."""
     mount = RadarMount(translation=[0, 0, 0])
     scene = Scene("one", 1, [], [PointScatterer("p", "clutter", [3.0, 0.0, 1.0], 1.0)], mount)
-    sim = FrameSimulator(CFG, scene, _static_trajectory(yaw=math.radians(20)), options=NOTHING, start_time_s=0.5)
+    sim = FrameSimulator(
+        CFG, scene, _static_trajectory(yaw=math.radians(20)), options=NOTHING, start_time_s=0.5
+    )
     cube, _, _ = sim.frame(0)
     _, _, th = plain_fft_peaks(cube)
     assert th == pytest.approx(math.radians(-20), abs=math.radians(2))
@@ -167,14 +210,20 @@ def test_floor_clutter_starts_at_its_slant_range():
     floor = Plane("floor", "floor", [0, 0, 0], [0, 0, 1], [1, 0, 0], [8, 8], "floor")
     mount = RadarMount(translation=[0, 0, 0])
     scene = Scene("floor", 2, [floor], [], mount)
-    opts = SimOptions(thermal_noise=False, specular=False, multipath=False, leakage=False, propellers=False,
-                      quantize=False)
+    opts = SimOptions(
+        thermal_noise=False,
+        specular=False,
+        multipath=False,
+        leakage=False,
+        propellers=False,
+        quantize=False,
+    )
     traj = _static_trajectory(pos=(0, 0, h))
     sim = FrameSimulator(CFG, scene, traj, options=opts, start_time_s=0.5)
     prof = _range_profile(sim.frame(0)[0])
     first = round(h / DR)
     assert prof[: first - 3].max() < 1e-3 * prof[first:].max()
-    assert prof[first: first + 40].max() > 1e3 * prof[: first - 3].max()
+    assert prof[first : first + 40].max() > 1e3 * prof[: first - 3].max()
 
 
 def test_multipath_ghost_at_twice_the_wall_distance():
@@ -186,17 +235,26 @@ def test_multipath_ghost_at_twice_the_wall_distance():
     t_mid = 0.5 + CFG.active_frame_time_s / 2
     start = (-d - v * t_mid, 0, 1.5)
     scene = Scene("ghost", 4, [wall], [], mount)
-    opts = SimOptions(thermal_noise=False, diffuse=False, leakage=False, propellers=False, quantize=False)
-    sim = FrameSimulator(CFG, scene, _static_trajectory(pos=start, velocity=(v, 0, 0)), options=opts,
-                         start_time_s=0.5)
+    opts = SimOptions(
+        thermal_noise=False, diffuse=False, leakage=False, propellers=False, quantize=False
+    )
+    sim = FrameSimulator(
+        CFG,
+        scene,
+        _static_trajectory(pos=start, velocity=(v, 0, 0)),
+        options=opts,
+        start_time_s=0.5,
+    )
     cube = sim.frame(0)[0]
     rf = np.fft.fft(cube * np.hanning(CFG.num_samples), axis=2)
     win = np.hanning(CFG.num_chirps)[:, None, None]
-    rd = np.abs(np.fft.fftshift(np.fft.fft(rf[:, :4] * win, axis=0), axes=0)).sum(axis=1)  # (doppler, range)
+    rd = np.abs(np.fft.fftshift(np.fft.fft(rf[:, :4] * win, axis=0), axes=0)).sum(
+        axis=1
+    )  # (doppler, range)
     direct_bin, ghost_bin = round(d / DR), round(2 * d / DR)
     prof = rd.max(axis=0)
     assert abs(int(np.argmax(prof)) - direct_bin) <= 1
-    ghost_region = prof[ghost_bin - 2: ghost_bin + 3]
+    ghost_region = prof[ghost_bin - 2 : ghost_bin + 3]
     assert ghost_region.max() > 100 * np.median(prof[100:200])  # a clear ghost above the sidelobes
     kd_direct = int(np.argmax(rd[:, direct_bin]))
     kd_ghost = int(np.argmax(rd[:, ghost_bin - 2 + int(np.argmax(ghost_region))]))
@@ -207,15 +265,31 @@ def test_multipath_ghost_at_twice_the_wall_distance():
 def test_propellers_spread_energy_over_doppler_near_range_zero():
     scene = Scene("empty", 5, [], [], RadarMount())
     base = dict(thermal_noise=True, leakage=False, quantize=False)
-    on = FrameSimulator(CFG, scene, _static_trajectory(), options=SimOptions(propellers=True, **base), start_time_s=0.5)
-    off = FrameSimulator(CFG, scene, _static_trajectory(), options=SimOptions(propellers=False, **base),
-                         start_time_s=0.5)
+    on = FrameSimulator(
+        CFG,
+        scene,
+        _static_trajectory(),
+        options=SimOptions(propellers=True, **base),
+        start_time_s=0.5,
+    )
+    off = FrameSimulator(
+        CFG,
+        scene,
+        _static_trajectory(),
+        options=SimOptions(propellers=False, **base),
+        start_time_s=0.5,
+    )
 
     def occupied_doppler_bins(cube):
         rf = np.fft.fft(cube * np.hanning(CFG.num_samples), axis=2)
-        rd = np.abs(np.fft.fft(rf[:, :4, :6] * np.hanning(CFG.num_chirps)[:, None, None], axis=0)) ** 2
+        rd = (
+            np.abs(np.fft.fft(rf[:, :4, :6] * np.hanning(CFG.num_chirps)[:, None, None], axis=0))
+            ** 2
+        )
         rd = rd.mean(axis=1)  # (doppler, first 6 range bins)
-        noise = np.median(np.abs(np.fft.fft(rf[:, :4, 100:140], axis=0)) ** 2) * 0.375  # Hann power loss
+        noise = (
+            np.median(np.abs(np.fft.fft(rf[:, :4, 100:140], axis=0)) ** 2) * 0.375
+        )  # Hann power loss
         return int((rd.max(axis=1) > 10 * noise).sum())
 
     assert occupied_doppler_bins(on.frame(0)[0]) > 40  # micro-Doppler smeared across the spectrum
@@ -225,7 +299,9 @@ def test_propellers_spread_energy_over_doppler_near_range_zero():
 def test_leakage_and_dc_sit_at_range_zero_and_zero_doppler():
     scene = Scene("empty", 6, [], [], RadarMount())
     opts = SimOptions(thermal_noise=True, propellers=False, leakage=True)
-    cube = FrameSimulator(CFG, scene, _static_trajectory(), options=opts, start_time_s=0.5).frame(0)[0]
+    cube = FrameSimulator(CFG, scene, _static_trajectory(), options=opts, start_time_s=0.5).frame(
+        0
+    )[0]
     x = cube[..., 0].astype(float) + 1j * cube[..., 1]
     rf = np.fft.fft(x, axis=2)
     rd = np.abs(np.fft.fftshift(np.fft.fft(rf, axis=0), axes=0)).mean(axis=1)
@@ -245,10 +321,13 @@ def test_quantization_clips_instead_of_wrapping():
 
 def test_same_seed_same_bytes_other_seed_other_bytes():
     from radar_repr_ros.sim.scenarios import build_scenario
+
     frames = []
     for seed in (11, 11, 12):
         setup = build_scenario("target", 2, seed, CFG)
-        sim = FrameSimulator(CFG, setup.scene, setup.trajectory, start_time_s=setup.first_frame_time_s)
+        sim = FrameSimulator(
+            CFG, setup.scene, setup.trajectory, start_time_s=setup.first_frame_time_s
+        )
         frames.append(sim.frame(1)[0].tobytes())
     assert frames[0] == frames[1]
     assert frames[0] != frames[2]
@@ -271,9 +350,18 @@ def test_doppler_scale_is_exact(v):
     the ADC start frequency, 77.55 GHz)."""
     cfg = CFG.replace(if_highpass_hz=0.0)
     t = np.arange(0, 2, 0.01)
-    traj = Trajectory(t, np.array([0.0, 0, 1.0])[None] + t[:, None] * np.array([v, 0, 0])[None],
-                      np.zeros((len(t), 3)))
-    scene = Scene("one", 1, [], [PointScatterer("p", "clutter", [6.0, 0, 1.0], 1.0)], RadarMount(translation=[0, 0, 0]))
+    traj = Trajectory(
+        t,
+        np.array([0.0, 0, 1.0])[None] + t[:, None] * np.array([v, 0, 0])[None],
+        np.zeros((len(t), 3)),
+    )
+    scene = Scene(
+        "one",
+        1,
+        [],
+        [PointScatterer("p", "clutter", [6.0, 0, 1.0], 1.0)],
+        RadarMount(translation=[0, 0, 0]),
+    )
     cube = FrameSimulator(cfg, scene, traj, options=NOTHING, start_time_s=0.5).frame(0)[0]
     rf = np.fft.fft(cube, axis=2)
     k = int(np.argmax(np.abs(rf).sum(axis=(0, 1))))
@@ -283,9 +371,9 @@ def test_doppler_scale_is_exact(v):
 
 
 def test_gridded_synthesis_matches_the_exact_gemm_to_quantization_level():
-    """The default gridded (NUFFT) synthesis against the dense exact one, same frame of the lab wall
-    scene: at most 0.05 counts apart before quantization (noise std 9.2), so at most 1 LSB after
-    it, on well under 1 % of the values."""
+    """The default gridded (NUFFT) synthesis against the dense exact one, same frame of the lab
+    wall scene: at most 0.05 counts apart before quantization (noise std 9.2), so at most 1 LSB
+    after it, on well under 1 % of the values."""
     import dataclasses
 
     from radar_repr_ros.sim.generate import scenario_simulator
@@ -301,5 +389,9 @@ def test_gridded_synthesis_matches_the_exact_gemm_to_quantization_level():
     q = np.abs(cubes["exact", True].astype(int) - cubes["gridded", True].astype(int))
     assert q.max() <= 1 and np.mean(q > 0) < 0.01
     with pytest.raises(ValueError, match="unknown synthesis"):
-        synthesize_cube(CFG, FrameScatterers(np.ones(1, complex), np.ones((1, 128, 2)), np.zeros(1)), None,
-                        dataclasses.replace(NOTHING, synthesis="fast"))
+        synthesize_cube(
+            CFG,
+            FrameScatterers(np.ones(1, complex), np.ones((1, 128, 2)), np.zeros(1)),
+            None,
+            dataclasses.replace(NOTHING, synthesis="fast"),
+        )

@@ -1,12 +1,13 @@
 """The ``lab`` realism profile against hand-derived predictions, in both directions: each error
 source does what its physics says, and the clean ``ideal`` world stays clean."""
+
 import math
 
 import numpy as np
 import pytest
 
 from radar_repr_ros.config import RadarConfig
-from radar_repr_ros.dsp.capon import range_azimuth_map
+from radar_repr_ros.dsp import range_azimuth_map
 from radar_repr_ros.sim.realism import IDEAL, LAB, Realism, realism_profile
 from radar_repr_ros.sim.synth import FrameImpairments, FrameScatterers, SimOptions, synthesize_cube
 
@@ -18,11 +19,15 @@ NOISY = SimOptions(thermal_noise=True, leakage=False, propellers=False, quantize
 def _capon_angle(channel_gain, theta=0.0, r0=3.0, seed=0):
     """Capon (package DSP) azimuth of one point target seen through ``channel_gain`` (V,)."""
     t = CFG.chirp_start_times_s() + CFG.adc_start_time_s
-    scat = FrameScatterers(np.array([300.0 + 0j]), np.full((1,) + t.shape, r0), np.array([math.sin(theta)]))
-    cube = synthesize_cube(CFG, scat, np.random.default_rng(seed), NOISY, FrameImpairments(channel_gain=channel_gain))
+    scat = FrameScatterers(
+        np.array([300.0 + 0j]), np.full((1,) + t.shape, r0), np.array([math.sin(theta)])
+    )
+    cube = synthesize_cube(
+        CFG, scat, np.random.default_rng(seed), NOISY, FrameImpairments(channel_gain=channel_gain)
+    )
     ra = range_azimuth_map(cube.astype(np.complex64), CFG)
     k_r = round(r0 / CFG.range_resolution_m)
-    row = ra[k_r - 1:k_r + 2].max(axis=0)
+    row = ra[k_r - 1 : k_r + 2].max(axis=0)
     return float(CFG.angle_bins_rad[int(np.argmax(row))])
 
 
@@ -39,7 +44,9 @@ def test_linear_channel_phase_ramp_shifts_the_capon_angle_by_asin_delta_over_pi(
         calibrated = _capon_angle(None, theta)
         assert abs(measured - expected) <= 0.75 * ANGLE_BIN, (delta_deg, theta, measured, expected)
         assert abs(calibrated - theta) <= 0.75 * ANGLE_BIN
-        assert abs(measured - calibrated) >= 0.5 * abs(math.asin(delta / math.pi))  # a real shift, not noise
+        assert abs(measured - calibrated) >= 0.5 * abs(
+            math.asin(delta / math.pi)
+        )  # a real shift, not noise
 
 
 def test_the_lab_board_biases_the_angle_by_its_phase_ramp():
@@ -69,7 +76,7 @@ def test_phase_noise_figure_by_hand():
     (rad/s)^2/Hz; over fs = 6.24 MHz its std is 2 pi 1e6 sqrt(10^-9.5 * 6.24e6) = 2.79e5 rad/s,
     so a target at 2 m (tau = 13.3 ns) sees 3.7 mrad of phase jitter per sample."""
     sigma = LAB.frequency_noise_std_rad_s(CFG.sample_rate_hz)
-    assert sigma == pytest.approx(2 * math.pi * 1e6 * math.sqrt(10 ** -9.5 * 6.24e6), rel=1e-9)
+    assert sigma == pytest.approx(2 * math.pi * 1e6 * math.sqrt(10**-9.5 * 6.24e6), rel=1e-9)
     assert sigma == pytest.approx(2.79e5, rel=0.01)
 
 
@@ -81,20 +88,26 @@ def test_iq_imbalance_makes_an_image_at_the_negative_beat_frequency():
     t = CFG.chirp_start_times_s() + CFG.adc_start_time_s
     scat = FrameScatterers(np.array([1000.0 + 0j]), np.full((1,) + t.shape, r0), np.array([0.0]))
     opts = SimOptions(thermal_noise=False, leakage=False, propellers=False, quantize=False)
-    cube = synthesize_cube(CFG.replace(if_highpass_hz=0.0), scat, None, opts, FrameImpairments(iq=(mu, nu)))
+    cube = synthesize_cube(
+        CFG.replace(if_highpass_hz=0.0), scat, None, opts, FrameImpairments(iq=(mu, nu))
+    )
     spec = np.abs(np.fft.fft(cube[:, 0], axis=1)).mean(axis=0)
     k = round(r0 / CFG.range_resolution_m)
     measured_db = 20 * math.log10(spec[CFG.num_samples - k] / spec[k])
     assert measured_db == pytest.approx(20 * math.log10(abs(nu[0] / mu[0])), abs=0.5)
     eps, phi = 10 ** (0.5 / 20) - 1, math.radians(3.0)
-    assert measured_db == pytest.approx(10 * math.log10((eps ** 2 + phi ** 2) / 4), abs=1.0)
+    assert measured_db == pytest.approx(10 * math.log10((eps**2 + phi**2) / 4), abs=1.0)
 
 
 def _hover(x, yaw, z=1.4, duration=3.0):
     from radar_repr_ros.sim.trajectory import Trajectory
+
     t = np.arange(0, duration, 0.01)
-    return Trajectory(t, np.column_stack([np.full_like(t, x), np.zeros_like(t), np.full_like(t, z)]),
-                      np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, yaw)]))
+    return Trajectory(
+        t,
+        np.column_stack([np.full_like(t, x), np.zeros_like(t), np.full_like(t, z)]),
+        np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, yaw)]),
+    )
 
 
 def test_lab_wall_distance_over_estimate_grows_with_yaw():
@@ -103,7 +116,7 @@ def test_lab_wall_distance_over_estimate_grows_with_yaw():
     wall along it wins, so the error grows towards the boresight range d / cos(35) - d = 0.86 m;
     the lab mount is misaligned by up to ~3 sigma = 6 deg, so the bound is d / cos(41) - d = 1.26 m
     (+2 range cells)."""
-    from radar_repr_ros.dsp.capon import range_azimuth_map
+    from radar_repr_ros.dsp import range_azimuth_map
     from radar_repr_ros.sim.scenarios import build_scenario
     from radar_repr_ros.sim.synth import FrameSimulator
     from radar_repr_ros.tasks.baselines import wall_distance
@@ -114,18 +127,23 @@ def test_lab_wall_distance_over_estimate_grows_with_yaw():
         errs = []
         for seed in (21, 22, 23):
             scene = build_scenario("wall", 5, seed, CFG, realism="lab").scene
-            sim = FrameSimulator(CFG, scene, _hover(1.0, math.radians(yaw_deg)), start_time_s=0.5, realism="lab")
+            sim = FrameSimulator(
+                CFG, scene, _hover(1.0, math.radians(yaw_deg)), start_time_s=0.5, realism="lab"
+            )
             for k in range(2):
                 iq = sim.frame(k)[0]
                 cube = iq[..., 0].astype(np.float32) + 1j * iq[..., 1].astype(np.float32)
                 errs.append(float(wall_distance(range_azimuth_map(cube, CFG), CFG)) - d)
         med[yaw_deg] = float(np.median(errs))
-    bound = d / math.cos(math.radians(35 + 3 * LAB.mount_error_deg)) - d + 2 * CFG.range_resolution_m
+    bound = (
+        d / math.cos(math.radians(35 + 3 * LAB.mount_error_deg)) - d + 2 * CFG.range_resolution_m
+    )
     assert abs(med[0]) <= 2 * CFG.range_resolution_m
     assert 0.3 <= med[35] <= bound
     assert med[35] - med[0] >= 0.3
 
 
+@pytest.mark.slow
 def test_lab_wall_flight_has_outliers_and_a_yaw_dependent_over_estimate(tmp_path):
     """A lab wall flight: most frames are near the truth, some are outliers (clutter, the side
     walls in the U-turns, the door), and among the inliers the median error is larger where the
@@ -142,7 +160,9 @@ def test_lab_wall_flight_has_outliers_and_a_yaw_dependent_over_estimate(tmp_path
     with RadarBagReader(path) as reader:
         pose_ns, pos, quat = reader.read_poses()
         stamps = np.array([s for s, _ in reader.iter_frames(complex_=False)])
-    _p, q, _v = interpolate_poses(pose_ns, pos, quat, stamps + round(CFG.active_frame_time_s / 2 * 1e9))
+    _p, q, _v = interpolate_poses(
+        pose_ns, pos, quat, stamps + round(CFG.active_frame_time_s / 2 * 1e9)
+    )
     yaw = np.abs(np.angle(np.exp(1j * np.asarray(yaw_of_quat(q)))))
     off_deg = np.degrees(np.minimum(yaw, math.pi - yaw))  # 0 = facing an end wall squarely
     m = ev.valid["distance"]
@@ -153,9 +173,13 @@ def test_lab_wall_flight_has_outliers_and_a_yaw_dependent_over_estimate(tmp_path
     inl = ~outliers
     lo_cut, hi_cut = np.percentile(off_deg[inl], [33, 67])
     low, high = inl & (off_deg <= lo_cut), inl & (off_deg >= hi_cut)
-    print(f"inliers {inl.sum()}, outliers {outliers.mean():.2f}, corr {np.corrcoef(off_deg[inl], err[inl])[0, 1]:.2f},"
-          f" median error {np.median(err[low]):.3f} m at <= {lo_cut:.0f} deg, {np.median(err[high]):.3f} m at >= {hi_cut:.0f} deg")
-    assert np.corrcoef(off_deg[inl], err[inl])[0, 1] > 0.3  # was -0.10 before the lab profile
+    corr = np.corrcoef(off_deg[inl], err[inl])[0, 1]
+    print(
+        f"inliers {inl.sum()}, outliers {outliers.mean():.2f}, corr {corr:.2f},"
+        f" median error {np.median(err[low]):.3f} m at <= {lo_cut:.0f} deg,"
+        f" {np.median(err[high]):.3f} m at >= {hi_cut:.0f} deg"
+    )
+    assert corr > 0.3  # was -0.10 before the lab profile
     assert np.median(err[high]) > np.median(err[low]) + 0.1
 
 
@@ -172,11 +196,15 @@ def test_phase_noise_is_range_correlated():
     2000 * 6.67 ns * 2.79e5 rad/s = 3.7 counts."""
     sigma = LAB.frequency_noise_std_rad_s(CFG.sample_rate_hz)
     rng = np.random.default_rng(5)
-    w = rng.standard_normal((CFG.num_chirps * CFG.num_tx, CFG.num_samples)).astype(np.float32) * np.float32(sigma)
+    w = rng.standard_normal((CFG.num_chirps * CFG.num_tx, CFG.num_samples)).astype(
+        np.float32
+    ) * np.float32(sigma)
     skirt = {}
     for r0 in (1.0, 8.0):
         clean = _tone_cube(r0)
-        noisy = _tone_cube(r0, imp=FrameImpairments(frequency_noise=w), rng=np.random.default_rng(0))
+        noisy = _tone_cube(
+            r0, imp=FrameImpairments(frequency_noise=w), rng=np.random.default_rng(0)
+        )
         skirt[r0] = float(np.sqrt(np.mean(np.abs(noisy - clean) ** 2)))
     tau1 = 2 * 1.0 / 299_792_458.0
     assert skirt[1.0] == pytest.approx(2000 * tau1 * sigma, rel=0.03)
@@ -193,7 +221,9 @@ def test_chirp_start_jitter_turns_the_beat_phase_by_2_pi_f_if_dt():
     late = _tone_cube(r0, imp=FrameImpairments(chirp_delay_s=delay))
     k = round(r0 / CFG.range_resolution_m)
     ratio = np.fft.fft(late, axis=2)[:, :, k] / np.fft.fft(clean, axis=2)[:, :, k]  # (C, V)
-    turned = np.angle(ratio).reshape(CFG.num_chirps, CFG.num_tx, CFG.num_rx).reshape(-1, CFG.num_rx)
+    turned = (
+        np.angle(ratio).reshape(CFG.num_chirps, CFG.num_tx, CFG.num_rx).reshape(-1, CFG.num_rx)
+    )
     expected = -2 * math.pi * 5e6 * delay
     np.testing.assert_allclose(turned, np.repeat(expected[:, None], CFG.num_rx, 1), atol=2e-4)
 
@@ -206,12 +236,15 @@ def test_lab_geometry_and_stamp_errors_are_hidden_from_the_bag():
 
     setup, sim, stamp_err = scenario_simulator("target", 200, 3, CFG)
     nominal = setup.scene.radar_mount
-    assert sim.mount is not nominal and np.array_equal(setup.scene.to_dict()["radar_mount"]["rotation_xyzw"],
-                                                       nominal.rotation_xyzw)
+    assert sim.mount is not nominal and np.array_equal(
+        setup.scene.to_dict()["radar_mount"]["rotation_xyzw"], nominal.rotation_xyzw
+    )
     rel = sim.mount.rotation.T @ nominal.rotation
     angle = math.degrees(math.acos(np.clip((np.trace(rel) - 1) / 2, -1, 1)))
     assert 0.2 < angle < 6 * LAB.mount_error_deg
-    pts = sim.scatterers.positions[[i for i, n in enumerate(sim.scatterers.names) if n == "corner_reflector"]]
+    pts = sim.scatterers.positions[
+        [i for i, n in enumerate(sim.scatterers.names) if n == "corner_reflector"]
+    ]
     assert len(pts) == LAB.reflector_facets
     assert pts[0][0] == pytest.approx(-LAB.reflector_offset_m, abs=4 * LAB.reflector_offset_std_m)
     assert np.all(stamp_err >= 0) and np.all(stamp_err <= 0.09)

@@ -3,6 +3,7 @@
 Import the submodules directly (``from radar_repr_ros.bag.writer import RadarBagWriter``); this
 package module imports nothing heavy itself.
 """
+
 from .errors import BagError
 
 __all__ = ["BagError"]

@@ -5,14 +5,25 @@ The codec lives at the package top level (the ROS 2 nodes use it too) and raises
 :class:`~radar_repr_ros.bag.errors.BagError`, so the two decoders re-exported here translate a
 ``CodecError`` into a ``BagError`` with the same sentence; everything else is the same object.
 """
+
 from __future__ import annotations
 
 import functools
 
 from .. import codec as _codec
-from ..codec import (ADC_ENCODING, INT16_MAX, INT16_MIN, MAP_ENCODING, CodecError, adc_image_fields,  # noqa: F401
-                     complex_to_int16_iq, count_clipped, int16_iq_to_complex, map_image_fields,
-                     sec_nsec_to_stamp, stamp_to_sec_nsec, to_byte_array)
+from ..codec import (
+    ADC_ENCODING,
+    MAP_ENCODING,
+    CodecError,
+    adc_image_fields,
+    complex_to_int16_iq,
+    count_clipped,
+    int16_iq_to_complex,
+    map_image_fields,
+    sec_nsec_to_stamp,
+    stamp_to_sec_nsec,
+    to_byte_array,
+)
 from .errors import BagError
 
 
@@ -23,6 +34,7 @@ def _as_bag_error(func):
             return func(*args, **kwargs)
         except CodecError as exc:
             raise BagError(str(exc)) from None
+
     return wrapper
 
 
@@ -30,7 +42,16 @@ adc_from_image_fields = _as_bag_error(_codec.adc_from_image_fields)
 map_from_image_fields = _as_bag_error(_codec.map_from_image_fields)
 
 __all__ = [
-    "ADC_ENCODING", "MAP_ENCODING", "complex_to_int16_iq", "count_clipped", "int16_iq_to_complex",
-    "adc_image_fields", "adc_from_image_fields", "map_image_fields", "map_from_image_fields",
-    "stamp_to_sec_nsec", "sec_nsec_to_stamp", "to_byte_array",
+    "ADC_ENCODING",
+    "MAP_ENCODING",
+    "complex_to_int16_iq",
+    "count_clipped",
+    "int16_iq_to_complex",
+    "adc_image_fields",
+    "adc_from_image_fields",
+    "map_image_fields",
+    "map_from_image_fields",
+    "stamp_to_sec_nsec",
+    "sec_nsec_to_stamp",
+    "to_byte_array",
 ]

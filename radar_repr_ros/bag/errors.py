@@ -1,4 +1,5 @@
 """Errors of the bag layer."""
+
 from __future__ import annotations
 
 

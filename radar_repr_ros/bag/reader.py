@@ -5,21 +5,31 @@ Every failure is a :class:`~radar_repr_ros.bag.errors.BagError` with one clear s
 path, a directory that is not a bag, a truncated or corrupt MCAP file, a contract topic with the
 wrong message type, a missing ``/radar/config``, an ADC image that does not match the config.
 """
+
 from __future__ import annotations
 
 import json
 import os
 import warnings
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 import numpy as np
 
 from ..config.radar_config import RadarConfig
 from .codec import adc_from_image_fields, int16_iq_to_complex, sec_nsec_to_stamp
 from .errors import BagError
-from .writer import (TOPIC_ADC, TOPIC_CONFIG, TOPIC_POSE, TOPIC_SCENE, TOPIC_SPECS, TOPIC_TF_STATIC,
-                     TYPE_STRING, typestore)
+from .writer import (
+    TOPIC_ADC,
+    TOPIC_CONFIG,
+    TOPIC_POSE,
+    TOPIC_SCENE,
+    TOPIC_SPECS,
+    TOPIC_TF_STATIC,
+    TYPE_STRING,
+    typestore,
+)
 
 #: contract topic -> the message type it must carry
 EXPECTED_TYPES = {topic: spec[0] for topic, spec in TOPIC_SPECS.items()}
@@ -43,17 +53,24 @@ class RadarBagReader:
             raise BagError(f"bag {self.path} does not exist")
         if self.path.is_dir():
             if not (self.path / "metadata.yaml").is_file():
-                raise BagError(f"{self.path} is not a rosbag2 bag (no metadata.yaml in the directory)")
+                raise BagError(
+                    f"{self.path} is not a rosbag2 bag (no metadata.yaml in the directory)"
+                )
         elif self.path.suffix != ".mcap":
-            raise BagError(f"{self.path} is not a rosbag2 bag (expected a bag directory or an .mcap file)")
+            raise BagError(
+                f"{self.path} is not a rosbag2 bag (expected a bag directory or an .mcap file)"
+            )
 
         from rosbags.rosbag2 import Reader
+
         self._reader = None
         try:
             reader = Reader(self.path)
             reader.open()
         except Exception as exc:  # rosbags raises ReaderError, OSError, struct/zstd errors ...
-            raise BagError(f"bag {self.path} is unreadable (truncated or corrupt?): {_reason(exc)}") from None
+            raise BagError(
+                f"bag {self.path} is unreadable (truncated or corrupt?): {_reason(exc)}"
+            ) from None
         self._reader = reader
         try:
             self._load()
@@ -63,6 +80,15 @@ class RadarBagReader:
 
     # --- opening -------------------------------------------------------------------------
     def _load(self) -> None:
+        self._index_topics()
+        self._check_counts()
+        self._config = self._read_config()
+        self._scene = self._read_scene()
+        self._radar_mount = self._read_radar_mount()
+
+    def _index_topics(self) -> None:
+        """Connections and ``(message type, count)`` per topic; one type per topic, counts that
+        are non-negative integers, contract topics with their contract type."""
         self._conns: dict[str, list[Any]] = {}
         for conn in self._reader.connections:
             self._conns.setdefault(conn.topic, []).append(conn)
@@ -70,53 +96,87 @@ class RadarBagReader:
         for topic, conns in self._conns.items():
             types = sorted({c.msgtype for c in conns})
             if len(types) > 1:
-                raise BagError(f"bag {self.path}: topic {topic} carries several message types ({', '.join(types)})")
+                raise BagError(
+                    f"bag {self.path}: topic {topic} carries several message types "
+                    f"({', '.join(types)})"
+                )
             counts = [c.msgcount for c in conns]
             if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in counts):
-                raise BagError(f"bag {self.path} is corrupt or was edited: topic {topic} states a message"
-                               f" count that is not a non-negative integer ({counts[0]!r})")
+                raise BagError(
+                    f"bag {self.path} is corrupt or was edited: topic {topic} states a message"
+                    f" count that is not a non-negative integer ({counts[0]!r})"
+                )
             self._topics[topic] = (types[0], sum(counts))
         for topic, expected in EXPECTED_TYPES.items():
             if topic in self._topics and self._topics[topic][0] != expected:
-                raise BagError(f"bag {self.path}: topic {topic} has type {self._topics[topic][0]}, expected {expected}")
-        self._check_counts()
+                raise BagError(
+                    f"bag {self.path}: topic {topic} has type {self._topics[topic][0]}, "
+                    f"expected {expected}"
+                )
 
+    def _read_config(self) -> RadarConfig:
+        """The bag's one ``/radar/config`` (identical repeats are warned about and allowed)."""
         if self._topics.get(TOPIC_CONFIG, ("", 0))[1] == 0:
-            raise BagError(f"bag {self.path} has no {TOPIC_CONFIG} message, so its radar configuration is unknown")
-        texts = [self.deserialize(raw, TYPE_STRING, TOPIC_CONFIG).data
-                 for _, _, raw in self._messages([TOPIC_CONFIG])]
+            raise BagError(
+                f"bag {self.path} has no {TOPIC_CONFIG} message, "
+                "so its radar configuration is unknown"
+            )
+        texts = [
+            self.deserialize(raw, TYPE_STRING, TOPIC_CONFIG).data
+            for _, _, raw in self._messages([TOPIC_CONFIG])
+        ]
         if len(set(texts)) > 1:
-            raise BagError(f"bag {self.path} has {len(texts)} {TOPIC_CONFIG} messages that differ;"
-                           " one bag must carry one radar configuration")
+            raise BagError(
+                f"bag {self.path} has {len(texts)} {TOPIC_CONFIG} messages that differ;"
+                " one bag must carry one radar configuration"
+            )
         if len(texts) > 1:
-            warnings.warn(f"bag {self.path} has {len(texts)} identical {TOPIC_CONFIG} messages; using the first",
-                          stacklevel=3)
+            warnings.warn(
+                f"bag {self.path} has {len(texts)} identical {TOPIC_CONFIG} messages; "
+                "using the first",
+                stacklevel=4,  # the caller of RadarBagReader(...)
+            )
         try:
-            self._config = RadarConfig.from_json(texts[0])
+            return RadarConfig.from_json(texts[0])
         except ValueError as exc:
-            raise BagError(f"bag {self.path} has an invalid {TOPIC_CONFIG}: {_reason(exc)}") from None
+            raise BagError(
+                f"bag {self.path} has an invalid {TOPIC_CONFIG}: {_reason(exc)}"
+            ) from None
 
-        self._scene = None
-        if self._topics.get(TOPIC_SCENE, ("", 0))[1]:
-            try:
-                scene = json.loads(self._first(TOPIC_SCENE).data)
-            except json.JSONDecodeError as exc:
-                raise BagError(f"bag {self.path} has an invalid {TOPIC_SCENE} (not JSON): {exc}") from None
-            if not isinstance(scene, dict):
-                raise BagError(f"bag {self.path} has an invalid {TOPIC_SCENE}: expected a JSON object")
-            self._scene = scene
+    def _read_scene(self) -> dict | None:
+        """The ``/scene`` JSON object, None without one."""
+        if not self._topics.get(TOPIC_SCENE, ("", 0))[1]:
+            return None
+        try:
+            scene = json.loads(self._first(TOPIC_SCENE).data)
+        except json.JSONDecodeError as exc:
+            raise BagError(
+                f"bag {self.path} has an invalid {TOPIC_SCENE} (not JSON): {exc}"
+            ) from None
+        if not isinstance(scene, dict):
+            raise BagError(f"bag {self.path} has an invalid {TOPIC_SCENE}: expected a JSON object")
+        return scene
 
-        self._radar_mount = None
+    def _read_radar_mount(self) -> dict | None:
+        """The radar mounting: the ``/tf_static`` transform of the config's frame (else its first
+        transform), else the scene's ``radar_mount``, else None."""
         if self._topics.get(TOPIC_TF_STATIC, ("", 0))[1]:
             transforms = list(self._first(TOPIC_TF_STATIC).transforms)
             if transforms:
-                chosen = next((t for t in transforms if t.child_frame_id == self._config.frame_id), transforms[0])
+                chosen = next(
+                    (t for t in transforms if t.child_frame_id == self._config.frame_id),
+                    transforms[0],
+                )
                 tr, rot = chosen.transform.translation, chosen.transform.rotation
-                self._radar_mount = {"parent": chosen.header.frame_id, "child": chosen.child_frame_id,
-                                     "translation": [tr.x, tr.y, tr.z],
-                                     "rotation_xyzw": [rot.x, rot.y, rot.z, rot.w]}
-        if self._radar_mount is None and self._scene is not None and isinstance(self._scene.get("radar_mount"), dict):
-            self._radar_mount = dict(self._scene["radar_mount"])
+                return {
+                    "parent": chosen.header.frame_id,
+                    "child": chosen.child_frame_id,
+                    "translation": [tr.x, tr.y, tr.z],
+                    "rotation_xyzw": [rot.x, rot.y, rot.z, rot.w],
+                }
+        if self._scene is not None and isinstance(self._scene.get("radar_mount"), dict):
+            return dict(self._scene["radar_mount"])
+        return None
 
     def _check_counts(self) -> None:
         """Cross-check the message counts every index of the bag states, per topic.
@@ -127,7 +187,25 @@ class RadarBagReader:
         a reader that trusted one of them would silently yield fewer frames.  The agreed counts
         become :attr:`expected_counts`, which every full read compares with what it decoded.
         """
-        sources: dict[str, dict[str, int]] = {"metadata.yaml": {t: n for t, (_, n) in self._topics.items()}}
+        sources: dict[str, dict[str, int]] = {
+            "metadata.yaml": {t: n for t, (_, n) in self._topics.items()},
+            **self._mcap_counts(),
+        }
+        for topic in sorted(set().union(*sources.values())):
+            counts = {name: counts.get(topic, 0) for name, counts in sources.items()}
+            if len(set(counts.values())) > 1:
+                said = ", ".join(f"{n} in {name}" for name, n in counts.items())
+                raise BagError(
+                    f"bag {self.path} is corrupt or was edited: its indexes disagree on the"
+                    f" number of {topic} messages ({said})"
+                )
+        self._check_summary_fields()
+        self._check_writer_frames()
+        self.expected_counts = {t: n for t, (_, n) in self._topics.items()}
+
+    def _mcap_counts(self) -> dict[str, dict[str, int]]:
+        """Messages per topic in the MCAP Statistics records and in the MCAP chunk indexes (over
+        every storage file), each only where every file has it."""
         storages = getattr(self._reader.storage, "storages", None) or [self._reader.storage]
         stats: dict[str, int] = {}
         chunked: dict[str, int] = {}
@@ -153,39 +231,49 @@ class RadarBagReader:
                     for cid, n in chunk.channel_count.items():
                         topic = topic_of.get(cid, f"<channel {cid}>")
                         chunked[topic] = chunked.get(topic, 0) + int(n)
+        sources: dict[str, dict[str, int]] = {}
         if have_stats:
             sources["the MCAP statistics"] = stats
         if have_chunks:
             sources["the MCAP chunk index"] = chunked
-        topics = sorted(set().union(*sources.values()))
-        for topic in topics:
-            counts = {name: counts.get(topic, 0) for name, counts in sources.items()}
-            if len(set(counts.values())) > 1:
-                said = ", ".join(f"{n} in {name}" for name, n in counts.items())
-                raise BagError(f"bag {self.path} is corrupt or was edited: its indexes disagree on the"
-                               f" number of {topic} messages ({said})")
+        return sources
+
+    def _check_summary_fields(self) -> None:
+        """The bag's total message count matches its topics'; its start and end times are
+        integer nanoseconds."""
         total = getattr(self._reader, "message_count", None)
         listed = sum(n for _, n in self._topics.values())
         if not isinstance(total, int) or isinstance(total, bool) or total != listed:
-            raise BagError(f"bag {self.path} is corrupt or was edited: it states {total!r} messages in all"
-                           f" but {listed} over its topics")
+            raise BagError(
+                f"bag {self.path} is corrupt or was edited: it states {total!r} messages in all"
+                f" but {listed} over its topics"
+            )
         for name in ("start_time", "end_time"):
             value = getattr(self._reader, name, 0)
             if not isinstance(value, int) or isinstance(value, bool):
-                raise BagError(f"bag {self.path} is corrupt or was edited: its {name.replace('_', ' ')} is"
-                               f" {value!r}, not integer nanoseconds")
+                raise BagError(
+                    f"bag {self.path} is corrupt or was edited: its {name.replace('_', ' ')} is"
+                    f" {value!r}, not integer nanoseconds"
+                )
+
+    def _check_writer_frames(self) -> None:
+        """The frame count our writer left in metadata.yaml (``radar_repr_ros.frames``), when
+        there is one, matches the indexed ADC messages."""
         frames = self.custom_data.get("radar_repr_ros.frames")
         if frames is not None:
             try:
                 frames = int(str(frames))
             except ValueError:
-                raise BagError(f"bag {self.path} has a non-integer radar_repr_ros.frames ({frames!r})"
-                               " in metadata.yaml") from None
+                raise BagError(
+                    f"bag {self.path} has a non-integer radar_repr_ros.frames ({frames!r})"
+                    " in metadata.yaml"
+                ) from None
             have = self._topics.get(TOPIC_ADC, ("", 0))[1]
             if frames != have:
-                raise BagError(f"bag {self.path} is corrupt or was edited: metadata.yaml says the writer wrote"
-                               f" {frames} frames, but {have} {TOPIC_ADC} messages are indexed")
-        self.expected_counts = {t: n for t, (_, n) in self._topics.items()}
+                raise BagError(
+                    f"bag {self.path} is corrupt or was edited: metadata.yaml says the writer "
+                    f"wrote {frames} frames, but {have} {TOPIC_ADC} messages are indexed"
+                )
 
     def _first(self, topic: str):
         for _, _, raw in self._messages([topic]):
@@ -214,11 +302,16 @@ class RadarBagReader:
         for topic in topics:
             want = self.expected_counts.get(topic, 0)
             if got.get(topic, 0) != want:
-                raise BagError(f"bag {self.path} is corrupt: read {got.get(topic, 0)} of the {want} {topic}"
-                               " messages its index lists")
+                raise BagError(
+                    f"bag {self.path} is corrupt: read {got.get(topic, 0)} of the {want} {topic}"
+                    " messages its index lists"
+                )
 
-    def iter_raw(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
-        """Yield ``(topic, msgtype, log_time_ns, cdr_bytes)`` in log-time order (all topics by default).
+    def iter_raw(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[str, str, int, bytes]]:
+        """Yield ``(topic, msgtype, log_time_ns, cdr_bytes)`` in log-time order (all topics by
+        default).
 
         The bytes are the serialized CDR message, ready for ``rclpy`` ``publish`` of a
         serialized message (the replay node) or for :meth:`deserialize`.
@@ -233,7 +326,9 @@ class RadarBagReader:
             return typestore().deserialize_cdr(raw, msgtype)
         except Exception as exc:
             where = f" on {topic}" if topic else ""
-            raise BagError(f"bag {self.path} has a corrupt {msgtype} message{where}: {_reason(exc)}") from None
+            raise BagError(
+                f"bag {self.path} has a corrupt {msgtype} message{where}: {_reason(exc)}"
+            ) from None
 
     # --- properties ----------------------------------------------------------------------
     @property
@@ -308,8 +403,15 @@ class RadarBagReader:
         for _, _, raw in self._messages([TOPIC_ADC]):
             msg = self.deserialize(raw, msgtype, TOPIC_ADC)
             try:
-                iq = adc_from_image_fields(msg.height, msg.width, msg.encoding, msg.step, msg.data,
-                                           self._config, is_bigendian=msg.is_bigendian)
+                iq = adc_from_image_fields(
+                    msg.height,
+                    msg.width,
+                    msg.encoding,
+                    msg.step,
+                    msg.data,
+                    self._config,
+                    is_bigendian=msg.is_bigendian,
+                )
             except BagError as exc:
                 raise BagError(f"bag {self.path}: {exc}") from None
             stamp = sec_nsec_to_stamp(msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -330,15 +432,23 @@ class RadarBagReader:
         for index, (_, stamp, raw) in enumerate(self._messages([TOPIC_ADC])):
             msg = self.deserialize(raw, msgtype, TOPIC_ADC)
             try:
-                adc_from_image_fields(msg.height, msg.width, msg.encoding, msg.step, msg.data,
-                                      self._config, is_bigendian=msg.is_bigendian)
+                adc_from_image_fields(
+                    msg.height,
+                    msg.width,
+                    msg.encoding,
+                    msg.step,
+                    msg.data,
+                    self._config,
+                    is_bigendian=msg.is_bigendian,
+                )
             except BagError as exc:
                 raise BagError(f"bag {self.path}: frame {index} does not decode: {exc}") from None
             times.append(int(stamp))
         return np.array(times, dtype=np.int64)
 
     def read_poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """All ``/mocap/pose`` messages: stamps int64 (N,), positions float64 (N, 3), quats xyzw (N, 4)."""
+        """All ``/mocap/pose`` messages: stamps int64 (N,), positions float64 (N, 3), quats xyzw
+        (N, 4)."""
         stamps, pos, quat = [], [], []
         if TOPIC_POSE in self._topics:
             msgtype = self._topics[TOPIC_POSE][0]
@@ -348,8 +458,11 @@ class RadarBagReader:
                 p, q = msg.pose.position, msg.pose.orientation
                 pos.append((p.x, p.y, p.z))
                 quat.append((q.x, q.y, q.z, q.w))
-        return (np.array(stamps, dtype=np.int64), np.array(pos, dtype=np.float64).reshape(-1, 3),
-                np.array(quat, dtype=np.float64).reshape(-1, 4))
+        return (
+            np.array(stamps, dtype=np.int64),
+            np.array(pos, dtype=np.float64).reshape(-1, 3),
+            np.array(quat, dtype=np.float64).reshape(-1, 4),
+        )
 
     # --- lifecycle -----------------------------------------------------------------------
     def close(self) -> None:
@@ -357,15 +470,14 @@ class RadarBagReader:
         if reader is not None:
             try:
                 reader.close()
-            except Exception:  # noqa: BLE001 - closing a broken reader must not mask the real error
+            except Exception:  # closing a broken reader must not mask the real error
                 pass
 
-    def __enter__(self) -> "RadarBagReader":
+    def __enter__(self) -> RadarBagReader:
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> None:  # never swallows the exception
         self.close()
-        return False
 
 
 # --- summary for `radar-repr info` ----------------------------------------------------------
@@ -386,13 +498,18 @@ def scene_summary(scene: dict | None) -> dict | None:
     """Name, seed and numbers of planes / point reflectors of a scene dict (None if no scene)."""
     if scene is None:
         return None
-    return {"name": scene.get("name"), "seed": scene.get("seed"),
-            "num_planes": _count(scene, _PLANE_KEYS), "num_points": _count(scene, _POINT_KEYS),
-            "keys": sorted(scene)}
+    return {
+        "name": scene.get("name"),
+        "seed": scene.get("seed"),
+        "num_planes": _count(scene, _PLANE_KEYS),
+        "num_points": _count(scene, _POINT_KEYS),
+        "keys": sorted(scene),
+    }
 
 
 def _qos_text(q) -> str:
-    return f"{q.reliability.name.lower()}, {q.durability.name.lower()}, {q.history.name.lower()} {q.depth}"
+    reliability, durability = q.reliability.name.lower(), q.durability.name.lower()
+    return f"{reliability}, {durability}, {q.history.name.lower()} {q.depth}"
 
 
 def _size_bytes(path: Path) -> int:
@@ -409,8 +526,10 @@ def bag_summary(path: str | os.PathLike) -> dict[str, Any]:
         rate = None
         if stamps.size >= 2 and stamps[-1] > stamps[0]:
             rate = float((stamps.size - 1) / ((stamps[-1] - stamps[0]) / 1e9))
-        topics = {topic: {"type": msgtype, "count": count, "qos": [_qos_text(q) for q in bag.qos(topic)]}
-                  for topic, (msgtype, count) in sorted(bag.topics.items())}
+        topics = {
+            topic: {"type": msgtype, "count": count, "qos": [_qos_text(q) for q in bag.qos(topic)]}
+            for topic, (msgtype, count) in sorted(bag.topics.items())
+        }
         return {
             "path": str(bag.path),
             "size_bytes": _size_bytes(bag.path),

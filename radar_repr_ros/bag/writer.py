@@ -4,9 +4,9 @@ Topics (docs/design.md section 2)::
 
     /radar/adc    sensor_msgs/msg/Image 16SC2   reliable, volatile, keep_last 10
     /radar/config std_msgs/msg/String (JSON)    reliable, transient_local, keep_last 1
-    /scene        std_msgs/msg/String (JSON)    reliable, transient_local, keep_last 1   (if given)
-    /mocap/pose   geometry_msgs/msg/PoseStamped reliable, volatile, keep_last 100        (if written)
-    /tf_static    tf2_msgs/msg/TFMessage        reliable, transient_local, keep_last 1   (if a mount is known)
+    /scene        std_msgs/msg/String (JSON)    reliable, transient_local, keep_last 1 (if given)
+    /mocap/pose   geometry_msgs/msg/PoseStamped reliable, volatile, keep_last 100      (if written)
+    /tf_static    tf2_msgs/msg/TFMessage        reliable, transient_local, keep_last 1 (if mounted)
 
 ``/clock`` is not recorded: the replay node publishes it.  Every message is logged at its own
 ``header.stamp`` (log time = publish time = stamp), so ``ros2 bag play --clock`` reproduces
@@ -32,6 +32,7 @@ temporary directory, so a half-written bag never appears at ``path``.  A process
 (SIGKILL, power loss) cannot clean up: its sibling ``.NAME.XXXX.partial/`` stays, and the next
 writer of the same ``path`` removes it (with a warning) when its owner process is gone.
 """
+
 from __future__ import annotations
 
 import json
@@ -40,18 +41,30 @@ import shutil
 import tempfile
 import time
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
-from ..config.radar_config import RadarConfig
 from .. import geometry
 from ..codec import adc_image_fields, complex_to_int16_iq, stamp_to_sec_nsec
-# The topic contract lives in radar_repr_ros.interfaces; re-exported here for the bag layer.
-from ..interfaces import (MOCAP_FRAME_ID, TOPIC_ADC, TOPIC_CONFIG, TOPIC_POSE, TOPIC_SCENE,  # noqa: F401
-                          TOPIC_TF_STATIC, TYPE_IMAGE, TYPE_POSE, TYPE_STRING, TYPE_TF)
+from ..config.radar_config import RadarConfig
 from ..interfaces import BAG_TOPIC_SPECS as TOPIC_SPECS  # topic -> (type, depth, transient_local?)
+
+# The topic contract lives in radar_repr_ros.interfaces; re-exported here for the bag layer.
+from ..interfaces import (
+    MOCAP_FRAME_ID,
+    TOPIC_ADC,
+    TOPIC_CONFIG,
+    TOPIC_POSE,
+    TOPIC_SCENE,
+    TOPIC_TF_STATIC,
+    TYPE_IMAGE,
+    TYPE_POSE,
+    TYPE_STRING,
+    TYPE_TF,
+)
 from .errors import BagError
 
 FORMAT_VERSION = "1"
@@ -64,17 +77,34 @@ def typestore():
     global _TYPESTORE
     if _TYPESTORE is None:
         from rosbags.typesys import Stores, get_typestore
+
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
     return _TYPESTORE
 
 
 def qos_profile(depth: int, transient_local: bool):
     """A reliable keep-last rosbags ``Qos`` (durations 0 = RMW default, i.e. infinite)."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
     zero = QosTime(0, 0)
-    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE,
-               QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
-               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        depth,
+        QosReliability.RELIABLE,
+        QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
+        zero,
+        zero,
+        QosLiveliness.AUTOMATIC,
+        zero,
+        False,
+    )
 
 
 def json_default(obj: Any) -> Any:
@@ -90,8 +120,11 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"scene value of type {type(obj).__name__} is not JSON serializable")
 
 
-def normalize_radar_mount(mount: Mapping[str, Any], default_child: str = "radar_link") -> dict[str, Any]:
-    """Validate a mount dict (:func:`radar_repr_ros.geometry.normalize_radar_mount`); raises BagError."""
+def normalize_radar_mount(
+    mount: Mapping[str, Any], default_child: str = "radar_link"
+) -> dict[str, Any]:
+    """Validate a mount dict (:func:`radar_repr_ros.geometry.normalize_radar_mount`); raises
+    BagError."""
     try:
         return geometry.normalize_radar_mount(mount, default_child)
     except ValueError as exc:
@@ -139,7 +172,9 @@ def remove_stale_partials(target: Path) -> list[Path]:
         except OSError:
             continue
         removed.append(tmp)
-        warnings.warn(f"removed {tmp}, a partial bag left by an interrupted write of {target}", stacklevel=3)
+        warnings.warn(
+            f"removed {tmp}, a partial bag left by an interrupted write of {target}", stacklevel=3
+        )
     return removed
 
 
@@ -158,8 +193,13 @@ def _zstd_module():
 def _checked_zstd(data: bytes) -> bytes:
     """zstd frame with a content checksum, so any zstd decoder detects a corrupt chunk."""
     zstd = _zstd_module()
-    return zstd.compress(data, options={zstd.CompressionParameter.compression_level: ZSTD_LEVEL,
-                                        zstd.CompressionParameter.checksum_flag: 1})
+    return zstd.compress(
+        data,
+        options={
+            zstd.CompressionParameter.compression_level: ZSTD_LEVEL,
+            zstd.CompressionParameter.checksum_flag: 1,
+        },
+    )
 
 
 def _use_checked_zstd(writer) -> None:
@@ -194,8 +234,15 @@ class RadarBagWriter:
     :meth:`close` or :meth:`abort`.
     """
 
-    def __init__(self, path: str | os.PathLike, config: RadarConfig, scene: dict | None = None, *,
-                 radar_mount: dict | None = None, overwrite: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        config: RadarConfig,
+        scene: dict | None = None,
+        *,
+        radar_mount: dict | None = None,
+        overwrite: bool = False,
+    ) -> None:
         if not isinstance(config, RadarConfig):
             raise TypeError(f"config must be a RadarConfig, got {type(config).__name__}")
         self.path = Path(path)
@@ -209,14 +256,24 @@ class RadarBagWriter:
             raise BagError(f"scene must be a dict or None, got {type(scene).__name__}")
         self.scene = dict(scene) if scene is not None else None
         try:
-            self._scene_json = (json.dumps(self.scene, sort_keys=True, default=json_default)
-                                if self.scene is not None else None)
+            self._scene_json = (
+                json.dumps(self.scene, sort_keys=True, default=json_default)
+                if self.scene is not None
+                else None
+            )
         except (TypeError, ValueError) as exc:
             raise BagError(f"scene cannot be stored as JSON: {exc}") from None
-        if radar_mount is None and self.scene is not None and isinstance(self.scene.get("radar_mount"), Mapping):
+        if (
+            radar_mount is None
+            and self.scene is not None
+            and isinstance(self.scene.get("radar_mount"), Mapping)
+        ):
             radar_mount = self.scene["radar_mount"]
-        self.radar_mount = (normalize_radar_mount(radar_mount, config.frame_id)
-                            if radar_mount is not None else None)
+        self.radar_mount = (
+            normalize_radar_mount(radar_mount, config.frame_id)
+            if radar_mount is not None
+            else None
+        )
 
         self._writer = None
         self._tmp_root: Path | None = None
@@ -234,19 +291,26 @@ class RadarBagWriter:
         if not (self._target.exists() or self._target.is_symlink()):
             return
         if not self.overwrite:
-            raise BagError(f"output path {self.path} exists (pass --overwrite, or overwrite=True, to replace it)")
+            raise BagError(
+                f"output path {self.path} exists "
+                "(pass --overwrite, or overwrite=True, to replace it)"
+            )
         cwd = Path(os.path.abspath(os.getcwd()))
         if self._target == cwd or self._target in cwd.parents:
-            raise BagError(f"refusing to overwrite {self.path}: it holds the current directory; run from"
-                           " outside it")
+            raise BagError(
+                f"refusing to overwrite {self.path}: it holds the current directory; run from"
+                " outside it"
+            )
         # Overwrite replaces a bag, never an arbitrary directory or file.
         target = self._target
-        is_bag = target.is_dir() and not target.is_symlink() and (target / "metadata.yaml").is_file()
+        is_bag = (
+            target.is_dir() and not target.is_symlink() and (target / "metadata.yaml").is_file()
+        )
         is_empty_dir = target.is_dir() and not target.is_symlink() and not any(target.iterdir())
         if not (is_bag or is_empty_dir):
             raise BagError(f"refusing to overwrite {self.path}: it is not a rosbag2 bag directory")
 
-    def open(self) -> "RadarBagWriter":
+    def open(self) -> RadarBagWriter:
         """Create the temporary bag directory and the rosbags writer."""
         if self._writer is not None:
             return self
@@ -259,15 +323,22 @@ class RadarBagWriter:
         try:
             parent.mkdir(parents=True, exist_ok=True)
             remove_stale_partials(self._target)
-            self._tmp_root = Path(tempfile.mkdtemp(prefix=f".{self._target.name}.", suffix=PARTIAL_SUFFIX,
-                                                   dir=parent))
+            self._tmp_root = Path(
+                tempfile.mkdtemp(
+                    prefix=f".{self._target.name}.", suffix=PARTIAL_SUFFIX, dir=parent
+                )
+            )
             (self._tmp_root / PARTIAL_OWNER).write_text(f"{os.getpid()}\n")
         except OSError as exc:
             if self._tmp_root is not None:
                 shutil.rmtree(self._tmp_root, ignore_errors=True)
                 self._tmp_root = None
-            raise BagError(f"cannot create the bag next to {self.path}: {exc.strerror or exc}") from None
-        writer = Writer(self._tmp_root / self._target.name, version=9, storage_plugin=StoragePlugin.MCAP)
+            raise BagError(
+                f"cannot create the bag next to {self.path}: {exc.strerror or exc}"
+            ) from None
+        writer = Writer(
+            self._tmp_root / self._target.name, version=9, storage_plugin=StoragePlugin.MCAP
+        )
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         writer.set_custom_data("radar_repr_ros.format_version", FORMAT_VERSION)
         try:
@@ -287,8 +358,12 @@ class RadarBagWriter:
 
     def _add(self, topic: str):
         msgtype, depth, latched = TOPIC_SPECS[topic]
-        conn = self._writer.add_connection(topic, msgtype, typestore=typestore(),
-                                           offered_qos_profiles=[qos_profile(depth, latched)])
+        conn = self._writer.add_connection(
+            topic,
+            msgtype,
+            typestore=typestore(),
+            offered_qos_profiles=[qos_profile(depth, latched)],
+        )
         self._connections[topic] = conn
         return conn
 
@@ -323,7 +398,7 @@ class RadarBagWriter:
         if self._writer is not None:
             try:
                 self._writer.abort()
-            except Exception:  # noqa: BLE001 - best effort, the directory goes anyway
+            except Exception:  # best effort, the directory goes anyway
                 pass
             self._writer = None
         if self._tmp_root is not None:
@@ -331,15 +406,14 @@ class RadarBagWriter:
             self._tmp_root = None
         self._closed = True
 
-    def __enter__(self) -> "RadarBagWriter":
+    def __enter__(self) -> RadarBagWriter:
         return self.open()
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> None:  # never swallows the exception
         if exc_type is None:
             self.close()
         else:
             self.abort()
-        return False
 
     # --- writing -------------------------------------------------------------------------
     def _ensure_open(self) -> None:
@@ -363,8 +437,11 @@ class RadarBagWriter:
         if not self._latched_written:
             self._write_latched(stamp)
         if stamp < self._last_stamp and not self._warned_order:
-            warnings.warn(f"{self.path}: stamps written out of order ({stamp} after {self._last_stamp});"
-                          " interleave poses and frames in time order", stacklevel=3)
+            warnings.warn(
+                f"{self.path}: stamps written out of order ({stamp} after {self._last_stamp});"
+                " interleave poses and frames in time order",
+                stacklevel=3,
+            )
             self._warned_order = True
         self._last_stamp = max(self._last_stamp, stamp)
         return stamp
@@ -372,8 +449,9 @@ class RadarBagWriter:
     def _header(self, stamp_ns: int, frame_id: str):
         types = typestore().types
         sec, nsec = stamp_to_sec_nsec(stamp_ns)
-        return types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
-                                            frame_id=frame_id)
+        return types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id
+        )
 
     def _write_latched(self, stamp_ns: int) -> None:
         types = typestore().types
@@ -390,7 +468,9 @@ class RadarBagWriter:
                 child_frame_id=m["child"],
                 transform=types["geometry_msgs/msg/Transform"](
                     translation=types["geometry_msgs/msg/Vector3"](*m["translation"]),
-                    rotation=types["geometry_msgs/msg/Quaternion"](*m["rotation_xyzw"])))
+                    rotation=types["geometry_msgs/msg/Quaternion"](*m["rotation_xyzw"]),
+                ),
+            )
             self._log(TOPIC_TF_STATIC, stamp_ns, types[TYPE_TF](transforms=[tfs]), TYPE_TF)
 
     def write_frame(self, stamp_ns: int, cube: np.ndarray) -> int:
@@ -407,13 +487,19 @@ class RadarBagWriter:
             iq, clipped = complex_to_int16_iq(cube, return_clipped=True)
         elif cube.dtype == np.int16:
             if cube.shape != shape + (2,):
-                raise BagError(f"int16 ADC cube has shape {cube.shape}, the radar config needs {shape + (2,)}")
+                raise BagError(
+                    f"int16 ADC cube has shape {cube.shape}, the radar config needs {shape + (2,)}"
+                )
             iq, clipped = cube, 0
         else:
-            raise BagError(f"ADC cube must be complex (C, V, S) or int16 (C, V, S, 2), got dtype {cube.dtype}")
+            raise BagError(
+                f"ADC cube must be complex (C, V, S) or int16 (C, V, S, 2), got dtype {cube.dtype}"
+            )
         stamp = self._stamp(stamp_ns)
         fields = adc_image_fields(iq)
-        msg = typestore().types[TYPE_IMAGE](header=self._header(stamp, self.config.frame_id), **fields)
+        msg = typestore().types[TYPE_IMAGE](
+            header=self._header(stamp, self.config.frame_id), **fields
+        )
         self._log(TOPIC_ADC, stamp, msg, TYPE_IMAGE)
         self.frames_written += 1
         self.clipped_values += clipped
@@ -421,17 +507,22 @@ class RadarBagWriter:
 
     def write_pose(self, stamp_ns: int, position_xyz, quaternion_xyzw) -> None:
         """Write one ``/mocap/pose`` (frame_id ``mocap``) at ``stamp_ns``."""
-        self.write_poses([stamp_ns], np.reshape(position_xyz, (1, 3)), np.reshape(quaternion_xyzw, (1, 4)))
+        self.write_poses(
+            [stamp_ns], np.reshape(position_xyz, (1, 3)), np.reshape(quaternion_xyzw, (1, 4))
+        )
 
     def write_poses(self, stamps_ns, positions, quats) -> None:
-        """Write N poses: ``stamps_ns`` (N,) int ns, ``positions`` (N, 3) m, ``quats`` (N, 4) xyzw."""
+        """Write N poses: ``stamps_ns`` (N,) int ns, ``positions`` (N, 3) m, ``quats`` (N, 4)
+        xyzw."""
         stamps = np.asarray(stamps_ns)
         pos = np.asarray(positions, dtype=np.float64)
         quat = np.asarray(quats, dtype=np.float64)
         n = stamps.shape[0] if stamps.ndim == 1 else -1
         if n < 0 or pos.shape != (n, 3) or quat.shape != (n, 4):
-            raise BagError(f"poses need stamps (N,), positions (N, 3) and quaternions (N, 4); got"
-                           f" {stamps.shape}, {pos.shape}, {quat.shape}")
+            raise BagError(
+                f"poses need stamps (N,), positions (N, 3) and quaternions (N, 4); got"
+                f" {stamps.shape}, {pos.shape}, {quat.shape}"
+            )
         if n == 0:
             return
         if not (np.isfinite(pos).all() and np.isfinite(quat).all()):
@@ -443,14 +534,20 @@ class RadarBagWriter:
                 raise BagError("pose stamps must be integer nanoseconds")
             stamps = stamps.astype(np.int64)
         types = typestore().types
-        pose_t, point_t, quat_t, msg_t = (types["geometry_msgs/msg/Pose"], types["geometry_msgs/msg/Point"],
-                                          types["geometry_msgs/msg/Quaternion"], types[TYPE_POSE])
+        pose_t, point_t, quat_t, msg_t = (
+            types["geometry_msgs/msg/Pose"],
+            types["geometry_msgs/msg/Point"],
+            types["geometry_msgs/msg/Quaternion"],
+            types[TYPE_POSE],
+        )
         if TOPIC_POSE not in self._connections:
             self._stamp(int(stamps[0]))  # opens the bag and writes the latched topics first
             self._add(TOPIC_POSE)
-        for stamp, p, q in zip(stamps.tolist(), pos.tolist(), quat.tolist()):
+        for stamp, p, q in zip(stamps.tolist(), pos.tolist(), quat.tolist(), strict=True):
             stamp = self._stamp(stamp)
-            msg = msg_t(header=self._header(stamp, MOCAP_FRAME_ID),
-                        pose=pose_t(position=point_t(*p), orientation=quat_t(*q)))
+            msg = msg_t(
+                header=self._header(stamp, MOCAP_FRAME_ID),
+                pose=pose_t(position=point_t(*p), orientation=quat_t(*q)),
+            )
             self._log(TOPIC_POSE, stamp, msg, TYPE_POSE)
         self.poses_written += n

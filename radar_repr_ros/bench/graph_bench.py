@@ -18,6 +18,7 @@ Figures (printed; ``--json OUT`` keeps them):
 Weights: the shipped ones when present, else seeded untrained ones (same architecture and
 cost; said in the output).
 """
+
 from __future__ import annotations
 
 import json
@@ -26,7 +27,9 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
@@ -47,113 +50,195 @@ def _pct(values, q):
 
 def _weights(tmp: Path, model: str) -> tuple[str, str, str]:
     from radar_repr_ros.models.paths import available_kinds, weights_path
+
     if model in available_kinds():
         return str(weights_path(model, "encoder")), str(weights_path(model, "heads")), "shipped"
     from radar_repr_ros.models.testing import tiny_weights
+
     enc, heads = tiny_weights(tmp, model)
     return str(enc), str(heads), "untrained (no shipped weights in this checkout)"
 
 
 def _bag(tmp: Path, frames: int) -> Path:
     from radar_repr_ros.sim.generate import simulate_bag
+
     path = tmp / f"wall_{frames}"
     simulate_bag("wall", frames, 2, path)
     return path
 
 
-def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
-    """Publish ``frames`` ADC frames of ``bag`` at 5 Hz to dsp/encoder/task/baseline processes."""
+@dataclass
+class _Probe:
+    """The bench's own node: publishes the ADC frames and timestamps every arrival."""
+
+    ctx: Any
+    node: Any
+    executor: Any
+    adc: Any  # the ADC publisher
+    got: dict[str, dict[int, int]]  # row -> stamp -> perf_counter_ns at the first arrival
+    sent: dict[int, int] = field(default_factory=dict)  # stamp -> perf_counter_ns at publish
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+
+def _start_probe(cfg) -> _Probe:
+    """A node in a context of its own, subscribed to the estimates, latents and RD maps (sensor
+    data QoS), with the config latched and an ADC publisher."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import Image
     from std_msgs.msg import String
 
     from radar_repr_ros import interfaces as itf
-    from radar_repr_ros.bag.reader import RadarBagReader
-    from radar_repr_ros.nodes._ros import EstimatePublishers, qos, stamp_ns, topic_qos
-    from radar_repr_ros.nodes.graph import spawn_nodes, stop_processes
+    from radar_repr_ros.nodes import EstimatePublishers, qos, stamp_ns, topic_qos
 
-    with RadarBagReader(bag) as reader:
-        cfg = reader.config
-        raws = [raw for _t, _ty, _s, raw in reader.iter_raw([itf.TOPIC_ADC])]
-    params = {"dsp_node": {}, "encoder_node": {"model": model, "weights": enc},
-              "task_node": {"model": model, "weights": heads}, "baseline_node": {}}
-    from radar_repr_ros.nodes._ros import use_shm_profile
-    use_shm_profile()
-    log_dir = Path(tempfile.mkdtemp(prefix="radar_bench_graph_"))
-    procs = spawn_nodes(params, list(params), log_dir=log_dir)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("graph_bench", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    sent: dict[int, int] = {}
     got: dict[str, dict[int, int]] = {"learned": {}, "baseline": {}, "latent": {}, "maps": {}}
     types = EstimatePublishers.message_types()
 
     def arrive(row):
         return lambda m: got[row].setdefault(stamp_ns(m.header), time.perf_counter_ns())
-    node.create_subscription(types["distance"], itf.estimate_topic("distance"), arrive("learned"), qos(itf.SENSOR_DATA))
-    node.create_subscription(types["distance"], itf.estimate_topic("distance", itf.BASELINE_PREFIX), arrive("baseline"),
-                             qos(itf.SENSOR_DATA))
+
+    node.create_subscription(
+        types["distance"], itf.estimate_topic("distance"), arrive("learned"), qos(itf.SENSOR_DATA)
+    )
+    node.create_subscription(
+        types["distance"],
+        itf.estimate_topic("distance", itf.BASELINE_PREFIX),
+        arrive("baseline"),
+        qos(itf.SENSOR_DATA),
+    )
     node.create_subscription(Image, itf.TOPIC_LATENT, arrive("latent"), qos(itf.SENSOR_DATA))
     node.create_subscription(Image, itf.TOPIC_RD, arrive("maps"), qos(itf.SENSOR_DATA))
-    node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(String(data=cfg.to_json()))
+    node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
+        String(data=cfg.to_json())
+    )
     adc = node.create_publisher(Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, False))
+    return _Probe(ctx, node, ex, adc, got)
+
+
+def _warm_up(probe: _Probe, raws: list) -> None:
+    """Frames every 0.2 s until an estimate of both rows arrives (nodes started, torch loaded,
+    matched; at most 180 s); then the arrivals are forgotten."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Image
+
+    deadline = time.monotonic() + 180
+    k = 0
+    while not (probe.got["learned"] and probe.got["baseline"]) and time.monotonic() < deadline:
+        msg = deserialize_message(raws[k % len(raws)], Image)
+        msg.header.stamp.sec = 1 + k
+        probe.adc.publish(msg)
+        probe.spin_for(0.2)
+        k += 1
+    for row in probe.got.values():
+        row.clear()
+
+
+def _publish_at_5hz(probe: _Probe, raws: list, frames: int) -> None:
+    """``frames`` frames at 5 Hz (spinning between publishes), each publish time kept in
+    ``probe.sent``; then up to 2 s for the learned row's last estimates."""
     from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import Image
+
+    period = 0.2
+    t_next = time.monotonic()
+    for i in range(frames):
+        msg = deserialize_message(raws[i % len(raws)], Image)
+        stamp = 10_000 * 10**9 + i * 200_000_000
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+        data = serialize_message(msg)
+        while time.monotonic() < t_next:
+            probe.executor.spin_once(timeout_sec=max(0.0, min(0.005, t_next - time.monotonic())))
+        probe.sent[stamp] = time.perf_counter_ns()
+        probe.adc.publish(data)
+        t_next += period
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end and len(probe.got["learned"]) < frames:
+        probe.executor.spin_once(timeout_sec=0.01)
+
+
+def _timed_window(probe: _Probe, procs: dict, raws: list, frames: int) -> dict[str, float]:
+    """Publish the measured frames; CPU of every node process and of the bench over the window,
+    in % of one core."""
+    cpu0 = {n: _cpu_s(p.pid) for n, p in procs.items()}
+    me0, wall0 = time.process_time(), time.monotonic()
+    _publish_at_5hz(probe, raws, frames)
+    window = time.monotonic() - wall0
+    cpu = {n: 100 * (_cpu_s(p.pid) - cpu0[n]) / window for n, p in procs.items()}
+    cpu["bench (ADC publisher)"] = 100 * (time.process_time() - me0) / window
+    return cpu
+
+
+def _latency_rows(probe: _Probe) -> dict:
+    """Publish -> arrival statistics of each row, over the frames that arrived."""
+    out = {}
+    for row in ("maps", "latent", "learned", "baseline"):
+        ms = [(probe.got[row][s] - probe.sent[s]) / 1e6 for s in probe.sent if s in probe.got[row]]
+        out[row] = {
+            "received": len(ms),
+            "p50_ms": _pct(ms, 50),
+            "p99_ms": _pct(ms, 99),
+            "max_ms": max(ms, default=float("nan")),
+            "all_ms": sorted(ms),
+        }
+    return out
+
+
+def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
+    """Publish ``frames`` ADC frames of ``bag`` at 5 Hz to dsp/encoder/task/baseline processes."""
+    import rclpy
+
+    from radar_repr_ros import interfaces as itf
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.nodes import use_shm_profile
+    from radar_repr_ros.nodes.graph import spawn_nodes, stop_processes
+
+    with RadarBagReader(bag) as reader:
+        cfg = reader.config
+        raws = [raw for _t, _ty, _s, raw in reader.iter_raw([itf.TOPIC_ADC])]
+    params = {
+        "dsp_node": {},
+        "encoder_node": {"model": model, "weights": enc},
+        "task_node": {"model": model, "weights": heads},
+        "baseline_node": {},
+    }
+    use_shm_profile()
+    log_dir = Path(tempfile.mkdtemp(prefix="radar_bench_graph_"))
+    procs = spawn_nodes(params, list(params), log_dir=log_dir)
+    probe = _start_probe(cfg)
     try:
-        # warm up: frames until an estimate of both rows arrives (nodes started, torch loaded, matched)
-        deadline = time.monotonic() + 180
-        k = 0
-        while not (got["learned"] and got["baseline"]) and time.monotonic() < deadline:
-            msg = deserialize_message(raws[k % len(raws)], Image)
-            msg.header.stamp.sec = 1 + k
-            adc.publish(msg)
-            end = time.monotonic() + 0.2
-            while time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.01)
-            k += 1
-        for row in got.values():
-            row.clear()
-        cpu0 = {n: _cpu_s(p.pid) for n, p in procs.items()}
-        me0, wall0 = time.process_time(), time.monotonic()
-        period = 0.2
-        t_next = time.monotonic()
-        for i in range(frames):
-            msg = deserialize_message(raws[i % len(raws)], Image)
-            stamp = 10_000 * 10**9 + i * 200_000_000
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
-            data = serialize_message(msg)
-            while time.monotonic() < t_next:
-                ex.spin_once(timeout_sec=max(0.0, min(0.005, t_next - time.monotonic())))
-            sent[stamp] = time.perf_counter_ns()
-            adc.publish(data)
-            t_next += period
-        end = time.monotonic() + 2.0
-        while time.monotonic() < end and len(got["learned"]) < frames:
-            ex.spin_once(timeout_sec=0.01)
-        window = time.monotonic() - wall0
-        cpu = {n: 100 * (_cpu_s(p.pid) - cpu0[n]) / window for n, p in procs.items()}
-        cpu["bench (ADC publisher)"] = 100 * (time.process_time() - me0) / window
+        _warm_up(probe, raws)
+        cpu = _timed_window(probe, procs, raws, frames)
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        probe.node.destroy_node()
+        rclpy.try_shutdown(context=probe.ctx)
         if all(code == 0 for code in stop_processes(procs).values()):
             import shutil
+
             shutil.rmtree(log_dir, ignore_errors=True)  # kept for the post mortem otherwise
-    out = {"frames_sent": frames, "cpu_percent_of_one_core": cpu}
-    for row in ("maps", "latent", "learned", "baseline"):
-        ms = [(got[row][s] - sent[s]) / 1e6 for s in sent if s in got[row]]
-        out[row] = {"received": len(ms), "p50_ms": _pct(ms, 50), "p99_ms": _pct(ms, 99), "max_ms": max(ms, default=float("nan")),
-                    "all_ms": sorted(ms)}
-    return out
+    return {"frames_sent": frames, "cpu_percent_of_one_core": cpu, **_latency_rows(probe)}
 
 
 def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
     """The full graph in evaluation mode, one process per node, replay as fast as allowed."""
     from radar_repr_ros.nodes.graph import GraphSpec, ProcessGraph
-    spec = GraphSpec(bags=[str(bag)], model=model, encoder_weights=enc, heads_weights=heads, rate=0.0,
-                     evaluation=True)
+
+    spec = GraphSpec(
+        bags=[str(bag)],
+        model=model,
+        encoder_weights=enc,
+        heads_weights=heads,
+        rate=0.0,
+        evaluation=True,
+    )
     graph = ProcessGraph(spec)
     times: list[float] = []
     started: list[float] = []
@@ -169,6 +254,7 @@ def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
     def bag_start(*a, **kw):  # the replay announces the bag as it starts playing it
         started.append(time.monotonic())
         return start(*a, **kw)
+
     live.add_estimate, live.start_bag = timed, bag_start
     try:
         ok = graph.run(600.0)
@@ -178,10 +264,18 @@ def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
     n = len(times)
     # from the bag's start to the last evaluated frame (not first-to-last completion: the
     # transient-local history can hand a late-matched evaluator several frames at once)
-    rate = n / (times[-1] - started[0]) if n and started and times[-1] > started[0] else float("nan")
+    rate = (
+        n / (times[-1] - started[0]) if n and started and times[-1] > started[0] else float("nan")
+    )
     lost = {name: c.get("dropped", 0) for name, c in stages.items() if name != "replay_node"}
     published = sum(b.expected_frames or 0 for b in live.bags)  # the replay's bag_end counts
-    return {"finished": ok, "frames": n, "frames_per_s": rate, "lost_per_stage": lost, "published": published}
+    return {
+        "finished": ok,
+        "frames": n,
+        "frames_per_s": rate,
+        "lost_per_stage": lost,
+        "published": published,
+    }
 
 
 def message_bytes(bag: Path) -> dict:
@@ -194,7 +288,8 @@ def message_bytes(bag: Path) -> dict:
     from radar_repr_ros import interfaces as itf
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.dsp import RadarDSP
-    from radar_repr_ros.nodes._ros import EstimatePublishers
+    from radar_repr_ros.nodes import EstimatePublishers
+
     with RadarBagReader(bag) as reader:
         cfg = reader.config
         adc_raw = next(reader.iter_raw([itf.TOPIC_ADC]))[3]
@@ -206,9 +301,13 @@ def message_bytes(bag: Path) -> dict:
         msg = codec.fill_image(Image(), fields)
         msg.header.frame_id = cfg.frame_id
         return len(serialize_message(msg))
-    out = {itf.TOPIC_ADC: len(adc_raw), itf.TOPIC_RD: image(codec.map_image_fields(rd)),
-           itf.TOPIC_RA: image(codec.map_image_fields(ra)),
-           itf.TOPIC_LATENT: image(codec.latent_image_fields(np.zeros(32), np.ones(32)))}
+
+    out = {
+        itf.TOPIC_ADC: len(adc_raw),
+        itf.TOPIC_RD: image(codec.map_image_fields(rd)),
+        itf.TOPIC_RA: image(codec.map_image_fields(ra)),
+        itf.TOPIC_LATENT: image(codec.latent_image_fields(np.zeros(32), np.ones(32))),
+    }
     for task, cls in EstimatePublishers.message_types().items():
         msg = cls()
         msg.header.frame_id = cfg.frame_id
@@ -224,16 +323,21 @@ def codec_cost(bag: Path, repeats: int) -> dict:
 
     from radar_repr_ros import codec
     from radar_repr_ros.bag.reader import RadarBagReader
+
     with RadarBagReader(bag) as reader:
         cfg = reader.config
         _stamp, iq = next(reader.iter_frames(complex_=False))
     rd = np.random.default_rng(0).random((cfg.num_samples, cfg.num_chirps), dtype=np.float32)
     msg_adc = codec.fill_image(Image(), codec.adc_image_fields(np.array(iq)))
     cases = {
-        "ADC decode (1 MiB)": (lambda: codec.adc_from_msg(msg_adc, cfg),
-                               lambda: np.array(list(msg_adc.data), np.uint8).view("<i2").reshape(iq.shape)),
-        "RD map encode (128 KiB)": (lambda: codec.fill_image(Image(), codec.map_image_fields(rd)),
-                                    lambda: setattr(Image(), "data", list(rd.tobytes()))),
+        "ADC decode (1 MiB)": (
+            lambda: codec.adc_from_msg(msg_adc, cfg),
+            lambda: np.array(list(msg_adc.data), np.uint8).view("<i2").reshape(iq.shape),
+        ),
+        "RD map encode (128 KiB)": (
+            lambda: codec.fill_image(Image(), codec.map_image_fields(rd)),
+            lambda: setattr(Image(), "data", list(rd.tobytes())),
+        ),
     }
     out = {}
     for name, (ours, lists) in cases.items():
@@ -244,14 +348,19 @@ def codec_cost(bag: Path, repeats: int) -> dict:
                 fn()
                 acc.append(time.perf_counter() - t0)
         a, b = statistics.median(t_ours) * 1e3, statistics.median(t_list) * 1e3
-        out[name] = {"ours_ms": a, "python_list_ms": b, "speedup": b / a if a > 0 else float("inf")}
+        out[name] = {
+            "ours_ms": a,
+            "python_list_ms": b,
+            "speedup": b / a if a > 0 else float("inf"),
+        }
     return out
 
 
 def run(args) -> int:
     model = "rd"
     frames = 10 * max(1, int(args.frames))
-    # a DDS domain of our own unless one is set: other ROS 2 processes on this machine stay out of the figures
+    # a DDS domain of our own unless one is set: other ROS 2 processes on this machine stay out of
+    # the figures
     os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
     tmp = Path(tempfile.mkdtemp(prefix="graph_bench_"))
     print(f"bench graph: simulating a {frames}-frame wall bag ...", file=sys.stderr, flush=True)
@@ -275,17 +384,31 @@ def run(args) -> int:
 def plot(res: dict, path: Path) -> Path:
     """Latency distribution per stage (left) and bytes per frame per topic (right), PNG."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
-    for row, label in (("maps", "RD map"), ("latent", "latent"), ("learned", "RDVAE estimate"),
-                       ("baseline", "classical estimate")):
+    for row, label in (
+        ("maps", "RD map"),
+        ("latent", "latent"),
+        ("learned", "RDVAE estimate"),
+        ("baseline", "classical estimate"),
+    ):
         ms = res["latency"][row]["all_ms"]
         if ms:
-            a.plot(ms, [(i + 1) / len(ms) for i in range(len(ms))], label=f"{label} (p50 {res['latency'][row]['p50_ms']:.0f} ms)")
+            a.plot(
+                ms,
+                [(i + 1) / len(ms) for i in range(len(ms))],
+                label=f"{label} (p50 {res['latency'][row]['p50_ms']:.0f} ms)",
+            )
     a.axvline(30, ls="--", c="grey")
     a.axvline(60, ls=":", c="grey")
-    a.set(xlabel="ADC publish -> arrival (ms)", ylabel="fraction of frames", title="latency at 5 Hz, one process per node")
+    a.set(
+        xlabel="ADC publish -> arrival (ms)",
+        ylabel="fraction of frames",
+        title="latency at 5 Hz, one process per node",
+    )
     a.legend(fontsize=8)
     topics = {t.split(" ")[0]: v for t, v in res["bytes_per_frame"].items()}
     b.barh(list(topics), list(topics.values()))
@@ -299,16 +422,38 @@ def plot(res: dict, path: Path) -> Path:
 
 def _print(res: dict) -> None:
     lat = res["latency"]
-    print(f"\nADC publish -> arrival, {lat['frames_sent']} frames at 5 Hz, all nodes on {res['cpus']} cores:")
+    print(
+        f"\nADC publish -> arrival, {lat['frames_sent']} frames at 5 Hz, all nodes on "
+        f"{res['cpus']} cores:"
+    )
     print(f"  {'stage':<34} {'received':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}")
-    for row, label in (("maps", "/radar/range_doppler (dsp)"), ("latent", "/radar/latent (dsp+encoder)"),
-                       ("learned", "/radar/wall_distance (RDVAE)"), ("baseline", "/radar/baseline/wall_distance")):
+    for row, label in (
+        ("maps", "/radar/range_doppler (dsp)"),
+        ("latent", "/radar/latent (dsp+encoder)"),
+        ("learned", "/radar/wall_distance (RDVAE)"),
+        ("baseline", "/radar/baseline/wall_distance"),
+    ):
         r = lat[row]
-        print(f"  {label:<34} {r['received']:>8} {r['p50_ms']:>8.1f} {r['p99_ms']:>8.1f} {r['max_ms']:>8.1f}")
-    print("CPU per node at 5 Hz (% of one core): " + ", ".join(f"{n} {v:.0f}" for n, v in lat["cpu_percent_of_one_core"].items()))
+        print(
+            f"  {label:<34} {r['received']:>8} {r['p50_ms']:>8.1f} {r['p99_ms']:>8.1f} "
+            f"{r['max_ms']:>8.1f}"
+        )
+    print(
+        "CPU per node at 5 Hz (% of one core): "
+        + ", ".join(f"{n} {v:.0f}" for n, v in lat["cpu_percent_of_one_core"].items())
+    )
     tp = res["throughput"]
-    print(f"sustained replay, evaluation mode: {tp['frames_per_s']:.1f} frames/s over {tp['frames']} frames "
-          f"({tp['published']} published), lost per stage: {tp['lost_per_stage']}")
-    print("bytes per frame per topic: " + ", ".join(f"{t} {b}" for t, b in res["bytes_per_frame"].items()))
+    print(
+        f"sustained replay, evaluation mode: {tp['frames_per_s']:.1f} frames/s over "
+        f"{tp['frames']} frames ({tp['published']} published), lost per stage: "
+        f"{tp['lost_per_stage']}"
+    )
+    print(
+        "bytes per frame per topic: "
+        + ", ".join(f"{t} {b}" for t, b in res["bytes_per_frame"].items())
+    )
     for name, c in res["codec"].items():
-        print(f"codec {name}: ours {c['ours_ms']:.3f} ms, Python list {c['python_list_ms']:.1f} ms ({c['speedup']:.0f}x)")
+        print(
+            f"codec {name}: ours {c['ours_ms']:.3f} ms, Python list {c['python_list_ms']:.1f} ms "
+            f"({c['speedup']:.0f}x)"
+        )

@@ -1,4 +1,5 @@
 """``radar-repr evaluate``: estimates against MOCAP ground truth, the paper's Table II."""
+
 from __future__ import annotations
 
 import argparse
@@ -9,31 +10,58 @@ from radar_repr_ros.cli.main import UserError
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "evaluate", help="evaluate bags against MOCAP ground truth (Table II)",
-        description="Stream every frame through the DSP (RD and Capon RA maps) and every method: the paper's "
-                    "classical radar baselines (highest RA peak for distances and angle, highest RD peak for "
-                    "forward velocity) and the learned encoders + heads (RDVAE, RAVAE, CVAE, CVAE+FFT); compute "
-                    "the ground truth from each bag's own MOCAP poses and scene, and print RMSE, median and "
-                    "inter-quartile range of the error per task. Writes the table, a JSON of the figures and "
-                    "PNG plots (traces and error histograms) to --out. Frames without a MOCAP pose are "
-                    "excluded with a warning and counted in results.json (pose_gap_frames).")
-    p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 bags (wall scenario: tasks i-ii, "
-                                                           "target scenario: tasks iii-iv)")
-    p.add_argument("--out", default="reports/evaluate",
-                   help="report folder (default reports/evaluate); the files of a previous report there (those its "
-                        "results.json lists) are removed first, other files are left alone; bags sharing a folder "
-                        "name get their parent folder's name in front of their plots' names")
-    p.add_argument("--min-range", type=float, default=None, metavar="M",
-                   help="range gate of the baselines in metres (default 0.3: self-leakage, DC, propellers)")
-    p.add_argument("--methods", default=None, metavar="LIST",
-                   help="comma-separated Table II rows to run: radar, RDVAE, RAVAE, CVAE, CVAE+FFT "
-                        "(default: radar plus every learned model whose weights are shipped or in --weights-dir)")
-    p.add_argument("--weights-dir", default=None, metavar="DIR",
-                   help="folder with <kind>_encoder.safetensors / <kind>_heads.safetensors (default: the "
-                        "weights shipped in the package)")
-    p.add_argument("--backend", choices=("auto", "torch", "numpy"), default="auto",
-                   help="FFT backend of the DSP: auto (torch's MKL when torch imports, as the DSP "
-                        "node), numpy (scipy.fft: no torch import when only the radar row runs)")
+        "evaluate",
+        help="evaluate bags against MOCAP ground truth (Table II)",
+        description="Stream every frame through the DSP (RD and Capon RA maps) and every method: "
+        "the paper's classical radar baselines (highest RA peak for distances and angle, highest "
+        "RD peak for forward velocity) and the learned encoders + heads (RDVAE, RAVAE, CVAE, "
+        "CVAE+FFT); compute the ground truth from each bag's own MOCAP poses and scene, and "
+        "print RMSE, median and inter-quartile range of the error per task. Writes the table, a "
+        "JSON of the figures and PNG plots (traces and error histograms) to --out. Frames "
+        "without a MOCAP pose are excluded with a warning and counted in results.json "
+        "(pose_gap_frames).",
+    )
+    p.add_argument(
+        "bags",
+        nargs="+",
+        metavar="BAG",
+        help="rosbag2 bags (wall scenario: tasks i-ii, target scenario: tasks iii-iv)",
+    )
+    p.add_argument(
+        "--out",
+        default="reports/evaluate",
+        help="report folder (default reports/evaluate); the files of a previous report there "
+        "(those its results.json lists) are removed first, other files are left alone; bags "
+        "sharing a folder name get their parent folder's name in front of their plots' names",
+    )
+    p.add_argument(
+        "--min-range",
+        type=float,
+        default=None,
+        metavar="M",
+        help="range gate of the baselines in metres (default 0.3: self-leakage, DC, propellers)",
+    )
+    p.add_argument(
+        "--methods",
+        default=None,
+        metavar="LIST",
+        help="comma-separated Table II rows to run: radar, RDVAE, RAVAE, CVAE, CVAE+FFT "
+        "(default: radar plus every learned model whose weights are shipped or in --weights-dir)",
+    )
+    p.add_argument(
+        "--weights-dir",
+        default=None,
+        metavar="DIR",
+        help="folder with <kind>_encoder.safetensors / <kind>_heads.safetensors (default: the "
+        "weights shipped in the package)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=("auto", "torch", "numpy"),
+        default="auto",
+        help="FFT backend of the DSP: auto (torch's MKL when torch imports, as the DSP "
+        "node), numpy (scipy.fft: no torch import when only the radar row runs)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -45,13 +73,16 @@ def build_estimators(methods: str | None, weights_dir: str | None, min_range_m: 
     kinds = {row: kind for kind, row in LEARNED_ROWS.items()}
     if methods is None:
         from radar_repr_ros.models.paths import available_kinds
+
         rows = ["radar"] + [LEARNED_ROWS[k] for k in available_kinds(weights_dir)]
     else:
         rows = [m.strip() for m in methods.split(",") if m.strip()]
         bad = [m for m in rows if m not in ROW_NAMES]
         if bad or not rows:
-            raise UserError(f"unknown method {bad[0] if bad else methods!r} in --methods; choose from "
-                            f"{', '.join(ROW_NAMES)}")
+            raise UserError(
+                f"unknown method {bad[0] if bad else methods!r} in --methods; choose from "
+                f"{', '.join(ROW_NAMES)}"
+            )
         if len(set(rows)) != len(rows):
             raise UserError(f"--methods lists a method twice: {methods}")
     estimators = []
@@ -61,6 +92,7 @@ def build_estimators(methods: str | None, weights_dir: str | None, min_range_m: 
         else:
             from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
             from radar_repr_ros.models.paths import weights_path
+
             kind = kinds[row]
             enc = load_encoder(kind, path=weights_path(kind, "encoder", weights_dir))
             heads = load_heads(kind, path=weights_path(kind, "heads", weights_dir))
@@ -89,18 +121,34 @@ def run(args: argparse.Namespace) -> int:
     evaluations = []
     dsps: dict = {}  # one RadarDSP per config: its second-core worker process serves every bag
     try:
-        with tqdm(total=total, desc="evaluate", unit="frame", file=sys.stderr, disable=args.quiet) as bar:
+        with tqdm(
+            total=total, desc="evaluate", unit="frame", file=sys.stderr, disable=args.quiet
+        ) as bar:
             for bag in args.bags:
-                evaluations.append(evaluate_bag(bag, estimators, progress=bar.update, workers=2,
-                                                dsp_pool=dsps, backend=args.backend))
+                evaluations.append(
+                    evaluate_bag(
+                        bag,
+                        estimators,
+                        progress=bar.update,
+                        workers=2,
+                        dsp_pool=dsps,
+                        backend=args.backend,
+                    )
+                )
     finally:
         for dsp in dsps.values():
             dsp.close()
     results = combine(evaluations)
     written = write_report(evaluations, results, args.out)
     for ev in evaluations:
-        print(f"{ev.path}: scenario {ev.scenario}, {len(ev.times_s)} frames, tasks {', '.join(ev.tasks)}")
+        print(
+            f"{ev.path}: scenario {ev.scenario}, {len(ev.times_s)} frames, tasks "
+            f"{', '.join(ev.tasks)}"
+        )
     print()
     print(table2(results))
-    print(f"\nreport: {Path(args.out)} ({len(written)} files: table2.txt/.md, results.json, PNG plots)")
+    print(
+        f"\nreport: {Path(args.out)} "
+        f"({len(written)} files: table2.txt/.md, results.json, PNG plots)"
+    )
     return 0

@@ -1,4 +1,6 @@
-"""``radar-repr info BAG``: topics, timing, radar config (with derived values) and scene of a bag."""
+"""``radar-repr info BAG``: topics, timing, radar config (with derived values) and scene of a
+bag."""
+
 from __future__ import annotations
 
 import json
@@ -7,9 +9,12 @@ import sys
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "info", help="describe a radar bag",
-        description="Print the topics (types, counts, QoS), duration and frame rate, the radar config with "
-                    "its derived values, the scene summary and the radar mount of a rosbag2 MCAP bag.")
+        "info",
+        help="describe a radar bag",
+        description="Print the topics (types, counts, QoS), duration and frame rate, the radar "
+        "config with its derived values, the scene summary and the radar mount of a rosbag2 "
+        "MCAP bag.",
+    )
     p.add_argument("bag", metavar="BAG", help="bag directory (or its .mcap file)")
     p.add_argument("--json", action="store_true", help="print one machine-readable JSON object")
     p.set_defaults(func=run)
@@ -33,12 +38,17 @@ def format_summary(s: dict) -> str:
     """Human-readable text of :func:`radar_repr_ros.bag.reader.bag_summary`."""
     lines = []
     comp = ", ".join(s["chunk_compression"]) or "none"
-    lines.append(f"bag:        {s['path']} ({_size(s['size_bytes'])}, {s['storage']}, chunk compression {comp})")
+    lines.append(
+        f"bag:        {s['path']} ({_size(s['size_bytes'])}, {s['storage']}, "
+        f"chunk compression {comp})"
+    )
     rate = f"{s['frame_rate_hz']:.3f} Hz" if s["frame_rate_hz"] else "n/a"
     lines.append(f"duration:   {s['duration_s']:.3f} s, {s['message_count']} messages")
-    lines.append(f"frames:     {s['frame_count']} of {' x '.join(map(str, s['cube_shape']))} (C x V x S),"
-                 f" {rate} measured, {s['config']['frame_rate_hz']:g} Hz configured,"
-                 f" {s['frames_decoded']} decoded and checked")
+    lines.append(
+        f"frames:     {s['frame_count']} of {' x '.join(map(str, s['cube_shape']))} (C x V x S),"
+        f" {rate} measured, {s['config']['frame_rate_hz']:g} Hz configured,"
+        f" {s['frames_decoded']} decoded and checked"
+    )
     lines.append("topics:")
     width = max((len(t) for t in s["topics"]), default=0)
     twidth = max((len(v["type"]) for v in s["topics"].values()), default=0)
@@ -57,20 +67,26 @@ def format_summary(s: dict) -> str:
     else:
         planes = "?" if scene["num_planes"] is None else scene["num_planes"]
         points = "?" if scene["num_points"] is None else scene["num_points"]
-        lines.append(f"scene:      name={scene['name']}, seed={scene['seed']}, planes={planes}, points={points}")
+        lines.append(
+            f"scene:      name={scene['name']}, seed={scene['seed']}, planes={planes}, "
+            f"points={points}"
+        )
     mount = s["radar_mount"]
     if mount is None:
         lines.append("radar mount: none")
     else:
         t = ", ".join(_fmt(float(x)) for x in mount.get("translation", []))
         q = ", ".join(_fmt(float(x)) for x in mount.get("rotation_xyzw", []))
-        lines.append(f"radar mount: {mount.get('parent')} -> {mount.get('child')}, translation [{t}] m,"
-                     f" rotation xyzw [{q}]")
+        lines.append(
+            f"radar mount: {mount.get('parent')} -> {mount.get('child')}, translation [{t}] m,"
+            f" rotation xyzw [{q}]"
+        )
     return "\n".join(lines)
 
 
 def run(args) -> int:
     from ..bag.reader import bag_summary
+
     summary = bag_summary(args.bag)
     if args.json:
         json.dump(summary, sys.stdout, indent=2, sort_keys=False)

@@ -1,5 +1,6 @@
 """``radar-repr pipeline BAG...``: replay bags through the whole ROS 2 node graph and print the
 live Table II (the same numbers as ``radar-repr evaluate`` on the same bags)."""
+
 from __future__ import annotations
 
 import argparse
@@ -7,36 +8,74 @@ import sys
 import time
 
 from radar_repr_ros.cli.main import UserError
-from radar_repr_ros.models.paths import KINDS
+from radar_repr_ros.models.paths import KINDS, weights_path
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "pipeline", help="replay bags through the ROS 2 node graph, print the live Table II",
-        description="Run replay_node -> dsp_node -> encoder_node -> task_node, baseline_node and evaluator_node "
-                    "(rclpy) on BAG..., in evaluation mode (reliable QoS, no frame lost), and print Table II "
-                    "as the evaluator computes it. --report DIR gets the same results.json as "
-                    "'radar-repr evaluate --out', plus live.json (frames per stage).")
-    p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 bags (as for radar-repr evaluate)")
-    p.add_argument("--model", default="rd", choices=KINDS + ("none",),
-                   help="learned row: encoder + heads kind (default rd = RDVAE; none = classical row only)")
-    p.add_argument("--weights-dir", default=None, metavar="DIR",
-                   help="folder with <kind>_encoder/_heads.safetensors (default: the shipped weights)")
-    p.add_argument("--rate", type=float, default=0.0,
-                   help="replay speed: 1 = recorded 5 Hz, 0 = as fast as the graph keeps up (default 0)")
+        "pipeline",
+        help="replay bags through the ROS 2 node graph, print the live Table II",
+        description="Run replay_node -> dsp_node -> encoder_node -> task_node, baseline_node and "
+        "evaluator_node (rclpy) on BAG..., in evaluation mode (reliable QoS, no frame lost), and "
+        "print Table II as the evaluator computes it. --report DIR gets the same results.json as "
+        "'radar-repr evaluate --out', plus live.json (frames per stage).",
+    )
+    p.add_argument(
+        "bags", nargs="+", metavar="BAG", help="rosbag2 bags (as for radar-repr evaluate)"
+    )
+    p.add_argument(
+        "--model",
+        default="rd",
+        choices=KINDS + ("none",),
+        help="learned row: encoder + heads kind (default rd = RDVAE; none = classical row only)",
+    )
+    p.add_argument(
+        "--weights-dir",
+        default=None,
+        metavar="DIR",
+        help="folder with <kind>_encoder/_heads.safetensors (default: the shipped weights)",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=0.0,
+        help="replay speed: 1 = recorded 5 Hz, 0 = as fast as the graph keeps up (default 0)",
+    )
     p.add_argument("--report", default=None, metavar="DIR", help="write the report here")
-    p.add_argument("--processes", action="store_true",
-                   help="one process per node (default: every node on one executor in this process)")
-    p.add_argument("--timeout", type=float, default=1800.0, help="give up after this many seconds (default 1800)")
-    p.add_argument("--stall-timeout", type=float, default=10.0, metavar="S",
-                   help="stop with an error naming the stage when no frame has moved for S seconds while "
-                        "every node is alive (default 10; 0 = wait for --timeout)")
-    p.add_argument("--domain-id", default="auto", metavar="auto|N",
-                   help="ROS domain of the run: auto (default) reserves a private one (1..101) so that two runs on "
-                        "a host never mix; N joins domain N (e.g. to watch it) and refuses to start when that "
-                        "domain already carries the graph's topics")
-    p.add_argument("--every", type=float, default=5.0, metavar="S",
-                   help="print the live table on stderr every S seconds (default 5)")
+    p.add_argument(
+        "--processes",
+        action="store_true",
+        help="one process per node (default: every node on one executor in this process)",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=1800.0,
+        help="give up after this many seconds (default 1800)",
+    )
+    p.add_argument(
+        "--stall-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="stop with an error naming the stage when no frame has moved for S seconds while "
+        "every node is alive (default 10; 0 = wait for --timeout)",
+    )
+    p.add_argument(
+        "--domain-id",
+        default="auto",
+        metavar="auto|N",
+        help="ROS domain of the run: auto (default) reserves a private one (1..101) so that two "
+        "runs on a host never mix; N joins domain N (e.g. to watch it) and refuses to start when "
+        "that domain already carries the graph's topics",
+    )
+    p.add_argument(
+        "--every",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="print the live table on stderr every S seconds (default 5)",
+    )
     p.add_argument("--quiet", action="store_true", help="no live table on stderr")
     p.set_defaults(func=run)
 
@@ -45,6 +84,7 @@ def _spec(args):
     from pathlib import Path
 
     from radar_repr_ros.nodes.graph import GraphSpec
+
     if not args.rate >= 0:
         raise UserError(f"--rate must be >= 0, got {args.rate}")
     if not args.every > 0:
@@ -56,15 +96,26 @@ def _spec(args):
     model = None if args.model == "none" else args.model
     enc = heads = ""
     if model:
-        from radar_repr_ros.models.paths import weights_path
-        enc, heads = (str(weights_path(model, part, args.weights_dir)) for part in ("encoder", "heads"))
+        enc, heads = (
+            str(weights_path(model, part, args.weights_dir)) for part in ("encoder", "heads")
+        )
         missing = [p for p in (enc, heads) if not Path(p).is_file()]
         if missing:
-            raise UserError(f"no {model} weights: {missing[0]} does not exist (train them, or pass --weights-dir)")
+            raise UserError(
+                f"no {model} weights: {missing[0]} does not exist "
+                "(train them, or pass --weights-dir)"
+            )
         _check_weights(model, enc, heads, config)
-    return GraphSpec(bags=list(args.bags), model=model, encoder_weights=enc, heads_weights=heads,
-                     rate=args.rate, report_dir=str(args.report or ""), domain_id=domain,
-                     check_domain=domain is not None)
+    return GraphSpec(
+        bags=list(args.bags),
+        model=model,
+        encoder_weights=enc,
+        heads_weights=heads,
+        rate=args.rate,
+        report_dir=str(args.report or ""),
+        domain_id=domain,
+        check_domain=domain is not None,
+    )
 
 
 def _domain_arg(text: str) -> int | None:
@@ -81,6 +132,7 @@ def _bags_config(bags):
     here with one line, before any node starts (the nodes refuse a config that changes)."""
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.models.weights import config_hash
+
     configs = {}
     for bag in bags:
         reader = RadarBagReader(bag)
@@ -100,11 +152,15 @@ def _check_weights(model: str, encoder_path: str, heads_path: str, config) -> No
     """The checks of ``radar-repr evaluate``: heads fitted on this encoder, weights trained for
     the bags' radar config (WeightsError, a ValueError: one line, exit 2)."""
     from radar_repr_ros.models import check_heads_match, load_encoder, load_heads
-    check_heads_match(load_encoder(model, encoder_path, config=config), load_heads(model, heads_path))
+
+    check_heads_match(
+        load_encoder(model, encoder_path, config=config), load_heads(model, heads_path)
+    )
 
 
 def live_table(evaluator) -> str:
     from radar_repr_ros.tasks.metrics import table2
+
     results = evaluator.live.results()
     done = sum(b.complete for b in evaluator.live.bags)
     head = f"[pipeline] {done} frames evaluated"
@@ -113,6 +169,7 @@ def live_table(evaluator) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from radar_repr_ros.nodes.domain import reserve_domain
+
     spec = _spec(args)
     reservation = None
     if spec.domain_id is None:  # --domain-id auto: a domain no other run of ours holds meanwhile
@@ -127,14 +184,24 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
     from radar_repr_ros.nodes.graph import GraphError, InProcessGraph, ProcessGraph
+
     started = time.monotonic()
     graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
     if not args.quiet:
-        print(f"[pipeline] ROS domain {spec.domain_id}" + (" (private)" if private else ""),
-              file=sys.stderr, flush=True)
-    tick = None if args.quiet else (lambda: print(live_table(graph.evaluator) + "\n", file=sys.stderr, flush=True))
+        print(
+            f"[pipeline] ROS domain {spec.domain_id}" + (" (private)" if private else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+    tick = (
+        None
+        if args.quiet
+        else (lambda: print(live_table(graph.evaluator) + "\n", file=sys.stderr, flush=True))
+    )
     try:
-        finished = graph.run(args.timeout, on_tick=tick, tick_s=args.every, stall_s=args.stall_timeout or None)
+        finished = graph.run(
+            args.timeout, on_tick=tick, tick_s=args.every, stall_s=args.stall_timeout or None
+        )
         if not finished:
             graph.evaluator.finish(partial=True)
         return _final(graph.evaluator, finished, started, args)
@@ -142,8 +209,11 @@ def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
         graph.evaluator.finish(partial=True)
         print(live_table(graph.evaluator) + "\n(partial)", flush=True)
         raise
-    except BaseException as exc:  # Ctrl-C, SIGTERM (Terminated), or a context shut down from outside
+    except (
+        BaseException
+    ) as exc:  # Ctrl-C, SIGTERM (Terminated), or a context shut down from outside
         from rclpy.executors import ExternalShutdownException
+
         if not isinstance(exc, (KeyboardInterrupt, ExternalShutdownException)):
             raise
         graph.interrupted = True
@@ -161,12 +231,30 @@ def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
 def _final(evaluator, finished: bool, started: float, args) -> int:
     print(live_table(evaluator))
     stages = evaluator.stage_counts()
-    print("frames per stage: " + ", ".join(f"{n} {c['published'] if n == 'replay_node' else c.get('processed', 0)}"
-                                           for n, c in stages.items()))
+    print(
+        "frames per stage: "
+        + ", ".join(
+            f"{n} {c['published'] if n == 'replay_node' else c.get('processed', 0)}"
+            for n, c in stages.items()
+        )
+    )
     faults = evaluator.integrity_faults()
-    state = "NOT COMPLETE (foreign or forged input)" if faults else "complete" if finished else "PARTIAL (timeout)"
-    print(f"{state} in {time.monotonic() - started:.1f} s" + (f"; report: {args.report}" if args.report else ""))
+    state = (
+        "NOT COMPLETE (foreign or forged input)"
+        if faults
+        else "complete"
+        if finished
+        else "PARTIAL (timeout)"
+    )
+    print(
+        f"{state} in {time.monotonic() - started:.1f} s"
+        + (f"; report: {args.report}" if args.report else "")
+    )
     if faults:
         from radar_repr_ros.nodes.core import describe_faults
-        raise UserError("the run saw foreign or forged input, its table is not trustworthy: " + describe_faults(faults))
+
+        raise UserError(
+            "the run saw foreign or forged input, its table is not trustworthy: "
+            + describe_faults(faults)
+        )
     return 0 if finished else 1

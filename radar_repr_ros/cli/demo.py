@@ -6,6 +6,7 @@ with the shipped weights, print the live Table II, then check it against the off
 Demo bags are simulated deterministically (fixed seeds) into ``bags/`` when missing or
 unreadable, and are git-ignored: only their recipe is in the repository.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,15 +37,24 @@ def ensure_demo_bags(bag_dir: Path, quiet: bool = False) -> list[Path]:
             try:
                 with RadarBagReader(path) as reader:
                     made_by = (reader.scene or {}).get("generator")
-                    ok = reader.frame_count == frames and made_by == generator_recipe(scenario, frames, seed)
+                    ok = reader.frame_count == frames and made_by == generator_recipe(
+                        scenario, frames, seed
+                    )
                 if not ok:
-                    print(f"demo: {path} was made by another simulator version or recipe; simulating it again",
-                          file=sys.stderr)
+                    print(
+                        f"demo: {path} was made by another simulator version or recipe; "
+                        "simulating it again",
+                        file=sys.stderr,
+                    )
             except BagError as exc:
                 print(f"demo: {path} is unusable ({exc}); simulating it again", file=sys.stderr)
         if not ok:
-            with tqdm(total=frames, desc=f"simulate {name}", unit="frame", file=sys.stderr, disable=quiet) as bar:
-                simulate_bag(scenario, frames, seed, path, overwrite=path.exists(), progress=bar.update)
+            with tqdm(
+                total=frames, desc=f"simulate {name}", unit="frame", file=sys.stderr, disable=quiet
+            ) as bar:
+                simulate_bag(
+                    scenario, frames, seed, path, overwrite=path.exists(), progress=bar.update
+                )
         paths.append(path)
     return paths
 
@@ -53,7 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="demo", description=__doc__)
     parser.add_argument("--bags", default=str(ROOT / "bags"), help="folder of the demo bags")
     parser.add_argument("--report", default=str(ROOT / "reports" / "demo"), help="report folder")
-    parser.add_argument("--model", default="rd", help="learned row for the pipeline (default rd = RDVAE)")
+    parser.add_argument(
+        "--model", default="rd", help="learned row for the pipeline (default rd = RDVAE)"
+    )
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     from radar_repr_ros.cli.main import main as cli_main
@@ -66,17 +78,31 @@ def main(argv: list[str] | None = None) -> int:
     evaluated = [p for p in paths if DEMO_BAGS[p.name][0] in ("wall", "target")]
     model = args.model if args.model in available_kinds() else "none"
     if model == "none":
-        print(f"demo: no shipped {args.model} weights in this checkout; the pipeline runs the classical row only",
-              file=sys.stderr)
+        print(
+            f"demo: no shipped {args.model} weights in this checkout; the pipeline runs the "
+            "classical row only",
+            file=sys.stderr,
+        )
     report = Path(args.report)
     quiet = ["--quiet"] if args.quiet else []
     steps = [
-        ["pipeline", *map(str, evaluated), "--model", model, "--report", str(report / "pipeline")] + quiet,
-        ["evaluate", *map(str, evaluated), "--methods", "radar" + (f",{LEARNED_ROWS[model]}" if model != "none" else ""),
-         "--out", str(report / "offline")] + quiet,
+        ["pipeline", *map(str, evaluated), "--model", model, "--report", str(report / "pipeline")]
+        + quiet,
+        [
+            "evaluate",
+            *map(str, evaluated),
+            "--methods",
+            "radar" + (f",{LEARNED_ROWS[model]}" if model != "none" else ""),
+            "--out",
+            str(report / "offline"),
+        ]
+        + quiet,
     ]
     for argv_ in steps:
-        print(f"\n=== radar-repr {' '.join(_show(Path(a)) if a.startswith('/') else a for a in argv_)}")
+        print(
+            "\n=== radar-repr "
+            f"{' '.join(_show(Path(a)) if a.startswith('/') else a for a in argv_)}"
+        )
         sys.stdout.flush()
         rc = cli_main(argv_)
         if rc:
@@ -87,14 +113,27 @@ def main(argv: list[str] | None = None) -> int:
 def _compare(live_json: Path, offline_json: Path, tol: float = 1e-6) -> int:
     """Print whether the live (graph) and offline Table II agree within ``tol``; 1 if not."""
     import json
-    live, offline = (json.loads(p.read_text(encoding="utf-8"))["results"] for p in (live_json, offline_json))
-    diffs = [abs(a - b) for m, row in offline.items() for t, st in row.items() for k, b in st.items()
-             for a in [live.get(m, {}).get(t, {}).get(k)] if isinstance(b, float) and isinstance(a, float)]
-    same_keys = {(m, t) for m, r in live.items() for t in r} == {(m, t) for m, r in offline.items() for t in r}
+
+    live, offline = (
+        json.loads(p.read_text(encoding="utf-8"))["results"] for p in (live_json, offline_json)
+    )
+    diffs = [
+        abs(a - b)
+        for m, row in offline.items()
+        for t, st in row.items()
+        for k, b in st.items()
+        for a in [live.get(m, {}).get(t, {}).get(k)]
+        if isinstance(b, float) and isinstance(a, float)
+    ]
+    same_keys = {(m, t) for m, r in live.items() for t in r} == {
+        (m, t) for m, r in offline.items() for t in r
+    }
     worst = max(diffs, default=0.0)
     ok = same_keys and worst <= tol
-    print(f"\n=== live graph vs offline evaluate: {'MATCH' if ok else 'MISMATCH'} "
-          f"(largest difference {worst:.1e} over {len(diffs)} figures, tolerance {tol:g})")
+    print(
+        f"\n=== live graph vs offline evaluate: {'MATCH' if ok else 'MISMATCH'} "
+        f"(largest difference {worst:.1e} over {len(diffs)} figures, tolerance {tol:g})"
+    )
     return 0 if ok else 1
 
 

@@ -11,6 +11,7 @@ SIGINT and SIGTERM both unwind the command (so a bag being written is removed, n
 half-written) and exit 130 / 143; a closed stdout (``radar-repr info BAG | head -1``) ends the
 command quietly with status 141, as Unix tools do.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,7 +29,9 @@ COMMANDS = {
     "info": "radar_repr_ros.cli.cmd_info",
     "import-h5": "radar_repr_ros.cli.cmd_import_h5",
     "evaluate": "radar_repr_ros.cli.cmd_evaluate",
-    "train": "radar_repr_ros.cli.cmd_train", "fit-heads": "radar_repr_ros.cli.cmd_fit_heads", "export-onnx": "radar_repr_ros.cli.cmd_export_onnx",
+    "train": "radar_repr_ros.cli.cmd_train",
+    "fit-heads": "radar_repr_ros.cli.cmd_fit_heads",
+    "export-onnx": "radar_repr_ros.cli.cmd_export_onnx",
     "pipeline": "radar_repr_ros.cli.cmd_pipeline",
     "bench": "radar_repr_ros.cli.cmd_bench",
 }
@@ -41,15 +44,16 @@ class UserError(Exception):
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (no usage dump): ``radar-repr: error: ...``, exit 2."""
 
-    def error(self, message: str):  # noqa: D401 - argparse API
+    def error(self, message: str):  # argparse API
         self.exit(2, f"radar-repr: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="radar-repr",
-        description="FMCW radar sensing for indoor drones: simulate bags, inspect them, import the "
-                    "public HDF5 dataset, benchmark the DSP.")
+        description="FMCW radar sensing for indoor drones: simulate bags, inspect them, import "
+        "the public HDF5 dataset, benchmark the DSP.",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module_name in COMMANDS.values():
@@ -61,11 +65,12 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised like Ctrl-C so that ``with`` blocks (bag writers) clean up."""
 
 
-def _raise_terminated(signum, frame):  # noqa: ARG001 - signal handler API
+def _raise_terminated(signum, frame):  # signal handler API: both arguments unused
     raise Terminated()
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+# warnings.showwarning API: filename, lineno and line are unused
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     text = str(message).strip().splitlines()[0] if str(message).strip() else category.__name__
     print(f"radar-repr: warning: {text}", file=sys.stderr if file is None else file)
 
@@ -91,7 +96,11 @@ def _quiet_broken_pipe() -> int:
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError, AttributeError):  # pragma: no cover - stdout without a file descriptor
+    except (
+        OSError,
+        ValueError,
+        AttributeError,
+    ):  # pragma: no cover - stdout without a file descriptor
         pass
     return 141  # 128 + SIGPIPE
 

@@ -17,13 +17,15 @@ Conventions (used by the simulator, the DSP and the nodes alike):
 * Beat signal: ``exp(+2j*pi*f*tau)``, so range bin ``k`` is ``k * range_resolution_m``
   and a receding target (range increasing) has positive Doppler.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +33,8 @@ SPEED_OF_LIGHT = 299_792_458.0  # m/s
 BOLTZMANN = 1.380649e-23  # J/K
 
 
-#: Upper bounds that keep one frame and one map allocatable (a 2**26-sample frame is 256 MiB as int16 I/Q).
+#: Upper bounds that keep one frame and one map allocatable (a 2**26-sample frame is 256 MiB as
+#: int16 I/Q).
 MAX_CUBE_SAMPLES = 2**26
 MAX_ANGLE_BINS = 2**16
 
@@ -92,7 +95,9 @@ class RadarConfig:
             value = getattr(self, f.name)
             if f.name == "extra":
                 if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
-                    raise ConfigError(f"extra must be a mapping with string keys, got {_short(value)}")
+                    raise ConfigError(
+                        f"extra must be a mapping with string keys, got {_short(value)}"
+                    )
                 try:
                     json.dumps(dict(value), allow_nan=False)
                 except (TypeError, ValueError) as exc:
@@ -106,32 +111,50 @@ class RadarConfig:
                     raise ConfigError(f"{f.name} must be a positive integer, got {_short(value)}")
                 object.__setattr__(self, f.name, int(value))
             else:
-                if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
-                                                                                  np.floating)):
+                if isinstance(value, (bool, np.bool_)) or not isinstance(
+                    value, (int, float, np.integer, np.floating)
+                ):
                     raise ConfigError(f"{f.name} must be a number, got {_short(value)}")
                 try:
                     object.__setattr__(self, f.name, float(value))
                 except OverflowError:
-                    raise ConfigError(f"{f.name} is too large for a float, got {_short(value)}") from None
+                    raise ConfigError(
+                        f"{f.name} is too large for a float, got {_short(value)}"
+                    ) from None
 
     # --- validation -------------------------------------------------------------------------
     def validate(self) -> None:
-        """Raise :class:`ConfigError` with one clear sentence if the configuration is impossible."""
+        """Raise :class:`ConfigError` with one clear sentence if the configuration is
+        impossible."""
         for name in ("num_chirps", "num_tx", "num_rx", "num_samples", "num_angle_bins"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value <= 0:
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
         if self.num_chirps * self.num_virtual * self.num_samples > MAX_CUBE_SAMPLES:
-            raise ConfigError(f"an ADC frame of {self.num_chirps} x {self.num_virtual} x {self.num_samples} samples"
-                              f" is larger than the supported {MAX_CUBE_SAMPLES} samples")
+            raise ConfigError(
+                f"an ADC frame of {self.num_chirps} x {self.num_virtual} x {self.num_samples} "
+                f"samples is larger than the supported {MAX_CUBE_SAMPLES} samples"
+            )
         if self.num_angle_bins > MAX_ANGLE_BINS:
-            raise ConfigError(f"num_angle_bins must be at most {MAX_ANGLE_BINS}, got {self.num_angle_bins}")
+            raise ConfigError(
+                f"num_angle_bins must be at most {MAX_ANGLE_BINS}, got {self.num_angle_bins}"
+            )
         if self.num_chirps % 2:
-            # The Doppler fftshift (dsp.range_doppler) and doppler_bins_mps put 0 m/s at bin C // 2
+            # The Doppler fftshift (dsp.reference) and doppler_bins_mps put 0 m/s at bin C // 2
             # only for an even chirp count; an odd count would silently mislabel every velocity.
-            raise ConfigError(f"num_chirps must be even (the Doppler axis puts 0 m/s at bin C/2), got {self.num_chirps}")
-        for name in ("start_frequency_hz", "sample_rate_hz", "ramp_end_time_s", "frame_rate_hz",
-                     "temperature_k", "azimuth_beamwidth_deg", "elevation_beamwidth_deg"):
+            raise ConfigError(
+                "num_chirps must be even (the Doppler axis puts 0 m/s at bin C/2), "
+                f"got {self.num_chirps}"
+            )
+        for name in (
+            "start_frequency_hz",
+            "sample_rate_hz",
+            "ramp_end_time_s",
+            "frame_rate_hz",
+            "temperature_k",
+            "azimuth_beamwidth_deg",
+            "elevation_beamwidth_deg",
+        ):
             value = getattr(self, name)
             if not _finite(value) or value <= 0:
                 raise ConfigError(f"{name} must be a positive finite number, got {value!r}")
@@ -141,8 +164,13 @@ class RadarConfig:
             value = getattr(self, name)
             if not _finite(value) or value < 0:
                 raise ConfigError(f"{name} must be a non-negative finite number, got {value!r}")
-        for name in ("tx_power_dbm", "antenna_gain_dbi", "noise_figure_db", "adc_full_scale_dbm",
-                     "backlobe_db"):
+        for name in (
+            "tx_power_dbm",
+            "antenna_gain_dbi",
+            "noise_figure_db",
+            "adc_full_scale_dbm",
+            "backlobe_db",
+        ):
             if not _finite(getattr(self, name)):
                 raise ConfigError(f"{name} must be finite, got {getattr(self, name)!r}")
         if not _finite(self.if_highpass_hz) or self.if_highpass_hz < 0:
@@ -154,13 +182,16 @@ class RadarConfig:
         sampling_end = self.adc_start_time_s + self.sampling_time_s
         if sampling_end > self.ramp_end_time_s * (1 + 1e-12):
             raise ConfigError(
-                f"sampling ends at {sampling_end * 1e6:.2f} us (ADC start {self.adc_start_time_s * 1e6:.2f} us"
-                f" + {self.num_samples} samples at {self.sample_rate_hz / 1e6:.3f} Msps), beyond the ramp end"
-                f" time {self.ramp_end_time_s * 1e6:.2f} us")
+                f"sampling ends at {sampling_end * 1e6:.2f} us (ADC start "
+                f"{self.adc_start_time_s * 1e6:.2f} us + {self.num_samples} samples at "
+                f"{self.sample_rate_hz / 1e6:.3f} Msps), beyond the ramp end time "
+                f"{self.ramp_end_time_s * 1e6:.2f} us"
+            )
         if self.active_frame_time_s > self.frame_period_s:
             raise ConfigError(
-                f"active frame time {self.active_frame_time_s * 1e3:.2f} ms exceeds the frame period"
-                f" {self.frame_period_s * 1e3:.2f} ms at {self.frame_rate_hz} FPS")
+                f"active frame time {self.active_frame_time_s * 1e3:.2f} ms exceeds the frame "
+                f"period {self.frame_period_s * 1e3:.2f} ms at {self.frame_rate_hz} FPS"
+            )
         if not isinstance(self.frame_id, str) or not self.frame_id:
             raise ConfigError("frame_id must be a non-empty string")
         try:
@@ -168,11 +199,16 @@ class RadarConfig:
                 derived = self.derived()
         except (ValueError, OverflowError, ZeroDivisionError):  # log10(0) after an underflow
             derived = {"noise_power_dbm": float("nan")}
-        bad = [name for name, value in derived.items()
-               if not math.isfinite(value) or (value == 0 and not name.endswith("_dbm"))]
+        bad = [
+            name
+            for name, value in derived.items()
+            if not math.isfinite(value) or (value == 0 and not name.endswith("_dbm"))
+        ]
         if bad:  # e.g. sample_rate_hz 1e300: each field finite, the axes they span are not
-            raise ConfigError(f"the configuration gives a non-finite or zero {bad[0]} ({derived[bad[0]]!r});"
-                              " some value is far outside any radar's range")
+            raise ConfigError(
+                f"the configuration gives a non-finite or zero {bad[0]} ({derived[bad[0]]!r});"
+                " some value is far outside any radar's range"
+            )
 
     # --- derived quantities (docs/design.md section 3) -----------------------------------------
     @property
@@ -208,7 +244,9 @@ class RadarConfig:
     @property
     def center_frequency_hz(self) -> float:
         """Carrier at the middle of the sampled part of the sweep, Hz (78.58 GHz)."""
-        return self.start_frequency_hz + self.slope_hz_per_s * (self.adc_start_time_s + self.sampling_time_s / 2)
+        return self.start_frequency_hz + self.slope_hz_per_s * (
+            self.adc_start_time_s + self.sampling_time_s / 2
+        )
 
     @property
     def wavelength_m(self) -> float:
@@ -222,7 +260,8 @@ class RadarConfig:
 
     @property
     def same_tx_period_s(self) -> float:
-        """Time between two chirps of the same TX under TDM, s (216 us): the Doppler sampling period."""
+        """Time between two chirps of the same TX under TDM, s (216 us): the Doppler sampling
+        period."""
         return self.num_tx * self.chirp_period_s
 
     @property
@@ -267,7 +306,8 @@ class RadarConfig:
 
     @property
     def doppler_bins_mps(self) -> np.ndarray:
-        """Radial velocity of each fftshifted Doppler bin, m/s, shape (num_chirps,); positive = receding."""
+        """Radial velocity of each fftshifted Doppler bin, m/s, shape (num_chirps,); positive =
+        receding."""
         return (np.arange(self.num_chirps) - self.num_chirps // 2) * self.velocity_resolution_mps
 
     @property
@@ -308,14 +348,16 @@ class RadarConfig:
 
     # --- serialization ---------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict of the settable fields (derived values are not stored: they are recomputed)."""
+        """Plain dict of the settable fields (derived values are not stored: they are
+        recomputed)."""
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
         if self.extra:
             out["extra"] = dict(self.extra)
         return out
 
     def derived(self) -> dict[str, float]:
-        """The derived quantities of docs/design.md section 3, for reports and ``radar-repr info``."""
+        """The derived quantities of docs/design.md section 3, for reports and ``radar-repr
+        info``."""
         return {
             "sampling_time_s": self.sampling_time_s,
             "sampled_bandwidth_hz": self.sampled_bandwidth_hz,
@@ -337,16 +379,19 @@ class RadarConfig:
 
     def to_yaml(self) -> str:
         import yaml
+
         return yaml.safe_dump(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "RadarConfig":
+    def from_dict(cls, data: Mapping[str, Any]) -> RadarConfig:
         if not isinstance(data, Mapping):
             raise ConfigError(f"radar config must be a mapping, got {type(data).__name__}")
         bad_keys = [k for k in data if not isinstance(k, str)]
         if bad_keys:
-            raise ConfigError(f"radar config keys must be strings, got {bad_keys[0]!r}"
-                              f" ({type(bad_keys[0]).__name__})")
+            raise ConfigError(
+                f"radar config keys must be strings, got {bad_keys[0]!r}"
+                f" ({type(bad_keys[0]).__name__})"
+            )
         known = {f.name: f for f in fields(cls)}
         unknown = sorted(set(data) - set(known))
         if unknown:
@@ -363,7 +408,7 @@ class RadarConfig:
         return cls(**kwargs)
 
     @classmethod
-    def from_json(cls, text: str) -> "RadarConfig":
+    def from_json(cls, text: str) -> RadarConfig:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -371,20 +416,23 @@ class RadarConfig:
         return cls.from_dict(data)
 
     @classmethod
-    def from_yaml(cls, text: str) -> "RadarConfig":
+    def from_yaml(cls, text: str) -> RadarConfig:
         import yaml
+
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             # PyYAML's message spans several lines (context, a caret); keep problem and place
             problem = getattr(exc, "problem", None) or str(exc).strip().splitlines()[0]
             mark = getattr(exc, "problem_mark", None)
-            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            where = (
+                f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            )
             raise ConfigError(f"radar config is not valid YAML: {problem}{where}") from None
         return cls.from_dict(data)
 
     @classmethod
-    def from_file(cls, path: str) -> "RadarConfig":
+    def from_file(cls, path: str) -> RadarConfig:
         try:
             with open(path, encoding="utf-8") as fh:
                 text = fh.read()
@@ -392,7 +440,7 @@ class RadarConfig:
             raise ConfigError(f"radar config {path} is not UTF-8 text") from None
         return cls.from_json(text) if str(path).endswith(".json") else cls.from_yaml(text)
 
-    def replace(self, **changes: Any) -> "RadarConfig":
+    def replace(self, **changes: Any) -> RadarConfig:
         return dataclasses.replace(self, **changes)
 
 

@@ -2,11 +2,13 @@
 
 Each frame allocates a few MiB of temporaries (windowed cube, range FFT, covariance inputs).
 glibc serves blocks above ``M_MMAP_THRESHOLD`` with fresh ``mmap`` pages and trims freed heap
-above ``M_TRIM_THRESHOLD``, so every frame page-faults those MiB in again: on the benchmark VM
-this costs ~4 ms per Capon frame, more than the arithmetic.  :func:`tune_malloc` raises both
-thresholds (process-wide) so the blocks are reused.  It is never called on import: the bench and
-a long-running DSP node opt in.  No-op (returns False) where glibc's ``mallopt`` is missing.
+above ``M_TRIM_THRESHOLD``, so every frame page-faults those MiB in again, which costs more
+per Capon frame than the arithmetic (compare ``radar-repr bench dsp --no-malloc-tuning``).
+:func:`tune_malloc` raises both thresholds (process-wide) so the blocks are reused.  It is
+never called on import: the bench and a long-running DSP node opt in.  No-op (returns False)
+where glibc's ``mallopt`` is missing.
 """
+
 from __future__ import annotations
 
 import ctypes

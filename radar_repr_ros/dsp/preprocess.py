@@ -20,17 +20,20 @@ power ``config.adc_full_scale_dbm`` = 32767 counts, the simulator's mapping; win
 after the range window, 70 dB span (Capon has no Doppler integration gain).  Refit on data
 with :func:`fit_from_maps` (percentiles) when the scene statistics differ.
 """
+
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros.dsp.validation import validate_config
+from radar_repr_ros.dsp.windows import noise_gain
 
 __all__ = ["MapScaling", "default_scaling", "fit_from_maps", "expected_noise_floor_db"]
 
@@ -64,13 +67,19 @@ class MapScaling:
             raise ValueError("MapScaling.scale_db, gain_db and floor must be > 0")
 
     @classmethod
-    def from_levels(cls, modality: str, gain_db: float, low_db: float, high_db: float,
-                    floor: float = 1e-12) -> "MapScaling":
+    def from_levels(
+        cls, modality: str, gain_db: float, low_db: float, high_db: float, floor: float = 1e-12
+    ) -> MapScaling:
         """Scaling that maps ``low_db`` to sigmoid(-3) and ``high_db`` to sigmoid(+3)."""
         if not high_db > low_db:
             raise ValueError(f"high_db ({high_db}) must exceed low_db ({low_db})")
-        return cls(modality, float(gain_db), 0.5 * (low_db + high_db),
-                   (high_db - low_db) / (2 * _Z), float(floor))
+        return cls(
+            modality,
+            float(gain_db),
+            0.5 * (low_db + high_db),
+            (high_db - low_db) / (2 * _Z),
+            float(floor),
+        )
 
     def to_db(self, maps: np.ndarray) -> np.ndarray:
         x = np.asarray(maps, dtype=np.float32)
@@ -86,7 +95,9 @@ class MapScaling:
             raise ValueError(f"maps must be real-valued, got dtype {arr.dtype}")
         z = (self.to_db(arr) - np.float32(self.offset_db)) * np.float32(1.0 / self.scale_db)
         # sigmoid(z) = 0.5 * (1 + tanh(z / 2)): no overflow for large |z|
-        return (np.float32(0.5) * (np.tanh(np.float32(0.5) * z) + np.float32(1))).astype(np.float32)
+        return (np.float32(0.5) * (np.tanh(np.float32(0.5) * z) + np.float32(1))).astype(
+            np.float32
+        )
 
     def inverse(self, y: np.ndarray, eps: float = 1e-7) -> np.ndarray:
         """float in (0, 1) -> linear map (float32); ``y`` is clipped to [eps, 1 - eps]."""
@@ -101,7 +112,7 @@ class MapScaling:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "MapScaling":
+    def from_dict(cls, data: Mapping[str, Any]) -> MapScaling:
         if not isinstance(data, Mapping):
             raise ValueError(f"MapScaling data must be a mapping, got {type(data).__name__}")
         known = {"modality", "gain_db", "offset_db", "scale_db", "floor"}
@@ -109,48 +120,58 @@ class MapScaling:
         missing = sorted({"modality", "gain_db", "offset_db", "scale_db"} - set(data))
         if unknown or missing:
             raise ValueError(f"MapScaling keys: unknown {unknown}, missing {missing}")
-        return cls(str(data["modality"]), float(data["gain_db"]), float(data["offset_db"]),
-                   float(data["scale_db"]), float(data.get("floor", 1e-12)))
+        return cls(
+            str(data["modality"]),
+            float(data["gain_db"]),
+            float(data["offset_db"]),
+            float(data["scale_db"]),
+            float(data.get("floor", 1e-12)),
+        )
 
     @classmethod
-    def from_json(cls, text: str) -> "MapScaling":
+    def from_json(cls, text: str) -> MapScaling:
         try:
             return cls.from_dict(json.loads(text))
         except json.JSONDecodeError as exc:
             raise ValueError(f"MapScaling JSON is invalid: {exc}") from None
 
 
-def _noise_gain(n: int, window_name: str = "hann") -> float:
-    from radar_repr_ros.dsp.range_doppler import window
-    w = window(window_name, n).astype(np.float64)
-    return float(np.sqrt(np.sum(w ** 2)))  # w has unit sum
-
-
 def expected_noise_floor_db(modality: str, config: RadarConfig) -> float:
     """Thermal-noise level of a map in dB (see the module docstring), for the default windows."""
     config = validate_config(config)
-    sigma = _FULL_SCALE * math.sqrt(10 ** ((config.noise_power_dbm - config.adc_full_scale_dbm) / 10))
-    sigma_r = sigma * _noise_gain(config.num_samples)
+    sigma = _FULL_SCALE * math.sqrt(
+        10 ** ((config.noise_power_dbm - config.adc_full_scale_dbm) / 10)
+    )
+    sigma_r = sigma * noise_gain(config.num_samples)
     if modality == "rd":
-        amp = math.sqrt(math.pi) / 2 * sigma_r * _noise_gain(config.num_chirps)
+        amp = math.sqrt(math.pi) / 2 * sigma_r * noise_gain(config.num_chirps)
         return 20 * math.log10(amp)
     if modality == "ra":
-        return 10 * math.log10(sigma_r ** 2 / config.num_virtual)
+        return 10 * math.log10(sigma_r**2 / config.num_virtual)
     raise ValueError(f"modality must be 'rd' or 'ra', got {modality!r}")
 
 
-def default_scaling(modality: str, config: RadarConfig | None = None,
-                    dynamic_range_db: float | None = None) -> MapScaling:
+def default_scaling(
+    modality: str, config: RadarConfig | None = None, dynamic_range_db: float | None = None
+) -> MapScaling:
     """Per-modality default :class:`MapScaling` from the radar configuration (module docstring)."""
     config = RadarConfig() if config is None else config
     low = expected_noise_floor_db(modality, config)
-    span = dynamic_range_db if dynamic_range_db is not None else (80.0 if modality == "rd" else 70.0)
+    span = (
+        dynamic_range_db if dynamic_range_db is not None else (80.0 if modality == "rd" else 70.0)
+    )
     gain = 20.0 if modality == "rd" else 10.0
     return MapScaling.from_levels(modality, gain, low, low + float(span))
 
 
-def fit_from_maps(maps: np.ndarray, modality: str, *, low_percentile: float = 50.0,
-                  high_percentile: float = 99.99, gain_db: float | None = None) -> MapScaling:
+def fit_from_maps(
+    maps: np.ndarray,
+    modality: str,
+    *,
+    low_percentile: float = 50.0,
+    high_percentile: float = 99.99,
+    gain_db: float | None = None,
+) -> MapScaling:
     """Fit a :class:`MapScaling` to example maps: the ``low_percentile`` of the dB values
     (median: the noise floor, most cells hold noise) maps to sigmoid(-3), the
     ``high_percentile`` (strong returns) to sigmoid(+3)."""

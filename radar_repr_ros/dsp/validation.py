@@ -5,16 +5,26 @@ calls :func:`validate_cube` (or :func:`validate_map` for maps) first.  Problems 
 ``ValueError`` with one clear sentence; nothing is silently reshaped or cast except
 ``complex128 -> complex64`` (the DSP core works in complex64/float32 throughout).
 """
+
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
 
-__all__ = ["validate_config", "validate_cube", "validate_map", "check_finite",
-           "ensure_finite_output"]
+T = TypeVar("T")
+
+__all__ = [
+    "validate_config",
+    "validate_cube",
+    "validate_map",
+    "run_with_input_check",
+    "check_finite",
+    "ensure_finite_output",
+]
 
 
 def validate_config(config: Any) -> RadarConfig:
@@ -30,8 +40,11 @@ def check_finite(array: np.ndarray, name: str) -> None:
     Fast path: one SIMD sum over the float view (NaN/Inf propagate into the sum); only if the
     sum is not finite is the element-wise test run (the sum may overflow on huge finite input).
     """
-    flat = array.view(np.float32 if array.dtype in (np.complex64, np.float32) else np.float64) \
-        if array.dtype in (np.complex64, np.complex128, np.float32, np.float64) else array
+    flat = (
+        array.view(np.float32 if array.dtype in (np.complex64, np.float32) else np.float64)
+        if array.dtype in (np.complex64, np.complex128, np.float32, np.float64)
+        else array
+    )
     with np.errstate(over="ignore", invalid="ignore"):
         total = np.add.reduce(flat, axis=None)
     if np.isfinite(total):
@@ -43,8 +56,9 @@ def check_finite(array: np.ndarray, name: str) -> None:
         raise ValueError(f"{name} contains {count} NaN/Inf value(s), the first at index {first}")
 
 
-def validate_cube(cube: Any, config: Any, name: str = "cube", *, check_values: bool = True
-                  ) -> tuple[np.ndarray, bool]:
+def validate_cube(
+    cube: Any, config: Any, name: str = "cube", *, check_values: bool = True
+) -> tuple[np.ndarray, bool]:
     """Validate an ADC cube against ``config``.
 
     Args:
@@ -52,7 +66,7 @@ def validate_cube(cube: Any, config: Any, name: str = "cube", *, check_values: b
             config.cube_shape`` = (chirps per TX, virtual antennas ``v = tx*num_rx + rx``,
             fast-time samples).
         config: the :class:`RadarConfig` the cube was recorded with.
-        check_values: scan for NaN/Inf now (0.2 ms per frame).  The fast paths pass False and
+        check_values: scan for NaN/Inf now (one pass over the cube).  The fast paths pass False and
             call :func:`check_finite` only when their (small) output is not finite: a NaN/Inf
             sample spreads through the FFTs into the output, so nothing is missed.
 
@@ -70,13 +84,16 @@ def validate_cube(cube: Any, config: Any, name: str = "cube", *, check_values: b
     if not np.iscomplexobj(cube):
         raise ValueError(f"{name} must be complex (complex64 I/Q), got dtype {cube.dtype}")
     if cube.ndim not in (3, 4):
-        raise ValueError(f"{name} must have shape (C, V, S) or (N, C, V, S) = "
-                         f"{_shape_text(config.cube_shape)}, got {cube.ndim} axes {cube.shape}")
+        raise ValueError(
+            f"{name} must have shape (C, V, S) or (N, C, V, S) = "
+            f"{_shape_text(config.cube_shape)}, got {cube.ndim} axes {cube.shape}"
+        )
     if tuple(cube.shape[-3:]) != config.cube_shape:
         raise ValueError(
             f"{name} shape {tuple(cube.shape)} does not match the radar config: expected (..., "
             f"{config.num_chirps}, {config.num_virtual}, {config.num_samples}) = (chirps per TX, "
-            f"virtual antennas, samples)")
+            f"virtual antennas, samples)"
+        )
     batched = cube.ndim == 4
     if batched and cube.shape[0] == 0:
         raise ValueError(f"{name} batch is empty (N = 0)")
@@ -97,9 +114,14 @@ def ensure_finite_output(output: np.ndarray, cube: np.ndarray, name: str = "cube
         raise ValueError(f"{name} gives non-finite maps (values too large?)")
 
 
-def validate_map(array: Any, expected_shape: tuple[int, int], name: str,
-                 allow_batch: bool = True, *, check_values: bool = True
-                 ) -> tuple[np.ndarray, bool]:
+def validate_map(
+    array: Any,
+    expected_shape: tuple[int, int],
+    name: str,
+    allow_batch: bool = True,
+    *,
+    check_values: bool = True,
+) -> tuple[np.ndarray, bool]:
     """Validate a real 2-D map (or a batch of maps) of shape ``expected_shape``.
 
     ``check_values=False`` skips the NaN/Inf scan (for a caller that checks the values in its
@@ -109,8 +131,9 @@ def validate_map(array: Any, expected_shape: tuple[int, int], name: str,
     """
     if not isinstance(array, np.ndarray):
         raise ValueError(f"{name} must be a numpy ndarray, got {type(array).__name__}")
-    if np.iscomplexobj(array) or not (np.issubdtype(array.dtype, np.floating)
-                                      or np.issubdtype(array.dtype, np.integer)):
+    if np.iscomplexobj(array) or not (
+        np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
+    ):
         raise ValueError(f"{name} must be real-valued, got dtype {array.dtype}")
     ndims = (2, 3) if allow_batch else (2,)
     if array.ndim not in ndims or tuple(array.shape[-2:]) != tuple(expected_shape):
@@ -127,3 +150,14 @@ def validate_map(array: Any, expected_shape: tuple[int, int], name: str,
 
 def _shape_text(shape: tuple[int, ...]) -> str:
     return "(" + ", ".join(str(s) for s in shape) + ")"
+
+
+def run_with_input_check(cube: np.ndarray, compute: Callable[[], T]) -> T:
+    """Run ``compute()`` with the deferred NaN/Inf check of the input ``cube``: a
+    ``ValueError`` from a non-finite covariance is replaced by the precise message of the input
+    check (which sample is NaN/Inf) when the input is at fault."""
+    try:
+        return compute()
+    except ValueError:
+        check_finite(cube, "cube")  # raises the precise message when the input holds NaN/Inf
+        raise

@@ -8,9 +8,10 @@ Public API (imported lazily, so ``import radar_repr_ros.models.paths`` does not 
     mean, std = enc.encode(batch)                      # FrameBatch -> (N, 32) float32 each
     heads = load_heads("rd")
     heads.predict(mean)                                # {task: (N,) float64}
-    check_heads_match(enc, heads)                      # WeightsError: heads fitted on another encoder
-    LearnedEstimator(enc, heads)                       # an Estimator, row "RDVAE" (runs the same check)
+    check_heads_match(enc, heads)                      # WeightsError: heads of another encoder
+    LearnedEstimator(enc, heads)                       # an Estimator, row "RDVAE" (same check)
 """
+
 from __future__ import annotations
 
 import importlib

@@ -2,13 +2,15 @@
 
 ``<cache_dir>/<bag name>-<key>/`` with ``key`` = 16 hex digits of SHA-256 over the bag's absolute
 path, the size and mtime of its files, the radar-config hash, the map scalings and
-``CACHE_VERSION``; a new simulation of the same path therefore gets a new entry.  Arrays (F frames):
+``CACHE_VERSION``; a new simulation of the same path therefore gets a new entry.  Arrays
+(F frames):
 
 * ``rd.npy`` (F, R, D) float16: RD map after :func:`default_scaling` ("rd"), in (0, 1);
 * ``ra.npy`` (F, R, A) float16: Capon RA map after :func:`default_scaling` ("ra"), in (0, 1);
 * ``pair.npy`` (F, V, S) complex64: the first TX1 + TX2 chirp pair (the chirp models' input);
 * ``stamps.npy`` (F,) int64; ``truth.npz``: ground truth of the bag's tasks with validity masks;
-* ``meta.json``: bag path, frames, scenario, tasks, generator recipe, config (and its hash), scalings.
+* ``meta.json``: bag path, frames, scenario, tasks, generator recipe, config (and its hash),
+  scalings.
 
 OPEN: float16 for the scaled maps halves the page-cache footprint; the rounding (<= 2.5e-4 in
 (0, 1)) is far below the reconstruction errors.  An entry is written to a temporary folder and
@@ -17,6 +19,7 @@ renamed into place when complete, so an interrupted build never leaves a half en
 Default cache dir: ``$RADAR_REPR_CACHE`` or ``~/.cache/radar_repr_ros`` (outside the repository);
 ``scripts/reproduce_models.sh`` uses ``bags/cache`` (git-ignored with ``bags/``).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -24,9 +27,9 @@ import json
 import os
 import shutil
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -59,25 +62,35 @@ class CacheEntry:
         return int(self.stamps.shape[0])
 
     @classmethod
-    def open(cls, root: Path) -> "CacheEntry":
+    def open(cls, root: Path) -> CacheEntry:
         """Open an entry; arrays are read with ``allow_pickle=False`` (an object array is refused,
         never unpickled).  ValueError naming the entry when one of its files is unreadable."""
         try:
             meta = json.loads((root / "meta.json").read_text())
             with np.load(root / "truth.npz", allow_pickle=False) as z:
                 truth = {k: z[k] for k in z.files}
-            rd, ra, pair = (np.load(root / f"{name}.npy", mmap_mode="r", allow_pickle=False)
-                            for name in ("rd", "ra", "pair"))
+            rd, ra, pair = (
+                np.load(root / f"{name}.npy", mmap_mode="r", allow_pickle=False)
+                for name in ("rd", "ra", "pair")
+            )
             stamps = np.load(root / "stamps.npy", allow_pickle=False)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             from radar_repr_ros.models.weights import exception_reason
-            raise ValueError(f"cache entry {root} is unreadable ({exception_reason(exc)}); delete it to rebuild it"
-                             ) from None
+
+            raise ValueError(
+                f"cache entry {root} is unreadable ({exception_reason(exc)}); "
+                "delete it to rebuild it"
+            ) from None
         return cls(root, meta, rd, ra, pair, stamps, truth)
 
 
-def build_cache(bag: str | os.PathLike, cache_dir: str | os.PathLike | None = None, *,
-                progress: Callable[[int], None] | None = None, batch_frames: int = 16) -> CacheEntry:
+def build_cache(
+    bag: str | os.PathLike,
+    cache_dir: str | os.PathLike | None = None,
+    *,
+    progress: Callable[[int], None] | None = None,
+    batch_frames: int = 16,
+) -> CacheEntry:
     """Open the cache entry of ``bag``, building it first when missing (module docstring)."""
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.dsp import RadarDSP
@@ -91,7 +104,9 @@ def build_cache(bag: str | os.PathLike, cache_dir: str | os.PathLike | None = No
     with RadarBagReader(bag) as reader:
         cfg = reader.config
         params = default_params("rd", cfg)
-        key_src = json.dumps([str(bag), _bag_fingerprint(bag), config_hash(cfg), params, CACHE_VERSION])
+        key_src = json.dumps(
+            [str(bag), _bag_fingerprint(bag), config_hash(cfg), params, CACHE_VERSION]
+        )
         key = hashlib.sha256(key_src.encode()).hexdigest()[:16]
         root = cache_dir / f"{bag.name}-{key}"
         if (root / "meta.json").is_file():
@@ -107,7 +122,9 @@ def build_cache(bag: str | os.PathLike, cache_dir: str | os.PathLike | None = No
             r, d, a = cfg.num_samples, cfg.num_chirps, cfg.num_angle_bins
             rd = np.lib.format.open_memmap(tmp / "rd.npy", "w+", np.float16, (n, r, d))
             ra = np.lib.format.open_memmap(tmp / "ra.npy", "w+", np.float16, (n, r, a))
-            pair = np.lib.format.open_memmap(tmp / "pair.npy", "w+", np.complex64, (n, cfg.num_virtual, cfg.num_samples))
+            pair = np.lib.format.open_memmap(
+                tmp / "pair.npy", "w+", np.complex64, (n, cfg.num_virtual, cfg.num_samples)
+            )
             stamps = []
             dsp = RadarDSP(cfg)
             done = 0
@@ -115,9 +132,9 @@ def build_cache(bag: str | os.PathLike, cache_dir: str | os.PathLike | None = No
                 if first + len(st) > n:
                     raise ValueError(f"bag {bag}: more frames than its summary's {n}")
                 m_rd, m_ra = dsp.maps(cubes)
-                rd[first:first + len(st)] = scale_map(m_rd, params["rd_scaling"])
-                ra[first:first + len(st)] = scale_map(m_ra, params["ra_scaling"])
-                pair[first:first + len(st)] = first_chirp_pair(cubes)
+                rd[first : first + len(st)] = scale_map(m_rd, params["rd_scaling"])
+                ra[first : first + len(st)] = scale_map(m_ra, params["ra_scaling"])
+                pair[first : first + len(st)] = first_chirp_pair(cubes)
                 stamps.append(st)
                 done = first + len(st)
                 if progress is not None:
@@ -138,9 +155,17 @@ def build_cache(bag: str | os.PathLike, cache_dir: str | os.PathLike | None = No
                     truth[t] = gt[t]
                     truth[f"{t}_valid"] = gt[f"{t}_valid"]
             np.savez(tmp / "truth.npz", **truth)
-            meta = {"bag": str(bag), "frames": int(n), "scenario": scene.get("name", "?"), "tasks": tasks,
-                    "generator": scene.get("generator"), "config": cfg.to_dict(), "config_hash": config_hash(cfg),
-                    "scalings": params, "cache_version": CACHE_VERSION}
+            meta = {
+                "bag": str(bag),
+                "frames": int(n),
+                "scenario": scene.get("name", "?"),
+                "tasks": tasks,
+                "generator": scene.get("generator"),
+                "config": cfg.to_dict(),
+                "config_hash": config_hash(cfg),
+                "scalings": params,
+                "cache_version": CACHE_VERSION,
+            }
             (tmp / "meta.json").write_text(json.dumps(meta, indent=1, default=str))
             if root.exists():
                 shutil.rmtree(root)

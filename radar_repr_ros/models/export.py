@@ -5,8 +5,10 @@ The exported graph takes the network input of its kind (``(N, 1, R, C)`` scaled 
 ``mean`` and ``std`` (N, 32).  The batch axis is dynamic.  Exported with the TorchScript-based
 exporter (``dynamo=False``, opset 17), which handles these plain conv / linear graphs.
 """
+
 from __future__ import annotations
 
+import functools
 import os
 import time
 from pathlib import Path
@@ -14,36 +16,51 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from radar_repr_ros.models.inference import config_from_meta, load_encoder
+from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
 from radar_repr_ros.models.networks import shapes_for
-from radar_repr_ros.models.paths import KINDS
+from radar_repr_ros.models.paths import KINDS, weights_path
 
 
-def export_onnx(encoder, out_path: str | os.PathLike, opset: int = 17, *, overwrite: bool = False) -> Path:
+def export_onnx(
+    encoder, out_path: str | os.PathLike, opset: int = 17, *, overwrite: bool = False
+) -> Path:
     """Write ``encoder`` (an :class:`~radar_repr_ros.models.inference.Encoder`) to ONNX.
 
     ``out_path`` must end in .onnx and, unless ``overwrite``, not exist; the graph is exported to a
     temporary sibling and renamed into place, so a failed export leaves no partial file."""
-    from radar_repr_ros.models.inference import _config_from_meta
     from radar_repr_ros.outputs import atomic_output, check_output_file
+
     out = check_output_file(out_path, ".onnx", overwrite=overwrite)
-    cfg = _config_from_meta(encoder.meta, encoder.path)
+    cfg = config_from_meta(encoder.meta, encoder.path)
     shape = shapes_for(encoder.kind, cfg)["input"]
     net = encoder.net.to("cpu").eval()
     dummy = torch.zeros((1,) + tuple(shape))
     with atomic_output(out) as tmp:
-        torch.onnx.export(net, (dummy,), str(tmp), input_names=["input"], output_names=["mean", "std"],
-                          dynamic_axes={"input": {0: "batch"}, "mean": {0: "batch"}, "std": {0: "batch"}},
-                          opset_version=opset, dynamo=False)
+        torch.onnx.export(
+            net,
+            (dummy,),
+            str(tmp),
+            input_names=["input"],
+            output_names=["mean", "std"],
+            dynamic_axes={"input": {0: "batch"}, "mean": {0: "batch"}, "std": {0: "batch"}},
+            opset_version=opset,
+            dynamo=False,
+        )
     return out
 
 
-def bench_encoders(kinds=KINDS, weights_dir=None, repeats: int = 50,
-                   threads: int = 1) -> list[dict]:
-    """Median ms per frame at batch 1 on ``threads`` threads: network alone and with preprocessing."""
+def _chirp_input(kind: str, params: dict, cube: np.ndarray) -> np.ndarray:
+    """The network input of a chirp kind from an ADC cube (preprocessing timed as a whole)."""
+    return encoder_input(kind, params, pair=first_chirp_pair(cube))
+
+
+def bench_encoders(
+    kinds=KINDS, weights_dir=None, repeats: int = 50, threads: int = 1
+) -> list[dict]:
+    """Median ms per frame at batch 1 on ``threads`` threads: network alone and with
+    preprocessing."""
     from radar_repr_ros.config import RadarConfig
-    from radar_repr_ros.models.inference import load_encoder
-    from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
-    from radar_repr_ros.models.paths import weights_path
     from radar_repr_ros.models.testing import tiny_weights
 
     torch.set_num_threads(threads)
@@ -55,18 +72,23 @@ def bench_encoders(kinds=KINDS, weights_dir=None, repeats: int = 50,
         source = str(path)
         if not path.is_file():  # time the architecture with random weights
             import tempfile
+
             tmp = tmp or tempfile.mkdtemp(prefix="radar_bench_")
             path = tiny_weights(tmp, kind, RadarConfig())[0]
             source = "random init (no weights shipped)"
         enc = load_encoder(kind, path)
         cfg = RadarConfig.from_dict(enc.meta["config"])
         if kind in ("rd", "ra"):
-            raw = rng.rayleigh(30.0, (1, cfg.num_samples, cfg.num_chirps if kind == "rd" else cfg.num_angle_bins))
-            prep = lambda: encoder_input(kind, enc.params, rd=raw, ra=raw)  # noqa: E731
+            raw = rng.rayleigh(
+                30.0, (1, cfg.num_samples, cfg.num_chirps if kind == "rd" else cfg.num_angle_bins)
+            )
+            prep = functools.partial(encoder_input, kind, enc.params, rd=raw, ra=raw)
         else:
-            cube = (rng.normal(0, 30, (1,) + cfg.cube_shape) + 1j * rng.normal(0, 30, (1,) + cfg.cube_shape)
-                    ).astype(np.complex64)
-            prep = lambda: encoder_input(kind, enc.params, pair=first_chirp_pair(cube))  # noqa: E731
+            cube = (
+                rng.normal(0, 30, (1,) + cfg.cube_shape)
+                + 1j * rng.normal(0, 30, (1,) + cfg.cube_shape)
+            ).astype(np.complex64)
+            prep = functools.partial(_chirp_input, kind, enc.params, cube)
         x = prep()
         for _ in range(5):
             enc.encode_inputs(x)
@@ -78,22 +100,31 @@ def bench_encoders(kinds=KINDS, weights_dir=None, repeats: int = 50,
             t = time.perf_counter()
             enc.encode_inputs(prep())
             t_all.append(time.perf_counter() - t)
-        rows.append({"kind": kind, "weights": source, "threads": threads,
-                     "net_ms": 1e3 * float(np.median(t_net)), "with_preprocessing_ms": 1e3 * float(np.median(t_all)),
-                     "goal_ms": 3.0 if kind in ("rd", "ra") else 20.0,
-                     "params": sum(p.numel() for p in enc.net.parameters())})
+        rows.append(
+            {
+                "kind": kind,
+                "weights": source,
+                "threads": threads,
+                "net_ms": 1e3 * float(np.median(t_net)),
+                "with_preprocessing_ms": 1e3 * float(np.median(t_all)),
+                "goal_ms": 3.0 if kind in ("rd", "ra") else 20.0,
+                "params": sum(p.numel() for p in enc.net.parameters()),
+            }
+        )
     return rows
 
 
 def onnx_max_error(encoder, onnx_path, rng: np.random.Generator, batch: int = 2) -> float | None:
-    """Max abs difference of mean and std, onnxruntime vs torch, on random inputs in the input range."""
+    """Max abs difference of mean and std, onnxruntime vs torch, on random inputs in the input
+    range."""
     try:
         import onnxruntime as ort
     except ImportError:
         return None
-    from radar_repr_ros.models.inference import _config_from_meta
-    shape = shapes_for(encoder.kind, _config_from_meta(encoder.meta, encoder.path))["input"]
-    x = rng.uniform(-1 if encoder.kind.startswith("chirp") else 0, 1, (batch,) + tuple(shape)).astype(np.float32)
+    shape = shapes_for(encoder.kind, config_from_meta(encoder.meta, encoder.path))["input"]
+    x = rng.uniform(
+        -1 if encoder.kind.startswith("chirp") else 0, 1, (batch,) + tuple(shape)
+    ).astype(np.float32)
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     mean, std = sess.run(["mean", "std"], {"input": x})
     tm, ts = encoder.encode_inputs(x)

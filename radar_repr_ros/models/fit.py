@@ -4,16 +4,23 @@ Distance and velocity heads come from ``wall`` bags, target distance and angle h
 ``target`` bags (the tasks each bag's scene supports).  Split, network and training:
 :mod:`radar_repr_ros.models.heads`.  Frames without a valid ground truth are left out.
 """
+
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
 
-from radar_repr_ros.models.heads import SEGMENT_FRAMES, TEST_FRACTION, HeadSet, contiguous_split, fit_head
+from radar_repr_ros.models.heads import (
+    SEGMENT_FRAMES,
+    TEST_FRACTION,
+    HeadSet,
+    contiguous_split,
+    fit_head,
+)
 from radar_repr_ros.tasks.ground_truth import TASKS
 
 
@@ -21,77 +28,144 @@ from radar_repr_ros.tasks.ground_truth import TASKS
 def encode_entry(encoder, entry, batch_frames: int = 64) -> np.ndarray:
     """Latent means (F, 32) of a cache entry's frames, through the encoder's own preprocessing."""
     from radar_repr_ros.models.inputs import encoder_input
+
     out = []
     for i in range(0, len(entry), batch_frames):
         sl = slice(i, i + batch_frames)
         if encoder.kind in ("rd", "ra"):
-            x = encoder_input(encoder.kind, encoder.params, rd=entry.rd[sl], ra=entry.ra[sl], scaled=True)
+            x = encoder_input(
+                encoder.kind, encoder.params, rd=entry.rd[sl], ra=entry.ra[sl], scaled=True
+            )
         else:
             x = encoder_input(encoder.kind, encoder.params, pair=np.asarray(entry.pair[sl]))
         out.append(encoder.encode_inputs(x)[0])
     return np.concatenate(out) if out else np.zeros((0, encoder.latent), np.float32)
 
 
-def fit_heads(kind: str, encoder_path: str | os.PathLike | None, bags: Sequence[str], out_path: str | os.PathLike,
-              *, epochs: int = 500, seed: int = 0, cache_dir: str | None = None, progress: bool = True,
-              overwrite: bool = False) -> dict:
-    """Fit and save the heads of ``kind``; returns ``{task: {train_rmse, test_rmse, constant_test_rmse, ...}}``.
-
-    ``out_path`` must end in .safetensors and, unless ``overwrite``, not exist (checked before any
-    work); it is written atomically.  The heads record the hash of the encoder's stored tensors
-    as ``encoder_id`` (:func:`~radar_repr_ros.models.inference.check_heads_match`)."""
+def _encode_bags(kind: str, enc, bags: Sequence[str], cache_dir: str | None, progress: bool):
+    """``(cache entries, latent means per entry)`` of ``bags``, each checked against the
+    encoder's config."""
     from tqdm import tqdm
 
     from radar_repr_ros.models.cache import build_cache
-    from radar_repr_ros.models.inference import load_encoder
-    from radar_repr_ros.models.weights import check_config, code_revision, save_weights
-    from radar_repr_ros.outputs import check_output_file
+    from radar_repr_ros.models.weights import check_config
 
-    out_path = check_output_file(out_path, ".safetensors", overwrite=overwrite)
-    enc = load_encoder(kind, encoder_path)
     entries = []
     for b in tqdm(bags, desc="cache", unit="bag", disable=not progress):
         e = build_cache(b, cache_dir)
         check_config(enc.meta, _config(e), b)
         entries.append(e)
-    latents = [encode_entry(enc, e) for e in tqdm(entries, desc=f"encode {kind}", unit="bag", disable=not progress)]
+    latents = [
+        encode_entry(enc, e)
+        for e in tqdm(entries, desc=f"encode {kind}", unit="bag", disable=not progress)
+    ]
+    return entries, latents
+
+
+def _fit_task(kind: str, task: str, entries: list, latents: list, *, epochs: int, seed: int):
+    """``(fit, report row)`` of the head of ``task`` on the bags that have it (None without one);
+    the fit's figures are printed."""
+    with_task = [i for i, e in enumerate(entries) if task in e.meta["tasks"]]
+    if not with_task:
+        return None
+    z = np.concatenate([latents[i] for i in with_task])
+    y = np.concatenate([entries[i].truth[task] for i in with_task])
+    valid = np.concatenate([entries[i].truth[f"{task}_valid"] for i in with_task]) & np.isfinite(y)
+    test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
+    n_test, n_train = int(np.count_nonzero(test & valid)), int(np.count_nonzero(~test & valid))
+    if n_test == 0 or n_train == 0:
+        raise ValueError(
+            f"{task}: the {SEGMENT_FRAMES}-frame contiguous split leaves {n_train} training "
+            f"and {n_test} test frames with ground truth; give at least {2 * SEGMENT_FRAMES} "
+            f"frames of {task} bags"
+        )
+    fr = fit_head(z[valid], y[valid], test[valid], epochs=epochs, seed=seed)
+    row = {
+        "train_rmse": fr.train_rmse,
+        "test_rmse": fr.test_rmse,
+        "constant_test_rmse": fr.constant_test_rmse,
+        "best_epoch": fr.best_epoch,
+        "n_train": fr.n_train,
+        "n_test": fr.n_test,
+        "bags": [Path(entries[i].meta["bag"]).name for i in with_task],
+    }
+    # the fit's figures are the command's result: printed even with --quiet
+    print(
+        f"{kind} {task}: test RMSE {fr.test_rmse:.4f} (constant {fr.constant_test_rmse:.4f}), "
+        f"train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_test} frames, best epoch "
+        f"{fr.best_epoch}"
+    )
+    return fr, row
+
+
+def _heads_meta(
+    kind: str, enc, fits: dict, report: dict, entries: list, *, epochs: int, seed: int
+) -> dict:
+    """The metadata stored with the heads: encoder identity, split rule, fit report, bags."""
+    from radar_repr_ros.models.weights import code_revision
+
+    return {
+        "kind": kind,
+        "part": "heads",
+        "latent": enc.latent,
+        "tasks": list(fits),
+        "encoder_id": enc.stored_id,
+        "config_hash": enc.config_hash,
+        "code_revision": code_revision(),
+        "split": {
+            "segment_frames": SEGMENT_FRAMES,
+            "test_fraction": TEST_FRACTION,
+            "seed": seed,
+            "rule": "contiguous segments per bag, round(n/6) drawn with default_rng([seed, bag])",
+        },
+        "epochs": epochs,
+        "fit": report,
+        "training": {
+            "bags": [Path(e.meta["bag"]).name for e in entries],
+            "generators": [e.meta.get("generator") for e in entries],
+        },
+    }
+
+
+def fit_heads(
+    kind: str,
+    encoder_path: str | os.PathLike | None,
+    bags: Sequence[str],
+    out_path: str | os.PathLike,
+    *,
+    epochs: int = 500,
+    seed: int = 0,
+    cache_dir: str | None = None,
+    progress: bool = True,
+    overwrite: bool = False,
+) -> dict:
+    """Fit and save the heads of ``kind``; returns ``{task: {train_rmse, test_rmse,
+    constant_test_rmse, ...}}``.
+
+    ``out_path`` must end in .safetensors and, unless ``overwrite``, not exist (checked before any
+    work); it is written atomically.  The heads record the hash of the encoder's stored tensors
+    as ``encoder_id`` (:func:`~radar_repr_ros.models.inference.check_heads_match`)."""
+    from radar_repr_ros.models.inference import load_encoder
+    from radar_repr_ros.models.weights import save_weights
+    from radar_repr_ros.outputs import check_output_file
+
+    out_path = check_output_file(out_path, ".safetensors", overwrite=overwrite)
+    enc = load_encoder(kind, encoder_path)
+    entries, latents = _encode_bags(kind, enc, bags, cache_dir, progress)
     fits, report = {}, {}
     for task in TASKS:
-        with_task = [i for i, e in enumerate(entries) if task in e.meta["tasks"]]
-        if not with_task:
-            continue
-        z = np.concatenate([latents[i] for i in with_task])
-        y = np.concatenate([entries[i].truth[task] for i in with_task])
-        valid = np.concatenate([entries[i].truth[f"{task}_valid"] for i in with_task]) & np.isfinite(y)
-        test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
-        n_test, n_train = int(np.count_nonzero(test & valid)), int(np.count_nonzero(~test & valid))
-        if n_test == 0 or n_train == 0:
-            raise ValueError(f"{task}: the {SEGMENT_FRAMES}-frame contiguous split leaves {n_train} training and"
-                             f" {n_test} test frames with ground truth; give at least {2 * SEGMENT_FRAMES}"
-                             f" frames of {task} bags")
-        fr = fit_head(z[valid], y[valid], test[valid], epochs=epochs, seed=seed)
-        fits[task] = fr
-        report[task] = {"train_rmse": fr.train_rmse, "test_rmse": fr.test_rmse,
-                        "constant_test_rmse": fr.constant_test_rmse, "best_epoch": fr.best_epoch,
-                        "n_train": fr.n_train, "n_test": fr.n_test,
-                        "bags": [Path(entries[i].meta["bag"]).name for i in with_task]}
-        # the fit's figures are the command's result: printed even with --quiet
-        print(f"{kind} {task}: test RMSE {fr.test_rmse:.4f} (constant {fr.constant_test_rmse:.4f}), "
-              f"train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_test} frames, best epoch {fr.best_epoch}")
+        fitted = _fit_task(kind, task, entries, latents, epochs=epochs, seed=seed)
+        if fitted is not None:
+            fits[task], report[task] = fitted
     if not fits:
         raise ValueError("none of the bags has a task scene (wall or target): no head to fit")
     heads = HeadSet.from_fits(fits, enc.latent)
-    meta = {"kind": kind, "part": "heads", "latent": enc.latent, "tasks": list(fits),
-            "encoder_id": enc.stored_id, "config_hash": enc.config_hash, "code_revision": code_revision(),
-            "split": {"segment_frames": SEGMENT_FRAMES, "test_fraction": TEST_FRACTION, "seed": seed,
-                      "rule": "contiguous segments per bag, round(n/6) drawn with default_rng([seed, bag])"},
-            "epochs": epochs, "fit": report,
-            "training": {"bags": [Path(e.meta["bag"]).name for e in entries],
-                         "generators": [e.meta.get("generator") for e in entries]}}
+    meta = _heads_meta(kind, enc, fits, report, entries, epochs=epochs, seed=seed)
     save_weights(out_path, heads.state_dict(), meta)
     return report
 
 
 def _config(entry):
     from radar_repr_ros.config import RadarConfig
+
     return RadarConfig.from_dict(entry.meta["config"])

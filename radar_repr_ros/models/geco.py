@@ -1,21 +1,24 @@
-"""GECO (Rezende & Viola 2018, "Taming VAEs"): a reconstruction constraint with a Lagrange multiplier.
+"""GECO (Rezende & Viola 2018, "Taming VAEs"): a reconstruction constraint with a Lagrange
+multiplier.
 
 Per step, with ``mse`` the batch's reconstruction MSE (per pixel, mean over the maps) and the
 tolerance ``kappa`` (an MSE level)::
 
-    C      = mse - kappa                               constraint, <= 0 when satisfied
-    C_ma   = alpha * C_ma + (1 - alpha) * C            moving average (alpha = 0.99; C_ma = C at step 1)
-    loss   = KL + lambda * n_pixels * C                (KL summed over the 32 latent dims, nats)
-    lambda = clip(lambda * exp(speed * C_ma / kappa), lambda_min, lambda_max)   (multiplicative update)
+    C      = mse - kappa                         constraint, <= 0 when satisfied
+    C_ma   = alpha * C_ma + (1 - alpha) * C      moving average (alpha = 0.99; C_ma = C at step 1)
+    loss   = KL + lambda * n_pixels * C          (KL summed over the 32 latent dims, nats)
+    lambda = clip(lambda * exp(speed * C_ma / kappa), lambda_min, lambda_max)
+                                                 (multiplicative update)
 
 so lambda grows while the reconstruction is worse than ``kappa`` and shrinks once it is better:
 early in training the reconstruction dominates (no posterior collapse), later the KL pulls the
-posterior towards N(0, I) as far as the constraint allows.  ``n_pixels * mse`` is the summed squared
-error, so lambda = 1 is the plain Gaussian-likelihood ELBO with variance 1/2 per pixel; the
-update is normalised by ``kappa`` so ``speed`` is unit-free.  The update uses the moving average,
-which is detached from the graph (lambda gets no gradient).  Under DDP the caller passes the
-all-reduced ``mse`` so every rank updates lambda identically.
+posterior towards N(0, I) as far as the constraint allows.  ``n_pixels * mse`` is the summed
+squared error, so lambda = 1 is the plain Gaussian-likelihood ELBO with variance 1/2 per pixel;
+the update is normalised by ``kappa`` so ``speed`` is unit-free.  The update uses the moving
+average, which is detached from the graph (lambda gets no gradient).  Under DDP the caller passes
+the all-reduced ``mse`` so every rank updates lambda identically.
 """
+
 from __future__ import annotations
 
 import math
@@ -56,5 +59,5 @@ class GECO:
         return asdict(self)
 
     @classmethod
-    def from_state(cls, state: dict) -> "GECO":
+    def from_state(cls, state: dict) -> GECO:
         return cls(**state)

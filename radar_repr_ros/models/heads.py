@@ -12,11 +12,12 @@
   epochs).  The test split here is a validation split: Table II comes from separate held-out
   bags (``radar-repr evaluate``), never from these frames.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -32,8 +33,13 @@ class HeadMLP(nn.Module):
 
     def __init__(self, latent: int = 32, hidden: int = HIDDEN) -> None:
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(latent, hidden), nn.LeakyReLU(0.01), nn.Linear(hidden, hidden),
-                                 nn.LeakyReLU(0.01), nn.Linear(hidden, 1))
+        self.net = nn.Sequential(
+            nn.Linear(latent, hidden),
+            nn.LeakyReLU(0.01),
+            nn.Linear(hidden, hidden),
+            nn.LeakyReLU(0.01),
+            nn.Linear(hidden, 1),
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x).squeeze(-1)
@@ -54,8 +60,12 @@ class TaskHead(nn.Module):
         return self.mlp((z - self.x_mean) / self.x_std) * self.y_std + self.y_mean
 
 
-def contiguous_split(frames_per_bag: Sequence[int], seed: int = 0, segment_frames: int = SEGMENT_FRAMES,
-                     test_fraction: float = TEST_FRACTION) -> np.ndarray:
+def contiguous_split(
+    frames_per_bag: Sequence[int],
+    seed: int = 0,
+    segment_frames: int = SEGMENT_FRAMES,
+    test_fraction: float = TEST_FRACTION,
+) -> np.ndarray:
     """Bool test mask over the concatenated frames of the bags (module docstring)."""
     masks = []
     for b, n in enumerate(frames_per_bag):
@@ -79,8 +89,17 @@ class FitResult:
     n_test: int
 
 
-def fit_head(z: np.ndarray, y: np.ndarray, test: np.ndarray, *, epochs: int = 500, seed: int = 0,
-             lr: float = 1e-3, batch_size: int = 256, eval_every: int = 5) -> FitResult:
+def fit_head(
+    z: np.ndarray,
+    y: np.ndarray,
+    test: np.ndarray,
+    *,
+    epochs: int = 500,
+    seed: int = 0,
+    lr: float = 1e-3,
+    batch_size: int = 256,
+    eval_every: int = 5,
+) -> FitResult:
     """Fit one :class:`TaskHead` on latents ``z`` (N, L) -> ``y`` (N,), ``test`` bool (N,)."""
     z = np.asarray(z, np.float32)
     y = np.asarray(y, np.float64)
@@ -115,7 +134,7 @@ def fit_head(z: np.ndarray, y: np.ndarray, test: np.ndarray, *, epochs: int = 50
     for epoch in range(1, epochs + 1):
         perm = tr_idx[torch.randperm(len(tr_idx), generator=gen).numpy()]
         for i in range(0, len(perm), batch_size):
-            idx = perm[i:i + batch_size]
+            idx = perm[i : i + batch_size]
             xb = (zt[idx] - head.x_mean) / head.x_std
             loss = torch.mean((head.mlp(xb) - yt[idx]) ** 2)
             opt.zero_grad()
@@ -127,7 +146,9 @@ def fit_head(z: np.ndarray, y: np.ndarray, test: np.ndarray, *, epochs: int = 50
                 best = (score, epoch, {k: v.clone() for k, v in head.state_dict().items()})
     head.load_state_dict(best[2])
     const = float(np.sqrt(np.mean((y[test] - y_mean) ** 2))) if test.any() else math.nan
-    return FitResult(head, rmse(train), rmse(test), const, best[1], int(train.sum()), int(test.sum()))
+    return FitResult(
+        head, rmse(train), rmse(test), const, best[1], int(train.sum()), int(test.sum())
+    )
 
 
 class HeadSet(nn.Module):
@@ -142,7 +163,7 @@ class HeadSet(nn.Module):
         return {t: self.heads[t](z) for t in self.tasks}
 
     @classmethod
-    def from_fits(cls, fits: Mapping[str, FitResult], latent: int = 32) -> "HeadSet":
+    def from_fits(cls, fits: Mapping[str, FitResult], latent: int = 32) -> HeadSet:
         hs = cls(list(fits), latent)
         for t, fr in fits.items():
             hs.heads[t].load_state_dict(fr.head.state_dict())

@@ -5,6 +5,7 @@ only :func:`load_heads` (latent mean -> task estimates); ``radar-repr evaluate``
 :class:`LearnedEstimator`.  Every load validates kind, part, tensor names/shapes and (when a
 config is given, and again per batch) the radar-config hash, raising :class:`WeightsError`.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -15,14 +16,29 @@ import torch
 
 from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
 from radar_repr_ros.models.paths import ROWS, check_kind, weights_path
-from radar_repr_ros.models.weights import WeightsError, check_config, config_hash, load_state, read_weights
+from radar_repr_ros.models.weights import (
+    WeightsError,
+    check_config,
+    config_hash,
+    load_state,
+    read_weights,
+)
 
-__all__ = ["Encoder", "Heads", "LearnedEstimator", "check_heads_match", "load_encoder", "load_heads", "load_vae",
-           "tensors_id", "resolve_device"]
+__all__ = [
+    "Encoder",
+    "Heads",
+    "LearnedEstimator",
+    "check_heads_match",
+    "load_encoder",
+    "load_heads",
+    "load_vae",
+    "tensors_id",
+    "resolve_device",
+]
 
 
 def resolve_device(device: str = "auto") -> torch.device:
-    """"auto" -> CUDA when available, else CPU; otherwise ``torch.device(device)``."""
+    """ "auto" -> CUDA when available, else CPU; otherwise ``torch.device(device)``."""
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     try:
@@ -40,12 +56,15 @@ def tensors_id(tensors) -> str:
     return h.hexdigest()[:16]
 
 
-def _config_from_meta(meta: dict, path) -> "object":
+def config_from_meta(meta: dict, path) -> object:
     from radar_repr_ros.config import RadarConfig
+
     try:
         return RadarConfig.from_dict(meta["config"])
     except (KeyError, ValueError, TypeError) as exc:
-        raise WeightsError(f"weights file {path} has no usable radar config in its metadata ({exc})") from None
+        raise WeightsError(
+            f"weights file {path} has no usable radar config in its metadata ({exc})"
+        ) from None
 
 
 class Encoder:
@@ -57,8 +76,15 @@ class Encoder:
     values are checked to be float16 values), the id of the float32 encoder it was rounded from
     (declared by ``reproduce pack``, which the file alone cannot prove)."""
 
-    def __init__(self, kind: str, net: torch.nn.Module, meta: dict, device: torch.device, path: str,
-                 stored_id: str = "") -> None:
+    def __init__(
+        self,
+        kind: str,
+        net: torch.nn.Module,
+        meta: dict,
+        device: torch.device,
+        path: str,
+        stored_id: str = "",
+    ) -> None:
         self.kind = kind
         self.net = net.eval().to(device)
         self.meta = meta
@@ -102,7 +128,7 @@ class Encoder:
         if len(xt) == 0:
             empty = np.zeros((0, self.latent), np.float32)
             return empty, empty.copy()
-        outs = [self.net(xt[i:i + 1]) for i in range(len(xt))]
+        outs = [self.net(xt[i : i + 1]) for i in range(len(xt))]
         mean = torch.cat([m for m, _ in outs]).cpu().numpy()
         std = torch.cat([s for _, s in outs]).cpu().numpy()
         return mean, std
@@ -126,11 +152,15 @@ class Heads:
     def predict(self, mean: np.ndarray) -> dict[str, np.ndarray]:
         z = torch.from_numpy(np.ascontiguousarray(mean, np.float32))
         if z.ndim != 2 or z.shape[1] != int(self.meta["latent"]):
-            raise ValueError(f"heads need latents of shape (N, {self.meta['latent']}), got {tuple(z.shape)}")
+            raise ValueError(
+                f"heads need latents of shape (N, {self.meta['latent']}), got {tuple(z.shape)}"
+            )
         # one latent at a time, as the task node sees them (batch-size independent numbers)
-        rows = [self.net(z[i:i + 1]) for i in range(len(z))]
-        return {t: (torch.cat([r[t] for r in rows]) if rows else z.new_zeros(0)).double().numpy()
-                for t in self.tasks}
+        rows = [self.net(z[i : i + 1]) for i in range(len(z))]
+        return {
+            t: (torch.cat([r[t] for r in rows]) if rows else z.new_zeros(0)).double().numpy()
+            for t in self.tasks
+        }
 
 
 def check_heads_match(encoder: Encoder, heads: Heads) -> None:
@@ -139,19 +169,28 @@ def check_heads_match(encoder: Encoder, heads: Heads) -> None:
     encoder, the id of the float32 encoder it was rounded from (``weights_id``: the shipped set,
     whose heads were fitted on the float32 encoder).  Heads without an ``encoder_id`` pass."""
     if encoder.kind != heads.kind:
-        raise WeightsError(f"heads {heads.path} are for kind {heads.kind!r}, the encoder is {encoder.kind!r}")
+        raise WeightsError(
+            f"heads {heads.path} are for kind {heads.kind!r}, the encoder is {encoder.kind!r}"
+        )
     if not heads.encoder_id:
         return
     fp16 = encoder.stored_dtype == "float16"
     if heads.encoder_id == encoder.stored_id or (fp16 and heads.encoder_id == encoder.weights_id):
         return
-    lineage = f", rounded to float16 from {encoder.weights_id or 'an unrecorded encoder'}" if fp16 else ""
-    raise WeightsError(f"heads {heads.path} were fitted on encoder {heads.encoder_id}, not on "
-                       f"{encoder.path} (stored tensors {encoder.stored_id}{lineage})")
+    lineage = (
+        f", rounded to float16 from {encoder.weights_id or 'an unrecorded encoder'}"
+        if fp16
+        else ""
+    )
+    raise WeightsError(
+        f"heads {heads.path} were fitted on encoder {heads.encoder_id}, not on "
+        f"{encoder.path} (stored tensors {encoder.stored_id}{lineage})"
+    )
 
 
 class LearnedEstimator:
-    """Encoder + heads as a :class:`radar_repr_ros.tasks.estimators.Estimator` (row "RDVAE" etc.)."""
+    """Encoder + heads as a :class:`radar_repr_ros.tasks.estimators.Estimator` (row "RDVAE"
+    etc.)."""
 
     def __init__(self, encoder: Encoder, heads: Heads) -> None:
         check_heads_match(encoder, heads)
@@ -173,10 +212,11 @@ def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Enco
     """Encoder of ``kind`` from ``path`` (None: the shipped default).  ``config`` (optional) must
     match the training config's hash."""
     from radar_repr_ros.models.networks import build_encoder
+
     check_kind(kind)
     p = _path(kind, "encoder", path)
     tensors, meta = read_weights(p, kind=kind, part="encoder")
-    cfg = _config_from_meta(meta, p)
+    cfg = config_from_meta(meta, p)
     if meta.get("config_hash") != config_hash(cfg):
         raise WeightsError(f"weights file {p}: metadata config does not match its config_hash")
     if config is not None:
@@ -184,18 +224,28 @@ def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Enco
     net = build_encoder(kind, cfg, int(meta.get("latent", 32)))
     load_state(net, tensors, p)
     stored_id = tensors_id(tensors)
-    if meta.get("dtype") == "float16":  # its weights_id names the float32 source: the values must be float16's
-        if not all(torch.equal(t, t.half().float()) for t in tensors.values() if t.is_floating_point()):
-            raise WeightsError(f"weights file {p}: its metadata says float16 but its tensors are not float16 values")
+    if (
+        meta.get("dtype") == "float16"
+    ):  # its weights_id names the float32 source: the values must be float16's
+        if not all(
+            torch.equal(t, t.half().float()) for t in tensors.values() if t.is_floating_point()
+        ):
+            raise WeightsError(
+                f"weights file {p}: its metadata says float16 "
+                "but its tensors are not float16 values"
+            )
     elif meta.get("weights_id") not in (None, "", stored_id):
-        raise WeightsError(f"weights file {p}: its tensors hash to {stored_id}, its metadata claims weights_id "
-                           f"{meta['weights_id']} (edited or corrupt)")
+        raise WeightsError(
+            f"weights file {p}: its tensors hash to {stored_id}, its metadata claims weights_id "
+            f"{meta['weights_id']} (edited or corrupt)"
+        )
     return Encoder(kind, net, meta, resolve_device(device), str(p), stored_id)
 
 
 def load_heads(kind: str, path=None) -> Heads:
     """Task heads of ``kind`` from ``path`` (None: the shipped default)."""
     from radar_repr_ros.models.heads import HeadSet
+
     check_kind(kind)
     p = _path(kind, "heads", path)
     tensors, meta = read_weights(p, kind=kind, part="heads")
@@ -210,9 +260,10 @@ def load_heads(kind: str, path=None) -> Heads:
 def load_vae(kind: str, path, config=None, device: str = "cpu"):
     """Full VAE (encoder + decoders) from a ``vae`` file; returns ``(model, meta)``."""
     from radar_repr_ros.models.networks import build_vae
+
     check_kind(kind)
     tensors, meta = read_weights(path, kind=kind, part="vae")
-    cfg = _config_from_meta(meta, path)
+    cfg = config_from_meta(meta, path)
     if config is not None:
         check_config(meta, config, path)
     net = build_vae(kind, cfg, int(meta.get("latent", 32)))

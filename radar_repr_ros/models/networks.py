@@ -16,6 +16,7 @@ bins, ``A = num_angle_bins`` angle bins, ``V = num_virtual``, ``S = num_samples`
 the same architecture on tiny configurations; for Table I the flattened encoder features are
 32 x 16 x 8 = 4096, exactly the decoder's "linear 4096".
 """
+
 from __future__ import annotations
 
 import math
@@ -39,12 +40,15 @@ def _conv_out(n: int, stride: int) -> int:
     return (n + 2 * 1 - 3) // stride + 1  # 3x3 kernel, padding 1
 
 
-def conv_stack(chans: tuple[int, ...], strides, shape: tuple[int, int]) -> tuple[nn.Sequential, tuple[int, int, int]]:
+def conv_stack(
+    chans: tuple[int, ...], strides, shape: tuple[int, int]
+) -> tuple[nn.Sequential, tuple[int, int, int]]:
     """3x3 padding-1 convolutions ``chans[0] -> chans[1] -> ...`` with the given strides, each
-    followed by LeakyReLU; returns the stack and its output shape (channels, H, W) for ``shape``."""
+    followed by LeakyReLU; returns the stack and its output shape (channels, H, W) for
+    ``shape``."""
     h, w = shape
     layers: list[nn.Module] = []
-    for (cin, cout), stride in zip(zip(chans[:-1], chans[1:]), strides):
+    for (cin, cout), stride in zip(zip(chans[:-1], chans[1:], strict=True), strides, strict=True):
         layers += [nn.Conv2d(cin, cout, 3, stride=stride, padding=1), _act()]
         h, w = _conv_out(h, stride[0]), _conv_out(w, stride[1])
     return nn.Sequential(*layers), (chans[-1], h, w)
@@ -60,7 +64,7 @@ class GaussianHead(nn.Module):
 
     def forward(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         out = self.linear(h)
-        mean, pre = out[:, :self.latent], out[:, self.latent:]
+        mean, pre = out[:, : self.latent], out[:, self.latent :]
         return mean, F.softplus(pre) + MIN_STD
 
 
@@ -73,8 +77,12 @@ class MapEncoder(nn.Module):
 
     def __init__(self, map_shape: tuple[int, int], latent: int = LATENT) -> None:
         super().__init__()
-        self.features, self.feature_shape = conv_stack((1, 16, 16, 32, 32), [(2, 2)] * 4, map_shape)
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(math.prod(self.feature_shape), 1024), _act())
+        self.features, self.feature_shape = conv_stack(
+            (1, 16, 16, 32, 32), [(2, 2)] * 4, map_shape
+        )
+        self.fc = nn.Sequential(
+            nn.Flatten(), nn.Linear(math.prod(self.feature_shape), 1024), _act()
+        )
         self.head = GaussianHead(1024, latent)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -99,7 +107,9 @@ class ChirpEncoder(nn.Module):
         super().__init__()
         cin, v, s = input_shape
         self.features, self.feature_shape = conv_stack((cin, 512, 512, 32), self.STRIDES, (v, s))
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(math.prod(self.feature_shape), 512), _act())
+        self.fc = nn.Sequential(
+            nn.Flatten(), nn.Linear(math.prod(self.feature_shape), 512), _act()
+        )
         self.head = GaussianHead(512, latent)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -117,19 +127,26 @@ class MapDecoder(nn.Module):
     ``sigmoid_output``: True for RA (paper), False for RD (no output activation).
     """
 
-    def __init__(self, map_shape: tuple[int, int], sigmoid_output: bool, latent: int = LATENT) -> None:
+    def __init__(
+        self, map_shape: tuple[int, int], sigmoid_output: bool, latent: int = LATENT
+    ) -> None:
         super().__init__()
         r, c = map_shape
         if r % 16 or c % 16:
-            raise ValueError(f"map shape {map_shape} must be divisible by 16 (four 2x upsamplings)")
+            raise ValueError(
+                f"map shape {map_shape} must be divisible by 16 (four 2x upsamplings)"
+            )
         self.map_shape = (r, c)
         self.seed_shape = (32, r // 16, c // 16)
-        self.fc = nn.Sequential(nn.Linear(latent, 1024), _act(),
-                                nn.Linear(1024, math.prod(self.seed_shape)), _act())
+        self.fc = nn.Sequential(
+            nn.Linear(latent, 1024), _act(), nn.Linear(1024, math.prod(self.seed_shape)), _act()
+        )
         chans = (32, 32, 32, 16, 16, 1)
         convs = []
-        for i, (a, b) in enumerate(zip(chans[:-1], chans[1:])):
-            block: list[nn.Module] = [] if i == 0 else [nn.Upsample(scale_factor=2, mode="nearest")]
+        for i, (a, b) in enumerate(zip(chans[:-1], chans[1:], strict=True)):
+            block: list[nn.Module] = (
+                [] if i == 0 else [nn.Upsample(scale_factor=2, mode="nearest")]
+            )
             block.append(nn.Conv2d(a, b, 3, stride=1, padding=1))
             if i < len(chans) - 2:
                 block.append(_act())
@@ -138,7 +155,8 @@ class MapDecoder(nn.Module):
         self.sigmoid_output = bool(sigmoid_output)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
-        # channels-last: oneDNN's convolutions on 16-32 channels run ~1.7x faster on CPU in that layout
+        # channels-last: oneDNN's convolutions on 16-32 channels run ~1.7x faster on CPU in that
+        # layout
         h = self.fc(z).view(-1, *self.seed_shape).contiguous(memory_format=torch.channels_last)
         out = self.convs(h)
         return torch.sigmoid(out) if self.sigmoid_output else out
@@ -162,12 +180,14 @@ class VAE(nn.Module):
 
 def kl_per_dim(mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
     """KL(N(mean, std^2) || N(0, 1)) per latent dimension, nats, shape of ``mean``."""
-    return 0.5 * (mean ** 2 + std ** 2 - 1.0) - torch.log(std)
+    return 0.5 * (mean**2 + std**2 - 1.0) - torch.log(std)
 
 
 def shapes_for(kind: str, config) -> dict:
-    """Input and target shapes of a kind for a radar config (also stored in the weights metadata)."""
+    """Input and target shapes of a kind for a radar config (also stored in the weights
+    metadata)."""
     from radar_repr_ros.models.paths import check_kind
+
     check_kind(kind)
     rd = (config.num_samples, config.num_chirps)
     ra = (config.num_samples, config.num_angle_bins)
@@ -188,6 +208,8 @@ def build_encoder(kind: str, config, latent: int = LATENT) -> nn.Module:
 def build_vae(kind: str, config, latent: int = LATENT) -> VAE:
     """The VAE of ``kind`` for ``config``; decoders: RD without output activation, RA sigmoid."""
     shp = shapes_for(kind, config)
-    decoders = {name: MapDecoder(shape, sigmoid_output=(name == "ra"), latent=latent)
-                for name, shape in shp["targets"].items()}
+    decoders = {
+        name: MapDecoder(shape, sigmoid_output=(name == "ra"), latent=latent)
+        for name, shape in shp["targets"].items()
+    }
     return VAE(kind, build_encoder(kind, config, latent), decoders)

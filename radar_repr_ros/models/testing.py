@@ -8,19 +8,22 @@ The encoder is the paper's architecture with seeded random weights; the heads co
 (default all four).  Both files are valid in every respect (kind, shapes, config hash, encoder
 id), so ``load_encoder(kind, enc_path)`` / ``load_heads(kind, heads_path)`` accept them.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import torch
 
 from radar_repr_ros.tasks.ground_truth import TASKS
 
 
-def tiny_weights(tmpdir, kind: str, config=None, tasks: Sequence[str] = TASKS, seed: int = 0,
-                 fp16: bool = False) -> tuple[Path, Path]:
-    """Write ``<tmpdir>/<kind>_encoder.safetensors`` and ``<kind>_heads.safetensors``; return both paths."""
+def tiny_weights(
+    tmpdir, kind: str, config=None, tasks: Sequence[str] = TASKS, seed: int = 0, fp16: bool = False
+) -> tuple[Path, Path]:
+    """Write ``<tmpdir>/<kind>_encoder.safetensors`` and ``<kind>_heads.safetensors``; return both
+    paths."""
     from radar_repr_ros.config import RadarConfig
     from radar_repr_ros.models.heads import HeadSet
     from radar_repr_ros.models.inference import tensors_id
@@ -33,13 +36,29 @@ def tiny_weights(tmpdir, kind: str, config=None, tasks: Sequence[str] = TASKS, s
     torch.manual_seed(seed)
     enc = build_encoder(kind, cfg)
     tensors = enc.state_dict()
-    meta = {"kind": kind, "part": "encoder", "latent": LATENT, "config": cfg.to_dict(),
-            "config_hash": config_hash(cfg), "preprocessing": default_params(kind, cfg),
-            "code_revision": "test", "training": {"note": "untrained test weights (tiny_weights)"},
-            "weights_id": tensors_id(tensors)}
+    meta = {
+        "kind": kind,
+        "part": "encoder",
+        "latent": LATENT,
+        "config": cfg.to_dict(),
+        "config_hash": config_hash(cfg),
+        "preprocessing": default_params(kind, cfg),
+        "code_revision": "test",
+        "training": {"note": "untrained test weights (tiny_weights)"},
+        "weights_id": tensors_id(tensors),
+    }
     enc_path = save_weights(weights_path(kind, "encoder", tmpdir), tensors, meta, fp16=fp16)
     heads = HeadSet(list(tasks), LATENT)
-    heads_meta = {"kind": kind, "part": "heads", "latent": LATENT, "tasks": list(tasks),
-                  "encoder_id": meta["weights_id"], "config_hash": meta["config_hash"], "code_revision": "test"}
-    heads_path = save_weights(weights_path(kind, "heads", tmpdir), heads.state_dict(), heads_meta, fp16=fp16)
+    heads_meta = {
+        "kind": kind,
+        "part": "heads",
+        "latent": LATENT,
+        "tasks": list(tasks),
+        "encoder_id": meta["weights_id"],
+        "config_hash": meta["config_hash"],
+        "code_revision": "test",
+    }
+    heads_path = save_weights(
+        weights_path(kind, "heads", tmpdir), heads.state_dict(), heads_meta, fp16=fp16
+    )
     return enc_path, heads_path

@@ -3,8 +3,9 @@
 ``radar-repr train KIND BAG...`` (unsupervised, on ``aisles`` bags, as in the paper):
 
 * data: :mod:`radar_repr_ros.models.cache` (DSP once per bag, memmaps), a ``DataLoader``; a 1/6
-  validation split of contiguous 5 s segments (:func:`radar_repr_ros.models.heads.contiguous_split`)
-  drives early stopping and the choice of the kept epoch;
+  validation split of contiguous 5 s segments
+  (:func:`radar_repr_ros.models.heads.contiguous_split`) drives early stopping and the choice of
+  the kept epoch;
 * GECO (:mod:`.geco`): ``kappa = kappa_fraction x`` the per-pixel variance of the training
   targets (the MSE of predicting the mean map), i.e. a reconstruction ``1/kappa_fraction`` times
   better than the mean map;
@@ -20,9 +21,16 @@
   (gloo on CPU, nccl on CUDA), the loader uses a ``DistributedSampler`` and the GECO constraint
   is all-reduced, so every rank holds identical weights and lambda; rank 0 writes the files.
 
-Outputs in ``--out``: ``<kind>_vae.safetensors`` (encoder + decoders), ``<kind>_encoder.safetensors``
-(what inference loads), ``metrics.csv``, ``metrics.json``, ``curves.png``, ``checkpoint.pt``.
+Outputs in ``--out``: ``<kind>_vae.safetensors`` (encoder + decoders),
+``<kind>_encoder.safetensors`` (what inference loads), ``metrics.csv``, ``metrics.json``,
+``curves.png``, ``checkpoint.pt``.
+
+:func:`train_vae` runs the steps below in order, as torchvision's reference scripts do:
+:func:`start_processes`, :func:`build_training_data`, :func:`build_model`, :func:`resume_state`,
+:func:`training_loader`, then per epoch :func:`train_one_epoch`, :func:`validate_epoch` and
+:func:`save_checkpoint`, and at the end :func:`run_summary` and :func:`write_final_outputs`.
 """
+
 from __future__ import annotations
 
 import csv
@@ -32,9 +40,10 @@ import os
 import re
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -42,9 +51,18 @@ from torch.utils.data import DataLoader, Dataset
 
 from radar_repr_ros.models.geco import GECO
 from radar_repr_ros.models.networks import LATENT, build_vae, kl_per_dim, shapes_for
-from radar_repr_ros.models.paths import KINDS
-from radar_repr_ros.models.weights import exception_reason
+from radar_repr_ros.models.paths import KINDS, check_kind
+from radar_repr_ros.models.weights import (
+    code_revision,
+    config_hash,
+    exception_reason,
+    save_weights,
+)
 from radar_repr_ros.outputs import atomic_output
+from radar_repr_ros.plotting import new_figure, save_figure
+
+if TYPE_CHECKING:
+    from radar_repr_ros.config import RadarConfig
 
 ACTIVE_KL_NATS = 0.01
 
@@ -52,7 +70,9 @@ ACTIVE_KL_NATS = 0.01
 class CacheDataset(Dataset):
     """Frames of cache entries -> ``(input (C, H, W) float32, {target: (1, R, C) float32})``."""
 
-    def __init__(self, entries: Sequence, kind: str, params: dict, index: np.ndarray | None = None) -> None:
+    def __init__(
+        self, entries: Sequence, kind: str, params: dict, index: np.ndarray | None = None
+    ) -> None:
         self.entries = list(entries)
         self.kind = kind
         self.params = params
@@ -71,19 +91,25 @@ class CacheDataset(Dataset):
 
     def __getitem__(self, i: int):
         from radar_repr_ros.models.inputs import chirp_input
+
         e, k = self.locate(i)
-        maps = {"rd": lambda: np.asarray(e.rd[k], np.float32)[None],
-                "ra": lambda: np.asarray(e.ra[k], np.float32)[None]}
+        maps = {
+            "rd": lambda: np.asarray(e.rd[k], np.float32)[None],
+            "ra": lambda: np.asarray(e.ra[k], np.float32)[None],
+        }
         targets = {t: torch.from_numpy(maps[t]()) for t in self.targets}
         if self.kind in ("rd", "ra"):
             x = targets[self.kind]
         else:
-            x = torch.from_numpy(chirp_input(np.asarray(e.pair[k:k + 1]), self.kind, self.params)[0])
+            x = torch.from_numpy(
+                chirp_input(np.asarray(e.pair[k : k + 1]), self.kind, self.params)[0]
+            )
         return x, targets
 
 
 def _cfg(entry):
     from radar_repr_ros.config import RadarConfig
+
     return RadarConfig.from_dict(entry.meta["config"])
 
 
@@ -99,15 +125,16 @@ class TrainOptions:
     max_minutes: float | None = None
     patience: int = 10
     resume: bool = False
-    overwrite: bool = False            # replace a previous run in the output folder
+    overwrite: bool = False  # replace a previous run in the output folder
     num_threads: int | None = None
-    max_steps: int | None = None       # tests: stop after this many optimizer steps
+    max_steps: int | None = None  # tests: stop after this many optimizer steps
     progress: bool = True
     training_note: dict = field(default_factory=dict)
 
 
 def _dist():
     import torch.distributed as dist
+
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
         backend = "nccl" if torch.cuda.is_available() else "gloo"
@@ -118,7 +145,8 @@ def _dist():
 
 
 def _target_stats(ds: CacheDataset, max_frames: int = 256) -> dict[str, tuple[float, float]]:
-    """Per target: (mean value, mean per-pixel variance) over (up to) ``max_frames`` train frames."""
+    """Per target: (mean value, mean per-pixel variance) over (up to) ``max_frames`` train
+    frames."""
     rng = np.random.default_rng(0)
     idx = rng.choice(len(ds), size=min(len(ds), max_frames), replace=False)
     out = {}
@@ -149,7 +177,8 @@ def _step_loss(model, x, targets, geco: GECO, device):
 
 @torch.no_grad()
 def evaluate_vae(model, ds: CacheDataset, device, batch_size: int = 32) -> dict:
-    """Reconstruction MSE (posterior mean, per target and overall), KL per latent dim, active fraction."""
+    """Reconstruction MSE (posterior mean, per target and overall), KL per latent dim, active
+    fraction."""
     model.eval()
     sums = {t: 0.0 for t in ds.targets}
     kl_sum = torch.zeros(LATENT, dtype=torch.float64)
@@ -157,45 +186,75 @@ def evaluate_vae(model, ds: CacheDataset, device, batch_size: int = 32) -> dict:
     for x, targets in DataLoader(ds, batch_size=batch_size, shuffle=False):
         recon, mean, std = model(x.to(device), sample=False)
         for t in targets:
-            sums[t] += float(torch.mean((recon[t] - targets[t].to(device)) ** 2, dim=(1, 2, 3)).sum())
+            sums[t] += float(
+                torch.mean((recon[t] - targets[t].to(device)) ** 2, dim=(1, 2, 3)).sum()
+            )
         kl_sum += kl_per_dim(mean, std).double().sum(0).cpu()
         n += x.shape[0]
     kl = (kl_sum / max(n, 1)).numpy()
     mse = {t: s / max(n, 1) for t, s in sums.items()}
-    return {"frames": n, "mse": mse, "mse_mean": float(np.mean(list(mse.values()))),
-            "kl_per_dim": kl.tolist(), "active_fraction": float(np.mean(kl > ACTIVE_KL_NATS))}
+    return {
+        "frames": n,
+        "mse": mse,
+        "mse_mean": float(np.mean(list(mse.values()))),
+        "kl_per_dim": kl.tolist(),
+        "active_fraction": float(np.mean(kl > ACTIVE_KL_NATS)),
+    }
 
 
 def plot_curves(rows: list[dict], path: Path) -> None:
-    from radar_repr_ros.tasks.report import _figure, _save
+    """``curves.png``: loss, reconstruction MSE (with the validation MSE), KL and lambda per
+    step of the metrics ``rows``."""
     if not rows:
         return
     step = np.array([r["step"] for r in rows], float)
-    fig = _figure(10, 6)
-    for i, (key, label, log) in enumerate((("loss", "GECO loss", False), ("mse", "reconstruction MSE", True),
-                                           ("kl", "KL [nats]", False), ("lambda", "GECO lambda", True))):
+    fig = new_figure(10, 6)
+    for i, (key, label, log) in enumerate(
+        (
+            ("loss", "GECO loss", False),
+            ("mse", "reconstruction MSE", True),
+            ("kl", "KL [nats]", False),
+            ("lambda", "GECO lambda", True),
+        )
+    ):
         ax = fig.add_subplot(2, 2, i + 1)
         ax.plot(step, [r[key] for r in rows], lw=0.8)
         if key == "mse":
             val = [(r["step"], r["val_mse"]) for r in rows if r.get("val_mse") not in (None, "")]
             if val:
-                ax.plot(*zip(*val), "o-", ms=3, label="validation")
+                ax.plot(*zip(*val, strict=True), "o-", ms=3, label="validation")
                 ax.legend(fontsize=8)
         if log:
             ax.set_yscale("log")
         ax.set_xlabel("step")
         ax.set_title(label)
         ax.grid(True, alpha=0.3)
-    _save(fig, str(path))
+    save_figure(fig, str(path))
 
 
 CHECKPOINT_NAME = "checkpoint.pt"
 #: What :func:`train_vae` writes into its output folder (any kind): the marks of a previous run.
-RUN_FILES = (CHECKPOINT_NAME, "metrics.csv", "metrics.json", "curves.png",
-             *(f"{k}_{part}.safetensors" for k in KINDS for part in ("encoder", "vae")))
+RUN_FILES = (
+    CHECKPOINT_NAME,
+    "metrics.csv",
+    "metrics.json",
+    "curves.png",
+    *(f"{k}_{part}.safetensors" for k in KINDS for part in ("encoder", "vae")),
+)
 #: checkpoint key -> the type its value must have (``best_state`` may also be None).
-CHECKPOINT_TYPES = {"model": dict, "optim": dict, "geco": dict, "epoch": int, "step": int, "best": (int, float),
-                    "stale": int, "best_state": dict, "rng": torch.Tensor, "rows": list, "kind": str}
+CHECKPOINT_TYPES = {
+    "model": dict,
+    "optim": dict,
+    "geco": dict,
+    "epoch": int,
+    "step": int,
+    "best": (int, float),
+    "stale": int,
+    "best_state": dict,
+    "rng": torch.Tensor,
+    "rows": list,
+    "kind": str,
+}
 
 
 def previous_run_files(out: Path) -> list[Path]:
@@ -207,14 +266,18 @@ def check_output_folder(out: Path, *, resume: bool, overwrite: bool) -> list[Pat
     """The previous run's files in ``out``; ValueError when ``out`` is a file, or holds a previous
     run that neither ``resume`` (continue it) nor ``overwrite`` (replace it) allows."""
     if resume and overwrite:
-        raise ValueError("--resume continues the run in --out and --overwrite replaces it: pass only one")
+        raise ValueError(
+            "--resume continues the run in --out and --overwrite replaces it: pass only one"
+        )
     if os.path.lexists(out) and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a folder")
     previous = previous_run_files(out)
     if previous and not (resume or overwrite):
         names = ", ".join(p.name for p in previous[:3]) + (", ..." if len(previous) > 3 else "")
-        raise ValueError(f"--out {out} holds a previous training run ({names}); pass --resume to continue it"
-                         " or --overwrite to replace it")
+        raise ValueError(
+            f"--out {out} holds a previous training run ({names}); pass --resume to continue it"
+            " or --overwrite to replace it"
+        )
     return previous
 
 
@@ -223,7 +286,10 @@ def _load_failure(exc: Exception) -> str:
     text = str(exc)
     refused = re.search(r"GLOBAL (\S+)", text)
     if refused:
-        return f"it refers to {refused.group(1)}, not a tensor, container or number: loading it could run code"
+        return (
+            f"it refers to {refused.group(1)}, not a tensor, container or number: loading it"
+            " could run code"
+        )
     unsupported = re.search(r"WeightsUnpickler error:\s*(.+)", text)
     if unsupported:
         return f"not a torch checkpoint: {unsupported.group(1).strip().lower()}"
@@ -265,9 +331,11 @@ def read_checkpoint(path: Path, kind: str) -> dict:
         with warnings.catch_warnings():  # torch warns about pickle protocols on foreign files
             warnings.simplefilter("ignore")
             ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError, EOFError, OSError...
-        raise ValueError(f"checkpoint {path} was refused ({_load_failure(exc)}); delete it or train without"
-                         " --resume") from None
+    except Exception as exc:  # torch raises UnpicklingError, RuntimeError, EOFError, OSError...
+        raise ValueError(
+            f"checkpoint {path} was refused ({_load_failure(exc)}); delete it or train without"
+            " --resume"
+        ) from None
     problem = _checkpoint_problem(ck, kind)
     if problem:
         raise ValueError(f"checkpoint {path} is not a usable training checkpoint ({problem})")
@@ -287,192 +355,515 @@ def restore_checkpoint(ck: dict, path: Path, model, optim) -> GECO:
             if {k: tuple(v.shape) for k, v in ck["best_state"].items()} != expected:
                 raise ValueError("its best_state does not match the model's tensors")
     except (RuntimeError, ValueError, TypeError, KeyError, AttributeError) as exc:
-        raise ValueError(f"checkpoint {path} does not fit this model ({exception_reason(exc)})") from None
+        raise ValueError(
+            f"checkpoint {path} does not fit this model ({exception_reason(exc)})"
+        ) from None
     return geco
 
 
-def train_vae(kind: str, bags: Sequence[str], out_dir: str | os.PathLike, opts: TrainOptions,
-              cache_dir: str | None = None, report_bags: Sequence[str] = ()) -> dict:
-    """Train the VAE of ``kind`` on ``bags``; returns the summary written to ``metrics.json``."""
-    from tqdm import tqdm
+# --- the steps of a training run ------------------------------------------------------------
 
-    from radar_repr_ros.models.cache import build_cache
-    from radar_repr_ros.models.heads import contiguous_split
-    from radar_repr_ros.models.inference import resolve_device, tensors_id
-    from radar_repr_ros.models.inputs import default_params
-    from radar_repr_ros.models.paths import check_kind
-    from radar_repr_ros.models.weights import code_revision, config_hash, save_weights
 
-    check_kind(kind)
-    if opts.num_threads:
-        torch.set_num_threads(int(opts.num_threads))
-    torch.set_flush_denormal(True)  # tiny activations late in training must not hit the slow denormal path
-    out = Path(out_dir)
-    ckpt_path = out / CHECKPOINT_NAME
-    previous = check_output_folder(out, resume=opts.resume, overwrite=opts.overwrite)
-    if opts.resume and not ckpt_path.is_file():
+@dataclass
+class Processes:
+    """This process of the run: ``torch.distributed`` (None unless ``torchrun`` started
+    ``WORLD_SIZE`` > 1 processes), its rank, the world size and its device."""
+
+    dist: Any
+    rank: int
+    world: int
+    device: torch.device
+
+    @property
+    def is_main(self) -> bool:
+        """Rank 0, the one that writes the files."""
+        return self.rank == 0
+
+    def barrier(self) -> None:
+        if self.dist is not None:
+            self.dist.barrier()
+
+
+@dataclass
+class TrainingData:
+    """The cache entries of the training bags, their radar config, the preprocessing of the
+    input kind and the contiguous train / validation split of their frames."""
+
+    entries: list
+    cfg: RadarConfig
+    params: dict
+    train: CacheDataset
+    val: CacheDataset
+
+
+@dataclass
+class TrainState:
+    """Where training stands; with the model, optimizer and torch RNG it is the checkpoint."""
+
+    geco: GECO
+    epoch: int = 0  # epochs completed
+    step: int = 0  # optimizer steps taken
+    best: float = math.inf  # best validation MSE so far
+    best_state: dict | None = None  # the model's tensors at that epoch
+    stale: int = 0  # epochs since the validation MSE last improved
+    rows: list[dict] = field(default_factory=list)  # one metrics row per step
+
+
+@dataclass
+class _Clock:
+    """The run's wall clock and the time and frames (all ranks) spent in optimizer steps."""
+
+    t0: float = field(default_factory=time.perf_counter)
+    train_time: float = 0.0  # s
+    frames_seen: int = 0
+
+    def minutes(self) -> float:
+        return (time.perf_counter() - self.t0) / 60
+
+
+METRICS_FIELDS = ["step", "epoch", "loss", "mse", "kl", "lambda", "frames_per_s", "val_mse"]
+
+
+def _configure_torch(num_threads: int | None) -> None:
+    """``--threads`` (when given) and flush-to-zero of denormal floats for this process."""
+    if num_threads:
+        torch.set_num_threads(int(num_threads))
+    # tiny activations late in training must not hit the slow denormal path
+    torch.set_flush_denormal(True)
+
+
+def _checkpoint_to_resume(ckpt_path: Path, kind: str) -> dict:
+    """The checkpoint ``--resume`` continues; ValueError when there is none or it is unusable."""
+    if not ckpt_path.is_file():
         raise ValueError(f"--resume: no checkpoint at {ckpt_path}")
-    ck = read_checkpoint(ckpt_path, kind) if opts.resume else None
+    return read_checkpoint(ckpt_path, kind)
+
+
+def _remove_files(paths: Sequence[Path]) -> None:
+    """Remove the files of the run ``--overwrite`` replaces, before anything is written: a crash
+    before the first checkpoint must not leave the old run's files."""
+    for path in paths:
+        path.unlink()
+
+
+def start_processes(device_name: str) -> Processes:
+    """Join the process group under ``torchrun`` (after every rank has checked ``--out``, so
+    none writes into it before) and pick this rank's device."""
+    from radar_repr_ros.models.inference import resolve_device
+
     dist, rank, world = _dist()
     if dist is not None:
         dist.barrier()  # every rank has checked --out before rank 0 writes into it
-    device = resolve_device(opts.device)
+    device = resolve_device(device_name)
     if device.type == "cuda" and world > 1:
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    # rank 0 builds missing cache entries, the others wait and open them
-    if rank == 0:
+    return Processes(dist, rank, world, device)
+
+
+def build_training_data(
+    kind: str, bags: Sequence[str], cache_dir: str | None, seed: int, procs: Processes
+) -> TrainingData:
+    """Cache entries of ``bags`` (rank 0 builds the missing ones, the others wait and open
+    them), which must share one radar config, split 5/6 train, 1/6 validation."""
+    from radar_repr_ros.models.cache import build_cache
+    from radar_repr_ros.models.heads import contiguous_split
+    from radar_repr_ros.models.inputs import default_params
+
+    if procs.is_main:
         entries = [build_cache(b, cache_dir) for b in bags]
-    if dist is not None:
-        dist.barrier()
-    if rank != 0:
+    procs.barrier()
+    if not procs.is_main:
         entries = [build_cache(b, cache_dir) for b in bags]
     cfg = _cfg(entries[0])
     hashes = {e.meta["config_hash"] for e in entries}
     if len(hashes) != 1:
-        raise ValueError(f"training bags have different radar configs ({sorted(hashes)}); train on one config")
+        raise ValueError(
+            f"training bags have different radar configs ({sorted(hashes)}); train on one config"
+        )
     params = default_params(kind, cfg)
-    val_mask = contiguous_split([len(e) for e in entries], seed=opts.seed)
+    val_mask = contiguous_split([len(e) for e in entries], seed=seed)
     train_ds = CacheDataset(entries, kind, params, np.flatnonzero(~val_mask))
     val_ds = CacheDataset(entries, kind, params, np.flatnonzero(val_mask))
     if len(train_ds) == 0:
         raise ValueError("no training frames")
+    return TrainingData(entries, cfg, params, train_ds, val_ds)
 
+
+def build_model(kind: str, data: TrainingData, opts: TrainOptions, device):
+    """(VAE seeded by ``opts.seed``, its Adam optimizer, GECO): the decoders' output biases
+    start at the mean targets, kappa is ``kappa_fraction x`` their mean per-pixel variance."""
     torch.manual_seed(opts.seed)
-    np.random.seed(opts.seed)
-    model = build_vae(kind, cfg).to(device).to(memory_format=torch.channels_last)  # see MapDecoder
+    # channels_last: see MapDecoder
+    model = build_vae(kind, data.cfg).to(device).to(memory_format=torch.channels_last)
     optim = torch.optim.Adam(model.parameters(), lr=opts.lr)
-    stats = _target_stats(train_ds)
+    stats = _target_stats(data.train)
     init_output_bias(model, stats)
     # kappa: kappa_fraction x the MSE of predicting the mean map (mean per-pixel variance)
     kappa = opts.kappa_fraction * float(np.mean([v for _m, v in stats.values()])) + 1e-8
-    geco = GECO(kappa=kappa, speed=opts.geco_speed)
-    start_epoch, step, best, best_state, stale = 0, 0, math.inf, None, 0
-    rows: list[dict] = []
-    if ck is not None:
-        geco = restore_checkpoint(ck, ckpt_path, model, optim)
-        start_epoch, step, best, stale = ck["epoch"], ck["step"], float(ck["best"]), ck["stale"]
-        best_state = ck["best_state"]
-        rows = ck["rows"]
-    elif rank == 0 and opts.overwrite:
-        for path in previous:  # a crash before the first checkpoint must not leave the old run's files
-            path.unlink()
-    net = model
-    if dist is not None:
-        from torch.nn.parallel import DistributedDataParallel
-        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+    return model, optim, GECO(kappa=kappa, speed=opts.geco_speed)
+
+
+def resume_state(ck: dict, ckpt_path: Path, model, optim) -> TrainState:
+    """Load the checkpoint ``ck`` (:func:`read_checkpoint`) into ``model``, ``optim`` and the
+    torch RNG; returns the training state it holds."""
+    geco = restore_checkpoint(ck, ckpt_path, model, optim)
+    return TrainState(
+        geco=geco,
+        epoch=ck["epoch"],
+        step=ck["step"],
+        best=float(ck["best"]),
+        best_state=ck["best_state"],
+        stale=ck["stale"],
+        rows=ck["rows"],
+    )
+
+
+def _distributed(model, procs: Processes):
+    """``model`` wrapped in ``DistributedDataParallel`` under ``torchrun``, else itself."""
+    if procs.dist is None:
+        return model
+    from torch.nn.parallel import DistributedDataParallel
+
+    device = procs.device
+    return DistributedDataParallel(
+        model, device_ids=[device.index] if device.type == "cuda" else None
+    )
+
+
+def training_loader(train_ds: CacheDataset, opts: TrainOptions, procs: Processes):
+    """(shuffled ``DataLoader`` of ``train_ds``, its ``DistributedSampler`` or None): seeded by
+    ``opts.seed``; the last partial batch is dropped unless it is the only one."""
     from torch.utils.data.distributed import DistributedSampler
-    sampler = (DistributedSampler(train_ds, num_replicas=world, rank=rank, seed=opts.seed, shuffle=True)
-               if dist is not None else None)
+
+    sampler = (
+        DistributedSampler(
+            train_ds, num_replicas=procs.world, rank=procs.rank, seed=opts.seed, shuffle=True
+        )
+        if procs.dist is not None
+        else None
+    )
     gen = torch.Generator().manual_seed(opts.seed)
-    loader = DataLoader(train_ds, batch_size=opts.batch_size, shuffle=sampler is None, sampler=sampler,
-                        drop_last=len(train_ds) > opts.batch_size * world, generator=gen if sampler is None else None)
-    csv_path = out / "metrics.csv"
-    fields = ["step", "epoch", "loss", "mse", "kl", "lambda", "frames_per_s", "val_mse"]
-    if rank == 0 and not (opts.resume and csv_path.is_file()):
+    loader = DataLoader(
+        train_ds,
+        batch_size=opts.batch_size,
+        shuffle=sampler is None,
+        sampler=sampler,
+        drop_last=len(train_ds) > opts.batch_size * procs.world,
+        generator=gen if sampler is None else None,
+    )
+    return loader, sampler
+
+
+def _start_metrics_csv(csv_path: Path, resume: bool) -> None:
+    """Write the header of ``metrics.csv`` (a resumed run appends to the existing file)."""
+    if not (resume and csv_path.is_file()):
         with open(csv_path, "w", newline="") as f:
-            csv.DictWriter(f, fieldnames=fields).writeheader()
-    t0 = time.perf_counter()
-    frames_seen, train_time = 0, 0.0
-    stop_reason = "epochs"
-    bar = tqdm(total=opts.epochs, initial=start_epoch, desc=f"train {kind}", unit="epoch",
-               disable=not opts.progress or rank != 0)
-    epoch = start_epoch
-    for epoch in range(start_epoch, opts.epochs):
+            csv.DictWriter(f, fieldnames=METRICS_FIELDS).writeheader()
+
+
+def _append_metrics_row(csv_path: Path, row: dict) -> None:
+    with open(csv_path, "a", newline="") as f:
+        csv.DictWriter(f, fieldnames=METRICS_FIELDS).writerow(row)
+
+
+def _epoch_bar(kind: str, opts: TrainOptions, start_epoch: int, procs: Processes):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=opts.epochs,
+        initial=start_epoch,
+        desc=f"train {kind}",
+        unit="epoch",
+        disable=not opts.progress or not procs.is_main,
+    )
+
+
+def _mean_over_ranks(value: torch.Tensor, procs: Processes) -> torch.Tensor:
+    """``value`` averaged over the ranks (in place), so every rank's GECO sees the same."""
+    if procs.dist is not None:
+        procs.dist.all_reduce(value)
+        value /= procs.world
+    return value
+
+
+def train_one_epoch(
+    net,
+    loader: DataLoader,
+    optim,
+    state: TrainState,
+    epoch: int,
+    opts: TrainOptions,
+    procs: Processes,
+    clock: _Clock,
+    csv_path: Path,
+    bar,
+) -> bool:
+    """One pass over ``loader``: an optimizer step and a GECO update per batch, each logged as
+    a row of ``state.rows`` (and of ``metrics.csv`` on rank 0).  Stops early at
+    ``opts.max_steps`` (returns True) or at the time budget (returns False, like a full
+    epoch: the caller validates, checkpoints and stops)."""
+    net.train()
+    for x, targets in loader:
+        ts = time.perf_counter()
+        loss, mse, kl = _step_loss(net, x, targets, state.geco, procs.device)
+        optim.zero_grad(set_to_none=True)
+        loss.backward()
+        optim.step()
+        m = _mean_over_ranks(mse.detach().clone(), procs)
+        state.geco.update(float(m))
+        state.step += 1
+        dt = time.perf_counter() - ts
+        clock.train_time += dt
+        clock.frames_seen += x.shape[0] * procs.world
+        row = {
+            "step": state.step,
+            "epoch": epoch + 1,
+            "loss": float(loss.detach()),
+            "mse": float(m),
+            "kl": float(kl.detach()),
+            "lambda": state.geco.lam,
+            "frames_per_s": x.shape[0] * procs.world / dt,
+            "val_mse": "",
+        }
+        state.rows.append(row)
+        if procs.is_main:
+            _append_metrics_row(csv_path, row)
+            bar.set_postfix(
+                mse=f"{float(m):.2e}", kl=f"{float(kl.detach()):.1f}", lam=f"{state.geco.lam:.2g}"
+            )
+        if opts.max_steps and state.step >= opts.max_steps:
+            return True
+        if opts.max_minutes is not None and clock.minutes() >= opts.max_minutes:
+            break  # mid-epoch: validate, checkpoint and stop in the caller
+    return False
+
+
+def validate_epoch(model, val_ds: CacheDataset, state: TrainState, device) -> float:
+    """Validation MSE at the end of an epoch (the last step's training MSE without validation
+    frames), recorded in the epoch's last row; keeps the best model's tensors."""
+    val = (
+        evaluate_vae(model, val_ds, device)["mse_mean"]
+        if len(val_ds)
+        else float(state.rows[-1]["mse"])
+    )
+    model.train()
+    state.rows[-1]["val_mse"] = val
+    if val < state.best:
+        state.best, state.stale = val, 0
+        state.best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    else:
+        state.stale += 1
+    return val
+
+
+def save_checkpoint(path: Path, model, optim, state: TrainState, kind: str) -> None:
+    """Write the training state (keys of :data:`CHECKPOINT_TYPES`) to a temporary sibling of
+    ``path`` and rename it, so an interrupt never leaves half a checkpoint."""
+    with atomic_output(path) as tmp:
+        torch.save(
+            {
+                "model": model.state_dict(),
+                "optim": optim.state_dict(),
+                "geco": state.geco.state_dict(),
+                "epoch": state.epoch,
+                "step": state.step,
+                "best": state.best,
+                "stale": state.stale,
+                "best_state": state.best_state,
+                "rng": torch.get_rng_state(),
+                "rows": state.rows,
+                "kind": kind,
+            },
+            tmp,
+        )
+
+
+def _stop_reason(
+    hit_max_steps: bool, state: TrainState, elapsed_min: float, opts: TrainOptions
+) -> str:
+    """Why training stops after this epoch ("" to go on)."""
+    if hit_max_steps:
+        return "max_steps"
+    if state.stale >= opts.patience:
+        return f"early stop: validation MSE did not improve for {opts.patience} epochs"
+    if opts.max_minutes is not None and elapsed_min >= opts.max_minutes:
+        return f"time budget of {opts.max_minutes} min"
+    return ""
+
+
+def _rank_state_ids(model, procs: Processes) -> list:
+    """:func:`tensors_id` of the model on every rank (they must all hold the same weights)."""
+    from radar_repr_ros.models.inference import tensors_id
+
+    if procs.dist is None:
+        return [tensors_id(model.state_dict())]
+    state_ids = [None] * procs.world
+    procs.dist.all_gather_object(state_ids, tensors_id(model.state_dict()))
+    return state_ids
+
+
+def heldout_report(model, kind: str, params: dict, report_bags, cache_dir, device) -> dict:
+    """:func:`evaluate_vae` on ``report_bags`` (none: an empty dict)."""
+    from radar_repr_ros.models.cache import build_cache
+
+    if not report_bags:
+        return {}
+    rep_entries = [build_cache(b, cache_dir) for b in report_bags]
+    report = evaluate_vae(model, CacheDataset(rep_entries, kind, params), device)
+    report["bags"] = [str(b) for b in report_bags]
+    return report
+
+
+def _weights_metadata(
+    kind: str, data: TrainingData, opts: TrainOptions, geco: GECO, summary: dict
+) -> dict:
+    """What the weight files record: kind, config, preprocessing, code and training data."""
+    recipes = sorted({json.dumps(e.meta.get("generator"), sort_keys=True) for e in data.entries})
+    return {
+        "kind": kind,
+        "latent": LATENT,
+        "config": data.cfg.to_dict(),
+        "config_hash": config_hash(data.cfg),
+        "preprocessing": data.params,
+        "code_revision": code_revision(),
+        "training": {
+            "bags": [Path(e.meta["bag"]).name for e in data.entries],
+            "scenarios": sorted({e.meta["scenario"] for e in data.entries}),
+            "frames": sum(len(e) for e in data.entries),
+            "generators": [json.loads(r) for r in recipes],
+            "seed": opts.seed,
+            "lr": opts.lr,
+            "batch_size": opts.batch_size,
+            "geco": geco.state_dict(),
+            "summary": {k: v for k, v in summary.items() if k != "heldout"},
+            **opts.training_note,
+        },
+    }
+
+
+def export_weights(out: Path, kind: str, model, meta: dict) -> None:
+    """``<kind>_encoder.safetensors`` (what inference loads) and ``<kind>_vae.safetensors``
+    (encoder + decoders), both naming the encoder's tensors id."""
+    from radar_repr_ros.models.inference import tensors_id
+
+    enc_tensors = {k: v for k, v in model.encoder.state_dict().items()}
+    meta_enc = {**meta, "part": "encoder", "weights_id": tensors_id(enc_tensors)}
+    save_weights(out / f"{kind}_encoder.safetensors", enc_tensors, meta_enc)
+    save_weights(
+        out / f"{kind}_vae.safetensors",
+        model.state_dict(),
+        {**meta, "part": "vae", "weights_id": meta_enc["weights_id"]},
+    )
+
+
+def run_summary(
+    kind: str,
+    data: TrainingData,
+    state: TrainState,
+    procs: Processes,
+    clock: _Clock,
+    epochs_run: int,
+    stop_reason: str,
+    state_ids: list,
+) -> dict:
+    """What ``metrics.json`` records of the run (rank 0 adds ``heldout``)."""
+    return {
+        "kind": kind,
+        "epochs_run": epochs_run,
+        "steps": state.step,
+        "stop_reason": stop_reason,
+        "best_val_mse": state.best,
+        "kappa": state.geco.kappa,
+        "final_lambda": state.geco.lam,
+        "train_frames": len(data.train),
+        "val_frames": len(data.val),
+        "world_size": procs.world,
+        "train_frames_per_s": (
+            clock.frames_seen / clock.train_time if clock.train_time > 0 else None
+        ),
+        "wall_minutes": clock.minutes(),
+        "threads": torch.get_num_threads(),
+        "device": str(procs.device),
+        "rank_state_ids": state_ids,
+    }
+
+
+def write_final_outputs(
+    out: Path,
+    kind: str,
+    model,
+    data: TrainingData,
+    opts: TrainOptions,
+    state: TrainState,
+    summary: dict,
+) -> None:
+    """Rank 0, at the end: the weight files, ``metrics.json`` and the final ``curves.png``."""
+    from radar_repr_ros.tasks.evaluate import json_safe
+
+    export_weights(out, kind, model, _weights_metadata(kind, data, opts, state.geco, summary))
+    (out / "metrics.json").write_text(json.dumps(json_safe(summary), indent=1))
+    plot_curves(state.rows, out / "curves.png")
+
+
+def train_vae(
+    kind: str,
+    bags: Sequence[str],
+    out_dir: str | os.PathLike,
+    opts: TrainOptions,
+    cache_dir: str | None = None,
+    report_bags: Sequence[str] = (),
+) -> dict:
+    """Train the VAE of ``kind`` on ``bags``; returns the summary written to ``metrics.json``."""
+    check_kind(kind)
+    _configure_torch(opts.num_threads)
+    out = Path(out_dir)
+    ckpt_path = out / CHECKPOINT_NAME
+    previous = check_output_folder(out, resume=opts.resume, overwrite=opts.overwrite)
+    ck = _checkpoint_to_resume(ckpt_path, kind) if opts.resume else None
+    procs = start_processes(opts.device)
+    if procs.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+    data = build_training_data(kind, bags, cache_dir, opts.seed, procs)
+    model, optim, geco = build_model(kind, data, opts, procs.device)
+    state = resume_state(ck, ckpt_path, model, optim) if ck is not None else TrainState(geco)
+    if ck is None and procs.is_main and opts.overwrite:
+        _remove_files(previous)
+    net = _distributed(model, procs)
+    loader, sampler = training_loader(data.train, opts, procs)
+    csv_path = out / "metrics.csv"
+    if procs.is_main:
+        _start_metrics_csv(csv_path, opts.resume)
+    clock = _Clock()
+    bar = _epoch_bar(kind, opts, state.epoch, procs)
+    epoch, stop_reason = state.epoch, "epochs"
+    for epoch in range(state.epoch, opts.epochs):
         if sampler is not None:
             sampler.set_epoch(epoch)
-        net.train()
-        for x, targets in loader:
-            ts = time.perf_counter()
-            loss, mse, kl = _step_loss(net, x, targets, geco, device)
-            optim.zero_grad(set_to_none=True)
-            loss.backward()
-            optim.step()
-            m = mse.detach().clone()
-            if dist is not None:
-                dist.all_reduce(m)
-                m /= world
-            geco.update(float(m))
-            step += 1
-            dt = time.perf_counter() - ts
-            train_time += dt
-            frames_seen += x.shape[0] * world
-            row = {"step": step, "epoch": epoch + 1, "loss": float(loss.detach()), "mse": float(m), "kl": float(kl.detach()),
-                   "lambda": geco.lam, "frames_per_s": x.shape[0] * world / dt, "val_mse": ""}
-            rows.append(row)
-            if rank == 0:
-                with open(csv_path, "a", newline="") as f:
-                    csv.DictWriter(f, fieldnames=fields).writerow(row)
-                bar.set_postfix(mse=f"{float(m):.2e}", kl=f"{float(kl.detach()):.1f}", lam=f"{geco.lam:.2g}")
-            if opts.max_steps and step >= opts.max_steps:
-                stop_reason = "max_steps"
-                break
-            if opts.max_minutes is not None and (time.perf_counter() - t0) / 60 >= opts.max_minutes:
-                break  # mid-epoch: validate, checkpoint and stop below
-        val = evaluate_vae(model, val_ds, device)["mse_mean"] if len(val_ds) else float(rows[-1]["mse"])
-        model.train()
-        rows[-1]["val_mse"] = val
-        if val < best:
-            best, stale = val, 0
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-        else:
-            stale += 1
-        elapsed_min = (time.perf_counter() - t0) / 60
-        if rank == 0:
-            with atomic_output(ckpt_path) as tmp:
-                torch.save({"model": model.state_dict(), "optim": optim.state_dict(), "geco": geco.state_dict(),
-                            "epoch": epoch + 1, "step": step, "best": best, "stale": stale, "best_state": best_state,
-                            "rng": torch.get_rng_state(), "rows": rows, "kind": kind}, tmp)
-            plot_curves(rows, out / "curves.png")
+        hit_max_steps = train_one_epoch(
+            net, loader, optim, state, epoch, opts, procs, clock, csv_path, bar
+        )
+        val = validate_epoch(model, data.val, state, procs.device)
+        state.epoch = epoch + 1
+        elapsed_min = clock.minutes()
+        if procs.is_main:
+            save_checkpoint(ckpt_path, model, optim, state, kind)
+            plot_curves(state.rows, out / "curves.png")
         bar.update(1)
-        bar.set_postfix(val=f"{val:.2e}", lam=f"{geco.lam:.2g}")
-        if stop_reason == "max_steps":
-            break
-        if stale >= opts.patience:
-            stop_reason = f"early stop: validation MSE did not improve for {opts.patience} epochs"
-            break
-        if opts.max_minutes is not None and elapsed_min >= opts.max_minutes:
-            stop_reason = f"time budget of {opts.max_minutes} min"
+        bar.set_postfix(val=f"{val:.2e}", lam=f"{state.geco.lam:.2g}")
+        stop = _stop_reason(hit_max_steps, state, elapsed_min, opts)
+        if stop:
+            stop_reason = stop
             break
     bar.close()
-    if best_state is not None:
-        model.load_state_dict(best_state)
-    state_ids = [tensors_id(model.state_dict())]
-    if dist is not None:  # every rank must hold the same weights (checked by the DDP test)
-        state_ids = [None] * world
-        dist.all_gather_object(state_ids, tensors_id(model.state_dict()))
-    summary = {"kind": kind, "epochs_run": epoch + 1, "steps": step, "stop_reason": stop_reason,
-               "best_val_mse": best, "kappa": geco.kappa, "final_lambda": geco.lam,
-               "train_frames": len(train_ds), "val_frames": len(val_ds), "world_size": world,
-               "train_frames_per_s": frames_seen / train_time if train_time > 0 else None,
-               "wall_minutes": (time.perf_counter() - t0) / 60, "threads": torch.get_num_threads(),
-               "device": str(device), "rank_state_ids": state_ids}
-    if rank == 0:
-        report = {}
-        if report_bags:
-            rep_entries = [build_cache(b, cache_dir) for b in report_bags]
-            report = evaluate_vae(model, CacheDataset(rep_entries, kind, params), device)
-            report["bags"] = [str(b) for b in report_bags]
-        summary["heldout"] = report
-        recipes = sorted({json.dumps(e.meta.get("generator"), sort_keys=True) for e in entries})
-        meta = {"kind": kind, "latent": LATENT, "config": cfg.to_dict(), "config_hash": config_hash(cfg),
-                "preprocessing": params, "code_revision": code_revision(),
-                "training": {"bags": [Path(e.meta["bag"]).name for e in entries],
-                             "scenarios": sorted({e.meta["scenario"] for e in entries}),
-                             "frames": sum(len(e) for e in entries), "generators": [json.loads(r) for r in recipes],
-                             "seed": opts.seed, "lr": opts.lr, "batch_size": opts.batch_size,
-                             "geco": geco.state_dict(), "summary": {k: v for k, v in summary.items() if k != "heldout"},
-                             **opts.training_note}}
-        enc_tensors = {k: v for k, v in model.encoder.state_dict().items()}
-        meta_enc = {**meta, "part": "encoder", "weights_id": tensors_id(enc_tensors)}
-        save_weights(out / f"{kind}_encoder.safetensors", enc_tensors, meta_enc)
-        save_weights(out / f"{kind}_vae.safetensors", model.state_dict(), {**meta, "part": "vae",
-                                                                            "weights_id": meta_enc["weights_id"]})
-        from radar_repr_ros.tasks.evaluate import json_safe
-        (out / "metrics.json").write_text(json.dumps(json_safe(summary), indent=1))
-        plot_curves(rows, out / "curves.png")
-    if dist is not None:
-        dist.barrier()
+    if state.best_state is not None:
+        model.load_state_dict(state.best_state)  # the kept epoch
+    state_ids = _rank_state_ids(model, procs)
+    summary = run_summary(kind, data, state, procs, clock, epoch + 1, stop_reason, state_ids)
+    if procs.is_main:
+        summary["heldout"] = heldout_report(
+            model, kind, data.params, report_bags, cache_dir, procs.device
+        )
+        write_final_outputs(out, kind, model, data, opts, state, summary)
+    procs.barrier()
     return summary

@@ -14,14 +14,16 @@ name and shape against the freshly built module; a mismatch raises :class:`Weigh
 ValueError, so the CLI prints one line).  Tensors may be stored as float16 and are widened to
 float32 on load.
 """
+
 from __future__ import annotations
 
 import hashlib
 import json
 import os
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from radar_repr_ros.outputs import atomic_output
 
@@ -30,7 +32,8 @@ META_KEY = "radar_repr"
 
 
 class WeightsError(ValueError):
-    """A weights file that cannot be used: unreadable, wrong kind/part, shape or config mismatch."""
+    """A weights file that cannot be used: unreadable, wrong kind/part, shape or config
+    mismatch."""
 
 
 def exception_reason(exc: BaseException) -> str:
@@ -41,7 +44,8 @@ def exception_reason(exc: BaseException) -> str:
 
 
 def config_hash(config) -> str:
-    """16 hex digits of SHA-256 over the config's sorted JSON (every field that shapes the data)."""
+    """16 hex digits of SHA-256 over the config's sorted JSON (every field that shapes the
+    data)."""
     text = json.dumps(config.to_dict(), sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -50,17 +54,31 @@ def code_revision() -> str:
     """``git rev-parse HEAD`` of the source tree (``+dirty`` with local changes), or "unknown"."""
     root = Path(__file__).resolve().parents[2]
     try:
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        rev = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         return rev + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
 
-def save_weights(path: str | os.PathLike, tensors: Mapping[str, Any], meta: Mapping[str, Any], *,
-                 fp16: bool = False) -> Path:
+def save_weights(
+    path: str | os.PathLike,
+    tensors: Mapping[str, Any],
+    meta: Mapping[str, Any],
+    *,
+    fp16: bool = False,
+) -> Path:
     """Write ``tensors`` (name -> torch tensor) and ``meta`` atomically (temp file + rename)."""
     import torch
     from safetensors.torch import save_file
@@ -76,13 +94,17 @@ def save_weights(path: str | os.PathLike, tensors: Mapping[str, Any], meta: Mapp
     full.setdefault("format", FORMAT)
     full["dtype"] = "float16" if fp16 else "float32"
     with atomic_output(path) as tmp:
-        save_file(out, str(tmp), metadata={META_KEY: json.dumps(full, sort_keys=True, default=str)})
+        save_file(
+            out, str(tmp), metadata={META_KEY: json.dumps(full, sort_keys=True, default=str)}
+        )
     return path
 
 
-def read_weights(path: str | os.PathLike, *, kind: str | None = None, part: str | None = None
-                 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``(tensors as float32 torch tensors, metadata)`` of a weights file, checked for kind/part."""
+def read_weights(
+    path: str | os.PathLike, *, kind: str | None = None, part: str | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(tensors as float32 torch tensors, metadata)`` of a weights file, checked for
+    kind/part."""
     import torch
     from safetensors import safe_open
 
@@ -93,23 +115,37 @@ def read_weights(path: str | os.PathLike, *, kind: str | None = None, part: str 
         with safe_open(str(path), framework="pt") as f:
             raw_meta = (f.metadata() or {}).get(META_KEY)
             tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except Exception as exc:  # safetensors raises its own error types for truncated / corrupt files
-        raise WeightsError(f"weights file {path} is not a readable safetensors file ({exception_reason(exc)})"
-                           ) from None
+    except (
+        Exception
+    ) as exc:  # safetensors raises its own error types for truncated / corrupt files
+        raise WeightsError(
+            f"weights file {path} is not a readable safetensors file ({exception_reason(exc)})"
+        ) from None
     if raw_meta is None:
-        raise WeightsError(f"weights file {path} has no '{META_KEY}' metadata: not a radar_repr_ros weights file")
+        raise WeightsError(
+            f"weights file {path} has no '{META_KEY}' metadata: not a radar_repr_ros weights file"
+        )
     try:
         meta = json.loads(raw_meta)
     except json.JSONDecodeError as exc:
         raise WeightsError(f"weights file {path} has invalid metadata JSON ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise WeightsError(f"weights file {path} has metadata format {meta.get('format') if isinstance(meta, dict) else '?'}"
-                           f", this code reads format {FORMAT}")
+        raise WeightsError(
+            f"weights file {path} has metadata format "
+            f"{meta.get('format') if isinstance(meta, dict) else '?'}, "
+            f"this code reads format {FORMAT}"
+        )
     if kind is not None and meta.get("kind") != kind:
-        raise WeightsError(f"weights file {path} holds kind {meta.get('kind')!r}, expected {kind!r}")
+        raise WeightsError(
+            f"weights file {path} holds kind {meta.get('kind')!r}, expected {kind!r}"
+        )
     if part is not None and meta.get("part") != part:
-        raise WeightsError(f"weights file {path} holds part {meta.get('part')!r}, expected {part!r}")
-    tensors = {k: (v.to(torch.float32) if v.is_floating_point() else v) for k, v in tensors.items()}
+        raise WeightsError(
+            f"weights file {path} holds part {meta.get('part')!r}, expected {part!r}"
+        )
+    tensors = {
+        k: (v.to(torch.float32) if v.is_floating_point() else v) for k, v in tensors.items()
+    }
     return tensors, meta
 
 
@@ -119,12 +155,16 @@ def load_state(module, tensors: Mapping[str, Any], path: str | os.PathLike) -> N
     missing = sorted(set(expected) - set(tensors))
     extra = sorted(set(tensors) - set(expected))
     if missing or extra:
-        raise WeightsError(f"weights file {path} does not match the network: missing {missing[:3]}, "
-                           f"unexpected {extra[:3]}")
+        raise WeightsError(
+            f"weights file {path} does not match the network: missing {missing[:3]}, "
+            f"unexpected {extra[:3]}"
+        )
     for name, t in expected.items():
         if tuple(tensors[name].shape) != tuple(t.shape):
-            raise WeightsError(f"weights file {path}: tensor {name} has shape {tuple(tensors[name].shape)}, "
-                               f"the network needs {tuple(t.shape)}")
+            raise WeightsError(
+                f"weights file {path}: tensor {name} has shape {tuple(tensors[name].shape)}, "
+                f"the network needs {tuple(t.shape)}"
+            )
     module.load_state_dict(dict(tensors), strict=True)
 
 
@@ -132,5 +172,7 @@ def check_config(meta: Mapping[str, Any], config, path: str | os.PathLike) -> No
     """WeightsError when the weights were trained for another radar configuration."""
     want = config_hash(config)
     if meta.get("config_hash") != want:
-        raise WeightsError(f"weights file {path} was trained for radar config {meta.get('config_hash')},"
-                           f" the data has config {want}")
+        raise WeightsError(
+            f"weights file {path} was trained for radar config {meta.get('config_hash')},"
+            f" the data has config {want}"
+        )

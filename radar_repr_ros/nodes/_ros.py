@@ -1,25 +1,36 @@
 """rclpy plumbing shared by the nodes: QoS from :mod:`radar_repr_ros.interfaces` specs, header
-stamps, the radar config from the latched ``/radar/config``, and per-node ``/diagnostics`` counters."""
+stamps, the radar config from the latched ``/radar/config``, and per-node ``/diagnostics``
+counters."""
+
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .. import interfaces as itf
-from ..codec import sec_nsec_to_stamp, stamp_to_sec_nsec
+from ..codec import fill_estimate, sec_nsec_to_stamp, stamp_to_sec_nsec
 from .core import Counters
 
 
 def qos(spec: itf.QosSpec) -> QoSProfile:
     """rclpy ``QoSProfile`` of a plain-data :class:`~radar_repr_ros.interfaces.QosSpec`."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=int(spec.depth),
-        reliability=(ReliabilityPolicy.RELIABLE if spec.reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT),
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE))
+        history=HistoryPolicy.KEEP_LAST,
+        depth=int(spec.depth),
+        reliability=(
+            ReliabilityPolicy.RELIABLE
+            if spec.reliability == "reliable"
+            else ReliabilityPolicy.BEST_EFFORT
+        ),
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE
+        ),
+    )
 
 
 def topic_qos(topic: str, evaluation: bool) -> QoSProfile:
@@ -35,9 +46,13 @@ def set_stamp(header, ns: int) -> None:
     header.stamp.sec, header.stamp.nanosec = stamp_to_sec_nsec(ns)
 
 
-def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = False) -> Any:
+def declare(
+    node: Node, name: str, default: Any, description: str, *, read_only: bool = False
+) -> Any:
     """Declare one parameter with a descriptor and return its value."""
-    node.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=read_only))
+    node.declare_parameter(
+        name, default, ParameterDescriptor(description=description, read_only=read_only)
+    )
     return node.get_parameter(name).value
 
 
@@ -46,15 +61,19 @@ def use_shm_profile() -> None:
     unless the user chose a profile file or another RMW."""
     import os
     from pathlib import Path
+
     if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
         return
-    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).with_name("fastdds_profiles.xml")))
+    os.environ.setdefault(
+        "FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).with_name("fastdds_profiles.xml"))
+    )
 
 
 def wall_timer(node: Node, period_s: float, callback):
     """A timer on the steady clock: with ``use_sim_time`` a node's own clock stops when the replay
     stops publishing /clock, and its housekeeping (diagnostics, report, pacing) must not."""
     from rclpy.clock import Clock, ClockType
+
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
@@ -65,6 +84,7 @@ def limit_threads(n: int) -> None:
         return
     try:
         import torch
+
         torch.set_num_threads(int(n))
     except ImportError:  # pragma: no cover - torch is a core dependency
         pass
@@ -76,11 +96,14 @@ class Diagnostics:
 
     def __init__(self, node: Node, period_s: float = 1.0) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
+
         self.node = node
         self.counters = Counters()
         self.extra: dict[str, str] = {}
         self._msg_type = DiagnosticArray
-        self._pub = node.create_publisher(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, qos(itf.DIAGNOSTICS))
+        self._pub = node.create_publisher(
+            DiagnosticArray, itf.TOPIC_DIAGNOSTICS, qos(itf.DIAGNOSTICS)
+        )
         self._timer = wall_timer(node, period_s, self.publish) if period_s > 0 else None
 
     def count(self, key: str, n: int = 1) -> None:
@@ -103,7 +126,9 @@ class Diagnostics:
         malformed message never takes a good frame's stamp."""
         verdict = gate.check(stamp_ns(header), payload)
         if verdict in ("duplicate", "conflict", "out_of_order"):
-            text = {"conflict": "a second, different message for an admitted stamp"}.get(verdict, verdict.replace("_", " "))
+            text = {"conflict": "a second, different message for an admitted stamp"}.get(
+                verdict, verdict.replace("_", " ")
+            )
             self.fault(verdict, f"{what} at {stamp_ns(header)} ns is {text}: dropped")
             return False
         self.count("time_resets", verdict == "reset")
@@ -111,9 +136,13 @@ class Diagnostics:
 
     def publish(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-        status = DiagnosticStatus(name=f"radar_repr_ros/{self.node.get_name()}", hardware_id="radar",
-                                  level=DiagnosticStatus.WARN if self.counters.faults() else DiagnosticStatus.OK,
-                                  message="faults counted" if self.counters.faults() else "ok")
+
+        status = DiagnosticStatus(
+            name=f"radar_repr_ros/{self.node.get_name()}",
+            hardware_id="radar",
+            level=DiagnosticStatus.WARN if self.counters.faults() else DiagnosticStatus.OK,
+            message="faults counted" if self.counters.faults() else "ok",
+        )
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         status.values += [KeyValue(key=k, value=v) for k, v in sorted(self.extra.items())]
         msg = self._msg_type(status=[status])
@@ -127,8 +156,11 @@ class ConfigListener:
     ``config_changed``, an error logged): maps, latents and estimates of two configs must never
     mix, so a radar that changes its configuration needs its nodes restarted."""
 
-    def __init__(self, node: Node, diag: Diagnostics, on_config: Callable[[Any], None] | None = None) -> None:
+    def __init__(
+        self, node: Node, diag: Diagnostics, on_config: Callable[[Any], None] | None = None
+    ) -> None:
         from std_msgs.msg import String
+
         self.config = None
         self._text = None
         self._diag = diag
@@ -137,6 +169,7 @@ class ConfigListener:
 
     def _cb(self, msg) -> None:
         from ..config.radar_config import RadarConfig
+
         if msg.data == self._text:
             return
         try:
@@ -146,8 +179,12 @@ class ConfigListener:
             return
         if self.config is not None:
             if config != self.config:
-                self._diag.fault("config_changed", "refusing a second, different /radar/config: this node keeps"
-                                 " the first; restart it for a new radar configuration", error=True)
+                self._diag.fault(
+                    "config_changed",
+                    "refusing a second, different /radar/config: this node keeps"
+                    " the first; restart it for a new radar configuration",
+                    error=True,
+                )
             return
         self._text, self.config = msg.data, config
         if self._on_config is not None:
@@ -162,21 +199,31 @@ class EstimatePublishers:
         """task -> rclpy message class."""
         from geometry_msgs.msg import PointStamped, TwistStamped
         from sensor_msgs.msg import Range
+
         types = {itf.TYPE_RANGE: Range, itf.TYPE_TWIST: TwistStamped, itf.TYPE_POINT: PointStamped}
         return {task: types[spec[1]] for task, spec in itf.ESTIMATE_TOPICS.items()}
 
     def __init__(self, node: Node, prefix: str, evaluation: bool) -> None:
         self._types = self.message_types()
-        self._pubs = {task: node.create_publisher(self._types[task], itf.estimate_topic(task, prefix),
-                                                  topic_qos(itf.estimate_topic(task, prefix), evaluation))
-                      for task in itf.ESTIMATE_TOPICS}
+        self._pubs = {
+            task: node.create_publisher(
+                self._types[task],
+                itf.estimate_topic(task, prefix),
+                topic_qos(itf.estimate_topic(task, prefix), evaluation),
+            )
+            for task in itf.ESTIMATE_TOPICS
+        }
 
     def publish(self, header, estimates: dict, max_range_m: float = float("inf")) -> None:
-        """Publish every task (NaN where ``estimates`` lacks it), each with ``header`` unchanged."""
-        from ..codec import fill_estimate
+        """Publish every task (NaN where ``estimates`` lacks it), each with ``header``
+        unchanged."""
         for task, pub in self._pubs.items():
             value = float(estimates[task][0]) if task in estimates else float("nan")
-            pub.publish(fill_estimate(task, self._types[task](header=header), value, max_range_m=max_range_m))
+            pub.publish(
+                fill_estimate(
+                    task, self._types[task](header=header), value, max_range_m=max_range_m
+                )
+            )
 
 
 def die_with_parent() -> bool:
@@ -187,6 +234,7 @@ def die_with_parent() -> bool:
     import ctypes
     import os
     import signal
+
     parent = os.environ.get("RADAR_REPR_PARENT_PID", "")
     if not parent.isdigit():
         return True
@@ -205,15 +253,21 @@ def main_loop(node_class, args=None) -> int:
     is true; ``on_interrupt()`` runs on Ctrl-C (the evaluator writes its partial report)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+
     use_shm_profile()
     if not die_with_parent():
-        print(f"{node_class.__name__}: the process that started this node is gone: not starting", file=sys.stderr)
+        print(
+            f"{node_class.__name__}: the process that started this node is gone: not starting",
+            file=sys.stderr,
+        )
         return 1
     rclpy.init(args=args)
     node = None
     try:
         node = node_class()
-        while rclpy.ok() and not (getattr(node, "finished", False) and getattr(node, "exit_when_finished", False)):
+        while rclpy.ok() and not (
+            getattr(node, "finished", False) and getattr(node, "exit_when_finished", False)
+        ):
             rclpy.spin_once(node, timeout_sec=0.1)
         if not rclpy.ok():  # SIGINT between two spins: rclpy's handler shut the context down
             raise ExternalShutdownException()

@@ -1,10 +1,12 @@
-"""baseline_node: the paper's classical estimators on ``/radar/range_doppler`` + ``/radar/range_azimuth``
-(joined by header stamp) -> ``/radar/baseline/{wall_distance, velocity, target_distance, target_bearing}``.
+"""baseline_node: the paper's classical estimators on ``/radar/range_doppler`` +
+``/radar/range_azimuth`` (joined by header stamp) -> ``/radar/baseline/{wall_distance, velocity,
+target_distance, target_bearing}``.
 
 The core call is :class:`radar_repr_ros.tasks.estimators.ClassicalEstimator` (row "radar" of
 Table II), the same object ``radar-repr evaluate`` uses.  Maps with the wrong encoding or shape,
 or with NaN/inf, are dropped with a warning and a ``/diagnostics`` counter.
 """
+
 from __future__ import annotations
 
 import sys
@@ -15,7 +17,15 @@ from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
 from ..codec import CodecError, map_from_msg
-from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, stamp_ns, topic_qos
+from ._ros import (
+    ConfigListener,
+    Diagnostics,
+    EstimatePublishers,
+    declare,
+    main_loop,
+    stamp_ns,
+    topic_qos,
+)
 from .core import StampGate, StampJoiner
 
 
@@ -25,19 +35,47 @@ class BaselineNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("baseline_node", **kwargs)
         from ..tasks.estimators import ClassicalEstimator
-        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
-        min_range = declare(self, "min_range_m", 0.3, "range gate: ignore bins nearer than this (m; leakage, propellers)")
-        target_max = declare(self, "target_max_range_m", 5.0, "target window: search the reflector up to this range (m)")
-        subbin = declare(self, "subbin", False, "refine peaks by a 3-point parabola (the paper uses bin centres)")
+
+        self.evaluation = declare(
+            self,
+            "evaluation",
+            False,
+            "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
+        )
+        min_range = declare(
+            self,
+            "min_range_m",
+            0.3,
+            "range gate: ignore bins nearer than this (m; leakage, propellers)",
+        )
+        target_max = declare(
+            self,
+            "target_max_range_m",
+            5.0,
+            "target window: search the reflector up to this range (m)",
+        )
+        subbin = declare(
+            self,
+            "subbin",
+            False,
+            "refine peaks by a 3-point parabola (the paper uses bin centres)",
+        )
         self.estimator = ClassicalEstimator(min_range, target_max, subbin)
         self.diag = Diagnostics(self)
         self.config = ConfigListener(self, self.diag)
         self.joiner = StampJoiner(("rd", "ra"))
-        self.gates = {"rd": StampGate(), "ra": StampGate()}  # a repeated stamp must not replace a map
+        self.gates = {
+            "rd": StampGate(),
+            "ra": StampGate(),
+        }  # a repeated stamp must not replace a map
         self.out = EstimatePublishers(self, itf.BASELINE_PREFIX, self.evaluation)
         for name, topic in (("rd", itf.TOPIC_RD), ("ra", itf.TOPIC_RA)):
-            self.create_subscription(Image, topic, lambda msg, n=name: self._on_map(n, msg),
-                                     topic_qos(topic, self.evaluation))
+            self.create_subscription(
+                Image,
+                topic,
+                lambda msg, n=name: self._on_map(n, msg),
+                topic_qos(topic, self.evaluation),
+            )
 
     def _on_map(self, name: str, msg: Image) -> None:
         cfg = self.config.config
@@ -63,6 +101,7 @@ class BaselineNode(Node):
 
     def _estimate(self, header, rd, ra) -> None:
         from ..tasks.estimators import FrameBatch
+
         cfg = self.config.config
         batch = FrameBatch(cfg, np.array([stamp_ns(header)], np.int64), rd=rd[None], ra=ra[None])
         self.out.publish(header, self.estimator.estimate(batch), cfg.max_range_m)

@@ -3,25 +3,29 @@
 They hold the decisions a node makes about a message before the core call, so they are tested
 with plain pytest and the nodes stay thin.
 """
+
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Any, Hashable, Iterable
+from collections.abc import Hashable, Iterable
+from typing import Any
 
 #: counters that describe the flow, not a fault (``dropped`` = seen - processed is derived)
 FLOW_KEYS = frozenset({"seen", "processed", "published", "time_resets"})
 
 #: faults that mean foreign or forged input may have reached a stage or the metrics: a run that
 #: counts any of them is not complete (the other faults are rejected messages, which cannot)
-INTEGRITY_KEYS = frozenset({
-    "conflict",            # a second message for a frame's stamp with different content
-    "config_changed",      # a second, different /radar/config (refused: never mixed)
-    "scene_changed",       # a second, different /scene
-    "unexpected_stamp",    # an estimate for a stamp the replay never published
-    "extra_poses",         # more /mocap/pose messages than the bag announced
-    "pose_order",          # a pose stamp that repeats or goes backwards
-    "foreign_publishers",  # a publisher on the run's topics that is not the run's own node
-})
+INTEGRITY_KEYS = frozenset(
+    {
+        "conflict",  # a second message for a frame's stamp with different content
+        "config_changed",  # a second, different /radar/config (refused: never mixed)
+        "scene_changed",  # a second, different /scene
+        "unexpected_stamp",  # an estimate for a stamp the replay never published
+        "extra_poses",  # more /mocap/pose messages than the bag announced
+        "pose_order",  # a pose stamp that repeats or goes backwards
+        "foreign_publishers",  # a publisher on the run's topics that is not the run's own node
+    }
+)
 
 
 def integrity_faults(counters: dict) -> dict[str, int]:
@@ -51,7 +55,11 @@ class Counters(dict):
 
     def summary(self) -> dict[str, int]:
         """seen / processed / dropped plus every fault counter (for the evaluator's report)."""
-        out = {"seen": self.get("seen", 0), "processed": self.get("processed", 0), "dropped": self.dropped()}
+        out = {
+            "seen": self.get("seen", 0),
+            "processed": self.get("processed", 0),
+            "dropped": self.dropped(),
+        }
         out.update({k: v for k, v in sorted(self.items()) if k not in out and k != "published"})
         return out
 
@@ -78,7 +86,9 @@ class StampGate:
             self.last, self._payload = stamp_ns, payload
             return "ok"
         if stamp_ns == self.last:
-            same = payload is None or self._payload is None or bytes(payload) == bytes(self._payload)
+            same = (
+                payload is None or self._payload is None or bytes(payload) == bytes(self._payload)
+            )
             return "duplicate" if same else "conflict"
         if self.last - stamp_ns >= self.reset_jump_ns:
             self.last, self._payload = stamp_ns, payload
@@ -163,9 +173,14 @@ class FlowControl:
         Raises ValueError for a malformed one; one that claims more frames or poses of the
         current bag than were published is clamped and counted in :attr:`overclaims`."""
         import json
+
         try:
             p = json.loads(text)
-            bag, complete, poses = int(p.get("bag", -1)), int(p.get("complete", 0)), int(p.get("poses", 0))
+            bag, complete, poses = (
+                int(p.get("bag", -1)),
+                int(p.get("complete", 0)),
+                int(p.get("poses", 0)),
+            )
             done, ready = bool(p.get("done", False)), bool(p.get("ready", False))
         except (TypeError, AttributeError) as exc:
             raise ValueError(f"malformed progress message: {exc}") from None
@@ -212,14 +227,19 @@ class StallWatch:
 
 
 #: each stage of the graph and the stage it reads frames from (chirp models read the replay)
-_UPSTREAM = {"dsp_node": "replay_node", "encoder_node": "dsp_node", "task_node": "encoder_node",
-             "baseline_node": "dsp_node"}
+_UPSTREAM = {
+    "dsp_node": "replay_node",
+    "encoder_node": "dsp_node",
+    "task_node": "encoder_node",
+    "baseline_node": "dsp_node",
+}
 
 
 def stalled_stage(stages: dict[str, dict[str, int]], model: str | None) -> str:
     """One sentence naming the first stage (in graph order) that processed fewer frames than its
     input stage delivered, with its fault counters; ``stages`` as the evaluator's
     ``stage_counts()`` (``published`` for the replay, ``processed`` and faults for the others)."""
+
     def out(name: str) -> int:
         c = stages.get(name, {})
         return int(c.get("published", 0) if name == "replay_node" else c.get("processed", 0))
@@ -236,8 +256,10 @@ def stalled_stage(stages: dict[str, dict[str, int]], model: str | None) -> str:
     ev = next((n for n in stages if n.startswith("evaluator")), None)
     if ev is not None and out(ev) < expected:
         return _stage_sentence(ev, stages[ev], out(ev), expected)
-    return (f"every stage processed what it received ({out('replay_node')} frames published); "
-            "the replay waits (for subscribers or the evaluator)")
+    return (
+        f"every stage processed what it received ({out('replay_node')} frames published); "
+        "the replay waits (for subscribers or the evaluator)"
+    )
 
 
 def _stage_sentence(name: str, counters: dict, done: int, delivered: int) -> str:

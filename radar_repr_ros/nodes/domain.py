@@ -9,6 +9,7 @@ goes with the process (also on ``kill -9``); nothing needs cleaning up.
 Ids come from 1..101: 0 is the default domain (a user's live radar, ``ros2 topic echo``), and on
 Linux the ports of ids above 101 may collide with the ephemeral port range.
 """
+
 from __future__ import annotations
 
 import fcntl
@@ -56,4 +57,6 @@ def reserve_domain(ids=AUTO_DOMAIN_IDS, start: int | None = None) -> DomainReser
             handle.close()
             continue
         return DomainReservation(domain, handle)
-    raise RuntimeError(f"every ROS domain id {ids[0]}..{ids[-1]} is held by another run (lock files in {folder})")
+    raise RuntimeError(
+        f"every ROS domain id {ids[0]}..{ids[-1]} is held by another run (lock files in {folder})"
+    )

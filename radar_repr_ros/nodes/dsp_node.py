@@ -5,6 +5,7 @@ Every output carries the ADC frame's header (stamp and frame_id) unchanged.  Bad
 encoding, size, dimensions, empty data), duplicated or out-of-order stamps and frames before the
 config are dropped with a throttled warning and a ``/diagnostics`` counter.
 """
+
 from __future__ import annotations
 
 import sys
@@ -13,7 +14,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image, PointCloud2, PointField
 
 from .. import interfaces as itf
-from ..codec import CodecError, adc_from_msg, fill_image, int16_iq_to_complex, map_image_fields, pointcloud_fields, to_byte_array
+from ..codec import (
+    CodecError,
+    adc_from_msg,
+    fill_image,
+    int16_iq_to_complex,
+    map_image_fields,
+    pointcloud_fields,
+    to_byte_array,
+)
 from ._ros import ConfigListener, Diagnostics, declare, limit_threads, main_loop, topic_qos
 from .core import StampGate
 
@@ -23,30 +32,62 @@ class DspNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("dsp_node", **kwargs)
-        self.backend = declare(self, "backend", "auto", "DSP backend: auto (torch when importable), numpy or torch")
-        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
-        self.publish_detections = declare(self, "detections", False, "also publish CFAR detections on /radar/detections")
-        self.cfar_method = declare(self, "cfar_method", "ca", "CFAR detector: ca (cell averaging) or os (ordered statistic)")
+        self.backend = declare(
+            self,
+            "backend",
+            "auto",
+            "FFT of the fused DSP engine: auto (torch when importable), numpy or torch",
+        )
+        self.evaluation = declare(
+            self,
+            "evaluation",
+            False,
+            "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
+        )
+        self.publish_detections = declare(
+            self, "detections", False, "also publish CFAR detections on /radar/detections"
+        )
+        self.cfar_method = declare(
+            self,
+            "cfar_method",
+            "ca",
+            "CFAR detector: ca (cell averaging) or os (ordered statistic)",
+        )
         self.pfa = declare(self, "pfa", 1e-4, "CFAR false-alarm probability per cell")
-        limit_threads(declare(self, "threads", 1, "torch threads of this process (0 = torch's default)"))
+        limit_threads(
+            declare(self, "threads", 1, "torch threads of this process (0 = torch's default)")
+        )
         self.diag = Diagnostics(self)
         self.dsp = None
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)
-        self.pub_rd = self.create_publisher(Image, itf.TOPIC_RD, topic_qos(itf.TOPIC_RD, self.evaluation))
-        self.pub_ra = self.create_publisher(Image, itf.TOPIC_RA, topic_qos(itf.TOPIC_RA, self.evaluation))
-        self.pub_det = (self.create_publisher(PointCloud2, itf.TOPIC_DETECTIONS,
-                                              topic_qos(itf.TOPIC_DETECTIONS, self.evaluation))
-                        if self.publish_detections else None)
-        self.create_subscription(Image, itf.TOPIC_ADC, self._on_adc, topic_qos(itf.TOPIC_ADC, self.evaluation))
+        self.pub_rd = self.create_publisher(
+            Image, itf.TOPIC_RD, topic_qos(itf.TOPIC_RD, self.evaluation)
+        )
+        self.pub_ra = self.create_publisher(
+            Image, itf.TOPIC_RA, topic_qos(itf.TOPIC_RA, self.evaluation)
+        )
+        self.pub_det = (
+            self.create_publisher(
+                PointCloud2, itf.TOPIC_DETECTIONS, topic_qos(itf.TOPIC_DETECTIONS, self.evaluation)
+            )
+            if self.publish_detections
+            else None
+        )
+        self.create_subscription(
+            Image, itf.TOPIC_ADC, self._on_adc, topic_qos(itf.TOPIC_ADC, self.evaluation)
+        )
 
     def _on_config(self, config) -> None:
         from ..dsp import RadarDSP
+
         self.dsp = RadarDSP(config, backend=self.backend)
         ready_s = self.dsp.warm_up(detect=self.pub_det is not None)  # kernels before frame 1
         self.diag.extra.update(backend=self.dsp.backend, engine=self.dsp.engine)
-        self.get_logger().info(f"radar config received; DSP backend {self.dsp.backend}, engine "
-                               f"{self.dsp.engine} (ready in {ready_s:.1f} s)")
+        self.get_logger().info(
+            f"radar config received; DSP backend {self.dsp.backend}, engine "
+            f"{self.dsp.engine} (ready in {ready_s:.1f} s)"
+        )
 
     def _on_adc(self, msg: Image) -> None:
         self.diag.count("seen")
@@ -63,16 +104,29 @@ class DspNode(Node):
         for pub, arr in ((self.pub_rd, rd), (self.pub_ra, ra)):
             pub.publish(fill_image(Image(header=msg.header), map_image_fields(arr)))
         if self.pub_det is not None:
-            self._detections(msg, cube, ra)
+            self._detections(msg, cube, rd, ra)
         self.diag.count("processed")
 
-    def _detections(self, msg: Image, cube, ra) -> None:
+    def _detections(self, msg: Image, cube, rd, ra) -> None:
         from ..dsp.cfar import detections_to_pointcloud_fields
-        f = pointcloud_fields(detections_to_pointcloud_fields(
-            self.dsp.detect(cube, method=self.cfar_method, pfa=self.pfa, ra_map=ra)))
-        out = PointCloud2(header=msg.header, height=f["height"], width=f["width"], is_bigendian=False,
-                          point_step=f["point_step"], row_step=f["row_step"], is_dense=True)
-        out.fields = [PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in f["fields"]]
+
+        f = pointcloud_fields(
+            detections_to_pointcloud_fields(
+                self.dsp.detect(cube, method=self.cfar_method, pfa=self.pfa, rd_map=rd, ra_map=ra)
+            )
+        )
+        out = PointCloud2(
+            header=msg.header,
+            height=f["height"],
+            width=f["width"],
+            is_bigendian=False,
+            point_step=f["point_step"],
+            row_step=f["row_step"],
+            is_dense=True,
+        )
+        out.fields = [
+            PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in f["fields"]
+        ]
         out.data = to_byte_array(f["data"])
         self.pub_det.publish(out)
 

@@ -1,4 +1,5 @@
-"""encoder_node: a frozen VAE encoder -> ``/radar/latent`` (Image 32FC1, 2 x 32: row 0 mean, row 1 std).
+"""encoder_node: a frozen VAE encoder -> ``/radar/latent`` (Image 32FC1, 2 x 32: row 0 mean, row 1
+std).
 
 ``model`` rd | ra (input ``/radar/range_doppler`` | ``/radar/range_azimuth`` from the dsp_node, or
 with ``input: adc`` the node computes the map itself from ``/radar/adc``, e.g. on the drone) or
@@ -6,6 +7,7 @@ chirp | chirp_fft (always ``/radar/adc``).  ``weights`` '' = the shipped weights
 corrupt or mismatched weights stop the node at start with one error line and exit status 1.
 Decode the latent with :func:`radar_repr_ros.codec.decode_latent`.
 """
+
 from __future__ import annotations
 
 import sys
@@ -15,8 +17,23 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
-from ..codec import CodecError, adc_from_msg, fill_image, int16_iq_to_complex, latent_image_fields, map_from_msg
-from ._ros import ConfigListener, Diagnostics, declare, limit_threads, main_loop, stamp_ns, topic_qos
+from ..codec import (
+    CodecError,
+    adc_from_msg,
+    fill_image,
+    int16_iq_to_complex,
+    latent_image_fields,
+    map_from_msg,
+)
+from ._ros import (
+    ConfigListener,
+    Diagnostics,
+    declare,
+    limit_threads,
+    main_loop,
+    stamp_ns,
+    topic_qos,
+)
 from .core import StampGate
 
 
@@ -26,31 +43,64 @@ class EncoderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("encoder_node", **kwargs)
         from ..models import WeightsError, load_encoder
-        self.model = declare(self, "model", "rd", "encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)")
-        weights = declare(self, "weights", "", "encoder weights file ('' = the shipped weights of the model)")
+
+        self.model = declare(
+            self,
+            "model",
+            "rd",
+            "encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)",
+        )
+        weights = declare(
+            self, "weights", "", "encoder weights file ('' = the shipped weights of the model)"
+        )
         device = declare(self, "device", "cpu", "torch device: cpu, cuda or auto")
-        self.input = declare(self, "input", "auto", "auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC")
-        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
-        self.backend = declare(self, "backend", "auto", "DSP backend when the node computes maps from ADC itself")
-        limit_threads(declare(self, "threads", 1, "torch threads of this process (0 = torch's default)"))
+        self.input = declare(
+            self,
+            "input",
+            "auto",
+            "auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC",
+        )
+        self.evaluation = declare(
+            self,
+            "evaluation",
+            False,
+            "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
+        )
+        self.backend = declare(
+            self, "backend", "auto", "DSP backend when the node computes maps from ADC itself"
+        )
+        limit_threads(
+            declare(self, "threads", 1, "torch threads of this process (0 = torch's default)")
+        )
         try:
             self.encoder = load_encoder(self.model, weights or None, device=device)
         except (WeightsError, ValueError, OSError) as exc:
-            raise SystemExit(f"encoder_node: cannot load the {self.model!r} encoder: {exc}") from None
+            raise SystemExit(
+                f"encoder_node: cannot load the {self.model!r} encoder: {exc}"
+            ) from None
         self.diag = Diagnostics(self)
         self.diag.extra.update(model=self.model, weights=self.encoder.path)
         self.dsp = None
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)
-        self.pub = self.create_publisher(Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, self.evaluation))
+        self.pub = self.create_publisher(
+            Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, self.evaluation)
+        )
         self.from_adc = self.model in ("chirp", "chirp_fft") or self.input == "adc"
-        topic = itf.TOPIC_ADC if self.from_adc else {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[self.model]
+        topic = (
+            itf.TOPIC_ADC
+            if self.from_adc
+            else {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[self.model]
+        )
         self.create_subscription(Image, topic, self._on_frame, topic_qos(topic, self.evaluation))
-        self.get_logger().info(f"{self.encoder.name} encoder from {self.encoder.path}, input {topic}")
+        self.get_logger().info(
+            f"{self.encoder.name} encoder from {self.encoder.path}, input {topic}"
+        )
 
     def _on_config(self, config) -> None:
         if self.from_adc and self.model in ("rd", "ra"):
             from ..dsp import RadarDSP
+
             self.dsp = RadarDSP(config, backend=self.backend)
             self.dsp.warm_up()  # kernels and FFT plans before the first frame
 
@@ -71,12 +121,15 @@ class EncoderNode(Node):
     def _on_frame(self, msg: Image) -> None:
         from ..models import WeightsError
         from ..tasks.estimators import FrameBatch
+
         self.diag.count("seen")
         cfg = self.config.config
         if cfg is None:
             return self.diag.fault("no_config", "frame before /radar/config: dropped")
         try:  # decode and encode before the order check: a frame that fails must not take a stamp
-            batch = FrameBatch(cfg, np.array([stamp_ns(msg.header)], np.int64), **self._inputs(msg, cfg))
+            batch = FrameBatch(
+                cfg, np.array([stamp_ns(msg.header)], np.int64), **self._inputs(msg, cfg)
+            )
             mean, std = self.encoder.encode(batch)
         except CodecError as exc:
             return self.diag.fault("bad_input", f"bad input dropped: {exc}")
@@ -84,7 +137,9 @@ class EncoderNode(Node):
             return self.diag.fault("config_mismatch", f"frame dropped: {exc}")
         if not self.diag.admit(self.gate, msg.header, "frame", msg.data):
             return
-        self.pub.publish(fill_image(Image(header=msg.header), latent_image_fields(mean[0], std[0])))
+        self.pub.publish(
+            fill_image(Image(header=msg.header), latent_image_fields(mean[0], std[0]))
+        )
         self.diag.count("processed")
 
 

@@ -1,5 +1,6 @@
 """evaluator_node: every estimate stream + ``/mocap/pose`` -> running Table II, a report at the end
-of the replay (or on SIGINT, marked partial), progress on ``/diagnostics`` and ``/evaluator/progress``.
+of the replay (or on SIGINT, marked partial), progress on ``/diagnostics`` and
+``/evaluator/progress``.
 
 Ground truth is the core's :func:`~radar_repr_ros.tasks.ground_truth.ground_truth`, evaluated
 at each frame's header stamp from the MOCAP poses received; the statistics and the report are
@@ -7,6 +8,7 @@ at each frame's header stamp from the MOCAP poses received; the statistics and t
 also gathers the other nodes' ``/diagnostics`` counters to report frames seen / processed /
 dropped per stage.  A frame inside a MOCAP gap is excluded from the metrics and counted.
 """
+
 from __future__ import annotations
 
 import json
@@ -19,20 +21,42 @@ from std_msgs.msg import String
 
 from .. import interfaces as itf
 from ..codec import estimate_from_msg
-from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, main_loop, qos, stamp_ns, topic_qos, wall_timer
+from ._ros import (
+    ConfigListener,
+    Diagnostics,
+    EstimatePublishers,
+    declare,
+    main_loop,
+    qos,
+    stamp_ns,
+    topic_qos,
+    wall_timer,
+)
 from .live_eval import LiveEvaluation
 
-
 #: add_estimate / add_pose statuses that are faults -> (counter, log text)
-_ESTIMATE_FAULTS = {"duplicate": ("duplicate_estimates", "repeated: ignored"),
-                    "conflict": ("conflict", "differs from the one received for that frame: refused"),
-                    "unexpected": ("unexpected_stamp", "is for no frame the replay published: ignored")}
-_POSE_FAULTS = {"bad_pose": "a non-finite value or a quaternion that is not unit length",
-                "pose_order": "its stamp repeats or goes back",
-                "extra_poses": "the bag announced fewer poses"}
+_ESTIMATE_FAULTS = {
+    "duplicate": ("duplicate_estimates", "repeated: ignored"),
+    "conflict": ("conflict", "differs from the one received for that frame: refused"),
+    "unexpected": ("unexpected_stamp", "is for no frame the replay published: ignored"),
+}
+_POSE_FAULTS = {
+    "bad_pose": "a non-finite value or a quaternion that is not unit length",
+    "pose_order": "its stamp repeats or goes back",
+    "extra_poses": "the bag announced fewer poses",
+}
 #: topics that one node of the graph publishes (estimates are added per row)
-_EXCLUSIVE_TOPICS = (itf.TOPIC_ADC, itf.TOPIC_POSE, itf.TOPIC_CONFIG, itf.TOPIC_SCENE, itf.TOPIC_RD,
-                     itf.TOPIC_RA, itf.TOPIC_LATENT, itf.TOPIC_REPLAY_EVENTS, itf.TOPIC_EVAL_PROGRESS)
+_EXCLUSIVE_TOPICS = (
+    itf.TOPIC_ADC,
+    itf.TOPIC_POSE,
+    itf.TOPIC_CONFIG,
+    itf.TOPIC_SCENE,
+    itf.TOPIC_RD,
+    itf.TOPIC_RA,
+    itf.TOPIC_LATENT,
+    itf.TOPIC_REPLAY_EVENTS,
+    itf.TOPIC_EVAL_PROGRESS,
+)
 
 
 class EvaluatorNode(Node):
@@ -40,14 +64,41 @@ class EvaluatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("evaluator_node", **kwargs)
-        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
-        learned = declare(self, "learned", "RDVAE", "Table II row of the estimates on /radar/... ('' = none)")
-        baseline = declare(self, "baseline", True, "also evaluate the classical row 'radar' on /radar/baseline/...")
-        self.report_dir = declare(self, "report_dir", "", "write the report here at the end of the replay or on SIGINT ('' = none)")
-        self.exit_when_finished = declare(self, "exit_on_done", False, "stop the node once the report is written")
-        self.exclusive = declare(self, "exclusive_topics", False, "count every publisher beyond the graph's own "
-                                 "on the run's topics as foreign_publishers (the run is then not complete)")
-        rows = (("radar" if baseline else "", itf.BASELINE_PREFIX), (learned, itf.LEARNED_PREFIX))  # Table II order
+        self.evaluation = declare(
+            self,
+            "evaluation",
+            False,
+            "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
+        )
+        learned = declare(
+            self, "learned", "RDVAE", "Table II row of the estimates on /radar/... ('' = none)"
+        )
+        baseline = declare(
+            self,
+            "baseline",
+            True,
+            "also evaluate the classical row 'radar' on /radar/baseline/...",
+        )
+        self.report_dir = declare(
+            self,
+            "report_dir",
+            "",
+            "write the report here at the end of the replay or on SIGINT ('' = none)",
+        )
+        self.exit_when_finished = declare(
+            self, "exit_on_done", False, "stop the node once the report is written"
+        )
+        self.exclusive = declare(
+            self,
+            "exclusive_topics",
+            False,
+            "count every publisher beyond the graph's own "
+            "on the run's topics as foreign_publishers (the run is then not complete)",
+        )
+        rows = (
+            ("radar" if baseline else "", itf.BASELINE_PREFIX),
+            (learned, itf.LEARNED_PREFIX),
+        )  # Table II order
         self.streams = {m: p for m, p in rows if m}
         self.live = LiveEvaluation(self.streams)
         self.diag = Diagnostics(self)
@@ -59,31 +110,47 @@ class EvaluatorNode(Node):
         self.report_files = []
         self._poses = 0
         from geometry_msgs.msg import PoseStamped
+
         types = EstimatePublishers.message_types()
         for method, prefix in self.streams.items():
             for task in itf.ESTIMATE_TOPICS:
                 topic = itf.estimate_topic(task, prefix)
-                self.create_subscription(types[task], topic, lambda m, me=method, t=task: self._on_estimate(me, t, m),
-                                         topic_qos(topic, self.evaluation))
-        self.create_subscription(PoseStamped, itf.TOPIC_POSE, self._on_pose, topic_qos(itf.TOPIC_POSE, self.evaluation))
+                self.create_subscription(
+                    types[task],
+                    topic,
+                    lambda m, me=method, t=task: self._on_estimate(me, t, m),
+                    topic_qos(topic, self.evaluation),
+                )
+        self.create_subscription(
+            PoseStamped, itf.TOPIC_POSE, self._on_pose, topic_qos(itf.TOPIC_POSE, self.evaluation)
+        )
         self.create_subscription(String, itf.TOPIC_SCENE, self._on_scene, qos(itf.LATCHED_READER))
         self.create_subscription(String, itf.TOPIC_REPLAY_EVENTS, self._on_event, qos(itf.EVENTS))
-        self.create_subscription(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, self._on_diagnostics, qos(itf.DIAGNOSTICS))
+        self.create_subscription(
+            DiagnosticArray, itf.TOPIC_DIAGNOSTICS, self._on_diagnostics, qos(itf.DIAGNOSTICS)
+        )
         self.pub_progress = self.create_publisher(String, itf.TOPIC_EVAL_PROGRESS, qos(itf.EVENTS))
         wall_timer(self, 1.0, self._report_progress)
         wall_timer(self, 0.25, self._maybe_finish)
         self._foreign: dict[str, int] = {}
         if self.exclusive:
             wall_timer(self, 1.0, self._check_publishers)
-        self.get_logger().info(f"evaluating {', '.join(self.streams)} against /mocap/pose; report: {self.report_dir or 'none'}")
+        self.get_logger().info(
+            f"evaluating {', '.join(self.streams)} against /mocap/pose; report: "
+            f"{self.report_dir or 'none'}"
+        )
 
     def _on_estimate(self, method: str, task: str, msg) -> None:
-        status = self.live.add_estimate(method, task, stamp_ns(msg.header), estimate_from_msg(task, msg))
+        status = self.live.add_estimate(
+            method, task, stamp_ns(msg.header), estimate_from_msg(task, msg)
+        )
         if status == "new_frame":
             self.diag.count("seen")
         if status in _ESTIMATE_FAULTS:
             key, text = _ESTIMATE_FAULTS[status]
-            return self.diag.fault(key, f"{method} {task} estimate at {stamp_ns(msg.header)} ns {text}")
+            return self.diag.fault(
+                key, f"{method} {task} estimate at {stamp_ns(msg.header)} ns {text}"
+            )
         self.diag.count(f"{method}/{task}")
         if status == "complete":
             self.diag.count("processed")
@@ -93,7 +160,9 @@ class EvaluatorNode(Node):
         p, q = msg.pose.position, msg.pose.orientation
         status = self.live.add_pose(stamp_ns(msg.header), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
         if status != "ok":
-            return self.diag.fault(status, f"MOCAP pose at {stamp_ns(msg.header)} ns refused: {_POSE_FAULTS[status]}")
+            return self.diag.fault(
+                status, f"MOCAP pose at {stamp_ns(msg.header)} ns refused: {_POSE_FAULTS[status]}"
+            )
         self._poses += 1
         if self._poses % 50 == 0 or (self.live.bags and self.live.bag_done(self.live.bags[-1])):
             self._send_progress()  # the replay holds poses back while we lag (flow control)
@@ -107,49 +176,83 @@ class EvaluatorNode(Node):
             return self.diag.fault("bad_scene", "ignoring a /scene that is not a JSON object")
         known = self.live.current.scene if self.live.bags else self.live.scene
         if known is not None and scene != known:
-            return self.diag.fault("scene_changed", "refusing a second, different /scene for the bag being evaluated")
+            return self.diag.fault(
+                "scene_changed", "refusing a second, different /scene for the bag being evaluated"
+            )
         self.live.set_scene(scene)
 
     def _on_event(self, msg: String) -> None:
         from ..config.radar_config import RadarConfig
+
         try:
             ev = json.loads(msg.data)
             last = self.live.bags[-1].index if self.live.bags else -1
             if ev["event"] == "bag_start":
                 if int(ev["index"]) not in (last, last + 1) or self.replay_done:
                     raise ValueError(f"bag_start of bag {ev['index']} after bag {last}")
-                self.live.start_bag(ev["index"], ev["path"], ev["frames"], scene=ev.get("scene"),
-                                    config=RadarConfig.from_json(ev["config"]) if ev.get("config") else None,
-                                    poses=ev.get("poses"))
+                self.live.start_bag(
+                    ev["index"],
+                    ev["path"],
+                    ev["frames"],
+                    scene=ev.get("scene"),
+                    config=RadarConfig.from_json(ev["config"]) if ev.get("config") else None,
+                    poses=ev.get("poses"),
+                )
             elif ev["event"] == "bag_end":
                 if int(ev["index"]) != last or self.live.bags[-1].ended:
                     raise ValueError(f"bag_end of bag {ev['index']} while bag {last} is playing")
-                removed = self.live.end_bag(ev["index"], ev["frames"], ev.get("poses"), ev.get("stamps"))
+                removed = self.live.end_bag(
+                    ev["index"], ev["frames"], ev.get("poses"), ev.get("stamps")
+                )
                 if removed:  # one count per estimate
-                    self.diag.fault("unexpected_stamp", f"{removed} estimate(s) at stamps the replay never"
-                                    " published: excluded from the metrics", removed)
+                    self.diag.fault(
+                        "unexpected_stamp",
+                        f"{removed} estimate(s) at stamps the replay never"
+                        " published: excluded from the metrics",
+                        removed,
+                    )
             elif ev["event"] == "done":
                 self.replay_done = True
         except (ValueError, KeyError, TypeError, IndexError) as exc:
-            return self.diag.fault("bad_events", f"ignoring a malformed /replay/events message: {exc}")
+            return self.diag.fault(
+                "bad_events", f"ignoring a malformed /replay/events message: {exc}"
+            )
         self._send_progress()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             name = status.name.rsplit("/", 1)[-1]
             if name != self.get_name() and status.name.startswith("radar_repr_ros/"):
-                self.stages[name] = {kv.key: int(kv.value) for kv in status.values if kv.value.lstrip("-").isdigit()}
+                self.stages[name] = {
+                    kv.key: int(kv.value) for kv in status.values if kv.value.lstrip("-").isdigit()
+                }
                 self.stage_seen[name] = time.monotonic()
 
     def _send_progress(self) -> None:
         bag = self.live.bags[-1] if self.live.bags else None
-        ready = all(self.count_publishers(itf.estimate_topic(t, p)) > 0
-                    for p in self.streams.values() for t in itf.ESTIMATE_TOPICS)
-        self.pub_progress.publish(String(data=json.dumps({
-            "ready": ready, "bag": bag.index if bag else -1, "complete": bag.complete if bag else 0,
-            "poses": len(bag.poses) if bag else 0,
-            "done": bool(bag and self.live.bag_done(bag))})))
-        if self.replay_done and self._closing is None and all(self.live.bag_done(b) for b in self.live.bags):
+        ready = all(
+            self.count_publishers(itf.estimate_topic(t, p)) > 0
+            for p in self.streams.values()
+            for t in itf.ESTIMATE_TOPICS
+        )
+        self.pub_progress.publish(
+            String(
+                data=json.dumps(
+                    {
+                        "ready": ready,
+                        "bag": bag.index if bag else -1,
+                        "complete": bag.complete if bag else 0,
+                        "poses": len(bag.poses) if bag else 0,
+                        "done": bool(bag and self.live.bag_done(bag)),
+                    }
+                )
+            )
+        )
+        if (
+            self.replay_done
+            and self._closing is None
+            and all(self.live.bag_done(b) for b in self.live.bags)
+        ):
             self._closing = time.monotonic()  # finish once every stage has sent fresh counters
 
     def _maybe_finish(self) -> None:
@@ -161,34 +264,46 @@ class EvaluatorNode(Node):
 
     def _report_progress(self) -> None:
         from ..tasks.evaluate import combine
+
         self._send_progress()
         try:
             evaluations, gaps = self.live.evaluations(settled_gaps=True)
         except ValueError as exc:  # e.g. a scene without the planes its task_walls name
             return self.diag.fault("eval_errors", f"cannot evaluate yet: {exc}")
         if gaps > self.diag.counters["pose_gap_frames"]:
-            self.diag.fault("pose_gap_frames", f"{gaps - self.diag.counters['pose_gap_frames']} more frame(s) inside"
-                            " a MOCAP gap: excluded from the metrics")
+            self.diag.fault(
+                "pose_gap_frames",
+                f"{gaps - self.diag.counters['pose_gap_frames']} more frame(s) inside"
+                " a MOCAP gap: excluded from the metrics",
+            )
             self.diag.counters["pose_gap_frames"] = gaps
         for method, row in (combine(evaluations) if evaluations else {}).items():
             for task, st in row.items():
-                self.diag.extra[f"{method}/{task}"] = f"n={st.count} rmse={st.rmse:.4g} median={st.median:.4g} iqr={st.iqr:.4g}"
+                self.diag.extra[f"{method}/{task}"] = (
+                    f"n={st.count} rmse={st.rmse:.4g} median={st.median:.4g} iqr={st.iqr:.4g}"
+                )
 
     def _check_publishers(self) -> None:
         """Count publishers beyond the graph's own (one per topic) on the run's topics."""
-        for topic in _EXCLUSIVE_TOPICS + tuple(itf.estimate_topic(t, p) for p in self.streams.values()
-                                               for t in itf.ESTIMATE_TOPICS):
+        for topic in _EXCLUSIVE_TOPICS + tuple(
+            itf.estimate_topic(t, p) for p in self.streams.values() for t in itf.ESTIMATE_TOPICS
+        ):
             excess = self.count_publishers(topic) - 1
             if excess > self._foreign.get(topic, 0):
-                self.diag.fault("foreign_publishers", f"{excess} foreign publisher(s) on {topic}: the run is not "
-                                "complete (another run in this ROS domain, or forged input)",
-                                excess - self._foreign.get(topic, 0), error=True)
+                self.diag.fault(
+                    "foreign_publishers",
+                    f"{excess} foreign publisher(s) on {topic}: the run is not "
+                    "complete (another run in this ROS domain, or forged input)",
+                    excess - self._foreign.get(topic, 0),
+                    error=True,
+                )
                 self._foreign[topic] = excess
 
     def integrity_faults(self) -> dict[str, int]:
         """Faults of any stage that mean foreign or forged input (:data:`~.core.INTEGRITY_KEYS`),
         as ``{"stage/key": count}``; empty for a clean run."""
         from .core import Counters, integrity_faults
+
         counters = Counters(self.diag.counters)
         stray_estimates, stray_poses = self.live.strays()  # arrived after the last bag was done
         counters.add("unexpected_stamp", stray_estimates)
@@ -199,9 +314,12 @@ class EvaluatorNode(Node):
         return found
 
     def stage_counts(self) -> dict[str, dict[str, int]]:
-        stages = {name: {k: c.get(k, 0) for k in ("seen", "processed")} | {"dropped": c.get("seen", 0) - c.get("processed", 0)}
-                  | {k: v for k, v in c.items() if k not in ("seen", "processed", "published")}
-                  for name, c in sorted(self.stages.items())}
+        stages = {
+            name: {k: c.get(k, 0) for k in ("seen", "processed")}
+            | {"dropped": c.get("seen", 0) - c.get("processed", 0)}
+            | {k: v for k, v in c.items() if k not in ("seen", "processed", "published")}
+            for name, c in sorted(self.stages.items())
+        }
         replay = self.stages.get("replay_node", {})
         stages.setdefault("replay_node", {})["published"] = replay.get("published", 0)
         stages[self.get_name()] = self.diag.counters.summary()
@@ -218,13 +336,23 @@ class EvaluatorNode(Node):
         faults = self.integrity_faults()
         if self.report_dir:
             try:
-                self.report_files = self.live.write(self.report_dir, partial=partial or bool(faults),
-                                                    stages=self.stage_counts(), integrity_faults=faults)
+                self.report_files = self.live.write(
+                    self.report_dir,
+                    partial=partial or bool(faults),
+                    stages=self.stage_counts(),
+                    integrity_faults=faults,
+                )
             except (ValueError, OSError) as exc:
-                print(f"evaluator_node: no report written to {self.report_dir}: {exc}", file=sys.stderr)
+                print(
+                    f"evaluator_node: no report written to {self.report_dir}: {exc}",
+                    file=sys.stderr,
+                )
                 return
-            print(f"evaluator_node: {'partial ' if partial else ''}report written to {self.report_dir}",
-                  file=sys.stderr)  # the logger may be gone after Ctrl-C
+            print(
+                f"evaluator_node: {'partial ' if partial else ''}report written to "
+                f"{self.report_dir}",
+                file=sys.stderr,
+            )  # the logger may be gone after Ctrl-C
         if self.context.ok():  # after Ctrl-C the context is already shut down
             self.diag.publish()
 

@@ -5,6 +5,7 @@ for ``ros2 launch`` (``launch/radar_pipeline.launch.py`` starts the same nodes w
 parameters on a Jazzy install).  :func:`node_parameters` is the single source of the per-node
 parameters of a run.
 """
+
 from __future__ import annotations
 
 import os
@@ -12,16 +13,23 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+
 
 class GraphError(ValueError):
     """A node of the graph could not start or died (one sentence; the CLI prints it, exit 2)."""
 
 
-MODULES = {"replay_node": "ReplayNode", "dsp_node": "DspNode", "encoder_node": "EncoderNode",
-           "task_node": "TaskNode", "baseline_node": "BaselineNode", "evaluator_node": "EvaluatorNode"}
+MODULES = {
+    "replay_node": "ReplayNode",
+    "dsp_node": "DspNode",
+    "encoder_node": "EncoderNode",
+    "task_node": "TaskNode",
+    "baseline_node": "BaselineNode",
+    "evaluator_node": "EvaluatorNode",
+}
 
 
 @dataclass
@@ -37,10 +45,10 @@ class GraphSpec:
     baseline: bool = True
     report_dir: str = ""
     backend: str = "auto"
-    extra: dict = field(default_factory=dict)   # node name -> extra parameters
-    domain_id: int | None = None   # ROS domain of the run (None: ROS_DOMAIN_ID or 0)
-    check_domain: bool = False     # refuse to start when the domain already carries the run's topics
-    exclusive: bool = True         # count foreign publishers on the run's topics (run not complete)
+    extra: dict = field(default_factory=dict)  # node name -> extra parameters
+    domain_id: int | None = None  # ROS domain of the run (None: ROS_DOMAIN_ID or 0)
+    check_domain: bool = False  # refuse to start when the domain already carries the run's topics
+    exclusive: bool = True  # count foreign publishers on the run's topics (run not complete)
 
     def nodes(self) -> list[str]:
         names = ["replay_node", "dsp_node"]
@@ -54,20 +62,37 @@ class GraphSpec:
 def node_parameters(spec: GraphSpec) -> dict[str, dict]:
     """``{node name: {parameter: value}}`` for a run (all declared by the nodes)."""
     from ..tasks.estimators import LEARNED_ROWS
+
     ev = bool(spec.evaluation)
     n_subs = 1 + (1 if spec.model in ("chirp", "chirp_fft") else 0)
     params = {
-        "replay_node": {"bags": [str(b) for b in spec.bags], "rate": float(spec.rate), "evaluation": ev,
-                        "min_subscribers": n_subs,
-                        # every other node reads /radar/config
-                        "min_config_subscribers": len(spec.nodes()) - 1},
+        "replay_node": {
+            "bags": [str(b) for b in spec.bags],
+            "rate": float(spec.rate),
+            "evaluation": ev,
+            "min_subscribers": n_subs,
+            # every other node reads /radar/config
+            "min_config_subscribers": len(spec.nodes()) - 1,
+        },
         "dsp_node": {"evaluation": ev, "backend": spec.backend},
-        "encoder_node": {"evaluation": ev, "model": spec.model or "rd", "weights": spec.encoder_weights},
-        "task_node": {"evaluation": ev, "model": spec.model or "rd", "weights": spec.heads_weights},
+        "encoder_node": {
+            "evaluation": ev,
+            "model": spec.model or "rd",
+            "weights": spec.encoder_weights,
+        },
+        "task_node": {
+            "evaluation": ev,
+            "model": spec.model or "rd",
+            "weights": spec.heads_weights,
+        },
         "baseline_node": {"evaluation": ev},
-        "evaluator_node": {"evaluation": ev, "learned": LEARNED_ROWS[spec.model] if spec.model else "",
-                           "baseline": bool(spec.baseline), "report_dir": spec.report_dir,
-                           "exclusive_topics": bool(spec.exclusive)},
+        "evaluator_node": {
+            "evaluation": ev,
+            "learned": LEARNED_ROWS[spec.model] if spec.model else "",
+            "baseline": bool(spec.baseline),
+            "report_dir": spec.report_dir,
+            "exclusive_topics": bool(spec.exclusive),
+        },
     }
     for name, extra in spec.extra.items():
         params.setdefault(name, {}).update(extra)
@@ -76,21 +101,24 @@ def node_parameters(spec: GraphSpec) -> dict[str, dict]:
 
 def _overrides(values: dict):
     from rclpy.parameter import Parameter
+
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
 class InProcessGraph:
     """Every node on one SingleThreadedExecutor in its own rclpy Context."""
 
-    def __init__(self, spec: GraphSpec, *, context=None, only: Sequence[str] | None = None) -> None:
+    def __init__(
+        self, spec: GraphSpec, *, context=None, only: Sequence[str] | None = None
+    ) -> None:
         import importlib
 
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-
         from rclpy.signals import SignalHandlerOptions
 
         from ._ros import use_shm_profile
+
         use_shm_profile()  # before the first participant of this process (and the node processes)
         self.spec = spec
         self.started_at = time.time()
@@ -99,8 +127,11 @@ class InProcessGraph:
         if self.own_context:
             # no rclpy signal handlers: Ctrl-C and SIGTERM reach Python as KeyboardInterrupt and
             # Terminated, so the CLI tells them apart (exit 130 / 143)
-            rclpy.init(context=self.context, domain_id=spec.domain_id,
-                       signal_handler_options=SignalHandlerOptions.NO)
+            rclpy.init(
+                context=self.context,
+                domain_id=spec.domain_id,
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = {}
         self.procs: dict[str, subprocess.Popen] = {}
@@ -110,8 +141,12 @@ class InProcessGraph:
             for name, values in node_parameters(spec).items():
                 if only is not None and name not in only:
                     continue
-                cls = getattr(importlib.import_module(f"radar_repr_ros.nodes.{name}"), MODULES[name])
-                self.nodes[name] = cls(context=self.context, parameter_overrides=_overrides(values))
+                cls = getattr(
+                    importlib.import_module(f"radar_repr_ros.nodes.{name}"), MODULES[name]
+                )
+                self.nodes[name] = cls(
+                    context=self.context, parameter_overrides=_overrides(values)
+                )
                 self.executor.add_node(self.nodes[name])
         except BaseException:
             self.close()
@@ -122,17 +157,24 @@ class InProcessGraph:
         import rclpy
 
         from .. import interfaces as itf
+
         probe = rclpy.create_node("radar_repr_domain_check", context=self.context)
         try:
             deadline = time.monotonic() + listen_s  # discovery of the participants already there
             while time.monotonic() < deadline:
                 self.executor.spin_once(timeout_sec=0.05)
-                busy = sorted(t for t, _ in probe.get_topic_names_and_types()
-                              if t in itf.TOPIC_TYPES and t not in (itf.TOPIC_DIAGNOSTICS, itf.TOPIC_CLOCK)
-                              and probe.count_publishers(t))
+                busy = sorted(
+                    t
+                    for t, _ in probe.get_topic_names_and_types()
+                    if t in itf.TOPIC_TYPES
+                    and t not in (itf.TOPIC_DIAGNOSTICS, itf.TOPIC_CLOCK)
+                    and probe.count_publishers(t)
+                )
                 if busy:
-                    raise GraphError(f"ROS domain {self.context.get_domain_id()} already carries {busy[0]}"
-                                     " (another run, or a live radar): choose another --domain-id, or auto")
+                    raise GraphError(
+                        f"ROS domain {self.context.get_domain_id()} already carries {busy[0]}"
+                        " (another run, or a live radar): choose another --domain-id, or auto"
+                    )
         finally:
             probe.destroy_node()
 
@@ -140,25 +182,35 @@ class InProcessGraph:
     def evaluator(self):
         return self.nodes["evaluator_node"]
 
-    def run(self, timeout_s: float = 600.0, on_tick: Callable[[], None] | None = None, tick_s: float = 2.0,
-            stall_s: float | None = None) -> bool:
+    def run(
+        self,
+        timeout_s: float = 600.0,
+        on_tick: Callable[[], None] | None = None,
+        tick_s: float = 2.0,
+        stall_s: float | None = None,
+    ) -> bool:
         """Spin until the evaluator has written its report (True) or ``timeout_s`` (False).
 
         ``stall_s``: GraphError once the replay has started and no counter of any stage has moved
         for ``stall_s`` seconds while every stage keeps reporting (alive, but nothing arrives:
         a stage drops every frame, or waits for one that never comes); it names that stage."""
         from .core import StallWatch, describe_faults, stalled_stage
+
         start = last = time.monotonic()
         watch = StallWatch(stall_s) if stall_s else None
         while not self.evaluator.finished and time.monotonic() - start < timeout_s:
             self.executor.spin_once(timeout_sec=0.05)
             self._check_processes("early", clean_exit_ok=True)
             now = time.monotonic()
-            if watch is not None and watch.update(self._progress_signature(), now, self._oldest_report()):
+            if watch is not None and watch.update(
+                self._progress_signature(), now, self._oldest_report()
+            ):
                 faults = self.evaluator.integrity_faults()
-                raise GraphError(f"the graph stalled: nothing moved for {stall_s:g} s; "
-                                 + stalled_stage(self.evaluator.stage_counts(), self.spec.model)
-                                 + ("; foreign or forged input: " + describe_faults(faults) if faults else ""))
+                raise GraphError(
+                    f"the graph stalled: nothing moved for {stall_s:g} s; "
+                    + stalled_stage(self.evaluator.stage_counts(), self.spec.model)
+                    + ("; foreign or forged input: " + describe_faults(faults) if faults else "")
+                )
             if on_tick is not None and now - last >= tick_s:
                 last = now
                 on_tick()
@@ -170,35 +222,49 @@ class InProcessGraph:
         ev = self.evaluator
         if not ev.stages.get("replay_node", {}).get("published", 0):
             return None
-        flow = ("seen", "processed", "published")  # a fault counter that keeps rising is no progress
-        return (tuple(sorted((n, tuple(c.get(k, 0) for k in flow)) for n, c in ev.stages.items())),
-                tuple(ev.diag.counters.get(k, 0) for k in flow), sum(len(b.poses) for b in ev.live.bags),
-                sum(b.complete for b in ev.live.bags))
+        flow = (
+            "seen",
+            "processed",
+            "published",
+        )  # a fault counter that keeps rising is no progress
+        return (
+            tuple(sorted((n, tuple(c.get(k, 0) for k in flow)) for n, c in ev.stages.items())),
+            tuple(ev.diag.counters.get(k, 0) for k in flow),
+            sum(len(b.poses) for b in ev.live.bags),
+            sum(b.complete for b in ev.live.bags),
+        )
 
     def _oldest_report(self) -> float:
-        """The monotonic time of the stalest stage's last /diagnostics (-inf: a stage never reported)."""
+        """The monotonic time of the stalest stage's last /diagnostics (-inf: a stage never
+        reported)."""
         seen = self.evaluator.stage_seen
-        return min((seen.get(n, float("-inf")) for n in self.spec.nodes() if n != "evaluator_node"),
-                   default=float("-inf"))
+        return min(
+            (seen.get(n, float("-inf")) for n in self.spec.nodes() if n != "evaluator_node"),
+            default=float("-inf"),
+        )
 
     def _check_processes(self, when: str, clean_exit_ok: bool) -> None:
         """GraphError naming the first node process that has exited (status 0 too, unless ok)."""
         for name, proc in self.procs.items():
             code = proc.poll()
             if code is not None and not (clean_exit_ok and code == 0):
-                raise GraphError(f"node {name} exited {when} with status {code}"
-                                 f" (log: {self.log_dir / (name + '.log')})")
+                raise GraphError(
+                    f"node {name} exited {when} with status {code}"
+                    f" (log: {self.log_dir / (name + '.log')})"
+                )
 
     def close(self) -> None:
         import rclpy
 
         from .shm import remove_dead_segments
+
         self.kept_logs = None
         if self.procs:
             self.exit_codes = stop_processes(self.procs)
             self.procs = {}
             if remove_logs(self):
                 import shutil
+
                 shutil.rmtree(self.log_dir, ignore_errors=True)
             elif getattr(self, "own_log_dir", False):
                 self.kept_logs = self.log_dir  # the caller names it (a node failed)
@@ -219,19 +285,26 @@ def remove_logs(graph) -> bool:
     exited 0.  Otherwise (a timeout, a stall, a failed node) they stay for the post mortem, and
     ``graph.kept_logs`` names the folder."""
     ended = bool(getattr(graph, "finished", False)) or bool(getattr(graph, "interrupted", False))
-    return (bool(getattr(graph, "own_log_dir", False)) and ended
-            and all(code == 0 for code in getattr(graph, "exit_codes", {1: 1}).values()))
+    return (
+        bool(getattr(graph, "own_log_dir", False))
+        and ended
+        and all(code == 0 for code in getattr(graph, "exit_codes", {1: 1}).values())
+    )
 
 
 def write_params_file(params: dict[str, dict], path: Path) -> Path:
     """A ROS 2 parameter YAML file ``{node: {ros__parameters: {...}}}``."""
     import yaml
-    path.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in params.items()}, sort_keys=True))
+
+    path.write_text(
+        yaml.safe_dump({n: {"ros__parameters": v} for n, v in params.items()}, sort_keys=True)
+    )
     return path
 
 
-def spawn_nodes(params: dict[str, dict], names: Sequence[str], *, log_dir: Path,
-                env: dict | None = None) -> dict[str, subprocess.Popen]:
+def spawn_nodes(
+    params: dict[str, dict], names: Sequence[str], *, log_dir: Path, env: dict | None = None
+) -> dict[str, subprocess.Popen]:
     """Start ``names`` as separate processes (``python -m radar_repr_ros.nodes.<name>``), their
     parameter file and one log per node in ``log_dir`` (the caller's folder)."""
     log_dir = Path(log_dir)
@@ -242,14 +315,25 @@ def spawn_nodes(params: dict[str, dict], names: Sequence[str], *, log_dir: Path,
     for name in names:
         with open(log_dir / f"{name}.log", "w") as log:
             procs[name] = subprocess.Popen(
-                [sys.executable, "-m", f"radar_repr_ros.nodes.{name}", "--ros-args", "--params-file", str(params_file)],
-                stdout=log, stderr=subprocess.STDOUT, env=env)
+                [
+                    sys.executable,
+                    "-m",
+                    f"radar_repr_ros.nodes.{name}",
+                    "--ros-args",
+                    "--params-file",
+                    str(params_file),
+                ],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+            )
     return procs
 
 
 def stop_processes(procs: dict[str, subprocess.Popen], timeout_s: float = 10.0) -> dict[str, int]:
     """SIGINT every process (the nodes' clean shutdown path), then wait; returns exit codes."""
     import signal
+
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -264,7 +348,8 @@ def stop_processes(procs: dict[str, subprocess.Popen], timeout_s: float = 10.0) 
 
 
 class ProcessGraph(InProcessGraph):
-    """One process per node; the evaluator stays in this process (it reports and decides the end)."""
+    """One process per node; the evaluator stays in this process (it reports and decides the
+    end)."""
 
     def __init__(self, spec: GraphSpec, *, log_dir: Path | None = None) -> None:
         params = node_parameters(spec)
@@ -295,18 +380,25 @@ class ProcessGraph(InProcessGraph):
                 return
             self._check_processes("at start", clean_exit_ok=False)
             if time.monotonic() > deadline:
-                raise GraphError(f"the node processes did not subscribe within {timeout_s:.0f} s: "
-                                 + ", ".join(f"{t} ({node.count_subscribers(t)} of {n})" for t, n in missing.items()))
+                raise GraphError(
+                    f"the node processes did not subscribe within {timeout_s:.0f} s: "
+                    + ", ".join(
+                        f"{t} ({node.count_subscribers(t)} of {n})" for t, n in missing.items()
+                    )
+                )
             self.executor.spin_once(timeout_sec=0.05)
 
 
 def expected_subscribers(spec: GraphSpec) -> dict[str, int]:
     """Subscribers the worker nodes of ``spec`` open on the replay's and the DSP's topics."""
     from .. import interfaces as itf
+
     chirp = spec.model in ("chirp", "chirp_fft")
-    counts = {itf.TOPIC_ADC: 1 + int(chirp),
-              itf.TOPIC_RD: int(spec.baseline) + int(spec.model == "rd"),
-              itf.TOPIC_RA: int(spec.baseline) + int(spec.model == "ra")}
+    counts = {
+        itf.TOPIC_ADC: 1 + int(chirp),
+        itf.TOPIC_RD: int(spec.baseline) + int(spec.model == "rd"),
+        itf.TOPIC_RA: int(spec.baseline) + int(spec.model == "ra"),
+    }
     if spec.model:
         counts[itf.TOPIC_LATENT] = 1
     return {t: n for t, n in counts.items() if n}

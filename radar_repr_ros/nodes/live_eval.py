@@ -1,20 +1,23 @@
 """The evaluator node's core (pure numpy, no rclpy): per-bag accumulation of estimates and MOCAP
 poses, ground truth with :func:`radar_repr_ros.tasks.ground_truth.ground_truth` at every frame
 stamp, and Table II statistics / report with the very functions ``radar-repr evaluate`` uses
-(:func:`~radar_repr_ros.tasks.evaluate.combine`, :func:`~radar_repr_ros.tasks.evaluate.write_report`),
+(:func:`~radar_repr_ros.tasks.evaluate.combine`,
+:func:`~radar_repr_ros.tasks.evaluate.write_report`),
 so the live numbers equal the offline ones on the same bag.
 """
+
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
 from ..outputs import atomic_output
-from ..tasks.ground_truth import TASKS
+from ..tasks.ground_truth import TASKS, ground_truth
 from .core import describe_faults
 
 
@@ -29,11 +32,11 @@ class BagSegment:
     ended: bool = False
     scene: dict | None = None
     config: Any = None
-    announced_poses: int | None = None                         # the bag_start's pose count
-    stamps: frozenset | None = None                            # frame stamps the replay played (bag_end)
-    poses: list = field(default_factory=list)                  # (stamp_ns, x, y, z, qx, qy, qz, qw)
-    estimates: dict = field(default_factory=dict)              # stamp -> {(method, task): value}
-    complete: int = 0                                          # frames with every (method, task)
+    announced_poses: int | None = None  # the bag_start's pose count
+    stamps: frozenset | None = None  # frame stamps the replay played (bag_end)
+    poses: list = field(default_factory=list)  # (stamp_ns, x, y, z, qx, qy, qz, qw)
+    estimates: dict = field(default_factory=dict)  # stamp -> {(method, task): value}
+    complete: int = 0  # frames with every (method, task)
 
 
 class LiveEvaluation:
@@ -50,7 +53,9 @@ class LiveEvaluation:
         self.bags: list[BagSegment] = []
         self.scene: dict | None = None
         self.config = None
-        self._pending = BagSegment(-1, "")  # what arrives after a bag is done, before the next starts
+        self._pending = BagSegment(
+            -1, ""
+        )  # what arrives after a bag is done, before the next starts
 
     @property
     def current(self) -> BagSegment:
@@ -59,8 +64,16 @@ class LiveEvaluation:
             self.start_bag(0, "live")
         return self._pending if self.bag_done(self.bags[-1]) else self.bags[-1]
 
-    def start_bag(self, index: int, path: str, frames: int | None = None, *, scene: dict | None = None,
-                  config=None, poses: int | None = None) -> None:
+    def start_bag(
+        self,
+        index: int,
+        path: str,
+        frames: int | None = None,
+        *,
+        scene: dict | None = None,
+        config=None,
+        poses: int | None = None,
+    ) -> None:
         """A new bag (``scene`` / ``config`` as the replay announced them; default: the last seen;
         ``poses``: the number of MOCAP poses it holds, more are refused as ``extra_poses``)."""
         self.scene = scene if scene is not None else self.scene
@@ -75,7 +88,12 @@ class LiveEvaluation:
             for stamp, slot in held.estimates.items():
                 for (m, t), v in slot.items():
                     self.add_estimate(m, t, stamp, v)
-        bag.path, bag.expected_frames, bag.scene, bag.config = str(path), frames, self.scene, self.config
+        bag.path, bag.expected_frames, bag.scene, bag.config = (
+            str(path),
+            frames,
+            self.scene,
+            self.config,
+        )
         bag.announced_poses = None if poses is None else int(poses)
 
     def end_bag(self, index: int, frames: int, poses: int | None = None, stamps=None) -> int:
@@ -91,7 +109,9 @@ class LiveEvaluation:
                     foreign = [s for s in bag.estimates if s not in bag.stamps]
                     for s in foreign:
                         removed += len(bag.estimates.pop(s))
-                    bag.complete = sum(1 for slot in bag.estimates.values() if self.keys <= slot.keys())
+                    bag.complete = sum(
+                        1 for slot in bag.estimates.values() if self.keys <= slot.keys()
+                    )
         return removed
 
     def set_scene(self, scene: dict) -> None:
@@ -143,8 +163,12 @@ class LiveEvaluation:
 
     def bag_done(self, bag: BagSegment) -> bool:
         """Ended, with every frame complete and every announced pose received."""
-        return (bag.ended and bag.expected_frames is not None and bag.complete >= bag.expected_frames
-                and len(bag.poses) >= (bag.expected_poses or 0))
+        return (
+            bag.ended
+            and bag.expected_frames is not None
+            and bag.complete >= bag.expected_frames
+            and len(bag.poses) >= (bag.expected_poses or 0)
+        )
 
     # --- evaluation ----------------------------------------------------------------------
     def evaluation(self, bag: BagSegment):
@@ -152,7 +176,7 @@ class LiveEvaluation:
         frames excluded for a MOCAP gap; None when the bag cannot be evaluated (no task scene,
         fewer than 2 poses or no frame)."""
         from ..tasks.evaluate import BagEvaluation, bag_tasks
-        from ..tasks.ground_truth import ground_truth
+
         tasks = bag_tasks(bag.scene)
         if not tasks or len(bag.poses) < 2 or not bag.estimates:
             return None, 0
@@ -160,12 +184,23 @@ class LiveEvaluation:
         poses = np.array(sorted(bag.poses), dtype=np.float64)
         pose_ns = np.array(sorted(p[0] for p in bag.poses), np.int64)  # exact int64, not via float
         gt = ground_truth(pose_ns, poses[:, 1:4], poses[:, 4:8], stamps, bag.scene, bag.config)
-        estimates = {m: {t: np.array([bag.estimates[s].get((m, t), np.nan) for s in stamps.tolist()])
-                         for t in tasks} for m in self.methods}
-        ev = BagEvaluation(path=bag.path, scenario=str(bag.scene.get("name", "?")), tasks=tasks,
-                           times_s=(stamps - stamps[0]) / 1e9, truth={t: gt[t] for t in tasks},
-                           valid={t: gt[f"{t}_valid"] for t in tasks}, estimates=estimates,
-                           config=bag.config)
+        estimates = {
+            m: {
+                t: np.array([bag.estimates[s].get((m, t), np.nan) for s in stamps.tolist()])
+                for t in tasks
+            }
+            for m in self.methods
+        }
+        ev = BagEvaluation(
+            path=bag.path,
+            scenario=str(bag.scene.get("name", "?")),
+            tasks=tasks,
+            times_s=(stamps - stamps[0]) / 1e9,
+            truth={t: gt[t] for t in tasks},
+            valid={t: gt[f"{t}_valid"] for t in tasks},
+            estimates=estimates,
+            config=bag.config,
+        )
         return ev, int(np.count_nonzero(~gt["pose_valid"]))
 
     def evaluations(self, settled_gaps: bool = False) -> tuple[list, int]:
@@ -182,36 +217,62 @@ class LiveEvaluation:
 
     def strays(self) -> tuple[int, int]:
         """(estimates, poses) received after the last bag was done: of no bag."""
-        return sum(len(slot) for slot in self._pending.estimates.values()), len(self._pending.poses)
+        return sum(len(slot) for slot in self._pending.estimates.values()), len(
+            self._pending.poses
+        )
 
     def results(self) -> dict:
         from ..tasks.evaluate import combine
+
         evs, _ = self.evaluations()
         return combine(evs) if evs else {}
 
-    def write(self, out_dir: str | Path, *, partial: bool, stages: dict[str, dict[str, int]],
-              integrity_faults: dict[str, int] | None = None) -> list[Path]:
+    def write(
+        self,
+        out_dir: str | Path,
+        *,
+        partial: bool,
+        stages: dict[str, dict[str, int]],
+        integrity_faults: dict[str, int] | None = None,
+    ) -> list[Path]:
         """The ``radar-repr evaluate --out`` report (results.json, Table II text/Markdown, PNGs)
         plus ``live.json`` (partial flag, frames seen/processed/dropped per stage, pose gaps).
-        ``results.json`` gains ``"partial"`` and ``"stages"`` keys; its other keys are unchanged."""
+        ``results.json`` gains ``"partial"`` and ``"stages"`` keys; its other keys are
+        unchanged."""
         from ..tasks.evaluate import combine, write_report
+
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         evs, gaps = self.evaluations()
         written = write_report(evs, combine(evs) if evs else {}, out)
         payload = json.loads((out / "results.json").read_text(encoding="utf-8"))
-        payload.update(partial=bool(partial), stages=stages, pose_gap_frames=gaps,
-                       integrity_faults=dict(integrity_faults or {}),
-                       files=sorted(set(payload.get("files", [])) | {"live.json"}),  # the next run removes it
-                       expected_frames={b.path: b.expected_frames for b in self.bags})
-        with atomic_output(out / "results.json") as tmp:  # as write_report writes it: never half a file
+        payload.update(
+            partial=bool(partial),
+            stages=stages,
+            pose_gap_frames=gaps,
+            integrity_faults=dict(integrity_faults or {}),
+            files=sorted(set(payload.get("files", [])) | {"live.json"}),  # the next run removes it
+            expected_frames={b.path: b.expected_frames for b in self.bags},
+        )
+        with atomic_output(
+            out / "results.json"
+        ) as tmp:  # as write_report writes it: never half a file
             tmp.write_text(json.dumps(payload, indent=2, allow_nan=False), encoding="utf-8")
         if partial:
             for name in ("table2.txt", "table2.md"):
                 p = out / name
-                why = ("foreign or forged input: " + describe_faults(integrity_faults)
-                       if integrity_faults else "interrupted before the end of the bag")
-                p.write_text(f"PARTIAL ({why})\n\n" + p.read_text(encoding="utf-8"), encoding="utf-8")
-        (out / "live.json").write_text(json.dumps({"partial": bool(partial), "stages": stages,
-                                                   "pose_gap_frames": gaps}, indent=2), encoding="utf-8")
+                why = (
+                    "foreign or forged input: " + describe_faults(integrity_faults)
+                    if integrity_faults
+                    else "interrupted before the end of the bag"
+                )
+                p.write_text(
+                    f"PARTIAL ({why})\n\n" + p.read_text(encoding="utf-8"), encoding="utf-8"
+                )
+        (out / "live.json").write_text(
+            json.dumps(
+                {"partial": bool(partial), "stages": stages, "pose_gap_frames": gaps}, indent=2
+            ),
+            encoding="utf-8",
+        )
         return written + [out / "live.json"]

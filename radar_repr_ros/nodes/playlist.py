@@ -1,10 +1,11 @@
 """The replay node's bag sequence (pure, no rclpy): open the bags in order (and again with
 ``loop``), hand out the latched messages and the time-ordered stream of each as recorded CDR
 bytes, and describe each bag for the ``/replay/events`` ``bag_start`` event."""
+
 from __future__ import annotations
 
 import struct
-from typing import Iterator, Sequence
+from collections.abc import Iterator, Sequence
 
 from .. import interfaces as itf
 from ..codec import sec_nsec_to_stamp
@@ -28,7 +29,9 @@ class BagPlaylist:
     ``loop`` the list starts again, unless no bag of a whole round could be opened.
     """
 
-    def __init__(self, bags: Sequence[str], *, loop: bool = False, latched: Sequence[str] = (), on_skip=None) -> None:
+    def __init__(
+        self, bags: Sequence[str], *, loop: bool = False, latched: Sequence[str] = (), on_skip=None
+    ) -> None:
         self.bags = [str(b) for b in bags if b]
         self.loop = bool(loop)
         self.latched = tuple(latched)
@@ -40,6 +43,7 @@ class BagPlaylist:
     def next_bag(self):
         """Open the next bag; returns its reader, or None when the playlist is over."""
         from ..bag.reader import RadarBagReader
+
         self.close()
         while self._failures < len(self.bags):
             self.index += 1
@@ -72,8 +76,15 @@ class BagPlaylist:
     def describe(self) -> dict:
         """The ``bag_start`` event of the current bag (counts, scene, config JSON)."""
         r = self.reader
-        return {"event": "bag_start", "index": self.index, "path": self.bags[self.index], "frames": r.frame_count,
-                "poses": r.topics.get(itf.TOPIC_POSE, ("", 0))[1], "scene": r.scene, "config": r.config.to_json()}
+        return {
+            "event": "bag_start",
+            "index": self.index,
+            "path": self.bags[self.index],
+            "frames": r.frame_count,
+            "poses": r.topics.get(itf.TOPIC_POSE, ("", 0))[1],
+            "scene": r.scene,
+            "config": r.config.to_json(),
+        }
 
     def close(self) -> None:
         if self.reader is not None:

@@ -8,9 +8,11 @@ Publishes the recorded CDR bytes as they are (no decode/encode): ``/radar/adc`` 
 Evaluation mode (``evaluation: true``): reliable, transient-local QoS; the replay waits until
 ``/radar/adc`` has ``min_subscribers`` matched subscriptions, ``/radar/config`` every one the
 graph shows (a node whose config reader matches late would get maps before its config), and
-``/mocap/pose`` one, when ``wait_for_evaluator``; holds frames back while the evaluator lags more than ``max_lag_frames``,
-and waits at each bag end until the evaluator has every frame (``/evaluator/progress``).
+``/mocap/pose`` one, when ``wait_for_evaluator``; holds frames back while the evaluator lags more
+than ``max_lag_frames``, and waits at each bag end until the evaluator has every frame
+(``/evaluator/progress``).
 """
+
 from __future__ import annotations
 
 import json
@@ -37,25 +39,71 @@ class ReplayNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("replay_node", **kwargs)
         bags = declare(self, "bags", [""], "bag directories (or .mcap files) to play, in order")
-        self.rate = declare(self, "rate", 1.0, "playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed")
-        self.loop = declare(self, "loop", False, "start again after the last bag (ignored in evaluation mode)")
-        self.evaluation = declare(self, "evaluation", False, "lossless replay: reliable QoS, waits for subscribers and the evaluator")
-        self.min_subscribers = declare(self, "min_subscribers", 1, "evaluation mode: matched /radar/adc subscriptions to wait for")
-        self.min_config_subscribers = declare(self, "min_config_subscribers", 0, "evaluation mode: matched /radar/config subscriptions to wait for (0: as many as the graph shows)")
-        self.wait_for_evaluator = declare(self, "wait_for_evaluator", True, "evaluation mode: also wait for the evaluator (pose subscription, progress)")
-        self.max_lag_frames = declare(self, "max_lag_frames", 20, "evaluation mode: frames the evaluator may lag behind")
-        self.wait_timeout_s = declare(self, "wait_timeout_s", 60.0, "evaluation mode: give up waiting for subscribers/evaluator after this")
+        self.rate = declare(
+            self, "rate", 1.0, "playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed"
+        )
+        self.loop = declare(
+            self, "loop", False, "start again after the last bag (ignored in evaluation mode)"
+        )
+        self.evaluation = declare(
+            self,
+            "evaluation",
+            False,
+            "lossless replay: reliable QoS, waits for subscribers and the evaluator",
+        )
+        self.min_subscribers = declare(
+            self,
+            "min_subscribers",
+            1,
+            "evaluation mode: matched /radar/adc subscriptions to wait for",
+        )
+        self.min_config_subscribers = declare(
+            self,
+            "min_config_subscribers",
+            0,
+            "evaluation mode: matched /radar/config subscriptions to wait for (0: as many as the "
+            "graph shows)",
+        )
+        self.wait_for_evaluator = declare(
+            self,
+            "wait_for_evaluator",
+            True,
+            "evaluation mode: also wait for the evaluator (pose subscription, progress)",
+        )
+        self.max_lag_frames = declare(
+            self, "max_lag_frames", 20, "evaluation mode: frames the evaluator may lag behind"
+        )
+        self.wait_timeout_s = declare(
+            self,
+            "wait_timeout_s",
+            60.0,
+            "evaluation mode: give up waiting for subscribers/evaluator after this",
+        )
         self.diag = Diagnostics(self)
-        self.pubs = {t: self.create_publisher(cls, t, topic_qos(t, self.evaluation))
-                     for t, cls in ((itf.TOPIC_ADC, Image), (itf.TOPIC_POSE, PoseStamped),
-                                    (itf.TOPIC_CONFIG, String), (itf.TOPIC_SCENE, String))}
+        self.pubs = {
+            t: self.create_publisher(cls, t, topic_qos(t, self.evaluation))
+            for t, cls in (
+                (itf.TOPIC_ADC, Image),
+                (itf.TOPIC_POSE, PoseStamped),
+                (itf.TOPIC_CONFIG, String),
+                (itf.TOPIC_SCENE, String),
+            )
+        }
         self.pubs[itf.TOPIC_TF_STATIC] = self._tf_publisher()
         self.pub_clock = self.create_publisher(Clock, itf.TOPIC_CLOCK, qos(itf.CLOCK))
         self.pub_events = self.create_publisher(String, itf.TOPIC_REPLAY_EVENTS, qos(itf.EVENTS))
-        self.create_subscription(String, itf.TOPIC_EVAL_PROGRESS, self._on_progress, qos(itf.EVENTS))
-        latched = [itf.TOPIC_CONFIG, itf.TOPIC_SCENE] + ([itf.TOPIC_TF_STATIC] if self.pubs[itf.TOPIC_TF_STATIC] else [])
-        self.playlist = BagPlaylist(bags, loop=self.loop and not self.evaluation, latched=latched,
-                                    on_skip=lambda path, exc: self.diag.fault("bad_bags", f"skipping bag {path}: {exc}"))
+        self.create_subscription(
+            String, itf.TOPIC_EVAL_PROGRESS, self._on_progress, qos(itf.EVENTS)
+        )
+        latched = [itf.TOPIC_CONFIG, itf.TOPIC_SCENE] + (
+            [itf.TOPIC_TF_STATIC] if self.pubs[itf.TOPIC_TF_STATIC] else []
+        )
+        self.playlist = BagPlaylist(
+            bags,
+            loop=self.loop and not self.evaluation,
+            latched=latched,
+            on_skip=lambda path, exc: self.diag.fault("bad_bags", f"skipping bag {path}: {exc}"),
+        )
         self.flow = FlowControl(self.max_lag_frames)
         self.pacer = Pacer(self.rate)
         self.state, self.frames_total = "waiting", 0
@@ -64,7 +112,9 @@ class ReplayNode(Node):
         self._it = self._next = None
         self._since = time.monotonic()
         self._evaluator_ready = False
-        self.timer = wall_timer(self, 0.004, self._tick)  # bag time is paced against the wall clock
+        self.timer = wall_timer(
+            self, 0.004, self._tick
+        )  # bag time is paced against the wall clock
         if self.finished:
             self.get_logger().error("no bags given (parameter 'bags'): nothing to replay")
 
@@ -80,20 +130,30 @@ class ReplayNode(Node):
         try:
             self._evaluator_ready = self.flow.progress_json(msg.data)
         except ValueError:
-            return self.diag.fault("bad_progress", "ignoring malformed /evaluator/progress message")
+            return self.diag.fault(
+                "bad_progress", "ignoring malformed /evaluator/progress message"
+            )
         if self.flow.overclaims > overclaims:
-            self.diag.fault("bad_progress", "/evaluator/progress claims more than was published: clamped")
+            self.diag.fault(
+                "bad_progress", "/evaluator/progress claims more than was published: clamped"
+            )
 
     def _event(self, **payload) -> None:
         self.pub_events.publish(String(data=json.dumps(payload)))
 
     def _evaluator_active(self) -> bool:
-        return self.evaluation and self.wait_for_evaluator and self.count_publishers(itf.TOPIC_EVAL_PROGRESS) > 0
+        return (
+            self.evaluation
+            and self.wait_for_evaluator
+            and self.count_publishers(itf.TOPIC_EVAL_PROGRESS) > 0
+        )
 
     def _timed_out(self, what: str) -> bool:
         if time.monotonic() - self._since < self.wait_timeout_s:
             return False
-        self.diag.fault("wait_timeouts", f"gave up waiting for {what} after {self.wait_timeout_s} s")
+        self.diag.fault(
+            "wait_timeouts", f"gave up waiting for {what} after {self.wait_timeout_s} s"
+        )
         return True
 
     def _tick(self) -> None:
@@ -106,7 +166,11 @@ class ReplayNode(Node):
         if self.state == "playing":
             self._play()
         if self.state == "draining":
-            if self._evaluator_active() and not self.flow.drained() and not self._timed_out("the evaluator"):
+            if (
+                self._evaluator_active()
+                and not self.flow.drained()
+                and not self._timed_out("the evaluator")
+            ):
                 return
             self._open_next()
 
@@ -132,16 +196,24 @@ class ReplayNode(Node):
         self._next = next(self._it, None)
         self.pacer.start(self._next[1] if self._next else 0, time.monotonic_ns())
         self.state = "playing"
-        self.get_logger().info(f"playing bag {self.playlist.index + 1}/{len(self.playlist.bags)}: "
-                               f"{self.playlist.bags[self.playlist.index]}")
+        self.get_logger().info(
+            f"playing bag {self.playlist.index + 1}/{len(self.playlist.bags)}: "
+            f"{self.playlist.bags[self.playlist.index]}"
+        )
 
     def _play(self) -> None:
         flow_on = self._evaluator_active()
         for _ in range(_MAX_PER_TICK):
             if self._next is None:
-                # the stamps of the frames played: the evaluator rejects estimates of any other stamp
-                self._event(event="bag_end", index=self.playlist.index, frames=self.flow.published,
-                            poses=self.flow.poses_published, stamps=self._stamps)
+                # the stamps of the frames played: the evaluator rejects estimates of any other
+                # stamp
+                self._event(
+                    event="bag_end",
+                    index=self.playlist.index,
+                    frames=self.flow.published,
+                    poses=self.flow.poses_published,
+                    stamps=self._stamps,
+                )
                 self.state, self._since = "draining", time.monotonic()
                 return
             topic, t_ns, raw = self._next
@@ -167,7 +239,9 @@ class ReplayNode(Node):
         self.state = "done"
         self._event(event="done", bags=len(self.playlist.bags), frames=self.frames_total)
         self.diag.publish()
-        self.get_logger().info(f"replay done: {self.frames_total} frames from {len(self.playlist.bags)} bag(s)")
+        self.get_logger().info(
+            f"replay done: {self.frames_total} frames from {len(self.playlist.bags)} bag(s)"
+        )
 
     def destroy_node(self):
         self.playlist.close()

@@ -6,6 +6,7 @@ participant that is killed (``kill -9``, the OOM killer) leaves both behind, and
 participant does not reclaim them (measured with the Jazzy wheels: ports are reclaimed,
 segments are not).  :func:`remove_dead_segments` removes the segments whose lock nobody holds.
 """
+
 from __future__ import annotations
 
 import fcntl
@@ -17,8 +18,9 @@ SHM_DIR = Path("/dev/shm")
 _SEGMENT = re.compile(r"^fastrtps_[0-9a-f]{16}$")
 
 
-def remove_dead_segments(since: float | None = None, *, min_age_s: float = 2.0,
-                         shm_dir: Path = SHM_DIR) -> list[Path]:
+def remove_dead_segments(
+    since: float | None = None, *, min_age_s: float = 2.0, shm_dir: Path = SHM_DIR
+) -> list[Path]:
     """Remove the segments of dead participants created at or after ``since`` (epoch seconds;
     None: any age); returns the removed segment paths.  A segment younger than ``min_age_s`` is
     left alone (its participant may not have locked it yet)."""

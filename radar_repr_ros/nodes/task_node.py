@@ -5,6 +5,7 @@ target_distance, target_bearing}`` (Range, TwistStamped, Range, PointStamped; ra
 = the shipped heads.  Tasks the heads do not cover are published as NaN.  Missing or corrupt
 weights stop the node at start with one error line and exit status 1.
 """
+
 from __future__ import annotations
 
 import sys
@@ -15,7 +16,15 @@ from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
 from ..codec import CodecError, decode_latent
-from ._ros import ConfigListener, Diagnostics, EstimatePublishers, declare, limit_threads, main_loop, topic_qos
+from ._ros import (
+    ConfigListener,
+    Diagnostics,
+    EstimatePublishers,
+    declare,
+    limit_threads,
+    main_loop,
+    topic_qos,
+)
 from .core import StampGate
 
 
@@ -25,10 +34,22 @@ class TaskNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("task_node", **kwargs)
         from ..models import WeightsError, load_heads
-        self.model = declare(self, "model", "rd", "heads of which encoder: rd, ra, chirp or chirp_fft")
-        weights = declare(self, "weights", "", "heads weights file ('' = the shipped heads of the model)")
-        self.evaluation = declare(self, "evaluation", False, "reliable QoS with depth (no frame lost) instead of sensor-data QoS")
-        limit_threads(declare(self, "threads", 1, "torch threads of this process (0 = torch's default)"))
+
+        self.model = declare(
+            self, "model", "rd", "heads of which encoder: rd, ra, chirp or chirp_fft"
+        )
+        weights = declare(
+            self, "weights", "", "heads weights file ('' = the shipped heads of the model)"
+        )
+        self.evaluation = declare(
+            self,
+            "evaluation",
+            False,
+            "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
+        )
+        limit_threads(
+            declare(self, "threads", 1, "torch threads of this process (0 = torch's default)")
+        )
         try:
             self.heads = load_heads(self.model, weights or None)
         except (WeightsError, ValueError, OSError) as exc:
@@ -38,7 +59,9 @@ class TaskNode(Node):
         self.config = ConfigListener(self, self.diag)
         self.gate = StampGate()
         self.out = EstimatePublishers(self, itf.LEARNED_PREFIX, self.evaluation)
-        self.create_subscription(Image, itf.TOPIC_LATENT, self._on_latent, topic_qos(itf.TOPIC_LATENT, self.evaluation))
+        self.create_subscription(
+            Image, itf.TOPIC_LATENT, self._on_latent, topic_qos(itf.TOPIC_LATENT, self.evaluation)
+        )
 
     def _on_latent(self, msg: Image) -> None:
         self.diag.count("seen")
@@ -51,7 +74,9 @@ class TaskNode(Node):
         if not self.diag.admit(self.gate, msg.header, "latent", msg.data):
             return
         cfg = self.config.config
-        self.out.publish(msg.header, self.heads.predict(mean[None]), cfg.max_range_m if cfg else float("inf"))
+        self.out.publish(
+            msg.header, self.heads.predict(mean[None]), cfg.max_range_m if cfg else float("inf")
+        )
         self.diag.count("processed")
 
 

@@ -13,6 +13,7 @@ Randomness: per-bag draws (mount error, reflector offset, stamp latency) come fr
 ``default_rng([seed, 3000 + k])``, separate from the ``ideal`` streams, so ``ideal`` bags are
 unchanged by the profile's existence.
 """
+
 from __future__ import annotations
 
 import math
@@ -86,7 +87,8 @@ class Realism:
     # diffuse backscatter.  (Tried for lab: the end wall then loses to clutter too often.)
     wall_material: str | None = None
     # Yaw of a hand-flown drone against the ideal perpendicular: a per-leg offset (uniform in
-    # [min, max] deg with a random sign) plus slow Ornstein-Uhlenbeck wander (std deg, correlation s).
+    # [min, max] deg with a random sign) plus slow Ornstein-Uhlenbeck wander (std deg, correlation
+    # s).
     leg_yaw_offset_deg: float = 0.0
     leg_yaw_offset_min_deg: float = 0.0
     yaw_wander_deg: float = 0.0
@@ -107,8 +109,12 @@ class Realism:
         def pick(values, n):
             return np.resize(np.asarray(values or (0.0,), float), n)
 
-        rx = 10 ** (pick(self.rx_gain_db, num_rx) / 20) * np.exp(1j * np.radians(pick(self.rx_phase_deg, num_rx)))
-        tx = 10 ** (pick(self.tx_gain_db, num_tx) / 20) * np.exp(1j * np.radians(pick(self.tx_phase_deg, num_tx)))
+        rx = 10 ** (pick(self.rx_gain_db, num_rx) / 20) * np.exp(
+            1j * np.radians(pick(self.rx_phase_deg, num_rx))
+        )
+        tx = 10 ** (pick(self.tx_gain_db, num_tx) / 20) * np.exp(
+            1j * np.radians(pick(self.tx_phase_deg, num_tx))
+        )
         return (tx[:, None] * rx[None, :]).ravel()
 
     def iq_coefficients(self, num_rx: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -131,12 +137,17 @@ class Realism:
 
     def stamp_offsets_s(self, num_frames: int, seed: int) -> np.ndarray:
         """Per-frame stamp error (stamp - true frame start), s, (num_frames,); >= 0 latency."""
-        if self.stamp_latency_s == 0 and self.stamp_jitter_s == 0 and self.stamp_spike_probability == 0:
+        if (
+            self.stamp_latency_s == 0
+            and self.stamp_jitter_s == 0
+            and self.stamp_spike_probability == 0
+        ):
             return np.zeros(num_frames)
         rng = np.random.default_rng([seed, 78])
         jitter = rng.normal(0.0, self.stamp_jitter_s, num_frames)
         spikes = (rng.uniform(size=num_frames) < self.stamp_spike_probability) * rng.exponential(
-            self.stamp_spike_s or 1e-9, num_frames)
+            self.stamp_spike_s or 1e-9, num_frames
+        )
         # a frame is never stamped before it was measured, nor later than half a frame period
         return np.clip(self.stamp_latency_s + jitter + spikes, 0.0, 0.09)
 
@@ -192,15 +203,25 @@ def realism_profile(name: str | Realism) -> Realism:
         return name
     profiles = {"ideal": IDEAL, "lab": LAB}
     if name not in profiles:
-        raise ValueError(f"unknown realism profile {name!r}; choose one of {', '.join(REALISM_PROFILES)}")
+        raise ValueError(
+            f"unknown realism profile {name!r}; choose one of {', '.join(REALISM_PROFILES)}"
+        )
     return profiles[name]
 
 
 def rotation_from_euler_deg(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Rotation matrix of intrinsic Z-Y-X Euler angles in degrees."""
     from radar_repr_ros.sim.scene import euler_to_quat, quat_to_matrix
+
     r, p, y = (math.radians(a) for a in (roll, pitch, yaw))
     return quat_to_matrix(euler_to_quat(np.array(r), np.array(p), np.array(y)))
 
 
-__all__ = ["IDEAL", "LAB", "REALISM_PROFILES", "Realism", "realism_profile", "rotation_from_euler_deg"]
+__all__ = [
+    "IDEAL",
+    "LAB",
+    "REALISM_PROFILES",
+    "Realism",
+    "realism_profile",
+    "rotation_from_euler_deg",
+]

@@ -10,7 +10,8 @@ JSON schema (``Scene.to_dict()``)::
     {"name": str, "seed": int, "frame_id": "mocap",
      "planes": [{"name", "kind": "wall"|"floor"|"ceiling"|"shelf"|"clutter",
                  "center": [x,y,z], "normal": [nx,ny,nz] (unit, towards the side the radar is on),
-                 "u_axis": [ux,uy,uz] (unit, in-plane), "half_extent": [hu, hv] (m, along u and n x u),
+                 "u_axis": [ux,uy,uz] (unit, in-plane),
+                 "half_extent": [hu, hv] (m, along u and n x u),
                  "material": str, "two_sided": bool}],
      "points": [{"name", "kind": "corner_reflector"|"clutter"|"pole",
                  "position": [x,y,z], "rcs_m2": float,
@@ -21,11 +22,13 @@ JSON schema (``Scene.to_dict()``)::
      "task_walls": [plane names used for the distance-to-wall ground truth],
      "target": name of the corner reflector point or null}
 """
+
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Any, Mapping
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -55,19 +58,33 @@ class Material:
 # wins depends on the yaw (the paper's range bias); concrete is rougher; metal racks, panels and
 # glass are smooth mirrors and make the multipath ghosts.
 MATERIALS: dict[str, Material] = {
-    "plaster": Material(diffuse_sigma0=0.08, diffuse_exponent=1.5, reflectivity=0.45, roughness_rms_m=0.6e-3),
-    "concrete": Material(diffuse_sigma0=0.10, diffuse_exponent=1.5, reflectivity=0.50, roughness_rms_m=1.2e-3),
-    "floor": Material(diffuse_sigma0=0.03, diffuse_exponent=2.0, reflectivity=0.40, roughness_rms_m=0.6e-3),
-    "ceiling": Material(diffuse_sigma0=0.05, diffuse_exponent=1.5, reflectivity=0.30, roughness_rms_m=1.0e-3),
-    "metal": Material(diffuse_sigma0=0.02, diffuse_exponent=3.0, reflectivity=0.95, roughness_rms_m=0.05e-3),
-    "cardboard": Material(diffuse_sigma0=0.12, diffuse_exponent=1.0, reflectivity=0.25, roughness_rms_m=1.5e-3),
-    "glass": Material(diffuse_sigma0=0.005, diffuse_exponent=3.0, reflectivity=0.60, roughness_rms_m=0.01e-3),
+    "plaster": Material(
+        diffuse_sigma0=0.08, diffuse_exponent=1.5, reflectivity=0.45, roughness_rms_m=0.6e-3
+    ),
+    "concrete": Material(
+        diffuse_sigma0=0.10, diffuse_exponent=1.5, reflectivity=0.50, roughness_rms_m=1.2e-3
+    ),
+    "floor": Material(
+        diffuse_sigma0=0.03, diffuse_exponent=2.0, reflectivity=0.40, roughness_rms_m=0.6e-3
+    ),
+    "ceiling": Material(
+        diffuse_sigma0=0.05, diffuse_exponent=1.5, reflectivity=0.30, roughness_rms_m=1.0e-3
+    ),
+    "metal": Material(
+        diffuse_sigma0=0.02, diffuse_exponent=3.0, reflectivity=0.95, roughness_rms_m=0.05e-3
+    ),
+    "cardboard": Material(
+        diffuse_sigma0=0.12, diffuse_exponent=1.0, reflectivity=0.25, roughness_rms_m=1.5e-3
+    ),
+    "glass": Material(
+        diffuse_sigma0=0.005, diffuse_exponent=3.0, reflectivity=0.60, roughness_rms_m=0.01e-3
+    ),
 }
 
 
 def trihedral_rcs_m2(edge_m: float, wavelength_m: float) -> float:
     """Peak RCS of a triangular trihedral corner reflector, 4 pi a^4 / (3 lambda^2), m^2."""
-    return 4.0 * math.pi * edge_m ** 4 / (3.0 * wavelength_m ** 2)
+    return 4.0 * math.pi * edge_m**4 / (3.0 * wavelength_m**2)
 
 
 @dataclass
@@ -102,19 +119,28 @@ class Plane:
         return np.cross(self.normal, self.u_axis)
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance of ``points`` (..., 3) to the (infinite) plane, m; positive on the normal side."""
+        """Signed distance of ``points`` (..., 3) to the (infinite) plane, m; positive on the
+        normal side."""
         return (np.asarray(points) - self.center) @ self.normal
 
     def contains_projection(self, points: np.ndarray) -> np.ndarray:
         """Whether the foot of the perpendicular from ``points`` (..., 3) lies on the rectangle."""
         rel = np.asarray(points) - self.center
-        return (np.abs(rel @ self.u_axis) <= self.half_extent[0]) & (np.abs(rel @ self.v_axis) <= self.half_extent[1])
+        return (np.abs(rel @ self.u_axis) <= self.half_extent[0]) & (
+            np.abs(rel @ self.v_axis) <= self.half_extent[1]
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "kind": self.kind, "center": self.center.tolist(),
-                "normal": self.normal.tolist(), "u_axis": self.u_axis.tolist(),
-                "half_extent": self.half_extent.tolist(), "material": self.material,
-                "two_sided": bool(self.two_sided)}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "center": self.center.tolist(),
+            "normal": self.normal.tolist(),
+            "u_axis": self.u_axis.tolist(),
+            "half_extent": self.half_extent.tolist(),
+            "material": self.material,
+            "two_sided": bool(self.two_sided),
+        }
 
 
 @dataclass
@@ -135,10 +161,14 @@ class PointScatterer:
             self.axis = a / np.linalg.norm(a)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "kind": self.kind, "position": self.position.tolist(),
-                "rcs_m2": float(self.rcs_m2),
-                "axis": None if self.axis is None else self.axis.tolist(),
-                "beam_exponent": float(self.beam_exponent)}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "position": self.position.tolist(),
+            "rcs_m2": float(self.rcs_m2),
+            "axis": None if self.axis is None else self.axis.tolist(),
+            "beam_exponent": float(self.beam_exponent),
+        }
 
 
 @dataclass
@@ -160,13 +190,21 @@ class RadarMount:
         return quat_to_matrix(self.rotation_xyzw)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"parent": self.parent, "child": self.child, "translation": self.translation.tolist(),
-                "rotation_xyzw": self.rotation_xyzw.tolist()}
+        return {
+            "parent": self.parent,
+            "child": self.child,
+            "translation": self.translation.tolist(),
+            "rotation_xyzw": self.rotation_xyzw.tolist(),
+        }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "RadarMount":
-        return cls(translation=d["translation"], rotation_xyzw=d["rotation_xyzw"],
-                   parent=d.get("parent", "base_link"), child=d.get("child", "radar_link"))
+    def from_dict(cls, d: Mapping[str, Any]) -> RadarMount:
+        return cls(
+            translation=d["translation"],
+            rotation_xyzw=d["rotation_xyzw"],
+            parent=d.get("parent", "base_link"),
+            child=d.get("child", "radar_link"),
+        )
 
 
 @dataclass
@@ -193,21 +231,30 @@ class Scene:
         raise KeyError(name)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "seed": int(self.seed), "frame_id": self.frame_id,
-                "planes": [p.to_dict() for p in self.planes],
-                "points": [p.to_dict() for p in self.points],
-                "radar_mount": self.radar_mount.to_dict(),
-                "task_walls": list(self.task_walls), "target": self.target}
+        return {
+            "name": self.name,
+            "seed": int(self.seed),
+            "frame_id": self.frame_id,
+            "planes": [p.to_dict() for p in self.planes],
+            "points": [p.to_dict() for p in self.points],
+            "radar_mount": self.radar_mount.to_dict(),
+            "task_walls": list(self.task_walls),
+            "target": self.target,
+        }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "Scene":
+    def from_dict(cls, d: Mapping[str, Any]) -> Scene:
         try:
             return cls(
-                name=d["name"], seed=int(d["seed"]), frame_id=d.get("frame_id", "mocap"),
+                name=d["name"],
+                seed=int(d["seed"]),
+                frame_id=d.get("frame_id", "mocap"),
                 planes=[Plane(**p) for p in d["planes"]],
                 points=[PointScatterer(**p) for p in d["points"]],
                 radar_mount=RadarMount.from_dict(d["radar_mount"]),
-                task_walls=list(d.get("task_walls", [])), target=d.get("target"))
+                task_walls=list(d.get("task_walls", [])),
+                target=d.get("target"),
+            )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"invalid scene description: {exc}") from None
 
@@ -217,8 +264,9 @@ class Scene:
 # quat_to_matrix and euler_to_quat live in radar_repr_ros.geometry (imported above).
 
 
-def radar_poses(base_positions: np.ndarray, base_quats_xyzw: np.ndarray,
-                mount: RadarMount) -> tuple[np.ndarray, np.ndarray]:
+def radar_poses(
+    base_positions: np.ndarray, base_quats_xyzw: np.ndarray, mount: RadarMount
+) -> tuple[np.ndarray, np.ndarray]:
     """Radar origin (..., 3) and rotation radar_link -> mocap (..., 3, 3) from base_link poses."""
     r_base = quat_to_matrix(base_quats_xyzw)
     origin = np.asarray(base_positions) + r_base @ mount.translation

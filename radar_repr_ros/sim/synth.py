@@ -39,14 +39,17 @@ scatterer geometry in :class:`FrameSimulator`.
 
 Determinism: numpy only (OpenBLAS GEMM, numpy's PCG64 + ziggurat normals), so a seed gives the
 same bytes whether torch is installed or not; OpenBLAS's threaded cgemm does not always round
-like its serial one, so the GEMMs run on one BLAS thread whatever the process's thread count: 1 or 2 threads give the
-same bytes too (``test/test_sim_determinism.py``).  The bytes are fixed for one numpy build and
-CPU kernel family (OpenBLAS picks its kernels by CPU), which the recipe does not hide.
+like its serial one, so the GEMMs run on one BLAS thread whatever the process's thread count: 1
+or 2 threads give the same bytes too (``test/test_sim_determinism.py``).  The bytes are fixed for
+one numpy build and CPU kernel family (OpenBLAS picks its kernels by CPU), which the recipe does
+not hide.
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -54,9 +57,12 @@ from radar_repr_ros.config import SPEED_OF_LIGHT, RadarConfig
 from radar_repr_ros.sim.scene import MATERIALS, Scene
 from radar_repr_ros.sim.trajectory import Trajectory
 
+if TYPE_CHECKING:
+    from radar_repr_ros.sim.realism import Realism
+
 FULL_SCALE = 32767.0
 TWO_PI = 2.0 * math.pi
-_ROUND = 1.5 * 2.0 ** 52
+_ROUND = 1.5 * 2.0**52
 
 
 @dataclass(frozen=True)
@@ -74,7 +80,9 @@ class SimOptions:
     propellers: bool = True
     propeller_rpm: tuple[float, float] = (5400.0, 6600.0)  # hover range, per rotor
     blade_point_rcs_m2: float = 4e-4
-    self_coupling_floor_db: float = -15.0  # near-field floor of the element pattern for drone parts
+    self_coupling_floor_db: float = (
+        -15.0
+    )  # near-field floor of the element pattern for drone parts
     drone_rcs_m2: float = 0.05  # the drone body seen from a wall mirror
     # Drop scatterers whose coherently integrated SNR over the whole cube is below this
     # (linear): they are invisible under the noise and cost as much as visible ones.
@@ -109,8 +117,9 @@ class ScattererSet:
         return len(self.positions)
 
 
-def discretize_scene(scene: Scene, spacing_m: float | dict[str, float] = 0.3,
-                     rng: np.random.Generator | None = None) -> ScattererSet:
+def discretize_scene(
+    scene: Scene, spacing_m: float | dict[str, float] = 0.3, rng: np.random.Generator | None = None
+) -> ScattererSet:
     """One scatterer per patch of ``spacing_m`` (per plane kind if a dict), jittered inside its
     patch so that no lattice artefacts appear, each with a fixed random phase."""
     rng = rng if rng is not None else np.random.default_rng(scene.seed)
@@ -160,7 +169,9 @@ def discretize_scene(scene: Scene, spacing_m: float | dict[str, float] = 0.3,
     )
 
 
-def element_gain(config: RadarConfig, directions: np.ndarray, floor_db: float | None = None) -> np.ndarray:
+def element_gain(
+    config: RadarConfig, directions: np.ndarray, floor_db: float | None = None
+) -> np.ndarray:
     """Linear power gain of one element towards unit ``directions`` (..., 3) in radar_link.
 
     ``G0 cos(az)^qa cos(el)^qe`` with q chosen so that the pattern is -3 dB at half the stated
@@ -168,30 +179,33 @@ def element_gain(config: RadarConfig, directions: np.ndarray, floor_db: float | 
     radar (x <= 0) only the floor remains.
     """
     d = np.asarray(directions)
-    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    x, y = d[..., 0], d[..., 1]
     qa = math.log(0.5) / math.log(math.cos(math.radians(config.azimuth_beamwidth_deg) / 2))
     qe = math.log(0.5) / math.log(math.cos(math.radians(config.elevation_beamwidth_deg) / 2))
     horiz = np.hypot(x, y)
     cos_az = np.where(horiz > 0, x / np.maximum(horiz, 1e-12), 0.0)
     cos_el = np.clip(horiz, 0.0, 1.0)
-    pattern = np.where(x > 0, np.clip(cos_az, 0, 1) ** qa * cos_el ** qe, 0.0)
+    pattern = np.where(x > 0, np.clip(cos_az, 0, 1) ** qa * cos_el**qe, 0.0)
     floor = 10 ** ((config.backlobe_db if floor_db is None else floor_db) / 10)
     return 10 ** (config.antenna_gain_dbi / 10) * np.maximum(pattern, floor)
 
 
-def received_amplitude_counts(config: RadarConfig, rcs_m2: np.ndarray, range_m: np.ndarray,
-                              gain_linear: np.ndarray) -> np.ndarray:
+def received_amplitude_counts(
+    config: RadarConfig, rcs_m2: np.ndarray, range_m: np.ndarray, gain_linear: np.ndarray
+) -> np.ndarray:
     """ADC amplitude (counts, complex-sample magnitude) of scatterers by the radar equation."""
     pt_mw = 10 ** (config.tx_power_dbm / 10)
     lam = config.wavelength_m
     r = np.maximum(np.asarray(range_m, float), 1e-3)
-    pr_mw = pt_mw * gain_linear ** 2 * lam ** 2 * np.asarray(rcs_m2) / ((4 * math.pi) ** 3 * r ** 4)
+    pr_mw = pt_mw * gain_linear**2 * lam**2 * np.asarray(rcs_m2) / ((4 * math.pi) ** 3 * r**4)
     return FULL_SCALE * np.sqrt(pr_mw / 10 ** (config.adc_full_scale_dbm / 10))
 
 
 def noise_std_counts(config: RadarConfig) -> float:
     """Standard deviation of the complex thermal noise per sample, counts (E|n|^2 = std^2)."""
-    return FULL_SCALE * math.sqrt(10 ** ((config.noise_power_dbm - config.adc_full_scale_dbm) / 10))
+    return FULL_SCALE * math.sqrt(
+        10 ** ((config.noise_power_dbm - config.adc_full_scale_dbm) / 10)
+    )
 
 
 def _cis_cycles(cycles: np.ndarray) -> np.ndarray:
@@ -256,8 +270,12 @@ def _nufft_deconvolution(num: int) -> np.ndarray:
         x, w = np.polynomial.legendre.leggauss(200)
         half = _NUFFT_W / 2
         n = np.arange(num) - num // 2
-        phi_hat = (w[None, :] * half * _es_kernel(x)[None, :]
-                   * np.cos(2 * np.pi * n[:, None] * x[None, :] * half / g)).sum(axis=1)
+        phi_hat = (
+            w[None, :]
+            * half
+            * _es_kernel(x)[None, :]
+            * np.cos(2 * np.pi * n[:, None] * x[None, :] * half / g)
+        ).sum(axis=1)
         _DECONV[num] = g / phi_hat
     return _DECONV[num]
 
@@ -283,7 +301,9 @@ def _gridded_tones(coef_t, freq: np.ndarray, num: int, rows: int | None = None) 
     g, w, tile = 2 * num, _NUFFT_W, _NUFFT_TILE
     u = np.mod(np.asarray(freq, float), 1.0) * g  # grid coordinate in [0, G)
     j0 = np.floor(u - w / 2).astype(np.int64) + 1  # first grid point of each tone's support
-    weights = _es_kernel((j0[:, None] + np.arange(w)[None, :] - u[:, None]) / (w / 2)).astype(np.float32)
+    weights = _es_kernel((j0[:, None] + np.arange(w)[None, :] - u[:, None]) / (w / 2)).astype(
+        np.float32
+    )
     c = j0 + w  # shifted column (>= 1), folded back mod G at the end
     order = _gridded_order(freq, num)
     c_sorted = c[order]
@@ -307,12 +327,12 @@ def _gridded_tones(coef_t, freq: np.ndarray, num: int, rows: int | None = None) 
         rhs = block(a, b).view(np.float32) if block is not None else real[idx]
         # into one reused buffer: a fresh (tile + W, 2R) result per tile is an mmap + page faults
         np.matmul(local.T, rhs, out=prod)
-        grid[t * tile:(t + 1) * tile + w] += prod
+        grid[t * tile : (t + 1) * tile + w] += prod
     # fold the padded columns back onto grid points 0..G-1 (column c holds grid point c - W)
-    full = grid[w:w + g]
-    tail = grid[w + g:]
-    full[:len(tail)] += tail
-    full[g - w:] += grid[:w]
+    full = grid[w : w + g]
+    tail = grid[w + g :]
+    full[: len(tail)] += tail
+    full[g - w :] += grid[:w]
     import scipy.fft  # pocketfft in single precision: half the time of numpy.fft's here
 
     # (G, R): sum_j full[j] exp(+2j pi j n / G) / G, along the grid axis in place of a transpose
@@ -320,8 +340,8 @@ def _gridded_tones(coef_t, freq: np.ndarray, num: int, rows: int | None = None) 
     half = num // 2
     out = np.empty((rows, num), np.complex64)
     deconv = _nufft_deconvolution(num).astype(np.float32)[:, None]
-    out[:, :half] = (spec[g - half:] * deconv[:half]).T  # n' = -num/2 .. -1
-    out[:, half:] = (spec[:num - half] * deconv[half:]).T  # n' = 0 .. num/2 - 1
+    out[:, :half] = (spec[g - half :] * deconv[:half]).T  # n' = -num/2 .. -1
+    out[:, half:] = (spec[: num - half] * deconv[half:]).T  # n' = 0 .. num/2 - 1
     return out
 
 
@@ -363,7 +383,9 @@ def sweep_centre_offsets_s(config: RadarConfig) -> np.ndarray:
 def sweep_centre_frequency_hz(config: RadarConfig) -> float:
     """Instantaneous carrier at the centre sample of the sampled sweep, Hz (78.58 GHz)."""
     n_c = (config.num_samples - 1) / 2
-    return config.start_frequency_hz + config.slope_hz_per_s * (config.adc_start_time_s + n_c / config.sample_rate_hz)
+    return config.start_frequency_hz + config.slope_hz_per_s * (
+        config.adc_start_time_s + n_c / config.sample_rate_hz
+    )
 
 
 # A strong scatterer's phase-noise skirt is synthesized when its rms exceeds this fraction of the
@@ -371,104 +393,174 @@ def sweep_centre_frequency_hz(config: RadarConfig) -> float:
 PHASE_NOISE_SKIRT_FRACTION = 0.05
 
 
-def synthesize_cube(config: RadarConfig, scat: FrameScatterers, rng: np.random.Generator | None,
-                    options: SimOptions = SimOptions(),
-                    impairments: FrameImpairments | None = None) -> np.ndarray:
+def synthesize_cube(
+    config: RadarConfig,
+    scat: FrameScatterers,
+    rng: np.random.Generator | None,
+    options: SimOptions = SimOptions(),
+    impairments: FrameImpairments | None = None,
+) -> np.ndarray:
     """Complex ADC cube (num_chirps, num_virtual, num_samples), counts, before quantization.
 
     Noise, leakage and DC are added when ``rng`` is given (and enabled in ``options``)."""
     c_, ntx, nrx, s_ = config.num_chirps, config.num_tx, config.num_rx, config.num_samples
     imp = impairments or FrameImpairments()
-    f_c = sweep_centre_frequency_hz(config)
-    n_c = (s_ - 1) / 2
     cube = np.zeros((c_, ntx, nrx, s_), np.complex64)
-    k = len(scat.amplitude)
-    n = np.arange(s_) / config.sample_rate_hz
-    if k:
-        ranges = scat.ranges.reshape(k, c_ * ntx)
-        r_mid = ranges.mean(axis=1)
-        t_chirp = config.chirp_start_times_s().ravel()
-        span = t_chirp[-1] - t_chirp[0]
-        rdot = (ranges[:, -1] - ranges[:, 0]) / span if span > 0 else np.zeros(k)
-        beat_hz = 2 * config.slope_hz_per_s * r_mid / SPEED_OF_LIGHT + 2 * rdot * f_c / SPEED_OF_LIGHT
-        # each scatterer is a steady tone, so the IF high-pass filter is one complex gain per tone;
-        # the fast-time tone starts at n = 0, so its phase at the centre sample is taken back here
-        gain = scat.amplitude * config.if_highpass_response(beat_hz) * np.exp(
-            -2j * np.pi * beat_hz * n_c / config.sample_rate_hz)
-        cycles = ranges * (2 * f_c / SPEED_OF_LIGHT)  # (K, C*TX)
-        if imp.chirp_delay_s is not None:
-            # a ramp starting dt late meets the ADC at a frequency S dt lower: phase -2 pi f_IF dt
-            cycles -= beat_hz[:, None] * imp.chirp_delay_s[None, :]
-        v = np.arange(ntx * nrx).reshape(ntx, nrx)
-        spatial = _cis_cycles(-0.5 * v[:, :, None] * scat.u_y[None, None, :])  # (TX, RX, K)
-        if imp.channel_gain is not None:
-            spatial *= imp.channel_gain.reshape(ntx, nrx, 1).astype(np.complex64)
-        skirt = None
-        if imp.frequency_noise is not None and rng is not None:
-            # LO phase noise: the beat sees phi(t) - phi(t - tau) ~ tau * w(t), w the white
-            # frequency noise common to all channels; only strong scatterers' skirts matter
-            tau = 2 * r_mid / SPEED_OF_LIGHT
-            sigma_w = float(np.std(imp.frequency_noise)) or 1.0
-            strong = np.flatnonzero(np.abs(scat.amplitude) * tau * sigma_w
-                                    > PHASE_NOISE_SKIRT_FRACTION * noise_std_counts(config))
-            if len(strong):
-                skirt = (strong, tau[strong].astype(np.float32))
-        f_norm = beat_hz / config.sample_rate_hz  # cycles per sample
-        if options.synthesis == "exact":
-            _dense_tones(cube, cycles, gain, f_norm, spatial, skirt, imp.frequency_noise)
-        elif options.synthesis == "gridded":
-            # tones in grid order (so the spreading reads contiguous slices); the sum is the same
-            order = _gridded_order(f_norm, s_)
-            f_sorted = f_norm[order]
-            # rows in (tx, rx, chirp) order: the per-tile product then runs along 128 chirps
-            slow = _cis_cycles(np.ascontiguousarray(cycles[order].reshape(k, c_, ntx).transpose(0, 2, 1)))  # (K, TX, C)
-            # _gridded_tones' samples are n - N/2: exp(2j pi f N/2) puts them back at n
-            slow *= (gain[order] * _cis_cycles(f_sorted * (s_ // 2))).astype(np.complex64)[:, None, None]
-            slow = slow[:, :, None, :]  # (K, TX, 1, C)
-            spatial_k = np.ascontiguousarray(np.moveaxis(spatial, 2, 0)[order])[..., None]  # (K, TX, RX, 1)
-            rows = c_ * ntx * nrx
-
-            buf = []  # one reused block buffer (a fresh one per tile is an mmap + page faults)
-
-            def coef(a, b):  # (b - a, TX*RX*C): slow time x spatial phase of tones a..b-1
-                if not buf or len(buf[0]) < b - a:
-                    buf[:] = [np.empty((2 * (b - a), ntx, nrx, c_), np.complex64)]
-                block = buf[0][:b - a]
-                np.multiply(slow[a:b], spatial_k[a:b], out=block)
-                return block.reshape(b - a, rows)
-
-            out = _gridded_tones(coef, f_sorted, s_, rows).reshape(ntx, nrx, c_, s_)
-            if skirt is not None:
-                rank = np.empty(k, np.int64)
-                rank[order] = np.arange(k)
-                idx, tau_s = rank[skirt[0]], skirt[1]
-                coef_s = (slow[idx] * spatial_k[idx] * tau_s[:, None, None, None]).reshape(len(idx), rows)
-                pn = _gridded_tones(coef_s, f_sorted[idx], s_).reshape(ntx, nrx, c_, s_)
-                w = imp.frequency_noise.reshape(c_, ntx, s_).transpose(1, 0, 2)[:, None]  # (TX, 1, C, S)
-                out += 1j * w * pn  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
-            cube[:] = out.transpose(2, 0, 1, 3)
-        else:
-            raise ValueError(f"unknown synthesis {options.synthesis!r}; use 'gridded' or 'exact'")
+    if len(scat.amplitude):
+        _synthesize_scatterers(cube, config, scat, rng, options, imp)
     cube = cube.reshape(c_, ntx * nrx, s_)
     if rng is not None:
         if options.leakage:
-            amp = received_leakage_counts(config, options)
-            lk_phase = rng.uniform(0, TWO_PI, ntx * nrx)
-            f_b = 2 * config.slope_hz_per_s * options.leakage_range_m / SPEED_OF_LIGHT
-            leak = amp * config.if_highpass_response(f_b) * _cis(lk_phase[:, None] + TWO_PI * f_b * n[None, :])
-            cube += leak[None]
-            dc = options.dc_offset_counts * _cis(rng.uniform(0, TWO_PI, nrx))
-            cube += np.tile(dc, ntx)[None, :, None]
+            _add_leakage_and_dc(cube, config, options, rng)
         if options.thermal_noise:
-            std = noise_std_counts(config) / math.sqrt(2)
-            noise = rng.standard_normal((c_, ntx * nrx, s_, 2), dtype=np.float32)
-            noise *= np.float32(std)
-            cube += noise.view(np.complex64)[..., 0]
+            _add_thermal_noise(cube, config, rng)
     if imp.iq is not None:
-        # the mixer's I/Q imbalance acts on everything it passes: signal, leakage, noise
-        mu, nu = (np.tile(x, ntx).astype(np.complex64)[None, :, None] for x in imp.iq)
-        cube = mu * cube + nu * np.conj(cube)
+        cube = _iq_imbalance(cube, imp.iq, ntx)
     return cube
+
+
+def _synthesize_scatterers(
+    cube: np.ndarray,
+    config: RadarConfig,
+    scat: FrameScatterers,
+    rng: np.random.Generator | None,
+    options: SimOptions,
+    imp: FrameImpairments,
+) -> None:
+    """The K scatterers' tones into ``cube`` (C, TX, RX, S) complex64 counts, by
+    ``options.synthesis``; the LO phase-noise skirts of the strong ones need ``rng``."""
+    c_, ntx, nrx, s_ = cube.shape
+    k = len(scat.amplitude)
+    f_c = sweep_centre_frequency_hz(config)
+    n_c = (s_ - 1) / 2
+    ranges = scat.ranges.reshape(k, c_ * ntx)
+    r_mid = ranges.mean(axis=1)
+    t_chirp = config.chirp_start_times_s().ravel()
+    span = t_chirp[-1] - t_chirp[0]
+    rdot = (ranges[:, -1] - ranges[:, 0]) / span if span > 0 else np.zeros(k)
+    beat_hz = 2 * config.slope_hz_per_s * r_mid / SPEED_OF_LIGHT + 2 * rdot * f_c / SPEED_OF_LIGHT
+    # each scatterer is a steady tone, so the IF high-pass filter is one complex gain per tone;
+    # the fast-time tone starts at n = 0, so its phase at the centre sample is taken back here
+    gain = (
+        scat.amplitude
+        * config.if_highpass_response(beat_hz)
+        * np.exp(-2j * np.pi * beat_hz * n_c / config.sample_rate_hz)
+    )
+    cycles = ranges * (2 * f_c / SPEED_OF_LIGHT)  # (K, C*TX)
+    if imp.chirp_delay_s is not None:
+        # a ramp starting dt late meets the ADC at a frequency S dt lower: phase -2 pi f_IF dt
+        cycles -= beat_hz[:, None] * imp.chirp_delay_s[None, :]
+    v = np.arange(ntx * nrx).reshape(ntx, nrx)
+    spatial = _cis_cycles(-0.5 * v[:, :, None] * scat.u_y[None, None, :])  # (TX, RX, K)
+    if imp.channel_gain is not None:
+        spatial *= imp.channel_gain.reshape(ntx, nrx, 1).astype(np.complex64)
+    skirt = None
+    if imp.frequency_noise is not None and rng is not None:
+        skirt = _phase_noise_skirt(config, scat.amplitude, r_mid, imp.frequency_noise)
+    f_norm = beat_hz / config.sample_rate_hz  # cycles per sample
+    if options.synthesis == "exact":
+        _dense_tones(cube, cycles, gain, f_norm, spatial, skirt, imp.frequency_noise)
+    elif options.synthesis == "gridded":
+        _gridded_cube(cube, cycles, gain, f_norm, spatial, skirt, imp.frequency_noise)
+    else:
+        raise ValueError(f"unknown synthesis {options.synthesis!r}; use 'gridded' or 'exact'")
+
+
+def _phase_noise_skirt(
+    config: RadarConfig,
+    amplitude: np.ndarray,
+    r_mid: np.ndarray,
+    frequency_noise: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The scatterers whose LO phase-noise skirt matters: (their indices (J,), their round-trip
+    delays (J,) float32 s), or None.  ``amplitude`` (K,) counts, ``r_mid`` (K,) m,
+    ``frequency_noise`` (C*TX, S) rad/s."""
+    # the beat sees phi(t) - phi(t - tau) ~ tau * w(t), w the white frequency noise common to
+    # all channels; only strong scatterers' skirts rise above the thermal noise
+    tau = 2 * r_mid / SPEED_OF_LIGHT
+    sigma_w = float(np.std(frequency_noise)) or 1.0
+    strong = np.flatnonzero(
+        np.abs(amplitude) * tau * sigma_w > PHASE_NOISE_SKIRT_FRACTION * noise_std_counts(config)
+    )
+    if len(strong):
+        return strong, tau[strong].astype(np.float32)
+    return None
+
+
+def _gridded_cube(cube, cycles, gain, f_norm, spatial, skirt, frequency_noise) -> None:
+    """The gridded synthesis into ``cube`` (C, TX, RX, S): the same sums of tones as
+    :func:`_dense_tones` by :func:`_gridded_tones`, with rows in (tx, rx, chirp) order."""
+    c_, ntx, nrx, s_ = cube.shape
+    k = len(gain)
+    # tones in grid order (so the spreading reads contiguous slices); the sum is the same
+    order = _gridded_order(f_norm, s_)
+    f_sorted = f_norm[order]
+    # rows in (tx, rx, chirp) order: the per-tile product then runs along 128 chirps
+    slow = _cis_cycles(
+        np.ascontiguousarray(cycles[order].reshape(k, c_, ntx).transpose(0, 2, 1))
+    )  # (K, TX, C)
+    # _gridded_tones' samples are n - N/2: exp(2j pi f N/2) puts them back at n
+    slow *= (gain[order] * _cis_cycles(f_sorted * (s_ // 2))).astype(np.complex64)[:, None, None]
+    slow = slow[:, :, None, :]  # (K, TX, 1, C)
+    spatial_k = np.ascontiguousarray(np.moveaxis(spatial, 2, 0)[order])[
+        ..., None
+    ]  # (K, TX, RX, 1)
+    rows = c_ * ntx * nrx
+
+    buf = []  # one reused block buffer (a fresh one per tile is an mmap + page faults)
+
+    def coef(a, b):  # (b - a, TX*RX*C): slow time x spatial phase of tones a..b-1
+        if not buf or len(buf[0]) < b - a:
+            buf[:] = [np.empty((2 * (b - a), ntx, nrx, c_), np.complex64)]
+        block = buf[0][: b - a]
+        np.multiply(slow[a:b], spatial_k[a:b], out=block)
+        return block.reshape(b - a, rows)
+
+    out = _gridded_tones(coef, f_sorted, s_, rows).reshape(ntx, nrx, c_, s_)
+    if skirt is not None:
+        rank = np.empty(k, np.int64)
+        rank[order] = np.arange(k)
+        idx, tau_s = rank[skirt[0]], skirt[1]
+        coef_s = (slow[idx] * spatial_k[idx] * tau_s[:, None, None, None]).reshape(len(idx), rows)
+        pn = _gridded_tones(coef_s, f_sorted[idx], s_).reshape(ntx, nrx, c_, s_)
+        w = frequency_noise.reshape(c_, ntx, s_).transpose(1, 0, 2)[:, None]  # (TX, 1, C, S)
+        out += 1j * w * pn  # exp(j dphi) - 1 ~ j dphi for dphi << 1 rad
+    cube[:] = out.transpose(2, 0, 1, 3)
+
+
+def _add_leakage_and_dc(
+    cube: np.ndarray, config: RadarConfig, options: SimOptions, rng: np.random.Generator
+) -> None:
+    """Add to ``cube`` (C, V, S) counts the static TX->RX coupling (a tone at
+    ``options.leakage_range_m`` of random phase per channel) and the ADC's DC offset per RX."""
+    ntx, nrx = config.num_tx, config.num_rx
+    n = np.arange(config.num_samples) / config.sample_rate_hz
+    amp = received_leakage_counts(config, options)
+    lk_phase = rng.uniform(0, TWO_PI, ntx * nrx)
+    f_b = 2 * config.slope_hz_per_s * options.leakage_range_m / SPEED_OF_LIGHT
+    leak = (
+        amp
+        * config.if_highpass_response(f_b)
+        * _cis(lk_phase[:, None] + TWO_PI * f_b * n[None, :])
+    )
+    cube += leak[None]
+    dc = options.dc_offset_counts * _cis(rng.uniform(0, TWO_PI, nrx))
+    cube += np.tile(dc, ntx)[None, :, None]
+
+
+def _add_thermal_noise(cube: np.ndarray, config: RadarConfig, rng: np.random.Generator) -> None:
+    """Add complex white Gaussian noise of :func:`noise_std_counts` to ``cube`` (C, V, S)."""
+    std = noise_std_counts(config) / math.sqrt(2)
+    noise = rng.standard_normal(cube.shape + (2,), dtype=np.float32)
+    noise *= np.float32(std)
+    cube += noise.view(np.complex64)[..., 0]
+
+
+def _iq_imbalance(cube: np.ndarray, iq: tuple[np.ndarray, np.ndarray], ntx: int) -> np.ndarray:
+    """``mu x + nu conj(x)`` per RX (``iq`` = (mu, nu), each (RX,)) of ``cube`` (C, V, S)."""
+    # the mixer's I/Q imbalance acts on everything it passes: signal, leakage, noise
+    mu, nu = (np.tile(x, ntx).astype(np.complex64)[None, :, None] for x in iq)
+    return mu * cube + nu * np.conj(cube)
 
 
 def _dense_tones(cube, cycles, gain, f_norm, spatial, skirt, frequency_noise) -> None:
@@ -492,11 +584,14 @@ def _dense_tones(cube, cycles, gain, f_norm, spatial, skirt, frequency_noise) ->
 
 
 def received_leakage_counts(config: RadarConfig, options: SimOptions) -> float:
-    return FULL_SCALE * math.sqrt(10 ** ((options.leakage_power_dbm - config.adc_full_scale_dbm) / 10))
+    return FULL_SCALE * math.sqrt(
+        10 ** ((options.leakage_power_dbm - config.adc_full_scale_dbm) / 10)
+    )
 
 
 def quantize_iq(cube: np.ndarray, overwrite: bool = False) -> tuple[np.ndarray, int]:
-    """Round a complex cube to int16 I/Q (..., 2) with clipping; returns (iq, number of clipped values).
+    """Round a complex cube to int16 I/Q (..., 2) with clipping; returns (iq, number of clipped
+    values).
 
     Works on a float view of the complex64 data (I and Q interleaved), so no stacked copy is made;
     ``overwrite=True`` rounds ``cube`` itself (the simulator's own buffer) instead of a copy."""
@@ -517,9 +612,10 @@ _BLAS = []
 def _one_blas_thread():
     """Context that runs numpy's BLAS on one thread.  OpenBLAS's threaded cgemm rounds some
     shapes differently from its serial one (seen: wall seed 2, frame 0), and one thread is also
-    the faster here (the GEMMs are small); the limit costs ~10 us per frame."""
+    the faster here (the GEMMs are small)."""
     if not _BLAS:
         from threadpoolctl import ThreadpoolController
+
         _BLAS.append(ThreadpoolController())
     return _BLAS[0].limit(limits=1, user_api="blas")
 
@@ -531,11 +627,19 @@ class FrameSimulator:
     Deterministic: the noise of frame ``k`` comes from ``default_rng([seed, k])``.
     """
 
-    def __init__(self, config: RadarConfig, scene: Scene, trajectory: Trajectory, *,
-                 options: SimOptions = SimOptions(), start_time_s: float = 0.0,
-                 spacing_m: float | dict[str, float] | None = None,
-                 propeller_layout: "PropellerLayout | None" = None,
-                 realism: "Realism | str" = "ideal", seed: int | None = None) -> None:
+    def __init__(
+        self,
+        config: RadarConfig,
+        scene: Scene,
+        trajectory: Trajectory,
+        *,
+        options: SimOptions = SimOptions(),
+        start_time_s: float = 0.0,
+        spacing_m: float | dict[str, float] | None = None,
+        propeller_layout: PropellerLayout | None = None,
+        realism: Realism | str = "ideal",
+        seed: int | None = None,
+    ) -> None:
         from radar_repr_ros.sim.realism import realism_profile
 
         self.config = config
@@ -544,8 +648,11 @@ class FrameSimulator:
         self.trajectory = trajectory
         self.options = options
         self.start_time_s = start_time_s
-        spacing = spacing_m if spacing_m is not None else {"wall": 0.3, "floor": 0.45, "ceiling": 0.45,
-                                                            "shelf": 0.25, "clutter": 0.15}
+        spacing = (
+            spacing_m
+            if spacing_m is not None
+            else {"wall": 0.3, "floor": 0.45, "ceiling": 0.45, "shelf": 0.25, "clutter": 0.15}
+        )
         scene_rng = np.random.default_rng([scene.seed, 7])
         self.scatterers = discretize_scene(scene, spacing, scene_rng)
         self.propellers = propeller_layout or PropellerLayout.default(scene_rng, options)
@@ -569,8 +676,12 @@ class FrameSimulator:
         err = rng.normal(0.0, rl.mount_error_deg, 3)
         rot = self.mount.rotation @ rotation_from_euler_deg(*err)
         q = rotation_matrix_to_quat_xyzw(rot[None])[0]
-        self.mount = RadarMount(translation=self.mount.translation + rng.normal(0, rl.mount_translation_error_m, 3),
-                                rotation_xyzw=q, parent=self.mount.parent, child=self.mount.child)
+        self.mount = RadarMount(
+            translation=self.mount.translation + rng.normal(0, rl.mount_translation_error_m, 3),
+            rotation_xyzw=q,
+            parent=self.mount.parent,
+            child=self.mount.child,
+        )
         self.mount_error_deg = err
         target = self.scene.target
         sc = self.scatterers
@@ -579,7 +690,11 @@ class FrameSimulator:
         i = sc.names.index(target)
         axis = sc.axis[i] if np.any(sc.axis[i]) else np.array([1.0, 0.0, 0.0])
         # the apex sits behind the aperture (along -axis), where the MOCAP origin is taken
-        centre = sc.positions[i] - rl.reflector_offset_m * axis + rng.normal(0, rl.reflector_offset_std_m, 3)
+        centre = (
+            sc.positions[i]
+            - rl.reflector_offset_m * axis
+            + rng.normal(0, rl.reflector_offset_std_m, 3)
+        )
         f = max(1, rl.reflector_facets)
         depth = rng.uniform(-0.5, 0.5, f) * rl.reflector_depth_m
         depth[0] = 0.0
@@ -596,12 +711,17 @@ class FrameSimulator:
             return np.concatenate([arr[keep], new])
 
         self.scatterers = ScattererSet(
-            positions=cat(sc.positions, pos), normals=cat(sc.normals, np.zeros((f, 3))),
-            area_sigma0=cat(sc.area_sigma0, np.zeros(f)), exponent=cat(sc.exponent, np.zeros(f)),
-            two_sided=cat(sc.two_sided, np.zeros(f, bool)), point_rcs=cat(sc.point_rcs, sc.point_rcs[i] * weights),
-            axis=cat(sc.axis, np.repeat(axis[None], f, 0)), beam_exponent=cat(sc.beam_exponent, np.full(f, sc.beam_exponent[i])),
+            positions=cat(sc.positions, pos),
+            normals=cat(sc.normals, np.zeros((f, 3))),
+            area_sigma0=cat(sc.area_sigma0, np.zeros(f)),
+            exponent=cat(sc.exponent, np.zeros(f)),
+            two_sided=cat(sc.two_sided, np.zeros(f, bool)),
+            point_rcs=cat(sc.point_rcs, sc.point_rcs[i] * weights),
+            axis=cat(sc.axis, np.repeat(axis[None], f, 0)),
+            beam_exponent=cat(sc.beam_exponent, np.full(f, sc.beam_exponent[i])),
             phase=cat(sc.phase, np.concatenate([[sc.phase[i]], rng.uniform(0, TWO_PI, f - 1)])),
-            names=[sc.names[j] for j in keep] + [target] * f)
+            names=[sc.names[j] for j in keep] + [target] * f,
+        )
 
     def impairments(self, k: int, rng: np.random.Generator) -> FrameImpairments:
         """Receiver errors of frame ``k`` (None fields under ``ideal``)."""
@@ -615,34 +735,80 @@ class FrameSimulator:
         freq = None
         sigma_w = rl.frequency_noise_std_rad_s(cfg.sample_rate_hz)
         if sigma_w > 0:
-            freq = rng.standard_normal((n_chirps, cfg.num_samples), dtype=np.float32) * np.float32(sigma_w)
-        return FrameImpairments(channel_gain=rl.channel_gains(cfg.num_tx, cfg.num_rx), chirp_delay_s=delay,
-                                frequency_noise=freq, iq=rl.iq_coefficients(cfg.num_rx))
+            freq = rng.standard_normal((n_chirps, cfg.num_samples), dtype=np.float32) * np.float32(
+                sigma_w
+            )
+        return FrameImpairments(
+            channel_gain=rl.channel_gains(cfg.num_tx, cfg.num_rx),
+            chirp_delay_s=delay,
+            frequency_noise=freq,
+            iq=rl.iq_coefficients(cfg.num_rx),
+        )
 
     def vibration_m(self, t_chirps: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
         """Radar displacement (C*TX, 3) m by drone vibration at the chirp times, or None."""
         rl = self.realism
-        if rl.is_ideal or not (rl.vibration_rotor_m or rl.vibration_bracket_m or rl.vibration_white_m):
+        if rl.is_ideal or not (
+            rl.vibration_rotor_m or rl.vibration_bracket_m or rl.vibration_white_m
+        ):
             return None
         rotor_hz = float(np.mean(np.abs(self.propellers.rates_rad_s))) / TWO_PI
         out = rng.normal(0.0, rl.vibration_white_m, (len(t_chirps), 3))
-        for amp, hz in ((rl.vibration_rotor_m, rotor_hz), (rl.vibration_bracket_m, rl.vibration_bracket_hz)):
-            # a line of random direction and phase per frame (the bag's phase wanders between frames)
+        for amp, hz in (
+            (rl.vibration_rotor_m, rotor_hz),
+            (rl.vibration_bracket_m, rl.vibration_bracket_hz),
+        ):
+            # a line of random direction and phase per frame (its phase wanders between frames)
             direction = rng.normal(size=3)
             direction /= np.linalg.norm(direction)
-            out += amp * np.sin(TWO_PI * hz * t_chirps + rng.uniform(0, TWO_PI))[:, None] * direction[None]
+            out += (
+                amp
+                * np.sin(TWO_PI * hz * t_chirps + rng.uniform(0, TWO_PI))[:, None]
+                * direction[None]
+            )
         return out
 
     def frame_time_s(self, k: int) -> float:
         return self.start_time_s + k * self.config.frame_period_s
 
-    def frame_scatterers(self, k: int, rng: np.random.Generator | None = None) -> tuple[FrameScatterers, dict]:
+    def frame_scatterers(
+        self, k: int, rng: np.random.Generator | None = None
+    ) -> tuple[FrameScatterers, dict]:
         """Scatterers of frame ``k``; ``rng`` drives the per-frame realism draws (vibration)."""
-        cfg, opt, sc = self.config, self.options, self.scatterers
+        cfg, opt = self.config, self.options
+        t_chirps, t_mid, o_mid, r_mid, o_ch = self._radar_track(k, rng)
+        amps, ranges, uys = [], [], []
+        stats = {"scatterers": len(self.scatterers)}
+        # --- static scatterers: walls, floor, ceiling, shelves, points ------------------------
+        if len(self.scatterers):
+            a, r, u, stats["visible"] = self._static_returns(o_mid, r_mid, o_ch)
+            amps += a
+            ranges += r
+            uys += u
+        # --- specular mirror returns and wall-drone-wall ghosts --------------------------------
+        if opt.specular or opt.multipath:
+            a, r, u = self._specular(o_mid, r_mid, o_ch)
+            amps += a
+            ranges += r
+            uys += u
+        # --- the drone itself: propellers (micro-Doppler near range zero) ------------------------
+        if opt.propellers:
+            a, r, u = self.propellers.contributions(cfg, self.mount, t_chirps.ravel(), t_mid, opt)
+            amps.append(a)
+            ranges.append(r)
+            uys.append(u)
+        scat = self._stacked(amps, ranges, uys)
+        stats["synthesized"] = len(scat.amplitude)
+        return scat, stats
+
+    def _radar_track(self, k: int, rng: np.random.Generator | None):
+        """The radar's motion in frame ``k``: chirp times (C, TX) s, the frame centre time s, the
+        radar origin (3,) m and rotation (3, 3) (radar_link -> mocap) at that centre, and the
+        origin at each chirp (C*TX, 3) m, with the vibration of ``rng`` when given."""
+        cfg, mount = self.config, self.mount
         t0 = self.frame_time_s(k)
         t_chirps = t0 + self._chirp_offsets  # (C, TX)
         t_mid = t0 + cfg.active_frame_time_s / 2
-        mount = self.mount
         base_pos = self.trajectory.position(np.append(t_chirps.ravel(), t_mid))
         base_rot = self.trajectory.rotation(np.append(t_chirps.ravel(), t_mid))
         origins = base_pos + base_rot @ mount.translation  # (C*TX+1, 3)
@@ -652,60 +818,54 @@ class FrameSimulator:
         vib = self.vibration_m(t_chirps.ravel(), rng) if rng is not None else None
         if vib is not None:
             o_ch = o_ch + vib
+        return t_chirps, t_mid, o_mid, r_mid, o_ch
 
-        amps, ranges, uys = [], [], []
-        stats = {"scatterers": len(sc)}
-        # --- static scatterers: walls, floor, ceiling, shelves, points ------------------------
-        if len(sc):
-            rel = sc.positions - o_mid  # (K, 3)
-            dist = np.linalg.norm(rel, axis=1)
-            to_radar = -rel / dist[:, None]
-            cos_inc = np.einsum("kj,kj->k", sc.normals, to_radar)
-            cos_inc = np.where(sc.two_sided, np.abs(cos_inc), cos_inc)
-            rcs = np.zeros(len(sc))
-            if opt.diffuse:
-                rcs += np.where(cos_inc > 0, sc.area_sigma0 * np.clip(cos_inc, 0, 1) ** sc.exponent, 0.0)
-            axis_dot = np.einsum("kj,kj->k", sc.axis, to_radar)
-            directive = np.any(sc.axis != 0, axis=1)
-            rcs += sc.point_rcs * np.where(directive, np.clip(axis_dot, 0, 1) ** sc.beam_exponent, 1.0)
-            d_radar = rel @ r_mid / dist[:, None]  # directions in radar_link
-            amp = received_amplitude_counts(cfg, rcs, dist, element_gain(cfg, d_radar))
-            keep = amp ** 2 * self._n_total / self._noise_var >= opt.cull_integrated_snr
-            stats["visible"] = int(keep.sum())
-            idx = np.flatnonzero(keep)
-            if len(idx):
-                p = sc.positions[idx]
-                # |p - o|^2 for every chirp, as one GEMM
-                # (in place: fresh temporaries of (K, 256) float64 cost page faults)
-                r2 = 2 * p @ o_ch.T
-                np.subtract((p * p).sum(1)[:, None], r2, out=r2)
-                r2 += (o_ch * o_ch).sum(1)[None, :]
-                np.maximum(r2, 0, out=r2)
-                ranges.append(np.sqrt(r2, out=r2))
-                amps.append(amp[idx] * np.exp(1j * sc.phase[idx]))
-                uys.append(d_radar[idx, 1])
-        # --- specular mirror returns and wall-drone-wall ghosts --------------------------------
-        if opt.specular or opt.multipath:
-            a, r, u = self._specular(o_mid, r_mid, o_ch)
-            amps += a
-            ranges += r
-            uys += u
-        # --- the drone itself: propellers (micro-Doppler near range zero) ------------------------
-        if opt.propellers:
-            a, r, u = self.propellers.contributions(cfg, mount, t_chirps.ravel(), t_mid, opt)
-            amps.append(a)
-            ranges.append(r)
-            uys.append(u)
-        if amps:
-            amplitude = np.concatenate(amps)
-            rng_all = np.concatenate(ranges).reshape(-1, cfg.num_chirps, cfg.num_tx)
-            if self.realism.range_bias_m:
-                rng_all = rng_all + self.realism.range_bias_m  # the feed lines lengthen every path
-            u_y = np.concatenate(uys)
-        else:
-            amplitude, rng_all, u_y = np.zeros(0, complex), np.zeros((0, cfg.num_chirps, cfg.num_tx)), np.zeros(0)
-        stats["synthesized"] = len(amplitude)
-        return FrameScatterers(amplitude, rng_all, u_y), stats
+    def _static_returns(self, o_mid: np.ndarray, r_mid: np.ndarray, o_ch: np.ndarray):
+        """Diffuse patches and points of the scene seen from the radar origin ``o_mid`` (3,) m
+        with rotation ``r_mid`` (3, 3): lists of complex amplitudes (K,) counts, ranges
+        (K, C*TX) m from the chirp origins ``o_ch`` (C*TX, 3) and u_y (K,), and the number K of
+        scatterers above the culling SNR."""
+        cfg, opt, sc = self.config, self.options, self.scatterers
+        rel = sc.positions - o_mid  # (K, 3)
+        dist = np.linalg.norm(rel, axis=1)
+        to_radar = -rel / dist[:, None]
+        cos_inc = np.einsum("kj,kj->k", sc.normals, to_radar)
+        cos_inc = np.where(sc.two_sided, np.abs(cos_inc), cos_inc)
+        rcs = np.zeros(len(sc))
+        if opt.diffuse:
+            rcs += np.where(
+                cos_inc > 0, sc.area_sigma0 * np.clip(cos_inc, 0, 1) ** sc.exponent, 0.0
+            )
+        axis_dot = np.einsum("kj,kj->k", sc.axis, to_radar)
+        directive = np.any(sc.axis != 0, axis=1)
+        rcs += sc.point_rcs * np.where(directive, np.clip(axis_dot, 0, 1) ** sc.beam_exponent, 1.0)
+        d_radar = rel @ r_mid / dist[:, None]  # directions in radar_link
+        amp = received_amplitude_counts(cfg, rcs, dist, element_gain(cfg, d_radar))
+        keep = amp**2 * self._n_total / self._noise_var >= opt.cull_integrated_snr
+        idx = np.flatnonzero(keep)
+        if not len(idx):
+            return [], [], [], int(keep.sum())
+        p = sc.positions[idx]
+        # |p - o|^2 for every chirp, as one GEMM
+        # (in place: fresh temporaries of (K, 256) float64 cost page faults)
+        r2 = 2 * p @ o_ch.T
+        np.subtract((p * p).sum(1)[:, None], r2, out=r2)
+        r2 += (o_ch * o_ch).sum(1)[None, :]
+        np.maximum(r2, 0, out=r2)
+        ranges = np.sqrt(r2, out=r2)
+        return [amp[idx] * np.exp(1j * sc.phase[idx])], [ranges], [d_radar[idx, 1]], len(idx)
+
+    def _stacked(self, amps: list, ranges: list, uys: list) -> FrameScatterers:
+        """One :class:`FrameScatterers` from the per-source lists, with the range bias."""
+        cfg = self.config
+        if not amps:
+            return FrameScatterers(
+                np.zeros(0, complex), np.zeros((0, cfg.num_chirps, cfg.num_tx)), np.zeros(0)
+            )
+        rng_all = np.concatenate(ranges).reshape(-1, cfg.num_chirps, cfg.num_tx)
+        if self.realism.range_bias_m:
+            rng_all = rng_all + self.realism.range_bias_m  # the feed lines lengthen every path
+        return FrameScatterers(np.concatenate(amps), rng_all, np.concatenate(uys))
 
     def _specular(self, o_mid, r_mid, o_ch):
         cfg, opt = self.config, self.options
@@ -722,22 +882,26 @@ class FrameSimulator:
             d_ch = np.abs(plane.signed_distance(o_ch))  # perpendicular distance at each chirp
             d = abs(d_mid)
             # coherent reflection: Fresnel amplitude times the Rayleigh roughness factor
-            gamma = mat.reflectivity * math.exp(-0.5 * (4 * math.pi * mat.roughness_rms_m / lam) ** 2)
+            gamma = mat.reflectivity * math.exp(
+                -0.5 * (4 * math.pi * mat.roughness_rms_m / lam) ** 2
+            )
             area = 4 * plane.half_extent[0] * plane.half_extent[1]
             direction = -sign * plane.normal @ r_mid  # towards the foot, in radar_link
             gain = element_gain(cfg, direction)
             if opt.specular:
                 # mirror image of the radar at 2d: equivalent RCS pi Gamma^2 d^2 (capped by the
                 # far-field flat-plate RCS 4 pi A^2 / lambda^2)
-                rcs = gamma ** 2 * min(math.pi * d * d, 4 * math.pi * area ** 2 / lam ** 2)
-                amps.append(np.atleast_1d(received_amplitude_counts(cfg, rcs, d, gain)).astype(complex))
+                rcs = gamma**2 * min(math.pi * d * d, 4 * math.pi * area**2 / lam**2)
+                amps.append(
+                    np.atleast_1d(received_amplitude_counts(cfg, rcs, d, gain)).astype(complex)
+                )
                 ranges.append(d_ch[None])
                 uys.append(np.atleast_1d(direction[1]))
             if opt.multipath:
-                # radar -> wall -> drone body -> wall -> radar: a point of RCS sigma_d Gamma^4 at 2d
-                rcs = opt.drone_rcs_m2 * gamma ** 4
+                # radar -> wall -> drone -> wall -> radar: a point of RCS sigma_d Gamma^4 at 2d
+                rcs = opt.drone_rcs_m2 * gamma**4
                 amp = received_amplitude_counts(cfg, rcs, 2 * d, gain)
-                if amp ** 2 * self._n_total / self._noise_var >= opt.cull_integrated_snr:
+                if amp**2 * self._n_total / self._noise_var >= opt.cull_integrated_snr:
                     amps.append(np.atleast_1d(amp).astype(complex))
                     ranges.append(2 * d_ch[None])
                     uys.append(np.atleast_1d(direction[1]))
@@ -771,23 +935,30 @@ class PropellerLayout:
     phase0: np.ndarray
 
     @classmethod
-    def default(cls, rng: np.random.Generator, options: SimOptions) -> "PropellerLayout":
+    def default(cls, rng: np.random.Generator, options: SimOptions) -> PropellerLayout:
         arm = 0.16
-        centers = np.array([[arm, -arm, 0.06], [arm, arm, 0.06], [-arm, arm, 0.06], [-arm, -arm, 0.06]])
+        centers = np.array(
+            [[arm, -arm, 0.06], [arm, arm, 0.06], [-arm, arm, 0.06], [-arm, -arm, 0.06]]
+        )
         rpm = rng.uniform(*options.propeller_rpm, 4)
         rates = np.array([1, -1, 1, -1]) * rpm * TWO_PI / 60
         return cls(centers, rates, np.array([0.04, 0.08, 0.12]), rng.uniform(0, TWO_PI, 4))
 
-    def contributions(self, cfg: RadarConfig, mount, t_chirps: np.ndarray, t_mid: float, opt: SimOptions):
+    def contributions(
+        self, cfg: RadarConfig, mount, t_chirps: np.ndarray, t_mid: float, opt: SimOptions
+    ):
         """Blade points: complex amplitudes (K,), ranges (K, C*TX) at each chirp, u_y (K,)."""
         radar_pos, radar_rot = mount.translation, mount.rotation
         amps, ranges, uys = [], [], []
         times = np.append(t_chirps, t_mid)
         for blade in range(2):
-            ang = self.phase0[:, None] + blade * math.pi + self.rates_rad_s[:, None] * times[None, :]  # (4, T)
+            ang = (
+                self.phase0[:, None] + blade * math.pi + self.rates_rad_s[:, None] * times[None, :]
+            )  # (4, T)
             for radius in self.radii:
                 pts = self.centers[:, None, :] + radius * np.stack(
-                    [np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=-1)  # (4, T, 3) base_link
+                    [np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=-1
+                )  # (4, T, 3) base_link
                 rel = (pts - radar_pos) @ radar_rot  # radar_link
                 dist = np.linalg.norm(rel, axis=-1)  # (4, T)
                 direction = rel[:, -1] / dist[:, -1:]

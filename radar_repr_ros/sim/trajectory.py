@@ -6,6 +6,7 @@ chirp times of a frame (drone motion during the 27.6 ms frame) and the MOCAP str
 sampled at ~100 Hz.  Attitude is stored as roll, pitch, yaw (intrinsic Z-Y-X, yaw unwrapped).
 Pure numpy/scipy, no ROS.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,7 +20,8 @@ GRAVITY = 9.81  # m/s^2
 
 @dataclass
 class Trajectory:
-    """Sampled trajectory: ``times_s (T,)``, ``positions (T, 3)`` m, ``euler (T, 3)`` rad (roll, pitch, yaw)."""
+    """Sampled trajectory: ``times_s (T,)``, ``positions (T, 3)`` m, ``euler (T, 3)`` rad (roll,
+    pitch, yaw)."""
 
     times_s: np.ndarray
     positions: np.ndarray
@@ -30,7 +32,9 @@ class Trajectory:
         self.positions = np.asarray(self.positions, float)
         self.euler = np.asarray(self.euler, float)
         if self.times_s.ndim != 1 or len(self.times_s) < 4 or np.any(np.diff(self.times_s) <= 0):
-            raise ValueError("trajectory times must be strictly increasing with at least 4 samples")
+            raise ValueError(
+                "trajectory times must be strictly increasing with at least 4 samples"
+            )
         from scipy.interpolate import CubicSpline  # on first use: it costs ~1 s of import time
 
         self._pos_spline = CubicSpline(self.times_s, self.positions, axis=0)
@@ -66,8 +70,11 @@ class Trajectory:
         return quat_to_matrix(self.quaternion(t))
 
 
-def ou_process(rng: np.random.Generator, n: int, dt: float, sigma: float, tau_s: float) -> np.ndarray:
-    """Ornstein-Uhlenbeck noise (stationary std ``sigma``, correlation time ``tau_s``), shape (n,)."""
+def ou_process(
+    rng: np.random.Generator, n: int, dt: float, sigma: float, tau_s: float
+) -> np.ndarray:
+    """Ornstein-Uhlenbeck noise (stationary std ``sigma``, correlation time ``tau_s``), shape
+    (n,)."""
     a = np.exp(-dt / tau_s)
     b = sigma * np.sqrt(1 - a * a)
     out = np.empty(n)
@@ -78,8 +85,9 @@ def ou_process(rng: np.random.Generator, n: int, dt: float, sigma: float, tau_s:
     return out
 
 
-def attitude_from_motion(times_s: np.ndarray, positions: np.ndarray, yaw: np.ndarray,
-                         drag_per_s: float = 0.35) -> np.ndarray:
+def attitude_from_motion(
+    times_s: np.ndarray, positions: np.ndarray, yaw: np.ndarray, drag_per_s: float = 0.35
+) -> np.ndarray:
     """Quadrotor attitude that produces the commanded horizontal acceleration.
 
     A multirotor tilts its thrust vector to accelerate and to balance drag: nose down (positive
@@ -104,10 +112,11 @@ def attitude_from_motion(times_s: np.ndarray, positions: np.ndarray, yaw: np.nda
 def smooth(x: np.ndarray, dt: float, sigma_s: float) -> np.ndarray:
     """Gaussian smoothing along time (axis 0) with a kernel of ``sigma_s`` seconds."""
     from scipy.ndimage import gaussian_filter1d
+
     return gaussian_filter1d(x, sigma_s / dt, axis=0, mode="nearest")
 
 
 def min_jerk(u: np.ndarray) -> np.ndarray:
     """Minimum-jerk blend 10u^3 - 15u^4 + 6u^5 for u in [0, 1]."""
     u = np.clip(u, 0.0, 1.0)
-    return u ** 3 * (10 - 15 * u + 6 * u * u)
+    return u**3 * (10 - 15 * u + 6 * u * u)

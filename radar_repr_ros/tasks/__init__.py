@@ -5,9 +5,26 @@ Task keys, shared by every module: ``distance`` (i, m), ``velocity`` (ii, m/s), 
 (iii, m), ``target_angle`` (iv, rad, positive left).  Figures live in :mod:`.report` (imports
 matplotlib lazily, so it is not imported here).
 """
+
 from radar_repr_ros.tasks.baselines import classical_baselines
 from radar_repr_ros.tasks.ground_truth import TASK_UNITS, TASKS, ground_truth, interpolate_poses
-from radar_repr_ros.tasks.metrics import ErrorStats, error_stats, evaluate_methods, table2, table2_markdown
+from radar_repr_ros.tasks.metrics import (
+    ErrorStats,
+    error_stats,
+    evaluate_methods,
+    table2,
+    table2_markdown,
+)
 
-__all__ = ["TASKS", "TASK_UNITS", "ground_truth", "interpolate_poses", "classical_baselines",
-           "ErrorStats", "error_stats", "evaluate_methods", "table2", "table2_markdown"]
+__all__ = [
+    "TASKS",
+    "TASK_UNITS",
+    "ground_truth",
+    "interpolate_poses",
+    "classical_baselines",
+    "ErrorStats",
+    "error_stats",
+    "evaluate_methods",
+    "table2",
+    "table2_markdown",
+]

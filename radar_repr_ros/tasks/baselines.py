@@ -24,6 +24,7 @@ centre) refines the estimated coordinate by a 3-point parabola on the map values
 peak, clipped to +-0.5 bin (skipped at the window edges); this one IS scale dependent (apply it
 to dB maps for a Gaussian-like peak fit).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -39,33 +40,41 @@ TARGET_MAX_RANGE_M = 5.0
 def _check_maps(maps: Any, config: RadarConfig, kind: str) -> np.ndarray:
     arr = np.asarray(maps)
     if np.iscomplexobj(arr):
-        raise ValueError(f"{kind} maps must be real (magnitude or dB), got complex dtype {arr.dtype}")
+        raise ValueError(
+            f"{kind} maps must be real (magnitude or dB), got complex dtype {arr.dtype}"
+        )
     if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise ValueError(f"{kind} maps must be numeric, got dtype {arr.dtype}")
     cols = config.num_chirps if kind == "RD" else config.num_angle_bins
     expected = (config.num_samples, cols)
     if arr.ndim not in (2, 3) or arr.shape[-2:] != expected:
-        raise ValueError(f"{kind} maps must have shape (N, {expected[0]}, {expected[1]}) or"
-                         f" ({expected[0]}, {expected[1]}) for this RadarConfig (range bins x"
-                         f" {'Doppler' if kind == 'RD' else 'angle'} bins), got {arr.shape}")
+        raise ValueError(
+            f"{kind} maps must have shape (N, {expected[0]}, {expected[1]}) or"
+            f" ({expected[0]}, {expected[1]}) for this RadarConfig (range bins x"
+            f" {'Doppler' if kind == 'RD' else 'angle'} bins), got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         bad = int(np.count_nonzero(~np.isfinite(arr)))
         raise ValueError(f"{kind} maps contain {bad} non-finite value(s) (NaN/inf)")
     return arr
 
 
-def range_gate(config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
-               max_range_m: float | None = None) -> np.ndarray:
+def range_gate(
+    config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M, max_range_m: float | None = None
+) -> np.ndarray:
     """Bool mask over the range bins (num_samples,): ``min_range_m <= r <= max_range_m``.
 
     With complex I/Q sampling the bins just below ``max_range_m`` of the config hold the
     negative beat frequencies, where the DC / TX-RX leakage main lobe wraps round (and the
     propellers' micro-Doppler folds). So the gate is symmetric about DC: it also drops the top
-    bins within ``min_range_m`` of the end of the range axis (bin ``N - k`` is frequency ``-k``)."""
+    bins within ``min_range_m`` of the end of the range axis (bin ``N - k`` is frequency
+    ``-k``)."""
     if not (np.isfinite(min_range_m) and min_range_m >= 0):
         raise ValueError(f"min_range_m must be a finite number >= 0, got {min_range_m!r}")
     if max_range_m is not None and not (max_range_m > min_range_m):
-        raise ValueError(f"max_range_m ({max_range_m!r}) must exceed min_range_m ({min_range_m!r})")
+        raise ValueError(
+            f"max_range_m ({max_range_m!r}) must exceed min_range_m ({min_range_m!r})"
+        )
     r = config.range_bins_m
     gate = r >= min_range_m
     # bin N - k is the beat frequency -k: mirror the near-range gate onto the top of the axis
@@ -73,8 +82,10 @@ def range_gate(config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
     if max_range_m is not None:
         gate &= r <= max_range_m
     if not gate.any():
-        raise ValueError(f"range gate [{min_range_m}, {max_range_m}] m keeps no range bin"
-                         f" (bins span 0..{r[-1]:.2f} m)")
+        raise ValueError(
+            f"range gate [{min_range_m}, {max_range_m}] m keeps no range bin"
+            f" (bins span 0..{r[-1]:.2f} m)"
+        )
     return gate
 
 
@@ -86,9 +97,14 @@ def _parabolic_offset(left: np.ndarray, centre: np.ndarray, right: np.ndarray) -
     return np.clip(delta, -0.5, 0.5)
 
 
-def peak_bins(maps: Any, config: RadarConfig, kind: str, min_range_m: float = DEFAULT_MIN_RANGE_M,
-              max_range_m: float | None = None, subbin: bool = False
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def peak_bins(
+    maps: Any,
+    config: RadarConfig,
+    kind: str,
+    min_range_m: float = DEFAULT_MIN_RANGE_M,
+    max_range_m: float | None = None,
+    subbin: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Highest gated peak of each map.
 
     ``kind`` "RD" or "RA".  Returns ``(range_pos, col_pos, found)``, each of shape
@@ -132,15 +148,26 @@ def _bins_to_value(pos: np.ndarray, step: float, centre_bin: float) -> np.ndarra
     return (pos - centre_bin) * step
 
 
-def wall_distance(ra_maps: Any, config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
-                  max_range_m: float | None = None, subbin: bool = False) -> np.ndarray:
-    """(i) Range (m) of the highest gated peak of each RA map: ``range_bin * range_resolution_m``."""
+def wall_distance(
+    ra_maps: Any,
+    config: RadarConfig,
+    min_range_m: float = DEFAULT_MIN_RANGE_M,
+    max_range_m: float | None = None,
+    subbin: bool = False,
+) -> np.ndarray:
+    """(i) Range (m) of the highest gated peak of each RA map: ``range_bin *
+    range_resolution_m``."""
     rpos, _c, _f = peak_bins(ra_maps, config, "RA", min_range_m, max_range_m, subbin)
     return _bins_to_value(rpos, config.range_resolution_m, 0.0)
 
 
-def forward_velocity(rd_maps: Any, config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
-                     max_range_m: float | None = None, subbin: bool = False) -> np.ndarray:
+def forward_velocity(
+    rd_maps: Any,
+    config: RadarConfig,
+    min_range_m: float = DEFAULT_MIN_RANGE_M,
+    max_range_m: float | None = None,
+    subbin: bool = False,
+) -> np.ndarray:
     """(ii) Forward velocity (m/s) = -(radial velocity of the highest gated RD peak).
 
     Doppler bin j has radial velocity ``(j - num_chirps // 2) * velocity_resolution_mps``
@@ -151,9 +178,13 @@ def forward_velocity(rd_maps: Any, config: RadarConfig, min_range_m: float = DEF
     return -radial
 
 
-def target_peak(ra_maps: Any, config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
-                max_range_m: float = TARGET_MAX_RANGE_M, subbin: bool = False
-                ) -> tuple[np.ndarray, np.ndarray]:
+def target_peak(
+    ra_maps: Any,
+    config: RadarConfig,
+    min_range_m: float = DEFAULT_MIN_RANGE_M,
+    max_range_m: float = TARGET_MAX_RANGE_M,
+    subbin: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
     """(iii) + (iv): range (m) and azimuth (rad, positive left) of the highest RA peak in
     ``[min_range_m, max_range_m]`` (0.3-5 m by default)."""
     rpos, cpos, _f = peak_bins(ra_maps, config, "RA", min_range_m, max_range_m, subbin)
@@ -162,29 +193,44 @@ def target_peak(ra_maps: Any, config: RadarConfig, min_range_m: float = DEFAULT_
     return dist, angle
 
 
-def target_distance(ra_maps: Any, config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
-                    max_range_m: float = TARGET_MAX_RANGE_M, subbin: bool = False) -> np.ndarray:
+def target_distance(
+    ra_maps: Any,
+    config: RadarConfig,
+    min_range_m: float = DEFAULT_MIN_RANGE_M,
+    max_range_m: float = TARGET_MAX_RANGE_M,
+    subbin: bool = False,
+) -> np.ndarray:
     """(iii) Range (m) of the highest RA peak within the target window."""
     return target_peak(ra_maps, config, min_range_m, max_range_m, subbin)[0]
 
 
-def target_angle(ra_maps: Any, config: RadarConfig, min_range_m: float = DEFAULT_MIN_RANGE_M,
-                 max_range_m: float = TARGET_MAX_RANGE_M, subbin: bool = False) -> np.ndarray:
+def target_angle(
+    ra_maps: Any,
+    config: RadarConfig,
+    min_range_m: float = DEFAULT_MIN_RANGE_M,
+    max_range_m: float = TARGET_MAX_RANGE_M,
+    subbin: bool = False,
+) -> np.ndarray:
     """(iv) Azimuth (rad, ``config.angle_bins_rad``, positive left) of that same peak."""
     return target_peak(ra_maps, config, min_range_m, max_range_m, subbin)[1]
 
 
-def classical_baselines(config: RadarConfig, rd_maps: Any = None, ra_maps: Any = None,
-                        min_range_m: float = DEFAULT_MIN_RANGE_M,
-                        target_max_range_m: float = TARGET_MAX_RANGE_M,
-                        subbin: bool = False) -> dict[str, np.ndarray]:
+def classical_baselines(
+    config: RadarConfig,
+    rd_maps: Any = None,
+    ra_maps: Any = None,
+    min_range_m: float = DEFAULT_MIN_RANGE_M,
+    target_max_range_m: float = TARGET_MAX_RANGE_M,
+    subbin: bool = False,
+) -> dict[str, np.ndarray]:
     """All four baselines at once, keyed like the ground truth (``distance``, ``velocity``,
     ``target_distance``, ``target_angle``); tasks whose map is not given are left out."""
     out: dict[str, np.ndarray] = {}
     if ra_maps is not None:
         out["distance"] = wall_distance(ra_maps, config, min_range_m, None, subbin)
         out["target_distance"], out["target_angle"] = target_peak(
-            ra_maps, config, min_range_m, target_max_range_m, subbin)
+            ra_maps, config, min_range_m, target_max_range_m, subbin
+        )
     if rd_maps is not None:
         out["velocity"] = forward_velocity(rd_maps, config, min_range_m, None, subbin)
     return out

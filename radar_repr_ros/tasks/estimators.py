@@ -6,6 +6,7 @@
 computes only the inputs some estimator needs, once per batch.  Pure numpy here; the learned
 estimators live in :mod:`radar_repr_ros.models` (torch) and are imported lazily.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,18 +15,28 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
-from radar_repr_ros.models.paths import ROWS  # torch-free
-from radar_repr_ros.tasks.baselines import DEFAULT_MIN_RANGE_M, TARGET_MAX_RANGE_M, classical_baselines
+from radar_repr_ros.rows import ROW_NAMES, ROWS
+from radar_repr_ros.tasks.baselines import (
+    DEFAULT_MIN_RANGE_M,
+    TARGET_MAX_RANGE_M,
+    classical_baselines,
+)
 from radar_repr_ros.tasks.ground_truth import TASKS
 
-__all__ = ["TASKS", "INPUTS", "FrameBatch", "Estimator", "ClassicalEstimator", "LEARNED_ROWS", "ROW_NAMES"]
+__all__ = [
+    "TASKS",
+    "INPUTS",
+    "FrameBatch",
+    "Estimator",
+    "ClassicalEstimator",
+    "LEARNED_ROWS",
+    "ROW_NAMES",
+]
 
 #: Inputs an estimator may need; ``FrameBatch`` fields of the same names.
 INPUTS = frozenset({"cubes", "rd", "ra"})
-#: Row names of the learned models, keyed by model kind (``radar_repr_ros.models``).
+#: Row names of the learned models, keyed by model kind (:mod:`radar_repr_ros.rows`).
 LEARNED_ROWS = ROWS
-#: Table II row order.
-ROW_NAMES = ("radar",) + tuple(LEARNED_ROWS.values())
 
 
 @dataclass
@@ -55,17 +66,21 @@ class FrameBatch:
         for name in sorted(needs):
             value = getattr(self, name)
             if value is None:
-                raise ValueError(f"estimator {who!r} needs {name!r} in the FrameBatch, which has none")
+                raise ValueError(
+                    f"estimator {who!r} needs {name!r} in the FrameBatch, which has none"
+                )
             if np.asarray(value).shape[0] != n:
-                raise ValueError(f"FrameBatch.{name} has {np.asarray(value).shape[0]} frames, stamps {n}")
+                raise ValueError(
+                    f"FrameBatch.{name} has {np.asarray(value).shape[0]} frames, stamps {n}"
+                )
 
 
 @runtime_checkable
 class Estimator(Protocol):
     """Anything that turns a :class:`FrameBatch` into per-task estimates."""
 
-    name: str                 # Table II row: "radar", "RDVAE", "RAVAE", "CVAE", "CVAE+FFT"
-    needs: frozenset[str]     # subset of INPUTS
+    name: str  # Table II row: "radar", "RDVAE", "RAVAE", "CVAE", "CVAE+FFT"
+    needs: frozenset[str]  # subset of INPUTS
 
     def estimate(self, batch: FrameBatch) -> dict[str, np.ndarray]:
         """``{task: (N,) float64}`` in SI units (m, m/s, m, rad); NaN = no estimate."""
@@ -80,18 +95,30 @@ class ClassicalEstimator:
     name = "radar"
     needs = frozenset({"rd", "ra"})
 
-    def __init__(self, min_range_m: float = DEFAULT_MIN_RANGE_M,
-                 target_max_range_m: float = TARGET_MAX_RANGE_M, subbin: bool = False) -> None:
+    def __init__(
+        self,
+        min_range_m: float = DEFAULT_MIN_RANGE_M,
+        target_max_range_m: float = TARGET_MAX_RANGE_M,
+        subbin: bool = False,
+    ) -> None:
         self.min_range_m = float(min_range_m)
         self.target_max_range_m = float(target_max_range_m)
         self.subbin = bool(subbin)
 
     def __repr__(self) -> str:
-        return (f"ClassicalEstimator(min_range_m={self.min_range_m}, "
-                f"target_max_range_m={self.target_max_range_m}, subbin={self.subbin})")
+        return (
+            f"ClassicalEstimator(min_range_m={self.min_range_m}, "
+            f"target_max_range_m={self.target_max_range_m}, subbin={self.subbin})"
+        )
 
     def estimate(self, batch: FrameBatch) -> dict[str, np.ndarray]:
         batch.require(self.needs, self.name)
-        est = classical_baselines(batch.config, batch.rd, batch.ra, min_range_m=self.min_range_m,
-                                  target_max_range_m=self.target_max_range_m, subbin=self.subbin)
+        est = classical_baselines(
+            batch.config,
+            batch.rd,
+            batch.ra,
+            min_range_m=self.min_range_m,
+            target_max_range_m=self.target_max_range_m,
+            subbin=self.subbin,
+        )
         return {t: np.asarray(est[t], np.float64).reshape(len(batch)) for t in TASKS if t in est}

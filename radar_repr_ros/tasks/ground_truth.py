@@ -43,11 +43,14 @@ Tasks (keys of :func:`ground_truth`'s result; each with a boolean ``<task>_valid
   The first and last frames, and frames whose neighbours are invalid, are invalid.
 * ``target_distance`` (iii), m: 3-D distance ``|reflector - radar origin|``.
 * ``target_angle`` (iv), rad: azimuth ``atan2(y, x)`` of the reflector in ``radar_link``,
-  positive to the LEFT (counter-clockwise about z, REP 103), matching ``RadarConfig.angle_bins_rad``.
+  positive to the LEFT (counter-clockwise about z, REP 103), matching
+  ``RadarConfig.angle_bins_rad``.
 """
+
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -58,17 +61,24 @@ from radar_repr_ros.sim.scene import Scene, radar_poses
 TASKS: tuple[str, ...] = ("distance", "velocity", "target_distance", "target_angle")
 """Task keys, in the paper's order (i)-(iv); shared by ground truth, baselines and metrics."""
 
-TASK_UNITS: dict[str, str] = {"distance": "m", "velocity": "m/s", "target_distance": "m",
-                              "target_angle": "rad"}
+TASK_UNITS: dict[str, str] = {
+    "distance": "m",
+    "velocity": "m/s",
+    "target_distance": "m",
+    "target_angle": "rad",
+}
 
 DEFAULT_MAX_GAP_S = 0.05
 
 
 # --- pose interpolation --------------------------------------------------------------------
 
-def _clean_pose_stream(pose_stamps_ns: Any, positions: Any, quats: Any
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Validate shapes; drop non-finite or zero-norm samples; sort by stamp; drop duplicate stamps."""
+
+def clean_pose_stream(
+    pose_stamps_ns: Any, positions: Any, quats: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validate shapes; drop non-finite or zero-norm samples; sort by stamp; drop duplicate
+    stamps."""
     t = np.asarray(pose_stamps_ns)
     p = np.asarray(positions, float)
     q = np.asarray(quats, float)
@@ -103,9 +113,13 @@ def _ns_vector(values: Any, name: str) -> np.ndarray:
     return arr.astype(np.int64)
 
 
-def interpolate_poses(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, query_ns: Any,
-                      max_gap_s: float = DEFAULT_MAX_GAP_S
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def interpolate_poses(
+    pose_stamps_ns: Any,
+    positions: Any,
+    quats_xyzw: Any,
+    query_ns: Any,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pose at each query stamp: positions linearly, orientations by shortest-arc slerp.
 
     ``pose_stamps_ns`` int64 (N,), ``positions`` (N, 3), ``quats_xyzw`` (N, 4); ``query_ns``
@@ -118,7 +132,7 @@ def interpolate_poses(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, quer
     """
     if not (max_gap_s > 0):
         raise ValueError(f"max_gap_s must be positive, got {max_gap_s!r}")
-    t, p, q = _clean_pose_stream(pose_stamps_ns, positions, quats_xyzw)
+    t, p, q = clean_pose_stream(pose_stamps_ns, positions, quats_xyzw)
     tq = _ns_vector(query_ns, "query_ns")
     f = tq.shape[0]
     out_p = np.full((f, 3), np.nan)
@@ -147,6 +161,7 @@ def interpolate_poses(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, quer
 
 # --- ground truth --------------------------------------------------------------------------
 
+
 def _as_scene(scene: Scene | Mapping[str, Any]) -> Scene:
     if isinstance(scene, Scene):
         return scene
@@ -156,13 +171,16 @@ def _as_scene(scene: Scene | Mapping[str, Any]) -> Scene:
 
 
 def task_wall_planes(scene: Scene | Mapping[str, Any]) -> list:
-    """Candidate planes for the wall task: ``scene.task_walls`` by name, else every kind=="wall"."""
+    """Candidate planes for the wall task: ``scene.task_walls`` by name, else every
+    kind=="wall"."""
     scene = _as_scene(scene)
     if scene.task_walls:
         names = {p.name for p in scene.planes}
         missing = [w for w in scene.task_walls if w not in names]
         if missing:
-            raise ValueError(f"task_walls name plane(s) absent from the scene: {', '.join(missing)}")
+            raise ValueError(
+                f"task_walls name plane(s) absent from the scene: {', '.join(missing)}"
+            )
         return [scene.plane(w) for w in scene.task_walls]
     return [p for p in scene.planes if p.kind == "wall"]
 
@@ -177,11 +195,18 @@ def frame_eval_stamps_ns(frame_stamps_ns: Any, time_offset_s: float) -> np.ndarr
     return stamps + np.int64(round(time_offset_s * 1e9))
 
 
-def ground_truth(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, frame_stamps_ns: Any,
-                 scene: Scene | Mapping[str, Any], config: RadarConfig | None = None,
-                 time_offset_s: float | None = None, max_gap_s: float = DEFAULT_MAX_GAP_S,
-                 velocity_mode: str = "boresight", min_facing_cos: float = 0.0
-                 ) -> dict[str, np.ndarray]:
+def ground_truth(
+    pose_stamps_ns: Any,
+    positions: Any,
+    quats_xyzw: Any,
+    frame_stamps_ns: Any,
+    scene: Scene | Mapping[str, Any],
+    config: RadarConfig | None = None,
+    time_offset_s: float | None = None,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    velocity_mode: str = "boresight",
+    min_facing_cos: float = 0.0,
+) -> dict[str, Any]:
     """Ground truth of the four tasks at every radar frame (see the module docstring).
 
     Parameters: MOCAP poses of ``base_link`` in ``mocap`` (``pose_stamps_ns`` int64 (N,),
@@ -209,27 +234,56 @@ def ground_truth(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, frame_sta
         time_offset_s = config.active_frame_time_s / 2.0
     stamps = np.asarray(frame_stamps_ns)
     eval_ns = frame_eval_stamps_ns(stamps, float(time_offset_s))
-    stamps = stamps.astype(np.int64)
-    base_p, base_q, pose_valid = interpolate_poses(pose_stamps_ns, positions, quats_xyzw, eval_ns,
-                                                   max_gap_s=max_gap_s)
-    f = eval_ns.shape[0]
+    base_p, base_q, pose_valid = interpolate_poses(
+        pose_stamps_ns, positions, quats_xyzw, eval_ns, max_gap_s=max_gap_s
+    )
+    origin, rot = _radar_frames(base_p, base_q, pose_valid, scene.radar_mount)
+    boresight = rot[:, :, 0]  # x axis of radar_link in mocap, (F, 3)
+    walls = task_wall_planes(scene)
+    return {
+        "stamps_ns": stamps.astype(np.int64),
+        "eval_stamps_ns": eval_ns,
+        "pose_valid": pose_valid,
+        "radar_origin": origin,
+        "radar_rotation": rot,
+        "time_offset_s": float(time_offset_s),
+        "wall_names": [w.name for w in walls],
+        **_wall_distance(walls, origin, boresight, pose_valid, min_facing_cos),
+        **_forward_velocity(origin, boresight, pose_valid, eval_ns, velocity_mode),
+        **_target_geometry(scene, origin, rot, pose_valid),
+    }
 
-    # Radar poses (fill invalid rows with identity to avoid NaN warnings, then blank them).
+
+def _radar_frames(
+    base_p: np.ndarray, base_q: np.ndarray, pose_valid: np.ndarray, mount
+) -> tuple[np.ndarray, np.ndarray]:
+    """``radar_link`` in ``mocap`` from the interpolated ``base_link`` poses (F, 3) m, (F, 4)
+    xyzw: origins (F, 3) m and rotations (F, 3, 3) (radar_link -> mocap), NaN where the pose is
+    invalid."""
+    # identity in the invalid rows first, so that the composition raises no NaN warnings
     fill_q = np.where(pose_valid[:, None], base_q, np.array([0.0, 0.0, 0.0, 1.0]))
     fill_p = np.where(pose_valid[:, None], base_p, 0.0)
-    origin, rot = radar_poses(fill_p, fill_q, scene.radar_mount) if f else (np.zeros((0, 3)),
-                                                                             np.zeros((0, 3, 3)))
+    origin, rot = (
+        radar_poses(fill_p, fill_q, mount)
+        if len(pose_valid)
+        else (np.zeros((0, 3)), np.zeros((0, 3, 3)))
+    )
     origin = np.where(pose_valid[:, None], origin, np.nan)
     rot = np.where(pose_valid[:, None, None], rot, np.nan)
-    boresight = rot[:, :, 0]  # x axis of radar_link in mocap, (F, 3)
+    return origin, rot
 
-    out: dict[str, Any] = {"stamps_ns": stamps, "eval_stamps_ns": eval_ns, "pose_valid": pose_valid,
-                           "radar_origin": origin, "radar_rotation": rot,
-                           "time_offset_s": float(time_offset_s)}
 
-    # (i) distance to the faced task wall.
-    walls = task_wall_planes(scene)
-    out["wall_names"] = [w.name for w in walls]
+def _wall_distance(
+    walls: list,
+    origin: np.ndarray,
+    boresight: np.ndarray,
+    pose_valid: np.ndarray,
+    min_facing_cos: float,
+) -> dict[str, np.ndarray]:
+    """Task (i): perpendicular distance (F,) m from each radar origin (F, 3) m to the task wall
+    whose normal is most opposite to the boresight (F, 3); also its validity, the chosen wall's
+    index (-1 where none) and the ray length along the boresight."""
+    f = len(pose_valid)
     dist = np.full(f, np.nan)
     along = np.full(f, np.nan)
     wall_index = np.full(f, -1, dtype=int)
@@ -239,17 +293,33 @@ def ground_truth(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, frame_sta
         facing = np.where(pose_valid[:, None], boresight, 0.0) @ normals.T  # (F, W): n . b
         idx = np.argmin(facing, axis=1)
         cos_face = -facing[np.arange(f), idx]
-        signed = np.stack([w.signed_distance(np.where(pose_valid[:, None], origin, 0.0))
-                           for w in walls], axis=1)[np.arange(f), idx]
+        signed = np.stack(
+            [w.signed_distance(np.where(pose_valid[:, None], origin, 0.0)) for w in walls], axis=1
+        )[np.arange(f), idx]
         dist_valid = pose_valid & (cos_face > min_facing_cos) & (signed > 0)
         wall_index = np.where(dist_valid, idx, -1)
         dist = np.where(dist_valid, signed, np.nan)
         with np.errstate(divide="ignore", invalid="ignore"):
             along = np.where(dist_valid, signed / np.where(dist_valid, cos_face, 1.0), np.nan)
-    out.update(distance=dist, distance_valid=dist_valid, wall_index=wall_index,
-               distance_along_boresight=along)
+    return {
+        "distance": dist,
+        "distance_valid": dist_valid,
+        "wall_index": wall_index,
+        "distance_along_boresight": along,
+    }
 
-    # (ii) forward velocity: central difference over radar frames k-1, k+1.
+
+def _forward_velocity(
+    origin: np.ndarray,
+    boresight: np.ndarray,
+    pose_valid: np.ndarray,
+    eval_ns: np.ndarray,
+    velocity_mode: str,
+) -> dict[str, np.ndarray]:
+    """Task (ii): central difference of the radar origin (F, 3) m over frames k-1, k+1 at the
+    evaluation stamps (F,) int64 ns, m/s, projected on the boresight of frame k (or its norm
+    for ``velocity_mode="speed"``); the first and last frames are invalid."""
+    f = len(pose_valid)
     vel = np.full(f, np.nan)
     vel_valid = np.zeros(f, bool)
     if f >= 3:
@@ -263,9 +333,16 @@ def ground_truth(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, frame_sta
             v = np.linalg.norm(vvec, axis=1)
         vel[1:-1] = np.where(ok, v, np.nan)
         vel_valid[1:-1] = ok
-    out.update(velocity=vel, velocity_valid=vel_valid)
+    return {"velocity": vel, "velocity_valid": vel_valid}
 
-    # (iii), (iv) corner reflector.
+
+def _target_geometry(
+    scene: Scene, origin: np.ndarray, rot: np.ndarray, pose_valid: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Tasks (iii), (iv): distance (F,) m and azimuth (F,) rad of the scene's corner reflector
+    from each radar origin (F, 3) m, and its position (F, 3) m in ``radar_link`` (rotations
+    (F, 3, 3), radar_link -> mocap); all invalid when the scene has no target."""
+    f = len(pose_valid)
     tdist = np.full(f, np.nan)
     tang = np.full(f, np.nan)
     t_radar = np.full((f, 3), np.nan)
@@ -274,7 +351,9 @@ def ground_truth(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, frame_sta
         try:
             target = scene.point(scene.target).position
         except KeyError:
-            raise ValueError(f"scene target {scene.target!r} is not a point of the scene") from None
+            raise ValueError(
+                f"scene target {scene.target!r} is not a point of the scene"
+            ) from None
         if f:
             rel = np.where(pose_valid[:, None], target - origin, 0.0)
             rot_t = np.swapaxes(np.where(pose_valid[:, None, None], rot, 0.0), -1, -2)
@@ -283,7 +362,10 @@ def ground_truth(pose_stamps_ns: Any, positions: Any, quats_xyzw: Any, frame_sta
             tdist = np.where(t_valid, np.linalg.norm(rel, axis=1), np.nan)
             tang = np.where(t_valid, np.arctan2(local[:, 1], local[:, 0]), np.nan)
             t_radar = np.where(t_valid[:, None], local, np.nan)
-    out.update(target_distance=tdist, target_distance_valid=t_valid.copy(), target_angle=tang,
-               target_angle_valid=t_valid.copy(), target_in_radar=t_radar)
-    return out
-
+    return {
+        "target_distance": tdist,
+        "target_distance_valid": t_valid.copy(),
+        "target_angle": tang,
+        "target_angle_valid": t_valid.copy(),
+        "target_in_radar": t_radar,
+    }

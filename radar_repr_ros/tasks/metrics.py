@@ -4,20 +4,29 @@ The error is SIGNED: ``error = estimate - truth`` (a positive median means overe
 the paper's radar distance baseline).  Percentiles use numpy's default ("linear") method, so
 for errors [1, -1, 2, -2, 0]: q25 = -1, q75 = 1, IQR = 2, median = 0, RMSE = sqrt(2).
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from radar_repr_ros.tasks.ground_truth import TASKS, TASK_UNITS
+from radar_repr_ros.tasks.ground_truth import TASK_UNITS, TASKS
 
-TASK_TITLES: dict[str, str] = {"distance": "Distance (i)", "velocity": "Velocity (ii)",
-                               "target_distance": "Target Distance (iii)",
-                               "target_angle": "Target Angle (iv)"}
-STAT_COLUMNS: tuple[tuple[str, str], ...] = (("rmse", "RMSE"), ("median", "Med."), ("iqr", "IntQuart."))
+TASK_TITLES: dict[str, str] = {
+    "distance": "Distance (i)",
+    "velocity": "Velocity (ii)",
+    "target_distance": "Target Distance (iii)",
+    "target_angle": "Target Angle (iv)",
+}
+STAT_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("rmse", "RMSE"),
+    ("median", "Med."),
+    ("iqr", "IntQuart."),
+)
 
 
 @dataclass(frozen=True)
@@ -47,8 +56,9 @@ class ErrorStats:
         return asdict(self)
 
 
-def error_stats(estimate: Any, truth: Any, mask: Any = None,
-                outlier_threshold: float | None = None) -> ErrorStats:
+def error_stats(
+    estimate: Any, truth: Any, mask: Any = None, outlier_threshold: float | None = None
+) -> ErrorStats:
     """Statistics of the signed error ``estimate - truth`` (1-D arrays of equal length).
 
     ``mask`` (bool, same length) selects the evaluated frames (e.g. the ground-truth validity
@@ -59,16 +69,24 @@ def error_stats(estimate: Any, truth: Any, mask: Any = None,
     est = np.asarray(estimate, float)
     tru = np.asarray(truth, float)
     if est.ndim != 1 or tru.ndim != 1 or est.shape != tru.shape:
-        raise ValueError(f"estimate and truth must be 1-D arrays of equal length, got shapes"
-                         f" {est.shape} and {tru.shape}")
+        raise ValueError(
+            f"estimate and truth must be 1-D arrays of equal length, got shapes"
+            f" {est.shape} and {tru.shape}"
+        )
     sel = np.isfinite(tru)
     if mask is not None:
         m = np.asarray(mask)
         if m.shape != tru.shape or m.dtype != bool:
-            raise ValueError(f"mask must be a bool array of shape {tru.shape}, got {m.dtype} {m.shape}")
+            raise ValueError(
+                f"mask must be a bool array of shape {tru.shape}, got {m.dtype} {m.shape}"
+            )
         sel &= m
-    if outlier_threshold is not None and not (outlier_threshold > 0 and math.isfinite(outlier_threshold)):
-        raise ValueError(f"outlier_threshold must be a positive finite number, got {outlier_threshold!r}")
+    if outlier_threshold is not None and not (
+        outlier_threshold > 0 and math.isfinite(outlier_threshold)
+    ):
+        raise ValueError(
+            f"outlier_threshold must be a positive finite number, got {outlier_threshold!r}"
+        )
     hit = sel & np.isfinite(est)
     misses = int(np.count_nonzero(sel & ~np.isfinite(est)))
     err = est[hit] - tru[hit]
@@ -77,18 +95,33 @@ def error_stats(estimate: Any, truth: Any, mask: Any = None,
         nan = math.nan
         return ErrorStats(0, misses, nan, nan, nan, nan, nan, nan, nan, outlier_threshold, nan)
     q25, med, q75 = (float(v) for v in np.percentile(err, [25.0, 50.0, 75.0]))
-    outliers = (float(np.count_nonzero(np.abs(err) > outlier_threshold)) / n
-                if outlier_threshold is not None else math.nan)
-    return ErrorStats(count=n, misses=misses, rmse=float(np.sqrt(np.mean(err ** 2))),
-                      mean=float(np.mean(err)), median=med, q25=q25, q75=q75, iqr=q75 - q25,
-                      mae=float(np.mean(np.abs(err))), outlier_threshold=outlier_threshold,
-                      outlier_fraction=outliers)
+    outliers = (
+        float(np.count_nonzero(np.abs(err) > outlier_threshold)) / n
+        if outlier_threshold is not None
+        else math.nan
+    )
+    return ErrorStats(
+        count=n,
+        misses=misses,
+        rmse=float(np.sqrt(np.mean(err**2))),
+        mean=float(np.mean(err)),
+        median=med,
+        q25=q25,
+        q75=q75,
+        iqr=q75 - q25,
+        mae=float(np.mean(np.abs(err))),
+        outlier_threshold=outlier_threshold,
+        outlier_fraction=outliers,
+    )
 
 
-def evaluate_methods(estimates: Mapping[str, Mapping[str, Any]], truth: Mapping[str, Any],
-                     mask: Any = None, tasks: Sequence[str] = TASKS,
-                     outlier_thresholds: Mapping[str, float] | None = None
-                     ) -> dict[str, dict[str, ErrorStats]]:
+def evaluate_methods(
+    estimates: Mapping[str, Mapping[str, Any]],
+    truth: Mapping[str, Any],
+    mask: Any = None,
+    tasks: Sequence[str] = TASKS,
+    outlier_thresholds: Mapping[str, float] | None = None,
+) -> dict[str, dict[str, ErrorStats]]:
     """``{method: {task: ErrorStats}}`` for ``estimates = {method: {task: (F,) array}}``.
 
     ``truth`` is the dict of :func:`ground_truth` (``truth[task]`` and ``truth[task + "_valid"]``);
@@ -102,7 +135,9 @@ def evaluate_methods(estimates: Mapping[str, Mapping[str, Any]], truth: Mapping[
         for task in tasks:
             if task not in per_task or task not in truth:
                 continue
-            valid = np.asarray(truth.get(task + "_valid", np.isfinite(np.asarray(truth[task], float))))
+            valid = np.asarray(
+                truth.get(task + "_valid", np.isfinite(np.asarray(truth[task], float)))
+            )
             if mask is not None:
                 valid = valid & np.asarray(mask, bool)
             row[task] = error_stats(per_task[task], truth[task], valid, thresholds.get(task))
@@ -122,9 +157,14 @@ def _fmt(value: float, digits: int) -> str:
     return "-" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def table2(results: Mapping[str, Mapping[str, Any]], tasks: Sequence[str] = TASKS, digits: int = 2,
-           fmt: str = "text") -> str:
-    """Table shaped like the paper's Table II: rows = methods, columns = task x (RMSE, Med., IntQuart.).
+def table2(
+    results: Mapping[str, Mapping[str, Any]],
+    tasks: Sequence[str] = TASKS,
+    digits: int = 2,
+    fmt: str = "text",
+) -> str:
+    """Table shaped like the paper's Table II: rows = methods, columns = task x (RMSE, Med.,
+    IntQuart.).
 
     ``results``: ``{method: {task: ErrorStats or dict with rmse/median/iqr}}`` (as returned by
     :func:`evaluate_methods`); a missing task prints "-".  ``fmt`` "text" (aligned columns) or
@@ -146,34 +186,47 @@ def table2(results: Mapping[str, Mapping[str, Any]], tasks: Sequence[str] = TASK
         rows.append(cells)
     ncol = 3
     if fmt == "markdown":
-        head = ["model"] + [f"{TASK_TITLES[t]} {label}" for t in tasks for _k, label in STAT_COLUMNS]
-        lines = ["| " + " | ".join(head) + " |",
-                 "|" + "|".join([":---"] + ["---:"] * (len(head) - 1)) + "|"]
+        head = ["model"] + [
+            f"{TASK_TITLES[t]} {label}" for t in tasks for _k, label in STAT_COLUMNS
+        ]
+        lines = [
+            "| " + " | ".join(head) + " |",
+            "|" + "|".join([":---"] + ["---:"] * (len(head) - 1)) + "|",
+        ]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(lines) + "\n"
     # text: first column then groups of three.
     w0 = max([len(header2[0])] + [len(r[0]) for r in rows])
     widths = [max([len(header2[i])] + [len(r[i]) for r in rows]) for i in range(1, len(header2))]
     group_w = []
-    for g, task in enumerate(tasks):
-        inner = sum(widths[g * ncol:(g + 1) * ncol]) + 2 * (ncol - 1)
+    for g in range(len(tasks)):
+        inner = sum(widths[g * ncol : (g + 1) * ncol]) + 2 * (ncol - 1)
         title = header1[g + 1]
         if len(title) > inner:  # widen the last column of the group to fit the title
             widths[g * ncol + ncol - 1] += len(title) - inner
             inner = len(title)
         group_w.append(inner)
     sep = " | "
-    line1 = "model".ljust(w0) + sep + sep.join(header1[g + 1].center(group_w[g]) for g in range(len(tasks)))
+    line1 = (
+        "model".ljust(w0)
+        + sep
+        + sep.join(header1[g + 1].center(group_w[g]) for g in range(len(tasks)))
+    )
+
     def row_line(cells: list[str]) -> str:
-        groups = ["  ".join(cells[1 + g * ncol + i].rjust(widths[g * ncol + i]) for i in range(ncol))
-                  for g in range(len(tasks))]
+        groups = [
+            "  ".join(cells[1 + g * ncol + i].rjust(widths[g * ncol + i]) for i in range(ncol))
+            for g in range(len(tasks))
+        ]
         return cells[0].ljust(w0) + sep + sep.join(groups)
+
     line2 = row_line([""] + header2[1:])
     rule = "-" * len(line1)
     return "\n".join([line1, line2, rule] + [row_line(r) for r in rows]) + "\n"
 
 
-def table2_markdown(results: Mapping[str, Mapping[str, Any]], tasks: Sequence[str] = TASKS,
-                    digits: int = 2) -> str:
+def table2_markdown(
+    results: Mapping[str, Mapping[str, Any]], tasks: Sequence[str] = TASKS, digits: int = 2
+) -> str:
     """Markdown version of :func:`table2`."""
     return table2(results, tasks=tasks, digits=digits, fmt="markdown")

@@ -1,32 +1,17 @@
 """Evaluation figures: ground truth vs estimates over time (paper Fig. 6 / 7) and error histograms.
 
-Uses matplotlib's object API with the Agg canvas (``matplotlib.figure.Figure`` +
-``FigureCanvasAgg``): no pyplot global state and no backend switch, so it is safe inside a ROS
-node or a test process.  matplotlib is imported lazily.
+Figures come from :mod:`radar_repr_ros.plotting` (matplotlib's object API on the Agg canvas, no
+pyplot state, matplotlib imported lazily), so this is safe inside a ROS node or a test process.
 """
+
 from __future__ import annotations
 
-import os
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-
-def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), dpi=100)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path_png: str) -> str:
-    directory = os.path.dirname(os.path.abspath(path_png))
-    os.makedirs(directory, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path_png, format="png")
-    return path_png
+from radar_repr_ros.plotting import new_figure, save_figure
 
 
 def _check_series(name: str, values: Any, n: int) -> np.ndarray:
@@ -37,7 +22,8 @@ def _check_series(name: str, values: Any, n: int) -> np.ndarray:
 
 
 def _bin_edges(err: np.ndarray, bins: int, clip: float | None) -> np.ndarray:
-    """Histogram edges that also work for a (near-)constant error, where numpy's auto range fails."""
+    """Histogram edges that also work for a (near-)constant error, where numpy's auto range
+    fails."""
     if clip is not None:
         return np.linspace(-clip, clip, bins + 1)
     lo, hi = float(err.min()), float(err.max())
@@ -48,8 +34,16 @@ def _bin_edges(err: np.ndarray, bins: int, clip: float | None) -> np.ndarray:
     return np.linspace(lo, hi, bins + 1)
 
 
-def plot_task_traces(times: Any, truth: Any, estimates: Mapping[str, Any], path_png: str,
-                     title: str = "", unit: str = "", mask: Any = None, quantity: str = "") -> str:
+def plot_task_traces(
+    times: Any,
+    truth: Any,
+    estimates: Mapping[str, Any],
+    path_png: str,
+    title: str = "",
+    unit: str = "",
+    mask: Any = None,
+    quantity: str = "",
+) -> str:
     """Ground truth (black) and each method's estimate over time, one PNG.
 
     The y axis is labelled ``quantity [unit]`` (``quantity`` defaults to ``title``).
@@ -66,7 +60,7 @@ def plot_task_traces(times: Any, truth: Any, estimates: Mapping[str, Any], path_
     keep = np.ones(n, bool) if mask is None else np.asarray(mask, bool)
     if keep.shape != (n,):
         raise ValueError(f"mask must have shape ({n},), got {keep.shape}")
-    fig = _figure(9.0, 3.6)
+    fig = new_figure(9.0, 3.6)
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(t, np.where(keep, gt, np.nan), color="black", lw=2.0, label="ground truth")
     for name, est in estimates.items():
@@ -79,12 +73,19 @@ def plot_task_traces(times: Any, truth: Any, estimates: Mapping[str, Any], path_
         ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    return _save(fig, path_png)
+    return save_figure(fig, path_png)
 
 
-def plot_error_histograms(truth: Any, estimates: Mapping[str, Any], path_png: str,
-                          title: str = "", unit: str = "", mask: Any = None, bins: int = 50,
-                          clip: float | None = None) -> str:
+def plot_error_histograms(
+    truth: Any,
+    estimates: Mapping[str, Any],
+    path_png: str,
+    title: str = "",
+    unit: str = "",
+    mask: Any = None,
+    bins: int = 50,
+    clip: float | None = None,
+) -> str:
     """Histogram of the signed error ``estimate - truth`` per method, one panel each, one PNG.
 
     ``mask`` selects frames (valid ground truth / test split); NaN estimates (misses) are left
@@ -103,7 +104,7 @@ def plot_error_histograms(truth: Any, estimates: Mapping[str, Any], path_png: st
     if keep.shape != (n,):
         raise ValueError(f"mask must have shape ({n},), got {keep.shape}")
     names = list(estimates)
-    fig = _figure(4.0 * max(1, len(names)), 3.2)
+    fig = new_figure(4.0 * max(1, len(names)), 3.2)
     for i, name in enumerate(names):
         e = _check_series(f"estimate {name!r}", estimates[name], n)
         ok = keep & np.isfinite(e)
@@ -113,7 +114,7 @@ def plot_error_histograms(truth: Any, estimates: Mapping[str, Any], path_png: st
             err = np.clip(err, -clip, clip)
         ax = fig.add_subplot(1, max(1, len(names)), i + 1)
         if err.size:
-            ax.hist(err, bins=_bin_edges(err, bins, clip), color="tab:blue", alpha=0.8)
+            ax.hist(err, bins=_bin_edges(err, bins, clip).tolist(), color="tab:blue", alpha=0.8)
             ax.axvline(float(np.median(err)), color="tab:red", lw=1.0, label="median")
         ax.axvline(0.0, color="black", lw=0.8)
         ax.set_title(f"{name} (n={err.size}, misses={misses})", fontsize=9)
@@ -121,7 +122,7 @@ def plot_error_histograms(truth: Any, estimates: Mapping[str, Any], path_png: st
         ax.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title)
-    return _save(fig, path_png)
+    return save_figure(fig, path_png)
 
 
 def plot_maps(rd: Any, ra: Any, config, path_png: str, title: str = "") -> str:
@@ -131,17 +132,31 @@ def plot_maps(rd: Any, ra: Any, config, path_png: str, title: str = "") -> str:
     r = config.range_bins_m
     v = config.doppler_bins_mps
     a = np.degrees(config.angle_bins_rad)
-    fig = _figure(10, 4.2)
-    for ax, img, x, xlabel, name in ((fig.add_subplot(1, 2, 1), rd_db, v, "radial velocity [m/s]", "range-Doppler [dB]"),
-                                     (fig.add_subplot(1, 2, 2), ra_db, a, "azimuth [deg] (+ = left)",
-                                      "range-azimuth, Capon [dB]")):
+    fig = new_figure(10, 4.2)
+    for ax, img, x, xlabel, name in (
+        (fig.add_subplot(1, 2, 1), rd_db, v, "radial velocity [m/s]", "range-Doppler [dB]"),
+        (
+            fig.add_subplot(1, 2, 2),
+            ra_db,
+            a,
+            "azimuth [deg] (+ = left)",
+            "range-azimuth, Capon [dB]",
+        ),
+    ):
         lo = np.percentile(img, 50)
-        im = ax.imshow(img, origin="lower", aspect="auto", extent=(x[0], x[-1], r[0], r[-1]),
-                       vmin=lo, vmax=img.max(), cmap="viridis")
+        im = ax.imshow(
+            img,
+            origin="lower",
+            aspect="auto",
+            extent=(x[0], x[-1], r[0], r[-1]),
+            vmin=lo,
+            vmax=img.max(),
+            cmap="viridis",
+        )
         ax.set_xlabel(xlabel)
         ax.set_ylabel("range [m]")
         ax.set_title(name)
         fig.colorbar(im, ax=ax)
     if title:
         fig.suptitle(title)
-    return _save(fig, path_png)
+    return save_figure(fig, path_png)

@@ -3,24 +3,29 @@
 Why a process, not threads: the per-frame work is many short numpy/torch calls, and a second
 thread would serialise on the GIL between them; OpenMP/BLAS threads only help the big GEMMs,
 which are tiny here.  A spawned process (not forked: torch's OpenMP pool is not fork-safe)
-holds its own :class:`RadarDSP` with the same settings.
+holds its own maps object, built by a picklable factory (``functools.partial(RadarDSP,
+config, **settings)``): this module never imports the processor, so the two do not import
+each other.
 
 Transport: cubes go through a shared-memory block (one ``memcpy`` of 2 MiB per frame instead
 of pickling through a pipe), the maps come back through a second block; the pipe carries only
-``(names, n)`` and ``"done"``.  The process starts in the background (~2 s here: interpreter,
-numpy, torch); until it reports ready, the parent computes every batch itself.
+``(names, n)`` and ``"done"``.  The process starts in the background (interpreter, numpy, torch,
+the kernels); until it reports ready, the parent computes every batch itself.
 """
+
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Callable, Iterable, Iterator
 from multiprocessing import shared_memory
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Protocol
 
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
+from radar_repr_ros.dsp.validation import validate_cube
 
-__all__ = ["MapsWorker"]
+__all__ = ["MapsWorker", "MapsComputer"]
 
 _LOOKAHEAD = 2  # batches computed here while the worker holds one, before waiting for it
 
@@ -30,9 +35,16 @@ def _shapes(config: RadarConfig, n: int):
     return (n, c, v, s), (n, s, c), (n, s, config.num_angle_bins)
 
 
-def _worker_main(conn, config: RadarConfig, settings: dict[str, Any]) -> None:  # child process
-    from radar_repr_ros.dsp.processor import RadarDSP
-    dsp = RadarDSP(config, **settings)
+class MapsComputer(Protocol):
+    """What the worker needs of a DSP object: ``maps(cubes) -> (rd, ra)``."""
+
+    def maps(self, cubes: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def _worker_main(
+    conn: Any, config: RadarConfig, factory: Callable[[], MapsComputer]
+) -> None:  # child process
+    dsp = factory()
     dsp.maps(np.zeros(config.cube_shape, np.complex64) + 1)  # warm up plans and buffers
     conn.send("ready")
     blocks: dict[str, shared_memory.SharedMemory] = {}
@@ -49,12 +61,13 @@ def _worker_main(conn, config: RadarConfig, settings: dict[str, Any]) -> None:  
                     blocks[name] = shared_memory.SharedMemory(name=name)
             xs, rs, as_ = _shapes(config, n)
             x = np.ndarray(xs, np.complex64, buffer=blocks[in_name].buf)
-            out = np.ndarray((int(np.prod(rs)) + int(np.prod(as_)),), np.float32,
-                             buffer=blocks[out_name].buf)
+            out = np.ndarray(
+                (int(np.prod(rs)) + int(np.prod(as_)),), np.float32, buffer=blocks[out_name].buf
+            )
             try:
                 rd, ra = dsp.maps(x)
-                out[:rd.size] = rd.ravel()
-                out[rd.size:rd.size + ra.size] = ra.ravel()
+                out[: rd.size] = rd.ravel()
+                out[rd.size : rd.size + ra.size] = ra.ravel()
                 conn.send("done")
             except Exception as exc:  # reported in the parent, as the same exception type
                 conn.send(("error", type(exc).__name__, str(exc)))
@@ -73,18 +86,23 @@ class _WorkerDied(RuntimeError):
 class MapsWorker:
     """One spawned worker process plus its shared-memory blocks (grown on demand)."""
 
-    def __init__(self, config: RadarConfig, settings: dict[str, Any]) -> None:
+    def __init__(self, config: RadarConfig, factory: Callable[[], MapsComputer]) -> None:
         self.config = config
         ctx = mp.get_context("spawn")
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child, config, settings),
-                                name="radar-dsp-worker", daemon=True)
+        self.proc = ctx.Process(
+            target=_worker_main,
+            args=(child, config, factory),
+            name="radar-dsp-worker",
+            daemon=True,
+        )
         self.proc.start()
         child.close()
         self.ready = False
         self.capacity = 0
         self.blocks: list[shared_memory.SharedMemory] = []
-        self.shm_in = self.shm_out = None
+        self.shm_in: shared_memory.SharedMemory | None = None
+        self.shm_out: shared_memory.SharedMemory | None = None
 
     def _poll_ready(self, timeout: float = 0.0) -> bool:
         """True when the worker has started and is alive (a dead worker is never fed again:
@@ -105,16 +123,19 @@ class MapsWorker:
             return
         xs, rs, as_ = _shapes(self.config, n)
         self._release()
-        self.shm_in = shared_memory.SharedMemory(create=True, size=int(np.prod(xs)) * 8)
-        self.shm_out = shared_memory.SharedMemory(
-            create=True, size=(int(np.prod(rs)) + int(np.prod(as_))) * 4)
-        self.blocks = [self.shm_in, self.shm_out]
+        shm_in = shared_memory.SharedMemory(create=True, size=int(np.prod(xs)) * 8)
+        shm_out = shared_memory.SharedMemory(
+            create=True, size=(int(np.prod(rs)) + int(np.prod(as_))) * 4
+        )
+        self.shm_in, self.shm_out = shm_in, shm_out
+        self.blocks = [shm_in, shm_out]
         self.capacity = n
 
     def _submit(self, x: np.ndarray) -> None:
         n = x.shape[0]
         self._ensure_capacity(n)
         xs, _, _ = _shapes(self.config, n)
+        assert self.shm_in is not None and self.shm_out is not None  # by _ensure_capacity
         np.copyto(np.ndarray(xs, np.complex64, buffer=self.shm_in.buf), x)
         self.conn.send((self.shm_in.name, self.shm_out.name, n))
 
@@ -123,24 +144,27 @@ class MapsWorker:
             msg = self.conn.recv()
         except (EOFError, OSError):
             self.ready = False  # the caller computes everything itself from now on
-            raise _WorkerDied(f"the DSP worker process ended unexpectedly (exit code "
-                              f"{self.proc.exitcode})") from None
+            raise _WorkerDied(
+                f"the DSP worker process ended unexpectedly (exit code {self.proc.exitcode})"
+            ) from None
         if msg != "done":
             kind, text = (msg[1], msg[2]) if isinstance(msg, tuple) else ("RuntimeError", str(msg))
             raise (ValueError if kind == "ValueError" else RuntimeError)(text)
         _, rs, as_ = _shapes(self.config, n)
-        out = np.ndarray((int(np.prod(rs)) + int(np.prod(as_)),), np.float32,
-                         buffer=self.shm_out.buf)
-        rd = out[:int(np.prod(rs))].reshape(rs).copy()
-        ra = out[int(np.prod(rs)):].reshape(as_).copy()
+        assert self.shm_out is not None  # a batch was submitted
+        out = np.ndarray(
+            (int(np.prod(rs)) + int(np.prod(as_)),), np.float32, buffer=self.shm_out.buf
+        )
+        rd = out[: int(np.prod(rs))].reshape(rs).copy()
+        ra = out[int(np.prod(rs)) :].reshape(as_).copy()
         del out
         return rd, ra
 
-    def interleave(self, dsp, items: Iterable[Any], get: Callable[[Any], np.ndarray]
-                   ) -> Iterator[tuple[Any, tuple[np.ndarray, np.ndarray]]]:
+    def interleave(
+        self, dsp: MapsComputer, items: Iterable[Any], get: Callable[[Any], np.ndarray]
+    ) -> Iterator[tuple[Any, tuple[np.ndarray, np.ndarray]]]:
         """``(item, dsp.maps(get(item)))`` for every item, in order; the worker takes an item
         whenever it is idle, this process computes the others."""
-        from radar_repr_ros.dsp.validation import validate_cube
         done: dict[int, tuple] = {}
         held: dict[int, Any] = {}
         busy: tuple[int, int, bool] | None = None  # (index, n, batched) held by the worker

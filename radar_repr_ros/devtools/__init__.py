@@ -1,0 +1,1 @@
+"""Developer tools that read the source tree (stdlib only: no numpy, torch or rclpy)."""

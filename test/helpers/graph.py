@@ -1,0 +1,108 @@
+"""Helpers of the ROS graph tests: simulated bags, private DDS domains, spinning, messages.
+
+Nothing here imports rclpy at import time: a module that needs it calls
+``pytest.importorskip("rclpy")`` itself (after :func:`isolate_ros_domain`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+
+from radar_repr_ros import codec
+from radar_repr_ros.cli.main import main as cli
+
+#: DDS domain ids go up to 232; the tests stay below 230
+_DOMAIN_COUNT = 230
+
+
+def isolate_ros_domain() -> int:
+    """A DDS domain of our own (``ROS_DOMAIN_ID``, unless already set): other test sessions on
+    this machine must not see our topics, nor we theirs.  Returns the id."""
+    os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+    return int(os.environ["ROS_DOMAIN_ID"])
+
+
+def domain_ids(start: int) -> Iterator[int]:
+    """Endless DDS domain ids ``start, start + 1, ...`` (mod 230): one per Context, so that
+    nothing a previous test left behind can reach the next test's nodes.  Give each module a
+    different ``start`` (derived from :func:`isolate_ros_domain`)."""
+    return ((start + i) % _DOMAIN_COUNT for i in itertools.count())
+
+
+@contextmanager
+def ros_context(domain_id: int):
+    """An initialised ``rclpy.Context`` in ``domain_id``, shut down on exit."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def simulate_bag(path, scenario: str, frames: int, seed: int, *extra):
+    """``radar-repr simulate`` a bag at ``path`` (in this process, ``extra`` arguments
+    appended); returns ``path``."""
+    argv = ["simulate", "--scenario", scenario, "--frames", str(frames), "--seed", str(seed)]
+    assert cli([*argv, "--out", str(path), "--quiet", *map(str, extra)]) == 0
+    return path
+
+
+def spin_until(executor, condition, timeout: float) -> None:
+    """Spin ``executor`` until ``condition()`` holds; fails after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out waiting for the graph"
+        executor.spin_once(timeout_sec=0.05)
+
+
+def adc_msg(cfg, stamp_ns: int, seed: int = 0, **override):
+    """A ``sensor_msgs/Image`` with random int16 I/Q of ``cfg`` at ``stamp_ns``; ``override``
+    sets message fields afterwards."""
+    from sensor_msgs.msg import Image
+
+    iq = np.random.default_rng(seed).integers(-500, 500, cfg.cube_shape + (2,), dtype=np.int16)
+    msg = codec.fill_image(Image(), codec.adc_image_fields(iq))
+    msg.header.frame_id = cfg.frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
+    for k, v in override.items():
+        setattr(msg, k, v)
+    return msg
+
+
+def rd_spec(bag, weights, report, **kw):
+    """A one-bag ``GraphSpec`` with the tiny RD model of ``weights`` reporting to ``report``."""
+    from radar_repr_ros.nodes.graph import GraphSpec
+
+    return GraphSpec(
+        bags=[str(bag)],
+        model="rd",
+        encoder_weights=str(weights / "rd_encoder.safetensors"),
+        heads_weights=str(weights / "rd_heads.safetensors"),
+        report_dir=str(report),
+        **kw,
+    )
+
+
+def flat_results(results: dict) -> dict:
+    """``results[method][task][key]`` as ``{(method, task, key): value}``."""
+    return {
+        (m, t, k): v for m, row in results.items() for t, st in row.items() for k, v in st.items()
+    }
+
+
+def evaluate_offline(bag, weights, out) -> dict:
+    """``radar-repr evaluate`` of ``bag`` (radar baseline and the RD model of ``weights``) into
+    ``out``; returns its ``results.json``."""
+    argv = ["evaluate", str(bag), "--methods", "radar,RDVAE", "--weights-dir", str(weights)]
+    assert cli([*argv, "--out", str(out), "--quiet"]) == 0
+    return json.loads((out / "results.json").read_text())

@@ -1,0 +1,76 @@
+"""Import structure of the package (read with ast, nothing is imported): no import cycle between
+modules, no private name used across modules.  The rules are in
+radar_repr_ros/devtools/import_graph.py; ``python scripts/arch_report.py`` prints the full report.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from radar_repr_ros.devtools import import_graph
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def analysis() -> import_graph.Analysis:
+    return import_graph.scan(ROOT)
+
+
+def test_no_module_import_cycles(analysis):
+    cycles = import_graph.module_cycles(analysis)
+    succ = import_graph.module_graph(analysis)
+    lines = []
+    for c in cycles:
+        lines.append(" -> ".join(import_graph.shortest_cycle(c, succ)))
+        lines += [
+            f"    {e.path}:{e.line}: imports {e.target}"
+            for e in import_graph.edges_within(analysis, c)
+        ]
+    assert not cycles, f"{len(cycles)} import cycle(s) between modules:\n" + "\n".join(lines)
+
+
+def test_no_private_cross_module_imports(analysis):
+    uses = import_graph.private_uses(analysis)
+    assert not uses, (
+        f"{len(uses)} private name(s) used across modules (give them a public name, or a neutral "
+        "public home):\n" + "\n".join(f"    {u}" for u in uses)
+    )
+
+
+def _write(root: Path, rel: str, text: str) -> None:
+    path = root / rel
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+
+
+def test_analysis_finds_a_planted_cycle_and_private_uses(tmp_path):
+    """The checks above can fail: a fake package with one of each offence."""
+    _write(tmp_path, "fake/__init__.py", "")
+    _write(tmp_path, "fake/a.py", "from fake.b import _helper, public\n")
+    _write(tmp_path, "fake/b.py", "def public():\n    import fake.a as a\n    return a._state\n")
+    _write(
+        tmp_path,
+        "fake/c.py",
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    import fake.d\n"
+        "from fake.sub import _impl\n",
+    )
+    _write(tmp_path, "fake/d.py", "import fake.c\n")  # c -> d only for the type checker
+    _write(tmp_path, "fake/sub/__init__.py", "from . import _impl\n")  # same folder: allowed
+    _write(tmp_path, "fake/sub/_impl.py", "def _x():\n    return 1\n")
+
+    a = import_graph.scan(tmp_path, package="fake")
+
+    assert import_graph.module_cycles(a) == [["fake.a", "fake.b"]]  # not c <-> d
+    found = {(u.path, u.target, u.name, u.kind) for u in import_graph.private_uses(a)}
+    assert found == {
+        ("fake/a.py", "fake.b", "_helper", "import"),
+        ("fake/b.py", "fake.a", "_state", "attribute"),
+        ("fake/c.py", "fake.sub._impl", None, "private module"),
+    }
+    # the allow-list mechanism: skipping a file drops what starts or ends there
+    assert import_graph.module_cycles(a, skip=lambda p: p == "fake/b.py") == []
+    assert not import_graph.private_uses(a, skip=lambda p: p.startswith("fake/"))
