@@ -89,9 +89,10 @@ def sec_nsec_to_stamp(sec: int, nanosec: int) -> int:
 def to_byte_array(data: Any):
     """``array.array('B')`` copy of a byte buffer, in one memcpy.
 
-    rclpy's (Jazzy) setter for ``uint8[]`` fields takes ``array.array('B')`` or ``bytes`` in about
-    2 ms per 1 MiB but walks a numpy array element by element (about 160 ms per 1 MiB frame), so
-    set ``msg.data = to_byte_array(fields["data"])``, never the numpy view itself.
+    rclpy's (Jazzy) setter for ``uint8[]`` fields copies an ``array.array('B')`` or ``bytes``
+    at once but walks a numpy array element by element (two orders of magnitude slower for a
+    1 MiB frame: ``radar-repr bench graph`` prints both), so set
+    ``msg.data = to_byte_array(fields["data"])``, never the numpy view itself.
     """
     import array
 
