@@ -1,6 +1,8 @@
 # dsp_node: parameters with their defaults (ros2 run radar_repr_ros dsp_node --ros-args --params-file THIS)
 dsp_node:
   ros__parameters:
+    # QoS of the /radar/adc subscription in live mode: reliable, or sensor_data (best-effort driver)
+    adc_qos: reliable
     # FFT of the fused DSP engine: auto (torch's MKL when importable), numpy (scipy.fft) or torch
     backend: auto
     # CFAR detector: ca (cell averaging) or os (ordered statistic)

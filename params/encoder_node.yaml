@@ -1,6 +1,8 @@
 # encoder_node: parameters with their defaults (ros2 run radar_repr_ros encoder_node --ros-args --params-file THIS)
 encoder_node:
   ros__parameters:
+    # QoS of the /radar/adc subscription in live mode (chirp models): reliable or sensor_data
+    adc_qos: reliable
     # DSP backend when the node computes maps from ADC itself
     backend: auto
     # torch device: cpu, cuda or auto

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from radar_repr_ros.interfaces import RANGE_RADIATION_TYPE
+
 
 class CodecError(ValueError):
     """A message whose fields do not decode into the expected array (one clear sentence)."""
@@ -444,10 +446,21 @@ def pointcloud_fields(points: np.ndarray) -> dict[str, Any]:
 # --- estimates (sensor_msgs/Range, geometry_msgs/TwistStamped, geometry_msgs/PointStamped) ----
 
 
-def fill_estimate(task: str, msg: Any, value: float, *, max_range_m: float = float("inf")) -> Any:
+def fill_estimate(
+    task: str,
+    msg: Any,
+    value: float,
+    *,
+    max_range_m: float = float("inf"),
+    min_range_m: float = 0.0,
+    field_of_view_rad: float = 0.0,
+) -> Any:
     """Write one task estimate into its message (types of ``interfaces.ESTIMATE_TOPICS``).
 
-    ``distance`` / ``target_distance`` -> ``Range.range`` (m, ``max_range`` set);
+    ``distance`` / ``target_distance`` -> ``Range.range`` (m), with ``min_range`` /
+    ``max_range`` (m: the range gate and the radar's maximum range), ``field_of_view`` (rad:
+    the azimuth arc the estimate searches) and ``radiation_type``
+    (``interfaces.RANGE_RADIATION_TYPE``, see there why);
     ``velocity`` -> ``TwistStamped.twist.linear.x`` (m/s, forward along radar_link x);
     ``target_angle`` -> ``PointStamped.point`` = unit bearing ``(cos a, sin a, 0)`` (a in rad).
     NaN (no estimate) travels as NaN.  Returns ``msg``.
@@ -455,8 +468,10 @@ def fill_estimate(task: str, msg: Any, value: float, *, max_range_m: float = flo
     value = float(value)
     if task in ("distance", "target_distance"):
         msg.range = value
-        msg.min_range = 0.0
+        msg.min_range = float(min_range_m)
         msg.max_range = float(max_range_m)
+        msg.field_of_view = float(field_of_view_rad)
+        msg.radiation_type = RANGE_RADIATION_TYPE
     elif task == "velocity":
         msg.twist.linear.x = value
     elif task == "target_angle":

@@ -7,10 +7,15 @@ QoS is described by :class:`QosSpec` (plain strings and ints); the nodes turn a 
 ``rclpy.qos.QoSProfile`` (``radar_repr_ros.nodes._ros.qos``) and the bag writer into a rosbags
 ``Qos``.  Two families:
 
-* **live** (``evaluation=False``): maps, latents and estimates use ``qos_profile_sensor_data``
-  semantics (best effort, keep last 5, volatile): a late frame is worth less than the next one.
-  The 1 MiB ADC frames are the exception: reliable, keep last 2 (best effort lost about half of
-  them between processes at 5 Hz on this machine; a queue of 2 still never delivers stale frames).
+* **live** (``evaluation=False``), per REP 2003: the processed streams (maps, detections,
+  latents, estimates) are *published* reliable + volatile, keep last 5, and the graph's own
+  nodes *subscribe* to them with ``qos_profile_sensor_data`` (best effort, keep last 5): a late
+  frame is worth less than the next one.  A reliable publisher matches both a default (reliable)
+  subscriber and a sensor-data one, so a user's ``create_subscription(Image, 'radar/latent',
+  cb, 10)`` receives.  The 1 MiB ADC frames: published reliable, keep last 2; ``dsp_node``
+  subscribes per its ``adc_qos`` parameter, ``reliable`` by default (best effort loses a large
+  share of 1 MiB frames between processes, ``radar-repr bench graph`` measures it; a queue of 2
+  still never delivers stale frames) or ``sensor_data`` for a best-effort driver.
 * **evaluation** (``evaluation=True``): every stream reliable + transient-local, keep last
   :data:`EVAL_DEPTH` (:data:`EVAL_ADC_DEPTH` for the 1 MiB ADC frames), so a subscriber that
   matches late still gets the frames it missed; the replay waits for its subscribers and holds
@@ -83,6 +88,13 @@ def estimate_topic(task: str, prefix: str = LEARNED_PREFIX) -> str:
     return f"{prefix.rstrip('/')}/{ESTIMATE_TOPICS[task][0]}"
 
 
+#: ``sensor_msgs/Range.radiation_type`` of the distance estimates.  The message knows only
+#: ULTRASOUND (0) and INFRARED (1); a 77 GHz radar is neither, but like infrared it is an
+#: electromagnetic, line-of-sight measurement (no speed-of-sound or acoustic cone semantics),
+#: so INFRARED is the closer of the two.  The field of view and the range limits say the rest.
+RANGE_RADIATION_TYPE = 1
+
+
 # --- QoS as plain data ------------------------------------------------------------------------
 @dataclass(frozen=True)
 class QosSpec:
@@ -105,6 +117,12 @@ LATCHED = QosSpec("reliable", "transient_local", 1)
 #: or a second publisher) could replace the replay's config in the queue before it is read
 LATCHED_READER = QosSpec("reliable", "transient_local", 10)
 SENSOR_DATA = QosSpec("best_effort", "volatile", 5)  # = rclpy.qos.qos_profile_sensor_data
+#: the live publishers of processed streams: matched by default and sensor-data subscribers
+PUBLISHED_LIVE = QosSpec("reliable", "volatile", 5)
+ADC_LIVE = QosSpec("reliable", "volatile", 2)
+#: ``adc_qos`` parameter values of the nodes that subscribe to the ADC frames
+ADC_QOS_CHOICES = ("reliable", "sensor_data")
+ROLES = ("publisher", "subscriber")
 RELIABLE_EVAL = QosSpec("reliable", "transient_local", EVAL_DEPTH)
 EVENTS = QosSpec("reliable", "transient_local", 100)
 POSE_LIVE = QosSpec("reliable", "volatile", 100)
@@ -123,8 +141,14 @@ BAG_TOPIC_SPECS: dict[str, tuple[str, int, bool]] = {
 LATCHED_TOPICS = frozenset({TOPIC_CONFIG, TOPIC_SCENE, TOPIC_TF_STATIC})
 
 
-def stream_qos(topic: str, evaluation: bool) -> QosSpec:
-    """The QoS of ``topic`` in live (``evaluation=False``) or evaluation mode."""
+def stream_qos(topic: str, evaluation: bool, *, role: str, adc_qos: str = "reliable") -> QosSpec:
+    """The QoS of ``topic`` for a ``role`` ("publisher" or "subscriber") in live
+    (``evaluation=False``) or evaluation mode; ``adc_qos`` ("reliable" or "sensor_data") is the
+    subscriber side of the ADC frames in live mode."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    if adc_qos not in ADC_QOS_CHOICES:
+        raise ValueError(f"adc_qos must be one of {ADC_QOS_CHOICES}, got {adc_qos!r}")
     if topic in LATCHED_TOPICS:
         return LATCHED
     if topic == TOPIC_CLOCK:
@@ -142,11 +166,13 @@ def stream_qos(topic: str, evaluation: bool) -> QosSpec:
     if topic == TOPIC_POSE:
         return POSE_LIVE
     if topic == TOPIC_ADC:
-        # 1 MiB frames travel in ~16 fragments: best effort loses about half of them at 5 Hz
-        # between processes here (radar-repr bench graph), so reliable, with a short queue (no
-        # stale frames)
-        return QosSpec("reliable", "volatile", 2)
-    return SENSOR_DATA
+        # 1 MiB frames travel in ~16 fragments: best effort loses a share of them between
+        # processes (radar-repr bench graph), so reliable by default, with a short queue (no
+        # stale frames); a best-effort driver needs adc_qos=sensor_data on the subscriber
+        if role == "subscriber" and adc_qos == "sensor_data":
+            return SENSOR_DATA
+        return ADC_LIVE
+    return PUBLISHED_LIVE if role == "publisher" else SENSOR_DATA
 
 
 #: every topic of the contract -> message type (for the README table and the launch test)

@@ -269,7 +269,7 @@ def _run_in(ctx, bag, weights, report, seed, malformed_only):
     latched = (itf.TOPIC_CONFIG, itf.TOPIC_SCENE)
     pubs = {
         t: node.create_publisher(
-            types[t], t, qos(itf.LATCHED) if t in latched else topic_qos(t, True)
+            types[t], t, qos(itf.LATCHED) if t in latched else topic_qos(t, True, role="publisher")
         )
         for t in types
     }

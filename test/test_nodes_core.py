@@ -239,10 +239,10 @@ def test_data_after_a_finished_bag_waits_for_the_next_bag():
 def test_topic_contract():
     assert itf.estimate_topic("distance", itf.BASELINE_PREFIX) == "/radar/baseline/wall_distance"
     assert itf.TOPIC_TYPES["/radar/target_bearing"] == itf.TYPE_POINT
-    assert itf.stream_qos(itf.TOPIC_RD, evaluation=False) == itf.SENSOR_DATA
-    ev = itf.stream_qos(itf.TOPIC_RD, evaluation=True)
+    assert itf.stream_qos(itf.TOPIC_RD, evaluation=False, role="subscriber") == itf.SENSOR_DATA
+    ev = itf.stream_qos(itf.TOPIC_RD, evaluation=True, role="publisher")
     assert ev.reliability == "reliable" and ev.transient_local and ev.depth >= 20
-    assert itf.stream_qos(itf.TOPIC_CONFIG, evaluation=False).transient_local
+    assert itf.stream_qos(itf.TOPIC_CONFIG, evaluation=False, role="publisher").transient_local
     with pytest.raises(ValueError):
         itf.estimate_topic("altitude")
 

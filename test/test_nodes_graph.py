@@ -83,14 +83,19 @@ class Probe:
     def publisher(self, msg_type, topic):
         from radar_repr_ros.nodes._ros import topic_qos
 
-        return self.node.create_publisher(msg_type, topic, topic_qos(topic, self.evaluation))
+        return self.node.create_publisher(
+            msg_type, topic, topic_qos(topic, self.evaluation, role="publisher")
+        )
 
     def record(self, msg_type, topic):
         from radar_repr_ros.nodes._ros import topic_qos
 
         self.received[topic] = []
         self.node.create_subscription(
-            msg_type, topic, self.received[topic].append, topic_qos(topic, self.evaluation)
+            msg_type,
+            topic,
+            self.received[topic].append,
+            topic_qos(topic, self.evaluation, role="subscriber"),
         )
 
     def wait(self, condition, timeout=TIMEOUT):

@@ -203,7 +203,7 @@ def test_forged_input_makes_the_run_not_complete(bags, weights, ctx, tmp_path, k
     forger = rclpy.create_node("forger", context=ctx)
     graph.executor.add_node(forger)
     msg_type, topic, msgs = _forge(kind, bag, cfg)
-    pub = forger.create_publisher(msg_type, topic, topic_qos(topic, True))
+    pub = forger.create_publisher(msg_type, topic, topic_qos(topic, True, role="publisher"))
     sent = []
 
     def inject():  # once the graph runs; a latent forgery before the real latents
@@ -382,9 +382,11 @@ def test_a_malformed_latent_ahead_does_not_take_the_next_good_latents_place(weig
         Range,
         itf.estimate_topic("distance"),
         got.append,
-        topic_qos(itf.estimate_topic("distance"), True),
+        topic_qos(itf.estimate_topic("distance"), True, role="subscriber"),
     )
-    pub = probe.create_publisher(Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, True))
+    pub = probe.create_publisher(
+        Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, True, role="publisher")
+    )
     try:
         _spin_until(ex, lambda: pub.get_subscription_count() > 0)
         bad = codec.fill_image(

@@ -112,7 +112,9 @@ def test_installed_encoder_node_publishes_a_latent_for_one_adc_frame(installed, 
         node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
             String(data=cfg.to_json())
         )
-        adc = node.create_publisher(Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, True))
+        adc = node.create_publisher(
+            Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, True, role="publisher")
+        )
         iq = np.random.default_rng(0).integers(-300, 300, cfg.cube_shape + (2,), dtype=np.int16)
         frame = codec.fill_image(Image(), codec.adc_image_fields(iq))
         frame.header.stamp.sec, frame.header.stamp.nanosec, frame.header.frame_id = (
@@ -126,7 +128,7 @@ def test_installed_encoder_node_publishes_a_latent_for_one_adc_frame(installed, 
             Image,
             itf.TOPIC_LATENT,
             lambda m: future.done() or future.set_result(m),
-            topic_qos(itf.TOPIC_LATENT, True),
+            topic_qos(itf.TOPIC_LATENT, True, role="subscriber"),
         )
         exe = prefix / "lib" / "radar_repr_ros" / "encoder_node"
         proc = subprocess.Popen(

@@ -84,9 +84,11 @@ class _Probe:
             self.executor.spin_once(timeout_sec=0.01)
 
 
-def _start_probe(cfg) -> _Probe:
+def _start_probe(cfg, adc_qos: str = "reliable") -> _Probe:
     """A node in a context of its own, subscribed to the estimates, latents and RD maps (sensor
-    data QoS), with the config latched and an ADC publisher."""
+    data QoS; the RD maps a second time with the default QoS, reliable depth 10, as most users
+    subscribe), with the config latched and an ADC publisher: reliable, or best effort like a
+    REP 2003 sensor driver when ``adc_qos`` is "sensor_data"."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import Image
@@ -100,7 +102,13 @@ def _start_probe(cfg) -> _Probe:
     node = rclpy.create_node("graph_bench", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    got: dict[str, dict[int, int]] = {"learned": {}, "baseline": {}, "latent": {}, "maps": {}}
+    got: dict[str, dict[int, int]] = {
+        "learned": {},
+        "baseline": {},
+        "latent": {},
+        "maps": {},
+        "maps_reliable": {},
+    }
     types = EstimatePublishers.message_types()
 
     def arrive(row):
@@ -117,10 +125,16 @@ def _start_probe(cfg) -> _Probe:
     )
     node.create_subscription(Image, itf.TOPIC_LATENT, arrive("latent"), qos(itf.SENSOR_DATA))
     node.create_subscription(Image, itf.TOPIC_RD, arrive("maps"), qos(itf.SENSOR_DATA))
+    node.create_subscription(Image, itf.TOPIC_RD, arrive("maps_reliable"), 10)
     node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
         String(data=cfg.to_json())
     )
-    adc = node.create_publisher(Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, False))
+    adc_profile = (
+        qos(itf.SENSOR_DATA)
+        if adc_qos == "sensor_data"
+        else topic_qos(itf.TOPIC_ADC, False, role="publisher")
+    )
+    adc = node.create_publisher(Image, itf.TOPIC_ADC, adc_profile)
     return _Probe(ctx, node, ex, adc, got)
 
 
@@ -180,7 +194,7 @@ def _timed_window(probe: _Probe, procs: dict, raws: list, frames: int) -> dict[s
 def _latency_rows(probe: _Probe) -> dict:
     """Publish -> arrival statistics of each row, over the frames that arrived."""
     out = {}
-    for row in ("maps", "latent", "learned", "baseline"):
+    for row in ("maps", "maps_reliable", "latent", "learned", "baseline"):
         ms = [(probe.got[row][s] - probe.sent[s]) / 1e6 for s in probe.sent if s in probe.got[row]]
         out[row] = {
             "received": len(ms),
@@ -192,8 +206,11 @@ def _latency_rows(probe: _Probe) -> dict:
     return out
 
 
-def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
-    """Publish ``frames`` ADC frames of ``bag`` at 5 Hz to dsp/encoder/task/baseline processes."""
+def latency(
+    bag: Path, enc: str, heads: str, model: str, frames: int, adc_qos: str = "reliable"
+) -> dict:
+    """Publish ``frames`` ADC frames of ``bag`` at 5 Hz to dsp/encoder/task/baseline processes;
+    ``adc_qos``: the ADC link's QoS on both sides ("reliable", the default, or "sensor_data")."""
     import rclpy
 
     from radar_repr_ros import interfaces as itf
@@ -205,7 +222,7 @@ def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
         cfg = reader.config
         raws = [raw for _t, _ty, _s, raw in reader.iter_raw([itf.TOPIC_ADC])]
     params = {
-        "dsp_node": {},
+        "dsp_node": {"adc_qos": adc_qos},
         "encoder_node": {"model": model, "weights": enc},
         "task_node": {"model": model, "weights": heads},
         "baseline_node": {},
@@ -213,7 +230,7 @@ def latency(bag: Path, enc: str, heads: str, model: str, frames: int) -> dict:
     use_shm_profile()
     log_dir = Path(tempfile.mkdtemp(prefix="radar_bench_graph_"))
     procs = spawn_nodes(params, list(params), log_dir=log_dir)
-    probe = _start_probe(cfg)
+    probe = _start_probe(cfg, adc_qos)
     try:
         _warm_up(probe, raws)
         cpu = _timed_window(probe, procs, raws, frames)
@@ -372,6 +389,8 @@ def run(args) -> int:
     res["bytes_per_frame"] = message_bytes(bag)
     print("latency at 5 Hz (one process per node, live QoS) ...", file=sys.stderr, flush=True)
     res["latency"] = latency(bag, enc, heads, model, frames)
+    print("the same with a best-effort ADC link (adc_qos: sensor_data) ...", file=sys.stderr)
+    res["latency_adc_best_effort"] = latency(bag, enc, heads, model, frames, "sensor_data")
     print("sustained replay rate (evaluation mode, rate 0) ...", file=sys.stderr, flush=True)
     res["throughput"] = throughput(bag, enc, heads, model)
     _print(res)
@@ -429,6 +448,7 @@ def _print(res: dict) -> None:
     print(f"  {'stage':<34} {'received':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}")
     for row, label in (
         ("maps", "/radar/range_doppler (dsp)"),
+        ("maps_reliable", "  the same, default QoS subscriber"),
         ("latent", "/radar/latent (dsp+encoder)"),
         ("learned", "/radar/wall_distance (RDVAE)"),
         ("baseline", "/radar/baseline/wall_distance"),
@@ -441,6 +461,12 @@ def _print(res: dict) -> None:
     print(
         "CPU per node at 5 Hz (% of one core): "
         + ", ".join(f"{n} {v:.0f}" for n, v in lat["cpu_percent_of_one_core"].items())
+    )
+    be = res["latency_adc_best_effort"]
+    print(
+        f"best-effort ADC link (adc_qos: sensor_data): {be['maps']['received']} of "
+        f"{be['frames_sent']} frames reached the RD map (reliable: {lat['maps']['received']}), "
+        f"p50 {be['maps']['p50_ms']:.1f} ms"
     )
     tp = res["throughput"]
     print(

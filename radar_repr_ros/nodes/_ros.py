@@ -33,8 +33,10 @@ def qos(spec: itf.QosSpec) -> QoSProfile:
     )
 
 
-def topic_qos(topic: str, evaluation: bool) -> QoSProfile:
-    return qos(itf.stream_qos(topic, evaluation))
+def topic_qos(topic: str, evaluation: bool, *, role: str, adc_qos: str = "reliable") -> QoSProfile:
+    """rclpy profile of :func:`radar_repr_ros.interfaces.stream_qos` (``role``: "publisher" or
+    "subscriber")."""
+    return qos(itf.stream_qos(topic, evaluation, role=role, adc_qos=adc_qos))
 
 
 def stamp_ns(header) -> int:
@@ -54,6 +56,28 @@ def declare(
         name, default, ParameterDescriptor(description=description, read_only=read_only)
     )
     return node.get_parameter(name).value
+
+
+def declare_choice(
+    node: Node, name: str, default: str, choices: tuple[str, ...], description: str
+) -> str:
+    """Declare a string parameter that must be one of ``choices`` (read once, at start); an
+    other value stops the node with one line (``SystemExit``: ``main_loop`` logs it, exit 1)."""
+    node.declare_parameter(
+        name,
+        default,
+        ParameterDescriptor(
+            description=description,
+            read_only=True,
+            additional_constraints="one of: " + ", ".join(choices),
+        ),
+    )
+    value = node.get_parameter(name).value
+    if value not in choices:
+        raise SystemExit(
+            f"{node.get_name()}: parameter {name}={value!r} is not one of {', '.join(choices)}"
+        )
+    return value
 
 
 def use_shm_profile() -> None:
@@ -209,21 +233,26 @@ class EstimatePublishers:
             task: node.create_publisher(
                 self._types[task],
                 itf.estimate_topic(task, prefix),
-                topic_qos(itf.estimate_topic(task, prefix), evaluation),
+                topic_qos(itf.estimate_topic(task, prefix), evaluation, role="publisher"),
             )
             for task in itf.ESTIMATE_TOPICS
         }
 
-    def publish(self, header, estimates: dict, max_range_m: float = float("inf")) -> None:
+    def publish(
+        self, header, estimates: dict, config: Any = None, min_range_m: float = 0.0
+    ) -> None:
         """Publish every task (NaN where ``estimates`` lacks it), each with ``header``
-        unchanged."""
+        unchanged.  ``config`` (the radar's, None before it arrived) gives the distances'
+        ``max_range`` and ``field_of_view``; ``min_range_m`` is the range gate."""
+        limits: dict[str, float] = {"min_range_m": float(min_range_m)}
+        if config is not None:
+            bins = config.angle_bins_rad
+            limits["max_range_m"] = float(config.max_range_m)
+            # the azimuth arc the estimate searches: the whole angle grid, one bin per bin
+            limits["field_of_view_rad"] = float(bins[-1] - bins[0] + (bins[1] - bins[0]))
         for task, pub in self._pubs.items():
             value = float(estimates[task][0]) if task in estimates else float("nan")
-            pub.publish(
-                fill_estimate(
-                    task, self._types[task](header=header), value, max_range_m=max_range_m
-                )
-            )
+            pub.publish(fill_estimate(task, self._types[task](header=header), value, **limits))
 
 
 def die_with_parent() -> bool:
@@ -250,19 +279,27 @@ def main_loop(node_class, args=None) -> int:
     shutdown destroy the node and ``try_shutdown``.  A node whose constructor raises
     ``SystemExit(message)`` (e.g. unusable weights) prints the message and returns 1.  Nodes with
     a ``finished`` attribute (replay, evaluator) return once it is set and ``exit_when_finished``
-    is true; ``on_interrupt()`` runs on Ctrl-C (the evaluator writes its partial report)."""
+    is true, with their ``exit_code`` (default 0); ``on_interrupt()`` runs on Ctrl-C (the
+    evaluator writes its partial report).  Fatal start errors go to the node's logger at FATAL
+    (console and ``/rosout``).  After the first Ctrl-C, SIGINT is ignored while the node cleans
+    up: ``ros2 launch`` sends a second one, which must not turn the clean shutdown into a
+    ``KeyboardInterrupt`` traceback inside ``destroy_node``."""
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    logger_name = _node_name(node_class)
     use_shm_profile()
     if not die_with_parent():
         print(
-            f"{node_class.__name__}: the process that started this node is gone: not starting",
+            f"{logger_name}: the process that started this node is gone: not starting",
             file=sys.stderr,
         )
         return 1
     rclpy.init(args=args)
     node = None
+    status = 0
     try:
         node = node_class()
         while rclpy.ok() and not (
@@ -273,14 +310,23 @@ def main_loop(node_class, args=None) -> int:
             raise ExternalShutdownException()
         for _ in range(5):  # let the last events and diagnostics go out
             rclpy.spin_once(node, timeout_sec=0.05)
+        status = int(getattr(node, "exit_code", 0))
     except SystemExit as exc:
-        print(exc, file=sys.stderr)
-        return 1
+        rclpy.logging.get_logger(logger_name).fatal(str(exc))
+        status = 1
     except (KeyboardInterrupt, ExternalShutdownException):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None and hasattr(node, "on_interrupt"):
             node.on_interrupt()
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: cleanup goes on
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status
+
+
+def _node_name(node_class: type) -> str:
+    """``DspNode`` -> ``dsp_node``: the logger name of a node that failed to start."""
+    name = node_class.__name__
+    return "".join("_" + c.lower() if c.isupper() and i else c.lower() for i, c in enumerate(name))

@@ -74,7 +74,7 @@ class BaselineNode(Node):
                 Image,
                 topic,
                 lambda msg, n=name: self._on_map(n, msg),
-                topic_qos(topic, self.evaluation),
+                topic_qos(topic, self.evaluation, role="subscriber"),
             )
 
     def _on_map(self, name: str, msg: Image) -> None:
@@ -104,7 +104,9 @@ class BaselineNode(Node):
 
         cfg = self.config.config
         batch = FrameBatch(cfg, np.array([stamp_ns(header)], np.int64), rd=rd[None], ra=ra[None])
-        self.out.publish(header, self.estimator.estimate(batch), cfg.max_range_m)
+        self.out.publish(
+            header, self.estimator.estimate(batch), cfg, min_range_m=self.estimator.min_range_m
+        )
         self.diag.count("processed")
 
 

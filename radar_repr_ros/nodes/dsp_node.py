@@ -23,7 +23,15 @@ from ..codec import (
     pointcloud_fields,
     to_byte_array,
 )
-from ._ros import ConfigListener, Diagnostics, declare, limit_threads, main_loop, topic_qos
+from ._ros import (
+    ConfigListener,
+    Diagnostics,
+    declare,
+    declare_choice,
+    limit_threads,
+    main_loop,
+    topic_qos,
+)
 from .core import StampGate
 
 
@@ -44,6 +52,14 @@ class DspNode(Node):
             False,
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
+        self.adc_qos = declare_choice(
+            self,
+            "adc_qos",
+            "reliable",
+            itf.ADC_QOS_CHOICES,
+            "QoS of the /radar/adc subscription in live mode: reliable (default; the 1 MiB frames "
+            "lose fragments under best effort) or sensor_data (for a best-effort driver)",
+        )
         self.publish_detections = declare(
             self, "detections", False, "also publish CFAR detections on /radar/detections"
         )
@@ -62,20 +78,25 @@ class DspNode(Node):
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)
         self.pub_rd = self.create_publisher(
-            Image, itf.TOPIC_RD, topic_qos(itf.TOPIC_RD, self.evaluation)
+            Image, itf.TOPIC_RD, topic_qos(itf.TOPIC_RD, self.evaluation, role="publisher")
         )
         self.pub_ra = self.create_publisher(
-            Image, itf.TOPIC_RA, topic_qos(itf.TOPIC_RA, self.evaluation)
+            Image, itf.TOPIC_RA, topic_qos(itf.TOPIC_RA, self.evaluation, role="publisher")
         )
         self.pub_det = (
             self.create_publisher(
-                PointCloud2, itf.TOPIC_DETECTIONS, topic_qos(itf.TOPIC_DETECTIONS, self.evaluation)
+                PointCloud2,
+                itf.TOPIC_DETECTIONS,
+                topic_qos(itf.TOPIC_DETECTIONS, self.evaluation, role="publisher"),
             )
             if self.publish_detections
             else None
         )
         self.create_subscription(
-            Image, itf.TOPIC_ADC, self._on_adc, topic_qos(itf.TOPIC_ADC, self.evaluation)
+            Image,
+            itf.TOPIC_ADC,
+            self._on_adc,
+            topic_qos(itf.TOPIC_ADC, self.evaluation, role="subscriber", adc_qos=self.adc_qos),
         )
 
     def _on_config(self, config) -> None:

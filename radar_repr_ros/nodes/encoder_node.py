@@ -29,6 +29,7 @@ from ._ros import (
     ConfigListener,
     Diagnostics,
     declare,
+    declare_choice,
     limit_threads,
     main_loop,
     stamp_ns,
@@ -69,6 +70,14 @@ class EncoderNode(Node):
         self.backend = declare(
             self, "backend", "auto", "DSP backend when the node computes maps from ADC itself"
         )
+        self.adc_qos = declare_choice(
+            self,
+            "adc_qos",
+            "reliable",
+            itf.ADC_QOS_CHOICES,
+            "QoS of the /radar/adc subscription in live mode (when this node reads the ADC): "
+            "reliable or sensor_data (for a best-effort driver)",
+        )
         limit_threads(
             declare(self, "threads", 1, "torch threads of this process (0 = torch's default)")
         )
@@ -84,7 +93,7 @@ class EncoderNode(Node):
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)
         self.pub = self.create_publisher(
-            Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, self.evaluation)
+            Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, self.evaluation, role="publisher")
         )
         self.from_adc = self.model in ("chirp", "chirp_fft") or self.input == "adc"
         topic = (
@@ -92,7 +101,12 @@ class EncoderNode(Node):
             if self.from_adc
             else {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[self.model]
         )
-        self.create_subscription(Image, topic, self._on_frame, topic_qos(topic, self.evaluation))
+        self.create_subscription(
+            Image,
+            topic,
+            self._on_frame,
+            topic_qos(topic, self.evaluation, role="subscriber", adc_qos=self.adc_qos),
+        )
         self.get_logger().info(
             f"{self.encoder.name} encoder from {self.encoder.path}, input {topic}"
         )

@@ -119,10 +119,13 @@ class EvaluatorNode(Node):
                     types[task],
                     topic,
                     lambda m, me=method, t=task: self._on_estimate(me, t, m),
-                    topic_qos(topic, self.evaluation),
+                    topic_qos(topic, self.evaluation, role="subscriber"),
                 )
         self.create_subscription(
-            PoseStamped, itf.TOPIC_POSE, self._on_pose, topic_qos(itf.TOPIC_POSE, self.evaluation)
+            PoseStamped,
+            itf.TOPIC_POSE,
+            self._on_pose,
+            topic_qos(itf.TOPIC_POSE, self.evaluation, role="subscriber"),
         )
         self.create_subscription(String, itf.TOPIC_SCENE, self._on_scene, qos(itf.LATCHED_READER))
         self.create_subscription(String, itf.TOPIC_REPLAY_EVENTS, self._on_event, qos(itf.EVENTS))
@@ -325,6 +328,14 @@ class EvaluatorNode(Node):
         stages[self.get_name()] = self.diag.counters.summary()
         return stages
 
+    def _log(self, level: str, text: str) -> None:
+        """Through the node's logger (severity, console, /rosout while the context lives); on
+        stderr if the logger is unusable during a late shutdown."""
+        try:
+            getattr(self.get_logger(), level)(text)
+        except Exception:  # pragma: no cover - rclpy torn down under us
+            print(f"evaluator_node: {text}", file=sys.stderr)
+
     def on_interrupt(self) -> None:
         self.finish(partial=True)
 
@@ -343,16 +354,11 @@ class EvaluatorNode(Node):
                     integrity_faults=faults,
                 )
             except (ValueError, OSError) as exc:
-                print(
-                    f"evaluator_node: no report written to {self.report_dir}: {exc}",
-                    file=sys.stderr,
-                )
+                self._log("error", f"no report written to {self.report_dir}: {exc}")
                 return
-            print(
-                f"evaluator_node: {'partial ' if partial else ''}report written to "
-                f"{self.report_dir}",
-                file=sys.stderr,
-            )  # the logger may be gone after Ctrl-C
+            self._log(
+                "info", f"{'partial ' if partial else ''}report written to {self.report_dir}"
+            )
         if self.context.ok():  # after Ctrl-C the context is already shut down
             self.diag.publish()
 

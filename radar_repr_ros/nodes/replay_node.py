@@ -81,7 +81,7 @@ class ReplayNode(Node):
         )
         self.diag = Diagnostics(self)
         self.pubs = {
-            t: self.create_publisher(cls, t, topic_qos(t, self.evaluation))
+            t: self.create_publisher(cls, t, topic_qos(t, self.evaluation, role="publisher"))
             for t, cls in (
                 (itf.TOPIC_ADC, Image),
                 (itf.TOPIC_POSE, PoseStamped),
@@ -115,7 +115,10 @@ class ReplayNode(Node):
         self.timer = wall_timer(
             self, 0.004, self._tick
         )  # bag time is paced against the wall clock
+        #: the process's exit status (main_loop returns it): 1 when no frame was played
+        self.exit_code = 0
         if self.finished:
+            self.exit_code = 1
             self.get_logger().error("no bags given (parameter 'bags'): nothing to replay")
 
     def _tf_publisher(self):
@@ -239,9 +242,12 @@ class ReplayNode(Node):
         self.state = "done"
         self._event(event="done", bags=len(self.playlist.bags), frames=self.frames_total)
         self.diag.publish()
-        self.get_logger().info(
-            f"replay done: {self.frames_total} frames from {len(self.playlist.bags)} bag(s)"
-        )
+        done = f"replay done: {self.frames_total} frames from {len(self.playlist.bags)} bag(s)"
+        if self.frames_total == 0:  # every bag missing or unreadable: a failure, not a replay
+            self.exit_code = 1
+            self.get_logger().error(done + ": no bag could be played")
+        else:
+            self.get_logger().info(done)
 
     def destroy_node(self):
         self.playlist.close()

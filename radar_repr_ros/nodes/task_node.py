@@ -16,6 +16,7 @@ from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
 from ..codec import CodecError, decode_latent
+from ..tasks.baselines import DEFAULT_MIN_RANGE_M
 from ._ros import (
     ConfigListener,
     Diagnostics,
@@ -60,7 +61,10 @@ class TaskNode(Node):
         self.gate = StampGate()
         self.out = EstimatePublishers(self, itf.LEARNED_PREFIX, self.evaluation)
         self.create_subscription(
-            Image, itf.TOPIC_LATENT, self._on_latent, topic_qos(itf.TOPIC_LATENT, self.evaluation)
+            Image,
+            itf.TOPIC_LATENT,
+            self._on_latent,
+            topic_qos(itf.TOPIC_LATENT, self.evaluation, role="subscriber"),
         )
 
     def _on_latent(self, msg: Image) -> None:
@@ -75,7 +79,7 @@ class TaskNode(Node):
             return
         cfg = self.config.config
         self.out.publish(
-            msg.header, self.heads.predict(mean[None]), cfg.max_range_m if cfg else float("inf")
+            msg.header, self.heads.predict(mean[None]), cfg, min_range_m=DEFAULT_MIN_RANGE_M
         )
         self.diag.count("processed")
 

@@ -1,0 +1,228 @@
+"""ROS 2 conventions a user relies on (REP 2003 QoS, validated parameters, Range fields, exit
+codes, a second Ctrl-C): each case is what a user of the nodes does, run against the real nodes
+in a Context of their own."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from helpers.graph import adc_msg, domain_ids, isolate_ros_domain, ros_context
+from helpers.process import sigint_default
+
+_DOMAINS = domain_ids(isolate_ros_domain() + 157)
+rclpy = pytest.importorskip("rclpy")
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+
+from radar_repr_ros import interfaces as itf  # noqa: E402
+from radar_repr_ros.config import RadarConfig  # noqa: E402
+
+pytestmark = pytest.mark.ros
+TIMEOUT = 60.0
+FRAMES = 3
+
+
+@pytest.fixture
+def ctx():
+    with ros_context(next(_DOMAINS)) as context:
+        yield context
+
+
+def _params(**kw):
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
+def _spin_until(executor, node, condition, timeout=TIMEOUT):
+    """Spin until ``condition()`` holds (a future completes), or fail after ``timeout`` s."""
+    future = rclpy.task.Future(executor=executor)
+
+    def check():
+        if not future.done() and condition():
+            future.set_result(True)
+
+    timer = node.create_timer(0.05, check)
+    executor.spin_until_future_complete(future, timeout_sec=timeout)
+    node.destroy_timer(timer)
+    assert future.done(), "timed out waiting for the graph"
+
+
+def test_stream_qos_follows_rep_2003():
+    live_pub = itf.stream_qos(itf.TOPIC_LATENT, False, role="publisher")
+    live_sub = itf.stream_qos(itf.TOPIC_LATENT, False, role="subscriber")
+    assert (live_pub.reliability, live_pub.durability) == ("reliable", "volatile")
+    assert live_pub.depth <= 10
+    assert live_sub == itf.SENSOR_DATA
+    assert itf.stream_qos(itf.TOPIC_ADC, False, role="subscriber").reliability == "reliable"
+    adc_be = itf.stream_qos(itf.TOPIC_ADC, False, role="subscriber", adc_qos="sensor_data")
+    assert adc_be == itf.SENSOR_DATA
+    # evaluation mode keeps its lossless profile on both sides
+    for role in itf.ROLES:
+        ev = itf.stream_qos(itf.TOPIC_RD, True, role=role)
+        assert ev.reliability == "reliable" and ev.transient_local and ev.depth >= 20
+    with pytest.raises(ValueError, match="role"):
+        itf.stream_qos(itf.TOPIC_RD, False, role="both")
+    with pytest.raises(ValueError, match="adc_qos"):
+        itf.stream_qos(itf.TOPIC_ADC, False, role="subscriber", adc_qos="fast")
+
+
+def test_every_live_stream_reaches_default_and_sensor_data_subscribers(ctx, weights):
+    """A user subscribes the way most users do (``create_subscription(T, topic, cb, 10)``:
+    reliable, depth 10) and the REP 2003 way (``qos_profile_sensor_data``) to every stream the
+    live graph publishes: both receive every frame.  (Before, the live publishers were best
+    effort: the default subscriber got nothing and both sides logged an incompatible QoS.)
+    The driver is best effort, as a REP 2003 sensor driver is: dsp_node reads it with
+    ``adc_qos: sensor_data``."""
+    from geometry_msgs.msg import PointStamped, TwistStamped
+    from sensor_msgs.msg import Image, PointCloud2, Range
+    from std_msgs.msg import String
+
+    from radar_repr_ros.nodes._ros import qos
+    from radar_repr_ros.nodes.baseline_node import BaselineNode
+    from radar_repr_ros.nodes.dsp_node import DspNode
+    from radar_repr_ros.nodes.encoder_node import EncoderNode
+    from radar_repr_ros.nodes.task_node import TaskNode
+
+    cfg = RadarConfig()
+    ex = SingleThreadedExecutor(context=ctx)
+    live = dict(evaluation=False)
+    nodes = [
+        DspNode(
+            context=ctx,
+            parameter_overrides=_params(
+                **live, backend="numpy", detections=True, adc_qos="sensor_data"
+            ),
+        ),
+        EncoderNode(
+            context=ctx,
+            parameter_overrides=_params(
+                **live, model="rd", weights=str(weights / "rd_encoder.safetensors")
+            ),
+        ),
+        TaskNode(
+            context=ctx,
+            parameter_overrides=_params(
+                **live, model="rd", weights=str(weights / "rd_heads.safetensors")
+            ),
+        ),
+        BaselineNode(context=ctx, parameter_overrides=_params(**live)),
+    ]
+    for node in nodes:
+        ex.add_node(node)
+    user = rclpy.create_node("user", context=ctx)
+    ex.add_node(user)
+    types = {
+        itf.TOPIC_RD: Image,
+        itf.TOPIC_RA: Image,
+        itf.TOPIC_DETECTIONS: PointCloud2,
+        itf.TOPIC_LATENT: Image,
+    }
+    est_types = {itf.TYPE_RANGE: Range, itf.TYPE_TWIST: TwistStamped, itf.TYPE_POINT: PointStamped}
+    for prefix in (itf.LEARNED_PREFIX, itf.BASELINE_PREFIX):
+        for task, (_, msg_type) in itf.ESTIMATE_TOPICS.items():
+            types[itf.estimate_topic(task, prefix)] = est_types[msg_type]
+    got: dict[tuple[str, str], list] = {}
+    for topic, msg_type in types.items():
+        for kind, profile in (("default", 10), ("sensor_data", qos_profile_sensor_data)):
+            got[topic, kind] = []
+            user.create_subscription(msg_type, topic, got[topic, kind].append, profile)
+    user.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
+        String(data=cfg.to_json())
+    )
+    adc = user.create_publisher(Image, itf.TOPIC_ADC, qos_profile_sensor_data)
+    _spin_until(ex, user, lambda: nodes[0].dsp is not None and nodes[1].config.config is not None)
+    _spin_until(
+        ex,
+        user,
+        lambda: (
+            all(
+                user.count_publishers(t) >= 1 for t in types
+            )  # the graph's publishers are discovered by the user
+            and nodes[0].count_publishers(itf.TOPIC_ADC) >= 1
+        ),
+    )
+    time.sleep(0.5)  # let the reader matches settle (DDS discovery of 28 readers)
+    for k in range(FRAMES):
+        adc.publish(adc_msg(cfg, (k + 1) * 10**9, seed=k))
+        # 5 Hz, like the radar: best effort has no retransmission to catch up with a burst
+        _spin_until(ex, user, lambda k=k: all(len(got[t, "default"]) > k for t in types))
+    missing = {key: len(v) for key, v in got.items() if len(v) != FRAMES}
+    assert not missing, f"streams that did not deliver {FRAMES} frames: {missing}"
+    # the estimates' Range fields: the radar's limits, not ultrasound defaults
+    rng = got[itf.estimate_topic("distance", itf.BASELINE_PREFIX), "default"][0]
+    assert rng.radiation_type == itf.RANGE_RADIATION_TYPE == Range.INFRARED
+    assert rng.min_range == pytest.approx(0.3)  # the baseline's range gate
+    assert rng.max_range == pytest.approx(cfg.max_range_m)
+    assert rng.field_of_view == pytest.approx(np.pi)  # the whole angle grid, +-90 deg
+    learned = got[itf.estimate_topic("distance"), "sensor_data"][0]
+    assert learned.max_range == pytest.approx(cfg.max_range_m) and learned.min_range > 0
+    for node in nodes:
+        node.destroy_node()
+
+
+def test_a_bad_adc_qos_stops_the_node_with_one_fatal_line_and_exit_1(tmp_path):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)))
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "radar_repr_ros.nodes.dsp_node",
+            "--ros-args",
+            "-p",
+            "adc_qos:=fast",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "FATAL" in proc.stderr and "adc_qos='fast' is not one of reliable, sensor_data" in (
+        proc.stderr
+    )
+    assert "Traceback" not in proc.stderr
+
+
+def test_replay_with_no_playable_bag_exits_non_zero(tmp_path):
+    """A missing bag, or no bag at all: an ERROR line and exit 1 (it was a WARN and exit 0)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)))
+    for bags in ([str(tmp_path / "no_such_bag")], None):
+        cmd = [sys.executable, "-m", "radar_repr_ros.nodes.replay_node"]
+        if bags is not None:
+            cmd += ["--ros-args", "-p", f"bags:={bags!r}".replace("'", '"')]
+        proc = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path
+        )
+        assert proc.returncode == 1, (bags, proc.stderr)
+        assert "ERROR" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("module", ["dsp_node", "baseline_node", "evaluator_node"])
+def test_a_second_sigint_during_shutdown_gives_no_traceback(module, tmp_path):
+    """``ros2 launch`` sends SIGINT, then another one: the node shuts down cleanly, exit 0."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", f"radar_repr_ros.nodes.{module}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        preexec_fn=sigint_default,
+    )
+    try:
+        time.sleep(3.0)  # started and spinning (a slow start only makes the test weaker)
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert proc.returncode == 0, err
