@@ -226,3 +226,60 @@ def test_a_second_sigint_during_shutdown_gives_no_traceback(module, tmp_path):
             proc.kill()
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert proc.returncode == 0, err
+
+
+BAD_PARAMETERS = [
+    ("replay_node", "ReplayNode", "rate", -2.0, "rate"),
+    ("replay_node", "ReplayNode", "rate", 2, "rate"),  # an int for a double: a type error
+    ("replay_node", "ReplayNode", "max_lag_frames", 0, "max_lag_frames"),
+    ("replay_node", "ReplayNode", "wait_timeout_s", 0.0, "strictly between"),
+    ("dsp_node", "DspNode", "backend", "cuda_magic", "not one of auto, numpy, torch"),
+    ("dsp_node", "DspNode", "cfar_method", "xyz", "not one of ca, os"),
+    ("dsp_node", "DspNode", "pfa", -3.0, "pfa"),
+    ("dsp_node", "DspNode", "pfa", 5.0, "pfa"),
+    ("dsp_node", "DspNode", "pfa", 0.0, "strictly between"),
+    ("dsp_node", "DspNode", "threads", -1, "threads"),
+    ("encoder_node", "EncoderNode", "model", "bogus", "not one of rd, ra, chirp, chirp_fft"),
+    ("encoder_node", "EncoderNode", "input", "maps", "not one of auto, adc"),
+    ("encoder_node", "EncoderNode", "device", "tpu", "not one of cpu, cuda, auto"),
+    ("task_node", "TaskNode", "model", "bogus", "not one of"),
+    ("baseline_node", "BaselineNode", "min_range_m", -1.0, "min_range_m"),
+    ("baseline_node", "BaselineNode", "target_max_range_m", 0.2, "must exceed the range gate"),
+    ("evaluator_node", "EvaluatorNode", "learned", "XVAE", "not one of , RDVAE"),
+]
+
+
+@pytest.mark.parametrize(
+    "module,cls,name,value,match", BAD_PARAMETERS, ids=[f"{c[2]}={c[3]!r}" for c in BAD_PARAMETERS]
+)
+def test_a_bad_parameter_stops_the_node_at_start_with_one_line(
+    ctx, module, cls, name, value, match
+):
+    """Checked in the constructor (not when the first config or frame arrives): ``main_loop``
+    turns the SystemExit into one FATAL line and exit 1 (see the adc_qos test)."""
+    import importlib
+
+    node_class = getattr(importlib.import_module(f"radar_repr_ros.nodes.{module}"), cls)
+    with pytest.raises(SystemExit, match=match) as exc:
+        node_class(context=ctx, parameter_overrides=_params(**{name: value}))
+    assert str(exc.value).startswith(f"{module}: parameter {name}") or "must exceed" in str(
+        exc.value
+    )
+    assert "\n" not in str(exc.value)
+
+
+def test_parameters_set_at_run_time_are_refused_not_ignored(ctx):
+    """``ros2 param set /dsp_node pfa 5.0`` used to answer successful=True and change nothing:
+    every parameter is read once, so each is read-only and the set is refused, visibly."""
+    from radar_repr_ros.nodes.dsp_node import DspNode
+
+    node = DspNode(context=ctx, parameter_overrides=_params(backend="numpy"))
+    try:
+        for name, value in (("pfa", 5.0), ("cfar_method", "os"), ("backend", "torch")):
+            (result,) = node.set_parameters([Parameter(name, value=value)])
+            assert not result.successful and "read-only" in result.reason, (name, result)
+        assert node.get_parameter("pfa").value == 1e-4 and node.pfa == 1e-4
+        described = node.describe_parameter("pfa")
+        assert described.read_only and described.floating_point_range[0].to_value == 1.0
+    finally:
+        node.destroy_node()

@@ -8,7 +8,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -49,35 +50,72 @@ def set_stamp(header, ns: int) -> None:
 
 
 def declare(
-    node: Node, name: str, default: Any, description: str, *, read_only: bool = False
+    node: Node,
+    name: str,
+    default: Any,
+    description: str,
+    *,
+    choices: tuple[str, ...] | None = None,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    exclusive: bool = False,
 ) -> Any:
-    """Declare one parameter with a descriptor and return its value."""
-    node.declare_parameter(
-        name, default, ParameterDescriptor(description=description, read_only=read_only)
-    )
-    return node.get_parameter(name).value
+    """Declare one parameter, read once at start, and return its checked value.
 
-
-def declare_choice(
-    node: Node, name: str, default: str, choices: tuple[str, ...], description: str
-) -> str:
-    """Declare a string parameter that must be one of ``choices`` (read once, at start); an
-    other value stops the node with one line (``SystemExit``: ``main_loop`` logs it, exit 1)."""
-    node.declare_parameter(
-        name,
-        default,
-        ParameterDescriptor(
-            description=description,
-            read_only=True,
-            additional_constraints="one of: " + ", ".join(choices),
-        ),
-    )
+    The descriptor carries the description, the allowed values (``choices``) or the range
+    (``minimum`` / ``maximum``; ``exclusive``: both bounds excluded) and ``read_only``: every
+    parameter of these nodes is read once, so ``ros2 param set`` is refused instead of
+    reporting success and being ignored.  A value of the wrong type, outside the range or
+    not among the choices stops the node with one line (``SystemExit``: ``main_loop`` logs it
+    at FATAL, exit 1)."""
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    if choices is not None:
+        descriptor.additional_constraints = "one of: " + ", ".join(choices)
+    if (minimum is not None or maximum is not None) and not isinstance(default, bool):
+        lo = -_BIG if minimum is None else minimum
+        hi = _BIG if maximum is None else maximum
+        if isinstance(default, float):
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+            ]
+        elif isinstance(default, int):
+            descriptor.integer_range = [
+                IntegerRange(
+                    from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=1
+                )
+            ]
+        if exclusive:
+            descriptor.additional_constraints = f"strictly between {lo} and {hi}"
+    try:
+        node.declare_parameter(name, default, descriptor)
+    except InvalidParameterValueException:  # outside the descriptor's range
+        raise SystemExit(
+            f"{node.get_name()}: parameter {name} must be {_range_text(minimum, maximum)}"
+        ) from None
+    except (ParameterException, TypeError, ValueError) as exc:  # e.g. an int for a double
+        raise SystemExit(f"{node.get_name()}: parameter {name}: {exc}") from None
     value = node.get_parameter(name).value
-    if value not in choices:
+    if choices is not None and value not in choices:
         raise SystemExit(
             f"{node.get_name()}: parameter {name}={value!r} is not one of {', '.join(choices)}"
         )
+    if exclusive and not (
+        (minimum is None or value > minimum) and (maximum is None or value < maximum)
+    ):
+        raise SystemExit(
+            f"{node.get_name()}: parameter {name}={value!r} must be strictly between "
+            f"{minimum} and {maximum}"
+        )
     return value
+
+
+_BIG = 1e300  # an open end of a parameter range (rcl ranges need two finite bounds)
+
+
+def _range_text(minimum: float | None, maximum: float | None) -> str:
+    if minimum is not None and maximum is not None:
+        return f"between {minimum} and {maximum}"
+    return f">= {minimum}" if minimum is not None else f"<= {maximum}"
 
 
 def use_shm_profile() -> None:

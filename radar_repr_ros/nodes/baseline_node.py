@@ -47,13 +47,21 @@ class BaselineNode(Node):
             "min_range_m",
             0.3,
             "range gate: ignore bins nearer than this (m; leakage, propellers)",
+            minimum=0.0,
         )
         target_max = declare(
             self,
             "target_max_range_m",
             5.0,
             "target window: search the reflector up to this range (m)",
+            minimum=0.0,
+            exclusive=True,
         )
+        if target_max <= min_range:
+            raise SystemExit(
+                f"baseline_node: target_max_range_m={target_max} must exceed the range gate "
+                f"min_range_m={min_range}"
+            )
         subbin = declare(
             self,
             "subbin",

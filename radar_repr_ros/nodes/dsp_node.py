@@ -23,11 +23,11 @@ from ..codec import (
     pointcloud_fields,
     to_byte_array,
 )
+from ..dsp.fused.fft import FFT_BACKENDS
 from ._ros import (
     ConfigListener,
     Diagnostics,
     declare,
-    declare_choice,
     limit_threads,
     main_loop,
     topic_qos,
@@ -45,6 +45,7 @@ class DspNode(Node):
             "backend",
             "auto",
             "FFT of the fused DSP engine: auto (torch when importable), numpy or torch",
+            choices=FFT_BACKENDS,
         )
         self.evaluation = declare(
             self,
@@ -52,13 +53,13 @@ class DspNode(Node):
             False,
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
-        self.adc_qos = declare_choice(
+        self.adc_qos = declare(
             self,
             "adc_qos",
             "reliable",
-            itf.ADC_QOS_CHOICES,
             "QoS of the /radar/adc subscription in live mode: reliable (default; the 1 MiB frames "
             "lose fragments under best effort) or sensor_data (for a best-effort driver)",
+            choices=itf.ADC_QOS_CHOICES,
         )
         self.publish_detections = declare(
             self, "detections", False, "also publish CFAR detections on /radar/detections"
@@ -68,10 +69,25 @@ class DspNode(Node):
             "cfar_method",
             "ca",
             "CFAR detector: ca (cell averaging) or os (ordered statistic)",
+            choices=("ca", "os"),
         )
-        self.pfa = declare(self, "pfa", 1e-4, "CFAR false-alarm probability per cell")
+        self.pfa = declare(
+            self,
+            "pfa",
+            1e-4,
+            "CFAR false-alarm probability per cell",
+            minimum=0.0,
+            maximum=1.0,
+            exclusive=True,
+        )
         limit_threads(
-            declare(self, "threads", 1, "torch threads of this process (0 = torch's default)")
+            declare(
+                self,
+                "threads",
+                1,
+                "torch threads of this process (0 = torch's default)",
+                minimum=0,
+            )
         )
         self.diag = Diagnostics(self)
         self.dsp = None

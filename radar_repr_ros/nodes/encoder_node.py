@@ -25,11 +25,12 @@ from ..codec import (
     latent_image_fields,
     map_from_msg,
 )
+from ..dsp.fused.fft import FFT_BACKENDS
+from ..rows import KINDS
 from ._ros import (
     ConfigListener,
     Diagnostics,
     declare,
-    declare_choice,
     limit_threads,
     main_loop,
     stamp_ns,
@@ -50,16 +51,24 @@ class EncoderNode(Node):
             "model",
             "rd",
             "encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)",
+            choices=KINDS,
         )
         weights = declare(
             self, "weights", "", "encoder weights file ('' = the shipped weights of the model)"
         )
-        device = declare(self, "device", "cpu", "torch device: cpu, cuda or auto")
+        device = declare(
+            self,
+            "device",
+            "cpu",
+            "torch device: cpu, cuda or auto",
+            choices=("cpu", "cuda", "auto"),
+        )
         self.input = declare(
             self,
             "input",
             "auto",
             "auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC",
+            choices=("auto", "adc"),
         )
         self.evaluation = declare(
             self,
@@ -68,18 +77,28 @@ class EncoderNode(Node):
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
         self.backend = declare(
-            self, "backend", "auto", "DSP backend when the node computes maps from ADC itself"
+            self,
+            "backend",
+            "auto",
+            "DSP backend when the node computes maps from ADC itself",
+            choices=FFT_BACKENDS,
         )
-        self.adc_qos = declare_choice(
+        self.adc_qos = declare(
             self,
             "adc_qos",
             "reliable",
-            itf.ADC_QOS_CHOICES,
             "QoS of the /radar/adc subscription in live mode (when this node reads the ADC): "
             "reliable or sensor_data (for a best-effort driver)",
+            choices=itf.ADC_QOS_CHOICES,
         )
         limit_threads(
-            declare(self, "threads", 1, "torch threads of this process (0 = torch's default)")
+            declare(
+                self,
+                "threads",
+                1,
+                "torch threads of this process (0 = torch's default)",
+                minimum=0,
+            )
         )
         try:
             self.encoder = load_encoder(self.model, weights or None, device=device)

@@ -21,6 +21,7 @@ from std_msgs.msg import String
 
 from .. import interfaces as itf
 from ..codec import estimate_from_msg
+from ..rows import KINDS, ROWS
 from ._ros import (
     ConfigListener,
     Diagnostics,
@@ -71,7 +72,11 @@ class EvaluatorNode(Node):
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
         learned = declare(
-            self, "learned", "RDVAE", "Table II row of the estimates on /radar/... ('' = none)"
+            self,
+            "learned",
+            "RDVAE",
+            "Table II row of the estimates on /radar/... ('' = none)",
+            choices=("", *(ROWS[k] for k in KINDS)),
         )
         baseline = declare(
             self,

@@ -40,7 +40,11 @@ class ReplayNode(Node):
         super().__init__("replay_node", **kwargs)
         bags = declare(self, "bags", [""], "bag directories (or .mcap files) to play, in order")
         self.rate = declare(
-            self, "rate", 1.0, "playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed"
+            self,
+            "rate",
+            1.0,
+            "playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed",
+            minimum=0.0,
         )
         self.loop = declare(
             self, "loop", False, "start again after the last bag (ignored in evaluation mode)"
@@ -56,6 +60,7 @@ class ReplayNode(Node):
             "min_subscribers",
             1,
             "evaluation mode: matched /radar/adc subscriptions to wait for",
+            minimum=0,
         )
         self.min_config_subscribers = declare(
             self,
@@ -63,6 +68,7 @@ class ReplayNode(Node):
             0,
             "evaluation mode: matched /radar/config subscriptions to wait for (0: as many as the "
             "graph shows)",
+            minimum=0,
         )
         self.wait_for_evaluator = declare(
             self,
@@ -71,13 +77,19 @@ class ReplayNode(Node):
             "evaluation mode: also wait for the evaluator (pose subscription, progress)",
         )
         self.max_lag_frames = declare(
-            self, "max_lag_frames", 20, "evaluation mode: frames the evaluator may lag behind"
+            self,
+            "max_lag_frames",
+            20,
+            "evaluation mode: frames the evaluator may lag behind",
+            minimum=1,
         )
         self.wait_timeout_s = declare(
             self,
             "wait_timeout_s",
             60.0,
             "evaluation mode: give up waiting for subscribers/evaluator after this",
+            minimum=0.0,
+            exclusive=True,
         )
         self.diag = Diagnostics(self)
         self.pubs = {

@@ -16,6 +16,7 @@ from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
 from ..codec import CodecError, decode_latent
+from ..rows import KINDS
 from ..tasks.baselines import DEFAULT_MIN_RANGE_M
 from ._ros import (
     ConfigListener,
@@ -37,7 +38,11 @@ class TaskNode(Node):
         from ..models import WeightsError, load_heads
 
         self.model = declare(
-            self, "model", "rd", "heads of which encoder: rd, ra, chirp or chirp_fft"
+            self,
+            "model",
+            "rd",
+            "heads of which encoder: rd, ra, chirp or chirp_fft",
+            choices=KINDS,
         )
         weights = declare(
             self, "weights", "", "heads weights file ('' = the shipped heads of the model)"
@@ -49,7 +54,13 @@ class TaskNode(Node):
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
         limit_threads(
-            declare(self, "threads", 1, "torch threads of this process (0 = torch's default)")
+            declare(
+                self,
+                "threads",
+                1,
+                "torch threads of this process (0 = torch's default)",
+                minimum=0,
+            )
         )
         try:
             self.heads = load_heads(self.model, weights or None)
