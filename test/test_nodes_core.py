@@ -299,3 +299,33 @@ def test_graph_bench_plot_writes_a_png(tmp_path):
     }
     path = plot(res, tmp_path / "g.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_health_levels_follow_the_input_and_recent_faults():
+    """WARN while waiting (naming the topic), OK while frames arrive, WARN for 10 s after a
+    fault (not forever), ERROR once the input is quiet for 5 s; the rate is frames seen per
+    second over the window."""
+    from radar_repr_ros.nodes.core import LEVEL_ERROR, LEVEL_OK, LEVEL_WARN, Counters, Health
+
+    c = Counters()
+    h = Health(100.0, inputs=("/radar/adc",))
+    level, text, rate = h.update(100.5, c)
+    assert level == LEVEL_WARN and "waiting for input on /radar/adc" in text and rate == 0.0
+    for k in range(1, 21):  # 5 Hz for 4 s
+        c.add("seen")
+        c.add("processed")
+        level, text, rate = h.update(100.5 + 0.2 * k, c)
+        assert level == LEVEL_OK, (k, text)
+    assert rate == pytest.approx(20 / 4.5)  # since the start (t = 100), under a full window
+    c.add("bad_adc")  # one fault at t = 104.5
+    assert h.update(104.6, c)[0] == LEVEL_WARN
+    for k in range(1, 60):  # frames keep coming at 5 Hz; the fault ages out of the window
+        c.add("seen")
+        level, text, rate = h.update(104.6 + 0.2 * k, c)
+    assert level == LEVEL_OK and rate == pytest.approx(5.0, rel=0.05)
+    # no input for 5 s after the last frame (t = 116.4): ERROR, with how long
+    level, text, _ = h.update(116.4 + 5.0, c)
+    assert level == LEVEL_ERROR and text == "no input for 5 s"
+    # a node without inputs (the replay) is never ERROR for silence
+    quiet = Health(0.0)
+    assert quiet.update(100.0, Counters())[0] == LEVEL_OK

@@ -283,3 +283,60 @@ def test_parameters_set_at_run_time_are_refused_not_ignored(ctx):
         assert described.read_only and described.floating_point_range[0].to_value == 1.0
     finally:
         node.destroy_node()
+
+
+def test_diagnostics_name_the_node_the_radar_and_the_input_it_waits_for(ctx):
+    """dsp_node on /diagnostics: named after its fully qualified name, hardware_id the radar,
+    WARN "waiting for input on /radar/adc" before the first frame, then OK with the input rate
+    and the processing latency; the baseline (downstream, no sensor) has no hardware_id."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+
+    from radar_repr_ros.nodes._ros import qos
+    from radar_repr_ros.nodes.baseline_node import BaselineNode
+    from radar_repr_ros.nodes.dsp_node import DspNode
+
+    cfg = RadarConfig()
+    ex = SingleThreadedExecutor(context=ctx)
+    dsp = DspNode(context=ctx, parameter_overrides=_params(backend="numpy", evaluation=True))
+    baseline = BaselineNode(context=ctx, parameter_overrides=_params(evaluation=True))
+    user = rclpy.create_node("user", context=ctx)
+    for node in (dsp, baseline, user):
+        ex.add_node(node)
+    last: dict[str, DiagnosticStatus] = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            last[st.name] = st
+
+    user.create_subscription(DiagnosticArray, itf.TOPIC_DIAGNOSTICS, on_diag, 50)
+    _spin_until(ex, user, lambda: "radar_repr_ros/dsp_node" in last)
+    st = last["radar_repr_ros/dsp_node"]
+    assert st.hardware_id == "radar" and st.level == DiagnosticStatus.WARN
+    assert st.message == "waiting for input on /radar/adc"
+    user.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
+        String(data=cfg.to_json())
+    )
+    _spin_until(ex, user, lambda: dsp.dsp is not None)
+    from radar_repr_ros.nodes._ros import topic_qos
+
+    adc = user.create_publisher(
+        Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, True, role="publisher")
+    )
+    for k in range(3):
+        adc.publish(adc_msg(cfg, (k + 1) * 10**9, seed=k))
+    _spin_until(ex, user, lambda: dsp.diag.counters["processed"] == 3)
+    dsp.diag.publish()
+    _spin_until(
+        ex,
+        user,
+        lambda: last["radar_repr_ros/dsp_node"].level == DiagnosticStatus.OK,
+    )
+    values = {kv.key: kv.value for kv in last["radar_repr_ros/dsp_node"].values}
+    assert values["processed"] == "3" and float(values["input_rate_hz"]) > 0
+    assert 0 < float(values["latency_p50_ms"]) <= float(values["latency_p99_ms"])
+    _spin_until(ex, user, lambda: "radar_repr_ros/baseline_node" in last)
+    assert last["radar_repr_ros/baseline_node"].hardware_id == ""
+    for node in (dsp, baseline):
+        node.destroy_node()

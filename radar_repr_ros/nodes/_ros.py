@@ -5,9 +5,12 @@ counters."""
 from __future__ import annotations
 
 import sys
+import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.node import Node
@@ -15,7 +18,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .. import interfaces as itf
 from ..codec import fill_estimate, sec_nsec_to_stamp, stamp_to_sec_nsec
-from .core import Counters
+from .core import Counters, Health
 
 
 def qos(spec: itf.QosSpec) -> QoSProfile:
@@ -154,14 +157,33 @@ def limit_threads(n: int) -> None:
 
 class Diagnostics:
     """Counters of one node, published as one ``DiagnosticStatus`` on ``/diagnostics`` every
-    ``period_s`` and on :meth:`publish`; :meth:`fault` also logs a throttled warning."""
+    ``period_s`` and on :meth:`publish`; :meth:`fault` also logs a throttled warning.
 
-    def __init__(self, node: Node, period_s: float = 1.0) -> None:
+    diagnostic_msgs conventions: the status is named after the node's fully qualified name
+    (``radar_repr_ros/<namespace>/<node>``); ``hardware_id`` names the radar for the nodes that
+    face the sensor and is empty for the others; the level comes from :class:`~.core.Health`
+    (ERROR when ``inputs`` went quiet for 5 s, WARN while waiting for the first input or after
+    faults in the last 10 s, OK otherwise).  Besides the counters the status carries the input
+    rate and the p50 / p99 processing latency (from a frame's ``seen`` to its ``processed``)
+    over the last 100 frames."""
+
+    def __init__(
+        self,
+        node: Node,
+        period_s: float = 1.0,
+        *,
+        inputs: tuple[str, ...] = (),
+        hardware_id: str = "",
+    ) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.node = node
         self.counters = Counters()
         self.extra: dict[str, str] = {}
+        self.hardware_id = hardware_id
+        self.health = Health(time.monotonic(), inputs)
+        self._seen_at: float | None = None
+        self._latencies_s: deque[float] = deque(maxlen=100)
         self._msg_type = DiagnosticArray
         self._pub = node.create_publisher(
             DiagnosticArray, itf.TOPIC_DIAGNOSTICS, qos(itf.DIAGNOSTICS)
@@ -170,6 +192,11 @@ class Diagnostics:
 
     def count(self, key: str, n: int = 1) -> None:
         self.counters.add(key, n)
+        if key == "seen":
+            self._seen_at = time.perf_counter()
+        elif key == "processed" and self._seen_at is not None:
+            self._latencies_s.append(time.perf_counter() - self._seen_at)
+            self._seen_at = None
 
     def fault(self, key: str, text: str, n: int = 1, *, error: bool = False) -> None:
         """Count ``n`` of fault ``key`` and log ``text`` (a warning, or with ``error`` an error;
@@ -199,13 +226,20 @@ class Diagnostics:
     def publish(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
+        level, message, rate_hz = self.health.update(time.monotonic(), self.counters)
         status = DiagnosticStatus(
-            name=f"radar_repr_ros/{self.node.get_name()}",
-            hardware_id="radar",
-            level=DiagnosticStatus.WARN if self.counters.faults() else DiagnosticStatus.OK,
-            message="faults counted" if self.counters.faults() else "ok",
+            name=f"radar_repr_ros{self.node.get_fully_qualified_name()}",
+            hardware_id=self.hardware_id,
+            level=bytes([level]),
+            message=message,
         )
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
+        timing = {"input_rate_hz": f"{rate_hz:.2f}"}
+        if self._latencies_s:
+            ms = np.sort(np.asarray(self._latencies_s)) * 1e3
+            timing["latency_p50_ms"] = f"{np.percentile(ms, 50):.2f}"
+            timing["latency_p99_ms"] = f"{np.percentile(ms, 99):.2f}"
+        status.values += [KeyValue(key=k, value=v) for k, v in timing.items()]
         status.values += [KeyValue(key=k, value=v) for k, v in sorted(self.extra.items())]
         msg = self._msg_type(status=[status])
         msg.header.stamp = self.node.get_clock().now().to_msg()

@@ -69,7 +69,7 @@ class BaselineNode(Node):
             "refine peaks by a 3-point parabola (the paper uses bin centres)",
         )
         self.estimator = ClassicalEstimator(min_range, target_max, subbin)
-        self.diag = Diagnostics(self)
+        self.diag = Diagnostics(self, inputs=(itf.TOPIC_RD, itf.TOPIC_RA))
         self.config = ConfigListener(self, self.diag)
         self.joiner = StampJoiner(("rd", "ra"))
         self.gates = {

@@ -6,7 +6,7 @@ with plain pytest and the nodes stay thin.
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Hashable, Iterable
 from typing import Any
 
@@ -62,6 +62,59 @@ class Counters(dict):
         }
         out.update({k: v for k, v in sorted(self.items()) if k not in out and k != "published"})
         return out
+
+
+#: diagnostic_msgs/DiagnosticStatus levels (plain ints: this module imports no ROS)
+LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
+
+
+class Health:
+    """The ``/diagnostics`` level of a node from its counters over time.
+
+    * ERROR: a node that reads an input got frames and then none for ``stale_after_s``;
+    * WARN: it waits for its first input (the message names the topics), or faults were
+      counted within the last ``fault_window_s`` (a fault does not keep WARN on forever);
+    * OK otherwise.
+
+    :meth:`update` also gives the input rate (frames seen per second over the last
+    ``fault_window_s``).  Times are monotonic seconds supplied by the caller.
+    """
+
+    def __init__(
+        self,
+        start_s: float,
+        inputs: tuple[str, ...] = (),
+        stale_after_s: float = 5.0,
+        window_s: float = 10.0,
+    ) -> None:
+        self.inputs = tuple(inputs)
+        self.stale_after_s = float(stale_after_s)
+        self.window_s = float(window_s)
+        # (t, seen, faults): the oldest kept sample is the newest one at least a window old
+        self._samples: deque[tuple[float, int, int]] = deque([(float(start_s), 0, 0)])
+        self._last_input_t: float | None = None
+        self._last_seen = 0
+
+    def update(self, now_s: float, counters: Counters) -> tuple[int, str, float]:
+        """``(level, message, input rate in Hz)`` at ``now_s``."""
+        seen, faults = counters.get("seen", 0), counters.faults()
+        if seen != self._last_seen:
+            self._last_seen, self._last_input_t = seen, now_s
+        self._samples.append((now_s, seen, faults))
+        while len(self._samples) > 1 and self._samples[1][0] <= now_s - self.window_s:
+            self._samples.popleft()
+        t0, seen0, faults0 = self._samples[0]
+        rate = (seen - seen0) / (now_s - t0) if now_s > t0 else 0.0
+        if self.inputs and self._last_input_t is None:
+            return LEVEL_WARN, f"waiting for input on {', '.join(self.inputs)}", rate
+        if self.inputs and self._last_input_t is not None:
+            quiet = now_s - self._last_input_t
+            if quiet >= self.stale_after_s:
+                return LEVEL_ERROR, f"no input for {quiet:.0f} s", rate
+        recent = faults - faults0
+        if recent > 0:
+            return LEVEL_WARN, f"{recent} fault(s) in the last {self.window_s:.0f} s", rate
+        return LEVEL_OK, "ok", rate
 
 
 class StampGate:

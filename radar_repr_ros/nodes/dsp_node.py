@@ -89,7 +89,7 @@ class DspNode(Node):
                 minimum=0,
             )
         )
-        self.diag = Diagnostics(self)
+        self.diag = Diagnostics(self, inputs=(itf.TOPIC_ADC,), hardware_id="radar")
         self.dsp = None
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)

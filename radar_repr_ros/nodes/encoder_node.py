@@ -106,19 +106,22 @@ class EncoderNode(Node):
             raise SystemExit(
                 f"encoder_node: cannot load the {self.model!r} encoder: {exc}"
             ) from None
-        self.diag = Diagnostics(self)
+        self.from_adc = self.model in ("chirp", "chirp_fft") or self.input == "adc"
+        topic = (
+            itf.TOPIC_ADC
+            if self.from_adc
+            else {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[self.model]
+        )
+        # reading the ADC, this node faces the sensor; reading maps, it is downstream of dsp_node
+        self.diag = Diagnostics(
+            self, inputs=(topic,), hardware_id="radar" if self.from_adc else ""
+        )
         self.diag.extra.update(model=self.model, weights=self.encoder.path)
         self.dsp = None
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)
         self.pub = self.create_publisher(
             Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, self.evaluation, role="publisher")
-        )
-        self.from_adc = self.model in ("chirp", "chirp_fft") or self.input == "adc"
-        topic = (
-            itf.TOPIC_ADC
-            if self.from_adc
-            else {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[self.model]
         )
         self.create_subscription(
             Image,

@@ -106,7 +106,9 @@ class EvaluatorNode(Node):
         )  # Table II order
         self.streams = {m: p for m, p in rows if m}
         self.live = LiveEvaluation(self.streams)
-        self.diag = Diagnostics(self)
+        self.diag = Diagnostics(
+            self, inputs=tuple(f"{prefix}/..." for prefix in self.streams.values())
+        )
         self.config = ConfigListener(self, self.diag, self.live.set_config)
         self.stages: dict[str, dict[str, int]] = {}
         self.stage_seen: dict[str, float] = {}  # stage -> monotonic time of its last /diagnostics

@@ -91,7 +91,7 @@ class ReplayNode(Node):
             minimum=0.0,
             exclusive=True,
         )
-        self.diag = Diagnostics(self)
+        self.diag = Diagnostics(self, hardware_id="radar")  # the recorded radar's source
         self.pubs = {
             t: self.create_publisher(cls, t, topic_qos(t, self.evaluation, role="publisher"))
             for t, cls in (

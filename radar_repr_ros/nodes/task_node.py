@@ -66,7 +66,7 @@ class TaskNode(Node):
             self.heads = load_heads(self.model, weights or None)
         except (WeightsError, ValueError, OSError) as exc:
             raise SystemExit(f"task_node: cannot load the {self.model!r} heads: {exc}") from None
-        self.diag = Diagnostics(self)
+        self.diag = Diagnostics(self, inputs=(itf.TOPIC_LATENT,))
         self.diag.extra.update(model=self.model, weights=self.heads.path)
         self.config = ConfigListener(self, self.diag)
         self.gate = StampGate()
