@@ -151,6 +151,11 @@ def test_pacer_and_flow_control():
     p.start(bag_ns=1_000, wall_ns=0)
     assert p.due(1_000 + 200_000_000, 100_000_000) and not p.due(1_000 + 200_000_002, 100_000_000)
     assert Pacer(0).due(10**18, 0)
+    # the replay arms its timer for the next message's due time: 1 ms of bag time at rate 2 is
+    # 0.5 ms of wall time; a message already due waits 0
+    assert p.wait_ns(1_000 + 201_000_000, 100_000_000) == 500_000
+    assert p.wait_ns(1_000 + 100_000_000, 100_000_000) == 0
+    assert Pacer(0).wait_ns(10**18, 0) == 0
     f = FlowControl(max_lag=2, max_pose_lag=3)
     f.new_bag(0)
     f.published = 2

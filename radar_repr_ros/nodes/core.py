@@ -6,6 +6,7 @@ with plain pytest and the nodes stay thin.
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict, deque
 from collections.abc import Hashable, Iterable
 from typing import Any
@@ -193,9 +194,14 @@ class Pacer:
         self._bag0, self._wall0 = int(bag_ns), int(wall_ns)
 
     def due(self, bag_ns: int, wall_ns: int) -> bool:
+        return self.wait_ns(bag_ns, wall_ns) == 0
+
+    def wait_ns(self, bag_ns: int, wall_ns: int) -> int:
+        """Wall nanoseconds until the message recorded at ``bag_ns`` is due (0: due now)."""
         if self.rate <= 0:
-            return True
-        return wall_ns - self._wall0 >= (int(bag_ns) - self._bag0) / self.rate
+            return 0
+        due_wall = self._wall0 + (int(bag_ns) - self._bag0) / self.rate
+        return max(0, int(math.ceil(due_wall - wall_ns)))
 
 
 class FlowControl:

@@ -31,6 +31,9 @@ from .core import FlowControl, Pacer
 from .playlist import BagPlaylist, cdr_header_stamp_ns
 
 _MAX_PER_TICK = 200  # keep the executor responsive when many messages are due at once
+_POLL_S = 0.004  # waiting for subscribers, draining, or replaying as fast as allowed
+_EARLY_NS = 25_000_000  # a message may go out up to 25 ms before its due time (see _arm_timer)
+_CLOCK_PERIOD_NS = 25_000_000  # /clock at 40 Hz of bag time (and with every ADC frame)
 
 
 class ReplayNode(Node):
@@ -124,9 +127,11 @@ class ReplayNode(Node):
         self._it = self._next = None
         self._since = time.monotonic()
         self._evaluator_ready = False
-        self.timer = wall_timer(
-            self, 0.004, self._tick
-        )  # bag time is paced against the wall clock
+        # bag time is paced against the wall clock: while playing at a rate, the timer is armed
+        # for the next message's due time; waiting, draining or as fast as allowed it polls
+        self.timer = wall_timer(self, _POLL_S, self._tick)
+        self._period_ns = int(_POLL_S * 1e9)
+        self._clock_ns = -(2**62)  # bag time of the last /clock
         #: the process's exit status (main_loop returns it): 1 when no frame was played
         self.exit_code = 0
         if self.finished:
@@ -172,6 +177,24 @@ class ReplayNode(Node):
         return True
 
     def _tick(self) -> None:
+        self._step()
+        self._arm_timer()
+
+    def _arm_timer(self) -> None:
+        """Next tick: at the next message's due time while playing at a rate (1 ms .. 0.2 s
+        ahead), else after the poll period."""
+        period = int(_POLL_S * 1e9)
+        if self.state == "playing" and self._next is not None and self.pacer.rate > 0:
+            # wake at the next message's due time and send with it what falls due within
+            # _EARLY_NS after it: 100 Hz poses go out two per wake-up
+            wait = self.pacer.wait_ns(self._next[1], time.monotonic_ns())
+            period = min(max(wait, 1_000_000), 200_000_000)
+        if period != self._period_ns:
+            self.timer.timer_period_ns = period
+            self.timer.reset()
+            self._period_ns = period
+
+    def _step(self) -> None:
         if self.finished:
             return
         if self.state == "waiting":
@@ -232,7 +255,8 @@ class ReplayNode(Node):
                 self.state, self._since = "draining", time.monotonic()
                 return
             topic, t_ns, raw = self._next
-            if not self.pacer.due(t_ns, time.monotonic_ns()):
+            # due within _EARLY_NS: published in this tick (one wake-up for what is due together)
+            if self.pacer.wait_ns(t_ns, time.monotonic_ns()) > _EARLY_NS:
                 return
             if not self.flow.may_publish(flow_on, frame=topic == itf.TOPIC_ADC):
                 return
@@ -243,9 +267,13 @@ class ReplayNode(Node):
                 self.diag.count("published")
             else:
                 self.flow.poses_published += 1
-            clock = Clock()
-            clock.clock.sec, clock.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
-            self.pub_clock.publish(clock)
+            # /clock: with every ADC frame, and otherwise at most every _CLOCK_PERIOD_NS of bag
+            # time (40 Hz, as ros2 bag play's default), not once per 100 Hz pose
+            if topic == itf.TOPIC_ADC or t_ns - self._clock_ns >= _CLOCK_PERIOD_NS:
+                clock = Clock()
+                clock.clock.sec, clock.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
+                self.pub_clock.publish(clock)
+                self._clock_ns = t_ns
             self.pubs[topic].publish(raw)
             self._next = next(self._it, None)
 
