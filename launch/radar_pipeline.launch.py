@@ -1,29 +1,32 @@
 """Launch the radar_repr_ros graph on a ROS 2 Jazzy install (``launch``/``launch_ros`` from apt).
 
-    ros2 launch radar_repr_ros radar_pipeline.launch.py bags:="['bags/wall_demo']" model:=rd \
-        evaluation:=true report_dir:=reports/pipeline
+    ros2 launch radar_repr_ros radar_pipeline.launch.py bags:="['bags/demo_wall']" model:=rd \
+        report_dir:=reports/pipeline log_level:=info
 
 Same nodes and parameters as ``radar-repr pipeline`` (which runs them without ``launch``).  Each
 node first loads its shipped parameter file (share/radar_repr_ros/params/<node>.yaml), then the
-values below.  Live use on a drone: ``evaluation:=false`` and leave out replay/evaluator (drivers
-publish /radar/adc and /radar/config themselves).
+values below.  ``learned`` follows ``model`` unless given.  In evaluation mode (the default) the
+evaluator stops once its report is written and the whole launch shuts down with it.  Live use
+on a drone: ``evaluation:=false`` (and ``rate:=1.0`` to replay at the recorded 5 Hz), or leave
+out replay/evaluator (``replay:=false evaluate:=false``: drivers publish /radar/adc and
+/radar/config themselves).
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, Shutdown
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
 from launch import LaunchDescription
 
 ARGUMENTS = {
-    "bags": ("['bags/wall_demo']", "bags to replay (YAML list)"),
+    "bags": ("['bags/demo_wall']", "bags to replay (YAML list; bash scripts/demo.sh makes them)"),
     "model": ("rd", "learned row: rd, ra, chirp or chirp_fft"),
-    "learned": ("RDVAE", "Table II row name of the model: RDVAE, RAVAE, CVAE or CVAE+FFT"),
+    "learned": ("", "Table II row name of the estimates ('' = the row of model)"),
     "encoder_weights": ("", "encoder weights file ('' = shipped)"),
     "heads_weights": ("", "heads weights file ('' = shipped)"),
     "rate": ("0.0", "replay speed (1 = recorded 5 Hz; 0 = as fast as the graph keeps up)"),
@@ -32,7 +35,11 @@ ARGUMENTS = {
     "use_sim_time": ("false", "nodes follow /clock from the replay"),
     "replay": ("true", "start replay_node"),
     "evaluate": ("true", "start evaluator_node"),
+    "log_level": ("info", "log level of every node: debug, info, warn, error or fatal"),
 }
+
+#: Table II row of each model kind (radar_repr_ros.rows.ROWS; the launch file stays import-free)
+ROWS = {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE", "chirp_fft": "CVAE+FFT"}
 
 
 def generate_launch_description():
@@ -41,14 +48,21 @@ def generate_launch_description():
     evaluation = ParameterValue(arg["evaluation"], value_type=bool)
     sim_time = ParameterValue(arg["use_sim_time"], value_type=bool)
 
-    def node(executable, params, condition=None):
+    # learned = the given row, or the row of the model
+    learned = PythonExpression(
+        ["'", arg["learned"], "' or ", repr(ROWS), ".get('", arg["model"], "', '')"]
+    )
+
+    def node(executable, params, condition=None, on_exit=None):
         return Node(
             package="radar_repr_ros",
             executable=executable,
             name=executable,
             output="screen",
             parameters=[os.path.join(share, "params", f"{executable}.yaml"), params],
+            ros_arguments=["--log-level", arg["log_level"]],
             condition=condition,
+            on_exit=on_exit,
         )
 
     return LaunchDescription(
@@ -90,12 +104,15 @@ def generate_launch_description():
             node(
                 "evaluator_node",
                 {
-                    "learned": arg["learned"],
+                    "learned": learned,
                     "report_dir": arg["report_dir"],
                     "evaluation": evaluation,
+                    # evaluation mode: stop once the report is written, and the launch with it
+                    "exit_on_done": evaluation,
                     "use_sim_time": sim_time,
                 },
                 IfCondition(arg["evaluate"]),
+                on_exit=Shutdown(reason="evaluator_node finished"),
             ),
         ]
     )

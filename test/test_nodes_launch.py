@@ -89,3 +89,37 @@ def test_shipped_parameter_files_match_the_declared_defaults():
         data = yaml.safe_load((ROOT / "params" / f"{name}.yaml").read_text())
         assert list(data) == [name]
         assert data[name]["ros__parameters"] == params, name
+
+
+def _module_constant(name):
+    tree = ast.parse(LAUNCH.read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(
+            getattr(t, "id", "") == name for t in node.targets
+        ):
+            return ast.literal_eval(node.value)
+    raise AssertionError(f"no {name} in the launch file")
+
+
+def test_launch_defaults_point_at_the_demo_bags_and_learned_follows_model():
+    """The issue's user found `bags:=['bags/wall_demo']` (a bag that never exists) and had to
+    match `learned` to `model` by hand.  The default now names the demo bag that
+    scripts/demo.sh simulates, and the evaluator's row is derived from the model: the launch
+    file's copy of the rows is the package's, and its expression (evaluated here the way
+    PythonExpression will, with the arguments substituted) gives each model's row."""
+    from radar_repr_ros.rows import ROWS
+
+    args = _module_constant("ARGUMENTS")
+    assert args["bags"][0] == "['bags/demo_wall']"
+    from radar_repr_ros.cli.demo import DEMO_BAGS
+
+    assert "demo_wall" in DEMO_BAGS  # what scripts/demo.sh simulates into bags/
+    assert args["learned"][0] == "" and args["log_level"][0] == "info"
+    rows = _module_constant("ROWS")
+    assert rows == ROWS
+    for model, row in ROWS.items():
+        expr = "'" + "" + "' or " + repr(rows) + ".get('" + model + "', '')"
+        assert eval(expr) == row  # the launch file's own expression
+    assert eval("'CVAE' or " + repr(rows) + ".get('rd', '')") == "CVAE"
+    text = LAUNCH.read_text()
+    assert "on_exit=Shutdown(" in text and '"exit_on_done": evaluation' in text

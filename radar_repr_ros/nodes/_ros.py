@@ -390,6 +390,15 @@ def main_loop(node_class, args=None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None and hasattr(node, "on_interrupt"):
             node.on_interrupt()
+    except Exception:
+        # A SIGINT that lands inside spin_once shuts the context down under it: rclpy then
+        # raises RCLError ("the given context is not valid") instead of the interrupt.  That is
+        # the same clean shutdown; anything while the context is still valid is a real error.
+        if rclpy.ok():
+            raise
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if node is not None and hasattr(node, "on_interrupt"):
+            node.on_interrupt()
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: cleanup goes on
         if node is not None:
