@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from helpers.dsp_engines import make_dsp
 
 from radar_repr_ros import dsp
 from radar_repr_ros.config.radar_config import RadarConfig
@@ -13,10 +14,9 @@ GOOD = np.zeros(CFG.cube_shape, np.complex64)
 def _on_engine(kind, method):
     """``fn(cube, cfg)`` calling ``RadarDSP(cfg, ...).method(cube)`` (a bad config raises in
     the constructor, as it should)."""
-    engine, _, backend = kind.partition("-")
 
     def fn(cube, cfg):
-        return getattr(dsp.RadarDSP(cfg, engine=engine, backend=backend or "auto"), method)(cube)
+        return getattr(make_dsp(kind, cfg), method)(cube)
 
     return fn
 

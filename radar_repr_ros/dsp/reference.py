@@ -155,7 +155,7 @@ def range_doppler_from_range_fft(
     over the antennas (computed in float64).  No validation."""
     w = _doppler_weights(window_key(doppler_window), config.num_chirps, config.num_virtual)
     with np.errstate(invalid="ignore", over="ignore"):
-        z = _fft(y.astype(np.complex128) * w, axis=-1)
+        z = _fft(y.astype(np.complex128, copy=False) * w, axis=-1)  # the product is new
         return np.abs(z).sum(axis=-2).astype(np.float32)
 
 

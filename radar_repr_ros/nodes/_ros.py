@@ -236,7 +236,7 @@ class Diagnostics:
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         timing = {"input_rate_hz": f"{rate_hz:.2f}"}
         if self._latencies_s:
-            ms = np.sort(np.asarray(self._latencies_s)) * 1e3
+            ms = np.asarray(self._latencies_s) * 1e3
             timing["latency_p50_ms"] = f"{np.percentile(ms, 50):.2f}"
             timing["latency_p99_ms"] = f"{np.percentile(ms, 99):.2f}"
         status.values += [KeyValue(key=k, value=v) for k, v in timing.items()]
@@ -386,15 +386,12 @@ def main_loop(node_class, args=None) -> int:
     except SystemExit as exc:
         rclpy.logging.get_logger(logger_name).fatal(str(exc))
         status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None and hasattr(node, "on_interrupt"):
-            node.on_interrupt()
-    except Exception:
+    except (KeyboardInterrupt, Exception) as exc:
         # A SIGINT that lands inside spin_once shuts the context down under it: rclpy then
         # raises RCLError ("the given context is not valid") instead of the interrupt.  That is
-        # the same clean shutdown; anything while the context is still valid is a real error.
-        if rclpy.ok():
+        # the same clean shutdown; any other exception while the context is valid is an error.
+        interrupted = isinstance(exc, (KeyboardInterrupt, ExternalShutdownException))
+        if not interrupted and rclpy.ok():
             raise
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None and hasattr(node, "on_interrupt"):
