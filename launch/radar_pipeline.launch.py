@@ -2,14 +2,23 @@
 
     ros2 launch radar_repr_ros radar_pipeline.launch.py bags:="['bags/demo_wall']" model:=rd \
         report_dir:=reports/pipeline log_level:=info
+    ros2 launch radar_repr_ros radar_pipeline.launch.py mode:=live namespace:=/drone1 \
+        frame_prefix:=drone1/
 
 Same nodes and parameters as ``radar-repr pipeline`` (which runs them without ``launch``).  Each
 node first loads its shipped parameter file (share/radar_repr_ros/params/<node>.yaml), then the
-values below.  ``learned`` follows ``model`` unless given.  In evaluation mode (the default) the
-evaluator stops once its report is written and the whole launch shuts down with it.  Live use
-on a drone: ``evaluation:=false`` (and ``rate:=1.0`` to replay at the recorded 5 Hz), or leave
-out replay/evaluator (``replay:=false evaluate:=false``: drivers publish /radar/adc and
-/radar/config themselves).
+values below.  ``learned`` follows ``model`` unless given.  Two modes:
+
+* ``mode:=evaluation`` (the default): lossless QoS and flow control, the replay as fast as the
+  graph keeps up (``rate`` 0); the evaluator stops once its report is written and the whole
+  launch shuts down with it.
+* ``mode:=live``: REP 2003 sensor QoS, the replay at the recorded 5 Hz (``rate`` 1), running
+  until Ctrl-C; the evaluator keeps running metrics on /diagnostics.  On a drone, leave out
+  replay and evaluator (``replay:=false evaluate:=false``): drivers publish radar/adc and
+  radar/config themselves.
+
+``namespace:=/drone1`` puts every node, and so every topic but /clock, /tf_static and
+/diagnostics, under /drone1; ``frame_prefix:=drone1/`` gives the replay's frames a prefix.
 """
 
 import os
@@ -29,8 +38,14 @@ ARGUMENTS = {
     "learned": ("", "Table II row name of the estimates ('' = the row of model)"),
     "encoder_weights": ("", "encoder weights file ('' = shipped)"),
     "heads_weights": ("", "heads weights file ('' = shipped)"),
-    "rate": ("0.0", "replay speed (1 = recorded 5 Hz; 0 = as fast as the graph keeps up)"),
-    "evaluation": ("true", "lossless evaluation QoS and flow control"),
+    "mode": ("evaluation", "evaluation (lossless, report, then shut down) or live (5 Hz)"),
+    "rate": (
+        "",
+        "replay speed (1 = recorded 5 Hz; 0 = as fast as the graph keeps up; '' = 0 in "
+        "evaluation mode, 1 live)",
+    ),
+    "namespace": ("", "ROS namespace of every node, e.g. /drone1 ('' = root)"),
+    "frame_prefix": ("", "prefix of the replayed frame ids, e.g. drone1/"),
     "report_dir": ("reports/pipeline", "where the evaluator writes its report"),
     "use_sim_time": ("false", "nodes follow /clock from the replay"),
     "replay": ("true", "start replay_node"),
@@ -45,7 +60,14 @@ ROWS = {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE", "chirp_fft": "CVAE+FFT"}
 def generate_launch_description():
     share = get_package_share_directory("radar_repr_ros")
     arg = {name: LaunchConfiguration(name) for name in ARGUMENTS}
-    evaluation = ParameterValue(arg["evaluation"], value_type=bool)
+    # a mode other than these two stops the launch with a KeyError naming it
+    evaluation = ParameterValue(
+        PythonExpression(["{'evaluation': True, 'live': False}['", arg["mode"], "']"]),
+        value_type=bool,
+    )
+    rate = PythonExpression(
+        ["float('", arg["rate"], "' or (0.0 if '", arg["mode"], "' == 'evaluation' else 1.0))"]
+    )
     sim_time = ParameterValue(arg["use_sim_time"], value_type=bool)
 
     # learned = the given row, or the row of the model
@@ -58,6 +80,7 @@ def generate_launch_description():
             package="radar_repr_ros",
             executable=executable,
             name=executable,
+            namespace=arg["namespace"],
             output="screen",
             parameters=[os.path.join(share, "params", f"{executable}.yaml"), params],
             ros_arguments=["--log-level", arg["log_level"]],
@@ -75,7 +98,8 @@ def generate_launch_description():
                 "replay_node",
                 {
                     "bags": ParameterValue(arg["bags"], value_type=list[str]),
-                    "rate": ParameterValue(arg["rate"], value_type=float),
+                    "rate": ParameterValue(rate, value_type=float),
+                    "frame_prefix": arg["frame_prefix"],
                     "evaluation": evaluation,
                     "use_sim_time": False,
                 },

@@ -1,5 +1,6 @@
 # dsp_node: parameters with their defaults (ros2 run radar_repr_ros dsp_node --ros-args --params-file THIS)
-dsp_node:
+# keyed /**/dsp_node: it applies in any namespace (-r __ns:=/drone1)
+/**/dsp_node:
   ros__parameters:
     # QoS of the /radar/adc subscription in live mode: reliable, or sensor_data (best-effort driver)
     adc_qos: reliable

@@ -1,5 +1,6 @@
 # evaluator_node: parameters with their defaults (ros2 run radar_repr_ros evaluator_node --ros-args --params-file THIS)
-evaluator_node:
+# keyed /**/evaluator_node: it applies in any namespace (-r __ns:=/drone1)
+/**/evaluator_node:
   ros__parameters:
     # also evaluate the classical row 'radar' on /radar/baseline/...
     baseline: true

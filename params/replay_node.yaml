@@ -1,10 +1,13 @@
 # replay_node: parameters with their defaults (ros2 run radar_repr_ros replay_node --ros-args --params-file THIS)
-replay_node:
+# keyed /**/replay_node: it applies in any namespace (-r __ns:=/drone1)
+/**/replay_node:
   ros__parameters:
     # bag directories (or .mcap files) to play, in order
     bags: ['']
     # lossless replay: reliable QoS, waits for subscribers and the evaluator
     evaluation: false
+    # prefix of the recorded frame ids (radar_link, base_link), e.g. 'drone1/' for a second drone; the world frame mocap stays shared
+    frame_prefix: ''
     # start again after the last bag (ignored in evaluation mode)
     loop: false
     # evaluation mode: frames the evaluator may lag behind

@@ -47,6 +47,10 @@ TYPE_CLOCK = "rosgraph_msgs/msg/Clock"
 TYPE_DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
 
 # --- topics -------------------------------------------------------------------------------------
+# The names below are the ones in the root namespace, as bags record them.  The nodes open every
+# topic *relative* (:func:`node_topic`: ``radar/adc``, ``radar/latent``, ...), so that
+# ``-r __ns:=/drone1`` moves a whole graph to ``/drone1/radar/...``; only :data:`GLOBAL_TOPICS`
+# (``/clock``, ``/tf_static``, ``/diagnostics``) stay absolute, as ROS 2 tools expect them.
 TOPIC_ADC = "/radar/adc"  #: Image 16SC2, (C*V) x S, one radar frame
 TOPIC_CONFIG = "/radar/config"  #: String, RadarConfig JSON (latched)
 TOPIC_SCENE = "/scene"  #: String, scene JSON (latched)
@@ -64,6 +68,45 @@ TOPIC_REPLAY_EVENTS = (
 TOPIC_EVAL_PROGRESS = (
     "/evaluator/progress"  #: String JSON: {"ready", "bag", "complete"} (replay flow control)
 )
+
+#: the topics every namespace shares (ROS 2 conventions: one clock, one TF tree, one aggregator)
+GLOBAL_TOPICS = frozenset({TOPIC_CLOCK, TOPIC_TF_STATIC, TOPIC_DIAGNOSTICS})
+
+
+def node_topic(topic: str) -> str:
+    """The name a node opens ``topic`` under: relative (``/radar/adc`` -> ``radar/adc``, so it
+    resolves inside the node's namespace), except the :data:`GLOBAL_TOPICS`."""
+    return topic if topic in GLOBAL_TOPICS else topic.lstrip("/")
+
+
+def resolve_topic(topic: str, namespace: str = "/") -> str:
+    """The fully qualified name of ``topic`` for a node in ``namespace`` (``'/drone1'``):
+    ``resolve_topic('/radar/adc', '/drone1')`` -> ``/drone1/radar/adc``."""
+    name = node_topic(topic)
+    if name.startswith("/"):
+        return name
+    return f"{normalize_namespace(namespace).rstrip('/')}/{name}"
+
+
+def normalize_namespace(namespace: str) -> str:
+    """``''``, ``'/'`` -> ``'/'``; ``'drone1'``, ``'/drone1/'`` -> ``'/drone1'`` (ValueError for
+    a name ROS 2 refuses: tokens of letters, digits and ``_``, not starting with a digit)."""
+    tokens = [t for t in (namespace or "").strip().split("/") if t]
+    for token in tokens:
+        if not (token.replace("_", "a").isalnum() and token.isascii()) or token[0].isdigit():
+            raise ValueError(
+                f"namespace {namespace!r}: each part must be letters, digits or '_', not starting"
+                " with a digit (e.g. /drone1)"
+            )
+    return "/" + "/".join(tokens)
+
+
+def frame(frame_id: str, prefix: str = "") -> str:
+    """``frame_id`` with a ``frame_prefix`` (``'drone1/'`` + ``radar_link``), as
+    robot_state_publisher's ``frame_prefix`` does; the world frame :data:`MOCAP_FRAME_ID` is
+    shared and never prefixed."""
+    return frame_id if not prefix or frame_id == MOCAP_FRAME_ID else f"{prefix}{frame_id}"
+
 
 #: estimate name -> (topic suffix, message type); learned under /radar/, classical under
 #: /radar/baseline/

@@ -134,6 +134,22 @@ def test_stamp_gate_resets_on_a_jump_back_of_exactly_reset_jump_ns():
     assert just_inside.check(last - jump) == "reset"
 
 
+def test_stamp_gate_counts_the_frames_a_gap_says_never_arrived():
+    """At 5 Hz (200 ms): a frame 3 periods after the last means 2 missing; jitter (1.4 periods)
+    is no loss; a gap beyond ``max_gap_frames`` is a pause or a new recording, not a loss."""
+    ms = 1_000_000
+    gate = StampGate(frame_period_ns=200 * ms, max_gap_frames=50)
+    for t in (0, 200, 400, 1000, 1280, 1480):
+        assert gate.check(t * ms) == "ok"
+    assert gate.missed == 2  # 600 and 800 never came; 1280 is 1.4 periods after 1000
+    assert gate.check((1480 + 51 * 200) * ms) == "ok" and gate.missed == 2 + 50  # at the edge
+    assert gate.check((1480 + 51 * 200 + 52 * 200) * ms) == "ok" and gate.missed == 52
+    assert StampGate().check(10**10) == "ok"  # no period: nothing counted
+    plain = StampGate()
+    plain.check(0), plain.check(10**10)
+    assert plain.missed == 0
+
+
 def test_stamp_joiner_pairs_rd_and_ra_and_evicts_orphans():
     j = StampJoiner(("rd", "ra"), max_pending=2)
     assert j.add("rd", 1, "a") is None

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from helpers.graph import (
     adc_msg,
+    assert_results_match,
     domain_ids,
     evaluate_offline,
-    flat_results,
     isolate_ros_domain,
     rd_spec,
     ros_context,
@@ -146,15 +146,7 @@ def _run_and_check_against_offline(graph, bag, weights, tmp_path):
 
     offline = evaluate_offline(bag, weights, tmp_path / "offline")
     live = json.loads((tmp_path / "live" / "results.json").read_text())
-    assert live["partial"] is False and live["bags"] == offline["bags"]
-    a, b = flat_results(live["results"]), flat_results(offline["results"])
-    assert a.keys() == b.keys() and len(a) > 20
-    for key, want in b.items():
-        got = a[key]
-        if isinstance(want, float):
-            assert got == pytest.approx(want, abs=1e-6), key
-        else:
-            assert got == want, key
+    assert_results_match(live, offline)
     assert (tmp_path / "live" / "fig6_distance.png").is_file()
 
 

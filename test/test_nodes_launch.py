@@ -87,8 +87,9 @@ def test_shipped_parameter_files_match_the_declared_defaults():
     declared = _declared()
     for name, params in declared.items():
         data = yaml.safe_load((ROOT / "params" / f"{name}.yaml").read_text())
-        assert list(data) == [name]
-        assert data[name]["ros__parameters"] == params, name
+        # keyed for any namespace (a params file keyed `dsp_node:` is ignored under /drone1)
+        assert list(data) == [f"/**/{name}"]
+        assert data[f"/**/{name}"]["ros__parameters"] == params, name
 
 
 def _module_constant(name):

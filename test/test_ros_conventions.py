@@ -285,6 +285,30 @@ def test_parameters_set_at_run_time_are_refused_not_ignored(ctx):
         node.destroy_node()
 
 
+def test_dsp_kernels_load_in_the_constructor_not_in_a_callback(tmp_path):
+    """The warm-up (9.7 s on a first start in the issue) blocked the executor in the config
+    callback.  Now the kernels load before spinning: in a fresh process, right after the
+    constructor and before any config arrived, numba's dispatchers hold compiled code."""
+    code = (
+        "import rclpy\n"
+        "from radar_repr_ros.nodes.dsp_node import DspNode\n"
+        "from radar_repr_ros.dsp.fused import kernels_maps as k\n"
+        "rclpy.init()\n"
+        "assert not k.fused_rd_gram.signatures\n"
+        "node = DspNode()\n"
+        "assert node.dsp is None  # no config yet\n"
+        "print('signatures', len(k.fused_rd_gram.signatures))\n"
+        "node.destroy_node(); rclpy.try_shutdown()\n"
+    )
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)))
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "signatures 1" in out.stdout or "signatures 2" in out.stdout, out.stdout
+    assert "DSP kernels ready in" in out.stderr
+
+
 def test_diagnostics_name_the_node_the_radar_and_the_input_it_waits_for(ctx):
     """dsp_node on /diagnostics: named after its fully qualified name, hardware_id the radar,
     WARN "waiting for input on /radar/adc" before the first frame, then OK with the input rate
@@ -324,9 +348,11 @@ def test_diagnostics_name_the_node_the_radar_and_the_input_it_waits_for(ctx):
     adc = user.create_publisher(
         Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, True, role="publisher")
     )
+    period_ns = round(cfg.frame_period_s * 1e9)  # 200 ms at 5 Hz
     for k in range(3):
-        adc.publish(adc_msg(cfg, (k + 1) * 10**9, seed=k))
+        adc.publish(adc_msg(cfg, (k + 1) * period_ns, seed=k))
     _spin_until(ex, user, lambda: dsp.diag.counters["processed"] == 3)
+    assert dsp.diag.counters["missed_frames"] == 0
     dsp.diag.publish()
     _spin_until(
         ex,
@@ -338,5 +364,10 @@ def test_diagnostics_name_the_node_the_radar_and_the_input_it_waits_for(ctx):
     assert 0 < float(values["latency_p50_ms"]) <= float(values["latency_p99_ms"])
     _spin_until(ex, user, lambda: "radar_repr_ros/baseline_node" in last)
     assert last["radar_repr_ros/baseline_node"].hardware_id == ""
+    # frames that never arrived (here: 3 of them; in the issue, ~50 lost while the warm-up held
+    # the executor) are counted from the stamp gap, not lost silently
+    adc.publish(adc_msg(cfg, 7 * period_ns, seed=9))
+    _spin_until(ex, user, lambda: dsp.diag.counters["processed"] == 4)
+    assert dsp.diag.counters["missed_frames"] == 3
     for node in (dsp, baseline):
         node.destroy_node()

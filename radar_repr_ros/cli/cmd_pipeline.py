@@ -4,9 +4,11 @@ live Table II (the same numbers as ``radar-repr evaluate`` on the same bags)."""
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 
+from radar_repr_ros import interfaces as itf
 from radar_repr_ros.cli.main import UserError
 from radar_repr_ros.models.paths import KINDS, weights_path
 
@@ -70,6 +72,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "that domain already carries the graph's topics",
     )
     p.add_argument(
+        "--namespace",
+        default="/",
+        metavar="NS",
+        help="ROS namespace of every node, e.g. /drone1: topics under /drone1/radar/... (default "
+        "/); two runs in one domain with different namespaces stay apart",
+    )
+    p.add_argument(
+        "--frame-prefix",
+        default="",
+        metavar="P",
+        help="prefix of the replayed frame ids (radar_link, base_link), e.g. drone1/",
+    )
+    p.add_argument(
         "--every",
         type=float,
         default=5.0,
@@ -92,6 +107,15 @@ def _spec(args):
     if not args.stall_timeout >= 0:
         raise UserError(f"--stall-timeout must be >= 0 seconds, got {args.stall_timeout}")
     domain = _domain_arg(args.domain_id)
+    try:
+        namespace = itf.normalize_namespace(args.namespace)
+    except ValueError as exc:
+        raise UserError(f"--namespace: {exc}") from None
+    if args.frame_prefix and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_/]*", args.frame_prefix):
+        raise UserError(
+            f"--frame-prefix must be letters, digits, '_' and '/', not starting with '/'"
+            f" (e.g. drone1/), got {args.frame_prefix!r}"
+        )
     config = _bags_config(args.bags)
     model = None if args.model == "none" else args.model
     enc = heads = ""
@@ -115,6 +139,8 @@ def _spec(args):
         report_dir=str(args.report or ""),
         domain_id=domain,
         check_domain=domain is not None,
+        namespace=namespace,
+        extra={"replay_node": {"frame_prefix": args.frame_prefix}} if args.frame_prefix else {},
     )
 
 
@@ -189,7 +215,9 @@ def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
     graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
     if not args.quiet:
         print(
-            f"[pipeline] ROS domain {spec.domain_id}" + (" (private)" if private else ""),
+            f"[pipeline] ROS domain {spec.domain_id}"
+            + (" (private)" if private else "")
+            + (f", namespace {spec.namespace}" if spec.namespace != "/" else ""),
             file=sys.stderr,
             flush=True,
         )

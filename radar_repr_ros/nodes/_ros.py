@@ -181,7 +181,9 @@ class Diagnostics:
         self.counters = Counters()
         self.extra: dict[str, str] = {}
         self.hardware_id = hardware_id
-        self.health = Health(time.monotonic(), inputs)
+        # the waiting message names the topics as resolved in the node's namespace
+        ns = node.get_namespace()
+        self.health = Health(time.monotonic(), tuple(itf.resolve_topic(t, ns) for t in inputs))
         self._seen_at: float | None = None
         self._latencies_s: deque[float] = deque(maxlen=100)
         self._msg_type = DiagnosticArray
@@ -213,7 +215,14 @@ class Diagnostics:
         other ``payload``) or out-of-order frame is counted, logged and refused (False).  A big
         jump back (new bag, loop) is admitted.  Call it after the frame was validated, so that a
         malformed message never takes a good frame's stamp."""
+        missed = getattr(gate, "missed", 0)
         verdict = gate.check(stamp_ns(header), payload)
+        if getattr(gate, "missed", 0) > missed:
+            self.fault(
+                "missed_frames",
+                f"{gate.missed - missed} {what}(s) before {stamp_ns(header)} ns never arrived",
+                gate.missed - missed,
+            )
         if verdict in ("duplicate", "conflict", "out_of_order"):
             text = {"conflict": "a second, different message for an admitted stamp"}.get(
                 verdict, verdict.replace("_", " ")
@@ -261,7 +270,9 @@ class ConfigListener:
         self._text = None
         self._diag = diag
         self._on_config = on_config
-        node.create_subscription(String, itf.TOPIC_CONFIG, self._cb, qos(itf.LATCHED_READER))
+        node.create_subscription(
+            String, itf.node_topic(itf.TOPIC_CONFIG), self._cb, qos(itf.LATCHED_READER)
+        )
 
     def _cb(self, msg) -> None:
         from ..config.radar_config import RadarConfig
@@ -304,7 +315,7 @@ class EstimatePublishers:
         self._pubs = {
             task: node.create_publisher(
                 self._types[task],
-                itf.estimate_topic(task, prefix),
+                itf.node_topic(itf.estimate_topic(task, prefix)),
                 topic_qos(itf.estimate_topic(task, prefix), evaluation, role="publisher"),
             )
             for task in itf.ESTIMATE_TOPICS

@@ -80,7 +80,7 @@ class BaselineNode(Node):
         for name, topic in (("rd", itf.TOPIC_RD), ("ra", itf.TOPIC_RA)):
             self.create_subscription(
                 Image,
-                topic,
+                itf.node_topic(topic),
                 lambda msg, n=name: self._on_map(n, msg),
                 topic_qos(topic, self.evaluation, role="subscriber"),
             )

@@ -127,16 +127,34 @@ class StampGate:
     than ``reset_jump_ns``) or ``"reset"`` (older by at least ``reset_jump_ns``: a new bag or a
     loop of the replay; admitted, the order starts again).  Only the last admitted payload is
     kept (a reference, compared only when a stamp repeats).
+
+    With a ``frame_period_ns`` (the radar's frame period), an admitted frame that follows the
+    last one after ``k`` periods (1.5 < k, up to ``max_gap_frames`` + 1) adds ``round(k) - 1``
+    to :attr:`missed`: frames that never arrived (a keep-last queue overrun while the node was
+    busy, best-effort loss).  A longer gap is a pause or a new recording, not a loss.
     """
 
-    def __init__(self, reset_jump_ns: int = 1_000_000_000) -> None:
+    def __init__(
+        self,
+        reset_jump_ns: int = 1_000_000_000,
+        *,
+        frame_period_ns: int | None = None,
+        max_gap_frames: int = 50,
+    ) -> None:
         self.reset_jump_ns = int(reset_jump_ns)
+        self.frame_period_ns = int(frame_period_ns) if frame_period_ns else None
+        self.max_gap_frames = int(max_gap_frames)
         self.last: int | None = None
         self._payload = None
+        self.missed = 0  #: frames missing between admitted ones (needs ``frame_period_ns``)
 
     def check(self, stamp_ns: int, payload=None) -> str:
         stamp_ns = int(stamp_ns)
         if self.last is None or stamp_ns > self.last:
+            if self.last is not None and self.frame_period_ns:
+                periods = (stamp_ns - self.last) / self.frame_period_ns
+                if 1.5 < periods <= self.max_gap_frames + 1.5:
+                    self.missed += round(periods) - 1
             self.last, self._payload = stamp_ns, payload
             return "ok"
         if stamp_ns == self.last:

@@ -94,15 +94,19 @@ class DspNode(Node):
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)
         self.pub_rd = self.create_publisher(
-            Image, itf.TOPIC_RD, topic_qos(itf.TOPIC_RD, self.evaluation, role="publisher")
+            Image,
+            itf.node_topic(itf.TOPIC_RD),
+            topic_qos(itf.TOPIC_RD, self.evaluation, role="publisher"),
         )
         self.pub_ra = self.create_publisher(
-            Image, itf.TOPIC_RA, topic_qos(itf.TOPIC_RA, self.evaluation, role="publisher")
+            Image,
+            itf.node_topic(itf.TOPIC_RA),
+            topic_qos(itf.TOPIC_RA, self.evaluation, role="publisher"),
         )
         self.pub_det = (
             self.create_publisher(
                 PointCloud2,
-                itf.TOPIC_DETECTIONS,
+                itf.node_topic(itf.TOPIC_DETECTIONS),
                 topic_qos(itf.TOPIC_DETECTIONS, self.evaluation, role="publisher"),
             )
             if self.publish_detections
@@ -110,20 +114,40 @@ class DspNode(Node):
         )
         self.create_subscription(
             Image,
-            itf.TOPIC_ADC,
+            itf.node_topic(itf.TOPIC_ADC),
             self._on_adc,
             topic_qos(itf.TOPIC_ADC, self.evaluation, role="subscriber", adc_qos=self.adc_qos),
         )
+        self._warm_up_before_spinning()
+
+    def _warm_up_before_spinning(self) -> None:
+        """Load (on a fresh install: compile, then cache) the DSP kernels here, in the
+        constructor, on the default config: the kernels depend on dtypes, not on sizes, so the
+        config that arrives later only builds its FFT plans (milliseconds), and the executor,
+        which may carry other nodes, is never blocked for seconds."""
+        from ..config import RadarConfig
+        from ..dsp import RadarDSP
+
+        ready_s = RadarDSP(RadarConfig(), backend=self.backend).warm_up(
+            detect=self.pub_det is not None
+        )
+        self.get_logger().info(f"DSP kernels ready in {ready_s:.1f} s (before spinning)")
 
     def _on_config(self, config) -> None:
         from ..dsp import RadarDSP
 
         self.dsp = RadarDSP(config, backend=self.backend)
-        ready_s = self.dsp.warm_up(detect=self.pub_det is not None)  # kernels before frame 1
-        self.diag.extra.update(backend=self.dsp.backend, engine=self.dsp.engine)
+        ready_s = self.dsp.warm_up(detect=self.pub_det is not None)  # FFT plans before frame 1
+        self.diag.extra.update(
+            backend=self.dsp.backend,
+            engine=self.dsp.engine,
+            config_ready_ms=f"{ready_s * 1e3:.0f}",
+        )
+        # a gap of k frame periods between two admitted frames: k - 1 frames never arrived
+        self.gate = StampGate(frame_period_ns=round(config.frame_period_s * 1e9))
         self.get_logger().info(
             f"radar config received; DSP backend {self.dsp.backend}, engine "
-            f"{self.dsp.engine} (ready in {ready_s:.1f} s)"
+            f"{self.dsp.engine} (ready in {ready_s * 1e3:.0f} ms)"
         )
 
     def _on_adc(self, msg: Image) -> None:

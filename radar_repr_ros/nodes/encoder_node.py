@@ -121,24 +121,33 @@ class EncoderNode(Node):
         self.gate = StampGate()
         self.config = ConfigListener(self, self.diag, self._on_config)
         self.pub = self.create_publisher(
-            Image, itf.TOPIC_LATENT, topic_qos(itf.TOPIC_LATENT, self.evaluation, role="publisher")
+            Image,
+            itf.node_topic(itf.TOPIC_LATENT),
+            topic_qos(itf.TOPIC_LATENT, self.evaluation, role="publisher"),
         )
         self.create_subscription(
             Image,
-            topic,
+            itf.node_topic(topic),
             self._on_frame,
             topic_qos(topic, self.evaluation, role="subscriber", adc_qos=self.adc_qos),
         )
         self.get_logger().info(
-            f"{self.encoder.name} encoder from {self.encoder.path}, input {topic}"
+            f"{self.encoder.name} encoder from {self.encoder.path}, input "
+            f"{itf.resolve_topic(topic, self.get_namespace())}"
         )
+        if self.from_adc and self.model in ("rd", "ra"):
+            # the DSP kernels load (or compile) here, before spinning: see dsp_node
+            from ..config import RadarConfig
+            from ..dsp import RadarDSP
+
+            RadarDSP(RadarConfig(), backend=self.backend).warm_up()
 
     def _on_config(self, config) -> None:
         if self.from_adc and self.model in ("rd", "ra"):
             from ..dsp import RadarDSP
 
             self.dsp = RadarDSP(config, backend=self.backend)
-            self.dsp.warm_up()  # kernels and FFT plans before the first frame
+            self.dsp.warm_up()  # FFT plans before the first frame (the kernels are loaded)
 
     def _inputs(self, msg: Image, cfg) -> dict:
         """FrameBatch fields of one message (CodecError on a bad one)."""

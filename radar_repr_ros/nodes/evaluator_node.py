@@ -124,22 +124,28 @@ class EvaluatorNode(Node):
                 topic = itf.estimate_topic(task, prefix)
                 self.create_subscription(
                     types[task],
-                    topic,
+                    itf.node_topic(topic),
                     lambda m, me=method, t=task: self._on_estimate(me, t, m),
                     topic_qos(topic, self.evaluation, role="subscriber"),
                 )
         self.create_subscription(
             PoseStamped,
-            itf.TOPIC_POSE,
+            itf.node_topic(itf.TOPIC_POSE),
             self._on_pose,
             topic_qos(itf.TOPIC_POSE, self.evaluation, role="subscriber"),
         )
-        self.create_subscription(String, itf.TOPIC_SCENE, self._on_scene, qos(itf.LATCHED_READER))
-        self.create_subscription(String, itf.TOPIC_REPLAY_EVENTS, self._on_event, qos(itf.EVENTS))
+        self.create_subscription(
+            String, itf.node_topic(itf.TOPIC_SCENE), self._on_scene, qos(itf.LATCHED_READER)
+        )
+        self.create_subscription(
+            String, itf.node_topic(itf.TOPIC_REPLAY_EVENTS), self._on_event, qos(itf.EVENTS)
+        )
         self.create_subscription(
             DiagnosticArray, itf.TOPIC_DIAGNOSTICS, self._on_diagnostics, qos(itf.DIAGNOSTICS)
         )
-        self.pub_progress = self.create_publisher(String, itf.TOPIC_EVAL_PROGRESS, qos(itf.EVENTS))
+        self.pub_progress = self.create_publisher(
+            String, itf.node_topic(itf.TOPIC_EVAL_PROGRESS), qos(itf.EVENTS)
+        )
         wall_timer(self, 1.0, self._report_progress)
         wall_timer(self, 0.25, self._maybe_finish)
         self._foreign: dict[str, int] = {}
@@ -230,9 +236,12 @@ class EvaluatorNode(Node):
         self._send_progress()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        # /diagnostics is global: only the stages of this node's namespace (another drone's
+        # graph reports there too)
+        prefix = f"radar_repr_ros{self.get_namespace().rstrip('/')}/"
         for status in msg.status:
-            name = status.name.rsplit("/", 1)[-1]
-            if name != self.get_name() and status.name.startswith("radar_repr_ros/"):
+            name = status.name[len(prefix) :]
+            if status.name.startswith(prefix) and "/" not in name and name != self.get_name():
                 self.stages[name] = {
                     kv.key: int(kv.value) for kv in status.values if kv.value.lstrip("-").isdigit()
                 }
@@ -241,7 +250,7 @@ class EvaluatorNode(Node):
     def _send_progress(self) -> None:
         bag = self.live.bags[-1] if self.live.bags else None
         ready = all(
-            self.count_publishers(itf.estimate_topic(t, p)) > 0
+            self.count_publishers(itf.node_topic(itf.estimate_topic(t, p))) > 0
             for p in self.streams.values()
             for t in itf.ESTIMATE_TOPICS
         )
@@ -298,7 +307,7 @@ class EvaluatorNode(Node):
         for topic in _EXCLUSIVE_TOPICS + tuple(
             itf.estimate_topic(t, p) for p in self.streams.values() for t in itf.ESTIMATE_TOPICS
         ):
-            excess = self.count_publishers(topic) - 1
+            excess = self.count_publishers(itf.node_topic(topic)) - 1
             if excess > self._foreign.get(topic, 0):
                 self.diag.fault(
                     "foreign_publishers",

@@ -17,6 +17,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import interfaces as itf
+
 
 class GraphError(ValueError):
     """A node of the graph could not start or died (one sentence; the CLI prints it, exit 2)."""
@@ -49,6 +51,7 @@ class GraphSpec:
     domain_id: int | None = None  # ROS domain of the run (None: ROS_DOMAIN_ID or 0)
     check_domain: bool = False  # refuse to start when the domain already carries the run's topics
     exclusive: bool = True  # count foreign publishers on the run's topics (run not complete)
+    namespace: str = "/"  # ROS namespace of every node ('/drone1': topics under /drone1/radar/...)
 
     def nodes(self) -> list[str]:
         names = ["replay_node", "dsp_node"]
@@ -145,7 +148,9 @@ class InProcessGraph:
                     importlib.import_module(f"radar_repr_ros.nodes.{name}"), MODULES[name]
                 )
                 self.nodes[name] = cls(
-                    context=self.context, parameter_overrides=_overrides(values)
+                    context=self.context,
+                    parameter_overrides=_overrides(values),
+                    namespace=itf.normalize_namespace(spec.namespace),
                 )
                 self.executor.add_node(self.nodes[name])
         except BaseException:
@@ -156,24 +161,26 @@ class InProcessGraph:
         """GraphError when another participant of this domain already has the run's topics."""
         import rclpy
 
-        from .. import interfaces as itf
-
         probe = rclpy.create_node("radar_repr_domain_check", context=self.context)
         try:
             deadline = time.monotonic() + listen_s  # discovery of the participants already there
             while time.monotonic() < deadline:
                 self.executor.spin_once(timeout_sec=0.05)
+                ours = {
+                    itf.resolve_topic(t, self.spec.namespace)
+                    for t in itf.TOPIC_TYPES
+                    if t not in (itf.TOPIC_DIAGNOSTICS, itf.TOPIC_CLOCK)
+                }
                 busy = sorted(
                     t
                     for t, _ in probe.get_topic_names_and_types()
-                    if t in itf.TOPIC_TYPES
-                    and t not in (itf.TOPIC_DIAGNOSTICS, itf.TOPIC_CLOCK)
-                    and probe.count_publishers(t)
+                    if t in ours and probe.count_publishers(t)
                 )
                 if busy:
                     raise GraphError(
                         f"ROS domain {self.context.get_domain_id()} already carries {busy[0]}"
-                        " (another run, or a live radar): choose another --domain-id, or auto"
+                        " (another run, or a live radar): choose another --domain-id or"
+                        " --namespace, or --domain-id auto"
                     )
         finally:
             probe.destroy_node()
@@ -293,17 +300,25 @@ def remove_logs(graph) -> bool:
 
 
 def write_params_file(params: dict[str, dict], path: Path) -> Path:
-    """A ROS 2 parameter YAML file ``{node: {ros__parameters: {...}}}``."""
+    """A ROS 2 parameter YAML file ``{/**/node: {ros__parameters: {...}}}``: keyed by node name
+    in any namespace, so that it applies under ``-r __ns:=/drone1`` too."""
     import yaml
 
     path.write_text(
-        yaml.safe_dump({n: {"ros__parameters": v} for n, v in params.items()}, sort_keys=True)
+        yaml.safe_dump(
+            {f"/**/{n}": {"ros__parameters": v} for n, v in params.items()}, sort_keys=True
+        )
     )
     return path
 
 
 def spawn_nodes(
-    params: dict[str, dict], names: Sequence[str], *, log_dir: Path, env: dict | None = None
+    params: dict[str, dict],
+    names: Sequence[str],
+    *,
+    log_dir: Path,
+    env: dict | None = None,
+    namespace: str = "/",
 ) -> dict[str, subprocess.Popen]:
     """Start ``names`` as separate processes (``python -m radar_repr_ros.nodes.<name>``), their
     parameter file and one log per node in ``log_dir`` (the caller's folder)."""
@@ -322,6 +337,8 @@ def spawn_nodes(
                     "--ros-args",
                     "--params-file",
                     str(params_file),
+                    "-r",
+                    f"__ns:={namespace}",
                 ],
                 stdout=log,
                 stderr=subprocess.STDOUT,
@@ -361,11 +378,14 @@ class ProcessGraph(InProcessGraph):
         try:
             env = dict(os.environ, ROS_DOMAIN_ID=str(self.context.get_domain_id()))
             workers = [n for n in params if n not in ("evaluator_node", "replay_node")]
-            self.procs = spawn_nodes(params, workers, log_dir=self.log_dir, env=env)
+            ns = itf.normalize_namespace(spec.namespace)
+            self.procs = spawn_nodes(params, workers, log_dir=self.log_dir, env=env, namespace=ns)
             # The replay starts only once every stage has subscribed: a node process that comes up
             # late would otherwise get the latched map history before /radar/config and drop it.
             self._wait_for_subscribers(expected_subscribers(spec))
-            self.procs.update(spawn_nodes(params, ["replay_node"], log_dir=self.log_dir, env=env))
+            self.procs.update(
+                spawn_nodes(params, ["replay_node"], log_dir=self.log_dir, env=env, namespace=ns)
+            )
         except BaseException:
             self.close()
             raise
@@ -391,8 +411,6 @@ class ProcessGraph(InProcessGraph):
 
 def expected_subscribers(spec: GraphSpec) -> dict[str, int]:
     """Subscribers the worker nodes of ``spec`` open on the replay's and the DSP's topics."""
-    from .. import interfaces as itf
-
     chirp = spec.model in ("chirp", "chirp_fft")
     counts = {
         itf.TOPIC_ADC: 1 + int(chirp),
@@ -401,4 +419,5 @@ def expected_subscribers(spec: GraphSpec) -> dict[str, int]:
     }
     if spec.model:
         counts[itf.TOPIC_LATENT] = 1
-    return {t: n for t, n in counts.items() if n}
+    # relative names: the evaluator counts them in its own namespace
+    return {itf.node_topic(t): n for t, n in counts.items() if n}

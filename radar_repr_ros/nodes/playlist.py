@@ -22,6 +22,29 @@ def cdr_header_stamp_ns(raw: bytes) -> int:
     return sec_nsec_to_stamp(*struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, 4))
 
 
+def with_header_frame_id(raw: bytes, frame_id: str) -> bytes:
+    """A serialized message whose first field is a ``std_msgs/Header``, with its
+    ``header.frame_id`` replaced, without deserializing the rest (the 1 MiB ADC frames).
+
+    CDR layout after the 4-byte encapsulation header: ``int32 sec``, ``uint32 nanosec``, then
+    the string (``uint32`` length with the NUL, the bytes, the NUL), padded to the next 4-byte
+    boundary.  Every field that follows it in ``sensor_msgs/Image`` (uint32s, a string, a byte,
+    a byte sequence) is aligned to at most 4, so the tail moves unchanged to the new 4-aligned
+    offset.  Not for messages with 8-byte fields after the header (PoseStamped's doubles)."""
+    if len(raw) < 16:
+        raise ValueError(f"a {len(raw)}-byte message has no header frame_id")
+    order = "<" if raw[1] & 1 else ">"
+    (length,) = struct.unpack_from(order + "I", raw, 12)
+    end = 16 + length
+    if length < 1 or end > len(raw):
+        raise ValueError(f"header frame_id length {length} overruns the {len(raw)}-byte message")
+    tail = raw[end + (-(end - 4)) % 4 :]  # the next field, at a 4-aligned offset of the payload
+    text = frame_id.encode() + b"\0"
+    new_end = 16 + len(text)
+    padding = b"\0" * ((-(new_end - 4)) % 4)
+    return b"".join((raw[:12], struct.pack(order + "I", len(text)), text, padding, tail))
+
+
 class BagPlaylist:
     """Bags in order; :meth:`next_bag` opens the next readable one (None at the end).
 

@@ -1,9 +1,12 @@
 """replay_node: plays radar bags into the graph at the recorded rate (or ``rate`` times it).
 
-Publishes the recorded CDR bytes as they are (no decode/encode): ``/radar/adc`` (5 Hz),
-``/mocap/pose`` (~100 Hz), ``/clock`` (each message's log time, for ``use_sim_time``),
-``/radar/config`` and ``/scene`` transient-local at each bag start, ``/tf_static`` where
-``tf2_msgs`` imports, and JSON events on ``/replay/events`` (bag_start / bag_end / done).
+Publishes the recorded CDR bytes as they are (no decode/encode), on names relative to the node's
+namespace (``-r __ns:=/drone1`` gives ``/drone1/radar/adc``): ``radar/adc`` (5 Hz),
+``mocap/pose`` (~100 Hz), ``radar/config`` and ``scene`` transient-local at each bag start, JSON
+events on ``replay/events`` (bag_start / bag_end / done); and on the global ``/clock`` (with
+every ADC frame, else at most 40 Hz of bag time, for ``use_sim_time``) and ``/tf_static`` (where
+``tf2_msgs`` imports).  ``frame_prefix`` ('drone1/') prefixes the frame ids of the ADC frames
+and of /tf_static (the ADC header is rewritten in place; the rest of the 1 MiB stays as is).
 
 Evaluation mode (``evaluation: true``): reliable, transient-local QoS; the replay waits until
 ``/radar/adc`` has ``min_subscribers`` matched subscriptions, ``/radar/config`` every one the
@@ -16,6 +19,8 @@ than ``max_lag_frames``, and waits at each bag end until the evaluator has every
 from __future__ import annotations
 
 import json
+import re
+import struct
 import sys
 import time
 
@@ -28,9 +33,10 @@ from std_msgs.msg import String
 from .. import interfaces as itf
 from ._ros import Diagnostics, declare, main_loop, qos, topic_qos, wall_timer
 from .core import FlowControl, Pacer
-from .playlist import BagPlaylist, cdr_header_stamp_ns
+from .playlist import BagPlaylist, cdr_header_stamp_ns, with_header_frame_id
 
 _MAX_PER_TICK = 200  # keep the executor responsive when many messages are due at once
+_FRAME_PREFIX = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_/]*")
 _POLL_S = 0.004  # waiting for subscribers, draining, or replaying as fast as allowed
 _EARLY_NS = 25_000_000  # a message may go out up to 25 ms before its due time (see _arm_timer)
 _CLOCK_PERIOD_NS = 25_000_000  # /clock at 40 Hz of bag time (and with every ADC frame)
@@ -94,9 +100,23 @@ class ReplayNode(Node):
             minimum=0.0,
             exclusive=True,
         )
+        self.frame_prefix = declare(
+            self,
+            "frame_prefix",
+            "",
+            "prefix of the recorded frame ids (radar_link, base_link), e.g. 'drone1/' for a "
+            "second drone; the world frame mocap stays shared",
+        )
+        if self.frame_prefix and not _FRAME_PREFIX.fullmatch(self.frame_prefix):
+            raise SystemExit(
+                f"replay_node: parameter frame_prefix={self.frame_prefix!r} must be letters, "
+                "digits, '_' and '/', not starting with '/' (e.g. 'drone1/')"
+            )
         self.diag = Diagnostics(self, hardware_id="radar")  # the recorded radar's source
         self.pubs = {
-            t: self.create_publisher(cls, t, topic_qos(t, self.evaluation, role="publisher"))
+            t: self.create_publisher(
+                cls, itf.node_topic(t), topic_qos(t, self.evaluation, role="publisher")
+            )
             for t, cls in (
                 (itf.TOPIC_ADC, Image),
                 (itf.TOPIC_POSE, PoseStamped),
@@ -106,9 +126,11 @@ class ReplayNode(Node):
         }
         self.pubs[itf.TOPIC_TF_STATIC] = self._tf_publisher()
         self.pub_clock = self.create_publisher(Clock, itf.TOPIC_CLOCK, qos(itf.CLOCK))
-        self.pub_events = self.create_publisher(String, itf.TOPIC_REPLAY_EVENTS, qos(itf.EVENTS))
+        self.pub_events = self.create_publisher(
+            String, itf.node_topic(itf.TOPIC_REPLAY_EVENTS), qos(itf.EVENTS)
+        )
         self.create_subscription(
-            String, itf.TOPIC_EVAL_PROGRESS, self._on_progress, qos(itf.EVENTS)
+            String, itf.node_topic(itf.TOPIC_EVAL_PROGRESS), self._on_progress, qos(itf.EVENTS)
         )
         latched = [itf.TOPIC_CONFIG, itf.TOPIC_SCENE] + (
             [itf.TOPIC_TF_STATIC] if self.pubs[itf.TOPIC_TF_STATIC] else []
@@ -132,6 +154,7 @@ class ReplayNode(Node):
         self.timer = wall_timer(self, _POLL_S, self._tick)
         self._period_ns = int(_POLL_S * 1e9)
         self._clock_ns = -(2**62)  # bag time of the last /clock
+        self._frame_ids: dict[str, str] = {}  # recorded ADC frame id -> prefixed
         #: the process's exit status (main_loop returns it): 1 when no frame was played
         self.exit_code = 0
         if self.finished:
@@ -144,6 +167,26 @@ class ReplayNode(Node):
         except ImportError:
             return None
         return self.create_publisher(TFMessage, itf.TOPIC_TF_STATIC, qos(itf.LATCHED))
+
+    def _adc_frame_id(self, raw: bytes) -> str:
+        """The prefixed frame id of a recorded ADC frame (cached: one frame id per bag)."""
+        (length,) = struct.unpack_from("<I" if raw[1] & 1 else ">I", raw, 12)
+        recorded = bytes(raw[16 : 16 + length - 1]).decode()
+        cached = self._frame_ids.get(recorded)
+        if cached is None:
+            cached = self._frame_ids[recorded] = itf.frame(recorded, self.frame_prefix)
+        return cached
+
+    def _prefixed_transforms(self, raw: bytes) -> bytes:
+        """The recorded /tf_static with ``frame_prefix`` on its frames (mocap excepted)."""
+        from rclpy.serialization import deserialize_message, serialize_message
+        from tf2_msgs.msg import TFMessage
+
+        msg = deserialize_message(raw, TFMessage)
+        for t in msg.transforms:
+            t.header.frame_id = itf.frame(t.header.frame_id, self.frame_prefix)
+            t.child_frame_id = itf.frame(t.child_frame_id, self.frame_prefix)
+        return serialize_message(msg)
 
     def _on_progress(self, msg: String) -> None:
         overclaims = self.flow.overclaims
@@ -165,7 +208,7 @@ class ReplayNode(Node):
         return (
             self.evaluation
             and self.wait_for_evaluator
-            and self.count_publishers(itf.TOPIC_EVAL_PROGRESS) > 0
+            and self.count_publishers(itf.node_topic(itf.TOPIC_EVAL_PROGRESS)) > 0
         )
 
     def _timed_out(self, what: str) -> bool:
@@ -215,10 +258,12 @@ class ReplayNode(Node):
     def _ready(self) -> bool:
         if self.pubs[itf.TOPIC_ADC].get_subscription_count() < self.min_subscribers:
             return False
-        config_readers = self.min_config_subscribers or self.count_subscribers(itf.TOPIC_CONFIG)
+        config_readers = self.min_config_subscribers or self.count_subscribers(
+            itf.node_topic(itf.TOPIC_CONFIG)
+        )
         if self.pubs[itf.TOPIC_CONFIG].get_subscription_count() < config_readers:
             return False
-        if self.wait_for_evaluator and self.count_subscribers(itf.TOPIC_POSE) > 0:
+        if self.wait_for_evaluator and self.count_subscribers(itf.node_topic(itf.TOPIC_POSE)) > 0:
             return self.pubs[itf.TOPIC_POSE].get_subscription_count() > 0 and self._evaluator_ready
         return True
 
@@ -226,6 +271,8 @@ class ReplayNode(Node):
         if self.playlist.next_bag() is None:
             return self._finish()
         for topic, raw in self.playlist.latched_messages():
+            if topic == itf.TOPIC_TF_STATIC and self.frame_prefix:
+                raw = self._prefixed_transforms(raw)
             self.pubs[topic].publish(raw)
         self.flow.new_bag(self.playlist.index)
         self._stamps: list[int] = []
@@ -274,6 +321,8 @@ class ReplayNode(Node):
                 clock.clock.sec, clock.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
                 self.pub_clock.publish(clock)
                 self._clock_ns = t_ns
+            if topic == itf.TOPIC_ADC and self.frame_prefix:
+                raw = with_header_frame_id(raw, self._adc_frame_id(raw))
             self.pubs[topic].publish(raw)
             self._next = next(self._it, None)
 

@@ -73,7 +73,7 @@ class TaskNode(Node):
         self.out = EstimatePublishers(self, itf.LEARNED_PREFIX, self.evaluation)
         self.create_subscription(
             Image,
-            itf.TOPIC_LATENT,
+            itf.node_topic(itf.TOPIC_LATENT),
             self._on_latent,
             topic_qos(itf.TOPIC_LATENT, self.evaluation, role="subscriber"),
         )

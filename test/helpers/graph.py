@@ -100,6 +100,21 @@ def flat_results(results: dict) -> dict:
     }
 
 
+def assert_results_match(live: dict, offline: dict, tol: float = 1e-6) -> None:
+    """A live report (``results.json``) equals the offline one: complete, same bags, every
+    statistic within ``tol`` (the ranges travel as float32), every count equal."""
+    import pytest
+
+    assert live["partial"] is False and live["bags"] == offline["bags"]
+    a, b = flat_results(live["results"]), flat_results(offline["results"])
+    assert a.keys() == b.keys() and len(a) > 20
+    for key, want in b.items():
+        if isinstance(want, float):
+            assert a[key] == pytest.approx(want, abs=tol), key
+        else:
+            assert a[key] == want, key
+
+
 def evaluate_offline(bag, weights, out) -> dict:
     """``radar-repr evaluate`` of ``bag`` (radar baseline and the RD model of ``weights``) into
     ``out``; returns its ``results.json``."""
