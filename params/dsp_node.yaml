@@ -4,8 +4,8 @@
   ros__parameters:
     # QoS of the /radar/adc subscription in live mode: reliable, or sensor_data (best-effort driver)
     adc_qos: reliable
-    # FFT of the fused DSP engine: auto (torch's MKL when importable), numpy (scipy.fft) or torch
-    backend: auto
+    # FFT of the fused DSP engine: numpy (scipy.fft; keeps torch, ~250 MB, out of this process), torch (MKL, ~0.7 ms faster per frame) or auto (torch when importable)
+    backend: numpy
     # CFAR detector: ca (cell averaging) or os (ordered statistic)
     cfar_method: ca
     # also publish CFAR detections on /radar/detections
@@ -14,6 +14,6 @@
     evaluation: false
     # CFAR false-alarm probability per cell
     pfa: 0.0001
-    # torch threads of this process (0 = torch's default)
+    # torch threads of this process, when backend torch loads it (0 = torch's default)
     threads: 1
     use_sim_time: false

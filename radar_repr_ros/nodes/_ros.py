@@ -142,17 +142,18 @@ def wall_timer(node: Node, period_s: float, callback):
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
-def limit_threads(n: int) -> None:
-    """Use ``n`` intra-op threads in torch (and BLAS): one process per node on a small machine
-    runs faster with 1 each than with every node fighting over all cores."""
+def limit_threads(n: int, *, import_torch: bool = True) -> None:
+    """Use ``n`` intra-op threads in torch: one process per node on a small machine runs
+    faster with 1 each than with every node fighting over all cores.  ``import_torch=False``:
+    only if this process already imported torch (a node that does not need it must not pay
+    its ~250 MB for a thread setting)."""
     if n <= 0:
         return
-    try:
+    torch = sys.modules.get("torch")
+    if torch is None and import_torch:
         import torch
-
+    if torch is not None:
         torch.set_num_threads(int(n))
-    except ImportError:  # pragma: no cover - torch is a core dependency
-        pass
 
 
 class Diagnostics:
@@ -371,6 +372,9 @@ def main_loop(node_class, args=None) -> int:
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    RCLError = rclpy_implementation.RCLError  # rclpy's C extension raises it
 
     logger_name = _node_name(node_class)
     use_shm_profile()
@@ -380,7 +384,12 @@ def main_loop(node_class, args=None) -> int:
             file=sys.stderr,
         )
         return 1
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:  # e.g. `-p name:=` (no value): rcl cannot parse the arguments
+        first = str(exc).split(", at ")[0]
+        print(f"{logger_name}: bad ROS arguments: {first}", file=sys.stderr)
+        return 1
     node = None
     status = 0
     try:

@@ -43,8 +43,9 @@ class DspNode(Node):
         self.backend = declare(
             self,
             "backend",
-            "auto",
-            "FFT of the fused DSP engine: auto (torch when importable), numpy or torch",
+            "numpy",
+            "FFT of the fused DSP engine: numpy (scipy.fft; keeps torch, ~250 MB, out of this "
+            "process), torch (MKL, ~0.7 ms faster per frame) or auto (torch when importable)",
             choices=FFT_BACKENDS,
         )
         self.evaluation = declare(
@@ -80,14 +81,12 @@ class DspNode(Node):
             maximum=1.0,
             exclusive=True,
         )
-        limit_threads(
-            declare(
-                self,
-                "threads",
-                1,
-                "torch threads of this process (0 = torch's default)",
-                minimum=0,
-            )
+        self.threads = declare(
+            self,
+            "threads",
+            1,
+            "torch threads of this process, when backend torch loads it (0 = torch's default)",
+            minimum=0,
         )
         self.diag = Diagnostics(self, inputs=(itf.TOPIC_ADC,), hardware_id="radar")
         self.dsp = None
@@ -131,6 +130,7 @@ class DspNode(Node):
         ready_s = RadarDSP(RadarConfig(), backend=self.backend).warm_up(
             detect=self.pub_det is not None
         )
+        limit_threads(self.threads, import_torch=False)  # torch is here if the FFT uses it
         self.get_logger().info(f"DSP kernels ready in {ready_s:.1f} s (before spinning)")
 
     def _on_config(self, config) -> None:
