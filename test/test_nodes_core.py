@@ -245,6 +245,31 @@ def test_live_evaluation_matches_hand_derived_errors_and_excludes_pose_gaps():
     assert live.results()["radar"]["velocity"].rmse == pytest.approx(0.0, abs=1e-9)
 
 
+def test_live_evaluation_re_evaluates_only_a_bag_that_received_something():
+    """The running metrics once re-evaluated every bag every second, so the live evaluator's
+    CPU grew with the run.  A bag's evaluation is now cached until it receives a pose, an
+    estimate, a scene or a config; the numbers stay those of a fresh evaluation."""
+    cfg = RadarConfig()
+    live = LiveEvaluation(["radar"], tasks=("distance",))
+    for index in (0, 1):
+        live.start_bag(index, f"bag{index}", frames=2, scene=_wall_scene(), config=cfg)
+        for t in np.arange(0, 1.0, 0.01):
+            live.add_pose(int(round(t * 1e9)), (1.0 + t, 0.0, 1.5), (0, 0, 0, 1))
+        live.add_estimate("radar", "distance", 200_000_000, 3.0)
+    first, _ = live.evaluation(live.bags[0])
+    evs, _ = live.evaluations()
+    assert evs[0] is first  # nothing new in bag 0: the cached evaluation
+    live.add_estimate("radar", "distance", 400_000_000, 2.5)  # bag 1 is the current one
+    again, _ = live.evaluations()
+    assert again[0] is first and again[1] is not evs[1]
+    assert np.count_nonzero(np.isfinite(again[1].estimates["radar"]["distance"])) == 2
+    fresh = LiveEvaluation(["radar"], tasks=("distance",))._evaluate(live.bags[1])[0]
+    np.testing.assert_array_equal(
+        fresh.estimates["radar"]["distance"], again[1].estimates["radar"]["distance"]
+    )
+    np.testing.assert_array_equal(fresh.truth["distance"], again[1].truth["distance"])
+
+
 def test_data_after_a_finished_bag_waits_for_the_next_bag():
     live = LiveEvaluation(["radar"], tasks=("distance",))
     live.start_bag(0, "a", frames=1, scene=_wall_scene())

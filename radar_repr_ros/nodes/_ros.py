@@ -358,6 +358,35 @@ def die_with_parent() -> bool:
     return os.getppid() == int(parent)
 
 
+#: ``RADAR_REPR_EXECUTOR``: ``single`` (default) or ``events``
+EXECUTORS = ("single", "events")
+
+
+def make_executor():
+    """The executor of a node process: rclpy's SingleThreadedExecutor, or with
+    ``RADAR_REPR_EXECUTOR=events`` its EventsExecutor (Jazzy 7.1.4+, ``rclpy.experimental``),
+    which dispatches in C++ instead of rebuilding a wait set of every waitable in Python on each
+    wake-up: at 5 Hz frames and 100 Hz poses it halves the CPU of the evaluator (21 -> 11 % of a
+    core) and cuts the replay's (15 -> 10.5 %), ``scripts/graph_resources.py``.  Opt-in, not
+    the default: in one of two full test runs an installed encoder_node under it never
+    published its latent (unexplained; the same test passes alone and under load)."""
+    import os
+
+    choice = os.environ.get("RADAR_REPR_EXECUTOR", "single")
+    if choice not in EXECUTORS:
+        raise SystemExit(f"RADAR_REPR_EXECUTOR={choice!r} is not one of {', '.join(EXECUTORS)}")
+    if choice == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except ImportError:  # an rclpy older than 7.1.4
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor()
+
+
 def main_loop(node_class, args=None) -> int:
     """The nodes' ``main()`` (demo_nodes_py style): init, spin, and on Ctrl-C or an external
     shutdown destroy the node and ``try_shutdown``.  A node whose constructor raises
@@ -390,18 +419,20 @@ def main_loop(node_class, args=None) -> int:
         first = str(exc).split(", at ")[0]
         print(f"{logger_name}: bad ROS arguments: {first}", file=sys.stderr)
         return 1
-    node = None
+    node = executor = None
     status = 0
     try:
         node = node_class()
+        executor = make_executor()
+        executor.add_node(node)
         while rclpy.ok() and not (
             getattr(node, "finished", False) and getattr(node, "exit_when_finished", False)
         ):
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
         if not rclpy.ok():  # SIGINT between two spins: rclpy's handler shut the context down
             raise ExternalShutdownException()
         for _ in range(5):  # let the last events and diagnostics go out
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
         status = int(getattr(node, "exit_code", 0))
     except SystemExit as exc:
         rclpy.logging.get_logger(logger_name).fatal(str(exc))
@@ -418,6 +449,8 @@ def main_loop(node_class, args=None) -> int:
             node.on_interrupt()
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: cleanup goes on
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -47,6 +47,8 @@ _POSE_FAULTS = {
     "extra_poses": "the bag announced fewer poses",
 }
 #: topics that one node of the graph publishes (estimates are added per row)
+#: a running-metrics refresh that took d s waits 20 d (minus the 1 s timer period) for the next
+_METRICS_COST_FACTOR = 20.0
 _EXCLUSIVE_TOPICS = (
     itf.TOPIC_ADC,
     itf.TOPIC_POSE,
@@ -149,6 +151,7 @@ class EvaluatorNode(Node):
         wall_timer(self, 1.0, self._report_progress)
         wall_timer(self, 0.25, self._maybe_finish)
         self._foreign: dict[str, int] = {}
+        self._next_metrics = 0.0  # monotonic time of the next running-metrics refresh
         if self.exclusive:
             wall_timer(self, 1.0, self._check_publishers)
         self.get_logger().info(
@@ -282,9 +285,22 @@ class EvaluatorNode(Node):
             self.finish(partial=False)
 
     def _report_progress(self) -> None:
+        self._send_progress()
+        # the running metrics cost at most ~5 % of a core: refreshed every second, or every
+        # 20x the last refresh's time once a long live run makes them slower than 50 ms
+        if time.monotonic() < self._next_metrics:
+            return
+        started = time.perf_counter()
+        try:
+            self._refresh_metrics()
+        finally:
+            took = time.perf_counter() - started
+            self._next_metrics = time.monotonic() + max(0.0, _METRICS_COST_FACTOR * took - 1.0)
+            self.diag.extra["metrics_refresh_ms"] = f"{took * 1e3:.1f}"
+
+    def _refresh_metrics(self) -> None:
         from ..tasks.evaluate import combine
 
-        self._send_progress()
         try:
             evaluations, gaps = self.live.evaluations(settled_gaps=True)
         except ValueError as exc:  # e.g. a scene without the planes its task_walls name

@@ -37,6 +37,7 @@ class BagSegment:
     poses: list = field(default_factory=list)  # (stamp_ns, x, y, z, qx, qy, qz, qw)
     estimates: dict = field(default_factory=dict)  # stamp -> {(method, task): value}
     complete: int = 0  # frames with every (method, task)
+    values: int = 0  # estimates stored (with the poses, scene and config: the cache key)
 
 
 class LiveEvaluation:
@@ -56,6 +57,7 @@ class LiveEvaluation:
         self._pending = BagSegment(
             -1, ""
         )  # what arrives after a bag is done, before the next starts
+        self._evaluated: dict[int, tuple] = {}  # id(bag) -> (cache key, evaluation result)
 
     @property
     def current(self) -> BagSegment:
@@ -156,6 +158,7 @@ class LiveEvaluation:
             same = old == float(value) or (np.isnan(old) and np.isnan(float(value)))
             return "duplicate" if same else "conflict"
         slot[(method, task)] = float(value)
+        bag.values += 1
         if (method, task) in self.keys and self.keys <= slot.keys():
             bag.complete += 1
             return "complete"
@@ -174,7 +177,17 @@ class LiveEvaluation:
     def evaluation(self, bag: BagSegment):
         """A :class:`~radar_repr_ros.tasks.evaluate.BagEvaluation` of one bag, and the number of
         frames excluded for a MOCAP gap; None when the bag cannot be evaluated (no task scene,
-        fewer than 2 poses or no frame)."""
+        fewer than 2 poses or no frame).  Cached until the bag receives anything new: the
+        running metrics re-evaluate only the bag still arriving, not every bag so far."""
+        key = (id(bag.scene), id(bag.config), len(bag.poses), bag.values)
+        cached = self._evaluated.get(id(bag))  # bags stay in self.bags: ids stay unique
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        result = self._evaluate(bag)
+        self._evaluated[id(bag)] = (key, result)
+        return result
+
+    def _evaluate(self, bag: BagSegment):
         from ..tasks.evaluate import BagEvaluation, bag_tasks
 
         tasks = bag_tasks(bag.scene)
