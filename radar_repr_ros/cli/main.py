@@ -29,6 +29,7 @@ COMMANDS = {
     "info": "radar_repr_ros.cli.cmd_info",
     "import-h5": "radar_repr_ros.cli.cmd_import_h5",
     "evaluate": "radar_repr_ros.cli.cmd_evaluate",
+    "protocols": "radar_repr_ros.cli.cmd_protocols",
     "train": "radar_repr_ros.cli.cmd_train",
     "fit-heads": "radar_repr_ros.cli.cmd_fit_heads",
     "export-onnx": "radar_repr_ros.cli.cmd_export_onnx",

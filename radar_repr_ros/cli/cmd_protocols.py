@@ -1,0 +1,272 @@
+"""``radar-repr protocols``: Table II under the paper's split and on held-out recordings."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from radar_repr_ros.cli.main import UserError
+
+DEFAULT_WALL_SEEDS = "600-605"
+DEFAULT_TARGET_SEEDS = "650-655"
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "protocols",
+        help="Table II under both protocols: the paper's split and held-out recordings",
+        description="Score every row twice. (1) The paper's protocol: the heads' own labelled "
+        "bags (re-simulated from the recipes in the heads' metadata), each row scored only on "
+        "the contiguous 1/6 test segments the heads never trained on. (2) Held-out recordings: "
+        "wall and target bags simulated from seeds that no encoder or head saw (refused "
+        "otherwise), every frame scored. Per row and task: pooled RMSE / median / IQR, a "
+        "bootstrap 95 %% interval of the RMSE over bags, the median of the per-bag RMSEs and a "
+        "per-bag table. Writes protocols.md, protocols.json and protocols.png to --out; bags "
+        "are simulated once into --bags-dir and reused.",
+    )
+    p.add_argument("--out", default="reports/protocols", help="report folder")
+    p.add_argument(
+        "--bags-dir",
+        default="bags/protocols",
+        help="where the bags of both protocols are simulated (reused when their recipe matches)",
+    )
+    p.add_argument(
+        "--methods",
+        default=None,
+        metavar="LIST",
+        help="comma-separated rows (default: radar and every learned row with weights)",
+    )
+    p.add_argument("--weights-dir", default=None, metavar="DIR", help="default: shipped weights")
+    p.add_argument(
+        "--wall-seeds",
+        default=DEFAULT_WALL_SEEDS,
+        metavar="A-B",
+        help=f"held-out wall bag seeds (default {DEFAULT_WALL_SEEDS})",
+    )
+    p.add_argument(
+        "--target-seeds",
+        default=DEFAULT_TARGET_SEEDS,
+        metavar="A-B",
+        help=f"held-out target bag seeds (default {DEFAULT_TARGET_SEEDS})",
+    )
+    p.add_argument("--frames", type=int, default=120, help="frames per held-out bag (120)")
+    p.add_argument(
+        "--only",
+        choices=("paper", "heldout"),
+        default=None,
+        help="run one protocol only (default both)",
+    )
+    p.add_argument("--bootstrap", type=int, default=2000, help="bootstrap draws (2000)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def parse_seeds(text: str, what: str) -> list[int]:
+    """``'600-605'`` -> [600, ..., 605]; ``'7,9'`` -> [7, 9] (UserError otherwise)."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        a, sep, b = part.strip().partition("-")
+        if not a.isdigit() or (sep and not b.isdigit()):
+            raise UserError(f"{what}: expected seeds like 600-605 or 7,9, got {text!r}")
+        lo, hi = int(a), int(b) if sep else int(a)
+        if hi < lo:
+            raise UserError(f"{what}: the range {part.strip()!r} runs backwards")
+        seeds += range(lo, hi + 1)
+    if len(set(seeds)) != len(seeds):
+        raise UserError(f"{what}: a seed is listed twice in {text!r}")
+    return seeds
+
+
+def _training_seeds(estimators) -> dict[int, str]:
+    """Every simulator seed an encoder or a head of ``estimators`` was trained on -> a name."""
+    used: dict[int, str] = {}
+    for est in estimators:
+        for part in ("encoder", "heads"):
+            model = getattr(est, part, None)
+            meta = getattr(model, "meta", None) or {}
+            for gen in meta.get("training", {}).get("generators", []) or []:
+                if isinstance(gen, dict) and "seed" in gen:
+                    used.setdefault(int(gen["seed"]), f"{est.name} {part}")
+    return used
+
+
+def _recipe(scenario: str, seed: int, frames: int, realism: str) -> dict:
+    return {"scenario": scenario, "seed": int(seed), "frames": int(frames), "realism": realism}
+
+
+def _ensure_bag(path: Path, recipe: dict, quiet: bool) -> Path:
+    """The bag at ``path`` simulated from ``recipe`` (reused when its generator matches)."""
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.sim.generate import simulate_bag
+
+    if path.exists():
+        with RadarBagReader(path) as reader:
+            gen = (reader.scene or {}).get("generator", {})
+        if all(gen.get(k) == v for k, v in recipe.items()):
+            return path
+        raise UserError(
+            f"{path} exists but was simulated from {gen}, not {recipe}: remove it, or choose "
+            "another --bags-dir"
+        )
+    if not quiet:
+        print(f"[protocols] simulate {path.name}: {recipe}", file=sys.stderr, flush=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    simulate_bag(
+        recipe["scenario"], recipe["frames"], recipe["seed"], path, realism=recipe["realism"]
+    )
+    return path
+
+
+def _paper_bags(estimators, bags_dir: Path, quiet: bool):
+    """``(bag paths, {row: heads metadata})`` of the learned rows' head-fitting bags, or
+    ``([], {}, reason)`` when they cannot be re-simulated by this simulator."""
+    from radar_repr_ros.sim.generate import SIM_MODEL_VERSION
+
+    learned = [e for e in estimators if hasattr(e, "heads")]
+    metas = {e.name: e.heads.meta for e in learned}
+    paths: dict[str, Path] = {}
+    for row, meta in metas.items():
+        training = meta.get("training", {})
+        for name, gen in zip(
+            training.get("bags", []), training.get("generators", []), strict=True
+        ):
+            model = int(gen.get("sim_model", -1))
+            if model != SIM_MODEL_VERSION:
+                why = (
+                    f"{row}'s heads were fitted on bags of simulator model {model}, this "
+                    f"simulator is model {SIM_MODEL_VERSION}: they cannot be re-made"
+                )
+                return [], {}, why
+            recipe = _recipe(gen["scenario"], gen["seed"], gen["frames"], gen["realism"])
+            paths[name] = _ensure_bag(bags_dir / "paper" / name, recipe, quiet)
+    return list(paths.values()), metas, ""
+
+
+def _evaluate(paths, estimators, quiet: bool, desc: str):
+    from tqdm import tqdm
+
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.tasks.evaluate import evaluate_bag
+
+    total = 0
+    for bag in paths:
+        with RadarBagReader(bag) as reader:
+            total += reader.frame_count
+    evaluations, dsps = [], {}
+    try:
+        with tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, disable=quiet) as bar:
+            for bag in paths:
+                evaluations.append(
+                    evaluate_bag(bag, estimators, progress=bar.update, workers=2, dsp_pool=dsps)
+                )
+    finally:
+        for dsp in dsps.values():
+            dsp.close()
+    return evaluations
+
+
+def _only_rows(ev, rows):
+    from dataclasses import replace
+
+    return replace(ev, estimates={m: e for m, e in ev.estimates.items() if m in rows})
+
+
+def paper_protocol(evaluations, metas: dict, n_boot: int):
+    """The paper protocol's ProtocolResult: each learned row on its own heads' test segments,
+    the classical row on those of the first learned row."""
+    from radar_repr_ros.models.heads import contiguous_split
+    from radar_repr_ros.rows import CLASSICAL_ROW
+    from radar_repr_ros.tasks import protocols as pr
+
+    by_name = {Path(ev.path).name: ev for ev in evaluations}
+    frames = {n: len(ev.times_s) for n, ev in by_name.items()}
+    tasks_of = {n: ev.tasks for n, ev in by_name.items()}
+    merged = None
+    for i, (row, meta) in enumerate(metas.items()):
+        masks = pr.paper_test_masks(meta, frames, tasks_of, contiguous_split)
+        rows = {row} | ({CLASSICAL_ROW} if i == 0 else set())
+        evs = [pr.masked(_only_rows(by_name[b], rows), masks[b]) for b in masks]
+        res = pr.summarize("paper", evs, n_boot=n_boot)
+        if merged is None:
+            merged = res
+            continue
+        for attr in ("pooled", "per_bag", "median_of_bags", "ci"):
+            getattr(merged, attr)[row] = getattr(res, attr)[row]
+    return merged
+
+
+def run(args: argparse.Namespace) -> int:
+    from radar_repr_ros.cli.cmd_evaluate import build_estimators
+    from radar_repr_ros.models.reproduce import PAPER_TABLE2
+    from radar_repr_ros.outputs import atomic_output
+    from radar_repr_ros.tasks import protocols as pr
+    from radar_repr_ros.tasks.baselines import DEFAULT_MIN_RANGE_M
+    from radar_repr_ros.tasks.evaluate import json_safe
+
+    if args.frames < 50:
+        raise UserError(f"--frames must be at least 50 (two 25-frame segments), got {args.frames}")
+    if args.bootstrap < 100:
+        raise UserError(f"--bootstrap must be at least 100 draws, got {args.bootstrap}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} is a file, not a folder")
+    wall = parse_seeds(args.wall_seeds, "--wall-seeds")
+    target = parse_seeds(args.target_seeds, "--target-seeds")
+    if set(wall) & set(target):
+        raise UserError(
+            f"--wall-seeds and --target-seeds share seed {min(set(wall) & set(target))}"
+        )
+    estimators = build_estimators(args.methods, args.weights_dir, DEFAULT_MIN_RANGE_M)
+    used = _training_seeds(estimators)
+    clash = sorted(set(wall + target) & set(used))
+    if clash:
+        raise UserError(
+            f"held-out seed {clash[0]} was used to train {used[clash[0]]}: choose other seeds"
+        )
+    bags_dir = Path(args.bags_dir)
+    results = []
+    notes: list[str] = []
+    if args.only in (None, "paper"):
+        paths, metas, why = _paper_bags(estimators, bags_dir, args.quiet)
+        if why:
+            notes.append(f"paper protocol skipped: {why}")
+            print(f"[protocols] {notes[-1]}", file=sys.stderr)
+        elif not metas:
+            notes.append("paper protocol skipped: no learned row (nothing was fitted)")
+        else:
+            evs = _evaluate(paths, estimators, args.quiet, "paper protocol")
+            results.append(paper_protocol(evs, metas, args.bootstrap))
+    if args.only in (None, "heldout"):
+        recipes = [("wall", s) for s in wall] + [("target", s) for s in target]
+        paths = [
+            _ensure_bag(
+                bags_dir / "heldout" / f"{sc}_{s}",
+                _recipe(sc, s, args.frames, "lab"),
+                args.quiet,
+            )
+            for sc, s in recipes
+        ]
+        evs = _evaluate(paths, estimators, args.quiet, "held-out recordings")
+        results.append(pr.summarize("heldout", evs, n_boot=args.bootstrap))
+    if not results:
+        raise UserError("no protocol could run: " + "; ".join(notes))
+    text = pr.markdown(results, PAPER_TABLE2)
+    payload = {
+        "protocols": [r.as_dict() for r in results],
+        "notes": notes,
+        "held_out_seeds": {"wall": wall, "target": target},
+        "training_seeds": sorted(used),
+        "paper_table2": PAPER_TABLE2,
+    }
+    # the plot first, the tables last, each file atomically: a failure leaves no new file
+    with atomic_output(out / "protocols.png") as tmp:
+        pr.plot(results, tmp)
+    with atomic_output(out / "protocols.json") as tmp:
+        tmp.write_text(json.dumps(json_safe(payload), indent=1))
+    with atomic_output(out / "protocols.md") as tmp:
+        tmp.write_text("# Table II under both protocols\n\n" + text + "\n")
+    print(text.split("### Per bag")[0].rstrip())
+    print(f"\nreport: {out} (protocols.md, protocols.json, protocols.png)")
+    return 0

@@ -1,0 +1,311 @@
+"""The two evaluation protocols of Table II, side by side (pure: numpy and matplotlib only).
+
+* **paper**: the paper's split.  The heads are fitted on 5/6 of each labelled recording and
+  tested on the held-out contiguous 1/6 (25-frame segments drawn per bag, the rule stored in
+  the heads' metadata, :func:`radar_repr_ros.models.heads.contiguous_split`).  Every row,
+  the classical one included, is scored on those test segments only.
+* **heldout**: whole recordings whose seeds no encoder or head ever saw, every frame scored.
+
+For each protocol, row and task: the pooled RMSE / median / IQR (as ``radar-repr evaluate``),
+the RMSE of every bag, the median of the per-bag RMSEs, and a bootstrap 95 % interval of the
+pooled RMSE over bags (bags resampled with replacement, their frames pooled): with few
+recordings, the spread between recordings is the uncertainty that matters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .evaluate import BagEvaluation, combine
+from .ground_truth import TASK_UNITS, TASKS
+from .metrics import ErrorStats
+
+PROTOCOLS = ("paper", "heldout")
+PROTOCOL_TITLES = {
+    "paper": "paper's split (heads' test segments: the contiguous 1/6 of each labelled bag)",
+    "heldout": "held-out recordings (seeds no encoder or head saw; every frame)",
+}
+
+
+@dataclass
+class ProtocolResult:
+    """One protocol's figures: ``pooled[row][task]`` (ErrorStats), ``per_bag[row][task][bag]``
+    (RMSE), ``median_of_bags[row][task]``, ``ci[row][task]`` = (low, high) of the pooled RMSE."""
+
+    name: str
+    bags: list[str]
+    pooled: dict[str, dict[str, ErrorStats]]
+    per_bag: dict[str, dict[str, dict[str, float]]]
+    median_of_bags: dict[str, dict[str, float]]
+    ci: dict[str, dict[str, tuple[float, float]]]
+    frames: dict[str, int] = field(default_factory=dict)  # scored frames per task (first row)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "title": PROTOCOL_TITLES.get(self.name, self.name),
+            "bags": self.bags,
+            "frames": self.frames,
+            "rows": {
+                row: {
+                    task: {
+                        **st.as_dict(),
+                        "ci95_rmse": list(self.ci[row][task]),
+                        "median_of_bags_rmse": self.median_of_bags[row][task],
+                        "per_bag_rmse": self.per_bag[row][task],
+                    }
+                    for task, st in tasks.items()
+                }
+                for row, tasks in self.pooled.items()
+            },
+        }
+
+
+def masked(ev: BagEvaluation, masks: Mapping[str, np.ndarray]) -> BagEvaluation:
+    """``ev`` scored only where ``masks[task]`` (bool, one per frame) holds; tasks without a
+    mask are dropped."""
+    tasks = [t for t in ev.tasks if t in masks]
+    for t in tasks:
+        if masks[t].shape != ev.valid[t].shape:
+            raise ValueError(
+                f"{ev.path}: a {t} mask of {masks[t].shape[0]} frames for a bag of "
+                f"{ev.valid[t].shape[0]}"
+            )
+    return replace(
+        ev,
+        tasks=tasks,
+        truth={t: ev.truth[t] for t in tasks},
+        valid={t: ev.valid[t] & masks[t] for t in tasks},
+        estimates={m: {t: est[t] for t in tasks} for m, est in ev.estimates.items()},
+    )
+
+
+def _sse_count(ev: BagEvaluation, method: str, task: str) -> tuple[float, int]:
+    """Sum of squared errors and frames scored (finite estimate, valid finite truth)."""
+    est, tru = ev.estimates[method][task], ev.truth[task]
+    sel = ev.valid[task] & np.isfinite(tru) & np.isfinite(est)
+    err = est[sel] - tru[sel]
+    return float(np.sum(err**2)), int(err.size)
+
+
+def bootstrap_rmse_ci(
+    sse: np.ndarray, counts: np.ndarray, n_boot: int = 2000, seed: int = 0, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile interval of the pooled RMSE ``sqrt(sum sse / sum n)`` when the bags (their
+    squared-error sums ``sse`` and frame ``counts``) are drawn with replacement ``n_boot``
+    times.  (nan, nan) without a scored frame; a single bag gives its own RMSE twice."""
+    sse, counts = np.asarray(sse, float), np.asarray(counts, float)
+    keep = counts > 0
+    sse, counts = sse[keep], counts[keep]
+    if not counts.size:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, counts.size, size=(int(n_boot), counts.size))
+    rmse = np.sqrt(sse[draws].sum(1) / counts[draws].sum(1))
+    tail = 100 * (1 - level) / 2
+    lo, hi = np.percentile(rmse, [tail, 100 - tail])
+    return (float(lo), float(hi))
+
+
+def summarize(
+    name: str,
+    evaluations: Sequence[BagEvaluation],
+    *,
+    n_boot: int = 2000,
+    seed: int = 0,
+    bag_name: Callable[[BagEvaluation], str] = lambda ev: Path(ev.path).name,
+) -> ProtocolResult:
+    """A :class:`ProtocolResult` of ``evaluations`` (already :func:`masked` for the paper
+    protocol)."""
+    pooled = combine(evaluations)
+    per_bag: dict[str, dict[str, dict[str, float]]] = {}
+    medians: dict[str, dict[str, float]] = {}
+    ci: dict[str, dict[str, tuple[float, float]]] = {}
+    for row, tasks in pooled.items():
+        per_bag[row], medians[row], ci[row] = {}, {}, {}
+        for task in tasks:
+            sums = [
+                (bag_name(ev), *_sse_count(ev, row, task))
+                for ev in evaluations
+                if task in ev.tasks and row in ev.estimates
+            ]
+            per_bag[row][task] = {b: math.sqrt(s / n) if n else math.nan for b, s, n in sums}
+            finite = [v for v in per_bag[row][task].values() if math.isfinite(v)]
+            medians[row][task] = float(np.median(finite)) if finite else math.nan
+            ci[row][task] = bootstrap_rmse_ci(
+                np.array([s for _, s, _ in sums]), np.array([n for _, _, n in sums]), n_boot, seed
+            )
+    first = next(iter(pooled.values()), {})
+    return ProtocolResult(
+        name=name,
+        bags=[bag_name(ev) for ev in evaluations],
+        pooled=pooled,
+        per_bag=per_bag,
+        median_of_bags=medians,
+        ci=ci,
+        frames={t: st.count for t, st in first.items()},
+    )
+
+
+# --- the paper's split, from the heads' metadata ----------------------------------------------
+def paper_test_masks(
+    heads_meta: Mapping[str, Any],
+    frames: Mapping[str, int],
+    tasks_of: Mapping[str, Sequence[str]],
+    split: Callable[..., np.ndarray],
+) -> dict[str, dict[str, np.ndarray]]:
+    """``{bag name: {task: bool test mask}}`` of the bags the heads were fitted on, exactly as
+    the fit drew them: per task, the bags that have it, in the order the metadata lists them,
+    split by ``split(frames_per_bag, seed=, segment_frames=, test_fraction=)`` (the fit's
+    ``contiguous_split``).  ``frames[bag]`` and ``tasks_of[bag]``: each bag's frame count and
+    tasks.  KeyError names a bag of the metadata that is missing."""
+    rule = heads_meta["split"]
+    order = list(heads_meta["training"]["bags"])
+    missing = [b for b in order if b not in frames]
+    if missing:
+        raise KeyError(f"the heads were fitted on bag {missing[0]}, which is not here")
+    masks: dict[str, dict[str, np.ndarray]] = {b: {} for b in order}
+    for task in TASKS:
+        with_task = [b for b in order if task in tasks_of[b]]
+        if not with_task:
+            continue
+        test = split(
+            [frames[b] for b in with_task],
+            seed=int(rule["seed"]),
+            segment_frames=int(rule["segment_frames"]),
+            test_fraction=float(rule["test_fraction"]),
+        )
+        bounds = np.cumsum([0] + [frames[b] for b in with_task])
+        for i, b in enumerate(with_task):
+            masks[b][task] = test[bounds[i] : bounds[i + 1]]
+    return masks
+
+
+# --- tables and plot --------------------------------------------------------------------------
+def _cell(v: float, digits: int = 2) -> str:
+    return "-" if not math.isfinite(v) else f"{v:.{digits}f}"
+
+
+def markdown(
+    results: Sequence[ProtocolResult],
+    paper_table: Mapping[str, Sequence[Sequence[float]]] | None = None,
+    classical: str = "radar",
+) -> str:
+    """Both protocols' Table II (RMSE / median / IQR, the 95 % interval of the RMSE, the median
+    of the per-bag RMSEs, and each learned row's RMSE over the classical row's), the paper's own
+    ratios beside them, and the per-bag RMSE tables."""
+    lines: list[str] = []
+    for res in results:
+        lines += [f"### {PROTOCOL_TITLES.get(res.name, res.name)}", ""]
+        lines += [
+            f"{len(res.bags)} bags; scored frames per task: "
+            + ", ".join(f"{t} {n}" for t, n in res.frames.items()),
+            "",
+        ]
+        tasks = [t for t in TASKS if any(t in r for r in res.pooled.values())]
+        head = ["row"] + [f"{t} [{TASK_UNITS[t]}]" for t in tasks]
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for row, per_task in res.pooled.items():
+            cells = [row]
+            for t in tasks:
+                st = per_task.get(t)
+                if st is None:
+                    cells.append("-")
+                    continue
+                lo, hi = res.ci[row][t]
+                ratio = ""
+                ref = res.pooled.get(classical, {}).get(t)
+                if row != classical and ref is not None and ref.rmse > 0:
+                    ratio = f" (x{st.rmse / ref.rmse:.2f})"
+                cells.append(
+                    f"{_cell(st.rmse)} [{_cell(lo)}-{_cell(hi)}] / {_cell(st.median)} / "
+                    f"{_cell(st.iqr)}; bag median {_cell(res.median_of_bags[row][t])}{ratio}"
+                )
+            lines.append("| " + " | ".join(cells) + " |")
+        lines += [
+            "",
+            "Cells: pooled RMSE [bootstrap 95 % interval over bags] / median / IQR; the median of"
+            " the per-bag RMSEs; (x: the row's RMSE over the classical row's).",
+            "",
+        ]
+    if paper_table:
+        lines += ["### The paper's Table II (real data): learned RMSE over classical RMSE", ""]
+        lines += ["| row | " + " | ".join(TASKS) + " |", "|" + "---|" * (len(TASKS) + 1)]
+        paper_ref = paper_table.get(classical)
+        for row, paper_cells in paper_table.items():
+            if row == classical or paper_ref is None:
+                continue
+            ratios = [f"x{c[0] / b[0]:.2f}" for c, b in zip(paper_cells, paper_ref, strict=True)]
+            lines.append(f"| {row} | " + " | ".join(ratios) + " |")
+        lines.append("")
+    for res in results:
+        lines += [f"### Per bag, {res.name}: RMSE", ""]
+        for t in TASKS:
+            bags = sorted({b for row in res.per_bag.values() for b in row.get(t, {})})
+            if not bags:
+                continue
+            lines += [f"{t} [{TASK_UNITS[t]}]", ""]
+            lines += ["| row | " + " | ".join(bags) + " |", "|" + "---|" * (len(bags) + 1)]
+            for row, bag_rmse in res.per_bag.items():
+                if t in bag_rmse:
+                    lines.append(
+                        f"| {row} | "
+                        + " | ".join(_cell(bag_rmse[t].get(b, math.nan)) for b in bags)
+                        + " |"
+                    )
+            lines.append("")
+    return "\n".join(lines)
+
+
+def plot(results: Sequence[ProtocolResult], out: Path) -> Path:
+    """One panel per task: each row's pooled RMSE with its bootstrap 95 % interval, per
+    protocol side by side, and the per-bag RMSEs as dots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(dict.fromkeys(r for res in results for r in res.pooled))
+    fig, axes = plt.subplots(1, len(TASKS), figsize=(4.2 * len(TASKS), 3.8))
+    width = 0.8 / max(1, len(results))
+    colors = ("tab:blue", "tab:orange", "tab:green")
+    for ax, task in zip(np.atleast_1d(axes), TASKS, strict=True):
+        for j, res in enumerate(results):
+            xs, ys, lo, hi = [], [], [], []
+            for i, row in enumerate(rows):
+                st = res.pooled.get(row, {}).get(task)
+                if st is None:
+                    continue
+                x = i + (j - (len(results) - 1) / 2) * width
+                xs.append(x)
+                ys.append(st.rmse)
+                lo.append(st.rmse - res.ci[row][task][0])
+                hi.append(res.ci[row][task][1] - st.rmse)
+                dots = [v for v in res.per_bag[row][task].values() if math.isfinite(v)]
+                ax.plot([x] * len(dots), dots, ".", color="k", ms=4, alpha=0.6, zorder=3)
+            ax.bar(
+                xs,
+                ys,
+                width,
+                yerr=[np.maximum(lo, 0), np.maximum(hi, 0)],
+                capsize=3,
+                color=colors[j % len(colors)],
+                alpha=0.75,
+                label=res.name,
+            )
+        ax.set_xticks(range(len(rows)), rows, rotation=30)
+        ax.set_title(f"{task} RMSE [{TASK_UNITS[task]}]")
+        ax.grid(axis="y", alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    fig.suptitle("Table II under both protocols (bars: pooled RMSE, 95 % bootstrap over bags)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, format="png")
+    plt.close(fig)
+    return out
