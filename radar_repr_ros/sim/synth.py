@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from radar_repr_ros.config import SPEED_OF_LIGHT, RadarConfig
-from radar_repr_ros.sim.scene import MATERIALS, Scene
+from radar_repr_ros.sim.scene import MATERIALS, Plane, Scene
 from radar_repr_ros.sim.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -199,6 +199,85 @@ def received_amplitude_counts(
     r = np.maximum(np.asarray(range_m, float), 1e-3)
     pr_mw = pt_mw * gain_linear**2 * lam**2 * np.asarray(rcs_m2) / ((4 * math.pi) ** 3 * r**4)
     return FULL_SCALE * np.sqrt(pr_mw / 10 ** (config.adc_full_scale_dbm / 10))
+
+
+def scatterer_returns(
+    config: RadarConfig,
+    options: SimOptions,
+    scatterers: ScattererSet,
+    origin: np.ndarray,
+    rotation: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every scatterer (diffuse patch or point) seen from the radar at ``origin`` (3,) m with
+    rotation ``rotation`` (3, 3) (radar_link -> mocap), unculled and without its phase:
+    received amplitude (K,) counts, range (K,) m and unit direction (K, 3) in radar_link."""
+    sc = scatterers
+    rel = sc.positions - origin  # (K, 3)
+    dist = np.linalg.norm(rel, axis=1)
+    to_radar = -rel / dist[:, None]
+    cos_inc = np.einsum("kj,kj->k", sc.normals, to_radar)
+    cos_inc = np.where(sc.two_sided, np.abs(cos_inc), cos_inc)
+    rcs = np.zeros(len(sc))
+    if options.diffuse:
+        rcs += np.where(cos_inc > 0, sc.area_sigma0 * np.clip(cos_inc, 0, 1) ** sc.exponent, 0.0)
+    axis_dot = np.einsum("kj,kj->k", sc.axis, to_radar)
+    directive = np.any(sc.axis != 0, axis=1)
+    rcs += sc.point_rcs * np.where(directive, np.clip(axis_dot, 0, 1) ** sc.beam_exponent, 1.0)
+    d_radar = rel @ rotation / dist[:, None]  # directions in radar_link
+    amp = received_amplitude_counts(config, rcs, dist, element_gain(config, d_radar))
+    return amp, dist, d_radar
+
+
+@dataclass(frozen=True)
+class PlaneReturn:
+    """One coherent return of a plane: its mirror image (``bounces`` 1, range d) or the
+    wall-drone-wall ghost (``bounces`` 2, range 2 d), d the perpendicular distance (m) from the
+    radar; amplitude in counts, direction (3,) towards the foot in radar_link."""
+
+    plane: Plane
+    bounces: int
+    amplitude: float
+    distance_m: float
+    direction: np.ndarray
+
+
+def plane_returns(
+    config: RadarConfig,
+    options: SimOptions,
+    planes: list[Plane],
+    origin: np.ndarray,
+    rotation: np.ndarray,
+) -> list[PlaneReturn]:
+    """The specular mirror returns and multipath ghosts (per ``options``) of ``planes`` seen
+    from the radar at ``origin`` (3,) m with rotation ``rotation`` (3, 3), unculled."""
+    out = []
+    lam = config.wavelength_m
+    for plane in planes:
+        mat = MATERIALS[plane.material]
+        d_mid = float(plane.signed_distance(origin))
+        if d_mid <= 0 and not plane.two_sided:
+            continue
+        if not plane.contains_projection(origin) or abs(d_mid) < 0.05:
+            continue
+        sign = 1.0 if d_mid > 0 else -1.0
+        d = abs(d_mid)
+        # coherent reflection: Fresnel amplitude times the Rayleigh roughness factor
+        gamma = mat.reflectivity * math.exp(-0.5 * (4 * math.pi * mat.roughness_rms_m / lam) ** 2)
+        area = 4 * plane.half_extent[0] * plane.half_extent[1]
+        direction = -sign * plane.normal @ rotation  # towards the foot, in radar_link
+        gain = element_gain(config, direction)
+        if options.specular:
+            # mirror image of the radar at 2d: equivalent RCS pi Gamma^2 d^2 (capped by the
+            # far-field flat-plate RCS 4 pi A^2 / lambda^2)
+            rcs = gamma**2 * min(math.pi * d * d, 4 * math.pi * area**2 / lam**2)
+            amp = received_amplitude_counts(config, rcs, d, gain)
+            out.append(PlaneReturn(plane, 1, amp, d, direction))
+        if options.multipath:
+            # radar -> wall -> drone -> wall -> radar: a point of RCS sigma_d Gamma^4 at 2d
+            rcs = options.drone_rcs_m2 * gamma**4
+            amp = received_amplitude_counts(config, rcs, 2 * d, gain)
+            out.append(PlaneReturn(plane, 2, amp, d, direction))
+    return out
 
 
 def noise_std_counts(config: RadarConfig) -> float:
@@ -776,7 +855,7 @@ class FrameSimulator:
     ) -> tuple[FrameScatterers, dict]:
         """Scatterers of frame ``k``; ``rng`` drives the per-frame realism draws (vibration)."""
         cfg, opt = self.config, self.options
-        t_chirps, t_mid, o_mid, r_mid, o_ch = self._radar_track(k, rng)
+        t_chirps, t_mid, o_mid, r_mid, o_ch = self.radar_track(k, rng)
         amps, ranges, uys = [], [], []
         stats = {"scatterers": len(self.scatterers)}
         # --- static scatterers: walls, floor, ceiling, shelves, points ------------------------
@@ -801,7 +880,7 @@ class FrameSimulator:
         stats["synthesized"] = len(scat.amplitude)
         return scat, stats
 
-    def _radar_track(self, k: int, rng: np.random.Generator | None):
+    def radar_track(self, k: int, rng: np.random.Generator | None = None):
         """The radar's motion in frame ``k``: chirp times (C, TX) s, the frame centre time s, the
         radar origin (3,) m and rotation (3, 3) (radar_link -> mocap) at that centre, and the
         origin at each chirp (C*TX, 3) m, with the vibration of ``rng`` when given."""
@@ -825,22 +904,8 @@ class FrameSimulator:
         with rotation ``r_mid`` (3, 3): lists of complex amplitudes (K,) counts, ranges
         (K, C*TX) m from the chirp origins ``o_ch`` (C*TX, 3) and u_y (K,), and the number K of
         scatterers above the culling SNR."""
-        cfg, opt, sc = self.config, self.options, self.scatterers
-        rel = sc.positions - o_mid  # (K, 3)
-        dist = np.linalg.norm(rel, axis=1)
-        to_radar = -rel / dist[:, None]
-        cos_inc = np.einsum("kj,kj->k", sc.normals, to_radar)
-        cos_inc = np.where(sc.two_sided, np.abs(cos_inc), cos_inc)
-        rcs = np.zeros(len(sc))
-        if opt.diffuse:
-            rcs += np.where(
-                cos_inc > 0, sc.area_sigma0 * np.clip(cos_inc, 0, 1) ** sc.exponent, 0.0
-            )
-        axis_dot = np.einsum("kj,kj->k", sc.axis, to_radar)
-        directive = np.any(sc.axis != 0, axis=1)
-        rcs += sc.point_rcs * np.where(directive, np.clip(axis_dot, 0, 1) ** sc.beam_exponent, 1.0)
-        d_radar = rel @ r_mid / dist[:, None]  # directions in radar_link
-        amp = received_amplitude_counts(cfg, rcs, dist, element_gain(cfg, d_radar))
+        opt, sc = self.options, self.scatterers
+        amp, _, d_radar = scatterer_returns(self.config, opt, sc, o_mid, r_mid)
         keep = amp**2 * self._n_total / self._noise_var >= opt.cull_integrated_snr
         idx = np.flatnonzero(keep)
         if not len(idx):
@@ -868,43 +933,18 @@ class FrameSimulator:
         return FrameScatterers(np.concatenate(amps), rng_all, np.concatenate(uys))
 
     def _specular(self, o_mid, r_mid, o_ch):
-        cfg, opt = self.config, self.options
+        """The :func:`plane_returns` at ``o_mid``, ``r_mid`` (ghosts culled by SNR), ranges at
+        each chirp origin ``o_ch``: lists of amplitudes, ranges (1, C*TX) m and u_y."""
+        opt = self.options
         amps, ranges, uys = [], [], []
-        lam = cfg.wavelength_m
-        for plane in self.scene.planes:
-            mat = MATERIALS[plane.material]
-            d_mid = float(plane.signed_distance(o_mid))
-            if d_mid <= 0 and not plane.two_sided:
+        for ret in plane_returns(self.config, opt, self.scene.planes, o_mid, r_mid):
+            snr = ret.amplitude**2 * self._n_total / self._noise_var
+            if ret.bounces == 2 and not snr >= opt.cull_integrated_snr:
                 continue
-            if not plane.contains_projection(o_mid) or abs(d_mid) < 0.05:
-                continue
-            sign = 1.0 if d_mid > 0 else -1.0
-            d_ch = np.abs(plane.signed_distance(o_ch))  # perpendicular distance at each chirp
-            d = abs(d_mid)
-            # coherent reflection: Fresnel amplitude times the Rayleigh roughness factor
-            gamma = mat.reflectivity * math.exp(
-                -0.5 * (4 * math.pi * mat.roughness_rms_m / lam) ** 2
-            )
-            area = 4 * plane.half_extent[0] * plane.half_extent[1]
-            direction = -sign * plane.normal @ r_mid  # towards the foot, in radar_link
-            gain = element_gain(cfg, direction)
-            if opt.specular:
-                # mirror image of the radar at 2d: equivalent RCS pi Gamma^2 d^2 (capped by the
-                # far-field flat-plate RCS 4 pi A^2 / lambda^2)
-                rcs = gamma**2 * min(math.pi * d * d, 4 * math.pi * area**2 / lam**2)
-                amps.append(
-                    np.atleast_1d(received_amplitude_counts(cfg, rcs, d, gain)).astype(complex)
-                )
-                ranges.append(d_ch[None])
-                uys.append(np.atleast_1d(direction[1]))
-            if opt.multipath:
-                # radar -> wall -> drone -> wall -> radar: a point of RCS sigma_d Gamma^4 at 2d
-                rcs = opt.drone_rcs_m2 * gamma**4
-                amp = received_amplitude_counts(cfg, rcs, 2 * d, gain)
-                if amp**2 * self._n_total / self._noise_var >= opt.cull_integrated_snr:
-                    amps.append(np.atleast_1d(amp).astype(complex))
-                    ranges.append(2 * d_ch[None])
-                    uys.append(np.atleast_1d(direction[1]))
+            d_ch = np.abs(ret.plane.signed_distance(o_ch))  # perpendicular distance at each chirp
+            amps.append(np.atleast_1d(ret.amplitude).astype(complex))
+            ranges.append(d_ch[None] if ret.bounces == 1 else 2 * d_ch[None])
+            uys.append(np.atleast_1d(ret.direction[1]))
         return amps, ranges, uys
 
     def frame(self, k: int) -> tuple[np.ndarray, int, dict]:
