@@ -34,7 +34,7 @@ from launch import LaunchDescription
 
 ARGUMENTS = {
     "bags": ("['bags/demo_wall']", "bags to replay (YAML list; bash scripts/demo.sh makes them)"),
-    "model": ("rd", "learned row: rd, ra, chirp or chirp_fft"),
+    "model": ("rd", "learned row: rd, ra, chirp, chirp_fft or rd_ra"),
     "learned": ("", "Table II row name of the estimates ('' = the row of model)"),
     "encoder_weights": ("", "encoder weights file ('' = shipped)"),
     "heads_weights": ("", "heads weights file ('' = shipped)"),
@@ -54,7 +54,13 @@ ARGUMENTS = {
 }
 
 #: Table II row of each model kind (radar_repr_ros.rows.ROWS; the launch file stays import-free)
-ROWS = {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE", "chirp_fft": "CVAE+FFT"}
+ROWS = {
+    "rd": "RDVAE",
+    "ra": "RAVAE",
+    "chirp": "CVAE",
+    "chirp_fft": "CVAE+FFT",
+    "rd_ra": "RD+RAVAE",
+}
 
 
 def generate_launch_description():

@@ -9,16 +9,21 @@
 # with the package sources unpacked in DIR (e.g. `git archive COMMIT radar_repr_ros | tar -x -C DIR`)
 # so the bags come from one fixed simulator commit while the working tree moves on.
 #
-# 1. simulate: aisles training bags (seeds 100-199, the VAEs' only data, as in the paper),
-#    wall + target head-fitting bags (seeds 200-299) and wall + target held-out evaluation bags
-#    (seeds 300-399); the demo's seeds 1-3 are never used. Two simulate processes at a time.
+# 1. simulate: aisles training bags (seeds 100-199, the paper rows' only data, as in the paper),
+#    unlabelled wall + target bags for the RD+RA encoder (seeds 210-249 / 260-299: their labels
+#    are never read), wall + target head-fitting bags (seeds 200-209 / 250-259) and wall + target
+#    held-out evaluation bags (seeds 300-399); the demo's seeds 1-3 are never used. Two
+#    simulate processes at a time.
 # 2. cache: the DSP runs once per bag into memory-mapped arrays (bags/reproduce/cache).
-# 3. train the four encoders (RD, RA, chirp, chirp+FFT) with GECO, a time budget each, early
-#    stopping on a validation split of the aisles bags; held-out maps only for the report.
+# 3. train the paper's four encoders (RD, RA, chirp, chirp+FFT) on the aisles bags and ours,
+#    RD+RA (both maps as two channels, two decoders, the peak-weighted reconstruction
+#    PEAK_RD_RA), on aisles + the unlabelled wall and target bags; GECO, a time budget each,
+#    early stopping on a validation split; held-out maps only for the report.
 # 4. fit the heads (500 epochs, 5/6 : 1/6 contiguous segments) on the head-fitting bags, on the
 #    fp32 encoder; store each encoder as fp32 and as fp16.
 # 5. ship: the fp16 encoders + the heads into radar_repr_ros/weights/ (SHIP=0: package untouched).
-# 6. evaluate Table II on the held-out bags with the fp32 and the shipped fp16 weights, bench the
+# 6. evaluate Table II on the held-out bags with the fp32 and the shipped fp16 weights, both
+#    protocols (radar-repr protocols) with the shipped weights, bench the
 #    encoders, and write bags/reproduce/summary.{md,json} (Table II, reconstruction MSE, active
 #    latent dims, bandwidth, training frames/s, wall time) plus Fig. 6 / Fig. 7 PNGs.
 #
@@ -42,6 +47,10 @@ HEAD_BAGS=${HEAD_BAGS:-6};      HEAD_FRAMES=${HEAD_FRAMES:-100}
 EVAL_BAGS=${EVAL_BAGS:-3};      EVAL_FRAMES=${EVAL_FRAMES:-100}
 MINUTES_RD=${MINUTES_RD:-6}; MINUTES_RA=${MINUTES_RA:-6}
 MINUTES_CHIRP=${MINUTES_CHIRP:-6}; MINUTES_CHIRP_FFT=${MINUTES_CHIRP_FFT:-6}
+MINUTES_RD_RA=${MINUTES_RD_RA:-8}
+UNLAB_BAGS=${UNLAB_BAGS:-4};    UNLAB_FRAMES=${UNLAB_FRAMES:-100}
+# the RD+RA encoder's peak weight (radar-repr train --peak-weight; scripts/rd_ra_experiment.sh)
+PEAK_RD_RA=${PEAK_RD_RA:-30}
 HEAD_EPOCHS=${HEAD_EPOCHS:-500}
 BATCH=${BATCH:-16}
 # Adam lr: the paper's 1e-4 is for 10k epochs; this CPU budget allows ~1/1000 of that, and in a
@@ -65,6 +74,10 @@ add() {  # scenario seed frames name
   echo "$1 $2 $3 $OUT/bags/$4" >> "$jobs_file"
 }
 for ((i = 0; i < AISLES_BAGS; i++)); do add aisles $((100 + i)) "$AISLES_FRAMES" "aisles_$((100 + i))"; done
+for ((i = 0; i < UNLAB_BAGS; i++)); do
+  add wall $((210 + i)) "$UNLAB_FRAMES" "unlab_wall_$((210 + i))"
+  add target $((260 + i)) "$UNLAB_FRAMES" "unlab_target_$((260 + i))"
+done
 for ((i = 0; i < HEAD_BAGS; i++)); do
   add wall $((200 + i)) "$HEAD_FRAMES" "head_wall_$((200 + i))"
   add target $((250 + i)) "$HEAD_FRAMES" "head_target_$((250 + i))"
@@ -82,6 +95,7 @@ xargs -P 2 -L 1 bash -c 'b=$3; if [[ -f $b/metadata.yaml ]]; then echo "reuse $b
     simulate --scenario $0 --seed $1 --frames $2 --out $b --overwrite --quiet; fi' < "$jobs_file"
 stamp "simulation done"
 AISLES=$(ls -d "$OUT"/bags/aisles_* | sort)
+UNLAB=$(ls -d "$OUT"/bags/unlab_* | sort)
 HEADS=$(ls -d "$OUT"/bags/head_* | sort)
 EVAL=$(ls -d "$OUT"/bags/eval_* | sort)
 
@@ -89,16 +103,18 @@ EVAL=$(ls -d "$OUT"/bags/eval_* | sort)
 # The heads are fitted on the fp32 encoder; the shipped set is the fp16 encoder with those same
 # heads (storage rounding alone moved Table II's RMSEs by <= 0.07 %; refitting the heads on the
 # fp16 encoder instead moved them by up to 4.5 %: that is head-fitting noise, not precision).
-declare -A MINUTES=([rd]=$MINUTES_RD [ra]=$MINUTES_RA [chirp]=$MINUTES_CHIRP [chirp_fft]=$MINUTES_CHIRP_FFT)
+declare -A MINUTES=([rd]=$MINUTES_RD [ra]=$MINUTES_RA [chirp]=$MINUTES_CHIRP [chirp_fft]=$MINUTES_CHIRP_FFT [rd_ra]=$MINUTES_RD_RA)
 W32=$OUT/weights_fp32
 W16=$OUT/weights_fp16
 resume=(--overwrite)  # a re-run replaces the previous models; RESUME=1 continues them
 [[ $RESUME == 1 ]] && resume=(--resume)
-for kind in rd ra chirp chirp_fft; do
+for kind in rd ra chirp chirp_fft rd_ra; do
   dir=$OUT/models/$kind
   if [[ -f $W16/${kind}_heads.safetensors && $RESUME == 1 ]]; then stamp "reuse $kind"; continue; fi
   stamp "train $kind (budget ${MINUTES[$kind]} min)"
-  radar-repr train "$kind" $AISLES --out "$dir" --epochs 1000 --max-minutes "${MINUTES[$kind]}" \
+  data=$AISLES; extra=()
+  if [[ $kind == rd_ra ]]; then data="$AISLES $UNLAB"; extra=(--peak-weight "$PEAK_RD_RA"); fi
+  radar-repr train "$kind" $data "${extra[@]}" --out "$dir" --epochs 1000 --max-minutes "${MINUTES[$kind]}" \
     --batch-size "$BATCH" --lr "$LR" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
     "${resume[@]}" --quiet | tee "$OUT/logs/train_$kind.log"
   python -m radar_repr_ros.models.reproduce pack "$kind" "$dir" "$W32" "$W16"
@@ -118,6 +134,9 @@ stamp "evaluate (fp32)"
 radar-repr evaluate $EVAL --weights-dir "$W32" --out "$OUT/table2_fp32" --quiet | tee "$OUT/logs/eval_fp32.log"
 stamp "evaluate (fp16, as shipped)"
 radar-repr evaluate $EVAL --weights-dir "$W16" --out "$OUT/table2" --quiet | tee "$OUT/logs/eval_fp16.log"
+stamp "both protocols (paper split + held-out seeds 700-705 / 750-755), shipped weights"
+radar-repr protocols --weights-dir "$W16" --out "$OUT/protocols" --bags-dir "$OUT/protocols_bags" \
+  --quiet | tee "$OUT/logs/protocols.log"
 radar-repr bench encoder --json "$OUT/bench_encoder.json" | tee "$OUT/logs/bench_encoder.log" || true
 end=$(date +%s)
 python -m radar_repr_ros.models.reproduce summary "$OUT" --wall-seconds $((end - start))

@@ -26,7 +26,7 @@ from radar_repr_ros.models.weights import read_weights, save_weights
 from radar_repr_ros.tasks.estimators import Estimator
 
 TINY = RadarConfig(num_samples=32, num_chirps=16, num_angle_bins=16)
-KINDS = ("rd", "ra", "chirp", "chirp_fft")
+KINDS = ("rd", "ra", "chirp", "chirp_fft", "rd_ra")
 
 
 @pytest.fixture(scope="module")
@@ -147,6 +147,59 @@ def test_vae_lowers_its_reconstruction_loss(tiny_bags, tmp_path):
     assert s2["steps"] == 21
 
 
+def test_peak_weights_count_what_stands_above_its_range_row():
+    """A row (0.1, 0.1, 0.1, 0.9): median 0.1, so weights 1, 1, 1, 1 + 10 x 0.8 = 9 before the
+    normalisation to mean 1 (sum 12 over 4 cells: / 3); a flat row gets weight 1 everywhere."""
+    from radar_repr_ros.models.train import peak_weights, recon_error
+
+    t = torch.tensor([[[[0.1, 0.1, 0.1, 0.9], [0.3, 0.3, 0.3, 0.3]]]])
+    w = peak_weights(t, 10.0)
+    # two rows: raw weights (1, 1, 1, 9) and (1, 1, 1, 1), mean 16 / 8 = 2
+    np.testing.assert_allclose(w[0, 0].numpy(), [[0.5, 0.5, 0.5, 4.5], [0.5, 0.5, 0.5, 0.5]])
+    # dropping the peak (reconstructing 0.1 there) costs 4.5 x 0.64 / 8 weighted, 0.64 / 8 plain
+    recon = t.clone()
+    recon[0, 0, 0, 3] = 0.1
+    assert float(recon_error(recon, t, 10.0)) == pytest.approx(4.5 * 0.64 / 8)
+    assert float(recon_error(recon, t, 0.0)) == pytest.approx(0.64 / 8)
+
+
+def test_rd_ra_stacks_both_maps_and_learns_with_the_peak_weight(tiny_bags, tmp_path):
+    """The rd_ra input is the RD map in channel 0 and the RA map in channel 1, each scaled as
+    the single-map kinds scale it; a short training with the peak weight lowers its
+    objective, reconstructs both maps and records the weight in the metadata."""
+    import csv
+
+    from radar_repr_ros.models.inputs import default_params, encoder_input
+
+    params = default_params("rd_ra", TINY)
+    rng = np.random.default_rng(2)
+    rd = rng.rayleigh(30.0, (2, TINY.num_samples, TINY.num_chirps))
+    ra = rng.rayleigh(900.0, (2, TINY.num_samples, TINY.num_angle_bins))
+    x = encoder_input("rd_ra", params, rd=rd, ra=ra)
+    assert x.shape == (2, 2, TINY.num_samples, TINY.num_chirps)
+    np.testing.assert_array_equal(x[:, 0], encoder_input("rd", params, rd=rd)[:, 0])
+    np.testing.assert_array_equal(x[:, 1], encoder_input("ra", params, ra=ra)[:, 0])
+    with pytest.raises(ValueError, match="num_chirps == num_angle_bins"):
+        shapes_for("rd_ra", TINY.replace(num_angle_bins=32))
+
+    out = tmp_path / "rd_ra"
+    opts = TrainOptions(
+        epochs=20,
+        batch_size=8,
+        lr=1e-3,
+        max_steps=18,
+        progress=False,
+        patience=100,
+        peak_weight=20.0,
+    )
+    train_vae("rd_ra", [tiny_bags["aisles"]], out, opts, cache_dir=tiny_bags["cache"])
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    mse = np.array([float(r["mse"]) for r in rows])
+    assert mse[-3:].mean() < 0.7 * mse[:2].mean(), mse
+    enc = load_encoder("rd_ra", out / "rd_ra_encoder.safetensors", config=TINY)
+    assert enc.meta["training"]["peak_weight"] == 20.0 and enc.needs == {"rd", "ra"}
+
+
 def test_cache_is_built_once_and_matches_the_dsp(tiny_bags):
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.dsp import RadarDSP, default_scaling
@@ -197,7 +250,13 @@ def test_save_load_round_trip_is_bit_exact(kind, tmp_path):
     assert (
         isinstance(est, Estimator)
         and est.name
-        == {"rd": "RDVAE", "ra": "RAVAE", "chirp": "CVAE", "chirp_fft": "CVAE+FFT"}[kind]
+        == {
+            "rd": "RDVAE",
+            "ra": "RAVAE",
+            "chirp": "CVAE",
+            "chirp_fft": "CVAE+FFT",
+            "rd_ra": "RD+RAVAE",
+        }[kind]
     )
     x = (
         np.random.default_rng(0)
@@ -351,3 +410,23 @@ def test_fit_heads_refuses_a_bag_too_short_for_the_split(tiny_bags, tmp_path, ca
     assert rc == 2 and len(err) == 1
     assert err[0].startswith("radar-repr: error: distance:") and "0 test frames" in err[0]
     assert not (tmp_path / "h.safetensors").exists()
+
+
+def test_peak_figures_find_a_kept_peak_and_miss_a_dropped_one():
+    """A map with one peak at (10, 5) beyond a 3-bin gate (and a stronger leak at bin 1, inside
+    the gate): a reconstruction with the peak one range bin and two angle bins off is a hit, a
+    flat one is a miss; the input at the peak and the floor are read back."""
+    from radar_repr_ros.models.peaks import peak_cells, peak_figures
+
+    maps = np.full((2, 20, 16), 0.05, np.float32)
+    maps[:, 10, 5] = 0.8
+    maps[:, 1, 0] = 0.99  # inside the gate: ignored
+    np.testing.assert_array_equal(peak_cells(maps, first_bin=3), [[10, 5], [10, 5]])
+    kept = np.full_like(maps, 0.05)
+    kept[0, 11, 7] = 0.6  # 1 range bin, 2 angle bins off: a hit
+    kept[1, 12, 5] = 0.6  # 2 range bins off: a miss
+    fig = peak_figures(maps, kept, first_bin=3)
+    assert fig.hit_rate == 0.5 and fig.peak_input == pytest.approx(0.8)
+    assert fig.floor == pytest.approx(0.05) and fig.peak_recon == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="differ"):
+        peak_figures(maps, kept[:, :10], first_bin=3)

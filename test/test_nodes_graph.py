@@ -159,6 +159,43 @@ def test_live_graph_equals_offline_evaluate(bag, weights, ctx, tmp_path):
 
 
 @pytest.mark.ros
+def test_rd_ra_graph_joins_both_maps_and_equals_offline(bag, ctx, tmp_path):
+    """The rd_ra encoder reads the RD and the RA map of each frame, joined by stamp: every frame
+    becomes one latent, and the live RD+RAVAE row equals offline evaluate within 1e-6."""
+    from radar_repr_ros.cli.main import main as cli
+    from radar_repr_ros.models.testing import tiny_weights
+    from radar_repr_ros.nodes.graph import GraphSpec, InProcessGraph
+
+    weights = tmp_path / "w"
+    enc, heads = tiny_weights(weights, "rd_ra")
+    spec = GraphSpec(
+        bags=[str(bag)],
+        model="rd_ra",
+        encoder_weights=str(enc),
+        heads_weights=str(heads),
+        report_dir=str(tmp_path / "live"),
+    )
+    graph = InProcessGraph(spec, context=ctx)
+    try:
+        assert graph.run(TIMEOUT)
+        stages = graph.evaluator.stage_counts()
+    finally:
+        graph.close()
+    enc_stage = stages["encoder_node"]
+    assert (enc_stage["seen"], enc_stage["processed"], enc_stage.get("unpaired", 0)) == (
+        FRAMES,
+        FRAMES,
+        0,
+    )
+    argv = ["evaluate", str(bag), "--methods", "radar,RD+RAVAE", "--weights-dir", str(weights)]
+    assert cli([*argv, "--out", str(tmp_path / "offline"), "--quiet"]) == 0
+    offline = json.loads((tmp_path / "offline" / "results.json").read_text())
+    live = json.loads((tmp_path / "live" / "results.json").read_text())
+    assert "RD+RAVAE" in live["results"]
+    assert_results_match(live, offline)
+
+
+@pytest.mark.ros
 @pytest.mark.compile
 def test_process_graph_loses_no_frame_and_equals_offline(bag, weights, tmp_path, monkeypatch):
     """One process per node (``radar-repr pipeline --processes``): the replay starts only after

@@ -292,9 +292,8 @@ def test_fit_heads_overwrite_replaces_the_file_and_records_the_stored_encoder(
     )
     assert rc == 0, err
     heads, enc = load_heads("rd", out), load_encoder("rd", enc_path)
-    assert (
-        heads.encoder_id == enc.stored_id != enc.weights_id
-    )  # fitted on the float16 tensors themselves
+    # fitted on the float16 tensors themselves (now also the file's weights_id), not their source
+    assert heads.encoder_id == enc.stored_id == enc.weights_id != enc.rounded_from
     assert sorted(p.name for p in tmp_path.iterdir()) == ["heads.safetensors", "w"]
 
 
@@ -505,14 +504,12 @@ def test_a_float16_encoder_matches_the_heads_of_its_float32_source(tmp_path):
 
     enc16, heads = tiny_weights(tmp_path, "ra", TINY, fp16=True)
     enc = load_encoder("ra", enc16)
-    assert (
-        enc.stored_dtype == "float16"
-        and enc.stored_id != enc.weights_id == load_heads("ra", heads).encoder_id
-    )
+    # weights_id is the true hash of the stored float16 tensors; the lineage is rounded_from
+    assert enc.stored_dtype == "float16" and enc.stored_id == enc.weights_id
+    assert enc.rounded_from == load_heads("ra", heads).encoder_id != enc.weights_id
     check_heads_match(enc, load_heads("ra", heads))
-    for (
-        kind
-    ) in available_kinds():  # the shipped set: fp16 encoders, heads fitted on their fp32 source
+    for kind in available_kinds():  # the shipped set: fp16 encoders, heads fitted on fp32
         shipped = load_encoder(kind)
-        assert shipped.stored_dtype == "float16" and shipped.stored_id != shipped.weights_id
+        assert shipped.stored_dtype == "float16" and shipped.stored_id == shipped.weights_id
+        assert shipped.rounded_from and shipped.rounded_from != shipped.weights_id
         check_heads_match(shipped, load_heads(kind))

@@ -11,6 +11,7 @@ import time
 from radar_repr_ros import interfaces as itf
 from radar_repr_ros.cli.main import UserError
 from radar_repr_ros.models.paths import KINDS, weights_path
+from radar_repr_ros.rows import DEFAULT_KIND, ROWS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -27,9 +28,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--model",
-        default="rd",
+        default=DEFAULT_KIND,
         choices=KINDS + ("none",),
-        help="learned row: encoder + heads kind (default rd = RDVAE; none = classical row only)",
+        help=f"learned row: encoder + heads kind (default {DEFAULT_KIND} = {ROWS[DEFAULT_KIND]}; "
+        "none = classical row only)",
     )
     p.add_argument(
         "--weights-dir",

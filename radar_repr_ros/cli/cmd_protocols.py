@@ -9,8 +9,8 @@ from pathlib import Path
 
 from radar_repr_ros.cli.main import UserError
 
-DEFAULT_WALL_SEEDS = "600-605"
-DEFAULT_TARGET_SEEDS = "650-655"
+DEFAULT_WALL_SEEDS = "700-705"
+DEFAULT_TARGET_SEEDS = "750-755"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

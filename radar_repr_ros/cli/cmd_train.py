@@ -47,6 +47,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="GECO tolerance as a fraction of the targets' per-pixel variance (default 0.25)",
     )
     p.add_argument(
+        "--peak-weight",
+        type=float,
+        default=0.0,
+        metavar="G",
+        help="weight the reconstruction error of each map cell by 1 + G x its excess over the "
+        "median of its range row (normalised to mean 1): small strong peaks (a corner "
+        "reflector) count instead of vanishing in the MSE (default 0: the paper's plain MSE)",
+    )
+    p.add_argument(
         "--max-minutes",
         type=float,
         default=None,
@@ -95,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if not args.lr > 0 or not args.kappa_fraction > 0:
         raise UserError("--lr and --kappa-fraction must be > 0")
+    if not args.peak_weight >= 0:
+        raise UserError(f"--peak-weight must be >= 0, got {args.peak_weight}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     from radar_repr_ros.models.train import TrainOptions, train_vae
@@ -106,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         device=args.device,
         kappa_fraction=args.kappa_fraction,
+        peak_weight=args.peak_weight,
         max_minutes=args.max_minutes,
         patience=args.patience,
         resume=args.resume,

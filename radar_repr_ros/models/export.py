@@ -20,6 +20,7 @@ from radar_repr_ros.models.inference import config_from_meta, load_encoder
 from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
 from radar_repr_ros.models.networks import shapes_for
 from radar_repr_ros.models.paths import KINDS, weights_path
+from radar_repr_ros.rows import MAP_INPUTS
 
 
 def export_onnx(
@@ -78,11 +79,10 @@ def bench_encoders(
             source = "random init (no weights shipped)"
         enc = load_encoder(kind, path)
         cfg = RadarConfig.from_dict(enc.meta["config"])
-        if kind in ("rd", "ra"):
-            raw = rng.rayleigh(
-                30.0, (1, cfg.num_samples, cfg.num_chirps if kind == "rd" else cfg.num_angle_bins)
-            )
-            prep = functools.partial(encoder_input, kind, enc.params, rd=raw, ra=raw)
+        if MAP_INPUTS[kind]:
+            rd = rng.rayleigh(30.0, (1, cfg.num_samples, cfg.num_chirps))
+            ra = rng.rayleigh(30.0, (1, cfg.num_samples, cfg.num_angle_bins))
+            prep = functools.partial(encoder_input, kind, enc.params, rd=rd, ra=ra)
         else:
             cube = (
                 rng.normal(0, 30, (1,) + cfg.cube_shape)
@@ -107,7 +107,7 @@ def bench_encoders(
                 "threads": threads,
                 "net_ms": 1e3 * float(np.median(t_net)),
                 "with_preprocessing_ms": 1e3 * float(np.median(t_all)),
-                "goal_ms": 3.0 if kind in ("rd", "ra") else 20.0,
+                "goal_ms": 3.0 if MAP_INPUTS[kind] else 20.0,
                 "params": sum(p.numel() for p in enc.net.parameters()),
             }
         )

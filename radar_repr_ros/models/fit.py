@@ -21,6 +21,7 @@ from radar_repr_ros.models.heads import (
     contiguous_split,
     fit_head,
 )
+from radar_repr_ros.rows import MAP_INPUTS
 from radar_repr_ros.tasks.ground_truth import TASKS
 
 
@@ -32,7 +33,7 @@ def encode_entry(encoder, entry, batch_frames: int = 64) -> np.ndarray:
     out = []
     for i in range(0, len(entry), batch_frames):
         sl = slice(i, i + batch_frames)
-        if encoder.kind in ("rd", "ra"):
+        if MAP_INPUTS[encoder.kind]:
             x = encoder_input(
                 encoder.kind, encoder.params, rd=entry.rd[sl], ra=entry.ra[sl], scaled=True
             )

@@ -8,7 +8,6 @@ config is given, and again per batch) the radar-config hash, raising :class:`Wei
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,9 @@ from radar_repr_ros.models.weights import (
     config_hash,
     load_state,
     read_weights,
+    tensors_id,
 )
+from radar_repr_ros.rows import MAP_INPUTS
 
 __all__ = [
     "Encoder",
@@ -47,15 +48,6 @@ def resolve_device(device: str = "auto") -> torch.device:
         raise ValueError(f"bad device {device!r}: {exc}") from None
 
 
-def tensors_id(tensors) -> str:
-    """16 hex digits identifying a set of tensors (heads record the id of their encoder)."""
-    h = hashlib.sha256()
-    for name in sorted(tensors):
-        h.update(name.encode())
-        h.update(tensors[name].detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
-    return h.hexdigest()[:16]
-
-
 def config_from_meta(meta: dict, path) -> object:
     from radar_repr_ros.config import RadarConfig
 
@@ -70,11 +62,12 @@ def config_from_meta(meta: dict, path) -> object:
 class Encoder:
     """A frozen encoder: ``encode(batch) -> (mean, std)``, (N, 32) float32 numpy each.
 
-    Two ids (16 hex digits of :func:`tensors_id`): ``stored_id`` hashes the tensors of the file as
-    loaded (widened to float32); ``weights_id`` is the metadata's id, equal to ``stored_id`` for a
-    float32 file (checked by :func:`load_encoder`) and, for a float16 file (``stored_dtype``; its
-    values are checked to be float16 values), the id of the float32 encoder it was rounded from
-    (declared by ``reproduce pack``, which the file alone cannot prove)."""
+    Ids (16 hex digits of :func:`tensors_id`): ``stored_id`` hashes the tensors of the file as
+    loaded (widened to float32); ``weights_id`` is the metadata's id, which
+    :func:`load_encoder` checks to equal ``stored_id``; a float16 file (``stored_dtype``; its
+    values are checked to be float16 values) also names ``rounded_from``, the id of the float32
+    encoder it was rounded from (declared by ``save_weights(fp16=True)``, which the file alone
+    cannot prove)."""
 
     def __init__(
         self,
@@ -94,13 +87,15 @@ class Encoder:
         self.params = meta["preprocessing"]
         self.config_hash = meta["config_hash"]
         self.weights_id = meta.get("weights_id", "")
+        #: a float16 encoder: the id of the float32 encoder it was rounded from
+        self.rounded_from = meta.get("rounded_from", "")
         self.stored_id = stored_id or tensors_id(self.net.state_dict())
         self.stored_dtype = meta.get("dtype", "float32")
         self._checked_configs: set[int] = set()
 
     @property
     def needs(self) -> frozenset[str]:
-        return frozenset({self.kind}) if self.kind in ("rd", "ra") else frozenset({"cubes"})
+        return frozenset(MAP_INPUTS[self.kind]) or frozenset({"cubes"})
 
     @property
     def name(self) -> str:
@@ -111,7 +106,7 @@ class Encoder:
         if id(batch.config) not in self._checked_configs:
             check_config(self.meta, batch.config, self.path)
             self._checked_configs.add(id(batch.config))
-        if self.kind in ("rd", "ra"):
+        if MAP_INPUTS[self.kind]:
             batch.require(self.needs, self.name)
             return encoder_input(self.kind, self.params, rd=batch.rd, ra=batch.ra)
         batch.require(self.needs, self.name)
@@ -166,8 +161,9 @@ class Heads:
 def check_heads_match(encoder: Encoder, heads: Heads) -> None:
     """WeightsError unless ``heads`` were fitted on ``encoder``: the same kind, and the heads'
     ``encoder_id`` is the hash of the encoder's stored tensors (``stored_id``) or, for a float16
-    encoder, the id of the float32 encoder it was rounded from (``weights_id``: the shipped set,
-    whose heads were fitted on the float32 encoder).  Heads without an ``encoder_id`` pass."""
+    encoder, the id of the float32 encoder it was rounded from (``rounded_from``: the shipped
+    set, whose heads were fitted on the float32 encoder).  Heads without an ``encoder_id``
+    pass."""
     if encoder.kind != heads.kind:
         raise WeightsError(
             f"heads {heads.path} are for kind {heads.kind!r}, the encoder is {encoder.kind!r}"
@@ -175,10 +171,12 @@ def check_heads_match(encoder: Encoder, heads: Heads) -> None:
     if not heads.encoder_id:
         return
     fp16 = encoder.stored_dtype == "float16"
-    if heads.encoder_id == encoder.stored_id or (fp16 and heads.encoder_id == encoder.weights_id):
+    if heads.encoder_id == encoder.stored_id or (
+        fp16 and encoder.rounded_from and heads.encoder_id == encoder.rounded_from
+    ):
         return
     lineage = (
-        f", rounded to float16 from {encoder.weights_id or 'an unrecorded encoder'}"
+        f", rounded to float16 from {encoder.rounded_from or 'an unrecorded encoder'}"
         if fp16
         else ""
     )
@@ -224,17 +222,13 @@ def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Enco
     net = build_encoder(kind, cfg, int(meta.get("latent", 32)))
     load_state(net, tensors, p)
     stored_id = tensors_id(tensors)
-    if (
-        meta.get("dtype") == "float16"
-    ):  # its weights_id names the float32 source: the values must be float16's
-        if not all(
-            torch.equal(t, t.half().float()) for t in tensors.values() if t.is_floating_point()
-        ):
-            raise WeightsError(
-                f"weights file {p}: its metadata says float16 "
-                "but its tensors are not float16 values"
-            )
-    elif meta.get("weights_id") not in (None, "", stored_id):
+    if meta.get("dtype") == "float16" and not all(
+        torch.equal(t, t.half().float()) for t in tensors.values() if t.is_floating_point()
+    ):
+        raise WeightsError(
+            f"weights file {p}: its metadata says float16 but its tensors are not float16 values"
+        )
+    if meta.get("weights_id") not in (None, "", stored_id):
         raise WeightsError(
             f"weights file {p}: its tensors hash to {stored_id}, its metadata claims weights_id "
             f"{meta['weights_id']} (edited or corrupt)"

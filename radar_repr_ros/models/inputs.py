@@ -101,15 +101,23 @@ def chirp_input(pair: np.ndarray, kind: str, params: Mapping[str, Any]) -> np.nd
 def encoder_input(
     kind: str, params: Mapping[str, Any], *, rd=None, ra=None, pair=None, scaled: bool = False
 ) -> np.ndarray:
-    """Network input of ``kind``: (N, 1, R, C) scaled map or (N, 2, V, S) chirp features.
+    """Network input of ``kind``: (N, 1, R, C) scaled map, (N, 2, R, C) scaled RD and RA maps
+    ("rd_ra") or (N, 2, V, S) chirp features.
 
     ``rd`` / ``ra`` raw maps (N, R, C) (``scaled=True``: already in (0, 1)); ``pair`` (N, V, S)."""
-    if kind in ("rd", "ra"):
-        m = rd if kind == "rd" else ra
-        if m is None:
-            raise ValueError(f"kind {kind!r} needs the {kind.upper()} map")
-        m = np.asarray(m, np.float32) if scaled else scale_map(m, params[f"{kind}_scaling"])
-        return m[:, None]
+    from radar_repr_ros.rows import MAP_INPUTS
+
+    if MAP_INPUTS.get(kind):
+        given = {"rd": rd, "ra": ra}
+        channels = []
+        for name in MAP_INPUTS[kind]:
+            m = given[name]
+            if m is None:
+                raise ValueError(f"kind {kind!r} needs the {name.upper()} map")
+            channels.append(
+                np.asarray(m, np.float32) if scaled else scale_map(m, params[f"{name}_scaling"])
+            )
+        return np.stack(channels, axis=1)
     if pair is None:
         raise ValueError(f"kind {kind!r} needs the first chirp pair")
     return chirp_input(pair, kind, params)

@@ -8,7 +8,9 @@
   nearest-neighbour upsampling back to the map size (256 x 128); no output activation for RD,
   sigmoid for RA.  LeakyReLU everywhere else.
 * VAE kinds: "rd" (RD map -> RD map), "ra" (RA map -> RA map), "chirp" (raw chirp pair -> RA and
-  RD maps, two decoders), "chirp_fft" (same network, range-FFT amplitude and phase input).
+  RD maps, two decoders), "chirp_fft" (same network, range-FFT amplitude and phase input), and
+  ours, "rd_ra" (the RD and the RA map as two input channels of the map encoder -> RD and RA
+  maps, two decoders: one latent that carries both Doppler and angle).
 
 Choices the paper leaves open are marked ``OPEN:`` next to the layer they affect.  Shapes are
 derived from the radar configuration (``R = num_samples`` range bins, ``D = num_chirps`` Doppler
@@ -69,16 +71,19 @@ class GaussianHead(nn.Module):
 
 
 class MapEncoder(nn.Module):
-    """RD / RA encoder: (N, 1, R, C) map in (0, 1) -> mean, std (N, 32) each.
+    """RD / RA encoder: (N, channels, R, C) maps in (0, 1) -> mean, std (N, 32) each
+    (``channels`` 1, or 2 for "rd_ra": RD and RA stacked).
 
     OPEN: "downsampling" is done by the convolutions themselves, each with stride 2 (padding 1),
     halving both axes four times (256 x 128 -> 16 x 8); no pooling layers, no normalization layers.
     """
 
-    def __init__(self, map_shape: tuple[int, int], latent: int = LATENT) -> None:
+    def __init__(
+        self, map_shape: tuple[int, int], latent: int = LATENT, channels: int = 1
+    ) -> None:
         super().__init__()
         self.features, self.feature_shape = conv_stack(
-            (1, 16, 16, 32, 32), [(2, 2)] * 4, map_shape
+            (channels, 16, 16, 32, 32), [(2, 2)] * 4, map_shape
         )
         self.fc = nn.Sequential(
             nn.Flatten(), nn.Linear(math.prod(self.feature_shape), 1024), _act()
@@ -195,13 +200,22 @@ def shapes_for(kind: str, config) -> dict:
         return {"input": (1,) + rd, "targets": {"rd": rd}}
     if kind == "ra":
         return {"input": (1,) + ra, "targets": {"ra": ra}}
+    if kind == "rd_ra":
+        if rd != ra:
+            raise ValueError(
+                f"kind rd_ra stacks the RD {rd} and RA {ra} maps as two channels: the config "
+                "needs num_chirps == num_angle_bins"
+            )
+        return {"input": (2,) + rd, "targets": {"rd": rd, "ra": ra}}
     return {"input": (2, config.num_virtual, config.num_samples), "targets": {"ra": ra, "rd": rd}}
 
 
 def build_encoder(kind: str, config, latent: int = LATENT) -> nn.Module:
+    from radar_repr_ros.rows import MAP_INPUTS
+
     shp = shapes_for(kind, config)
-    if kind in ("rd", "ra"):
-        return MapEncoder(shp["input"][1:], latent)
+    if MAP_INPUTS[kind]:
+        return MapEncoder(shp["input"][1:], latent, channels=shp["input"][0])
     return ChirpEncoder(shp["input"], latent)
 
 

@@ -245,6 +245,22 @@ def summary(out: Path, wall_seconds: float) -> dict:
     return data
 
 
+def restamp(weights_dir: Path) -> list[Path]:
+    """Float16 encoders written before ``rounded_from`` existed carry their float32 source's id
+    as ``weights_id``: rewrite their metadata (tensors unchanged) so that ``weights_id`` is the
+    hash of the stored tensors and ``rounded_from`` names the source.  Returns the files
+    rewritten."""
+    from radar_repr_ros.models.weights import read_weights, save_weights
+
+    done = []
+    for path in sorted(Path(weights_dir).glob("*_encoder.safetensors")):
+        tensors, meta = read_weights(path)
+        if meta.get("dtype") == "float16" and "rounded_from" not in meta:
+            save_weights(path, tensors, meta, fp16=True)
+            done.append(path)
+    return done
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m radar_repr_ros.models.reproduce")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -253,12 +269,17 @@ def main(argv=None) -> int:
     a.add_argument("model_dir", type=Path)
     a.add_argument("w32", type=Path)
     a.add_argument("w16", type=Path)
+    r = sub.add_parser("restamp")
+    r.add_argument("weights_dir", type=Path)
     b = sub.add_parser("summary")
     b.add_argument("out", type=Path)
     b.add_argument("--wall-seconds", type=float, required=True)
     args = p.parse_args(argv)
     if args.cmd == "pack":
         pack(args.kind, args.model_dir, args.w32, args.w16)
+    elif args.cmd == "restamp":
+        for path in restamp(args.weights_dir):
+            print(f"restamped {path}")
     else:
         summary(args.out, args.wall_seconds)
     return 0

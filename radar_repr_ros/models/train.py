@@ -60,6 +60,7 @@ from radar_repr_ros.models.weights import (
 )
 from radar_repr_ros.outputs import atomic_output
 from radar_repr_ros.plotting import new_figure, save_figure
+from radar_repr_ros.rows import MAP_INPUTS
 
 if TYPE_CHECKING:
     from radar_repr_ros.config import RadarConfig
@@ -98,8 +99,8 @@ class CacheDataset(Dataset):
             "ra": lambda: np.asarray(e.ra[k], np.float32)[None],
         }
         targets = {t: torch.from_numpy(maps[t]()) for t in self.targets}
-        if self.kind in ("rd", "ra"):
-            x = targets[self.kind]
+        if MAP_INPUTS[self.kind]:  # the maps are both input and targets
+            x = torch.cat([targets[name] for name in MAP_INPUTS[self.kind]])
         else:
             x = torch.from_numpy(
                 chirp_input(np.asarray(e.pair[k : k + 1]), self.kind, self.params)[0]
@@ -121,6 +122,9 @@ class TrainOptions:
     seed: int = 0
     device: str = "auto"
     kappa_fraction: float = 0.25
+    #: > 0: the reconstruction error of a cell weighs 1 + peak_weight x its excess over its range
+    #: row's median (:func:`peak_weights`); 0: the paper's plain MSE
+    peak_weight: float = 0.0
     geco_speed: float = 0.01
     max_minutes: float | None = None
     patience: int = 10
@@ -144,15 +148,20 @@ def _dist():
     return None, 0, 1
 
 
-def _target_stats(ds: CacheDataset, max_frames: int = 256) -> dict[str, tuple[float, float]]:
-    """Per target: (mean value, mean per-pixel variance) over (up to) ``max_frames`` train
-    frames."""
+def _target_stats(
+    ds: CacheDataset, max_frames: int = 256, peak_weight: float = 0.0
+) -> dict[str, tuple[float, float]]:
+    """Per target: (mean value, the error of predicting the mean map) over (up to)
+    ``max_frames`` train frames; the error is the mean per-pixel variance, weighted as the loss
+    weighs it (:func:`recon_error` with ``peak_weight``)."""
     rng = np.random.default_rng(0)
     idx = rng.choice(len(ds), size=min(len(ds), max_frames), replace=False)
     out = {}
     for t in ds.targets:
-        stack = np.stack([ds[int(i)][1][t].numpy() for i in idx])
-        out[t] = (float(stack.mean()), float(stack.var(axis=0).mean()))
+        stack = torch.from_numpy(np.stack([ds[int(i)][1][t].numpy() for i in idx]))
+        mean_map = stack.mean(0, keepdim=True).expand_as(stack)
+        err = recon_error(mean_map, stack, peak_weight).mean()
+        out[t] = (float(stack.mean()), float(err))
     return out
 
 
@@ -166,9 +175,32 @@ def init_output_bias(model, stats: dict[str, tuple[float, float]]) -> None:
             dec.convs[-1].bias.fill_(math.log(m / (1 - m)) if dec.sigmoid_output else m)
 
 
-def _step_loss(model, x, targets, geco: GECO, device):
+def peak_weights(target: torch.Tensor, peak_weight: float) -> torch.Tensor:
+    """Per-cell weights of the reconstruction error of maps ``target`` (N, 1, R, C) in (0, 1):
+    ``1 + peak_weight x max(0, target - median of its range row)``, normalised to mean 1 per
+    map, so the loss keeps its scale.
+
+    Why: a corner reflector is a 5 x 9 cell peak (0.14 % of a map) on top of its own range ridge.
+    The ridge sets the row median, so only what stands above its row counts extra: a plain MSE
+    loses ~1e-4 per cell by dropping the peak, below any reachable tolerance, and the
+    reconstruction (and with it the latent) drops it."""
+    row_median = target.median(dim=-1, keepdim=True).values
+    w = 1.0 + peak_weight * torch.relu(target - row_median)
+    return w / w.mean(dim=(1, 2, 3), keepdim=True)
+
+
+def recon_error(recon: torch.Tensor, target: torch.Tensor, peak_weight: float) -> torch.Tensor:
+    """Per-map reconstruction error (N,): the MSE, weighted by :func:`peak_weights` when
+    ``peak_weight`` > 0."""
+    err = (recon - target) ** 2
+    if peak_weight > 0:
+        err = err * peak_weights(target, peak_weight)
+    return err.mean(dim=(1, 2, 3))
+
+
+def _step_loss(model, x, targets, geco: GECO, device, peak_weight: float = 0.0):
     recon, mean, std = model(x.to(device).contiguous(memory_format=torch.channels_last))
-    errs = [torch.mean((recon[t] - targets[t].to(device)) ** 2) for t in targets]
+    errs = [recon_error(recon[t], targets[t].to(device), peak_weight).mean() for t in targets]
     mse = torch.stack(errs).mean()
     n_pixels = sum(int(np.prod(targets[t].shape[1:])) for t in targets)
     kl = kl_per_dim(mean, std).sum(1).mean()
@@ -176,19 +208,23 @@ def _step_loss(model, x, targets, geco: GECO, device):
 
 
 @torch.no_grad()
-def evaluate_vae(model, ds: CacheDataset, device, batch_size: int = 32) -> dict:
-    """Reconstruction MSE (posterior mean, per target and overall), KL per latent dim, active
-    fraction."""
+def evaluate_vae(
+    model, ds: CacheDataset, device, batch_size: int = 32, peak_weight: float = 0.0
+) -> dict:
+    """Reconstruction MSE (posterior mean, per target and overall), the training objective's
+    reconstruction error (``objective_mean``: weighted by ``peak_weight``, = ``mse_mean`` at
+    0), KL per latent dim, active fraction."""
     model.eval()
     sums = {t: 0.0 for t in ds.targets}
+    weighted = {t: 0.0 for t in ds.targets}
     kl_sum = torch.zeros(LATENT, dtype=torch.float64)
     n = 0
     for x, targets in DataLoader(ds, batch_size=batch_size, shuffle=False):
         recon, mean, std = model(x.to(device), sample=False)
         for t in targets:
-            sums[t] += float(
-                torch.mean((recon[t] - targets[t].to(device)) ** 2, dim=(1, 2, 3)).sum()
-            )
+            target = targets[t].to(device)
+            sums[t] += float(recon_error(recon[t], target, 0.0).sum())
+            weighted[t] += float(recon_error(recon[t], target, peak_weight).sum())
         kl_sum += kl_per_dim(mean, std).double().sum(0).cpu()
         n += x.shape[0]
     kl = (kl_sum / max(n, 1)).numpy()
@@ -197,6 +233,7 @@ def evaluate_vae(model, ds: CacheDataset, device, batch_size: int = 32) -> dict:
         "frames": n,
         "mse": mse,
         "mse_mean": float(np.mean(list(mse.values()))),
+        "objective_mean": float(np.mean([s / max(n, 1) for s in weighted.values()])),
         "kl_per_dim": kl.tolist(),
         "active_fraction": float(np.mean(kl > ACTIVE_KL_NATS)),
     }
@@ -497,7 +534,7 @@ def build_model(kind: str, data: TrainingData, opts: TrainOptions, device):
     # channels_last: see MapDecoder
     model = build_vae(kind, data.cfg).to(device).to(memory_format=torch.channels_last)
     optim = torch.optim.Adam(model.parameters(), lr=opts.lr)
-    stats = _target_stats(data.train)
+    stats = _target_stats(data.train, peak_weight=opts.peak_weight)
     init_output_bias(model, stats)
     # kappa: kappa_fraction x the MSE of predicting the mean map (mean per-pixel variance)
     kappa = opts.kappa_fraction * float(np.mean([v for _m, v in stats.values()])) + 1e-8
@@ -606,7 +643,9 @@ def train_one_epoch(
     net.train()
     for x, targets in loader:
         ts = time.perf_counter()
-        loss, mse, kl = _step_loss(net, x, targets, state.geco, procs.device)
+        loss, mse, kl = _step_loss(
+            net, x, targets, state.geco, procs.device, peak_weight=opts.peak_weight
+        )
         optim.zero_grad(set_to_none=True)
         loss.backward()
         optim.step()
@@ -639,11 +678,14 @@ def train_one_epoch(
     return False
 
 
-def validate_epoch(model, val_ds: CacheDataset, state: TrainState, device) -> float:
-    """Validation MSE at the end of an epoch (the last step's training MSE without validation
-    frames), recorded in the epoch's last row; keeps the best model's tensors."""
+def validate_epoch(
+    model, val_ds: CacheDataset, state: TrainState, device, peak_weight: float = 0.0
+) -> float:
+    """Validation reconstruction error, as the training objective weighs it, at the end of an
+    epoch (the last step's training error without validation frames), recorded in the epoch's
+    last row; keeps the best model's tensors."""
     val = (
-        evaluate_vae(model, val_ds, device)["mse_mean"]
+        evaluate_vae(model, val_ds, device, peak_weight=peak_weight)["objective_mean"]
         if len(val_ds)
         else float(state.rows[-1]["mse"])
     )
@@ -734,6 +776,8 @@ def _weights_metadata(
             "generators": [json.loads(r) for r in recipes],
             "seed": opts.seed,
             "lr": opts.lr,
+            "peak_weight": opts.peak_weight,
+            "kappa_fraction": opts.kappa_fraction,
             "batch_size": opts.batch_size,
             "geco": geco.state_dict(),
             "summary": {k: v for k, v in summary.items() if k != "heldout"},
@@ -843,7 +887,7 @@ def train_vae(
         hit_max_steps = train_one_epoch(
             net, loader, optim, state, epoch, opts, procs, clock, csv_path, bar
         )
-        val = validate_epoch(model, data.val, state, procs.device)
+        val = validate_epoch(model, data.val, state, procs.device, opts.peak_weight)
         state.epoch = epoch + 1
         elapsed_min = clock.minutes()
         if procs.is_main:

@@ -72,6 +72,17 @@ def code_revision() -> str:
         return "unknown"
 
 
+def tensors_id(tensors) -> str:
+    """16 hex digits identifying a set of tensors (heads record the id of their encoder)."""
+    import torch
+
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        h.update(name.encode())
+        h.update(tensors[name].detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
 def save_weights(
     path: str | os.PathLike,
     tensors: Mapping[str, Any],
@@ -79,7 +90,12 @@ def save_weights(
     *,
     fp16: bool = False,
 ) -> Path:
-    """Write ``tensors`` (name -> torch tensor) and ``meta`` atomically (temp file + rename)."""
+    """Write ``tensors`` (name -> torch tensor) and ``meta`` atomically (temp file + rename).
+
+    ``fp16``: floating tensors are stored as float16; the metadata's ``weights_id`` then
+    becomes the hash of the stored (rounded) tensors, and the id it had (the float32 source,
+    on which heads were fitted) moves to ``rounded_from``: every ``weights_id`` is a true hash
+    of its file's tensors."""
     import torch
     from safetensors.torch import save_file
 
@@ -93,6 +109,9 @@ def save_weights(
     full = dict(meta)
     full.setdefault("format", FORMAT)
     full["dtype"] = "float16" if fp16 else "float32"
+    if fp16 and "weights_id" in full:
+        full.setdefault("rounded_from", full["weights_id"])  # kept when re-saving a float16 file
+        full["weights_id"] = tensors_id(out)
     with atomic_output(path) as tmp:
         save_file(
             out, str(tmp), metadata={META_KEY: json.dumps(full, sort_keys=True, default=str)}

@@ -1,10 +1,11 @@
 """encoder_node: a frozen VAE encoder -> ``/radar/latent`` (Image 32FC1, 2 x 32: row 0 mean, row 1
 std).
 
-``model`` rd | ra (input ``/radar/range_doppler`` | ``/radar/range_azimuth`` from the dsp_node, or
-with ``input: adc`` the node computes the map itself from ``/radar/adc``, e.g. on the drone) or
-chirp | chirp_fft (always ``/radar/adc``).  ``weights`` '' = the shipped weights.  Missing,
-corrupt or mismatched weights stop the node at start with one error line and exit status 1.
+``model`` rd | ra | rd_ra (input ``radar/range_doppler`` | ``radar/range_azimuth`` | both,
+joined by stamp, from the dsp_node; or with ``input: adc`` the node computes the maps itself
+from ``radar/adc``, e.g. on the drone) or chirp | chirp_fft (always ``radar/adc``).
+``weights`` '' = the shipped weights.  Missing, corrupt or mismatched weights stop the node at
+start with one error line and exit status 1.
 Decode the latent with :func:`radar_repr_ros.codec.decode_latent`.
 """
 
@@ -26,7 +27,7 @@ from ..codec import (
     map_from_msg,
 )
 from ..dsp.fused.fft import FFT_BACKENDS
-from ..rows import KINDS
+from ..rows import DEFAULT_KIND, KINDS, MAP_INPUTS
 from ._ros import (
     ConfigListener,
     Diagnostics,
@@ -36,7 +37,7 @@ from ._ros import (
     stamp_ns,
     topic_qos,
 )
-from .core import StampGate
+from .core import StampGate, StampJoiner
 
 
 class EncoderNode(Node):
@@ -49,8 +50,9 @@ class EncoderNode(Node):
         self.model = declare(
             self,
             "model",
-            "rd",
-            "encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)",
+            DEFAULT_KIND,
+            "encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE), chirp_fft (CVAE+FFT) or rd_ra "
+            "(RD+RAVAE: both maps)",
             choices=KINDS,
         )
         weights = declare(
@@ -67,7 +69,7 @@ class EncoderNode(Node):
             self,
             "input",
             "auto",
-            "auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC",
+            "auto: maps from dsp_node (rd, ra, rd_ra) or ADC (chirp models); adc: always ADC",
             choices=("auto", "adc"),
         )
         self.evaluation = declare(
@@ -106,36 +108,47 @@ class EncoderNode(Node):
             raise SystemExit(
                 f"encoder_node: cannot load the {self.model!r} encoder: {exc}"
             ) from None
-        self.from_adc = self.model in ("chirp", "chirp_fft") or self.input == "adc"
-        topic = (
-            itf.TOPIC_ADC
+        self.maps = MAP_INPUTS[self.model]  # the maps the encoder reads (none: the chirps)
+        self.from_adc = not self.maps or self.input == "adc"
+        topics = (
+            (itf.TOPIC_ADC,)
             if self.from_adc
-            else {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[self.model]
+            else tuple({"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}[m] for m in self.maps)
         )
         # reading the ADC, this node faces the sensor; reading maps, it is downstream of dsp_node
-        self.diag = Diagnostics(
-            self, inputs=(topic,), hardware_id="radar" if self.from_adc else ""
-        )
+        self.diag = Diagnostics(self, inputs=topics, hardware_id="radar" if self.from_adc else "")
         self.diag.extra.update(model=self.model, weights=self.encoder.path)
         self.dsp = None
         self.gate = StampGate()
+        # maps: one gate per map (a repeated stamp must not replace a map), joined by stamp
+        self.gates = {m: StampGate() for m in self.maps}
+        self.joiner = StampJoiner(self.maps or ("adc",))
         self.config = ConfigListener(self, self.diag, self._on_config)
         self.pub = self.create_publisher(
             Image,
             itf.node_topic(itf.TOPIC_LATENT),
             topic_qos(itf.TOPIC_LATENT, self.evaluation, role="publisher"),
         )
-        self.create_subscription(
-            Image,
-            itf.node_topic(topic),
-            self._on_frame,
-            topic_qos(topic, self.evaluation, role="subscriber", adc_qos=self.adc_qos),
-        )
+        if self.from_adc:
+            self.create_subscription(
+                Image,
+                itf.node_topic(itf.TOPIC_ADC),
+                self._on_adc,
+                topic_qos(itf.TOPIC_ADC, self.evaluation, role="subscriber", adc_qos=self.adc_qos),
+            )
+        else:
+            for name, topic in zip(self.maps, topics, strict=True):
+                self.create_subscription(
+                    Image,
+                    itf.node_topic(topic),
+                    lambda msg, n=name: self._on_map(n, msg),
+                    topic_qos(topic, self.evaluation, role="subscriber"),
+                )
         self.get_logger().info(
             f"{self.encoder.name} encoder from {self.encoder.path}, input "
-            f"{itf.resolve_topic(topic, self.get_namespace())}"
+            + " + ".join(itf.resolve_topic(t, self.get_namespace()) for t in topics)
         )
-        if self.from_adc and self.model in ("rd", "ra"):
+        if self.from_adc and self.maps:
             # the DSP kernels load (or compile) here, before spinning: see dsp_node
             from ..config import RadarConfig
             from ..dsp import RadarDSP
@@ -143,48 +156,63 @@ class EncoderNode(Node):
             RadarDSP(RadarConfig(), backend=self.backend).warm_up()
 
     def _on_config(self, config) -> None:
-        if self.from_adc and self.model in ("rd", "ra"):
+        if self.from_adc and self.maps:
             from ..dsp import RadarDSP
 
             self.dsp = RadarDSP(config, backend=self.backend)
             self.dsp.warm_up()  # FFT plans before the first frame (the kernels are loaded)
 
-    def _inputs(self, msg: Image, cfg) -> dict:
-        """FrameBatch fields of one message (CodecError on a bad one)."""
-        if not self.from_adc:
-            cols = cfg.num_chirps if self.model == "rd" else cfg.num_angle_bins
+    def _on_map(self, name: str, msg: Image) -> None:
+        """One map of a frame: checked, gated, joined with the frame's other map (rd_ra)."""
+        if name == self.maps[0]:
+            self.diag.count("seen")
+        cfg = self.config.config
+        if cfg is None:
+            return self.diag.fault("no_config", "frame before /radar/config: dropped")
+        cols = cfg.num_chirps if name == "rd" else cfg.num_angle_bins
+        try:
             arr = map_from_msg(msg, (cfg.num_samples, cols))
             if not np.isfinite(arr).all():
-                raise CodecError(f"{self.model.upper()} map contains NaN/inf")
-            return {self.model: arr[None]}
-        cube = int16_iq_to_complex(adc_from_msg(msg, cfg))
-        if self.dsp is None:
-            return {"cubes": cube[None]}
-        rd, ra = self.dsp.maps(cube)
-        return {"rd": rd[None], "ra": ra[None]}
+                raise CodecError(f"{name.upper()} map contains NaN/inf")
+        except CodecError as exc:
+            return self.diag.fault("bad_input", f"bad input dropped: {exc}")
+        if not self.diag.admit(self.gates[name], msg.header, f"{name.upper()} map", msg.data):
+            return
+        evicted = self.joiner.evicted
+        joined = self.joiner.add(name, stamp_ns(msg.header), (msg.header, arr))
+        if self.joiner.evicted > evicted:
+            self.diag.fault("unpaired", "RD/RA map without its partner evicted")
+        if joined is not None:
+            header = joined[self.maps[0]][0]
+            self._encode(header, {m: joined[m][1][None] for m in self.maps})
 
-    def _on_frame(self, msg: Image) -> None:
-        from ..models import WeightsError
-        from ..tasks.estimators import FrameBatch
-
+    def _on_adc(self, msg: Image) -> None:
         self.diag.count("seen")
         cfg = self.config.config
         if cfg is None:
             return self.diag.fault("no_config", "frame before /radar/config: dropped")
-        try:  # decode and encode before the order check: a frame that fails must not take a stamp
-            batch = FrameBatch(
-                cfg, np.array([stamp_ns(msg.header)], np.int64), **self._inputs(msg, cfg)
-            )
-            mean, std = self.encoder.encode(batch)
+        try:  # decode before the order check: a frame that fails must not take a stamp
+            cube = int16_iq_to_complex(adc_from_msg(msg, cfg))
         except CodecError as exc:
             return self.diag.fault("bad_input", f"bad input dropped: {exc}")
-        except WeightsError as exc:
-            return self.diag.fault("config_mismatch", f"frame dropped: {exc}")
         if not self.diag.admit(self.gate, msg.header, "frame", msg.data):
             return
-        self.pub.publish(
-            fill_image(Image(header=msg.header), latent_image_fields(mean[0], std[0]))
-        )
+        if self.dsp is None:
+            return self._encode(msg.header, {"cubes": cube[None]})
+        rd, ra = self.dsp.maps(cube)
+        self._encode(msg.header, {"rd": rd[None], "ra": ra[None]})
+
+    def _encode(self, header, fields: dict) -> None:
+        from ..models import WeightsError
+        from ..tasks.estimators import FrameBatch
+
+        cfg = self.config.config
+        try:
+            batch = FrameBatch(cfg, np.array([stamp_ns(header)], np.int64), **fields)
+            mean, std = self.encoder.encode(batch)
+        except WeightsError as exc:
+            return self.diag.fault("config_mismatch", f"frame dropped: {exc}")
+        self.pub.publish(fill_image(Image(header=header), latent_image_fields(mean[0], std[0])))
         self.diag.count("processed")
 
 

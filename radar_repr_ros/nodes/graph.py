@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import interfaces as itf
+from ..rows import DEFAULT_KIND, MAP_INPUTS
 
 
 class GraphError(ValueError):
@@ -39,7 +40,7 @@ class GraphSpec:
     """What to run: bags, model (None: classical row only), weights, rate, evaluation mode."""
 
     bags: Sequence[str]
-    model: str | None = "rd"
+    model: str | None = DEFAULT_KIND
     encoder_weights: str = ""
     heads_weights: str = ""
     rate: float = 0.0
@@ -80,12 +81,12 @@ def node_parameters(spec: GraphSpec) -> dict[str, dict]:
         "dsp_node": {"evaluation": ev, "backend": spec.backend},
         "encoder_node": {
             "evaluation": ev,
-            "model": spec.model or "rd",
+            "model": spec.model or DEFAULT_KIND,
             "weights": spec.encoder_weights,
         },
         "task_node": {
             "evaluation": ev,
-            "model": spec.model or "rd",
+            "model": spec.model or DEFAULT_KIND,
             "weights": spec.heads_weights,
         },
         "baseline_node": {"evaluation": ev},
@@ -414,8 +415,8 @@ def expected_subscribers(spec: GraphSpec) -> dict[str, int]:
     chirp = spec.model in ("chirp", "chirp_fft")
     counts = {
         itf.TOPIC_ADC: 1 + int(chirp),
-        itf.TOPIC_RD: int(spec.baseline) + int(spec.model == "rd"),
-        itf.TOPIC_RA: int(spec.baseline) + int(spec.model == "ra"),
+        itf.TOPIC_RD: int(spec.baseline) + int("rd" in MAP_INPUTS.get(spec.model or "", ())),
+        itf.TOPIC_RA: int(spec.baseline) + int("ra" in MAP_INPUTS.get(spec.model or "", ())),
     }
     if spec.model:
         counts[itf.TOPIC_LATENT] = 1

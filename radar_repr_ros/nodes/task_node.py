@@ -16,7 +16,7 @@ from sensor_msgs.msg import Image
 
 from .. import interfaces as itf
 from ..codec import CodecError, decode_latent
-from ..rows import KINDS
+from ..rows import DEFAULT_KIND, KINDS
 from ..tasks.baselines import DEFAULT_MIN_RANGE_M
 from ._ros import (
     ConfigListener,
@@ -40,7 +40,7 @@ class TaskNode(Node):
         self.model = declare(
             self,
             "model",
-            "rd",
+            DEFAULT_KIND,
             "heads of which encoder: rd, ra, chirp or chirp_fft",
             choices=KINDS,
         )
