@@ -34,7 +34,7 @@ from launch import LaunchDescription
 
 ARGUMENTS = {
     "bags": ("['bags/demo_wall']", "bags to replay (YAML list; bash scripts/demo.sh makes them)"),
-    "model": ("rd", "learned row: rd, ra, chirp, chirp_fft or rd_ra"),
+    "model": ("rd_ra", "learned row: rd_ra (default), rd, ra, chirp or chirp_fft"),
     "learned": ("", "Table II row name of the estimates ('' = the row of model)"),
     "encoder_weights": ("", "encoder weights file ('' = shipped)"),
     "heads_weights": ("", "heads weights file ('' = shipped)"),

@@ -10,10 +10,10 @@
     device: cpu
     # reliable QoS with depth (no frame lost) instead of sensor-data QoS
     evaluation: false
-    # auto: maps from dsp_node (rd, ra) or ADC (chirp models); adc: always ADC
+    # auto: maps from dsp_node (rd, ra, rd_ra) or ADC (chirp models); adc: always ADC
     input: auto
-    # encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE) or chirp_fft (CVAE+FFT)
-    model: rd
+    # encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE), chirp_fft (CVAE+FFT) or rd_ra (RD+RAVAE: both maps)
+    model: rd_ra
     # torch threads of this process (0 = torch's default)
     threads: 1
     use_sim_time: false

@@ -4,8 +4,8 @@
   ros__parameters:
     # reliable QoS with depth (no frame lost) instead of sensor-data QoS
     evaluation: false
-    # heads of which encoder: rd, ra, chirp or chirp_fft
-    model: rd
+    # heads of which encoder: rd_ra, rd, ra, chirp or chirp_fft
+    model: rd_ra
     # torch threads of this process (0 = torch's default)
     threads: 1
     use_sim_time: false

@@ -31,4 +31,4 @@ CLASSICAL_ROW = "radar"
 #: Table II row order.
 ROW_NAMES: tuple[str, ...] = (CLASSICAL_ROW,) + tuple(ROWS[k] for k in KINDS)
 #: The model of ``encoder_node`` / ``task_node`` / ``radar-repr pipeline`` when none is named.
-DEFAULT_KIND = "rd"
+DEFAULT_KIND = "rd_ra"

@@ -302,7 +302,7 @@ def test_nan_maps_are_dropped_by_the_baseline_and_encoder_nodes(ctx, weights):
         EncoderNode(
             context=ctx,
             parameter_overrides=_params(
-                evaluation=True, weights=str(weights / "rd_encoder.safetensors")
+                evaluation=True, model="rd", weights=str(weights / "rd_encoder.safetensors")
             ),
         ),
     ]
@@ -354,10 +354,11 @@ def test_bad_weights_stop_the_encoder_with_one_line_and_exit_1(tmp_path, weights
         (weights / "ra_encoder.safetensors", "cannot load the 'rd' encoder"),
     ):  # kind mismatch
         with pytest.raises(SystemExit, match=match):
-            EncoderNode(context=ctx, parameter_overrides=_params(weights=str(path)))
+            EncoderNode(context=ctx, parameter_overrides=_params(model="rd", weights=str(path)))
     with pytest.raises(SystemExit, match="cannot load the 'rd' heads"):
         TaskNode(
-            context=ctx, parameter_overrides=_params(weights=str(tmp_path / "missing.safetensors"))
+            context=ctx,
+            parameter_overrides=_params(model="rd", weights=str(tmp_path / "missing.safetensors")),
         )
     proc = subprocess.run(
         [
@@ -373,7 +374,8 @@ def test_bad_weights_stop_the_encoder_with_one_line_and_exit_1(tmp_path, weights
         timeout=120,
     )
     assert proc.returncode == 1
-    assert "cannot load the 'rd' encoder" in proc.stderr and "Traceback" not in proc.stderr
+    # the default model, rd_ra, names itself in the one line
+    assert "cannot load the 'rd_ra' encoder" in proc.stderr and "Traceback" not in proc.stderr
 
 
 @pytest.mark.ros

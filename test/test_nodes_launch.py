@@ -49,8 +49,9 @@ def _declared():
 
     from radar_repr_ros.models.testing import tiny_weights
     from radar_repr_ros.nodes.graph import MODULES
+    from radar_repr_ros.rows import DEFAULT_KIND
 
-    enc, heads = tiny_weights(tempfile.mkdtemp(), "rd")
+    enc, heads = tiny_weights(tempfile.mkdtemp(), DEFAULT_KIND)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     out = {}

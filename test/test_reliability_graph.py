@@ -307,6 +307,8 @@ def test_pipeline_refuses_heads_fitted_on_another_encoder(bags, tmp_path, capsys
             capsys,
             "pipeline",
             bags / "W",
+            "--model",
+            "rd",
             "--weights-dir",
             tmp_path / "a",
             "--quiet",
@@ -369,6 +371,7 @@ def test_a_malformed_latent_ahead_does_not_take_the_next_good_latents_place(weig
         context=ctx,
         parameter_overrides=[
             Parameter("evaluation", value=True),
+            Parameter("model", value="rd"),
             Parameter("weights", value=str(weights / "rd_heads.safetensors")),
         ],
     )

@@ -98,7 +98,7 @@ def test_installed_encoder_node_publishes_a_latent_for_one_adc_frame(installed, 
     from radar_repr_ros.nodes._ros import qos, topic_qos
 
     prefix, env = installed
-    enc_path, _ = tiny_weights(tmp_path, "rd")
+    enc_path, _ = tiny_weights(tmp_path, "rd_ra")  # the default model, both maps from the ADC
     cfg = RadarConfig()
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

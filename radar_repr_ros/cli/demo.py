@@ -13,6 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from radar_repr_ros.rows import DEFAULT_KIND, ROWS
+
 ROOT = Path(__file__).resolve().parents[2]
 DEMO_BAGS = {  # name -> (scenario, frames, seed)
     "demo_aisles": ("aisles", 60, 1),
@@ -64,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bags", default=str(ROOT / "bags"), help="folder of the demo bags")
     parser.add_argument("--report", default=str(ROOT / "reports" / "demo"), help="report folder")
     parser.add_argument(
-        "--model", default="rd", help="learned row for the pipeline (default rd = RDVAE)"
+        "--model",
+        default=DEFAULT_KIND,
+        help=f"learned row for the pipeline (default {DEFAULT_KIND} = {ROWS[DEFAULT_KIND]})",
     )
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)

@@ -41,7 +41,7 @@ class TaskNode(Node):
             self,
             "model",
             DEFAULT_KIND,
-            "heads of which encoder: rd, ra, chirp or chirp_fft",
+            "heads of which encoder: rd_ra, rd, ra, chirp or chirp_fft",
             choices=KINDS,
         )
         weights = declare(
