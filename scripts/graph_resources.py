@@ -30,12 +30,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from radar_repr_ros.bench.timing import process_cpu_seconds
+
 NODES = ("replay_node", "dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node")
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def memory_mb(pid: int) -> dict[str, float]:
@@ -88,12 +85,12 @@ def main() -> int:
         dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
         if dead:
             sys.exit(f"graph_resources: nodes ended early {dead} (logs: {logs})")
-        c0, t0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}, time.monotonic()
+        c0, t0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}, time.monotonic()
         time.sleep(args.seconds)
         window = time.monotonic() - t0
         rows = {
             n: {
-                "cpu_percent": 100 * (cpu_seconds(p.pid) - c0[n]) / window,
+                "cpu_percent": 100 * (process_cpu_seconds(p.pid) - c0[n]) / window,
                 **memory_mb(p.pid),
                 "torch": maps_torch(p.pid),
             }

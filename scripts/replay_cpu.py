@@ -19,10 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+from radar_repr_ros.bench.timing import process_cpu_seconds
 
 
 def main() -> int:
@@ -45,9 +42,9 @@ def main() -> int:
         time.sleep(4.0)
         if proc.poll() is not None:
             sys.exit(f"replay_cpu: replay_node ended early (exit {proc.returncode})")
-        c0, t0 = cpu_seconds(proc.pid), time.monotonic()
+        c0, t0 = process_cpu_seconds(proc.pid), time.monotonic()
         time.sleep(args.seconds)
-        c1, t1 = cpu_seconds(proc.pid), time.monotonic()
+        c1, t1 = process_cpu_seconds(proc.pid), time.monotonic()
     finally:
         proc.terminate()
         proc.wait(10)

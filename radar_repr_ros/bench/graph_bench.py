@@ -31,12 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-
-
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
+from .timing import process_cpu_seconds
 
 
 def _pct(values, q):
@@ -182,11 +177,11 @@ def _publish_at_5hz(probe: _Probe, raws: list, frames: int) -> None:
 def _timed_window(probe: _Probe, procs: dict, raws: list, frames: int) -> dict[str, float]:
     """Publish the measured frames; CPU of every node process and of the bench over the window,
     in % of one core."""
-    cpu0 = {n: _cpu_s(p.pid) for n, p in procs.items()}
+    cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
     me0, wall0 = time.process_time(), time.monotonic()
     _publish_at_5hz(probe, raws, frames)
     window = time.monotonic() - wall0
-    cpu = {n: 100 * (_cpu_s(p.pid) - cpu0[n]) / window for n, p in procs.items()}
+    cpu = {n: 100 * (process_cpu_seconds(p.pid) - cpu0[n]) / window for n, p in procs.items()}
     cpu["bench (ADC publisher)"] = 100 * (time.process_time() - me0) / window
     return cpu
 

@@ -8,13 +8,16 @@ over blocks with its min..max spread (see :mod:`radar_repr_ros.bench.dsp_bench`)
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "process_cpu_seconds",
     "Impl",
     "warm_block",
     "idle_block",
@@ -23,6 +26,15 @@ __all__ = [
     "spread",
     "summarize",
 ]
+
+
+_CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def process_cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid`` so far, s (``/proc/PID/stat``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
 
 
 @dataclass
