@@ -27,6 +27,7 @@ depth 1, in both families, so a subscriber that starts late still gets them.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 # --- frame ids (REP 103 / REP 105) ------------------------------------------------------------
@@ -99,6 +100,19 @@ def normalize_namespace(namespace: str) -> str:
                 " with a digit (e.g. /drone1)"
             )
     return "/" + "/".join(tokens)
+
+
+_FRAME_PREFIX = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_/]*")
+
+
+def check_frame_prefix(prefix: str) -> str:
+    """``prefix`` when it is a valid ``frame_prefix`` ('' or e.g. 'drone1/'), else ValueError
+    (tf2 frame ids must not start with '/')."""
+    if prefix and not _FRAME_PREFIX.fullmatch(prefix):
+        raise ValueError(
+            "must be letters, digits, '_' and '/', not starting with '/' (e.g. drone1/)"
+        )
+    return prefix
 
 
 def frame(frame_id: str, prefix: str = "") -> str:

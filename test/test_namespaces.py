@@ -19,7 +19,11 @@ from helpers.graph import (
 )
 
 from radar_repr_ros import interfaces as itf
-from radar_repr_ros.nodes.playlist import cdr_header_stamp_ns, with_header_frame_id
+from radar_repr_ros.nodes.playlist import (
+    cdr_header_frame_id,
+    cdr_header_stamp_ns,
+    with_header_frame_id,
+)
 
 _DOMAINS = domain_ids(isolate_ros_domain() + 61)
 
@@ -86,7 +90,7 @@ def test_with_header_frame_id_gives_the_message_a_decoder_reads_back(prefix, lit
     out = with_header_frame_id(raw, prefix + "radar_link")
     before = store.deserialize_cdr(raw, "sensor_msgs/msg/Image")
     after = store.deserialize_cdr(out, "sensor_msgs/msg/Image")
-    assert after.header.frame_id == prefix + "radar_link"
+    assert after.header.frame_id == prefix + "radar_link" == cdr_header_frame_id(out)
     assert cdr_header_stamp_ns(out) == 12_345_000_000
     for field in ("height", "width", "encoding", "is_bigendian", "step"):
         assert getattr(after, field) == getattr(before, field), field

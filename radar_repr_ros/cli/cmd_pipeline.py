@@ -4,7 +4,6 @@ live Table II (the same numbers as ``radar-repr evaluate`` on the same bags)."""
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 
@@ -113,11 +112,10 @@ def _spec(args):
         namespace = itf.normalize_namespace(args.namespace)
     except ValueError as exc:
         raise UserError(f"--namespace: {exc}") from None
-    if args.frame_prefix and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_/]*", args.frame_prefix):
-        raise UserError(
-            f"--frame-prefix must be letters, digits, '_' and '/', not starting with '/'"
-            f" (e.g. drone1/), got {args.frame_prefix!r}"
-        )
+    try:
+        itf.check_frame_prefix(args.frame_prefix)
+    except ValueError as exc:
+        raise UserError(f"--frame-prefix {exc}, got {args.frame_prefix!r}") from None
     config = _bags_config(args.bags)
     model = None if args.model == "none" else args.model
     enc = heads = ""

@@ -22,6 +22,27 @@ def cdr_header_stamp_ns(raw: bytes) -> int:
     return sec_nsec_to_stamp(*struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, 4))
 
 
+def _frame_id_span(raw: bytes) -> tuple[str, int, int]:
+    """(byte order, start, end) of the NUL-terminated ``header.frame_id`` string in a serialized
+    message whose first field is a ``std_msgs/Header``: after the encapsulation header (4
+    bytes) and the stamp (8), a ``uint32`` length with the NUL, then the bytes."""
+    if len(raw) < 16:
+        raise ValueError(f"a {len(raw)}-byte message has no header frame_id")
+    order = "<" if raw[1] & 1 else ">"
+    (length,) = struct.unpack_from(order + "I", raw, 12)
+    end = 16 + length
+    if length < 1 or end > len(raw):
+        raise ValueError(f"header frame_id length {length} overruns the {len(raw)}-byte message")
+    return order, 16, end
+
+
+def cdr_header_frame_id(raw: bytes) -> str:
+    """``header.frame_id`` of a serialized message, read from the CDR bytes (see
+    :func:`cdr_header_stamp_ns`)."""
+    _order, start, end = _frame_id_span(raw)
+    return bytes(raw[start : end - 1]).decode()
+
+
 def with_header_frame_id(raw: bytes, frame_id: str) -> bytes:
     """A serialized message whose first field is a ``std_msgs/Header``, with its
     ``header.frame_id`` replaced, without deserializing the rest (the 1 MiB ADC frames).
@@ -31,13 +52,7 @@ def with_header_frame_id(raw: bytes, frame_id: str) -> bytes:
     boundary.  Every field that follows it in ``sensor_msgs/Image`` (uint32s, a string, a byte,
     a byte sequence) is aligned to at most 4, so the tail moves unchanged to the new 4-aligned
     offset.  Not for messages with 8-byte fields after the header (PoseStamped's doubles)."""
-    if len(raw) < 16:
-        raise ValueError(f"a {len(raw)}-byte message has no header frame_id")
-    order = "<" if raw[1] & 1 else ">"
-    (length,) = struct.unpack_from(order + "I", raw, 12)
-    end = 16 + length
-    if length < 1 or end > len(raw):
-        raise ValueError(f"header frame_id length {length} overruns the {len(raw)}-byte message")
+    order, _start, end = _frame_id_span(raw)
     tail = raw[end + (-(end - 4)) % 4 :]  # the next field, at a 4-aligned offset of the payload
     text = frame_id.encode() + b"\0"
     new_end = 16 + len(text)

@@ -19,8 +19,6 @@ than ``max_lag_frames``, and waits at each bag end until the evaluator has every
 from __future__ import annotations
 
 import json
-import re
-import struct
 import sys
 import time
 
@@ -33,10 +31,14 @@ from std_msgs.msg import String
 from .. import interfaces as itf
 from ._ros import Diagnostics, declare, main_loop, qos, topic_qos, wall_timer
 from .core import FlowControl, Pacer
-from .playlist import BagPlaylist, cdr_header_stamp_ns, with_header_frame_id
+from .playlist import (
+    BagPlaylist,
+    cdr_header_frame_id,
+    cdr_header_stamp_ns,
+    with_header_frame_id,
+)
 
 _MAX_PER_TICK = 200  # keep the executor responsive when many messages are due at once
-_FRAME_PREFIX = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_/]*")
 _POLL_S = 0.004  # waiting for subscribers, draining, or replaying as fast as allowed
 _EARLY_NS = 25_000_000  # a message may go out up to 25 ms before its due time (see _arm_timer)
 _CLOCK_PERIOD_NS = 25_000_000  # /clock at 40 Hz of bag time (and with every ADC frame)
@@ -107,11 +109,12 @@ class ReplayNode(Node):
             "prefix of the recorded frame ids (radar_link, base_link), e.g. 'drone1/' for a "
             "second drone; the world frame mocap stays shared",
         )
-        if self.frame_prefix and not _FRAME_PREFIX.fullmatch(self.frame_prefix):
+        try:
+            itf.check_frame_prefix(self.frame_prefix)
+        except ValueError as exc:
             raise SystemExit(
-                f"replay_node: parameter frame_prefix={self.frame_prefix!r} must be letters, "
-                "digits, '_' and '/', not starting with '/' (e.g. 'drone1/')"
-            )
+                f"replay_node: parameter frame_prefix={self.frame_prefix!r} {exc}"
+            ) from None
         self.diag = Diagnostics(self, hardware_id="radar")  # the recorded radar's source
         self.pubs = {
             t: self.create_publisher(
@@ -170,8 +173,7 @@ class ReplayNode(Node):
 
     def _adc_frame_id(self, raw: bytes) -> str:
         """The prefixed frame id of a recorded ADC frame (cached: one frame id per bag)."""
-        (length,) = struct.unpack_from("<I" if raw[1] & 1 else ">I", raw, 12)
-        recorded = bytes(raw[16 : 16 + length - 1]).decode()
+        recorded = cdr_header_frame_id(raw)
         cached = self._frame_ids.get(recorded)
         if cached is None:
             cached = self._frame_ids[recorded] = itf.frame(recorded, self.frame_prefix)
