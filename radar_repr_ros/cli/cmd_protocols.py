@@ -120,7 +120,7 @@ def _ensure_bag(path: Path, recipe: dict, quiet: bool) -> Path:
 
 
 def _paper_bags(estimators, bags_dir: Path, quiet: bool):
-    """``(bag paths, {row: heads metadata})`` of the learned rows' head-fitting bags, or
+    """``(bag paths, {row: heads metadata}, "")`` of the learned rows' head-fitting bags, or
     ``([], {}, reason)`` when they cannot be re-simulated by this simulator."""
     from radar_repr_ros.sim.generate import SIM_MODEL_VERSION
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from .evaluate import BagEvaluation, combine
 from .ground_truth import TASK_UNITS, TASKS
-from .metrics import ErrorStats
+from .metrics import ErrorStats, error_stats
 
 PROTOCOLS = ("paper", "heldout")
 PROTOCOL_TITLES = {
@@ -86,12 +86,9 @@ def masked(ev: BagEvaluation, masks: Mapping[str, np.ndarray]) -> BagEvaluation:
     )
 
 
-def _sse_count(ev: BagEvaluation, method: str, task: str) -> tuple[float, int]:
-    """Sum of squared errors and frames scored (finite estimate, valid finite truth)."""
-    est, tru = ev.estimates[method][task], ev.truth[task]
-    sel = ev.valid[task] & np.isfinite(tru) & np.isfinite(est)
-    err = est[sel] - tru[sel]
-    return float(np.sum(err**2)), int(err.size)
+def _bag_stats(ev: BagEvaluation, method: str, task: str) -> ErrorStats:
+    """One bag's statistics of a method and task, scored as ``combine`` scores them."""
+    return error_stats(ev.estimates[method][task], ev.truth[task], ev.valid[task])
 
 
 def bootstrap_rmse_ci(
@@ -130,17 +127,17 @@ def summarize(
     for row, tasks in pooled.items():
         per_bag[row], medians[row], ci[row] = {}, {}, {}
         for task in tasks:
-            sums = [
-                (bag_name(ev), *_sse_count(ev, row, task))
+            stats = {
+                bag_name(ev): _bag_stats(ev, row, task)
                 for ev in evaluations
                 if task in ev.tasks and row in ev.estimates
-            ]
-            per_bag[row][task] = {b: math.sqrt(s / n) if n else math.nan for b, s, n in sums}
+            }
+            per_bag[row][task] = {b: st.rmse for b, st in stats.items()}
             finite = [v for v in per_bag[row][task].values() if math.isfinite(v)]
             medians[row][task] = float(np.median(finite)) if finite else math.nan
-            ci[row][task] = bootstrap_rmse_ci(
-                np.array([s for _, s, _ in sums]), np.array([n for _, _, n in sums]), n_boot, seed
-            )
+            counts = np.array([st.count for st in stats.values()], float)
+            sse = np.array([st.rmse**2 * st.count if st.count else 0.0 for st in stats.values()])
+            ci[row][task] = bootstrap_rmse_ci(sse, counts, n_boot, seed)
     first = next(iter(pooled.values()), {})
     return ProtocolResult(
         name=name,
