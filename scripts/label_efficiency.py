@@ -52,7 +52,7 @@ def _log(text: str) -> None:
 def _frames(entries, encoder, task: str):
     """(latents (F, L), maps input (F, C, R, A) or None, truth (F,)) of the valid frames."""
     from radar_repr_ros.models.fit import encode_entry
-    from radar_repr_ros.models.inputs import encoder_input
+    from radar_repr_ros.models.inputs import entry_input
     from radar_repr_ros.rows import MAP_INPUTS
 
     zs, xs, ys = [], [], []
@@ -65,8 +65,7 @@ def _frames(entries, encoder, task: str):
         zs.append(encode_entry(encoder, e)[valid])
         ys.append(np.asarray(e.truth[task], np.float64)[valid])
         if MAP_INPUTS[encoder.kind]:
-            x = encoder_input(encoder.kind, encoder.params, rd=e.rd, ra=e.ra, scaled=True)
-            xs.append(x[valid])
+            xs.append(entry_input(encoder.kind, encoder.params, e, slice(None))[valid])
     if not zs:
         return None
     return np.concatenate(zs), (np.concatenate(xs) if xs else None), np.concatenate(ys)

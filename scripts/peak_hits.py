@@ -42,9 +42,8 @@ def main() -> int:
 
     from radar_repr_ros.models.cache import build_cache
     from radar_repr_ros.models.inference import load_vae
-    from radar_repr_ros.models.inputs import encoder_input
+    from radar_repr_ros.models.inputs import entry_input
     from radar_repr_ros.models.peaks import peak_figures
-    from radar_repr_ros.rows import MAP_INPUTS
 
     for b in args.bags:
         if not b.exists():
@@ -68,12 +67,7 @@ def main() -> int:
             for e in entries:
                 for i in range(0, len(e), 32):
                     sl = slice(i, i + 32)
-                    if MAP_INPUTS[kind]:
-                        x = encoder_input(
-                            kind, meta["preprocessing"], rd=e.rd[sl], ra=e.ra[sl], scaled=True
-                        )
-                    else:
-                        x = encoder_input(kind, meta["preprocessing"], pair=np.asarray(e.pair[sl]))
+                    x = entry_input(kind, meta["preprocessing"], e, sl)
                     out, _m, _s = net(torch.from_numpy(np.ascontiguousarray(x)), sample=False)
                     recons.append(out["ra"][:, 0].numpy())
         rec = np.concatenate(recons)

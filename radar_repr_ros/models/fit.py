@@ -21,24 +21,18 @@ from radar_repr_ros.models.heads import (
     contiguous_split,
     fit_head,
 )
-from radar_repr_ros.rows import MAP_INPUTS
 from radar_repr_ros.tasks.ground_truth import TASKS
 
 
 @torch.no_grad()
 def encode_entry(encoder, entry, batch_frames: int = 64) -> np.ndarray:
     """Latent means (F, 32) of a cache entry's frames, through the encoder's own preprocessing."""
-    from radar_repr_ros.models.inputs import encoder_input
+    from radar_repr_ros.models.inputs import entry_input
 
     out = []
     for i in range(0, len(entry), batch_frames):
         sl = slice(i, i + batch_frames)
-        if MAP_INPUTS[encoder.kind]:
-            x = encoder_input(
-                encoder.kind, encoder.params, rd=entry.rd[sl], ra=entry.ra[sl], scaled=True
-            )
-        else:
-            x = encoder_input(encoder.kind, encoder.params, pair=np.asarray(entry.pair[sl]))
+        x = entry_input(encoder.kind, encoder.params, entry, sl)
         out.append(encoder.encode_inputs(x)[0])
     return np.concatenate(out) if out else np.zeros((0, encoder.latent), np.float32)
 

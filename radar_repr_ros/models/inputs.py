@@ -121,3 +121,13 @@ def encoder_input(
     if pair is None:
         raise ValueError(f"kind {kind!r} needs the first chirp pair")
     return chirp_input(pair, kind, params)
+
+
+def entry_input(kind: str, params: Mapping[str, Any], entry, frames: slice) -> np.ndarray:
+    """Network input of ``kind`` for the ``frames`` of a training-cache entry (its scaled
+    maps, or its first chirp pairs)."""
+    from radar_repr_ros.rows import MAP_INPUTS
+
+    if MAP_INPUTS[kind]:
+        return encoder_input(kind, params, rd=entry.rd[frames], ra=entry.ra[frames], scaled=True)
+    return encoder_input(kind, params, pair=np.asarray(entry.pair[frames]))
