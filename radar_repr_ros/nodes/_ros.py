@@ -156,6 +156,18 @@ def limit_threads(n: int, *, import_torch: bool = True) -> None:
         torch.set_num_threads(int(n))
 
 
+def load_dsp_kernels(backend: str, detect: bool = False) -> float:
+    """Load (on a fresh install: compile, then cache) the DSP kernels, in a node's
+    constructor, before it spins; returns the seconds it took.  The kernels depend on dtypes,
+    not on sizes, so this runs on the default config, and the config that arrives later only
+    builds its FFT plans (milliseconds): the executor, which may carry other nodes, is never
+    blocked for seconds."""
+    from ..config import RadarConfig
+    from ..dsp import RadarDSP
+
+    return RadarDSP(RadarConfig(), backend=backend).warm_up(detect=detect)
+
+
 class Diagnostics:
     """Counters of one node, published as one ``DiagnosticStatus`` on ``/diagnostics`` every
     ``period_s`` and on :meth:`publish`; :meth:`fault` also logs a throttled warning.
@@ -216,9 +228,9 @@ class Diagnostics:
         other ``payload``) or out-of-order frame is counted, logged and refused (False).  A big
         jump back (new bag, loop) is admitted.  Call it after the frame was validated, so that a
         malformed message never takes a good frame's stamp."""
-        missed = getattr(gate, "missed", 0)
+        missed = gate.missed
         verdict = gate.check(stamp_ns(header), payload)
-        if getattr(gate, "missed", 0) > missed:
+        if gate.missed > missed:
             self.fault(
                 "missed_frames",
                 f"{gate.missed - missed} {what}(s) before {stamp_ns(header)} ns never arrived",

@@ -29,6 +29,7 @@ from ._ros import (
     Diagnostics,
     declare,
     limit_threads,
+    load_dsp_kernels,
     main_loop,
     topic_qos,
 )
@@ -120,16 +121,7 @@ class DspNode(Node):
         self._warm_up_before_spinning()
 
     def _warm_up_before_spinning(self) -> None:
-        """Load (on a fresh install: compile, then cache) the DSP kernels here, in the
-        constructor, on the default config: the kernels depend on dtypes, not on sizes, so the
-        config that arrives later only builds its FFT plans (milliseconds), and the executor,
-        which may carry other nodes, is never blocked for seconds."""
-        from ..config import RadarConfig
-        from ..dsp import RadarDSP
-
-        ready_s = RadarDSP(RadarConfig(), backend=self.backend).warm_up(
-            detect=self.pub_det is not None
-        )
+        ready_s = load_dsp_kernels(self.backend, detect=self.pub_det is not None)
         limit_threads(self.threads, import_torch=False)  # torch is here if the FFT uses it
         self.get_logger().info(f"DSP kernels ready in {ready_s:.1f} s (before spinning)")
 

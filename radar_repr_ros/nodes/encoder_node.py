@@ -33,6 +33,7 @@ from ._ros import (
     Diagnostics,
     declare,
     limit_threads,
+    load_dsp_kernels,
     main_loop,
     stamp_ns,
     topic_qos,
@@ -122,7 +123,7 @@ class EncoderNode(Node):
         self.gate = StampGate()
         # maps: one gate per map (a repeated stamp must not replace a map), joined by stamp
         self.gates = {m: StampGate() for m in self.maps}
-        self.joiner = StampJoiner(self.maps or ("adc",))
+        self.joiner = StampJoiner(self.maps)
         self.config = ConfigListener(self, self.diag, self._on_config)
         self.pub = self.create_publisher(
             Image,
@@ -149,11 +150,7 @@ class EncoderNode(Node):
             + " + ".join(itf.resolve_topic(t, self.get_namespace()) for t in topics)
         )
         if self.from_adc and self.maps:
-            # the DSP kernels load (or compile) here, before spinning: see dsp_node
-            from ..config import RadarConfig
-            from ..dsp import RadarDSP
-
-            RadarDSP(RadarConfig(), backend=self.backend).warm_up()
+            load_dsp_kernels(self.backend)  # before spinning
 
     def _on_config(self, config) -> None:
         if self.from_adc and self.maps:
