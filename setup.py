@@ -13,7 +13,11 @@ def data_files():
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ]
-    for folder, pattern in (("launch", "launch/*.launch.py"), ("params", "params/*.yaml")):
+    for folder, pattern in (
+        ("launch", "launch/*.launch.py"),
+        ("params", "params/*.yaml"),
+        ("foxglove", "foxglove/*.json"),
+    ):
         found = sorted(glob(pattern))
         if found:
             files.append((os.path.join("share", package_name, folder), found))
@@ -22,7 +26,15 @@ def data_files():
 
 #: the ROS 2 nodes: console scripts installed into lib/radar_repr_ros (setup.cfg), where
 #: `ros2 run radar_repr_ros <node>` looks for them
-NODES = ("replay_node", "dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node")
+NODES = (
+    "replay_node",
+    "dsp_node",
+    "encoder_node",
+    "task_node",
+    "baseline_node",
+    "evaluator_node",
+    "viz_node",
+)
 
 
 setup(

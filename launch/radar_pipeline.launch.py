@@ -17,6 +17,10 @@ values below.  ``learned`` follows ``model`` unless given.  Two modes:
   replay and evaluator (``replay:=false evaluate:=false``): drivers publish radar/adc and
   radar/config themselves.
 
+``view:=true`` adds ``viz_node``: open ``ws://localhost:8765`` in Foxglove and import
+``share/radar_repr_ros/foxglove/radar_repr.json``; the DSP then also computes its CFAR
+detections, which the view shows.
+
 ``namespace:=/drone1`` puts every node, and so every topic but /clock, /tf_static and
 /diagnostics, under /drone1; ``frame_prefix:=drone1/`` gives the replay's frames a prefix.
 """
@@ -51,6 +55,8 @@ ARGUMENTS = {
     "replay": ("true", "start replay_node"),
     "evaluate": ("true", "start evaluator_node"),
     "log_level": ("info", "log level of every node: debug, info, warn, error or fatal"),
+    "view": ("false", "start viz_node: a Foxglove WebSocket server (the layout: foxglove/)"),
+    "view_port": ("8765", "port of the viz_node server (localhost only)"),
 }
 
 #: Table II row of each model kind (radar_repr_ros.rows.ROWS; the launch file stays import-free)
@@ -111,7 +117,14 @@ def generate_launch_description():
                 },
                 IfCondition(arg["replay"]),
             ),
-            node("dsp_node", {"evaluation": evaluation, "use_sim_time": sim_time}),
+            node(
+                "dsp_node",
+                {
+                    "evaluation": evaluation,
+                    "detections": ParameterValue(arg["view"], value_type=bool),
+                    "use_sim_time": sim_time,
+                },
+            ),
             node(
                 "encoder_node",
                 {
@@ -143,6 +156,16 @@ def generate_launch_description():
                 },
                 IfCondition(arg["evaluate"]),
                 on_exit=Shutdown(reason="evaluator_node finished"),
+            ),
+            node(
+                "viz_node",
+                {
+                    "model": arg["model"],
+                    "port": ParameterValue(arg["view_port"], value_type=int),
+                    "frame_prefix": arg["frame_prefix"],
+                    "use_sim_time": sim_time,
+                },
+                IfCondition(arg["view"]),
             ),
         ]
     )

@@ -443,6 +443,37 @@ def pointcloud_fields(points: np.ndarray) -> dict[str, Any]:
     }
 
 
+_POINTFIELD_DTYPES: dict[int, Any] = {code: dtype for dtype, code in POINTFIELD_TYPES.items()}
+
+
+def pointcloud_from_msg(msg: Any) -> np.ndarray:
+    """A 1-D structured array of a ``PointCloud2`` message (the inverse of
+    :func:`pointcloud_fields`): one field per ``PointField`` of count 1, little-endian.
+    Raises :class:`CodecError` for a big-endian cloud, an unknown datatype, a field outside the
+    point or data that does not hold ``height * width`` points."""
+    if msg.is_bigendian:
+        raise CodecError("point cloud is big-endian; only little-endian clouds are supported")
+    step = _size_field(msg.point_step, "point_step", "point cloud")
+    n = _size_field(msg.height, "height", "point cloud") * _size_field(
+        msg.width, "width", "point cloud"
+    )
+    names, formats, offsets = [], [], []
+    for f in msg.fields:
+        dtype = _POINTFIELD_DTYPES.get(int(f.datatype))
+        if dtype is None or int(f.count) != 1:
+            raise CodecError(f"point field {f.name!r}: datatype {f.datatype} x {f.count}")
+        if int(f.offset) + dtype.itemsize > step:
+            raise CodecError(f"point field {f.name!r} lies outside the {step}-byte point")
+        names.append(str(f.name))
+        formats.append(dtype.newbyteorder("<"))
+        offsets.append(int(f.offset))
+    data = _as_byte_array(msg.data)
+    if data.size != n * step or (n and step == 0):
+        raise CodecError(f"point cloud holds {data.size} bytes, expected {n} x {step}")
+    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
+    return np.frombuffer(data, dtype=dtype, count=n)
+
+
 # --- estimates (sensor_msgs/Range, geometry_msgs/TwistStamped, geometry_msgs/PointStamped) ----
 
 

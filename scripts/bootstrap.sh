@@ -42,5 +42,19 @@ if [[ ! -f "$stamp" || "$(cat "$stamp")" != "$hash" ]]; then
     | { grep -v "is ignored: it is neither a file nor a directory" || true; } >&2
   echo "$hash" > "$stamp"
 fi
+# The Foxglove test client (test/foxglove_client: @foxglove/ws-protocol under Node), pinned by
+# its package-lock.json; without Node the client test skips and says so.
+client="$root/test/foxglove_client"
+if command -v npm >/dev/null 2>&1 && command -v node >/dev/null 2>&1; then
+  node_stamp="$client/node_modules/.radar_repr_ros.stamp"
+  node_hash=$(cat "$client/package-lock.json" "$client/package.json" | sha256sum | cut -d' ' -f1)
+  if [[ ! -f "$node_stamp" || "$(cat "$node_stamp")" != "$node_hash" ]]; then
+    echo "bootstrap: installing the Foxglove test client (npm ci in test/foxglove_client)" >&2
+    (cd "$client" && npm ci --no-audit --no-fund --loglevel=error) >&2
+    echo "$node_hash" > "$node_stamp"
+  fi
+else
+  echo "bootstrap: no Node.js/npm: the Foxglove client test will skip (install Node.js >= 18)" >&2
+fi
 export PATH="$venv/bin:$PATH"
 export MPLBACKEND=Agg

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers.package import setup_nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 # A DDS domain of our own (the nodes are created, never connected, but stay off other sessions'
@@ -19,13 +20,7 @@ pytestmark = pytest.mark.ros
 
 
 def _setup_nodes():
-    tree = ast.parse((ROOT / "setup.py").read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and any(
-            getattr(t, "id", "") == "NODES" for t in node.targets
-        ):
-            return set(ast.literal_eval(node.value))
-    raise AssertionError("setup.py has no NODES tuple")
+    return set(setup_nodes())
 
 
 def _launched():
@@ -58,9 +53,11 @@ def _declared():
     try:
         for name, cls in MODULES.items():
             over = {"encoder_node": enc, "task_node": heads}.get(name)
+            overrides = [Parameter("weights", value=str(over))] if over else []
+            if name == "viz_node":  # any free port: two test runs on one host must not collide
+                overrides = [Parameter("port", value=0)]
             node = getattr(importlib.import_module(f"radar_repr_ros.nodes.{name}"), cls)(
-                context=ctx,
-                parameter_overrides=[Parameter("weights", value=str(over))] if over else [],
+                context=ctx, parameter_overrides=overrides
             )
             out[name] = {
                 p: node.get_parameter(p).value
@@ -69,6 +66,8 @@ def _declared():
             }
             if over:
                 out[name]["weights"] = ""
+            if name == "viz_node":
+                out[name]["port"] = 8765
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

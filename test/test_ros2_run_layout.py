@@ -2,6 +2,7 @@
 executables the way ros2run does (ament_index_python: package prefix + lib/<package>/), then
 start the installed encoder_node and feed it one ADC frame."""
 
+import json
 import os
 import shutil
 import signal
@@ -11,13 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.package import setup_nodes
 
 # A DDS domain of our own: other test sessions on this machine must not see our topics, nor we
 # theirs.
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 ROOT = Path(__file__).resolve().parents[1]
 colcon = shutil.which("colcon", path=str(Path(sys.executable).parent)) or shutil.which("colcon")
-NODES = ("replay_node", "dsp_node", "encoder_node", "task_node", "baseline_node", "evaluator_node")
+NODES = setup_nodes()
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +72,9 @@ def test_colcon_build_installs_executables_where_ros2_run_finds_them(installed):
         f"{n}.yaml" for n in NODES
     )
     assert (share / "launch" / "radar_pipeline.launch.py").is_file()
+    # the Foxglove layout, where the README and viz_node's log say it is
+    layout = share / "foxglove" / "radar_repr.json"
+    assert json.loads(layout.read_text())["content"]["type"] == "split"
     # the installed script runs (with the built package on the path, as setup.bash would arrange)
     run = subprocess.run(
         [sys.executable, str(prefix / "lib" / "radar_repr_ros" / "radar-repr"), "--help"],

@@ -201,11 +201,23 @@ def _latency_rows(probe: _Probe) -> dict:
     return out
 
 
+#: the view cases of ``--view``: no viz_node, viz_node without a client, viz_node + a client
+VIEW_CASES = ("no view", "view, no client", "view + client")
+
+
 def latency(
-    bag: Path, enc: str, heads: str, model: str, frames: int, adc_qos: str = "reliable"
+    bag: Path,
+    enc: str,
+    heads: str,
+    model: str,
+    frames: int,
+    adc_qos: str = "reliable",
+    view: str | None = None,
 ) -> dict:
     """Publish ``frames`` ADC frames of ``bag`` at 5 Hz to dsp/encoder/task/baseline processes;
-    ``adc_qos``: the ADC link's QoS on both sides ("reliable", the default, or "sensor_data")."""
+    ``adc_qos``: the ADC link's QoS on both sides ("reliable", the default, or "sensor_data").
+    ``view``: one of :data:`VIEW_CASES` (the DSP then computes its CFAR detections in every
+    case, as under ``--view``), or None for the plain graph."""
     import rclpy
 
     from radar_repr_ros import interfaces as itf
@@ -216,33 +228,110 @@ def latency(
     with RadarBagReader(bag) as reader:
         cfg = reader.config
         raws = [raw for _t, _ty, _s, raw in reader.iter_raw([itf.TOPIC_ADC])]
-    params = {
-        "dsp_node": {"adc_qos": adc_qos},
+    params: dict[str, dict] = {
+        "dsp_node": {"adc_qos": adc_qos, "detections": view is not None},
         "encoder_node": {"model": model, "weights": enc},
         "task_node": {"model": model, "weights": heads},
         "baseline_node": {},
     }
+    port = free_port()
+    if view in VIEW_CASES[1:]:
+        params["viz_node"] = {"port": port, "model": model}
     use_shm_profile()
     log_dir = Path(tempfile.mkdtemp(prefix="radar_bench_graph_"))
     procs = spawn_nodes(params, list(params), log_dir=log_dir)
+    client = ViewClient(port) if view == VIEW_CASES[2] else None
     probe = _start_probe(cfg, adc_qos)
     try:
+        if client is not None:
+            client.wait_subscribed()
         _warm_up(probe, raws)
+        if client is not None:
+            client.mark()
         cpu = _timed_window(probe, procs, raws, frames)
     finally:
         probe.node.destroy_node()
         rclpy.try_shutdown(context=probe.ctx)
+        received = client.close() if client is not None else None
         if all(code == 0 for code in stop_processes(procs).values()):
             import shutil
 
             shutil.rmtree(log_dir, ignore_errors=True)  # kept for the post mortem otherwise
-    return {"frames_sent": frames, "cpu_percent_of_one_core": cpu, **_latency_rows(probe)}
+    out = {"frames_sent": frames, "cpu_percent_of_one_core": cpu, **_latency_rows(probe)}
+    if received is not None:
+        out["client_rd_images"] = received
+    return out
 
 
-def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
-    """The full graph in evaluation mode, one process per node, replay as fast as allowed."""
+def free_port() -> int:
+    """A TCP port free on localhost now (for a viz_node in another process)."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+class ViewClient:
+    """The Foxglove test client (``test/foxglove_client``, @foxglove/ws-protocol under Node),
+    subscribed to every channel of the view on ``port``; it retries until the server is up."""
+
+    def __init__(self, port: int, seconds: float = 600.0) -> None:
+        import shutil
+        import subprocess
+
+        client = Path(__file__).resolve().parents[2] / "test" / "foxglove_client"
+        if shutil.which("node") is None or not (client / "node_modules").is_dir():
+            raise SystemExit(
+                "bench graph --view: needs Node.js and test/foxglove_client/node_modules (run "
+                "bash scripts/bootstrap.sh in a checkout)"
+            )
+        self.out = Path(tempfile.mkdtemp(prefix="radar_bench_view_")) / "events.jsonl"
+        argv = ["node", str(client / "client.js"), "--url", f"ws://127.0.0.1:{port}"]
+        self.proc = subprocess.Popen(
+            [*argv, "--out", str(self.out), "--seconds", str(seconds), "--retry-s", "120"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self._skip = 0
+
+    def wait_subscribed(self, timeout_s: float = 120.0) -> None:
+        import select
+
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
+            line = self.proc.stdout.readline() if ready else ""
+            if line.startswith("subscribed "):
+                return
+            if self.proc.poll() is not None:
+                break
+        raise SystemExit("bench graph --view: the Foxglove client did not subscribe")
+
+    def _rd_images(self) -> int:
+        if not self.out.exists():
+            return 0
+        return sum('"topic":"/viz/range_doppler"' in line for line in self.out.open())
+
+    def mark(self) -> None:
+        """Count only what arrives from now on (the timed window)."""
+        self._skip = self._rd_images()
+
+    def close(self) -> int:
+        """Stop the client; the RD images it received since :meth:`mark`."""
+        self.proc.terminate()
+        self.proc.wait(timeout=10)
+        return self._rd_images() - self._skip
+
+
+def throughput(bag: Path, enc: str, heads: str, model: str, view: str | None = None) -> dict:
+    """The full graph in evaluation mode, one process per node, replay as fast as allowed;
+    ``view`` as for :func:`latency` (the client connects while the nodes start)."""
     from radar_repr_ros.nodes.graph import GraphSpec, ProcessGraph
 
+    port = free_port()
     spec = GraphSpec(
         bags=[str(bag)],
         model=model,
@@ -250,7 +339,11 @@ def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
         heads_weights=heads,
         rate=0.0,
         evaluation=True,
+        view=view in VIEW_CASES[1:],
+        view_port=port,
+        extra={"dsp_node": {"detections": True}} if view is not None else {},
     )
+    client = ViewClient(port) if view == VIEW_CASES[2] else None
     graph = ProcessGraph(spec)
     times: list[float] = []
     started: list[float] = []
@@ -273,6 +366,7 @@ def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
         stages = graph.evaluator.stage_counts()
     finally:
         graph.close()
+        received = client.close() if client is not None else None
     n = len(times)
     # from the bag's start to the last evaluated frame (not first-to-last completion: the
     # transient-local history can hand a late-matched evaluator several frames at once)
@@ -281,13 +375,28 @@ def throughput(bag: Path, enc: str, heads: str, model: str) -> dict:
     )
     lost = {name: c.get("dropped", 0) for name, c in stages.items() if name != "replay_node"}
     published = sum(b.expected_frames or 0 for b in live.bags)  # the replay's bag_end counts
-    return {
+    out = {
         "finished": ok,
         "frames": n,
         "frames_per_s": rate,
         "lost_per_stage": lost,
         "published": published,
     }
+    if received is not None:
+        out["client_rd_images"] = received
+    return out
+
+
+def view_cost(bag: Path, enc: str, heads: str, model: str, frames: int, rounds: int) -> dict:
+    """Latency at 5 Hz and lossless replay rate for each of :data:`VIEW_CASES`, the cases
+    alternated over ``rounds`` rounds (like with like: the machine's drift hits every case)."""
+    out: dict[str, dict[str, list]] = {c: {"latency": [], "throughput": []} for c in VIEW_CASES}
+    for r in range(rounds):
+        for case in VIEW_CASES if r % 2 == 0 else VIEW_CASES[::-1]:
+            print(f"view cost, round {r + 1}/{rounds}: {case} ...", file=sys.stderr, flush=True)
+            out[case]["latency"].append(latency(bag, enc, heads, model, frames, view=case))
+            out[case]["throughput"].append(throughput(bag, enc, heads, model, view=case))
+    return out
 
 
 def message_bytes(bag: Path) -> dict:
@@ -380,6 +489,14 @@ def run(args) -> int:
     enc, heads, which = _weights(tmp, model)
     print(f"weights: {which}", flush=True)
     res = {"weights": which, "model": model, "cpus": os.cpu_count()}
+    if getattr(args, "view", False):
+        res["view"] = view_cost(bag, enc, heads, model, frames, max(1, args.repeats or 2))
+        _print_view(res)
+        if args.json:
+            Path(args.json).write_text(json.dumps(res, indent=2))
+            png = plot_view(res, Path(args.json).with_suffix(".png"))
+            print(f"figures: {args.json}, plot: {png}")
+        return 0
     res["codec"] = codec_cost(bag, args.repeats or 20)
     res["bytes_per_frame"] = message_bytes(bag)
     print("latency at 5 Hz (one process per node, live QoS) ...", file=sys.stderr, flush=True)
@@ -478,3 +595,60 @@ def _print(res: dict) -> None:
             f"codec {name}: ours {c['ours_ms']:.3f} ms, Python list {c['python_list_ms']:.1f} ms "
             f"({c['speedup']:.0f}x)"
         )
+
+
+def _view_rows(res: dict) -> list[tuple[str, list[float], list[float], list[float], list]]:
+    """Per case: learned-row p50s, p99s, lossless rates and the client's RD images."""
+    rows = []
+    for case, runs in res["view"].items():
+        lat = [r["learned"] for r in runs["latency"]]
+        rates = [t["frames_per_s"] for t in runs["throughput"]]
+        images = [r.get("client_rd_images") for r in runs["latency"]]
+        rows.append((case, [x["p50_ms"] for x in lat], [x["p99_ms"] for x in lat], rates, images))
+    return rows
+
+
+def _print_view(res: dict) -> None:
+    print(
+        "\nthe cost of watching (learned row, ADC publish -> /radar/wall_distance at 5 Hz; "
+        "lossless replay in evaluation mode); median [min-max] over rounds:"
+    )
+    print(f"  {'case':<18} {'p50 ms':>20} {'p99 ms':>20} {'replay frames/s':>22}  client")
+
+    def spread(v):
+        return f"{statistics.median(v):.1f} [{min(v):.1f}-{max(v):.1f}]"
+
+    for case, p50, p99, rates, images in _view_rows(res):
+        seen = "" if images[0] is None else f"{images} RD images"
+        print(f"  {case:<18} {spread(p50):>20} {spread(p99):>20} {spread(rates):>22}  {seen}")
+    for case, runs in res["view"].items():
+        cpu = runs["latency"][-1]["cpu_percent_of_one_core"]
+        print(f"  CPU at 5 Hz, {case}: " + ", ".join(f"{n} {v:.0f}%" for n, v in cpu.items()))
+    print("goals (graph issue): p50 <= 30 ms, p99 <= 60 ms, replay >= 25 frames/s")
+
+
+def plot_view(res: dict, path: Path) -> Path:
+    """Latency p50 / p99 and replay rate per view case, every round a dot, PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = _view_rows(res)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for i, (_case, p50, p99, rates, _images) in enumerate(rows):
+        a.scatter([i - 0.1] * len(p50), p50, c="C0", label="p50" if i == 0 else None)
+        a.scatter([i + 0.1] * len(p99), p99, c="C3", label="p99" if i == 0 else None)
+        b.scatter([i] * len(rates), rates, c="C2")
+    for ax in (a, b):
+        ax.set_xticks(range(len(rows)), [r[0] for r in rows])
+    a.axhline(30, ls="--", c="C0", lw=0.8)
+    a.axhline(60, ls="--", c="C3", lw=0.8)
+    a.set(ylabel="ms", title="ADC -> learned estimate at 5 Hz")
+    a.legend(fontsize=8)
+    b.axhline(25, ls="--", c="grey", lw=0.8)
+    b.set(ylabel="frames/s", title="lossless replay, evaluation mode", ylim=(0, None))
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

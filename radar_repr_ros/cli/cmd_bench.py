@@ -57,6 +57,12 @@ def add_parser(subparsers) -> None:
         action="store_true",
         help="keep glibc's default malloc thresholds (see radar_repr_ros.dsp.allocator)",
     )
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="graph: the cost of watching instead: latency and lossless replay rate with no "
+        "viz_node, an idle one and one with a Foxglove client (--repeats rounds, default 2)",
+    )
     p.add_argument("--json", metavar="OUT", default=None, help="also write the figures as JSON")
     p.add_argument(
         "--markdown",

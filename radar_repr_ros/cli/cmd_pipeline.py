@@ -92,6 +92,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="print the live table on stderr every S seconds (default 5)",
     )
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="also run viz_node: a Foxglove WebSocket server on localhost (open "
+        "ws://localhost:PORT in Foxglove, layout foxglove/radar_repr.json); with --rate 1 to "
+        "watch at 5 Hz",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=8765,
+        help="port of the --view server (default 8765; 0 = any free port)",
+    )
+    p.add_argument(
+        "--record-view",
+        default="",
+        metavar="FILE.mcap",
+        help="with --view: also write what the view serves to this MCAP file (open it in "
+        "Foxglove with the same layout)",
+    )
     p.add_argument("--quiet", action="store_true", help="no live table on stderr")
     p.set_defaults(func=run)
 
@@ -116,6 +136,10 @@ def _spec(args):
         itf.check_frame_prefix(args.frame_prefix)
     except ValueError as exc:
         raise UserError(f"--frame-prefix {exc}, got {args.frame_prefix!r}") from None
+    if not 0 <= args.port <= 65535:
+        raise UserError(f"--port must be 0..65535, got {args.port}")
+    if args.record_view and not args.view:
+        raise UserError("--record-view needs --view")
     config = _bags_config(args.bags)
     model = None if args.model == "none" else args.model
     enc = heads = ""
@@ -140,8 +164,20 @@ def _spec(args):
         domain_id=domain,
         check_domain=domain is not None,
         namespace=namespace,
-        extra={"replay_node": {"frame_prefix": args.frame_prefix}} if args.frame_prefix else {},
+        extra=_extra(args),
+        view=bool(args.view),
+        view_port=int(args.port),
     )
+
+
+def _extra(args) -> dict:
+    extra: dict = {}
+    if args.frame_prefix:
+        extra["replay_node"] = {"frame_prefix": args.frame_prefix}
+        extra["viz_node"] = {"frame_prefix": args.frame_prefix}
+    if args.record_view:
+        extra.setdefault("viz_node", {})["record"] = str(args.record_view)
+    return extra
 
 
 def _domain_arg(text: str) -> int | None:
@@ -218,6 +254,14 @@ def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
             f"[pipeline] ROS domain {spec.domain_id}"
             + (" (private)" if private else "")
             + (f", namespace {spec.namespace}" if spec.namespace != "/" else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+    if spec.view:  # in-process: the server's own port; a process: the one it was given
+        port = graph.nodes["viz_node"].view.port if "viz_node" in graph.nodes else spec.view_port
+        print(
+            f"[pipeline] Foxglove view on ws://127.0.0.1:{port or '<any free port: its log>'}"
+            " (Foxglove: Open connection; layout foxglove/radar_repr.json)",
             file=sys.stderr,
             flush=True,
         )

@@ -314,9 +314,7 @@ class EvaluatorNode(Node):
             self.diag.counters["pose_gap_frames"] = gaps
         for method, row in (combine(evaluations) if evaluations else {}).items():
             for task, st in row.items():
-                self.diag.extra[f"{method}/{task}"] = (
-                    f"n={st.count} rmse={st.rmse:.4g} median={st.median:.4g} iqr={st.iqr:.4g}"
-                )
+                self.diag.extra[f"{method}/{task}"] = st.summary_text()
 
     def _check_publishers(self) -> None:
         """Count publishers beyond the graph's own (one per topic) on the run's topics."""

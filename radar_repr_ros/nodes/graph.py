@@ -32,6 +32,7 @@ MODULES = {
     "task_node": "TaskNode",
     "baseline_node": "BaselineNode",
     "evaluator_node": "EvaluatorNode",
+    "viz_node": "VizNode",
 }
 
 
@@ -53,6 +54,8 @@ class GraphSpec:
     check_domain: bool = False  # refuse to start when the domain already carries the run's topics
     exclusive: bool = True  # count foreign publishers on the run's topics (run not complete)
     namespace: str = "/"  # ROS namespace of every node ('/drone1': topics under /drone1/radar/...)
+    view: bool = False  # also run viz_node (Foxglove WebSocket server), with CFAR detections on
+    view_port: int = 8765  # its port (0: any free port, viz_node logs it)
 
     def nodes(self) -> list[str]:
         names = ["replay_node", "dsp_node"]
@@ -60,7 +63,7 @@ class GraphSpec:
             names += ["encoder_node", "task_node"]
         if self.baseline:
             names.append("baseline_node")
-        return names + ["evaluator_node"]
+        return names + ["evaluator_node"] + (["viz_node"] if self.view else [])
 
 
 def node_parameters(spec: GraphSpec) -> dict[str, dict]:
@@ -78,7 +81,8 @@ def node_parameters(spec: GraphSpec) -> dict[str, dict]:
             # every other node reads /radar/config
             "min_config_subscribers": len(spec.nodes()) - 1,
         },
-        "dsp_node": {"evaluation": ev, "backend": spec.backend},
+        # the view shows the CFAR detections: the DSP computes them only for it
+        "dsp_node": {"evaluation": ev, "backend": spec.backend, "detections": bool(spec.view)},
         "encoder_node": {
             "evaluation": ev,
             "model": spec.model or DEFAULT_KIND,
@@ -97,6 +101,7 @@ def node_parameters(spec: GraphSpec) -> dict[str, dict]:
             "report_dir": spec.report_dir,
             "exclusive_topics": bool(spec.exclusive),
         },
+        "viz_node": {"port": int(spec.view_port), "model": spec.model or DEFAULT_KIND},
     }
     for name, extra in spec.extra.items():
         params.setdefault(name, {}).update(extra)

@@ -55,6 +55,24 @@ class ErrorStats:
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    def summary_text(self) -> str:
+        """``n=... rmse=... median=... iqr=...``: the evaluator's running figures as one
+        ``/diagnostics`` value (:func:`parse_summary_text` reads it back)."""
+        return f"n={self.count} rmse={self.rmse:.4g} median={self.median:.4g} iqr={self.iqr:.4g}"
+
+
+SUMMARY_KEYS = ("n", "rmse", "median", "iqr")
+
+
+def parse_summary_text(text: str) -> dict[str, float]:
+    """``{"n", "rmse", "median", "iqr"}`` of an :meth:`ErrorStats.summary_text` (ValueError for
+    any other text)."""
+    try:
+        values = dict(part.split("=", 1) for part in str(text).split())
+        return {key: float(values[key]) for key in SUMMARY_KEYS}
+    except (KeyError, ValueError):
+        raise ValueError(f"not a metrics summary: {text!r}") from None
+
 
 def error_stats(
     estimate: Any, truth: Any, mask: Any = None, outlier_threshold: float | None = None

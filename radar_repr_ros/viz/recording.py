@@ -1,0 +1,54 @@
+"""Read back what the view served, from its MCAP recording (``viz_node`` ``record``, or
+``radar-repr pipeline --view --record-view FILE``): every message decoded with its channel's
+own schema, the way Foxglove decodes it (protobuf from the recorded FileDescriptorSet, JSON as
+JSON).  Pure Python (``mcap``, ``protobuf``); no rclpy, no foxglove."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+
+def _message_class(schema):
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    files = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+    pool = descriptor_pool.DescriptorPool()
+    for f in files.file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+
+
+def read_view(
+    path: str | Path, topics: set[str] | None = None
+) -> dict[str, list[tuple[int, Any]]]:
+    """``{topic: [(log_time_ns, message)]}`` in log-time order; protobuf messages as their
+    generated classes (fields by name, ``bytes`` for image data), JSON ones as dicts.  ValueError
+    for a file that is not an MCAP or a channel of an unknown encoding."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    out: dict[str, list[tuple[int, Any]]] = defaultdict(list)
+    classes: dict[int, Any] = {}
+    try:
+        with open(path, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages(
+                topics=sorted(topics) if topics else None, log_time_order=True
+            ):
+                if channel.message_encoding == "json":
+                    decoded: Any = json.loads(message.data)
+                elif channel.message_encoding == "protobuf" and schema is not None:
+                    if schema.id not in classes:
+                        classes[schema.id] = _message_class(schema)
+                    decoded = classes[schema.id].FromString(message.data)
+                else:
+                    raise ValueError(
+                        f"{path}: channel {channel.topic} has encoding "
+                        f"{channel.message_encoding!r}, not json or protobuf"
+                    )
+                out[channel.topic].append((int(message.log_time), decoded))
+    except McapError as exc:
+        raise ValueError(f"{path}: not a readable MCAP file: {exc}") from None
+    return dict(out)

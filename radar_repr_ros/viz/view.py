@@ -1,0 +1,598 @@
+"""The live view: a Foxglove WebSocket server fed with the graph's maps, estimates and poses.
+
+No rclpy here: :class:`RadarView` takes plain arrays and numbers (``viz_node`` is the ROS
+adapter, a test drives it directly), and serves them with the Foxglove SDK (``foxglove-sdk``:
+its server is written in Rust and runs on its own threads; :meth:`RadarView` calls only queue
+a message per subscribed client and return).
+
+What it serves, every topic under ``/viz`` (the same names in every ROS namespace: one server,
+one port, per drone), log time = the frame's header stamp (ns, bag time):
+
+* ``/viz/range_doppler``, ``/viz/range_azimuth``: ``foxglove.RawImage`` rgb8, the map in dB with
+  a colour map (:mod:`.render`: range up; RA mirrored, left is left), frame ``radar_link``;
+* ``/viz/range_doppler/raw``, ``/viz/range_azimuth/raw``: ``foxglove.RawImage`` 32FC1, the DSP's
+  floats unchanged (range bins x columns, as on ``/radar/range_doppler``);
+* ``/viz/range_doppler/annotations``, ``/viz/range_azimuth/annotations``:
+  ``foxglove.ImageAnnotations``, a circle per row (learned, classical, truth) where its estimate
+  lies on the image;
+* ``/viz/detections``: ``foxglove.PointCloud`` (x, y, z, velocity, snr), ``radar_link``;
+* ``/viz/latent``: JSON ``{mean: [32], std: [32]}``;
+* ``/viz/{learned,classical,truth}/<task>``: JSON ``{value, row}`` (m, m/s, rad; null = none);
+* ``/viz/metrics``: JSON ``{table: [{row, task, n, rmse, median, iqr}]}``, the evaluator's;
+* ``/viz/scene``: ``foxglove.SceneUpdate``, walls and reflector in ``mocap``;
+* ``/viz/estimates_3d``: ``foxglove.SceneUpdate``, the estimates in ``radar_link``;
+* ``/viz/tf``: ``foxglove.FrameTransforms``, ``mocap`` -> ``base_link`` (MOCAP) and
+  ``base_link`` -> ``radar_link`` (the mount).
+
+Why Foxglove's schemas and not the ROS messages: the images are colour-mapped dB renderings
+(no ROS topic carries them), and the 3-D scene, the image annotations and the transforms have
+no equivalent among the messages the graph uses (``tf2_msgs`` and ``visualization_msgs`` are
+not on PyPI); the scalars are JSON so that the Plot panel reads them by name.  Nothing is
+encoded for a channel nobody subscribes to (``has_sinks``), so an idle view costs the graph
+only its subscriptions; a slow client loses the oldest queued messages (``backlog``), never
+delays the graph.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from .. import interfaces as itf
+from ..tasks.ground_truth import TASKS
+from . import render
+from .scene3d import Box, evaluator_metrics, scene_boxes
+from .truth import TruthTracker
+
+#: the row names of the estimate traces, by the method key the nodes publish under
+METHODS = ("learned", "classical", "truth")
+TOPIC_PREFIX = "/viz"
+MAP_TOPICS = {"rd": "/viz/range_doppler", "ra": "/viz/range_azimuth"}
+VIEW_DETECTIONS = "/viz/detections"
+VIEW_LATENT = "/viz/latent"
+VIEW_METRICS = "/viz/metrics"
+VIEW_SCENE = "/viz/scene"
+VIEW_ESTIMATES_3D = "/viz/estimates_3d"
+VIEW_TF = "/viz/tf"
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+# colours (r, g, b) of the markers: learned, classical, truth
+COLOURS = {
+    "learned": (1.0, 0.25, 0.25),
+    "classical": (0.2, 0.6, 1.0),
+    "truth": (1.0, 1.0, 1.0),
+}
+
+
+def estimate_topic(method: str, task: str) -> str:
+    """``/viz/<method>/<task>``, e.g. ``/viz/truth/target_angle``."""
+    if method not in METHODS or task not in TASKS:
+        raise ValueError(f"no view topic for method {method!r} and task {task!r}")
+    return f"{TOPIC_PREFIX}/{method}/{task}"
+
+
+def served_topics() -> list[str]:
+    """Every topic :class:`RadarView` advertises."""
+    maps = [t + suffix for t in MAP_TOPICS.values() for suffix in ("", "/raw", "/annotations")]
+    fixed = [VIEW_DETECTIONS, VIEW_LATENT, VIEW_METRICS, VIEW_SCENE, VIEW_ESTIMATES_3D, VIEW_TF]
+    return maps + fixed + [estimate_topic(m, t) for m in METHODS for t in TASKS]
+
+
+def check_host(host: str, allow_remote: bool) -> str:
+    """``host`` when it is a loopback address, or any address with ``allow_remote``; else
+    ValueError: serving beyond this machine must be asked for (the server has no
+    authentication)."""
+    if host in LOOPBACK_HOSTS or allow_remote:
+        return host
+    raise ValueError(
+        f"host {host!r} is not a loopback address: set allow_remote true to serve the view to"
+        " other machines (anyone who reaches the port sees every map, pose and estimate)"
+    )
+
+
+class SdkLog(logging.Handler):
+    """Hands the Foxglove SDK's own log records (a client's invalid message, a connection that
+    dropped, a subscription to a channel that does not exist...) to ``sink(levelno, text)``."""
+
+    def __init__(self, sink: Callable[[int, str], None]) -> None:
+        super().__init__(logging.INFO)
+        self.sink = sink
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self.sink(record.levelno, record.getMessage())
+        except Exception:  # noqa: BLE001 - a logging handler must never raise
+            self.handleError(record)
+
+
+def _json_schema(properties: dict) -> dict:
+    return {"type": "object", "properties": properties}
+
+
+_NUMBER_OR_NULL = {"type": ["number", "null"]}
+_VECTOR = {"type": "array", "items": {"type": "number"}}
+
+
+class RadarView:
+    """The Foxglove server and its channels.  Feed it with :meth:`set_config`,
+    :meth:`set_scene`, :meth:`add_pose`, :meth:`add_map`, :meth:`add_detections`,
+    :meth:`add_latent`, :meth:`add_estimate`, :meth:`set_metrics`, and call :meth:`tick`
+    regularly (truth, scene refresh).  ``port`` 0 picks a free port (:attr:`port`)."""
+
+    def __init__(
+        self,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8765,
+        allow_remote: bool = False,
+        name: str = "radar_repr_ros",
+        frame_prefix: str = "",
+        dynamic_range_db: float = render.DEFAULT_DYNAMIC_RANGE_DB,
+        backlog: int = 256,
+        max_image_rate_hz: float = 10.0,
+        mcap_path: str = "",
+        log: Callable[[int, str], None] | None = None,
+    ) -> None:
+        from foxglove.websocket import Capability
+
+        import foxglove
+        from foxglove import channels as ch
+
+        check_host(host, allow_remote)
+        self._log_handler: SdkLog | None = None
+        if log is not None:  # the SDK's records to the caller (the node: its logger, counters)
+            self._log_handler = SdkLog(log)
+            sdk_logger = logging.getLogger("foxglove")
+            sdk_logger.setLevel(logging.INFO)
+            sdk_logger.addHandler(self._log_handler)
+            sdk_logger.propagate = False
+            foxglove.set_log_level("INFO")  # takes effect once per process, before a server
+        self.ctx = foxglove.Context()
+        self.frame_prefix = itf.check_frame_prefix(frame_prefix)
+        self.dynamic_range_db = float(dynamic_range_db)
+        # a replay faster than real time renders at most this often per map (0: every frame)
+        self.min_image_period_s = 1.0 / max_image_rate_hz if max_image_rate_hz > 0 else 0.0
+        self._rendered_at: dict[str, float] = {}
+        self.config: Any = None
+        self.scene: dict | None = None
+        self.truth = TruthTracker()
+        self.counts: dict[str, int] = {}
+        self._estimates: dict[int, dict[tuple[str, str], float]] = {}  # stamp -> values
+        self._last_stamp = 0
+        self._scene_sent_at = -math.inf
+        self._boxes: list[Box] = []
+        c = self.ctx
+        self.images = {k: ch.RawImageChannel(t, context=c) for k, t in MAP_TOPICS.items()}
+        self.raw = {k: ch.RawImageChannel(t + "/raw", context=c) for k, t in MAP_TOPICS.items()}
+        self.annotations = {
+            k: ch.ImageAnnotationsChannel(t + "/annotations", context=c)
+            for k, t in MAP_TOPICS.items()
+        }
+        self.detections = ch.PointCloudChannel(VIEW_DETECTIONS, context=c)
+        self.scene_channel = ch.SceneUpdateChannel(VIEW_SCENE, context=c)
+        self.estimates_3d = ch.SceneUpdateChannel(VIEW_ESTIMATES_3D, context=c)
+        self.tf = ch.FrameTransformsChannel(VIEW_TF, context=c)
+        self.latent = foxglove.Channel(
+            VIEW_LATENT,
+            schema=_json_schema({"mean": _VECTOR, "std": _VECTOR}),
+            context=c,
+        )
+        value_schema = _json_schema({"value": _NUMBER_OR_NULL, "row": {"type": "string"}})
+        self.scalars = {
+            (m, t): foxglove.Channel(estimate_topic(m, t), schema=value_schema, context=c)
+            for m in METHODS
+            for t in TASKS
+        }
+        self.metrics = foxglove.Channel(
+            VIEW_METRICS, schema=_json_schema({"table": {"type": "array"}}), context=c
+        )
+        self.rows = {"learned": "learned", "classical": "radar", "truth": "MOCAP"}
+        self.mcap = (
+            foxglove.open_mcap(mcap_path, allow_overwrite=True, context=c) if mcap_path else None
+        )
+        self.server: Any = foxglove.start_server(
+            name=name,
+            host=host,
+            port=int(port),
+            capabilities=[Capability.Time],
+            context=c,
+            message_backlog_size=int(backlog),
+        )
+
+    def watched(self) -> bool:
+        """Whether anyone takes what the view serves: a client subscribed to a channel, or
+        the MCAP recording."""
+        return self.mcap is not None or any(c.has_sinks() for c in self._channels())
+
+    def _channels(self) -> list:
+        return [
+            *self.images.values(),
+            *self.raw.values(),
+            *self.annotations.values(),
+            *self.scalars.values(),
+            self.detections,
+            self.scene_channel,
+            self.estimates_3d,
+            self.tf,
+            self.latent,
+            self.metrics,
+        ]
+
+    @property
+    def port(self) -> int:
+        return int(self.server.port)
+
+    def close(self) -> None:
+        """Stop the server (clients are disconnected) and finish the MCAP file (idempotent)."""
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+        if self._log_handler is not None:
+            logging.getLogger("foxglove").removeHandler(self._log_handler)
+            self._log_handler = None
+        if self.mcap is not None:
+            self.mcap.close()
+            self.mcap = None
+
+    def _count(self, key: str) -> None:
+        self.counts[key] = self.counts.get(key, 0) + 1
+
+    def _frame(self, frame_id: str) -> str:
+        return itf.frame(frame_id, self.frame_prefix)
+
+    # --- inputs ----------------------------------------------------------------------------
+    def set_config(self, config) -> None:
+        self.config = config
+        self.truth.config = config
+
+    def set_scene(self, scene: dict) -> None:
+        """The ``/scene`` dict (ValueError for one that does not parse: nothing changes)."""
+        boxes = scene_boxes(scene)
+        self.scene, self._boxes = scene, boxes
+        self.truth.scene = scene
+        self._log_scene()
+
+    def set_rows(self, learned: str, classical: str = "radar") -> None:
+        """The Table II row names shown with the learned and classical traces."""
+        self.rows.update(learned=learned, classical=classical)
+
+    def add_pose(self, stamp_ns: int, position, quat_xyzw) -> None:
+        """One MOCAP pose of ``base_link`` in ``mocap``: a transform, and the truth's input."""
+        from foxglove.messages import FrameTransform, FrameTransforms
+
+        if not self.truth.add_pose(stamp_ns, position, quat_xyzw):
+            return self._count("bad_poses")
+        if self.tf.has_sinks():
+            ts = _timestamp(stamp_ns)
+            tf = FrameTransform(
+                timestamp=ts,
+                parent_frame_id=itf.MOCAP_FRAME_ID,
+                child_frame_id=self._frame(itf.BASE_FRAME_ID),
+                translation=_vec3(position),
+                rotation=_quat(quat_xyzw),
+            )
+            self.tf.log(FrameTransforms(transforms=[tf]), log_time=int(stamp_ns))
+
+    def add_map(self, kind: str, stamp_ns: int, values: np.ndarray) -> None:
+        """One RD (``kind`` "rd") or RA ("ra") map, ``(range bins, columns)`` float32, as the
+        DSP published it: the dB image, and on request the raw floats."""
+        from foxglove.messages import RawImage
+
+        stamp_ns = int(stamp_ns)
+        self._new_frame(stamp_ns)
+        if self.server is not None:
+            self.server.broadcast_time(stamp_ns)
+        now = time.monotonic()
+        if now - self._rendered_at.get(kind, -math.inf) < self.min_image_period_s:
+            return self._count(f"{kind}_images_skipped")  # the view's loss, never the graph's
+        self._rendered_at[kind] = now
+        ts, frame_id = _timestamp(stamp_ns), self._frame(itf.RADAR_FRAME_ID)
+        image = self.images[kind]
+        if image.has_sinks():
+            rgb, _top = render.map_image(values, kind, dynamic_range_db=self.dynamic_range_db)
+            h, w = rgb.shape[:2]
+            image.log(
+                RawImage(
+                    timestamp=ts,
+                    frame_id=frame_id,
+                    width=w,
+                    height=h,
+                    encoding="rgb8",
+                    step=3 * w,
+                    data=rgb.tobytes(),
+                ),
+                log_time=stamp_ns,
+            )
+            self._count(f"{kind}_images")
+        raw = self.raw[kind]
+        if raw.has_sinks():
+            m = np.ascontiguousarray(values, dtype="<f4")
+            raw.log(
+                RawImage(
+                    timestamp=ts,
+                    frame_id=frame_id,
+                    width=m.shape[1],
+                    height=m.shape[0],
+                    encoding="32FC1",
+                    step=4 * m.shape[1],
+                    data=m.tobytes(),
+                ),
+                log_time=stamp_ns,
+            )
+
+    def add_detections(self, stamp_ns: int, points: np.ndarray) -> None:
+        """CFAR detections, a structured array with float32 fields x, y, z (m, radar_link),
+        velocity (m/s), snr (dB)."""
+        from foxglove.messages import PackedElementField, PackedElementFieldNumericType, PointCloud
+
+        if not self.detections.has_sinks():
+            return
+        names = ("x", "y", "z", "velocity", "snr")
+        pts = np.zeros(len(points), dtype=[(n, "<f4") for n in names])
+        for n in names:
+            pts[n] = points[n]
+        fields = [
+            PackedElementField(name=n, offset=4 * i, type=PackedElementFieldNumericType.Float32)
+            for i, n in enumerate(names)
+        ]
+        self.detections.log(
+            PointCloud(
+                timestamp=_timestamp(stamp_ns),
+                frame_id=self._frame(itf.RADAR_FRAME_ID),
+                point_stride=pts.dtype.itemsize,
+                fields=fields,
+                data=pts.tobytes(),
+            ),
+            log_time=int(stamp_ns),
+        )
+
+    def add_latent(self, stamp_ns: int, mean: np.ndarray, std: np.ndarray) -> None:
+        self._new_frame(int(stamp_ns))
+        if self.latent.has_sinks():
+            self.latent.log({"mean": _floats(mean), "std": _floats(std)}, log_time=int(stamp_ns))
+
+    def add_estimate(self, method: str, task: str, stamp_ns: int, value: float) -> None:
+        """One estimate (``method`` "learned" or "classical"; SI units; NaN = none)."""
+        stamp_ns = int(stamp_ns)
+        self._new_frame(stamp_ns)
+        self._log_scalar(method, task, stamp_ns, value)
+        slot = self._estimates.setdefault(stamp_ns, {})
+        slot[(method, task)] = float(value)
+        if len(self._estimates) > 20:  # only the frames still waiting for their marks
+            del self._estimates[min(self._estimates)]
+        self._annotate(stamp_ns)
+
+    def set_metrics(self, values: Mapping[str, str]) -> None:
+        """The evaluator's ``/diagnostics`` key/values (running RMSE, median, IQR)."""
+        table = [
+            {"row": row, "task": task, **stats}
+            for row, tasks in evaluator_metrics(dict(values)).items()
+            for task, stats in tasks.items()
+        ]
+        if table and self.metrics.has_sinks():
+            self.metrics.log({"table": _finite_or_null(table)}, log_time=self._last_stamp or None)
+
+    def tick(self, scene_period_s: float = 1.0) -> None:
+        """Hand out the truth that became known (traces, marks), and re-send the scene every
+        ``scene_period_s`` (a client that connected late gets it within that time)."""
+        for stamp, values in self.truth.ready():
+            for task, value in values.items():
+                self._log_scalar("truth", task, stamp, math.nan if value is None else value)
+                self._estimates.setdefault(stamp, {})[("truth", task)] = (
+                    math.nan if value is None else value
+                )
+            self._annotate(stamp)
+        now = time.monotonic()
+        if now - self._scene_sent_at >= scene_period_s:
+            self._log_scene()
+
+    # --- outputs ---------------------------------------------------------------------------
+    def _new_frame(self, stamp_ns: int) -> None:
+        self.truth.add_frame(stamp_ns)
+        self._last_stamp = max(self._last_stamp, stamp_ns)
+
+    def _log_scalar(self, method: str, task: str, stamp_ns: int, value: float) -> None:
+        channel = self.scalars[(method, task)]
+        if channel.has_sinks():
+            v = float(value)
+            channel.log(
+                {"value": v if math.isfinite(v) else None, "row": self.rows[method]},
+                log_time=stamp_ns,
+            )
+
+    def _annotate(self, stamp_ns: int) -> None:
+        """Marks of every method that has estimates of this frame, on both map images, and the
+        3-D estimates (target sphere, wall slab) in radar_link."""
+        if self.config is None:
+            return
+        slot = self._estimates.get(stamp_ns, {})
+        marks: dict[str, list] = {"rd": [], "ra": []}
+        for method in METHODS:
+            d = slot.get((method, "distance"), math.nan)
+            v = slot.get((method, "velocity"), math.nan)
+            td = slot.get((method, "target_distance"), math.nan)
+            ta = slot.get((method, "target_angle"), math.nan)
+            if math.isfinite(d) and math.isfinite(v):
+                marks["rd"].append((method, render.rd_pixel(d, v, self.config)))
+            if math.isfinite(td) and math.isfinite(ta):
+                marks["ra"].append((method, render.ra_pixel(td, ta, self.config)))
+        for kind, points in marks.items():
+            channel = self.annotations[kind]
+            if points and channel.has_sinks():
+                channel.log(_annotations(stamp_ns, points), log_time=stamp_ns)
+        if self.estimates_3d.has_sinks():
+            self.estimates_3d.log(self._estimate_entities(stamp_ns, slot), log_time=stamp_ns)
+
+    def _estimate_entities(self, stamp_ns: int, slot: dict):
+        from foxglove.messages import CubePrimitive, SceneEntity, SceneUpdate, SpherePrimitive
+
+        entities = []
+        for method in METHODS:
+            cubes, spheres = [], []
+            d = slot.get((method, "distance"), math.nan)
+            if math.isfinite(d):  # a slab across the boresight at the wall distance
+                cubes.append(
+                    CubePrimitive(
+                        pose=_pose((d, 0.0, 0.0)),
+                        size=_vec3((0.02, 2.0, 1.0)),
+                        color=_colour(method, 0.35),
+                    )
+                )
+            td = slot.get((method, "target_distance"), math.nan)
+            ta = slot.get((method, "target_angle"), math.nan)
+            if math.isfinite(td) and math.isfinite(ta):
+                xyz = (td * math.cos(ta), td * math.sin(ta), 0.0)
+                spheres.append(
+                    SpherePrimitive(
+                        pose=_pose(xyz), size=_vec3((0.2, 0.2, 0.2)), color=_colour(method, 0.9)
+                    )
+                )
+            if cubes or spheres:
+                entities.append(
+                    SceneEntity(
+                        timestamp=_timestamp(stamp_ns),
+                        frame_id=self._frame(itf.RADAR_FRAME_ID),
+                        id=f"estimate/{method}",
+                        cubes=cubes,
+                        spheres=spheres,
+                    )
+                )
+        return SceneUpdate(entities=entities)
+
+    def _log_scene(self) -> None:
+        from foxglove.messages import (
+            CubePrimitive,
+            FrameTransform,
+            FrameTransforms,
+            SceneEntity,
+            SceneUpdate,
+        )
+
+        if self.scene is None:
+            return
+        self._scene_sent_at = time.monotonic()
+        ts = _timestamp(self._last_stamp)
+        if self.scene_channel.has_sinks():
+            entities = [
+                SceneEntity(
+                    timestamp=ts,
+                    frame_id=itf.MOCAP_FRAME_ID,
+                    id=f"scene/{box.name}",
+                    cubes=[
+                        CubePrimitive(
+                            pose=_pose(box.center, box.quat_xyzw),
+                            size=_vec3(box.size),
+                            color=_box_colour(box),
+                        )
+                    ],
+                )
+                for box in self._boxes
+            ]
+            self.scene_channel.log(SceneUpdate(entities=entities), log_time=self._last_stamp)
+        mount = self.scene.get("radar_mount") or {}
+        if self.tf.has_sinks() and mount:
+            tf = FrameTransform(
+                timestamp=ts,
+                parent_frame_id=self._frame(mount.get("parent", itf.BASE_FRAME_ID)),
+                child_frame_id=self._frame(mount.get("child", itf.RADAR_FRAME_ID)),
+                translation=_vec3(mount["translation"]),
+                rotation=_quat(mount["rotation_xyzw"]),
+            )
+            self.tf.log(FrameTransforms(transforms=[tf]), log_time=self._last_stamp)
+
+
+# --- message helpers ---------------------------------------------------------------------------
+
+
+def _timestamp(stamp_ns: int):
+    from foxglove.messages import Timestamp
+
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return Timestamp(sec, nsec)
+
+
+def _vec3(v):
+    from foxglove.messages import Vector3
+
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _quat(q):
+    from foxglove.messages import Quaternion
+
+    return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+
+
+def _pose(xyz, quat_xyzw=(0.0, 0.0, 0.0, 1.0)):
+    from foxglove.messages import Pose
+
+    return Pose(position=_vec3(xyz), orientation=_quat(quat_xyzw))
+
+
+def _colour(method: str, alpha: float):
+    from foxglove.messages import Color
+
+    r, g, b = COLOURS[method]
+    return Color(r=r, g=g, b=b, a=alpha)
+
+
+def _box_colour(box: Box):
+    from foxglove.messages import Color
+
+    if box.kind == "reflector":
+        return Color(r=1.0, g=0.8, b=0.0, a=1.0)
+    if box.is_task:
+        return Color(r=0.55, g=0.55, b=0.6, a=0.6)
+    return Color(r=0.4, g=0.4, b=0.42, a=0.25)
+
+
+def _annotations(stamp_ns: int, points: list):
+    from foxglove.messages import (
+        CircleAnnotation,
+        Color,
+        ImageAnnotations,
+        Point2,
+        TextAnnotation,
+    )
+
+    ts = _timestamp(stamp_ns)
+    circles, texts = [], []
+    for method, (x, y) in points:
+        r, g, b = COLOURS[method]
+        circles.append(
+            CircleAnnotation(
+                timestamp=ts,
+                position=Point2(x=x, y=y),
+                diameter=7.0,
+                thickness=2.0,
+                outline_color=Color(r=r, g=g, b=b, a=1.0),
+                fill_color=Color(r=0.0, g=0.0, b=0.0, a=0.0),
+            )
+        )
+        texts.append(
+            TextAnnotation(
+                timestamp=ts,
+                position=Point2(x=x + 6.0, y=y - 4.0),
+                text=method,
+                font_size=9.0,
+                text_color=Color(r=r, g=g, b=b, a=1.0),
+                background_color=Color(r=0.0, g=0.0, b=0.0, a=0.5),
+            )
+        )
+    return ImageAnnotations(circles=circles, texts=texts)
+
+
+def _floats(values) -> list[float | None]:
+    return [float(v) if math.isfinite(float(v)) else None for v in np.asarray(values).ravel()]
+
+
+def _finite_or_null(table: list[dict]) -> list[dict]:
+    return [
+        {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+        for row in table
+    ]
