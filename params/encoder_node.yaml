@@ -14,8 +14,10 @@
     input: auto
     # encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE), chirp_fft (CVAE+FFT) or rd_ra (RD+RAVAE: both maps)
     model: rd_ra
-    # torch threads of this process (0 = torch's default)
+    # torch (training's own network) or onnx (ONNX Runtime, no torch in this process: ~200 MB less memory, within ~1e-5 of torch)
+    runtime: torch
+    # threads of the network's runtime (torch or ONNX Runtime; 0 = its default)
     threads: 1
     use_sim_time: false
-    # encoder weights file ('' = the shipped weights of the model)
+    # encoder weights file ('' = the shipped weights of the model); runtime onnx: the .onnx file of radar-repr export-onnx
     weights: ''

@@ -17,6 +17,7 @@ revision's nodes (its package first on ``PYTHONPATH``), so two revisions compare
 
     python scripts/graph_resources.py bags/demo_wall
     python scripts/graph_resources.py bags/demo_wall --root /tmp/old_checkout
+    python scripts/graph_resources.py bags/demo_wall --encoder-onnx rd_ra_encoder.onnx
 """
 
 from __future__ import annotations
@@ -45,6 +46,19 @@ def memory_mb(pid: int) -> dict[str, float]:
     return out
 
 
+def shm_rss_mb(pid: int) -> float:
+    """RSS of the process's mappings of ``/dev/shm`` (the DDS shared-memory transport: pages
+    that every participant mapping a segment counts in its own RSS), MB."""
+    total_kb, in_shm = 0, False
+    for line in Path(f"/proc/{pid}/smaps").read_text().splitlines():
+        fields = line.split()
+        if fields and "-" in fields[0] and len(fields) >= 5:  # a mapping's header line
+            in_shm = len(fields) >= 6 and fields[5].startswith("/dev/shm/")
+        elif in_shm and fields[:1] == ["Rss:"]:
+            total_kb += int(fields[1])
+    return total_kb / 1024
+
+
 def maps_torch(pid: int) -> bool:
     return "libtorch" in Path(f"/proc/{pid}/maps").read_text()
 
@@ -56,6 +70,13 @@ def main() -> int:
     parser.add_argument("--settle", type=float, default=20.0, help="start-up seconds (20)")
     parser.add_argument("--seconds", type=float, default=15.0, help="measured seconds (15)")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT")
+    parser.add_argument(
+        "--encoder-onnx",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="run encoder_node with runtime:=onnx on FILE (radar-repr export-onnx rd_ra)",
+    )
     args = parser.parse_args()
     if not args.bag.exists():
         parser.error(f"no bag at {args.bag} (bash scripts/demo.sh simulates the demo bags)")
@@ -64,6 +85,9 @@ def main() -> int:
         "replay_node": ["-p", f'bags:=["{args.bag.resolve()}"]', "-p", "loop:=true"],
         "evaluator_node": ["-p", "report_dir:=''"],
     }
+    if args.encoder_onnx:
+        onnx = ["-p", "runtime:=onnx", "-p", f"weights:={args.encoder_onnx.resolve()}"]
+        extra["encoder_node"] = onnx
     logs = Path(tempfile.mkdtemp(prefix="radar_resources_"))
     procs = {}
     try:
@@ -92,6 +116,7 @@ def main() -> int:
             n: {
                 "cpu_percent": 100 * (process_cpu_seconds(p.pid) - c0[n]) / window,
                 **memory_mb(p.pid),
+                "shm_rss_mb": shm_rss_mb(p.pid),
                 "torch": maps_torch(p.pid),
             }
             for n, p in procs.items()
@@ -105,15 +130,20 @@ def main() -> int:
                 p.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 p.kill()
-    total = {k: sum(r[k] for r in rows.values()) for k in ("cpu_percent", "rss_mb", "pss_mb")}
-    print(f"{'node':16s} {'CPU %':>6s} {'RSS MB':>7s} {'PSS MB':>7s}  torch")
+    keys = ("cpu_percent", "rss_mb", "pss_mb", "shm_rss_mb")
+    total = {k: sum(r[k] for r in rows.values()) for k in keys}
+    print(
+        f"{'node':16s} {'CPU %':>6s} {'RSS MB':>7s} {'PSS MB':>7s} "
+        f"{'of RSS: /dev/shm':>17s}  torch"
+    )
     for n, r in rows.items():
         print(
-            f"{n:16s} {r['cpu_percent']:6.1f} {r['rss_mb']:7.0f} {r['pss_mb']:7.0f}  "
-            f"{'yes' if r['torch'] else 'no'}"
+            f"{n:16s} {r['cpu_percent']:6.1f} {r['rss_mb']:7.0f} {r['pss_mb']:7.0f} "
+            f"{r['shm_rss_mb']:17.0f}  {'yes' if r['torch'] else 'no'}"
         )
     print(
         f"{'total':16s} {total['cpu_percent']:6.1f} {total['rss_mb']:7.0f} {total['pss_mb']:7.0f}"
+        f" {total['shm_rss_mb']:17.0f}"
     )
     if args.json:
         args.json.write_text(json.dumps({"nodes": rows, "total": total}, indent=2))

@@ -430,3 +430,100 @@ def test_peak_figures_find_a_kept_peak_and_miss_a_dropped_one():
     assert fig.floor == pytest.approx(0.05) and fig.peak_recon == pytest.approx(0.05)
     with pytest.raises(ValueError, match="differ"):
         peak_figures(maps, kept[:, :10], first_bin=3)
+
+
+@pytest.mark.parametrize("kind", ["rd", "rd_ra"])
+def test_the_numpy_heads_give_the_torch_heads_numbers(kind, tmp_path):
+    """Inference runs the heads in numpy (no torch in the task node); training keeps torch's
+    TaskHead.  Both are the same function of the same tensors: within float32 rounding."""
+    from radar_repr_ros.models.heads import HeadSet
+
+    _enc, heads_path = tiny_weights(tmp_path, kind, TINY)
+    heads = load_heads(kind, heads_path)
+    tensors, meta = read_weights(heads_path, kind=kind, part="heads")
+    net = HeadSet(meta["tasks"], int(meta["latent"]))
+    net.load_state_dict(tensors)
+    z = np.random.default_rng(4).normal(size=(16, int(meta["latent"]))).astype(np.float32)
+    with torch.no_grad():
+        want = {t: v.double().numpy() for t, v in net.eval()(torch.from_numpy(z)).items()}
+    got = heads.predict(z)
+    assert set(got) == set(want) == set(heads.tasks)
+    for task in heads.tasks:
+        scale = max(1.0, float(np.abs(want[task]).max()))
+        np.testing.assert_allclose(got[task], want[task], rtol=0, atol=2e-6 * scale)
+        assert np.ptp(got[task]) > 1e-3  # the latents move the estimate: not a constant
+    # one latent at a time: the numbers do not depend on how many come together
+    assert all(np.array_equal(heads.predict(z[3:4])[t], got[t][3:4]) for t in heads.tasks)
+
+
+def test_the_task_node_and_its_heads_load_without_torch(tmp_path):
+    import subprocess
+    import sys
+
+    _enc, heads_path = tiny_weights(tmp_path, "rd", TINY)
+    code = (
+        "import sys; import radar_repr_ros.nodes.task_node; from radar_repr_ros.models import "
+        f"load_heads; h = load_heads('rd', {str(heads_path)!r}); "
+        "import numpy as np; h.predict(np.zeros((1, 32), np.float32)); "
+        "print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("kind", ("rd_ra", "chirp"))
+def test_the_onnx_runtime_encoder_gives_the_torch_latents_and_checks_its_metadata(kind, tmp_path):
+    """encoder_node's runtime:=onnx: the exported file carries the source weights' metadata
+    (kind, radar config, preprocessing, id), so the ONNX encoder preprocesses and checks like
+    the torch one, and its latents agree to float32 rounding of a different kernel library."""
+    import onnx
+
+    from radar_repr_ros.models.encoder_runtime import load_onnx_encoder
+
+    enc_path, _ = tiny_weights(tmp_path, kind, TINY)
+    out = tmp_path / f"{kind}.onnx"
+    assert main(["export-onnx", kind, "--encoder", str(enc_path), "--out", str(out)]) == 0
+    torch_enc, onnx_enc = load_encoder(kind, enc_path), load_onnx_encoder(kind, out, TINY)
+    assert onnx_enc.weights_id == torch_enc.weights_id and onnx_enc.name == torch_enc.name
+    assert onnx_enc.params == torch_enc.params
+    x = np.random.default_rng(2).uniform(0, 1, (3, *_input_shape(torch_enc))).astype(np.float32)
+    (m1, s1), (m2, s2) = torch_enc.encode_inputs(x), onnx_enc.encode_inputs(x)
+    np.testing.assert_allclose(m2, m1, atol=1e-4)
+    np.testing.assert_allclose(s2, s1, atol=1e-4)
+    assert np.ptp(m1) > 1e-3  # the input moves the latent
+    with pytest.raises(WeightsError, match="expected 'rd'"):
+        load_onnx_encoder("rd", out)
+    with pytest.raises(WeightsError, match="trained for radar config"):
+        load_onnx_encoder(kind, out, config=RadarConfig())
+    bare = onnx.load(str(out))
+    del bare.metadata_props[:]
+    onnx.save(bare, str(tmp_path / "bare.onnx"))
+    with pytest.raises(WeightsError, match="export it with radar-repr export-onnx"):
+        load_onnx_encoder(kind, tmp_path / "bare.onnx")
+    with pytest.raises(WeightsError, match="does not exist"):
+        load_onnx_encoder(kind, tmp_path / "none.onnx")
+
+
+def _input_shape(encoder) -> tuple[int, ...]:
+    from radar_repr_ros.models.inference import config_from_meta
+    from radar_repr_ros.models.networks import shapes_for
+
+    return tuple(shapes_for(encoder.kind, config_from_meta(encoder.meta, encoder.path))["input"])
+
+
+def test_the_onnx_encoder_runs_without_torch(tmp_path):
+    import subprocess
+    import sys
+
+    enc_path, _ = tiny_weights(tmp_path, "rd", TINY)
+    out = tmp_path / "rd.onnx"
+    assert main(["export-onnx", "rd", "--encoder", str(enc_path), "--out", str(out)]) == 0
+    code = (
+        "import sys; import numpy as np; import radar_repr_ros.nodes.encoder_node; "
+        "from radar_repr_ros.models.encoder_runtime import load_onnx_encoder; "
+        f"e = load_onnx_encoder('rd', {str(out)!r}); "
+        "shape = e.session.get_inputs()[0].shape[1:]; "
+        "e.encode_inputs(np.zeros((1, *shape), np.float32)); print('torch' in sys.modules)"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == "False"

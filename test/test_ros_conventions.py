@@ -242,10 +242,15 @@ BAD_PARAMETERS = [
     ("encoder_node", "EncoderNode", "model", "bogus", "not one of rd, ra, chirp, chirp_fft"),
     ("encoder_node", "EncoderNode", "input", "maps", "not one of auto, adc"),
     ("encoder_node", "EncoderNode", "device", "tpu", "not one of cpu, cuda, auto"),
+    ("encoder_node", "EncoderNode", "runtime", "tflite", "not one of torch, onnx"),
     ("task_node", "TaskNode", "model", "bogus", "not one of"),
     ("baseline_node", "BaselineNode", "min_range_m", -1.0, "min_range_m"),
     ("baseline_node", "BaselineNode", "target_max_range_m", 0.2, "must exceed the range gate"),
     ("evaluator_node", "EvaluatorNode", "learned", "XVAE", "not one of , RDVAE"),
+    ("viz_node", "VizNode", "host", "0.0.0.0", "not a loopback address: set allow_remote"),
+    ("viz_node", "VizNode", "port", 70000, "port"),
+    ("viz_node", "VizNode", "dynamic_range_db", 0.0, "dynamic_range_db"),
+    ("viz_node", "VizNode", "frame_prefix", "/drone1", "must be letters"),
 ]
 
 
@@ -266,6 +271,19 @@ def test_a_bad_parameter_stops_the_node_at_start_with_one_line(
         exc.value
     )
     assert "\n" not in str(exc.value)
+
+
+def test_an_onnx_encoder_without_its_file_stops_the_node_with_one_line(ctx, tmp_path):
+    from radar_repr_ros.nodes.encoder_node import EncoderNode
+
+    with pytest.raises(SystemExit, match="runtime onnx needs weights:=FILE.onnx") as exc:
+        EncoderNode(context=ctx, parameter_overrides=_params(runtime="onnx"))
+    assert "\n" not in str(exc.value)
+    with pytest.raises(SystemExit, match="does not exist"):
+        EncoderNode(
+            context=ctx,
+            parameter_overrides=_params(runtime="onnx", weights=str(tmp_path / "x.onnx")),
+        )
 
 
 def test_parameters_set_at_run_time_are_refused_not_ignored(ctx):

@@ -48,7 +48,24 @@ def export_onnx(
             opset_version=opset,
             dynamo=False,
         )
+        _add_metadata(tmp, encoder.meta)
     return out
+
+
+def _add_metadata(path, meta: dict) -> None:
+    """Store the encoder's metadata (kind, radar config, preprocessing, weights id) in the ONNX
+    file, under the key the safetensors files use: ``encoder_node`` with ``runtime: onnx``
+    checks the radar config and preprocesses from it (:mod:`.encoder_runtime`)."""
+    import json
+
+    import onnx
+
+    from radar_repr_ros.models.weights import META_KEY
+
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = META_KEY, json.dumps(meta, sort_keys=True, default=str)
+    onnx.save(model, str(path))
 
 
 def _chirp_input(kind: str, params: dict, cube: np.ndarray) -> np.ndarray:

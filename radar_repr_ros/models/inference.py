@@ -1,9 +1,11 @@
 """Loading weights for inference: :class:`Encoder`, :class:`Heads`, :class:`LearnedEstimator`.
 
 The encoder node needs only :func:`load_encoder` (FrameBatch -> latent mean / std), the task node
-only :func:`load_heads` (latent mean -> task estimates); ``radar-repr evaluate`` chains both as a
-:class:`LearnedEstimator`.  Every load validates kind, part, tensor names/shapes and (when a
-config is given, and again per batch) the radar-config hash, raising :class:`WeightsError`.
+only :func:`load_heads` (latent mean -> task estimates; numpy, no torch:
+:mod:`radar_repr_ros.models.head_runtime`, re-exported here); ``radar-repr evaluate`` chains
+both as a :class:`LearnedEstimator`.  Every load validates kind, part, tensor names/shapes and
+(when a config is given, and again per batch) the radar-config hash, raising
+:class:`WeightsError`.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
-from radar_repr_ros.models.paths import ROWS, check_kind, weights_path
+from radar_repr_ros.models.encoder_runtime import EncoderBase
+from radar_repr_ros.models.head_runtime import Heads, load_heads
+from radar_repr_ros.models.paths import check_kind, weights_path
 from radar_repr_ros.models.weights import (
     WeightsError,
     check_config,
@@ -23,7 +26,6 @@ from radar_repr_ros.models.weights import (
     read_weights,
     tensors_id,
 )
-from radar_repr_ros.rows import MAP_INPUTS
 
 __all__ = [
     "Encoder",
@@ -59,15 +61,11 @@ def config_from_meta(meta: dict, path) -> object:
         ) from None
 
 
-class Encoder:
-    """A frozen encoder: ``encode(batch) -> (mean, std)``, (N, 32) float32 numpy each.
-
-    Ids (16 hex digits of :func:`tensors_id`): ``stored_id`` hashes the tensors of the file as
-    loaded (widened to float32); ``weights_id`` is the metadata's id, which
-    :func:`load_encoder` checks to equal ``stored_id``; a float16 file (``stored_dtype``; its
-    values are checked to be float16 values) also names ``rounded_from``, the id of the float32
-    encoder it was rounded from (declared by ``save_weights(fp16=True)``, which the file alone
-    cannot prove)."""
+class Encoder(EncoderBase):
+    """A frozen encoder run by torch (training's own network): ``encode(batch) -> (mean,
+    std)``, (N, 32) float32 numpy each; ids and checks as :class:`EncoderBase` says.
+    ``stored_id`` defaults to the hash of the network's tensors; :func:`load_encoder` checks
+    that it equals the metadata's ``weights_id``."""
 
     def __init__(
         self,
@@ -78,84 +76,14 @@ class Encoder:
         path: str,
         stored_id: str = "",
     ) -> None:
-        self.kind = kind
         self.net = net.eval().to(device)
-        self.meta = meta
         self.device = device
-        self.path = path
-        self.latent = int(meta["latent"])
-        self.params = meta["preprocessing"]
-        self.config_hash = meta["config_hash"]
-        self.weights_id = meta.get("weights_id", "")
-        #: a float16 encoder: the id of the float32 encoder it was rounded from
-        self.rounded_from = meta.get("rounded_from", "")
-        self.stored_id = stored_id or tensors_id(self.net.state_dict())
-        self.stored_dtype = meta.get("dtype", "float32")
-        self._checked_configs: set[int] = set()
-
-    @property
-    def needs(self) -> frozenset[str]:
-        return frozenset(MAP_INPUTS[self.kind]) or frozenset({"cubes"})
-
-    @property
-    def name(self) -> str:
-        return ROWS[self.kind]
-
-    def inputs(self, batch) -> np.ndarray:
-        """Network input of a FrameBatch, numpy (N, 1, R, C) or (N, 2, V, S)."""
-        if id(batch.config) not in self._checked_configs:
-            check_config(self.meta, batch.config, self.path)
-            self._checked_configs.add(id(batch.config))
-        if MAP_INPUTS[self.kind]:
-            batch.require(self.needs, self.name)
-            return encoder_input(self.kind, self.params, rd=batch.rd, ra=batch.ra)
-        batch.require(self.needs, self.name)
-        return encoder_input(self.kind, self.params, pair=first_chirp_pair(batch.cubes))
+        super().__init__(kind, meta, path, stored_id or tensors_id(self.net.state_dict()))
 
     @torch.no_grad()
-    def encode_inputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Latent mean and std (N, latent) float32 of network inputs (N, ...).
-
-        Frame by frame on purpose: conv and GEMM kernels pick different blockings for different
-        batch sizes, so a batch-16 pass differs from the live node's batch-1 pass by ~1e-5.
-        One frame at a time keeps the offline ``evaluate`` bit-identical to the graph."""
-        xt = torch.from_numpy(np.ascontiguousarray(x, np.float32)).to(self.device)
-        if len(xt) == 0:
-            empty = np.zeros((0, self.latent), np.float32)
-            return empty, empty.copy()
-        outs = [self.net(xt[i : i + 1]) for i in range(len(xt))]
-        mean = torch.cat([m for m, _ in outs]).cpu().numpy()
-        std = torch.cat([s for _, s in outs]).cpu().numpy()
-        return mean, std
-
-    def encode(self, batch) -> tuple[np.ndarray, np.ndarray]:
-        return self.encode_inputs(self.inputs(batch))
-
-
-class Heads:
-    """Fitted task heads: ``predict(mean (N, 32)) -> {task: (N,) float64}``."""
-
-    def __init__(self, kind: str, net, meta: dict, path: str) -> None:
-        self.kind = kind
-        self.net = net.eval()
-        self.meta = meta
-        self.path = path
-        self.tasks = tuple(meta["tasks"])
-        self.encoder_id = meta.get("encoder_id", "")
-
-    @torch.no_grad()
-    def predict(self, mean: np.ndarray) -> dict[str, np.ndarray]:
-        z = torch.from_numpy(np.ascontiguousarray(mean, np.float32))
-        if z.ndim != 2 or z.shape[1] != int(self.meta["latent"]):
-            raise ValueError(
-                f"heads need latents of shape (N, {self.meta['latent']}), got {tuple(z.shape)}"
-            )
-        # one latent at a time, as the task node sees them (batch-size independent numbers)
-        rows = [self.net(z[i : i + 1]) for i in range(len(z))]
-        return {
-            t: (torch.cat([r[t] for r in rows]) if rows else z.new_zeros(0)).double().numpy()
-            for t in self.tasks
-        }
+    def _run(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mean, std = self.net(torch.from_numpy(x).to(self.device))
+        return mean.cpu().numpy(), std.cpu().numpy()
 
 
 def check_heads_match(encoder: Encoder, heads: Heads) -> None:
@@ -234,21 +162,6 @@ def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Enco
             f"{meta['weights_id']} (edited or corrupt)"
         )
     return Encoder(kind, net, meta, resolve_device(device), str(p), stored_id)
-
-
-def load_heads(kind: str, path=None) -> Heads:
-    """Task heads of ``kind`` from ``path`` (None: the shipped default)."""
-    from radar_repr_ros.models.heads import HeadSet
-
-    check_kind(kind)
-    p = _path(kind, "heads", path)
-    tensors, meta = read_weights(p, kind=kind, part="heads")
-    tasks = meta.get("tasks")
-    if not isinstance(tasks, list) or not tasks:
-        raise WeightsError(f"weights file {p} lists no tasks")
-    net = HeadSet(tasks, int(meta.get("latent", 32)))
-    load_state(net, tensors, p)
-    return Heads(kind, net, meta, str(p))
 
 
 def load_vae(kind: str, path, config=None, device: str = "cpu"):

@@ -120,18 +120,24 @@ def save_weights(
 
 
 def read_weights(
-    path: str | os.PathLike, *, kind: str | None = None, part: str | None = None
+    path: str | os.PathLike,
+    *,
+    kind: str | None = None,
+    part: str | None = None,
+    framework: str = "pt",
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(tensors as float32 torch tensors, metadata)`` of a weights file, checked for
-    kind/part."""
-    import torch
+    kind/part; ``framework="numpy"``: float32 numpy arrays, and torch is not imported (the
+    task node's heads, :mod:`radar_repr_ros.models.head_runtime`)."""
     from safetensors import safe_open
 
+    if framework not in ("pt", "numpy"):
+        raise ValueError(f"framework must be 'pt' or 'numpy', got {framework!r}")
     path = Path(path)
     if not path.is_file():
         raise WeightsError(f"weights file {path} does not exist")
     try:
-        with safe_open(str(path), framework="pt") as f:
+        with safe_open(str(path), framework=framework) as f:
             raw_meta = (f.metadata() or {}).get(META_KEY)
             tensors = {k: f.get_tensor(k) for k in f.keys()}
     except (
@@ -140,44 +146,62 @@ def read_weights(
         raise WeightsError(
             f"weights file {path} is not a readable safetensors file ({exception_reason(exc)})"
         ) from None
-    if raw_meta is None:
-        raise WeightsError(
-            f"weights file {path} has no '{META_KEY}' metadata: not a radar_repr_ros weights file"
-        )
-    try:
-        meta = json.loads(raw_meta)
-    except json.JSONDecodeError as exc:
-        raise WeightsError(f"weights file {path} has invalid metadata JSON ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise WeightsError(
-            f"weights file {path} has metadata format "
-            f"{meta.get('format') if isinstance(meta, dict) else '?'}, "
-            f"this code reads format {FORMAT}"
-        )
-    if kind is not None and meta.get("kind") != kind:
-        raise WeightsError(
-            f"weights file {path} holds kind {meta.get('kind')!r}, expected {kind!r}"
-        )
-    if part is not None and meta.get("part") != part:
-        raise WeightsError(
-            f"weights file {path} holds part {meta.get('part')!r}, expected {part!r}"
-        )
+    meta = parse_meta(raw_meta, f"weights file {path}", kind=kind, part=part)
+    if framework == "numpy":
+        import numpy as np
+
+        arrays = {
+            k: (v.astype(np.float32) if np.issubdtype(v.dtype, np.floating) else v)
+            for k, v in tensors.items()
+        }
+        return arrays, meta
+    import torch
+
     tensors = {
         k: (v.to(torch.float32) if v.is_floating_point() else v) for k, v in tensors.items()
     }
     return tensors, meta
 
 
+def parse_meta(
+    raw: str | None, what: str, *, kind: str | None = None, part: str | None = None
+) -> dict[str, Any]:
+    """The metadata dict of a weights file (``what``: "weights file PATH", "ONNX encoder
+    PATH"), checked for format, kind and part; WeightsError naming ``what`` otherwise."""
+    if raw is None:
+        raise WeightsError(f"{what} has no '{META_KEY}' metadata: not a radar_repr_ros file")
+    try:
+        meta = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise WeightsError(f"{what} has invalid metadata JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise WeightsError(
+            f"{what} has metadata format "
+            f"{meta.get('format') if isinstance(meta, dict) else '?'}, "
+            f"this code reads format {FORMAT}"
+        )
+    if kind is not None and meta.get("kind") != kind:
+        raise WeightsError(f"{what} holds kind {meta.get('kind')!r}, expected {kind!r}")
+    if part is not None and meta.get("part") != part:
+        raise WeightsError(f"{what} holds part {meta.get('part')!r}, expected {part!r}")
+    return meta
+
+
+def check_names(expected, found, path: str | os.PathLike, what: str = "the network") -> None:
+    """WeightsError unless the stored tensor names ``found`` are exactly ``expected``."""
+    missing = sorted(set(expected) - set(found))
+    extra = sorted(set(found) - set(expected))
+    if missing or extra:
+        raise WeightsError(
+            f"weights file {path} does not match {what}: missing {missing[:3]}, "
+            f"unexpected {extra[:3]}"
+        )
+
+
 def load_state(module, tensors: Mapping[str, Any], path: str | os.PathLike) -> None:
     """Load ``tensors`` into ``module``, requiring exactly its parameter names and shapes."""
     expected = module.state_dict()
-    missing = sorted(set(expected) - set(tensors))
-    extra = sorted(set(tensors) - set(expected))
-    if missing or extra:
-        raise WeightsError(
-            f"weights file {path} does not match the network: missing {missing[:3]}, "
-            f"unexpected {extra[:3]}"
-        )
+    check_names(expected, tensors, path)
     for name, t in expected.items():
         if tuple(tensors[name].shape) != tuple(t.shape):
             raise WeightsError(

@@ -46,7 +46,7 @@ class EncoderNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("encoder_node", **kwargs)
-        from ..models import WeightsError, load_encoder
+        from ..models import WeightsError
 
         self.model = declare(
             self,
@@ -57,7 +57,19 @@ class EncoderNode(Node):
             choices=KINDS,
         )
         weights = declare(
-            self, "weights", "", "encoder weights file ('' = the shipped weights of the model)"
+            self,
+            "weights",
+            "",
+            "encoder weights file ('' = the shipped weights of the model); runtime onnx: the "
+            ".onnx file of radar-repr export-onnx",
+        )
+        runtime = declare(
+            self,
+            "runtime",
+            "torch",
+            "torch (training's own network) or onnx (ONNX Runtime, no torch in this process: "
+            "~200 MB less memory, within ~1e-5 of torch)",
+            choices=("torch", "onnx"),
         )
         device = declare(
             self,
@@ -94,21 +106,34 @@ class EncoderNode(Node):
             "reliable or sensor_data (for a best-effort driver)",
             choices=itf.ADC_QOS_CHOICES,
         )
-        limit_threads(
-            declare(
-                self,
-                "threads",
-                1,
-                "torch threads of this process (0 = torch's default)",
-                minimum=0,
-            )
+        threads = declare(
+            self,
+            "threads",
+            1,
+            "threads of the network's runtime (torch or ONNX Runtime; 0 = its default)",
+            minimum=0,
         )
         try:
-            self.encoder = load_encoder(self.model, weights or None, device=device)
+            if runtime == "onnx":
+                from ..models.encoder_runtime import load_onnx_encoder
+
+                if not weights:
+                    raise WeightsError(
+                        "runtime onnx needs weights:=FILE.onnx (radar-repr export-onnx "
+                        f"{self.model} --out FILE.onnx)"
+                    )
+                self.encoder = load_onnx_encoder(self.model, weights, threads=threads)
+            else:
+                from ..models import load_encoder
+
+                limit_threads(threads)
+                self.encoder = load_encoder(self.model, weights or None, device=device)
         except (WeightsError, ValueError, OSError) as exc:
             raise SystemExit(
                 f"encoder_node: cannot load the {self.model!r} encoder: {exc}"
             ) from None
+        if runtime == "onnx" and self.backend == "auto":
+            self.backend = "numpy"  # the ADC path's FFT without torch too: none in this process
         self.maps = MAP_INPUTS[self.model]  # the maps the encoder reads (none: the chirps)
         self.from_adc = not self.maps or self.input == "adc"
         topics = (

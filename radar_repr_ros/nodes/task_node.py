@@ -1,9 +1,11 @@
 """task_node: learned heads on ``/radar/latent`` -> ``/radar/{wall_distance, velocity,
 target_distance, target_bearing}`` (Range, TwistStamped, Range, PointStamped; radar_link).
 
-``model`` selects the heads fitted on that encoder (rd, ra, chirp, chirp_fft); ``weights`` ''
-= the shipped heads.  Tasks the heads do not cover are published as NaN.  Missing or corrupt
-weights stop the node at start with one error line and exit status 1.
+``model`` selects the heads fitted on that encoder (rd_ra, rd, ra, chirp, chirp_fft);
+``weights`` '' = the shipped heads.  The heads run in numpy
+(:mod:`radar_repr_ros.models.head_runtime`): torch is not loaded in this process.  Tasks the
+heads do not cover are published as NaN.  Missing or corrupt weights stop the node at start
+with one error line and exit status 1.
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ from ._ros import (
     Diagnostics,
     EstimatePublishers,
     declare,
-    limit_threads,
     main_loop,
     topic_qos,
 )
@@ -53,15 +54,17 @@ class TaskNode(Node):
             False,
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
-        limit_threads(
-            declare(
-                self,
-                "threads",
-                1,
-                "torch threads of this process (0 = torch's default)",
-                minimum=0,
-            )
+        threads = declare(
+            self,
+            "threads",
+            1,
+            "BLAS threads of this process (the heads run in numpy; 0 = the library's default)",
+            minimum=0,
         )
+        if threads > 0:  # tiny matmuls: one thread, no pool of idle spinners
+            from threadpoolctl import threadpool_limits
+
+            self._blas_limit = threadpool_limits(limits=int(threads))
         try:
             self.heads = load_heads(self.model, weights or None)
         except (WeightsError, ValueError, OSError) as exc:

@@ -103,11 +103,14 @@ class VizNode(Node):
         )
         record = declare(self, "record", "", "also write the served streams to this MCAP file")
         frame_prefix = declare(self, "frame_prefix", "", "prefix of the drone's frames")
-        try:
-            check_host(host, allow_remote)
-            itf.check_frame_prefix(frame_prefix)
-        except ValueError as exc:
-            raise SystemExit(f"viz_node: {exc}") from None
+        for name, check in (
+            ("host", lambda: check_host(host, allow_remote)),
+            ("frame_prefix", lambda: itf.check_frame_prefix(frame_prefix)),
+        ):
+            try:
+                check()
+            except ValueError as exc:
+                raise SystemExit(f"viz_node: parameter {name}: {exc}") from None
         # no input watch: an idle view subscribes to nothing, and that is no fault
         self.diag = Diagnostics(self)
         try:

@@ -90,8 +90,8 @@ def check_host(host: str, allow_remote: bool) -> str:
     if host in LOOPBACK_HOSTS or allow_remote:
         return host
     raise ValueError(
-        f"host {host!r} is not a loopback address: set allow_remote true to serve the view to"
-        " other machines (anyone who reaches the port sees every map, pose and estimate)"
+        f"{host!r} is not a loopback address: set allow_remote true to serve the view to other"
+        " machines (anyone who reaches the port sees every map, pose and estimate)"
     )
 
 
