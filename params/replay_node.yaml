@@ -4,6 +4,8 @@
   ros__parameters:
     # bag directories (or .mcap files) to play, in order
     bags: ['']
+    # at a rate: what falls due within this many ms goes out in one wake-up (at most this early, never late); fewer wake-ups, less CPU
+    batch_ms: 50.0
     # lossless replay: reliable QoS, waits for subscribers and the evaluator
     evaluation: false
     # prefix of the recorded frame ids (radar_link, base_link), e.g. 'drone1/' for a second drone; the world frame mocap stays shared

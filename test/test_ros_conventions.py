@@ -233,6 +233,7 @@ BAD_PARAMETERS = [
     ("replay_node", "ReplayNode", "rate", 2, "rate"),  # an int for a double: a type error
     ("replay_node", "ReplayNode", "max_lag_frames", 0, "max_lag_frames"),
     ("replay_node", "ReplayNode", "wait_timeout_s", 0.0, "strictly between"),
+    ("replay_node", "ReplayNode", "batch_ms", -1.0, "batch_ms"),
     ("dsp_node", "DspNode", "backend", "cuda_magic", "not one of auto, numpy, torch"),
     ("dsp_node", "DspNode", "cfar_method", "xyz", "not one of ca, os"),
     ("dsp_node", "DspNode", "pfa", -3.0, "pfa"),

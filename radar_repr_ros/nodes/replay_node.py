@@ -40,7 +40,6 @@ from .playlist import (
 
 _MAX_PER_TICK = 200  # keep the executor responsive when many messages are due at once
 _POLL_S = 0.004  # waiting for subscribers, draining, or replaying as fast as allowed
-_EARLY_NS = 25_000_000  # a message may go out up to 25 ms before its due time (see _arm_timer)
 _CLOCK_PERIOD_NS = 25_000_000  # /clock at 40 Hz of bag time (and with every ADC frame)
 
 
@@ -101,6 +100,18 @@ class ReplayNode(Node):
             "evaluation mode: give up waiting for subscribers/evaluator after this",
             minimum=0.0,
             exclusive=True,
+        )
+        self.batch_ns = int(
+            1e6
+            * declare(
+                self,
+                "batch_ms",
+                50.0,
+                "at a rate: what falls due within this many ms goes out in one wake-up (at most "
+                "this early, never late); fewer wake-ups, less CPU",
+                minimum=0.0,
+                maximum=200.0,
+            )
         )
         self.frame_prefix = declare(
             self,
@@ -231,7 +242,7 @@ class ReplayNode(Node):
         period = int(_POLL_S * 1e9)
         if self.state == "playing" and self._next is not None and self.pacer.rate > 0:
             # wake at the next message's due time and send with it what falls due within
-            # _EARLY_NS after it: 100 Hz poses go out two per wake-up
+            # batch_ns after it: at 50 ms, 100 Hz poses go out five per wake-up
             wait = self.pacer.wait_ns(self._next[1], time.monotonic_ns())
             period = min(max(wait, 1_000_000), 200_000_000)
         if period != self._period_ns:
@@ -304,8 +315,8 @@ class ReplayNode(Node):
                 self.state, self._since = "draining", time.monotonic()
                 return
             topic, t_ns, raw = self._next
-            # due within _EARLY_NS: published in this tick (one wake-up for what is due together)
-            if self.pacer.wait_ns(t_ns, time.monotonic_ns()) > _EARLY_NS:
+            # due within batch_ns: published in this tick (one wake-up for what is due together)
+            if self.pacer.wait_ns(t_ns, time.monotonic_ns()) > self.batch_ns:
                 return
             if not self.flow.may_publish(flow_on, frame=topic == itf.TOPIC_ADC):
                 return
