@@ -415,3 +415,47 @@ def test_node_processes_spin_the_executor_they_are_told(monkeypatch):
             make_executor()
     finally:
         rclpy.try_shutdown()
+
+
+def test_a_frame_that_beats_the_latched_config_is_held_and_processed_not_dropped(ctx):
+    """The "unexplained" EventsExecutor flake: the transient-local history of /radar/adc and the
+    latched /radar/config arrive in no set order, and an event-driven executor often hands the
+    frame over first; the nodes used to drop it (``no_config``), and the installed encoder_node
+    of test_ros2_run_layout then never published its latent.  Called in that order here
+    (callbacks directly, no executor): the frame waits for the config, then goes through."""
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import String
+
+    from radar_repr_ros import codec
+    from radar_repr_ros.config import RadarConfig
+    from radar_repr_ros.nodes.dsp_node import DspNode
+
+    cfg = RadarConfig()
+    node = DspNode(context=ctx, parameter_overrides=_params(backend="numpy"))
+    try:
+        iq = np.random.default_rng(0).integers(-300, 300, cfg.cube_shape + (2,), dtype=np.int16)
+        frames = []
+        for k in range(3):
+            msg = codec.fill_image(Image(), codec.adc_image_fields(iq))
+            msg.header.stamp.sec = 7 + k
+            frames.append(msg)
+        published = []
+        node.pub_rd.publish = published.append  # what the node sends, in order
+        for msg in frames[:2]:
+            node._on_adc(msg)  # before the config: held
+        counters = node.diag.counters
+        assert published == [] and counters["held_for_config"] == 2 and not counters["no_config"]
+        node.config._cb(String(data=cfg.to_json()))  # the latched config arrives second
+        node._on_adc(frames[2])
+        assert [m.header.stamp.sec for m in published] == [7, 8, 9]
+        assert counters["processed"] == 3 and counters["seen"] == 3 and not counters["no_config"]
+    finally:
+        node.destroy_node()
+
+
+def test_a_config_that_never_comes_keeps_only_the_last_frames_and_counts_the_rest():
+    from radar_repr_ros.nodes.core import Backlog
+
+    backlog = Backlog(2)
+    assert [backlog.hold(k) for k in range(4)] == [0, 0, 1, 1]
+    assert backlog.dropped == 2 and backlog.release() == [2, 3] and backlog.release() == []

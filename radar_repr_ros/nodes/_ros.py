@@ -272,17 +272,31 @@ class ConfigListener:
     """Holds the RadarConfig from the latched ``/radar/config`` (JSON); ``on_config`` runs once,
     for the first valid config.  A later, different config is refused (counted as
     ``config_changed``, an error logged): maps, latents and estimates of two configs must never
-    mix, so a radar that changes its configuration needs its nodes restarted."""
+    mix, so a radar that changes its configuration needs its nodes restarted.
+
+    A message that needs the config and comes first is held (:meth:`hold`, at most ``backlog``
+    of them, counted as ``held_for_config``) and handed to its callback once the config is
+    there: the transient-local history of the frames and the latched config arrive in no set
+    order (under the EventsExecutor an ADC frame often beats the config).  Only a longer wait
+    loses frames, each counted as ``no_config``."""
 
     def __init__(
-        self, node: Node, diag: Diagnostics, on_config: Callable[[Any], None] | None = None
+        self,
+        node: Node,
+        diag: Diagnostics,
+        on_config: Callable[[Any], None] | None = None,
+        *,
+        backlog: int = itf.EVAL_DEPTH,
     ) -> None:
         from std_msgs.msg import String
+
+        from .core import Backlog
 
         self.config = None
         self._text = None
         self._diag = diag
         self._on_config = on_config
+        self._held = Backlog(backlog)
         node.create_subscription(
             String, itf.node_topic(itf.TOPIC_CONFIG), self._cb, qos(itf.LATCHED_READER)
         )
@@ -309,6 +323,21 @@ class ConfigListener:
         self._text, self.config = msg.data, config
         if self._on_config is not None:
             self._on_config(config)
+        for callback, message in self._held.release():
+            callback(message)
+
+    def hold(self, callback: Callable[[Any], None], msg) -> bool:
+        """True (and ``msg`` kept for ``callback``) while there is no config yet; the caller
+        returns, and ``callback(msg)`` runs again once the config has arrived."""
+        if self.config is not None:
+            return False
+        self._diag.count("held_for_config")
+        if self._held.hold((callback, msg)):
+            self._diag.fault(
+                "no_config",
+                f"more than {self._held.maxlen} frames before /radar/config: the oldest dropped",
+            )
+        return True
 
 
 class EstimatePublishers:

@@ -86,11 +86,11 @@ class BaselineNode(Node):
             )
 
     def _on_map(self, name: str, msg: Image) -> None:
+        if self.config.hold(lambda m: self._on_map(name, m), msg):  # before its config
+            return
         cfg = self.config.config
         if name == "rd":
             self.diag.count("seen")
-        if cfg is None:
-            return self.diag.fault("no_config", "map before /radar/config: dropped")
         cols = cfg.num_chirps if name == "rd" else cfg.num_angle_bins
         try:
             arr = map_from_msg(msg, (cfg.num_samples, cols))

@@ -12,7 +12,7 @@ from collections.abc import Hashable, Iterable
 from typing import Any
 
 #: counters that describe the flow, not a fault (``dropped`` = seen - processed is derived)
-FLOW_KEYS = frozenset({"seen", "processed", "published", "time_resets"})
+FLOW_KEYS = frozenset({"seen", "processed", "published", "time_resets", "held_for_config"})
 
 #: faults that mean foreign or forged input may have reached a stage or the metrics: a run that
 #: counts any of them is not complete (the other faults are rejected messages, which cannot)
@@ -116,6 +116,32 @@ class Health:
         if recent > 0:
             return LEVEL_WARN, f"{recent} fault(s) in the last {self.window_s:.0f} s", rate
         return LEVEL_OK, "ok", rate
+
+
+class Backlog:
+    """Messages that came before what they need (the radar config): kept in arrival order, at
+    most ``maxlen`` (a longer wait drops the oldest, counted in :attr:`dropped`), and handed back
+    by :meth:`release`.  Latched and transient-local history arrive in no set order: under an
+    event-driven executor an ADC frame from the history can beat the latched config."""
+
+    def __init__(self, maxlen: int) -> None:
+        self.maxlen = int(maxlen)
+        self.items: deque = deque()
+        self.dropped = 0
+
+    def hold(self, item) -> int:
+        """Keep ``item``; returns how many old items were dropped to make room (0 or 1)."""
+        self.items.append(item)
+        if len(self.items) > self.maxlen:
+            self.items.popleft()
+            self.dropped += 1
+            return 1
+        return 0
+
+    def release(self) -> list:
+        """Everything held, oldest first; the backlog is empty afterwards."""
+        items, self.items = list(self.items), deque()
+        return items
 
 
 class StampGate:

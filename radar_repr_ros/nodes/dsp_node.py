@@ -92,7 +92,9 @@ class DspNode(Node):
         self.diag = Diagnostics(self, inputs=(itf.TOPIC_ADC,), hardware_id="radar")
         self.dsp = None
         self.gate = StampGate()
-        self.config = ConfigListener(self, self.diag, self._on_config)
+        self.config = ConfigListener(
+            self, self.diag, self._on_config, backlog=itf.EVAL_ADC_DEPTH
+        )  # 1 MiB frames: at most the evaluation history
         self.pub_rd = self.create_publisher(
             Image,
             itf.node_topic(itf.TOPIC_RD),
@@ -143,9 +145,9 @@ class DspNode(Node):
         )
 
     def _on_adc(self, msg: Image) -> None:
+        if self.config.hold(self._on_adc, msg):  # before its config: back here once it is in
+            return
         self.diag.count("seen")
-        if self.dsp is None:
-            return self.diag.fault("no_config", "ADC frame before /radar/config: dropped")
         try:  # validate before the order check: a bad frame must not take a good frame's stamp
             iq = adc_from_msg(msg, self.dsp.config)
         except CodecError as exc:

@@ -149,7 +149,12 @@ class EncoderNode(Node):
         # maps: one gate per map (a repeated stamp must not replace a map), joined by stamp
         self.gates = {m: StampGate() for m in self.maps}
         self.joiner = StampJoiner(self.maps)
-        self.config = ConfigListener(self, self.diag, self._on_config)
+        self.config = ConfigListener(
+            self,
+            self.diag,
+            self._on_config,
+            backlog=itf.EVAL_ADC_DEPTH if self.from_adc else itf.EVAL_DEPTH,
+        )
         self.pub = self.create_publisher(
             Image,
             itf.node_topic(itf.TOPIC_LATENT),
@@ -186,11 +191,11 @@ class EncoderNode(Node):
 
     def _on_map(self, name: str, msg: Image) -> None:
         """One map of a frame: checked, gated, joined with the frame's other map (rd_ra)."""
+        if self.config.hold(lambda m: self._on_map(name, m), msg):  # before its config
+            return
         if name == self.maps[0]:
             self.diag.count("seen")
         cfg = self.config.config
-        if cfg is None:
-            return self.diag.fault("no_config", "frame before /radar/config: dropped")
         cols = cfg.num_chirps if name == "rd" else cfg.num_angle_bins
         try:
             arr = map_from_msg(msg, (cfg.num_samples, cols))
@@ -209,10 +214,10 @@ class EncoderNode(Node):
             self._encode(header, {m: joined[m][1][None] for m in self.maps})
 
     def _on_adc(self, msg: Image) -> None:
+        if self.config.hold(self._on_adc, msg):  # before its config: back here once it is in
+            return
         self.diag.count("seen")
         cfg = self.config.config
-        if cfg is None:
-            return self.diag.fault("no_config", "frame before /radar/config: dropped")
         try:  # decode before the order check: a frame that fails must not take a stamp
             cube = int16_iq_to_complex(adc_from_msg(msg, cfg))
         except CodecError as exc:
