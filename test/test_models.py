@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from helpers.process import modules_loaded
 
 from radar_repr_ros.cli.main import main
 from radar_repr_ros.config import RadarConfig
@@ -457,18 +458,13 @@ def test_the_numpy_heads_give_the_torch_heads_numbers(kind, tmp_path):
 
 
 def test_the_task_node_and_its_heads_load_without_torch(tmp_path):
-    import subprocess
-    import sys
-
     _enc, heads_path = tiny_weights(tmp_path, "rd", TINY)
     code = (
-        "import sys; import radar_repr_ros.nodes.task_node; from radar_repr_ros.models import "
+        "import radar_repr_ros.nodes.task_node; from radar_repr_ros.models import "
         f"load_heads; h = load_heads('rd', {str(heads_path)!r}); "
-        "import numpy as np; h.predict(np.zeros((1, 32), np.float32)); "
-        "print('torch' in sys.modules)"
+        "import numpy as np; h.predict(np.zeros((1, 32), np.float32))"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert modules_loaded(code) == []
 
 
 @pytest.mark.parametrize("kind", ("rd_ra", "chirp"))
@@ -512,18 +508,14 @@ def _input_shape(encoder) -> tuple[int, ...]:
 
 
 def test_the_onnx_encoder_runs_without_torch(tmp_path):
-    import subprocess
-    import sys
-
     enc_path, _ = tiny_weights(tmp_path, "rd", TINY)
     out = tmp_path / "rd.onnx"
     assert main(["export-onnx", "rd", "--encoder", str(enc_path), "--out", str(out)]) == 0
     code = (
-        "import sys; import numpy as np; import radar_repr_ros.nodes.encoder_node; "
+        "import numpy as np; import radar_repr_ros.nodes.encoder_node; "
         "from radar_repr_ros.models.encoder_runtime import load_onnx_encoder; "
         f"e = load_onnx_encoder('rd', {str(out)!r}); "
         "shape = e.session.get_inputs()[0].shape[1:]; "
-        "e.encode_inputs(np.zeros((1, *shape), np.float32)); print('torch' in sys.modules)"
+        "e.encode_inputs(np.zeros((1, *shape), np.float32))"
     )
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert run.stdout.strip() == "False"
+    assert modules_loaded(code) == []

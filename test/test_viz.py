@@ -286,15 +286,10 @@ def test_the_view_records_what_it_serves_images_equal_to_the_rendered_maps(tmp_p
 def test_the_view_core_imports_neither_rclpy_nor_torch():
     """Pure core, thin node: the view's modules run without ROS, and the view process never pays
     torch's ~250 MB."""
-    import subprocess
-    import sys
+    from helpers.process import modules_loaded
 
-    code = (
-        "import sys, radar_repr_ros.viz.view, radar_repr_ros.viz.layout, radar_repr_ros.viz.truth;"
-        "print(sorted(m for m in ('rclpy', 'torch') if m in sys.modules))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
+    code = "import radar_repr_ros.viz.view, radar_repr_ros.viz.layout, radar_repr_ros.viz.truth"
+    assert modules_loaded(code, ("rclpy", "torch")) == []
 
 
 @pytest.mark.parametrize("rate_hz, images", [(1.0, 1), (0.0, 5)])

@@ -135,9 +135,11 @@ def test_a_foxglove_client_sees_the_graph_maps_estimates_and_truth_as_computed(t
                 truths += 1
     assert truths >= 12  # target distance and angle of most frames
 
-    # the marks on the RD image sit where the learned estimate of that frame points
-    for m in messages(events, "/viz/range_doppler/annotations")[-3:]:
-        stamp = m["log_time_ns"]
+    # the marks on the RD image sit where the learned estimate of that frame points: the last
+    # marks of each frame, what the Image panel shows once that frame's estimates are in
+    final_marks = {m["log_time_ns"]: m for m in messages(events, "/viz/range_doppler/annotations")}
+    marked = 0
+    for stamp, m in final_marks.items():
         points = {
             (round(c["position"]["x"], 4), round(c["position"]["y"], 4))
             for c in m["message"]["circles"]
@@ -145,7 +147,9 @@ def test_a_foxglove_client_sees_the_graph_maps_estimates_and_truth_as_computed(t
         d, v = live[stamp][("RDVAE", "distance")], live[stamp][("RDVAE", "velocity")]
         if math.isfinite(d) and math.isfinite(v):
             x, y = render.rd_pixel(d, v, cfg)
-            assert (round(x, 4), round(y, 4)) in points
+            assert (round(x, 4), round(y, 4)) in points, stamp
+            marked += 1
+    assert marked >= 8
     metrics = messages(events, "/viz/metrics")[-1]["message"]["table"]
     assert {r["row"] for r in metrics} == {"RDVAE", "radar"} and all("rmse" in r for r in metrics)
 

@@ -273,47 +273,32 @@ def free_port() -> int:
 
 
 class ViewClient:
-    """The Foxglove test client (``test/foxglove_client``, @foxglove/ws-protocol under Node),
-    subscribed to every channel of the view on ``port``; it retries until the server is up."""
+    """The Foxglove test client (:mod:`radar_repr_ros.viz.client`), subscribed to every
+    channel of the view on ``port``; it retries until the server is up."""
 
     def __init__(self, port: int, seconds: float = 600.0) -> None:
-        import shutil
-        import subprocess
+        from radar_repr_ros.viz.client import client_missing, start_client
 
-        client = Path(__file__).resolve().parents[2] / "test" / "foxglove_client"
-        if shutil.which("node") is None or not (client / "node_modules").is_dir():
-            raise SystemExit(
-                "bench graph --view: needs Node.js and test/foxglove_client/node_modules (run "
-                "bash scripts/bootstrap.sh in a checkout)"
-            )
+        missing = client_missing()
+        if missing is not None:
+            raise SystemExit(f"bench graph --view: {missing}")
         self.out = Path(tempfile.mkdtemp(prefix="radar_bench_view_")) / "events.jsonl"
-        argv = ["node", str(client / "client.js"), "--url", f"ws://127.0.0.1:{port}"]
-        self.proc = subprocess.Popen(
-            [*argv, "--out", str(self.out), "--seconds", str(seconds), "--retry-s", "120"],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
+        self.proc = start_client(port, self.out, seconds=seconds, retry_s=120.0)
         self._skip = 0
 
     def wait_subscribed(self, timeout_s: float = 120.0) -> None:
-        import select
+        from radar_repr_ros.viz.client import wait_subscribed
 
-        assert self.proc.stdout is not None
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
-            line = self.proc.stdout.readline() if ready else ""
-            if line.startswith("subscribed "):
-                return
-            if self.proc.poll() is not None:
-                break
-        raise SystemExit("bench graph --view: the Foxglove client did not subscribe")
+        try:
+            wait_subscribed(self.proc, timeout_s)
+        except RuntimeError as exc:
+            raise SystemExit(f"bench graph --view: {exc}") from None
 
     def _rd_images(self) -> int:
-        if not self.out.exists():
-            return 0
-        return sum('"topic":"/viz/range_doppler"' in line for line in self.out.open())
+        from radar_repr_ros.viz.client import read_events
+
+        events = read_events(self.out)
+        return sum(e["event"] == "message" and e["topic"] == "/viz/range_doppler" for e in events)
 
     def mark(self) -> None:
         """Count only what arrives from now on (the timed window)."""

@@ -23,7 +23,7 @@ from radar_repr_ros.models.weights import (
     META_KEY,
     WeightsError,
     check_config,
-    config_hash,
+    checked_config,
     parse_meta,
 )
 from radar_repr_ros.rows import MAP_INPUTS
@@ -125,18 +125,8 @@ def load_onnx_encoder(kind: str, path, config=None, threads: int = 1) -> OnnxEnc
     except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own error types
         raise WeightsError(f"ONNX encoder {p} cannot be loaded: {str(exc)[:200]}") from None
     raw = session.get_modelmeta().custom_metadata_map.get(META_KEY)
-    if raw is None:
-        raise WeightsError(
-            f"ONNX encoder {p} has no '{META_KEY}' metadata: export it with radar-repr export-onnx"
-        )
-    meta = parse_meta(raw, f"ONNX encoder {p}", kind=kind, part="encoder")
-    if config is not None:
-        check_config(meta, config, p)
-    from radar_repr_ros.config import RadarConfig
-
-    try:
-        if meta.get("config_hash") != config_hash(RadarConfig.from_dict(meta["config"])):
-            raise WeightsError(f"ONNX encoder {p}: metadata config does not match its hash")
-    except (KeyError, ValueError, TypeError) as exc:
-        raise WeightsError(f"ONNX encoder {p} has no usable radar config ({exc})") from None
+    what = "ONNX encoder"
+    hint = "export it with radar-repr export-onnx"
+    meta = parse_meta(raw, f"{what} {p}", kind=kind, part="encoder", missing_hint=hint)
+    checked_config(meta, p, config, what)
     return OnnxEncoder(kind, session, meta, str(p))

@@ -21,7 +21,8 @@ from radar_repr_ros.models.paths import check_kind, weights_path
 from radar_repr_ros.models.weights import (
     WeightsError,
     check_config,
-    config_hash,
+    checked_config,
+    config_from_meta,
     load_state,
     read_weights,
     tensors_id,
@@ -48,17 +49,6 @@ def resolve_device(device: str = "auto") -> torch.device:
         return torch.device(device)
     except RuntimeError as exc:
         raise ValueError(f"bad device {device!r}: {exc}") from None
-
-
-def config_from_meta(meta: dict, path) -> object:
-    from radar_repr_ros.config import RadarConfig
-
-    try:
-        return RadarConfig.from_dict(meta["config"])
-    except (KeyError, ValueError, TypeError) as exc:
-        raise WeightsError(
-            f"weights file {path} has no usable radar config in its metadata ({exc})"
-        ) from None
 
 
 class Encoder(EncoderBase):
@@ -142,11 +132,7 @@ def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Enco
     check_kind(kind)
     p = _path(kind, "encoder", path)
     tensors, meta = read_weights(p, kind=kind, part="encoder")
-    cfg = config_from_meta(meta, p)
-    if meta.get("config_hash") != config_hash(cfg):
-        raise WeightsError(f"weights file {p}: metadata config does not match its config_hash")
-    if config is not None:
-        check_config(meta, config, p)
+    cfg = checked_config(meta, p, config)
     net = build_encoder(kind, cfg, int(meta.get("latent", 32)))
     load_state(net, tensors, p)
     stored_id = tensors_id(tensors)

@@ -164,12 +164,18 @@ def read_weights(
 
 
 def parse_meta(
-    raw: str | None, what: str, *, kind: str | None = None, part: str | None = None
+    raw: str | None,
+    what: str,
+    *,
+    kind: str | None = None,
+    part: str | None = None,
+    missing_hint: str = "not a radar_repr_ros weights file",
 ) -> dict[str, Any]:
     """The metadata dict of a weights file (``what``: "weights file PATH", "ONNX encoder
-    PATH"), checked for format, kind and part; WeightsError naming ``what`` otherwise."""
+    PATH"), checked for format, kind and part; WeightsError naming ``what`` otherwise
+    (``missing_hint`` ends the message for a file without any)."""
     if raw is None:
-        raise WeightsError(f"{what} has no '{META_KEY}' metadata: not a radar_repr_ros file")
+        raise WeightsError(f"{what} has no '{META_KEY}' metadata: {missing_hint}")
     try:
         meta = json.loads(raw)
     except json.JSONDecodeError as exc:
@@ -209,6 +215,31 @@ def load_state(module, tensors: Mapping[str, Any], path: str | os.PathLike) -> N
                 f"the network needs {tuple(t.shape)}"
             )
     module.load_state_dict(dict(tensors), strict=True)
+
+
+def config_from_meta(meta: Mapping[str, Any], path, what: str = "weights file") -> Any:
+    """The RadarConfig a weights file was trained for (WeightsError when its metadata has none
+    that parses; ``what`` names the kind of file in the message)."""
+    from radar_repr_ros.config import RadarConfig
+
+    try:
+        return RadarConfig.from_dict(meta["config"])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise WeightsError(
+            f"{what} {path} has no usable radar config in its metadata ({exc})"
+        ) from None
+
+
+def checked_config(meta: Mapping[str, Any], path, config=None, what: str = "weights file") -> Any:
+    """An encoder's RadarConfig from its metadata, checked to hash to the metadata's
+    ``config_hash`` and, when ``config`` is given, to be that config (the safetensors and the
+    ONNX encoders alike)."""
+    cfg = config_from_meta(meta, path, what)
+    if meta.get("config_hash") != config_hash(cfg):
+        raise WeightsError(f"{what} {path}: metadata config does not match its config_hash")
+    if config is not None:
+        check_config(meta, config, path)
+    return cfg
 
 
 def check_config(meta: Mapping[str, Any], config, path: str | os.PathLike) -> None:

@@ -79,12 +79,16 @@ class TruthTracker:
         last_pose = self.poses[-1][0]
         out = []
         frames = list(self.frames)
+        poses = np.array(self.poses, dtype=np.float64)  # once per call, not once per frame
+        pose_ns = np.array([p[0] for p in self.poses], np.int64)  # exact, not via float
         start = 0 if self._done_upto is None else 1  # frames[0] is the one handed out last
         for k in range(start, len(frames) - 1):
             if frames[k + 1] + offset_ns > last_pose:
                 break
             window = frames[max(0, k - 1) : k + 2]
-            out.append((frames[k], self._truth(window, window.index(frames[k]), tasks)))
+            out.append(
+                (frames[k], self._truth(pose_ns, poses, window, window.index(frames[k]), tasks))
+            )
         if out:
             done = out[-1][0]
             self._done_upto = done
@@ -92,10 +96,10 @@ class TruthTracker:
                 self.frames.popleft()  # keep the last one handed out: the next one's k - 1
         return out
 
-    def _truth(self, stamps: list[int], k: int, tasks) -> dict[str, float | None]:
+    def _truth(
+        self, pose_ns: np.ndarray, poses: np.ndarray, stamps: list[int], k: int, tasks
+    ) -> dict[str, float | None]:
         assert self.scene is not None  # ready() hands out nothing without a scene
-        poses = np.array(self.poses, dtype=np.float64)
-        pose_ns = np.array([p[0] for p in self.poses], np.int64)
         gt = ground_truth(
             pose_ns,
             poses[:, 1:4],

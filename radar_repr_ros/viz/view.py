@@ -53,6 +53,8 @@ from .truth import TruthTracker
 METHODS = ("learned", "classical", "truth")
 TOPIC_PREFIX = "/viz"
 MAP_TOPICS = {"rd": "/viz/range_doppler", "ra": "/viz/range_azimuth"}
+#: the estimates a map image marks: (range, column) of the RD map, of the RA map
+MARK_PAIRS = {"rd": ("distance", "velocity"), "ra": ("target_distance", "target_angle")}
 VIEW_DETECTIONS = "/viz/detections"
 VIEW_LATENT = "/viz/latent"
 VIEW_METRICS = "/viz/metrics"
@@ -365,7 +367,13 @@ class RadarView:
         slot[(method, task)] = float(value)
         if len(self._estimates) > 20:  # only the frames still waiting for their marks
             del self._estimates[min(self._estimates)]
-        self._annotate(stamp_ns)
+        # re-send only what this estimate changes: a map's marks when it completed a finite
+        # pair, the 3-D view when it added a slab or a sphere (8 estimates a frame, not 8x all)
+        kinds = {
+            k for k, pair in MARK_PAIRS.items() if task in pair and _finite(slot, method, pair)
+        }
+        sphere_or_slab = "ra" in kinds or (task == "distance" and math.isfinite(float(value)))
+        self._annotate(stamp_ns, kinds, with_3d=sphere_or_slab)
 
     def set_metrics(self, values: Mapping[str, str]) -> None:
         """The evaluator's ``/diagnostics`` key/values (running RMSE, median, IQR)."""
@@ -386,7 +394,7 @@ class RadarView:
                 self._estimates.setdefault(stamp, {})[("truth", task)] = (
                     math.nan if value is None else value
                 )
-            self._annotate(stamp)
+            self._annotate(stamp, set(MARK_PAIRS), with_3d=True)
         now = time.monotonic()
         if now - self._scene_sent_at >= scene_period_s:
             self._log_scene()
@@ -405,27 +413,25 @@ class RadarView:
                 log_time=stamp_ns,
             )
 
-    def _annotate(self, stamp_ns: int) -> None:
-        """Marks of every method that has estimates of this frame, on both map images, and the
-        3-D estimates (target sphere, wall slab) in radar_link."""
+    def _annotate(self, stamp_ns: int, kinds: set[str], with_3d: bool) -> None:
+        """Marks of every method that has estimates of this frame on the map images of
+        ``kinds``, and (``with_3d``) the 3-D estimates (target sphere, wall slab) in
+        radar_link."""
         if self.config is None:
             return
         slot = self._estimates.get(stamp_ns, {})
-        marks: dict[str, list] = {"rd": [], "ra": []}
-        for method in METHODS:
-            d = slot.get((method, "distance"), math.nan)
-            v = slot.get((method, "velocity"), math.nan)
-            td = slot.get((method, "target_distance"), math.nan)
-            ta = slot.get((method, "target_angle"), math.nan)
-            if math.isfinite(d) and math.isfinite(v):
-                marks["rd"].append((method, render.rd_pixel(d, v, self.config)))
-            if math.isfinite(td) and math.isfinite(ta):
-                marks["ra"].append((method, render.ra_pixel(td, ta, self.config)))
-        for kind, points in marks.items():
+        pixel = {"rd": render.rd_pixel, "ra": render.ra_pixel}
+        for kind in kinds:
+            first, second = MARK_PAIRS[kind]
+            points = [
+                (method, pixel[kind](slot[(method, first)], slot[(method, second)], self.config))
+                for method in METHODS
+                if _finite(slot, method, (first, second))
+            ]
             channel = self.annotations[kind]
             if points and channel.has_sinks():
                 channel.log(_annotations(stamp_ns, points), log_time=stamp_ns)
-        if self.estimates_3d.has_sinks():
+        if with_3d and self.estimates_3d.has_sinks():
             self.estimates_3d.log(self._estimate_entities(stamp_ns, slot), log_time=stamp_ns)
 
     def _estimate_entities(self, stamp_ns: int, slot: dict):
@@ -443,9 +449,8 @@ class RadarView:
                         color=_colour(method, 0.35),
                     )
                 )
-            td = slot.get((method, "target_distance"), math.nan)
-            ta = slot.get((method, "target_angle"), math.nan)
-            if math.isfinite(td) and math.isfinite(ta):
+            if _finite(slot, method, MARK_PAIRS["ra"]):
+                td, ta = (slot[(method, t)] for t in MARK_PAIRS["ra"])
                 xyz = (td * math.cos(ta), td * math.sin(ta), 0.0)
                 spheres.append(
                     SpherePrimitive(
@@ -507,6 +512,11 @@ class RadarView:
 
 
 # --- message helpers ---------------------------------------------------------------------------
+
+
+def _finite(slot: dict, method: str, tasks) -> bool:
+    """Whether ``slot`` holds a finite estimate of ``method`` for every one of ``tasks``."""
+    return all(math.isfinite(slot.get((method, t), math.nan)) for t in tasks)
 
 
 def _timestamp(stamp_ns: int):

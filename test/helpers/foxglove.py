@@ -1,62 +1,16 @@
-"""The Foxglove test client (``test/foxglove_client/client.js``: @foxglove/ws-protocol under Node)
-from the tests: start it against a view, wait until it subscribed, read its events back."""
+"""The Foxglove test client from the tests: started, awaited and read back by
+:mod:`radar_repr_ros.viz.client` (re-exported here); what arrived, decoded."""
 
 from __future__ import annotations
 
 import base64
-import json
-import select
-import shutil
-import subprocess
-import time
-from pathlib import Path
 
-CLIENT_DIR = Path(__file__).resolve().parents[1] / "foxglove_client"
-CLIENT = CLIENT_DIR / "client.js"
-
-
-def client_missing() -> str | None:
-    """Why the client cannot run here (None when it can)."""
-    if shutil.which("node") is None:
-        return "Node.js is not installed (the Foxglove client test needs node >= 18)"
-    if not (CLIENT_DIR / "node_modules" / "@foxglove" / "ws-protocol").is_dir():
-        return "test/foxglove_client/node_modules is missing: run bash scripts/bootstrap.sh"
-    return None
-
-
-def start_client(port: int, out: Path, *flags: str, seconds: float = 60.0) -> subprocess.Popen:
-    """The client, connected to ``ws://127.0.0.1:port``, writing its events to ``out``."""
-    argv = ["node", str(CLIENT), "--url", f"ws://127.0.0.1:{port}", "--out", str(out)]
-    return subprocess.Popen(
-        [*argv, "--seconds", str(seconds), *flags],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-
-
-def wait_subscribed(proc: subprocess.Popen, timeout: float = 30.0, spin=None) -> int:
-    """Wait for the client's ``subscribed N`` line (spinning ``spin()`` meanwhile, if given);
-    returns N.  Fails with the client's output when it exits or the time runs out."""
-    deadline = time.monotonic() + timeout
-    seen = []
-    assert proc.stdout is not None
-    while time.monotonic() < deadline:
-        if spin is not None:
-            spin()
-        ready, _, _ = select.select([proc.stdout], [], [], 0.05)
-        if ready:
-            line = proc.stdout.readline()
-            if not line and proc.poll() is not None:
-                break
-            seen.append(line)
-            if line.startswith("subscribed "):
-                return int(line.split()[1])
-    raise AssertionError(f"the Foxglove client did not subscribe: {''.join(seen)!r}")
-
-
-def read_events(path: Path) -> list[dict]:
-    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+from radar_repr_ros.viz.client import (  # noqa: F401 - the tests import them from here
+    client_missing,
+    read_events,
+    start_client,
+    wait_subscribed,
+)
 
 
 def messages(events: list[dict], topic: str) -> list[dict]:

@@ -13,3 +13,18 @@ def sigint_default() -> None:
     interrupt does nothing and the test sees the command finish normally.  Restoring the default
     disposition before exec makes the child behave as it does under an interactive Ctrl-C."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def modules_loaded(code: str, modules: tuple[str, ...] = ("torch",)) -> list[str]:
+    """Which of ``modules`` a fresh Python process has imported once it ran ``code`` (a line of
+    Python; it fails the test by raising when the code does)."""
+    import json
+    import subprocess
+    import sys
+
+    probe = (
+        f"{code}\nimport json, sys\n"
+        f"print(json.dumps(sorted(m for m in {list(modules)!r} if m in sys.modules)))"
+    )
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    return json.loads(run.stdout.strip().splitlines()[-1])
