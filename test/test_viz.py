@@ -309,3 +309,32 @@ def test_a_fast_replay_renders_at_most_the_image_rate_and_counts_what_it_skipped
     served = read_view(path, {"/viz/range_doppler"})["/viz/range_doppler"]
     assert len(served) == images and served[0][0] == 10**9
     assert view.counts.get("rd_images_skipped", 0) == 5 - images
+
+
+@pytest.mark.ros
+def test_a_view_port_in_use_stops_the_pipeline_with_one_error_line(tmp_path, capsys):
+    """The view's bind error is the node's one-line start error; the in-process graph turns a
+    node's start error into the CLI's ``radar-repr: error:`` line and exit 2, not exit 1."""
+    import socket
+
+    from helpers.cli import assert_one_line_error, run_cli
+    from helpers.graph import simulate_bag
+
+    bag = simulate_bag(tmp_path / "wall", "wall", 3, 1)
+    capsys.readouterr()
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        rc, _out, err = run_cli(
+            capsys,
+            "pipeline",
+            str(bag),
+            "--model",
+            "none",
+            "--view",
+            "--port",
+            str(port),
+            "--quiet",
+        )
+    assert_one_line_error(rc, err, "viz_node: cannot serve", str(port))

@@ -153,11 +153,14 @@ class InProcessGraph:
                 cls = getattr(
                     importlib.import_module(f"radar_repr_ros.nodes.{name}"), MODULES[name]
                 )
-                self.nodes[name] = cls(
-                    context=self.context,
-                    parameter_overrides=_overrides(values),
-                    namespace=itf.normalize_namespace(spec.namespace),
-                )
+                try:
+                    self.nodes[name] = cls(
+                        context=self.context,
+                        parameter_overrides=_overrides(values),
+                        namespace=itf.normalize_namespace(spec.namespace),
+                    )
+                except SystemExit as exc:  # the node's one-line start error (main_loop: FATAL)
+                    raise GraphError(str(exc)) from None
                 self.executor.add_node(self.nodes[name])
         except BaseException:
             self.close()
