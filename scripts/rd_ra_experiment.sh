@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The RD+RA encoder (kind rd_ra) with and without the peak-weighted reconstruction, on this CPU:
 #
-#   bash scripts/rd_ra_experiment.sh            # PEAKS="0 30" MINUTES=8
+#   bash scripts/rd_ra_experiment.sh            # PEAKS="0 30" KEYPOINTS=0 MINUTES=8
 #
 # 1. simulate the encoders' unlabelled bags, all three scenarios: aisles 100-107 (200 frames,
 #    the paper rows' data), wall 210-213 and target 260-263 (100 frames; their labels are never
@@ -24,6 +24,7 @@ source scripts/bootstrap.sh >/dev/null
 set -u
 OUT=${OUT:-bags/rd_ra}
 PEAKS=${PEAKS:-"0 30"}
+KEYPOINTS=${KEYPOINTS:-0}  # radar-repr train --keypoints (docs/representation.md)
 MINUTES=${MINUTES:-8}
 THREADS=${THREADS:-2}
 CACHE=$OUT/cache
@@ -55,7 +56,7 @@ for G in $PEAKS; do
   stamp "train rd_ra, peak weight $G, $MINUTES min"
   radar-repr train rd_ra $ENC_BAGS --out "$OUT/models/rd_ra_$G" --epochs 1000 --max-minutes "$MINUTES" \
     --batch-size 16 --lr 1e-3 --patience 8 --threads "$THREADS" --cache "$CACHE" --seed 0 \
-    --peak-weight "$G" --overwrite --quiet | tee "$OUT/logs/train_$G.log"
+    --peak-weight "$G" --keypoints "$KEYPOINTS" --overwrite --quiet | tee "$OUT/logs/train_$G.log"
   cp "$OUT/models/rd_ra_$G/rd_ra_encoder.safetensors" "$W/"
   stamp "fit heads rd_ra (peak weight $G)"
   radar-repr fit-heads rd_ra $HEADS --encoder "$W/rd_ra_encoder.safetensors" \

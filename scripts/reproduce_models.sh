@@ -43,14 +43,17 @@ OUT=${OUT:-bags/reproduce}
 EVAL_SEED0=300
 if [[ $PILOT == 1 ]]; then OUT=${OUT/reproduce/pilot}; EVAL_SEED0=400; SHIP=0; fi
 AISLES_BAGS=${AISLES_BAGS:-8};  AISLES_FRAMES=${AISLES_FRAMES:-200}
-HEAD_BAGS=${HEAD_BAGS:-6};      HEAD_FRAMES=${HEAD_FRAMES:-100}
+HEAD_BAGS=${HEAD_BAGS:-10};     HEAD_FRAMES=${HEAD_FRAMES:-100}
 EVAL_BAGS=${EVAL_BAGS:-3};      EVAL_FRAMES=${EVAL_FRAMES:-100}
 MINUTES_RD=${MINUTES_RD:-6}; MINUTES_RA=${MINUTES_RA:-6}
 MINUTES_CHIRP=${MINUTES_CHIRP:-6}; MINUTES_CHIRP_FFT=${MINUTES_CHIRP_FFT:-6}
 MINUTES_RD_RA=${MINUTES_RD_RA:-8}
 UNLAB_BAGS=${UNLAB_BAGS:-4};    UNLAB_FRAMES=${UNLAB_FRAMES:-100}
 # the RD+RA encoder's peak weight (radar-repr train --peak-weight; scripts/rd_ra_experiment.sh)
-PEAK_RD_RA=${PEAK_RD_RA:-30}
+# and its keypoints (--keypoints: the RA map's strongest point as latent coordinates; docs/
+# representation.md)
+PEAK_RD_RA=${PEAK_RD_RA:-300}
+KEYPOINTS_RD_RA=${KEYPOINTS_RD_RA:-1}
 HEAD_EPOCHS=${HEAD_EPOCHS:-500}
 BATCH=${BATCH:-16}
 # Adam lr: the paper's 1e-4 is for 10k epochs; this CPU budget allows ~1/1000 of that, and in a
@@ -113,7 +116,7 @@ for kind in rd ra chirp chirp_fft rd_ra; do
   if [[ -f $W16/${kind}_heads.safetensors && $RESUME == 1 ]]; then stamp "reuse $kind"; continue; fi
   stamp "train $kind (budget ${MINUTES[$kind]} min)"
   data=$AISLES; extra=()
-  if [[ $kind == rd_ra ]]; then data="$AISLES $UNLAB"; extra=(--peak-weight "$PEAK_RD_RA"); fi
+  if [[ $kind == rd_ra ]]; then data="$AISLES $UNLAB"; extra=(--peak-weight "$PEAK_RD_RA" --keypoints "$KEYPOINTS_RD_RA"); fi
   radar-repr train "$kind" $data "${extra[@]}" --out "$dir" --epochs 1000 --max-minutes "${MINUTES[$kind]}" \
     --batch-size "$BATCH" --lr "$LR" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
     "${resume[@]}" --quiet | tee "$OUT/logs/train_$kind.log"
@@ -137,6 +140,11 @@ radar-repr evaluate $EVAL --weights-dir "$W16" --out "$OUT/table2" --quiet | tee
 stamp "both protocols (paper split + held-out seeds 700-705 / 750-755), shipped weights"
 radar-repr protocols --weights-dir "$W16" --out "$OUT/protocols" --bags-dir "$OUT/protocols_bags" \
   --quiet | tee "$OUT/logs/protocols.log"
+stamp "reconstruction peak hits on the held-out target bags 750-755 (every VAE with an RA decoder)"
+vaes=()
+for kind in ra chirp chirp_fft rd_ra; do vaes+=(--vae "$kind:$OUT/models/$kind/${kind}_vae.safetensors"); done
+python scripts/peak_hits.py $(ls -d "$OUT"/protocols_bags/heldout/target_* | sort) "${vaes[@]}" --cache "$CACHE" \
+  --json "$OUT/peak_hits.json" --png "$OUT/peak_hits.png" | tee "$OUT/logs/peak_hits.log"
 radar-repr bench encoder --json "$OUT/bench_encoder.json" | tee "$OUT/logs/bench_encoder.log" || true
 end=$(date +%s)
 python -m radar_repr_ros.models.reproduce summary "$OUT" --wall-seconds $((end - start))

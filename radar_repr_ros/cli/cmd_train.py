@@ -56,6 +56,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "reflector) count instead of vanishing in the MSE (default 0: the paper's plain MSE)",
     )
     p.add_argument(
+        "--keypoints",
+        type=int,
+        default=0,
+        metavar="K",
+        help="K of the 32 latent means become (range, angle) coordinates of a spatial "
+        "soft-argmax over the RA map, drawn back as Gaussian blobs by the RA decoder (kinds "
+        "ra, rd_ra; default 0: the paper's networks)",
+    )
+    p.add_argument(
+        "--keypoint-gate",
+        type=float,
+        default=0.3,
+        metavar="M",
+        help="range gate of the keypoint heatmap, m: nearer cells hold the TX-RX leakage (0.3)",
+    )
+    p.add_argument(
         "--max-minutes",
         type=float,
         default=None,
@@ -108,6 +124,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--peak-weight must be >= 0, got {args.peak_weight}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
+    from radar_repr_ros.models.networks import check_architecture
+
+    try:
+        architecture = check_architecture(
+            args.kind, {"keypoints": args.keypoints, "gate_m": args.keypoint_gate}
+        )
+    except ValueError as exc:
+        raise UserError(f"--keypoints / --keypoint-gate: {exc}") from None
     from radar_repr_ros.models.train import TrainOptions, train_vae
 
     opts = TrainOptions(
@@ -118,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
         device=args.device,
         kappa_fraction=args.kappa_fraction,
         peak_weight=args.peak_weight,
+        architecture=architecture,
         max_minutes=args.max_minutes,
         patience=args.patience,
         resume=args.resume,

@@ -124,6 +124,18 @@ def _path(kind: str, part: str, path) -> Path:
     return Path(path) if path is not None else weights_path(kind, part)
 
 
+def stored_architecture(kind: str, meta: dict, path) -> dict:
+    """The network options a weights file records (none recorded: the paper's networks)."""
+    from radar_repr_ros.models.networks import check_architecture
+
+    try:
+        return check_architecture(kind, meta.get("architecture"))
+    except (TypeError, ValueError) as exc:
+        raise WeightsError(
+            f"weights file {path}: its architecture metadata is unusable ({exc})"
+        ) from None
+
+
 def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Encoder:
     """Encoder of ``kind`` from ``path`` (None: the shipped default).  ``config`` (optional) must
     match the training config's hash."""
@@ -133,7 +145,7 @@ def load_encoder(kind: str, path=None, config=None, device: str = "cpu") -> Enco
     p = _path(kind, "encoder", path)
     tensors, meta = read_weights(p, kind=kind, part="encoder")
     cfg = checked_config(meta, p, config)
-    net = build_encoder(kind, cfg, int(meta.get("latent", 32)))
+    net = build_encoder(kind, cfg, int(meta.get("latent", 32)), stored_architecture(kind, meta, p))
     load_state(net, tensors, p)
     stored_id = tensors_id(tensors)
     if meta.get("dtype") == "float16" and not all(
@@ -159,6 +171,6 @@ def load_vae(kind: str, path, config=None, device: str = "cpu"):
     cfg = config_from_meta(meta, path)
     if config is not None:
         check_config(meta, config, path)
-    net = build_vae(kind, cfg, int(meta.get("latent", 32)))
+    net = build_vae(kind, cfg, int(meta.get("latent", 32)), stored_architecture(kind, meta, path))
     load_state(net, tensors, path)
     return net.to(resolve_device(device)).eval(), meta

@@ -11,6 +11,14 @@
   RD maps, two decoders), "chirp_fft" (same network, range-FFT amplitude and phase input), and
   ours, "rd_ra" (the RD and the RA map as two input channels of the map encoder -> RD and RA
   maps, two decoders: one latent that carries both Doppler and angle).
+* Keypoint bottleneck (ours, ``architecture={"keypoints": K}``, 0 = the paper's networks): K of
+  the 32 latent means are the (range, angle) coordinates of a spatial soft-argmax over the RA
+  map (:class:`SoftArgmaxKeypoints`), and the RA decoder draws a Gaussian blob at each of them
+  (:class:`KeypointRenderer`).  Why: a 32-d bottleneck trained to reconstruct a 256 x 128 map
+  keeps the range ridge of the corner reflector but not where along it the point lies; a
+  convolutional decoder is poor at turning coordinates into a position (the CoordConv
+  finding), so we give the latent explicit coordinates and the decoder a renderer (deep spatial
+  autoencoders, Finn et al. 2016).  Trained by reconstruction alone; no labels.
 
 Choices the paper leaves open are marked ``OPEN:`` next to the layer they affect.  Shapes are
 derived from the radar configuration (``R = num_samples`` range bins, ``D = num_chirps`` Doppler
@@ -22,6 +30,8 @@ the same architecture on tiny configurations; for Table I the flattened encoder 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import torch
 from torch import nn
@@ -57,17 +67,133 @@ def conv_stack(
 
 
 class GaussianHead(nn.Module):
-    """Linear to 2 * latent: means (no activation) and softplus standard deviations."""
+    """Linear to ``n_means + latent``: ``n_means`` means (no activation; default all
+    ``latent``) and ``latent`` softplus standard deviations.  With ``n_means < latent`` the
+    remaining means come from elsewhere (the keypoint coordinates)."""
 
-    def __init__(self, in_features: int, latent: int = LATENT) -> None:
+    def __init__(self, in_features: int, latent: int = LATENT, n_means: int | None = None) -> None:
         super().__init__()
         self.latent = latent
-        self.linear = nn.Linear(in_features, 2 * latent)
+        self.n_means = latent if n_means is None else int(n_means)
+        self.linear = nn.Linear(in_features, self.n_means + latent)
 
     def forward(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         out = self.linear(h)
-        mean, pre = out[:, : self.latent], out[:, self.latent :]
+        mean, pre = out[:, : self.n_means], out[:, self.n_means :]
         return mean, F.softplus(pre) + MIN_STD
+
+
+#: Keypoints lie at least this far apart in range, m (:class:`SoftArgmaxKeypoints`): about three
+#: range bins, the half-width of a point target's range response in the Capon map.
+KEYPOINT_SEPARATION_M = 0.25
+
+
+def _grid(n: int) -> torch.Tensor:
+    """Bin centres of an axis of ``n`` bins in normalised coordinates, -1 (first) .. +1 (last)."""
+    return torch.linspace(-1.0, 1.0, n) if n > 1 else torch.zeros(1)
+
+
+class SoftArgmaxKeypoints(nn.Module):
+    """Spatial soft-argmax: (N, channels, R, A) scaled maps -> (N, 2K) keypoint coordinates,
+    (range, angle) per keypoint, each in [-1, 1] (bin ``i`` of ``n`` at ``-1 + 2 i / (n - 1)``).
+
+    Heatmap ``k``: ``beta_k x RA + conv_k(maps)`` (two 3x3 convolutions, 8 channels, at full
+    resolution), range bins below the gate masked out, softmax over all cells; the keypoint is
+    the softmax-weighted mean cell.  Keypoints are taken in turn, and each one's heatmap also
+    masks the range bins within :data:`KEYPOINT_SEPARATION_M` of the keypoints before it, so K
+    keypoints are K scatterers at distinct ranges (a floor or wall echo cannot take them all).
+
+    OPEN (initialisation): ``beta`` starts at 30 and the
+    convolution's output near 0, so each keypoint starts as an intensity-weighted argmax of the
+    RA map (on the 0..1 scale a cell 0.1 brighter weighs e^3 = 20x more) and training moves it to
+    where the reconstruction needs it.
+    """
+
+    def __init__(
+        self,
+        channels: int,
+        keypoints: int,
+        map_shape: tuple[int, int],
+        ra_channel: int,
+        gate_bins: int = 0,
+        init_beta: float = 30.0,
+        separation_bins: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if keypoints < 1:
+            raise ValueError(f"keypoints must be >= 1, got {keypoints}")
+        r, a = map_shape
+        if not 0 <= gate_bins < r:
+            raise ValueError(f"gate_bins must be in [0, {r}), got {gate_bins}")
+        self.keypoints = int(keypoints)
+        self.ra_channel = int(ra_channel)
+        # the separation in normalised range units (one bin = 2 / (R - 1))
+        self.separation = float(separation_bins) * 2.0 / max(r - 1, 1)
+        self.conv = nn.Sequential(
+            nn.Conv2d(channels, 8, 3, padding=1), _act(), nn.Conv2d(8, keypoints, 3, padding=1)
+        )
+        with torch.no_grad():
+            self.conv[-1].weight.mul_(1e-2)
+            self.conv[-1].bias.zero_()
+        self.log_beta = nn.Parameter(torch.full((keypoints,), math.log(init_beta)))
+        rows, cols = torch.meshgrid(_grid(r), _grid(a), indexing="ij")
+        # derived from the config, not learned: kept out of the state dict
+        self.register_buffer("rows", rows.reshape(-1), persistent=False)
+        self.register_buffer("cols", cols.reshape(-1), persistent=False)
+        mask = torch.zeros(r, a)
+        mask[:gate_bins] = -1e4  # the TX-RX leakage below the gate is never the target
+        self.register_buffer("mask", mask.reshape(-1), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        ra = x[:, self.ra_channel : self.ra_channel + 1]
+        logits = self.log_beta.exp().view(1, -1, 1, 1) * ra + self.conv(x)
+        logits = logits.reshape(x.shape[0], self.keypoints, -1) + self.mask
+        coords = []
+        for k in range(self.keypoints):
+            lk = logits[:, k]  # (N, R*A)
+            for r_prev, _a_prev in coords:
+                # the earlier keypoint's ranges are taken (its position is not trained through
+                # this mask: detached)
+                near = (self.rows - r_prev.detach().unsqueeze(1)).abs() <= self.separation
+                lk = lk.masked_fill(near, -1e4)
+            w = torch.softmax(lk, dim=-1)
+            coords.append((w @ self.rows, w @ self.cols))
+        return torch.stack([c for rc in coords for c in rc], dim=1)  # (N, 2K): r0, a0, r1, ...
+
+
+class KeypointRenderer(nn.Module):
+    """Draws K Gaussian blobs at the keypoint coordinates (the last 2K latent values): (N, 32)
+    -> (N, 1, R, A), added to the RA decoder's output before its sigmoid.
+
+    Each blob's height is ``softplus(linear(z))`` (so the latent says how bright the point is);
+    its widths are learned, one per axis, and start at the corner reflector's footprint in the
+    Capon map (a 5 x 9 cell patch: sigma 1.2 range bins, 2.2 angle bins).  OPEN: the initial
+    height, 2 in logit units (about the step from the range ridge, 0.3, to the peak, 0.75).
+    """
+
+    def __init__(self, keypoints: int, map_shape: tuple[int, int], latent: int = LATENT) -> None:
+        super().__init__()
+        r, a = map_shape
+        self.keypoints = int(keypoints)
+        self.height = nn.Linear(latent, keypoints)
+        with torch.no_grad():
+            self.height.weight.zero_()
+            self.height.bias.fill_(math.log(math.expm1(2.0)))
+        # widths in normalised units (one bin = 2 / (n - 1))
+        sigma = torch.tensor([1.2 * 2 / max(r - 1, 1), 2.2 * 2 / max(a - 1, 1)])
+        self.log_sigma = nn.Parameter(sigma.log())
+        self.register_buffer("rows", _grid(r).view(1, 1, r, 1), persistent=False)
+        self.register_buffer("cols", _grid(a).view(1, 1, 1, a), persistent=False)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        n, k = z.shape[0], self.keypoints
+        coords = z[:, -2 * k :].reshape(n, k, 2)
+        sr, sa = self.log_sigma.exp()
+        dr = (self.rows - coords[:, :, 0].view(n, k, 1, 1)) / sr
+        da = (self.cols - coords[:, :, 1].view(n, k, 1, 1)) / sa
+        blobs = torch.exp(-0.5 * (dr * dr + da * da))  # (N, K, R, A)
+        height = F.softplus(self.height(z)).view(n, k, 1, 1)
+        return (height * blobs).sum(1, keepdim=True)
 
 
 class MapEncoder(nn.Module):
@@ -79,7 +205,14 @@ class MapEncoder(nn.Module):
     """
 
     def __init__(
-        self, map_shape: tuple[int, int], latent: int = LATENT, channels: int = 1
+        self,
+        map_shape: tuple[int, int],
+        latent: int = LATENT,
+        channels: int = 1,
+        keypoints: int = 0,
+        ra_channel: int = 0,
+        gate_bins: int = 0,
+        separation_bins: float = 0.0,
     ) -> None:
         super().__init__()
         self.features, self.feature_shape = conv_stack(
@@ -88,10 +221,25 @@ class MapEncoder(nn.Module):
         self.fc = nn.Sequential(
             nn.Flatten(), nn.Linear(math.prod(self.feature_shape), 1024), _act()
         )
-        self.head = GaussianHead(1024, latent)
+        self.head = GaussianHead(1024, latent, n_means=latent - 2 * keypoints)
+        self.keypoints = (
+            SoftArgmaxKeypoints(
+                channels,
+                keypoints,
+                map_shape,
+                ra_channel,
+                gate_bins,
+                separation_bins=separation_bins,
+            )
+            if keypoints
+            else None
+        )
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.head(self.fc(self.features(x)))
+        mean, std = self.head(self.fc(self.features(x)))
+        if self.keypoints is not None:  # the last 2K means: (range, angle) per keypoint
+            mean = torch.cat([mean, self.keypoints(x)], dim=1)
+        return mean, std
 
 
 class ChirpEncoder(nn.Module):
@@ -133,7 +281,11 @@ class MapDecoder(nn.Module):
     """
 
     def __init__(
-        self, map_shape: tuple[int, int], sigmoid_output: bool, latent: int = LATENT
+        self,
+        map_shape: tuple[int, int],
+        sigmoid_output: bool,
+        latent: int = LATENT,
+        keypoints: int = 0,
     ) -> None:
         super().__init__()
         r, c = map_shape
@@ -158,12 +310,15 @@ class MapDecoder(nn.Module):
             convs += block
         self.convs = nn.Sequential(*convs)
         self.sigmoid_output = bool(sigmoid_output)
+        self.renderer = KeypointRenderer(keypoints, (r, c), latent) if keypoints else None
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         # channels-last: oneDNN's convolutions on 16-32 channels run ~1.7x faster on CPU in that
         # layout
         h = self.fc(z).view(-1, *self.seed_shape).contiguous(memory_format=torch.channels_last)
         out = self.convs(h)
+        if self.renderer is not None:
+            out = out + self.renderer(z)
         return torch.sigmoid(out) if self.sigmoid_output else out
 
 
@@ -210,20 +365,65 @@ def shapes_for(kind: str, config) -> dict:
     return {"input": (2, config.num_virtual, config.num_samples), "targets": {"ra": ra, "rd": rd}}
 
 
-def build_encoder(kind: str, config, latent: int = LATENT) -> nn.Module:
+#: The paper's networks: no keypoints.
+PAPER_ARCHITECTURE: dict = {"keypoints": 0}
+
+
+def check_architecture(kind: str, architecture: Mapping[str, Any] | None) -> dict:
+    """The architecture options of a kind, validated (None: the paper's).  Keys: ``keypoints``
+    (int >= 0) and, with keypoints, ``gate_m`` (the range gate of the keypoint heatmap, m)."""
     from radar_repr_ros.rows import MAP_INPUTS
 
+    arch = dict(PAPER_ARCHITECTURE if architecture is None else architecture)
+    unknown = sorted(set(arch) - {"keypoints", "gate_m"})
+    if unknown:
+        raise ValueError(f"unknown architecture option(s) {unknown}")
+    k = arch.get("keypoints", 0)
+    if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= LATENT // 4:
+        raise ValueError(f"architecture keypoints must be an integer 0..{LATENT // 4}, got {k!r}")
+    if k and "ra" not in MAP_INPUTS.get(kind, ()):
+        raise ValueError(f"keypoints need the RA map as input: kind {kind!r} does not read it")
+    gate = float(arch.get("gate_m", 0.0))
+    if not (math.isfinite(gate) and gate >= 0):
+        raise ValueError(f"architecture gate_m must be a finite range >= 0 m, got {gate!r}")
+    return {"keypoints": k, "gate_m": gate} if k else {"keypoints": 0}
+
+
+def build_encoder(
+    kind: str, config, latent: int = LATENT, architecture: Mapping[str, Any] | None = None
+) -> nn.Module:
+    from radar_repr_ros.rows import MAP_INPUTS
+
+    arch = check_architecture(kind, architecture)
     shp = shapes_for(kind, config)
     if MAP_INPUTS[kind]:
-        return MapEncoder(shp["input"][1:], latent, channels=shp["input"][0])
+        k = arch["keypoints"]
+        return MapEncoder(
+            shp["input"][1:],
+            latent,
+            channels=shp["input"][0],
+            keypoints=k,
+            ra_channel=MAP_INPUTS[kind].index("ra") if k else 0,
+            gate_bins=math.ceil(arch.get("gate_m", 0.0) / config.range_resolution_m) if k else 0,
+            separation_bins=KEYPOINT_SEPARATION_M / config.range_resolution_m,
+        )
     return ChirpEncoder(shp["input"], latent)
 
 
-def build_vae(kind: str, config, latent: int = LATENT) -> VAE:
-    """The VAE of ``kind`` for ``config``; decoders: RD without output activation, RA sigmoid."""
+def build_vae(
+    kind: str, config, latent: int = LATENT, architecture: Mapping[str, Any] | None = None
+) -> VAE:
+    """The VAE of ``kind`` for ``config``; decoders: RD without output activation, RA sigmoid
+    (with keypoints, the RA decoder also draws them)."""
+    arch = check_architecture(kind, architecture)
     shp = shapes_for(kind, config)
     decoders = {
-        name: MapDecoder(shape, sigmoid_output=(name == "ra"), latent=latent)
+        name: MapDecoder(
+            shape,
+            sigmoid_output=(name == "ra"),
+            latent=latent,
+            keypoints=arch["keypoints"] if name == "ra" else 0,
+        )
         for name, shape in shp["targets"].items()
     }
-    return VAE(kind, build_encoder(kind, config, latent), decoders)
+    return VAE(kind, build_encoder(kind, config, latent, arch), decoders)

@@ -20,26 +20,34 @@ from radar_repr_ros.tasks.ground_truth import TASKS
 
 
 def tiny_weights(
-    tmpdir, kind: str, config=None, tasks: Sequence[str] = TASKS, seed: int = 0, fp16: bool = False
+    tmpdir,
+    kind: str,
+    config=None,
+    tasks: Sequence[str] = TASKS,
+    seed: int = 0,
+    fp16: bool = False,
+    architecture: dict | None = None,
 ) -> tuple[Path, Path]:
     """Write ``<tmpdir>/<kind>_encoder.safetensors`` and ``<kind>_heads.safetensors``; return both
-    paths."""
+    paths.  ``architecture``: network options (default the paper's)."""
     from radar_repr_ros.config import RadarConfig
     from radar_repr_ros.models.heads import HeadSet
     from radar_repr_ros.models.inference import tensors_id
     from radar_repr_ros.models.inputs import default_params
-    from radar_repr_ros.models.networks import LATENT, build_encoder
+    from radar_repr_ros.models.networks import LATENT, build_encoder, check_architecture
     from radar_repr_ros.models.paths import weights_path
     from radar_repr_ros.models.weights import config_hash, save_weights
 
     cfg = config if config is not None else RadarConfig()
     torch.manual_seed(seed)
-    enc = build_encoder(kind, cfg)
+    arch = check_architecture(kind, architecture)
+    enc = build_encoder(kind, cfg, architecture=arch)
     tensors = enc.state_dict()
     meta = {
         "kind": kind,
         "part": "encoder",
         "latent": LATENT,
+        "architecture": arch,
         "config": cfg.to_dict(),
         "config_hash": config_hash(cfg),
         "preprocessing": default_params(kind, cfg),

@@ -50,7 +50,13 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from radar_repr_ros.models.geco import GECO
-from radar_repr_ros.models.networks import LATENT, build_vae, kl_per_dim, shapes_for
+from radar_repr_ros.models.networks import (
+    LATENT,
+    build_vae,
+    check_architecture,
+    kl_per_dim,
+    shapes_for,
+)
 from radar_repr_ros.models.paths import KINDS, check_kind
 from radar_repr_ros.models.weights import (
     code_revision,
@@ -125,6 +131,9 @@ class TrainOptions:
     #: > 0: the reconstruction error of a cell weighs 1 + peak_weight x its excess over its range
     #: row's median (:func:`peak_weights`); 0: the paper's plain MSE
     peak_weight: float = 0.0
+    #: network options (:func:`~radar_repr_ros.models.networks.check_architecture`); None: the
+    #: paper's networks
+    architecture: dict | None = None
     geco_speed: float = 0.01
     max_minutes: float | None = None
     patience: int = 10
@@ -532,7 +541,11 @@ def build_model(kind: str, data: TrainingData, opts: TrainOptions, device):
     start at the mean targets, kappa is ``kappa_fraction x`` their mean per-pixel variance."""
     torch.manual_seed(opts.seed)
     # channels_last: see MapDecoder
-    model = build_vae(kind, data.cfg).to(device).to(memory_format=torch.channels_last)
+    model = (
+        build_vae(kind, data.cfg, architecture=opts.architecture)
+        .to(device)
+        .to(memory_format=torch.channels_last)
+    )
     optim = torch.optim.Adam(model.parameters(), lr=opts.lr)
     stats = _target_stats(data.train, peak_weight=opts.peak_weight)
     init_output_bias(model, stats)
@@ -765,6 +778,7 @@ def _weights_metadata(
     return {
         "kind": kind,
         "latent": LATENT,
+        "architecture": check_architecture(kind, opts.architecture),
         "config": data.cfg.to_dict(),
         "config_hash": config_hash(data.cfg),
         "preprocessing": data.params,
