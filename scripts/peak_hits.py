@@ -9,6 +9,9 @@ VAE's reconstruction from the posterior mean; a hit when they lie within 1 range
 angle bins (radar_repr_ros.models.peaks).  Prints the hit rate, the input and reconstruction
 at the input's peak, and the floor, per VAE; the PNG shows a frame's input and reconstructions.
 Needs the full VAE (``<kind>_vae.safetensors`` from ``radar-repr train``), with an RA decoder.
+For a VAE with keypoints (``radar-repr train --keypoints K``) it also scores the latent itself:
+the share of frames whose first keypoint, read from the latent mean, lies within the same
+tolerance of the input's peak.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ def main() -> int:
     from radar_repr_ros.models.cache import build_cache
     from radar_repr_ros.models.inference import load_vae
     from radar_repr_ros.models.inputs import entry_input
-    from radar_repr_ros.models.peaks import peak_figures
+    from radar_repr_ros.models.peaks import peak_cells, peak_figures
 
     for b in args.bags:
         if not b.exists():
@@ -62,19 +65,34 @@ def main() -> int:
 
         cfg = RadarConfig.from_dict(meta["config"])
         first_bin = math.ceil(args.gate / cfg.range_resolution_m)
-        recons = []
+        recons, means = [], []
         with torch.no_grad():
             for e in entries:
                 for i in range(0, len(e), 32):
                     sl = slice(i, i + 32)
                     x = entry_input(kind, meta["preprocessing"], e, sl)
-                    out, _m, _s = net(torch.from_numpy(np.ascontiguousarray(x)), sample=False)
+                    out, mean, _s = net(torch.from_numpy(np.ascontiguousarray(x)), sample=False)
                     recons.append(out["ra"][:, 0].numpy())
+                    means.append(mean.numpy())
         rec = np.concatenate(recons)
         label = f"{kind} {path.parent.name}"
         fig = peak_figures(truth, rec, first_bin)
         g = meta.get("training", {}).get("peak_weight", 0.0)
-        results[label] = {**fig.as_dict(), "peak_weight": g, "path": str(path)}
+        k = int(meta.get("architecture", {}).get("keypoints", 0))
+        results[label] = {**fig.as_dict(), "peak_weight": g, "keypoints": k, "path": str(path)}
+        if k:
+            z = np.concatenate(means)
+            r_bins, a_bins = truth.shape[1], truth.shape[2]
+            cells = np.stack(
+                [(z[:, -2 * k] + 1) / 2 * (r_bins - 1), (z[:, -2 * k + 1] + 1) / 2 * (a_bins - 1)],
+                axis=1,
+            )
+            pi = peak_cells(truth, first_bin)
+            hit = (np.abs(cells[:, 0] - pi[:, 0]) <= 1) & (np.abs(cells[:, 1] - pi[:, 1]) <= 2)
+            results[label]["latent_keypoint_hit_rate"] = float(hit.mean())
+            print(
+                f"{label}: the latent's first keypoint is on the input's peak in {hit.mean():.1%}"
+            )
         examples[label] = rec[len(rec) // 2]
         print(
             f"{label} (peak weight {g}): hits {fig.hit_rate:.1%} of {fig.frames} frames; at the "

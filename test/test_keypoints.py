@@ -191,3 +191,32 @@ def test_training_with_keypoints_records_them_and_the_vae_reloads(tmp_path):
     assert enc.meta["architecture"] == KEYPOINT
     vae, meta = load_vae("rd_ra", out / "rd_ra_vae.safetensors")
     assert meta["architecture"] == KEYPOINT and vae.decoders["ra"].renderer is not None
+
+
+def test_the_keypoint_readout_uses_the_radars_own_bins():
+    """scripts/latent_probes.py reads a position from the latent without fitting: range bin 60
+    is 60 x 0.0731 m; angle bin 64 (the centre of 128) is 0 rad, bin 96 is 32 x pi/128 = pi/4."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "latent_probes.py"
+    spec = importlib.util.spec_from_file_location("latent_probes", path)
+    probes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probes)
+    z = np.zeros((2, 32))
+    z[:, -2] = -1 + 2 * np.array([60, 10]) / 255
+    z[:, -1] = -1 + 2 * np.array([64, 96]) / 127
+    dist = probes.keypoint_readout(z, "target_distance", 1, TABLE_I)
+    angle = probes.keypoint_readout(z, "target_angle", 1, TABLE_I)
+    np.testing.assert_allclose(
+        dist, [60 * TABLE_I.range_resolution_m, 10 * TABLE_I.range_resolution_m]
+    )
+    np.testing.assert_allclose(angle, [0.0, np.pi / 4], atol=1e-12)
+    # the probes on a latent that holds the label linearly: the linear probe is exact
+    rng = np.random.default_rng(0)
+    zt = rng.normal(size=(200, 32))
+    y = 2.0 * zt[:, 3] - zt[:, 7] + 0.5
+    pred = probes.linear_probe(zt[:150], y[:150], zt[150:], ridge=1e-9)
+    np.testing.assert_allclose(pred, y[150:], atol=1e-6)
+    knn = probes.knn_probe(zt[:150], y[:150], zt[:5], k=1)
+    np.testing.assert_allclose(knn, y[:5])

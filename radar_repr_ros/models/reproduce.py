@@ -13,6 +13,7 @@ import shutil
 from pathlib import Path
 
 from radar_repr_ros.models.paths import KINDS, ROWS
+from radar_repr_ros.rows import ROW_NAMES
 from radar_repr_ros.tasks.ground_truth import TASKS
 
 #: The paper's Table II (real data): RMSE / median / IQR per task.
@@ -134,7 +135,7 @@ def _table2_lines(wall_seconds: float, bags: list, rows: dict) -> list[str]:
         "| Target angle (iv) [rad] |",
         "|---|---|---|---|---|",
     ]
-    for r in ("radar", "RDVAE", "RAVAE", "CVAE", "CVAE+FFT"):
+    for r in ROW_NAMES:
         if r in rows:
             cells = [
                 " / ".join(_fmt(rows[r].get(t, {}).get(k)) for k in ("rmse", "median", "iqr"))
