@@ -40,14 +40,19 @@ def _parse_encoder(text: str) -> tuple[str, Path]:
     return kind, Path(path)
 
 
+def _valid(entry, task) -> tuple[np.ndarray, np.ndarray]:
+    """(labels, mask of the frames with ground truth) of ``task`` in a cache entry."""
+    y = np.asarray(entry.truth[task], np.float64)
+    return y, np.asarray(entry.truth[f"{task}_valid"], bool) & np.isfinite(y)
+
+
 def _labelled(entries, latents, task):
     """(latents, labels) of the frames of ``entries`` that have ``task``'s ground truth."""
     zs, ys = [], []
     for e, z in zip(entries, latents, strict=True):
         if task not in e.meta["tasks"]:
             continue
-        y = np.asarray(e.truth[task], np.float64)
-        ok = np.asarray(e.truth[f"{task}_valid"], bool) & np.isfinite(y)
+        y, ok = _valid(e, task)
         zs.append(z[ok])
         ys.append(y[ok])
     if not zs:
@@ -75,34 +80,29 @@ def knn_probe(z_tr, y_tr, z_te, k: int = 5) -> np.ndarray:
 
 
 def keypoint_readout(z: np.ndarray, task: str, keypoints: int, config) -> np.ndarray:
-    """The first keypoint (normalised, the last 2K latent means) as a range or an angle."""
-    r_norm, a_norm = z[:, -2 * keypoints], z[:, -2 * keypoints + 1]
+    """The first keypoint of latent means ``z`` as a range (m) or an angle (rad), with the
+    classical row's bin conventions (radar_repr_ros.tasks.baselines.target_peak)."""
+    from radar_repr_ros.models.peaks import keypoint_cells
+
+    cells = keypoint_cells(z, keypoints, (config.num_samples, config.num_angle_bins))
     if task in ("distance", "target_distance"):
-        return (r_norm + 1) / 2 * (config.num_samples - 1) * config.range_resolution_m
+        return cells[:, 0] * config.range_resolution_m
     a_bins = config.num_angle_bins
-    return ((a_norm + 1) / 2 * (a_bins - 1) - a_bins // 2) * math.pi / a_bins
+    return (cells[:, 1] - a_bins // 2) * math.pi / a_bins
 
 
 def classical(entries, task, config) -> tuple[np.ndarray, np.ndarray]:
     """(estimates, labels) of the classical row on ``entries``' cached (scaled) maps: the peak
     pickers are monotonic in the map values, so the scaling does not move their peaks."""
-    from radar_repr_ros.tasks import baselines
+    from radar_repr_ros.tasks.baselines import classical_baselines
 
     preds, ys = [], []
     for e in entries:
         if task not in e.meta["tasks"]:
             continue
-        y = np.asarray(e.truth[task], np.float64)
-        ok = np.asarray(e.truth[f"{task}_valid"], bool) & np.isfinite(y)
-        if task == "velocity":
-            p = baselines.forward_velocity(np.asarray(e.rd), config)
-        elif task == "distance":
-            p = baselines.wall_distance(np.asarray(e.ra), config)
-        elif task == "target_distance":
-            p = baselines.target_distance(np.asarray(e.ra), config)
-        else:
-            p = baselines.target_angle(np.asarray(e.ra), config)
-        preds.append(np.asarray(p, np.float64)[ok])
+        y, ok = _valid(e, task)
+        est = classical_baselines(config, rd_maps=np.asarray(e.rd), ra_maps=np.asarray(e.ra))
+        preds.append(np.asarray(est[task], np.float64)[ok])
         ys.append(y[ok])
     return np.concatenate(preds), np.concatenate(ys)
 

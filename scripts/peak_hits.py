@@ -46,7 +46,12 @@ def main() -> int:
     from radar_repr_ros.models.cache import build_cache
     from radar_repr_ros.models.inference import load_vae
     from radar_repr_ros.models.inputs import entry_input
-    from radar_repr_ros.models.peaks import peak_cells, peak_figures
+    from radar_repr_ros.models.peaks import (
+        cells_within,
+        keypoint_cells,
+        peak_cells,
+        peak_figures,
+    )
 
     for b in args.bags:
         if not b.exists():
@@ -81,14 +86,8 @@ def main() -> int:
         k = int(meta.get("architecture", {}).get("keypoints", 0))
         results[label] = {**fig.as_dict(), "peak_weight": g, "keypoints": k, "path": str(path)}
         if k:
-            z = np.concatenate(means)
-            r_bins, a_bins = truth.shape[1], truth.shape[2]
-            cells = np.stack(
-                [(z[:, -2 * k] + 1) / 2 * (r_bins - 1), (z[:, -2 * k + 1] + 1) / 2 * (a_bins - 1)],
-                axis=1,
-            )
-            pi = peak_cells(truth, first_bin)
-            hit = (np.abs(cells[:, 0] - pi[:, 0]) <= 1) & (np.abs(cells[:, 1] - pi[:, 1]) <= 2)
+            cells = keypoint_cells(np.concatenate(means), k, truth.shape[1:])
+            hit = cells_within(cells, peak_cells(truth, first_bin))
             results[label]["latent_keypoint_hit_rate"] = float(hit.mean())
             print(
                 f"{label}: the latent's first keypoint is on the input's peak in {hit.mean():.1%}"

@@ -36,6 +36,26 @@ def peak_cells(maps: np.ndarray, first_bin: int) -> np.ndarray:
     return np.stack([r + first_bin, a], axis=1)
 
 
+def cells_within(
+    cells: np.ndarray, reference: np.ndarray, range_tol: int = 1, angle_tol: int = 2
+) -> np.ndarray:
+    """(N,) bool: each (range bin, angle bin) of ``cells`` (N, 2) lies within ``range_tol``
+    range bins and ``angle_tol`` angle bins of the same row of ``reference`` (N, 2)."""
+    d = np.abs(np.asarray(cells, np.float64) - np.asarray(reference, np.float64))
+    return (d[:, 0] <= range_tol) & (d[:, 1] <= angle_tol)
+
+
+def keypoint_cells(latents: np.ndarray, keypoints: int, map_shape: tuple[int, int]) -> np.ndarray:
+    """(N, 2) fractional (range bin, angle bin) of the first keypoint of latent means (N, L)
+    from an encoder with ``keypoints`` keypoints (the last 2K means, each normalised so that
+    bin ``i`` of ``n`` is ``-1 + 2 i / (n - 1)``: radar_repr_ros.models.networks)."""
+    z = np.asarray(latents, np.float64)
+    r_bins, a_bins = map_shape
+    start = z.shape[1] - 2 * keypoints
+    first = z[:, start : start + 2]
+    return (first + 1) / 2 * (np.array([r_bins, a_bins]) - 1)
+
+
 def peak_figures(
     inputs: np.ndarray,
     recons: np.ndarray,
@@ -48,7 +68,7 @@ def peak_figures(
     if inputs.shape != recons.shape or inputs.ndim != 3:
         raise ValueError(f"inputs {inputs.shape} and reconstructions {recons.shape} differ")
     pi, pr = peak_cells(inputs, first_bin), peak_cells(recons, first_bin)
-    hit = (np.abs(pi[:, 0] - pr[:, 0]) <= range_tol) & (np.abs(pi[:, 1] - pr[:, 1]) <= angle_tol)
+    hit = cells_within(pr, pi, range_tol, angle_tol)
     idx = np.arange(len(inputs))
     return PeakFigures(
         frames=len(inputs),
