@@ -19,8 +19,10 @@
 #    RD+RA (both maps as two channels, two decoders, the peak-weighted reconstruction
 #    PEAK_RD_RA), on aisles + the unlabelled wall and target bags; GECO, a time budget each,
 #    early stopping on a validation split; held-out maps only for the report.
-# 4. fit the heads (500 epochs, 5/6 : 1/6 contiguous segments) on the head-fitting bags, on the
-#    fp32 encoder; store each encoder as fp32 and as fp16.
+# 4. fit the heads (500 epochs, 5/6 : 1/6 contiguous segments; the target heads learn only from
+#    frames whose RA map shows the reflector at its MOCAP cell, HEAD_TRAIN_FRAMES=all for the
+#    paper's every-frame rule) on the head-fitting bags, on the fp32 encoder; store each encoder
+#    as fp32 and as fp16.
 # 5. ship: the fp16 encoders + the heads into radar_repr_ros/weights/ (SHIP=0: package untouched).
 # 6. evaluate Table II on the held-out bags with the fp32 and the shipped fp16 weights, both
 #    protocols (radar-repr protocols) with the shipped weights, bench the
@@ -31,6 +33,8 @@
 # and target), EVAL_BAGS x EVAL_FRAMES, MINUTES_<KIND> per encoder, THREADS. Re-running reuses
 # finished bags, cache entries and (RESUME=1) training checkpoints. PILOT=1 writes to
 # bags/pilot with evaluation seeds 400-499, so sizing runs never look at the evaluation seeds.
+# HEADS_ONLY=1 keeps the trained encoders of a previous run (weights_fp32/, weights_fp16/, models/)
+# and redoes steps 4-6 only: a change to the heads' recipe, ~10 min instead of ~45.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -55,6 +59,8 @@ UNLAB_BAGS=${UNLAB_BAGS:-4};    UNLAB_FRAMES=${UNLAB_FRAMES:-100}
 PEAK_RD_RA=${PEAK_RD_RA:-300}
 KEYPOINTS_RD_RA=${KEYPOINTS_RD_RA:-1}
 HEAD_EPOCHS=${HEAD_EPOCHS:-500}
+HEAD_TRAIN_FRAMES=${HEAD_TRAIN_FRAMES:-visible}
+HEADS_ONLY=${HEADS_ONLY:-0}
 BATCH=${BATCH:-16}
 # Adam lr: the paper's 1e-4 is for 10k epochs; this CPU budget allows ~1/1000 of that, and in a
 # pilot (aisles seeds 100-101, heads fitted on seeds 200-201 and 250-251, 3 min of RD training)
@@ -114,17 +120,24 @@ resume=(--overwrite)  # a re-run replaces the previous models; RESUME=1 continue
 for kind in rd ra chirp chirp_fft rd_ra; do
   dir=$OUT/models/$kind
   if [[ -f $W16/${kind}_heads.safetensors && $RESUME == 1 ]]; then stamp "reuse $kind"; continue; fi
-  stamp "train $kind (budget ${MINUTES[$kind]} min)"
-  data=$AISLES; extra=()
-  if [[ $kind == rd_ra ]]; then data="$AISLES $UNLAB"; extra=(--peak-weight "$PEAK_RD_RA" --keypoints "$KEYPOINTS_RD_RA"); fi
-  radar-repr train "$kind" $data "${extra[@]}" --out "$dir" --epochs 1000 --max-minutes "${MINUTES[$kind]}" \
-    --batch-size "$BATCH" --lr "$LR" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
-    "${resume[@]}" --quiet | tee "$OUT/logs/train_$kind.log"
-  python -m radar_repr_ros.models.reproduce pack "$kind" "$dir" "$W32" "$W16"
+  if [[ $HEADS_ONLY == 1 ]]; then
+    for f in "$W32/${kind}_encoder.safetensors" "$W16/${kind}_encoder.safetensors"; do
+      [[ -f $f ]] || { echo "reproduce_models: HEADS_ONLY=1 needs $f from a full run" >&2; exit 1; }
+    done
+    stamp "keep the trained $kind encoder (HEADS_ONLY=1)"
+  else
+    stamp "train $kind (budget ${MINUTES[$kind]} min)"
+    data=$AISLES; extra=()
+    if [[ $kind == rd_ra ]]; then data="$AISLES $UNLAB"; extra=(--peak-weight "$PEAK_RD_RA" --keypoints "$KEYPOINTS_RD_RA"); fi
+    radar-repr train "$kind" $data "${extra[@]}" --out "$dir" --epochs 1000 --max-minutes "${MINUTES[$kind]}" \
+      --batch-size "$BATCH" --lr "$LR" --patience 8 --threads "$THREADS" --cache "$CACHE" --report-bags $EVAL --seed 0 \
+      "${resume[@]}" --quiet | tee "$OUT/logs/train_$kind.log"
+    python -m radar_repr_ros.models.reproduce pack "$kind" "$dir" "$W32" "$W16"
+  fi
   stamp "fit heads $kind"
   radar-repr fit-heads "$kind" $HEADS --encoder "$W32/${kind}_encoder.safetensors" \
     --out "$W32/${kind}_heads.safetensors" --overwrite --epochs "$HEAD_EPOCHS" --seed 0 --threads "$THREADS" \
-    --cache "$CACHE" --quiet | tee "$OUT/logs/heads_$kind.log"
+    --train-frames "$HEAD_TRAIN_FRAMES" --cache "$CACHE" --quiet | tee "$OUT/logs/heads_$kind.log"
   cp "$W32/${kind}_heads.safetensors" "$W16/"
 done
 if [[ $SHIP == 1 ]]; then

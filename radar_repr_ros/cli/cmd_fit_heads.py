@@ -14,7 +14,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="fit the downstream task heads on a frozen encoder",
         description="Encode wall bags (distance, velocity) and target bags (target distance, "
         "angle) with a frozen encoder (latent mean) and fit one MLP (2 x 128) per task on a 5/6 "
-        ": 1/6 split of contiguous 5 s segments (seeded). Writes <kind>_heads.safetensors.",
+        ": 1/6 split of contiguous 5 s segments (seeded). The target heads learn only from frames "
+        "whose RA map shows the reflector at its MOCAP cell (--train-frames). Writes "
+        "<kind>_heads.safetensors.",
     )
     p.add_argument("kind", choices=KINDS, help="model kind")
     p.add_argument("bags", nargs="+", metavar="BAG", help="head-fitting bags (wall and/or target)")
@@ -33,6 +35,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--seed", type=int, default=0, help="seed of the split and the init (default 0)"
+    )
+    p.add_argument(
+        "--train-frames",
+        choices=("visible", "all"),
+        default="visible",
+        help="target-head training frames: 'visible' (default: the RA peak lies within 2 range "
+        "and 3 angle bins of the MOCAP target) or 'all' (the paper's: every labelled frame)",
     )
     p.add_argument("--threads", type=int, default=None, help="torch threads")
     p.add_argument("--cache", default=None, help="preprocessed-data cache dir")
@@ -59,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         cache_dir=args.cache,
         progress=not args.quiet,
         overwrite=args.overwrite,
+        train_frames=args.train_frames,
     )
     print(f"wrote {args.out}: heads for {', '.join(report)}")
     return 0

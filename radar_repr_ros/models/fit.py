@@ -2,7 +2,11 @@
 
 Distance and velocity heads come from ``wall`` bags, target distance and angle heads from
 ``target`` bags (the tasks each bag's scene supports).  Split, network and training:
-:mod:`radar_repr_ros.models.heads`.  Frames without a valid ground truth are left out.
+:mod:`radar_repr_ros.models.heads`.  Frames without a valid ground truth are left out, and with
+``train_frames="visible"`` (the default) so are the target frames whose reflector the radar's
+map does not show (:mod:`radar_repr_ros.tasks.visibility`): a head fitted on them memorises its
+recordings (docs/representation.md).  The split stays the one of all frames, so the paper's
+protocol scores the same test segments either way.
 """
 
 from __future__ import annotations
@@ -22,6 +26,16 @@ from radar_repr_ros.models.heads import (
     fit_head,
 )
 from radar_repr_ros.tasks.ground_truth import TASKS
+from radar_repr_ros.tasks.visibility import (
+    ANGLE_TOL_BINS,
+    RANGE_TOL_BINS,
+    TARGET_TASKS,
+    target_visible,
+)
+
+#: ``train_frames`` values: "visible" (target heads learn from frames whose reflector the map
+#: shows) or "all" (the paper's: every frame with ground truth)
+TRAIN_FRAMES = ("visible", "all")
 
 
 @torch.no_grad()
@@ -57,7 +71,27 @@ def _encode_bags(kind: str, enc, bags: Sequence[str], cache_dir: str | None, pro
     return entries, latents
 
 
-def _fit_task(kind: str, task: str, entries: list, latents: list, *, epochs: int, seed: int):
+def _visible(entry) -> np.ndarray:
+    """(F,) bool: the frames of a target bag's cache entry whose RA map shows the reflector at
+    its labelled cell."""
+    return target_visible(
+        np.asarray(entry.ra),
+        np.asarray(entry.truth["target_distance"], np.float64),
+        np.asarray(entry.truth["target_angle"], np.float64),
+        _config(entry),
+    )
+
+
+def _fit_task(
+    kind: str,
+    task: str,
+    entries: list,
+    latents: list,
+    *,
+    epochs: int,
+    seed: int,
+    train_frames: str = "visible",
+):
     """``(fit, report row)`` of the head of ``task`` on the bags that have it (None without one);
     the fit's figures are printed."""
     with_task = [i for i, e in enumerate(entries) if task in e.meta["tasks"]]
@@ -67,12 +101,22 @@ def _fit_task(kind: str, task: str, entries: list, latents: list, *, epochs: int
     y = np.concatenate([entries[i].truth[task] for i in with_task])
     valid = np.concatenate([entries[i].truth[f"{task}_valid"] for i in with_task]) & np.isfinite(y)
     test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
+    n_labelled = int(np.count_nonzero(valid))
+    if train_frames == "visible" and task in TARGET_TASKS:
+        valid &= np.concatenate([_visible(entries[i]) for i in with_task])
+    n_hidden = n_labelled - int(np.count_nonzero(valid))
     n_test, n_train = int(np.count_nonzero(test & valid)), int(np.count_nonzero(~test & valid))
     if n_test == 0 or n_train == 0:
         raise ValueError(
             f"{task}: the {SEGMENT_FRAMES}-frame contiguous split leaves {n_train} training "
             f"and {n_test} test frames with ground truth; give at least {2 * SEGMENT_FRAMES} "
             f"frames of {task} bags"
+            + (
+                f" ({n_hidden} left out because the map does not show the target; "
+                "--train-frames all keeps them)"
+                if n_hidden
+                else ""
+            )
         )
     fr = fit_head(z[valid], y[valid], test[valid], epochs=epochs, seed=seed)
     row = {
@@ -82,6 +126,7 @@ def _fit_task(kind: str, task: str, entries: list, latents: list, *, epochs: int
         "best_epoch": fr.best_epoch,
         "n_train": fr.n_train,
         "n_test": fr.n_test,
+        "n_hidden": n_hidden,  # labelled frames left out: the map does not show the target
         "bags": [Path(entries[i].meta["bag"]).name for i in with_task],
     }
     # the fit's figures are the command's result: printed even with --quiet
@@ -89,12 +134,21 @@ def _fit_task(kind: str, task: str, entries: list, latents: list, *, epochs: int
         f"{kind} {task}: test RMSE {fr.test_rmse:.4f} (constant {fr.constant_test_rmse:.4f}), "
         f"train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_test} frames, best epoch "
         f"{fr.best_epoch}"
+        + (f", {n_hidden} frames without a visible target left out" if n_hidden else "")
     )
     return fr, row
 
 
 def _heads_meta(
-    kind: str, enc, fits: dict, report: dict, entries: list, *, epochs: int, seed: int
+    kind: str,
+    enc,
+    fits: dict,
+    report: dict,
+    entries: list,
+    *,
+    epochs: int,
+    seed: int,
+    train_frames: str = "visible",
 ) -> dict:
     """The metadata stored with the heads: encoder identity, split rule, fit report, bags."""
     from radar_repr_ros.models.weights import code_revision
@@ -112,6 +166,16 @@ def _heads_meta(
             "test_fraction": TEST_FRACTION,
             "seed": seed,
             "rule": "contiguous segments per bag, round(n/6) drawn with default_rng([seed, bag])",
+        },
+        "train_frames": {
+            "rule": train_frames,
+            "tasks": list(TARGET_TASKS) if train_frames == "visible" else [],
+            "range_tol_bins": RANGE_TOL_BINS,
+            "angle_tol_bins": ANGLE_TOL_BINS,
+            "text": "target heads learn from frames whose RA peak (0.3-5 m) lies within "
+            f"{RANGE_TOL_BINS} range and {ANGLE_TOL_BINS} angle bins of the MOCAP target"
+            if train_frames == "visible"
+            else "every frame with ground truth (the paper's)",
         },
         "epochs": epochs,
         "fit": report,
@@ -133,9 +197,14 @@ def fit_heads(
     cache_dir: str | None = None,
     progress: bool = True,
     overwrite: bool = False,
+    train_frames: str = "visible",
 ) -> dict:
     """Fit and save the heads of ``kind``; returns ``{task: {train_rmse, test_rmse,
-    constant_test_rmse, ...}}``.
+    constant_test_rmse, n_hidden, ...}}``.
+
+    ``train_frames``: "visible" (default: the target heads learn only from frames whose map
+    shows the reflector at its label, :mod:`radar_repr_ros.tasks.visibility`) or "all" (the
+    paper's rule).
 
     ``out_path`` must end in .safetensors and, unless ``overwrite``, not exist (checked before any
     work); it is written atomically.  The heads record the hash of the encoder's stored tensors
@@ -144,18 +213,24 @@ def fit_heads(
     from radar_repr_ros.models.weights import save_weights
     from radar_repr_ros.outputs import check_output_file
 
+    if train_frames not in TRAIN_FRAMES:
+        raise ValueError(f"train_frames must be one of {TRAIN_FRAMES}, got {train_frames!r}")
     out_path = check_output_file(out_path, ".safetensors", overwrite=overwrite)
     enc = load_encoder(kind, encoder_path)
     entries, latents = _encode_bags(kind, enc, bags, cache_dir, progress)
     fits, report = {}, {}
     for task in TASKS:
-        fitted = _fit_task(kind, task, entries, latents, epochs=epochs, seed=seed)
+        fitted = _fit_task(
+            kind, task, entries, latents, epochs=epochs, seed=seed, train_frames=train_frames
+        )
         if fitted is not None:
             fits[task], report[task] = fitted
     if not fits:
         raise ValueError("none of the bags has a task scene (wall or target): no head to fit")
     heads = HeadSet.from_fits(fits, enc.latent)
-    meta = _heads_meta(kind, enc, fits, report, entries, epochs=epochs, seed=seed)
+    meta = _heads_meta(
+        kind, enc, fits, report, entries, epochs=epochs, seed=seed, train_frames=train_frames
+    )
     save_weights(out_path, heads.state_dict(), meta)
     return report
 
