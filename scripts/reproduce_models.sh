@@ -11,7 +11,8 @@
 #
 # 1. simulate: aisles training bags (seeds 100-199, the paper rows' only data, as in the paper),
 #    unlabelled wall + target bags for the RD+RA encoder (seeds 210-249 / 260-299: their labels
-#    are never read), wall + target head-fitting bags (seeds 200-209 / 250-259) and wall + target
+#    are never read), wall + target head-fitting bags (seeds 200-209 / 250-259, then 600-629 /
+#    550-579 beyond the first 10 of each) and wall + target
 #    held-out evaluation bags (seeds 300-399); the demo's seeds 1-3 are never used. Two
 #    simulate processes at a time.
 # 2. cache: the DSP runs once per bag into memory-mapped arrays (bags/reproduce/cache).
@@ -47,7 +48,9 @@ OUT=${OUT:-bags/reproduce}
 EVAL_SEED0=300
 if [[ $PILOT == 1 ]]; then OUT=${OUT/reproduce/pilot}; EVAL_SEED0=400; SHIP=0; fi
 AISLES_BAGS=${AISLES_BAGS:-8};  AISLES_FRAMES=${AISLES_FRAMES:-200}
-HEAD_BAGS=${HEAD_BAGS:-10};     HEAD_FRAMES=${HEAD_FRAMES:-100}
+# 40 + 40 head bags: on the pilot, 10 -> 40 labelled target recordings took the held-out target
+# angle from 0.117 to 0.096 rad (docs/representation.md)
+HEAD_BAGS=${HEAD_BAGS:-40};     HEAD_FRAMES=${HEAD_FRAMES:-100}
 EVAL_BAGS=${EVAL_BAGS:-3};      EVAL_FRAMES=${EVAL_FRAMES:-100}
 MINUTES_RD=${MINUTES_RD:-6}; MINUTES_RA=${MINUTES_RA:-6}
 MINUTES_CHIRP=${MINUTES_CHIRP:-6}; MINUTES_CHIRP_FFT=${MINUTES_CHIRP_FFT:-6}
@@ -87,9 +90,12 @@ for ((i = 0; i < UNLAB_BAGS; i++)); do
   add wall $((210 + i)) "$UNLAB_FRAMES" "unlab_wall_$((210 + i))"
   add target $((260 + i)) "$UNLAB_FRAMES" "unlab_target_$((260 + i))"
 done
+head_seed() {  # base-for-the-first-10 base-beyond i: 200-209 then 600..., 250-259 then 550...
+  if (($3 < 10)); then echo $(($1 + $3)); else echo $(($2 + $3 - 10)); fi
+}
 for ((i = 0; i < HEAD_BAGS; i++)); do
-  add wall $((200 + i)) "$HEAD_FRAMES" "head_wall_$((200 + i))"
-  add target $((250 + i)) "$HEAD_FRAMES" "head_target_$((250 + i))"
+  s=$(head_seed 200 600 "$i"); add wall "$s" "$HEAD_FRAMES" "head_wall_$s"
+  s=$(head_seed 250 550 "$i"); add target "$s" "$HEAD_FRAMES" "head_target_$s"
 done
 for ((i = 0; i < EVAL_BAGS; i++)); do
   add wall $((EVAL_SEED0 + i)) "$EVAL_FRAMES" "eval_wall_$((EVAL_SEED0 + i))"
