@@ -2,6 +2,7 @@
 the live evaluation against hand-derived numbers, and the topic contract."""
 
 import array
+import json
 import math
 
 import numpy as np
@@ -323,9 +324,9 @@ def test_playlist_skips_unreadable_bags_and_never_loops_over_nothing(tmp_path):
     )
     assert pl.next_bag() is not None and skipped == [str(tmp_path / "missing")]
     info = pl.describe()
-    assert (info["index"], info["frames"], info["path"]) == (1, 2, str(good)) and info["scene"][
-        "target"
-    ]
+    # the skipped bag has no play number: the evaluator sees bag 0 first, at list position 1
+    assert (info["index"], info["bag_index"], info["frames"]) == (0, 1, 2)
+    assert info["path"] == str(good) and info["scene"]["target"]
     assert [t for t, _ in pl.latched_messages()] == [itf.TOPIC_CONFIG, itf.TOPIC_TF_STATIC]
     stream = list(pl.stream())
     times = [t for _, t, _ in stream]
@@ -333,6 +334,20 @@ def test_playlist_skips_unreadable_bags_and_never_loops_over_nothing(tmp_path):
     assert pl.next_bag() is None
     looping = BagPlaylist([str(tmp_path / "missing")], loop=True)
     assert looping.next_bag() is None  # a whole round failed: stop instead of spinning
+
+    # a loop over one bag: each round is a new play, so the evaluator's progress on the round
+    # before is not taken as an over-claim on this one (it was, on every message, at 100 Hz)
+    loop = BagPlaylist([str(good)], loop=True)
+    flow = FlowControl(max_lag=20)
+    for round_ in range(3):
+        assert loop.next_bag() is not None
+        assert (loop.describe()["index"], loop.index) == (round_, 0)
+        flow.new_bag(loop.play)
+        flow.published, flow.poses_published = 1, 10
+        old = json.dumps({"bag": round_ - 1, "complete": 2, "poses": 40})
+        flow.progress_json(old)  # the previous round's count, arriving late
+        flow.progress_json(json.dumps({"bag": round_, "complete": 1, "poses": 10}))
+    assert flow.overclaims == 0 and flow.complete == 1
 
 
 def test_graph_bench_plot_writes_a_png(tmp_path):

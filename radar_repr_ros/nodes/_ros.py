@@ -4,6 +4,7 @@ counters."""
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections import deque
@@ -112,6 +113,7 @@ def declare(
     return value
 
 
+_FAULT_LOG_PERIOD_S = 2.0  #: at most one fault log of each severity per node this often
 _BIG = 1e300  # an open end of a parameter range (rcl ranges need two finite bounds)
 
 
@@ -204,6 +206,7 @@ class Diagnostics:
             DiagnosticArray, itf.TOPIC_DIAGNOSTICS, qos(itf.DIAGNOSTICS)
         )
         self._timer = wall_timer(node, period_s, self.publish) if period_s > 0 else None
+        self._logged_at: dict[bool, float] = {}  # severity (error?) -> monotonic s of its last log
 
     def count(self, key: str, n: int = 1) -> None:
         self.counters.add(key, n)
@@ -217,11 +220,18 @@ class Diagnostics:
         """Count ``n`` of fault ``key`` and log ``text`` (a warning, or with ``error`` an error;
         at most one of each every 2 s per node)."""
         self.counters.add(key, n)
+        # throttled here, before the logger: rclpy's own throttle looks up the caller's frame
+        # and source line on every call (~1 ms), so a fault repeated at 100 Hz cost a node
+        # several % of a core even when nothing was logged
+        now = time.monotonic()
+        if now - self._logged_at.get(error, -math.inf) < _FAULT_LOG_PERIOD_S:
+            return
+        self._logged_at[error] = now
         text = f"{text} [{key}: {self.counters[key]}]"
-        if error:  # two call sites: rclpy ties a throttled log's severity to the line that logs it
-            self.node.get_logger().error(text, throttle_duration_sec=2.0)
+        if error:
+            self.node.get_logger().error(text)
         else:
-            self.node.get_logger().warning(text, throttle_duration_sec=2.0)
+            self.node.get_logger().warning(text)
 
     def admit(self, gate, header, what: str, payload=None) -> bool:
         """Pass a frame through a :class:`~.core.StampGate`; a duplicate, conflicting (same stamp,

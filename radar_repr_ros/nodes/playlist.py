@@ -74,7 +74,10 @@ class BagPlaylist:
         self.loop = bool(loop)
         self.latched = tuple(latched)
         self.on_skip = on_skip or (lambda path, exc: None)
-        self.index = -1
+        self.index = -1  #: position in ``bags`` of the bag playing
+        #: bags opened so far, minus one: the bag's identity in the events and the evaluator's
+        #: progress.  Unlike ``index`` it never repeats (a loop) or skips (an unreadable bag)
+        self.play = -1
         self.reader = None
         self._failures = 0
 
@@ -97,6 +100,7 @@ class BagPlaylist:
                 self.on_skip(path, exc)
                 continue
             self._failures = 0
+            self.play += 1
             return self.reader
         return None
 
@@ -116,7 +120,8 @@ class BagPlaylist:
         r = self.reader
         return {
             "event": "bag_start",
-            "index": self.index,
+            "index": self.play,
+            "bag_index": self.index,
             "path": self.bags[self.index],
             "frames": r.frame_count,
             "poses": r.topics.get(itf.TOPIC_POSE, ("", 0))[1],

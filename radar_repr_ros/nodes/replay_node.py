@@ -287,7 +287,7 @@ class ReplayNode(Node):
             if topic == itf.TOPIC_TF_STATIC and self.frame_prefix:
                 raw = self._prefixed_transforms(raw)
             self.pubs[topic].publish(raw)
-        self.flow.new_bag(self.playlist.index)
+        self.flow.new_bag(self.playlist.play)
         self._stamps: list[int] = []
         self._event(**self.playlist.describe())
         self._it = self.playlist.stream()
@@ -307,7 +307,7 @@ class ReplayNode(Node):
                 # stamp
                 self._event(
                     event="bag_end",
-                    index=self.playlist.index,
+                    index=self.playlist.play,
                     frames=self.flow.published,
                     poses=self.flow.poses_published,
                     stamps=self._stamps,
