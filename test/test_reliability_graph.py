@@ -650,8 +650,8 @@ def test_sigint_of_pipeline_processes_leaves_no_log_folder(bags, tmp_path):
 
 
 def test_dead_participants_segments_are_removed_live_ones_kept(tmp_path):
-    """Measured with the Jazzy wheels: a participant killed with -9 leaves fastrtps_<id> (16 MiB)
-    and its _el lock file in /dev/shm, and the next participant does not reclaim them."""
+    """Measured with the Jazzy wheels: a participant killed with -9 leaves fastrtps_<id> (its
+    segment) and its _el lock file in /dev/shm, and the next participant does not reclaim them."""
     import fcntl
 
     from radar_repr_ros.nodes.shm import remove_dead_segments

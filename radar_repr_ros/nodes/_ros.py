@@ -124,7 +124,7 @@ def _range_text(minimum: float | None, maximum: float | None) -> str:
 
 
 def use_shm_profile() -> None:
-    """Point Fast DDS at the package's profile (16 MiB shared-memory segment) before rclpy.init,
+    """Point Fast DDS at the package's profile (4 MiB shared-memory segment) before rclpy.init,
     unless the user chose a profile file or another RMW."""
     import os
     from pathlib import Path
