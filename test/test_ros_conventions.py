@@ -393,8 +393,8 @@ def test_diagnostics_name_the_node_the_radar_and_the_input_it_waits_for(ctx):
 
 
 def test_node_processes_spin_the_executor_they_are_told(monkeypatch):
-    """``RADAR_REPR_EXECUTOR``: single (the default: rclpy's SingleThreadedExecutor), events
-    (the EventsExecutor: C++ dispatch, opt-in), anything else stops the node with one line."""
+    """``RADAR_REPR_EXECUTOR``: events (the default: rclpy's EventsExecutor, C++ dispatch),
+    single (the SingleThreadedExecutor), anything else stops the node with one line."""
     from rclpy.executors import SingleThreadedExecutor
 
     from radar_repr_ros.nodes._ros import make_executor
@@ -403,12 +403,12 @@ def test_node_processes_spin_the_executor_they_are_told(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next(_DOMAINS)))
     rclpy.init()
     try:
+        ex = make_executor()  # the default
+        assert type(ex).__name__ == "EventsExecutor"  # a pybind11 class behind a factory
+        ex.shutdown()
+        monkeypatch.setenv("RADAR_REPR_EXECUTOR", "single")
         ex = make_executor()
         assert type(ex) is SingleThreadedExecutor
-        ex.shutdown()
-        monkeypatch.setenv("RADAR_REPR_EXECUTOR", "events")
-        ex = make_executor()
-        assert type(ex).__name__ == "EventsExecutor"  # a pybind11 class behind a factory
         ex.shutdown()
         monkeypatch.setenv("RADAR_REPR_EXECUTOR", "fast")
         with pytest.raises(SystemExit, match="not one of single, events"):

@@ -409,21 +409,22 @@ def die_with_parent() -> bool:
     return os.getppid() == int(parent)
 
 
-#: ``RADAR_REPR_EXECUTOR``: ``single`` (default) or ``events``
+#: ``RADAR_REPR_EXECUTOR``: ``events`` (default where rclpy has it) or ``single``
 EXECUTORS = ("single", "events")
 
 
 def make_executor():
-    """The executor of a node process: rclpy's SingleThreadedExecutor, or with
-    ``RADAR_REPR_EXECUTOR=events`` its EventsExecutor (Jazzy 7.1.4+, ``rclpy.experimental``),
-    which dispatches in C++ instead of rebuilding a wait set of every waitable in Python on each
-    wake-up: at 5 Hz frames and 100 Hz poses it halves the CPU of the evaluator (21 -> 11 % of a
-    core) and cuts the replay's (15 -> 10.5 %), ``scripts/graph_resources.py``.  Opt-in, not
-    the default: in one of two full test runs an installed encoder_node under it never
-    published its latent (unexplained; the same test passes alone and under load)."""
+    """The executor of a node process: rclpy's EventsExecutor (Jazzy 7.1.4+,
+    ``rclpy.experimental``; the default), or with ``RADAR_REPR_EXECUTOR=single`` its
+    SingleThreadedExecutor, which rebuilds a wait set of every waitable in Python on each
+    wake-up instead of dispatching in C++.  At 5 Hz frames and 100 Hz poses the events executor
+    takes the six nodes from 37 to 16-18 % of a core (replay 6.3 -> 3.4-3.7 %, evaluator 17 ->
+    4.6-5.2 %, ``scripts/graph_resources.py``).  An rclpy without it falls back to the
+    single-threaded one.  Its one failure, a frame dispatched before the latched config, is
+    handled by holding such frames (``held_for_config``)."""
     import os
 
-    choice = os.environ.get("RADAR_REPR_EXECUTOR", "single")
+    choice = os.environ.get("RADAR_REPR_EXECUTOR", "events")
     if choice not in EXECUTORS:
         raise SystemExit(f"RADAR_REPR_EXECUTOR={choice!r} is not one of {', '.join(EXECUTORS)}")
     if choice == "events":
