@@ -46,12 +46,8 @@ def main() -> int:
     from radar_repr_ros.models.cache import build_cache
     from radar_repr_ros.models.inference import load_vae
     from radar_repr_ros.models.inputs import entry_input
-    from radar_repr_ros.models.peaks import (
-        cells_within,
-        keypoint_cells,
-        peak_cells,
-        peak_figures,
-    )
+    from radar_repr_ros.models.peaks import keypoint_cells, peak_cells, peak_figures
+    from radar_repr_ros.tasks.visibility import cells_within
 
     for b in args.bags:
         if not b.exists():

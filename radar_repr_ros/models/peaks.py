@@ -14,6 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# the one 1-range-bin / 2-angle-bin test, shared with the heads' visibility rule
+from radar_repr_ros.tasks.visibility import cells_within
+
 
 @dataclass
 class PeakFigures:
@@ -34,15 +37,6 @@ def peak_cells(maps: np.ndarray, first_bin: int) -> np.ndarray:
     flat = sub.reshape(len(sub), -1).argmax(1)
     r, a = np.unravel_index(flat, sub.shape[1:])
     return np.stack([r + first_bin, a], axis=1)
-
-
-def cells_within(
-    cells: np.ndarray, reference: np.ndarray, range_tol: int = 1, angle_tol: int = 2
-) -> np.ndarray:
-    """(N,) bool: each (range bin, angle bin) of ``cells`` (N, 2) lies within ``range_tol``
-    range bins and ``angle_tol`` angle bins of the same row of ``reference`` (N, 2)."""
-    d = np.abs(np.asarray(cells, np.float64) - np.asarray(reference, np.float64))
-    return (d[:, 0] <= range_tol) & (d[:, 1] <= angle_tol)
 
 
 def keypoint_cells(latents: np.ndarray, keypoints: int, map_shape: tuple[int, int]) -> np.ndarray:

@@ -221,8 +221,8 @@ class Diagnostics:
         at most one of each every 2 s per node)."""
         self.counters.add(key, n)
         # throttled here, before the logger: rclpy's own throttle looks up the caller's frame
-        # and source line on every call (~1 ms), so a fault repeated at 100 Hz cost a node
-        # several % of a core even when nothing was logged
+        # and source line on every call, logged or not (py-spy: a fault at every progress
+        # message took 4 % of the replay's wall time)
         now = time.monotonic()
         if now - self._logged_at.get(error, -math.inf) < _FAULT_LOG_PERIOD_S:
             return

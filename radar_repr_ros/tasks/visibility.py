@@ -34,6 +34,16 @@ RANGE_TOL_BINS = 2
 ANGLE_TOL_BINS = 3
 
 
+def cells_within(
+    cells: np.ndarray, reference: np.ndarray, range_tol: int = 1, angle_tol: int = 2
+) -> np.ndarray:
+    """(N,) bool: each (range bin, angle bin) of ``cells`` (N, 2) lies within ``range_tol``
+    range bins and ``angle_tol`` angle bins of the same row of ``reference`` (N, 2); False
+    where either holds a NaN."""
+    d = np.abs(np.asarray(cells, np.float64) - np.asarray(reference, np.float64))
+    return (d[:, 0] <= range_tol) & (d[:, 1] <= angle_tol)
+
+
 def labelled_cells(
     distance_m: np.ndarray, angle_rad: np.ndarray, config: RadarConfig
 ) -> np.ndarray:
@@ -64,8 +74,4 @@ def target_visible(
     rpos, cpos, found = peak_bins(maps, config, "RA", min_range_m, max_range_m, subbin=False)
     cells = labelled_cells(distance_m, angle_rad, config)
     ok = np.isfinite(cells).all(axis=-1) & np.asarray(found, bool)
-    with np.errstate(invalid="ignore"):
-        near = (np.abs(rpos - cells[..., 0]) <= range_tol) & (
-            np.abs(cpos - cells[..., 1]) <= angle_tol
-        )
-    return ok & near
+    return ok & cells_within(np.stack([rpos, cpos], axis=-1), cells, range_tol, angle_tol)
