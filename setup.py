@@ -46,6 +46,7 @@ setup(
     package_data={
         package_name: [
             "weights/*.safetensors",
+            "weights/*.onnx",
             "weights/*.json",
             "weights/*.md",
             "nodes/fastdds_profiles.xml",

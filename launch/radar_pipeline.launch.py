@@ -40,7 +40,12 @@ ARGUMENTS = {
     "bags": ("['bags/demo_wall']", "bags to replay (YAML list; bash scripts/demo.sh makes them)"),
     "model": ("rd_ra", "learned row: rd_ra (default), rd, ra, chirp or chirp_fft"),
     "learned": ("", "Table II row name of the estimates ('' = the row of model)"),
-    "encoder_weights": ("", "encoder weights file ('' = shipped)"),
+    "encoder_weights": ("", "encoder weights file ('' = shipped; .safetensors or .onnx)"),
+    "encoder_runtime": (
+        "auto",
+        "auto (ONNX Runtime for the shipped export, no torch), torch (bit-identical to "
+        "radar-repr evaluate) or onnx",
+    ),
     "heads_weights": ("", "heads weights file ('' = shipped)"),
     "mode": ("evaluation", "evaluation (lossless, report, then shut down) or live (5 Hz)"),
     "rate": (
@@ -130,6 +135,7 @@ def generate_launch_description():
                 {
                     "model": arg["model"],
                     "weights": arg["encoder_weights"],
+                    "runtime": arg["encoder_runtime"],
                     "evaluation": evaluation,
                     "use_sim_time": sim_time,
                 },

@@ -14,10 +14,10 @@
     input: auto
     # encoder: rd (RDVAE), ra (RAVAE), chirp (CVAE), chirp_fft (CVAE+FFT) or rd_ra (RD+RAVAE: both maps)
     model: rd_ra
-    # torch (training's own network) or onnx (ONNX Runtime, no torch in this process: ~200 MB less memory, within ~1e-5 of torch)
-    runtime: torch
+    # auto: ONNX Runtime for the shipped export or a .onnx file (no torch in this process: ~190 MB less memory, latents within ~1e-5 of torch), else torch; torch: training's own network, bit-identical to radar-repr evaluate; onnx
+    runtime: auto
     # threads of the network's runtime (torch or ONNX Runtime; 0 = its default)
     threads: 1
     use_sim_time: false
-    # encoder weights file ('' = the shipped weights of the model); runtime onnx: the .onnx file of radar-repr export-onnx
+    # encoder weights: '' = the shipped ones, a .safetensors file (torch) or a .onnx file of radar-repr export-onnx (ONNX Runtime)
     weights: ''

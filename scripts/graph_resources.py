@@ -17,7 +17,11 @@ revision's nodes (its package first on ``PYTHONPATH``), so two revisions compare
 
     python scripts/graph_resources.py bags/demo_wall
     python scripts/graph_resources.py bags/demo_wall --root /tmp/old_checkout
+    python scripts/graph_resources.py bags/demo_wall --encoder-runtime torch
     python scripts/graph_resources.py bags/demo_wall --encoder-onnx rd_ra_encoder.onnx
+
+The encoder runs as the shipped parameters say (``runtime: auto``: the shipped ONNX export, no
+torch) unless ``--encoder-runtime`` or ``--encoder-onnx`` say otherwise.
 """
 
 from __future__ import annotations
@@ -77,6 +81,12 @@ def main() -> int:
         metavar="FILE",
         help="run encoder_node with runtime:=onnx on FILE (radar-repr export-onnx rd_ra)",
     )
+    parser.add_argument(
+        "--encoder-runtime",
+        choices=("auto", "torch", "onnx"),
+        default=None,
+        help="encoder_node's runtime (default: the shipped parameter file's, auto)",
+    )
     args = parser.parse_args()
     if not args.bag.exists():
         parser.error(f"no bag at {args.bag} (bash scripts/demo.sh simulates the demo bags)")
@@ -88,6 +98,8 @@ def main() -> int:
     if args.encoder_onnx:
         onnx = ["-p", "runtime:=onnx", "-p", f"weights:={args.encoder_onnx.resolve()}"]
         extra["encoder_node"] = onnx
+    elif args.encoder_runtime:
+        extra["encoder_node"] = ["-p", f"runtime:={args.encoder_runtime}"]
     logs = Path(tempfile.mkdtemp(prefix="radar_resources_"))
     procs = {}
     try:

@@ -243,7 +243,7 @@ BAD_PARAMETERS = [
     ("encoder_node", "EncoderNode", "model", "bogus", "not one of rd, ra, chirp, chirp_fft"),
     ("encoder_node", "EncoderNode", "input", "maps", "not one of auto, adc"),
     ("encoder_node", "EncoderNode", "device", "tpu", "not one of cpu, cuda, auto"),
-    ("encoder_node", "EncoderNode", "runtime", "tflite", "not one of torch, onnx"),
+    ("encoder_node", "EncoderNode", "runtime", "tflite", "not one of auto, torch, onnx"),
     ("task_node", "TaskNode", "model", "bogus", "not one of"),
     ("baseline_node", "BaselineNode", "min_range_m", -1.0, "min_range_m"),
     ("baseline_node", "BaselineNode", "target_max_range_m", 0.2, "must exceed the range gate"),
@@ -277,8 +277,8 @@ def test_a_bad_parameter_stops_the_node_at_start_with_one_line(
 def test_an_onnx_encoder_without_its_file_stops_the_node_with_one_line(ctx, tmp_path):
     from radar_repr_ros.nodes.encoder_node import EncoderNode
 
-    with pytest.raises(SystemExit, match="runtime onnx needs weights:=FILE.onnx") as exc:
-        EncoderNode(context=ctx, parameter_overrides=_params(runtime="onnx"))
+    with pytest.raises(SystemExit, match="no shipped ONNX export of rd; give weights") as exc:
+        EncoderNode(context=ctx, parameter_overrides=_params(runtime="onnx", model="rd"))
     assert "\n" not in str(exc.value)
     with pytest.raises(SystemExit, match="does not exist"):
         EncoderNode(

@@ -8,7 +8,8 @@ Encoder` (the default, training's own network), ONNX Runtime in :class:`OnnxEnco
 ``radar-repr export-onnx`` file; about 200 MB less resident memory in the encoder node than
 torch, and within ~1e-5 of it).
 
-``load_onnx_encoder(kind, path, config=None) -> OnnxEncoder``.
+``load_onnx_encoder(kind, path, config=None) -> OnnxEncoder``.  Which runtime a node runs:
+:mod:`.runtime_choice`.
 """
 
 from __future__ import annotations

@@ -3,7 +3,10 @@
 The exported graph takes the network input of its kind (``(N, 1, R, C)`` scaled map or
 ``(N, 2, V, S)`` chirp features, float32; preprocessing stays in :mod:`.inputs`, numpy) and returns
 ``mean`` and ``std`` (N, 32).  The batch axis is dynamic.  Exported with the TorchScript-based
-exporter (``dynamo=False``, opset 17), which handles these plain conv / linear graphs.
+exporter (``dynamo=False``, opset 17), which handles these plain conv / linear graphs.  A float16
+encoder (the shipped ones) is written with float16 initializers and a Cast to float32 in front
+of them: the file is half the size, and ONNX Runtime folds the casts at load, so it computes in
+float32 with exactly the weights torch computes with.
 """
 
 from __future__ import annotations
@@ -48,14 +51,15 @@ def export_onnx(
             opset_version=opset,
             dynamo=False,
         )
-        _add_metadata(tmp, encoder.meta)
+        _add_metadata(tmp, encoder.meta, float16=encoder.stored_dtype == "float16")
     return out
 
 
-def _add_metadata(path, meta: dict) -> None:
+def _add_metadata(path, meta: dict, *, float16: bool = False) -> None:
     """Store the encoder's metadata (kind, radar config, preprocessing, weights id) in the ONNX
     file, under the key the safetensors files use: ``encoder_node`` with ``runtime: onnx``
-    checks the radar config and preprocesses from it (:mod:`.encoder_runtime`)."""
+    checks the radar config and preprocesses from it (:mod:`.encoder_runtime`).  ``float16``:
+    store the initializers that are float16 values as float16 (:func:`_store_float16`)."""
     import json
 
     import onnx
@@ -63,9 +67,40 @@ def _add_metadata(path, meta: dict) -> None:
     from radar_repr_ros.models.weights import META_KEY
 
     model = onnx.load(str(path))
+    if float16:
+        _store_float16(model)
     entry = model.metadata_props.add()
     entry.key, entry.value = META_KEY, json.dumps(meta, sort_keys=True, default=str)
     onnx.save(model, str(path))
+
+
+def _store_float16(model) -> int:
+    """Rewrite, in place, each float32 initializer whose values are all float16 values as a
+    float16 initializer plus a ``Cast`` back to float32 under the original name; returns how
+    many.  Exact: a float16 value converts to float32 without rounding.  Initializers the
+    exporter folded from several weights (not float16 values) stay float32."""
+    from onnx import TensorProto, helper, numpy_helper
+
+    graph = model.graph
+    casts = []
+    for init in graph.initializer:
+        if init.data_type != TensorProto.FLOAT:
+            continue
+        values = numpy_helper.to_array(init)
+        half = values.astype(np.float16)
+        if not np.array_equal(half.astype(np.float32), values):
+            continue
+        name = init.name
+        init.CopyFrom(numpy_helper.from_array(half, f"{name}__float16"))
+        casts.append(
+            helper.make_node(
+                "Cast", [f"{name}__float16"], [name], to=TensorProto.FLOAT, name=f"{name}__cast"
+            )
+        )
+    nodes = casts + list(graph.node)  # the casts first: the graph stays topologically sorted
+    del graph.node[:]
+    graph.node.extend(nodes)
+    return len(casts)
 
 
 def _chirp_input(kind: str, params: dict, cube: np.ndarray) -> np.ndarray:

@@ -47,6 +47,7 @@ class EncoderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("encoder_node", **kwargs)
         from ..models import WeightsError
+        from ..models.runtime_choice import RUNTIMES, load_runtime_encoder
 
         self.model = declare(
             self,
@@ -60,16 +61,17 @@ class EncoderNode(Node):
             self,
             "weights",
             "",
-            "encoder weights file ('' = the shipped weights of the model); runtime onnx: the "
-            ".onnx file of radar-repr export-onnx",
+            "encoder weights: '' = the shipped ones, a .safetensors file (torch) or a .onnx "
+            "file of radar-repr export-onnx (ONNX Runtime)",
         )
         runtime = declare(
             self,
             "runtime",
-            "torch",
-            "torch (training's own network) or onnx (ONNX Runtime, no torch in this process: "
-            "~200 MB less memory, within ~1e-5 of torch)",
-            choices=("torch", "onnx"),
+            "auto",
+            "auto: ONNX Runtime for the shipped export or a .onnx file (no torch in this "
+            "process: ~190 MB less memory, latents within ~1e-5 of torch), else torch; "
+            "torch: training's own network, bit-identical to radar-repr evaluate; onnx",
+            choices=RUNTIMES,
         )
         device = declare(
             self,
@@ -114,24 +116,15 @@ class EncoderNode(Node):
             minimum=0,
         )
         try:
-            if runtime == "onnx":
-                from ..models.encoder_runtime import load_onnx_encoder
-
-                if not weights:
-                    raise WeightsError(
-                        "runtime onnx needs weights:=FILE.onnx (radar-repr export-onnx "
-                        f"{self.model} --out FILE.onnx)"
-                    )
-                self.encoder = load_onnx_encoder(self.model, weights, threads=threads)
-            else:
-                from ..models import load_encoder
-
-                limit_threads(threads)
-                self.encoder = load_encoder(self.model, weights or None, device=device)
+            self.encoder, runtime, why = load_runtime_encoder(
+                runtime, self.model, weights, device=device, threads=threads
+            )
         except (WeightsError, ValueError, OSError) as exc:
             raise SystemExit(
                 f"encoder_node: cannot load the {self.model!r} encoder: {exc}"
             ) from None
+        limit_threads(threads, import_torch=False)  # torch's threads, when torch runs it
+        self.runtime = runtime
         if runtime == "onnx" and self.backend == "auto":
             self.backend = "numpy"  # the ADC path's FFT without torch too: none in this process
         self.maps = MAP_INPUTS[self.model]  # the maps the encoder reads (none: the chirps)
@@ -143,7 +136,7 @@ class EncoderNode(Node):
         )
         # reading the ADC, this node faces the sensor; reading maps, it is downstream of dsp_node
         self.diag = Diagnostics(self, inputs=topics, hardware_id="radar" if self.from_adc else "")
-        self.diag.extra.update(model=self.model, weights=self.encoder.path)
+        self.diag.extra.update(model=self.model, weights=self.encoder.path, runtime=runtime)
         self.dsp = None
         self.gate = StampGate()
         # maps: one gate per map (a repeated stamp must not replace a map), joined by stamp
@@ -176,7 +169,7 @@ class EncoderNode(Node):
                     topic_qos(topic, self.evaluation, role="subscriber"),
                 )
         self.get_logger().info(
-            f"{self.encoder.name} encoder from {self.encoder.path}, input "
+            f"{self.encoder.name} encoder from {self.encoder.path} on {runtime} ({why}), input "
             + " + ".join(itf.resolve_topic(t, self.get_namespace()) for t in topics)
         )
         if self.from_adc and self.maps:

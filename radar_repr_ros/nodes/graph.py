@@ -43,6 +43,9 @@ class GraphSpec:
     bags: Sequence[str]
     model: str | None = DEFAULT_KIND
     encoder_weights: str = ""
+    # torch: bit-identical to offline `radar-repr evaluate` (what the pipeline promises);
+    # auto: the node's default, ONNX Runtime for the shipped export (~190 MB less memory)
+    encoder_runtime: str = "torch"
     heads_weights: str = ""
     rate: float = 0.0
     evaluation: bool = True
@@ -87,6 +90,7 @@ def node_parameters(spec: GraphSpec) -> dict[str, dict]:
             "evaluation": ev,
             "model": spec.model or DEFAULT_KIND,
             "weights": spec.encoder_weights,
+            "runtime": spec.encoder_runtime,
         },
         "task_node": {
             "evaluation": ev,

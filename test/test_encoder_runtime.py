@@ -1,0 +1,138 @@
+"""encoder_node's ``runtime: auto``: the shipped ONNX export of the default encoder, run without
+torch, is the shipped encoder (same id, same latents); a float16 encoder exports float16
+initializers exactly; ``auto`` falls back to torch, and says why, wherever ONNX cannot serve."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from helpers.graph import isolate_ros_domain
+from helpers.process import modules_loaded
+
+from radar_repr_ros.cli.main import main
+from radar_repr_ros.config import RadarConfig
+from radar_repr_ros.models import WeightsError, load_encoder
+from radar_repr_ros.models import runtime_choice as rt
+from radar_repr_ros.models.export import onnx_max_error
+from radar_repr_ros.models.paths import onnx_path, weights_path
+from radar_repr_ros.models.testing import tiny_weights
+from radar_repr_ros.rows import DEFAULT_KIND
+
+TINY = RadarConfig(num_samples=32, num_chirps=16, num_angle_bins=16)
+
+
+def test_the_shipped_onnx_export_is_the_shipped_default_encoder():
+    """A refit of the shipped weights without a new export fails here: the export names the
+    encoder it came from, and its latents equal torch's to float32 kernel rounding."""
+    path = onnx_path(DEFAULT_KIND)
+    assert path.is_file(), "radar-repr export-onnx rd_ra --out radar_repr_ros/weights/..."
+    enc = rt.load_onnx_encoder(DEFAULT_KIND, path)
+    torch_enc = load_encoder(DEFAULT_KIND)
+    assert (
+        enc.weights_id
+        == torch_enc.weights_id
+        == rt.stored_weights_id(weights_path(DEFAULT_KIND, "encoder"))
+    )
+    assert enc.meta == torch_enc.meta  # config, preprocessing, training record: all carried
+    err = onnx_max_error(torch_enc, path, np.random.default_rng(3), batch=4)
+    assert err is not None and err < 1e-4, err
+    # float16 initializers: the file is about the size of the float16 safetensors, not twice it
+    ratio = path.stat().st_size / weights_path(DEFAULT_KIND, "encoder").stat().st_size
+    assert 0.9 < ratio < 1.2, ratio
+
+
+def test_a_float16_encoder_exports_float16_weights_exactly(tmp_path):
+    """float16 initializers plus a Cast: half the file, and ONNX Runtime computes with the very
+    float32 weights torch upcasts to (a rounding in the export would show here as ~1e-3)."""
+    import onnx
+    from onnx import TensorProto
+
+    sizes, errors = {}, {}
+    for fp16 in (False, True):
+        d = tmp_path / ("fp16" if fp16 else "fp32")
+        enc_path, _ = tiny_weights(d, "rd", TINY, fp16=fp16)
+        out = d / "rd.onnx"
+        assert main(["export-onnx", "rd", "--encoder", str(enc_path), "--out", str(out)]) == 0
+        model = onnx.load(str(out))
+        kinds = {i.data_type for i in model.graph.initializer}
+        assert kinds == ({TensorProto.FLOAT16} if fp16 else {TensorProto.FLOAT}), kinds
+        sizes[fp16] = out.stat().st_size
+        errors[fp16] = onnx_max_error(load_encoder("rd", enc_path), out, np.random.default_rng(1))
+    assert 0.45 < sizes[True] / sizes[False] < 0.6, sizes
+    assert errors[True] < 1e-5 and errors[False] < 1e-5, errors
+
+
+@pytest.mark.parametrize(
+    "runtime,kind,weights,device,chosen,why",
+    [
+        ("auto", DEFAULT_KIND, "", "cpu", "onnx", "the shipped ONNX export"),
+        ("auto", "rd", "", "cpu", "torch", "no shipped ONNX export of rd"),
+        ("auto", DEFAULT_KIND, "", "cuda", "torch", "device cuda runs torch"),
+        ("auto", DEFAULT_KIND, "my.safetensors", "cpu", "torch", "a torch (safetensors) file"),
+        ("auto", "rd", "my.onnx", "cpu", "onnx", "an ONNX file"),
+        ("torch", DEFAULT_KIND, "", "cpu", "torch", "runtime: torch"),
+        ("onnx", DEFAULT_KIND, "", "cpu", "onnx", "the shipped export"),
+    ],
+)
+def test_auto_picks_onnx_only_where_it_serves(runtime, kind, weights, device, chosen, why):
+    got, source, reason = rt.choose_runtime(runtime, kind, weights, device)
+    assert got == chosen and why in reason
+    if chosen == "onnx" and not weights:
+        assert source == str(onnx_path(kind))
+    else:
+        assert source == weights
+
+
+def test_auto_without_onnxruntime_runs_torch_and_onnx_says_what_is_missing(monkeypatch):
+    real = rt.importlib.util.find_spec
+    monkeypatch.setattr(
+        rt.importlib.util, "find_spec", lambda n: None if n == "onnxruntime" else real(n)
+    )
+    assert rt.choose_runtime("auto", DEFAULT_KIND)[::2] == (
+        "torch",
+        "auto: onnxruntime is not installed",
+    )
+    with pytest.raises(WeightsError, match="no shipped ONNX export of rd; give weights"):
+        rt.choose_runtime("onnx", "rd")
+    with pytest.raises(ValueError, match="runtime must be one of auto, torch, onnx"):
+        rt.choose_runtime("tflite", "rd")
+
+
+def test_a_stale_shipped_export_is_refused_or_replaced_by_torch(tmp_path, monkeypatch):
+    """An export of another encoder where the shipped one belongs: ``onnx`` refuses it, naming
+    both ids and the command that mends it; ``auto`` runs the shipped weights on torch."""
+    other, _ = tiny_weights(tmp_path, DEFAULT_KIND, seed=7)
+    stale = tmp_path / "stale.onnx"
+    cmd = ["export-onnx", DEFAULT_KIND, "--encoder", str(other), "--out", str(stale)]
+    assert main(cmd) == 0
+    monkeypatch.setattr(rt, "onnx_path", lambda kind: stale)
+    with pytest.raises(WeightsError, match=r"is of encoder \w+, the shipped weights are \w+"):
+        rt.load_runtime_encoder("onnx", DEFAULT_KIND)
+    enc, chosen, why = rt.load_runtime_encoder("auto", DEFAULT_KIND)
+    assert chosen == "torch" and "re-export: radar-repr export-onnx" in why
+    assert enc.weights_id == rt.stored_weights_id(weights_path(DEFAULT_KIND, "encoder"))
+
+
+def test_the_default_encoder_node_runs_without_torch():
+    """``ros2 run radar_repr_ros encoder_node`` with its defaults: ONNX Runtime on the shipped
+    export, and torch (~190 MB of RSS) never imported."""
+    isolate_ros_domain()
+    code = (
+        "import json, rclpy; ctx = rclpy.Context(); rclpy.init(context=ctx); "
+        "from radar_repr_ros.nodes.encoder_node import EncoderNode; "
+        "n = EncoderNode(context=ctx); "
+        "print(json.dumps([n.runtime, n.encoder.weights_id])); "
+        "n.destroy_node(); rclpy.try_shutdown(context=ctx)"
+    )
+    assert modules_loaded(code) == []
+    # and the node says which runtime it chose, in its log
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    runtime, weights_id = json.loads(run.stdout.strip().splitlines()[-1])
+    assert runtime == "onnx"
+    assert weights_id == rt.stored_weights_id(weights_path(DEFAULT_KIND, "encoder"))
+    assert "on onnx (auto: the shipped ONNX export of the shipped weights)" in run.stderr
