@@ -390,3 +390,69 @@ def test_health_levels_follow_the_input_and_recent_faults():
     # a node without inputs (the replay) is never ERROR for silence
     quiet = Health(0.0)
     assert quiet.update(100.0, Counters())[0] == LEVEL_OK
+
+
+def _play_wall_bag(live, index: int, frames: int = 20, poses_per_frame: int = 20) -> None:
+    """One replayed wall bag: radar at x = 1 + t facing x = 5, 100 Hz poses, estimates of the
+    truth + 0.1 m for every frame."""
+    cfg = RadarConfig()
+    t0 = index * 100.0
+    n_poses = frames * poses_per_frame
+    live.start_bag(index, "loop", frames=frames, scene=_wall_scene(), config=cfg, poses=n_poses)
+    for k in range(n_poses):
+        t = k * 0.01
+        live.add_pose(int(round((t0 + t) * 1e9)), (1.0 + t, 0.0, 1.5), (0, 0, 0, 1))
+    off = cfg.active_frame_time_s / 2
+    stamps = [int(round((t0 + 0.2 * f) * 1e9)) for f in range(frames)]
+    for f, stamp in enumerate(stamps):
+        live.add_estimate("radar", "distance", stamp, 4.0 - (0.2 * f + off) + 0.1)
+    live.end_bag(index, frames=frames, poses=n_poses, stamps=stamps)
+
+
+def _grown_per_bag(live, rounds: int = 20) -> float:
+    """Bytes the evaluator keeps per further bag played."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for index in range(len(live.bags), len(live.bags) + rounds):
+            _play_wall_bag(live, index)
+        return (tracemalloc.get_traced_memory()[0] - before) / rounds
+    finally:
+        tracemalloc.stop()
+
+
+def test_a_done_bag_is_frozen_so_a_looping_replay_does_not_grow_the_evaluator(monkeypatch):
+    """`loop: true` for hours: each bag played used to keep its poses and per-frame dicts
+    (~0.7 MB per 100-frame demo bag).  A done bag is evaluated once and only that is kept; its
+    numbers are those of the bag kept whole, and data after it still waits for the next bag."""
+    live = LiveEvaluation(["radar"], tasks=("distance",))
+    _play_wall_bag(live, 0)
+    bag = live.bags[0]
+    assert bag.frozen is not None and bag.poses == [] and bag.estimates == {}
+    assert bag.pose_count == 400 and live.bag_done(bag)
+    frozen_per_bag = _grown_per_bag(live)
+    assert live.results()["radar"]["distance"].count == 21 * 20
+    assert live.results()["radar"]["distance"].rmse == pytest.approx(0.1, abs=1e-9)
+
+    whole = LiveEvaluation(["radar"], tasks=("distance",))
+    monkeypatch.setattr(whole, "_freeze_if_done", lambda bag: None)  # the old behaviour
+    _play_wall_bag(whole, 0)
+    assert whole.bags[0].frozen is None and len(whole.bags[0].poses) == 400
+    kept, _ = whole.evaluation(whole.bags[0])
+    got, _ = live.evaluation(bag)
+    for field in ("truth", "valid"):
+        np.testing.assert_array_equal(
+            getattr(got, field)["distance"], getattr(kept, field)["distance"]
+        )
+    np.testing.assert_array_equal(
+        got.estimates["radar"]["distance"], kept.estimates["radar"]["distance"]
+    )
+    whole_per_bag = _grown_per_bag(whole)
+    # measured: ~10 kB against ~130 kB for these 20-frame bags
+    assert frozen_per_bag < 30_000 and frozen_per_bag < whole_per_bag / 4, (
+        frozen_per_bag,
+        whole_per_bag,
+    )
+    assert live.results()["radar"]["distance"].rmse == whole.results()["radar"]["distance"].rmse

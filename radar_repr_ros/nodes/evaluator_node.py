@@ -264,7 +264,7 @@ class EvaluatorNode(Node):
                         "ready": ready,
                         "bag": bag.index if bag else -1,
                         "complete": bag.complete if bag else 0,
-                        "poses": len(bag.poses) if bag else 0,
+                        "poses": bag.pose_count if bag else 0,
                         "done": bool(bag and self.live.bag_done(bag)),
                     }
                 )

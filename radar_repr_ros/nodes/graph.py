@@ -250,7 +250,7 @@ class InProcessGraph:
         return (
             tuple(sorted((n, tuple(c.get(k, 0) for k in flow)) for n, c in ev.stages.items())),
             tuple(ev.diag.counters.get(k, 0) for k in flow),
-            sum(len(b.poses) for b in ev.live.bags),
+            sum(b.pose_count for b in ev.live.bags),
             sum(b.complete for b in ev.live.bags),
         )
 

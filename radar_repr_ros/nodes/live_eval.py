@@ -4,6 +4,10 @@ stamp, and Table II statistics / report with the very functions ``radar-repr eva
 (:func:`~radar_repr_ros.tasks.evaluate.combine`,
 :func:`~radar_repr_ros.tasks.evaluate.write_report`),
 so the live numbers equal the offline ones on the same bag.
+
+A bag that is done (ended, every frame complete, every pose in) is evaluated once and frozen: its
+poses and per-frame estimate dicts are dropped and only its evaluation (numpy arrays) is kept.
+A replay that loops for hours then costs ~20 kB per 100-frame bag played instead of ~0.7 MB.
 """
 
 from __future__ import annotations
@@ -38,6 +42,14 @@ class BagSegment:
     estimates: dict = field(default_factory=dict)  # stamp -> {(method, task): value}
     complete: int = 0  # frames with every (method, task)
     values: int = 0  # estimates stored (with the poses, scene and config: the cache key)
+    #: once done: (evaluation, pose-gap frames) and the pose count; poses and estimates emptied
+    frozen: tuple | None = None
+    frozen_poses: int = 0
+
+    @property
+    def pose_count(self) -> int:
+        """MOCAP poses received (also once frozen)."""
+        return self.frozen_poses if self.frozen is not None else len(self.poses)
 
 
 class LiveEvaluation:
@@ -114,6 +126,7 @@ class LiveEvaluation:
                     bag.complete = sum(
                         1 for slot in bag.estimates.values() if self.keys <= slot.keys()
                     )
+                self._freeze_if_done(bag)
         return removed
 
     def set_scene(self, scene: dict) -> None:
@@ -140,6 +153,7 @@ class LiveEvaluation:
         if bag.announced_poses is not None and len(bag.poses) >= bag.announced_poses:
             return "extra_poses"
         bag.poses.append(pose)
+        self._freeze_if_done(bag)
         return "ok"
 
     def add_estimate(self, method: str, task: str, stamp_ns: int, value: float) -> str:
@@ -161,17 +175,28 @@ class LiveEvaluation:
         bag.values += 1
         if (method, task) in self.keys and self.keys <= slot.keys():
             bag.complete += 1
+            self._freeze_if_done(bag)
             return "complete"
         return "new_frame" if new else "added"
 
     def bag_done(self, bag: BagSegment) -> bool:
         """Ended, with every frame complete and every announced pose received."""
-        return (
+        return bag.frozen is not None or (
             bag.ended
             and bag.expected_frames is not None
             and bag.complete >= bag.expected_frames
             and len(bag.poses) >= (bag.expected_poses or 0)
         )
+
+    def _freeze_if_done(self, bag: BagSegment) -> None:
+        """Evaluate a bag that just became done, keep that, and drop its raw data (nothing can
+        reach a done bag any more: what arrives next waits for the next bag)."""
+        if bag.frozen is not None or bag.index < 0 or not self.bag_done(bag):
+            return
+        bag.frozen = self._evaluate(bag)
+        bag.frozen_poses = len(bag.poses)
+        bag.poses, bag.estimates = [], {}
+        self._evaluated.pop(id(bag), None)
 
     # --- evaluation ----------------------------------------------------------------------
     def evaluation(self, bag: BagSegment):
@@ -179,6 +204,8 @@ class LiveEvaluation:
         frames excluded for a MOCAP gap; None when the bag cannot be evaluated (no task scene,
         fewer than 2 poses or no frame).  Cached until the bag receives anything new: the
         running metrics re-evaluate only the bag still arriving, not every bag so far."""
+        if bag.frozen is not None:
+            return bag.frozen
         key = (id(bag.scene), id(bag.config), len(bag.poses), bag.values)
         cached = self._evaluated.get(id(bag))  # bags stay in self.bags: ids stay unique
         if cached is not None and cached[0] == key:
