@@ -100,3 +100,22 @@ def test_heads_metadata_records_the_rule():
     assert (rule["range_tol_bins"], rule["angle_tol_bins"]) == (2, 3)
     meta = _heads_meta("ra", enc, {}, {}, [e], epochs=1, seed=0, train_frames="all")
     assert meta["train_frames"]["rule"] == "all" and meta["train_frames"]["tasks"] == []
+
+
+def test_the_cli_states_the_rule_the_fit_applies():
+    """`radar-repr fit-heads --train-frames` keeps literal copies (the CLI imports no numpy):
+    its choices and the tolerances in its help are the fit's."""
+    import argparse
+
+    from radar_repr_ros.cli import cmd_fit_heads
+    from radar_repr_ros.models.fit import TRAIN_FRAMES
+    from radar_repr_ros.tasks.visibility import ANGLE_TOL_BINS, RANGE_TOL_BINS
+
+    parser = argparse.ArgumentParser()
+    cmd_fit_heads.add_parser(parser.add_subparsers())
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    action = next(a for a in sub.choices["fit-heads"]._actions if a.dest == "train_frames")
+    assert tuple(action.choices) == TRAIN_FRAMES and action.default == TRAIN_FRAMES[0]
+    assert f"within {RANGE_TOL_BINS} range and {ANGLE_TOL_BINS} angle bins" in " ".join(
+        action.help.split()
+    )

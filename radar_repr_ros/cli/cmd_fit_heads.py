@@ -36,6 +36,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--seed", type=int, default=0, help="seed of the split and the init (default 0)"
     )
+    # literal copies of models.fit.TRAIN_FRAMES and tasks.visibility's tolerances, so that
+    # `radar-repr --help` imports neither torch nor numpy; test/test_visibility.py compares them
     p.add_argument(
         "--train-frames",
         choices=("visible", "all"),
