@@ -62,7 +62,7 @@ def main() -> int:
     from tqdm import tqdm
 
     from radar_repr_ros.models.cache import build_cache
-    from radar_repr_ros.models.fit import _visible, encode_entry
+    from radar_repr_ros.models.fit import encode_entry, visible_frames
     from radar_repr_ros.models.heads import contiguous_split, fit_head
     from radar_repr_ros.models.inference import load_encoder
     from radar_repr_ros.tasks.estimators import ClassicalEstimator
@@ -85,7 +85,7 @@ def main() -> int:
                 "truth": {t: np.asarray(ev.truth[t], np.float64) for t in TASKS},
                 "valid": {t: np.asarray(ev.valid[t], bool) for t in TASKS},
                 "classical": {t: np.asarray(ev.estimates["radar"][t], np.float64) for t in TASKS},
-                "visible": _visible(entry),
+                "visible": visible_frames(entry),
             }
         )
     order = np.random.default_rng(args.seed).permutation(len(bags))

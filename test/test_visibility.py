@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from radar_repr_ros.config import RadarConfig
-from radar_repr_ros.models.fit import _fit_task, _heads_meta
+from radar_repr_ros.models.fit import _fit_task, heads_meta
 from radar_repr_ros.tasks.visibility import labelled_cells, target_visible
 
 CFG = RadarConfig()
@@ -93,12 +93,12 @@ def test_target_heads_leave_out_the_frames_whose_map_does_not_show_the_target(ru
 def test_heads_metadata_records_the_rule():
     enc = SimpleNamespace(latent=8, stored_id="x", config_hash="y")
     e = _entry(10, np.ones(10, bool))
-    meta = _heads_meta("ra", enc, {}, {}, [e], epochs=1, seed=0, train_frames="visible")
+    meta = heads_meta("ra", enc, {}, {}, [e], epochs=1, seed=0, train_frames="visible")
     assert meta["train_frames"]["rule"] == "visible"
     assert meta["train_frames"]["tasks"] == ["target_distance", "target_angle"]
     rule = meta["train_frames"]
     assert (rule["range_tol_bins"], rule["angle_tol_bins"]) == (2, 3)
-    meta = _heads_meta("ra", enc, {}, {}, [e], epochs=1, seed=0, train_frames="all")
+    meta = heads_meta("ra", enc, {}, {}, [e], epochs=1, seed=0, train_frames="all")
     assert meta["train_frames"]["rule"] == "all" and meta["train_frames"]["tasks"] == []
 
 

@@ -66,8 +66,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def build_estimators(methods: str | None, weights_dir: str | None, min_range_m: float) -> list:
-    """Estimators for the ``--methods`` list (rows in Table II order, as given)."""
+def build_estimators(
+    methods: str | None, weights_dir: str | None, min_range_m: float, ft_dir: str | None = None
+) -> list:
+    """Estimators for the ``--methods`` list (rows in Table II order, as given), then, with
+    ``ft_dir``, the "+FT" row of every kind with a fine-tuned pair there (radar-repr
+    finetune)."""
     from radar_repr_ros.tasks.estimators import LEARNED_ROWS, ROW_NAMES, ClassicalEstimator
 
     kinds = {row: kind for kind, row in LEARNED_ROWS.items()}
@@ -96,6 +100,22 @@ def build_estimators(methods: str | None, weights_dir: str | None, min_range_m: 
             kind = kinds[row]
             enc = load_encoder(kind, path=weights_path(kind, "encoder", weights_dir))
             heads = load_heads(kind, path=weights_path(kind, "heads", weights_dir))
+            estimators.append(LearnedEstimator(enc, heads))
+    if ft_dir is not None:
+        from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
+        from radar_repr_ros.models.paths import available_kinds, weights_path
+
+        tuned = available_kinds(ft_dir)
+        if not tuned:
+            raise UserError(f"--ft-dir {ft_dir} holds no <kind>_encoder + <kind>_heads pair")
+        for kind in tuned:
+            enc = load_encoder(kind, path=weights_path(kind, "encoder", ft_dir))
+            if not enc.meta.get("finetuned"):
+                raise UserError(
+                    f"--ft-dir {ft_dir}: {kind}_encoder.safetensors is not fine-tuned "
+                    "(radar-repr finetune writes that folder)"
+                )
+            heads = load_heads(kind, path=weights_path(kind, "heads", ft_dir))
             estimators.append(LearnedEstimator(enc, heads))
     return estimators
 

@@ -40,6 +40,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--weights-dir", default=None, metavar="DIR", help="default: shipped weights")
     p.add_argument(
+        "--ft-dir",
+        default=None,
+        metavar="DIR",
+        help='also score the fine-tuned rows in DIR (radar-repr finetune), as "<row>+FT"',
+    )
+    p.add_argument(
         "--wall-seeds",
         default=DEFAULT_WALL_SEEDS,
         metavar="A-B",
@@ -86,7 +92,12 @@ def _training_seeds(estimators) -> dict[int, str]:
         for part in ("encoder", "heads"):
             model = getattr(est, part, None)
             meta = getattr(model, "meta", None) or {}
-            for gen in meta.get("training", {}).get("generators", []) or []:
+            tuned = meta.get("finetune", {})  # a "+FT" row: its bags and validation bags too
+            for gen in (
+                (meta.get("training", {}).get("generators", []) or [])
+                + (tuned.get("generators", []) or [])
+                + (tuned.get("validation_generators", []) or [])
+            ):
                 if isinstance(gen, dict) and "seed" in gen:
                     used.setdefault(int(gen["seed"]), f"{est.name} {part}")
     return used
@@ -218,7 +229,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(
             f"--wall-seeds and --target-seeds share seed {min(set(wall) & set(target))}"
         )
-    estimators = build_estimators(args.methods, args.weights_dir, DEFAULT_MIN_RANGE_M)
+    estimators = build_estimators(
+        args.methods, args.weights_dir, DEFAULT_MIN_RANGE_M, ft_dir=args.ft_dir
+    )
     used = _training_seeds(estimators)
     clash = sorted(set(wall + target) & set(used))
     if clash:

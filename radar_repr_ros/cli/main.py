@@ -32,6 +32,7 @@ COMMANDS = {
     "protocols": "radar_repr_ros.cli.cmd_protocols",
     "train": "radar_repr_ros.cli.cmd_train",
     "fit-heads": "radar_repr_ros.cli.cmd_fit_heads",
+    "finetune": "radar_repr_ros.cli.cmd_finetune",
     "export-onnx": "radar_repr_ros.cli.cmd_export_onnx",
     "pipeline": "radar_repr_ros.cli.cmd_pipeline",
     "bench": "radar_repr_ros.cli.cmd_bench",

@@ -58,7 +58,9 @@ class EncoderBase:
 
     @property
     def name(self) -> str:
-        return ROWS[self.kind]
+        """The Table II row: the kind's, with "+FT" for a fine-tuned encoder (radar-repr
+        finetune), which never stands in for the unsupervised row."""
+        return ROWS[self.kind] + ("+FT" if self.meta.get("finetuned") else "")
 
     def inputs(self, batch) -> np.ndarray:
         """Network input of a FrameBatch, numpy (N, 1, R, C), (N, 2, R, C) or (N, 2, V, S)."""

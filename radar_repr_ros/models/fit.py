@@ -62,7 +62,7 @@ def _encode_bags(kind: str, enc, bags: Sequence[str], cache_dir: str | None, pro
     entries = []
     for b in tqdm(bags, desc="cache", unit="bag", disable=not progress):
         e = build_cache(b, cache_dir)
-        check_config(enc.meta, _config(e), b)
+        check_config(enc.meta, entry_config(e), b)
         entries.append(e)
     latents = [
         encode_entry(enc, e)
@@ -71,14 +71,14 @@ def _encode_bags(kind: str, enc, bags: Sequence[str], cache_dir: str | None, pro
     return entries, latents
 
 
-def _visible(entry) -> np.ndarray:
+def visible_frames(entry) -> np.ndarray:
     """(F,) bool: the frames of a target bag's cache entry whose RA map shows the reflector at
     its labelled cell."""
     return target_visible(
         np.asarray(entry.ra),
         np.asarray(entry.truth["target_distance"], np.float64),
         np.asarray(entry.truth["target_angle"], np.float64),
-        _config(entry),
+        entry_config(entry),
     )
 
 
@@ -103,7 +103,7 @@ def _fit_task(
     test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
     n_labelled = int(np.count_nonzero(valid))
     if train_frames == "visible" and task in TARGET_TASKS:
-        valid &= np.concatenate([_visible(entries[i]) for i in with_task])
+        valid &= np.concatenate([visible_frames(entries[i]) for i in with_task])
     n_hidden = n_labelled - int(np.count_nonzero(valid))
     n_test, n_train = int(np.count_nonzero(test & valid)), int(np.count_nonzero(~test & valid))
     if n_test == 0 or n_train == 0:
@@ -139,7 +139,7 @@ def _fit_task(
     return fr, row
 
 
-def _heads_meta(
+def heads_meta(
     kind: str,
     enc,
     fits: dict,
@@ -228,14 +228,14 @@ def fit_heads(
     if not fits:
         raise ValueError("none of the bags has a task scene (wall or target): no head to fit")
     heads = HeadSet.from_fits(fits, enc.latent)
-    meta = _heads_meta(
+    meta = heads_meta(
         kind, enc, fits, report, entries, epochs=epochs, seed=seed, train_frames=train_frames
     )
     save_weights(out_path, heads.state_dict(), meta)
     return report
 
 
-def _config(entry):
+def entry_config(entry):
     from radar_repr_ros.config import RadarConfig
 
     return RadarConfig.from_dict(entry.meta["config"])
