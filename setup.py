@@ -46,7 +46,6 @@ setup(
     package_data={
         package_name: [
             "weights/*.safetensors",
-            "weights/*.onnx",
             "weights/*.json",
             "weights/*.md",
             "nodes/fastdds_profiles.xml",

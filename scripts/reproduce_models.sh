@@ -24,8 +24,7 @@
 #    frames whose RA map shows the reflector at its MOCAP cell, HEAD_TRAIN_FRAMES=all for the
 #    paper's every-frame rule) on the head-fitting bags, on the fp32 encoder; store each encoder
 #    as fp32 and as fp16.
-# 5. ship: the fp16 encoders + the heads into radar_repr_ros/weights/, and the default model's
-#    ONNX export (SHIP=0: package untouched).
+# 5. ship: the fp16 encoders + the heads into radar_repr_ros/weights/ (SHIP=0: package untouched).
 # 6. evaluate Table II on the held-out bags with the fp32 and the shipped fp16 weights, both
 #    protocols (radar-repr protocols) with the shipped weights, bench the
 #    encoders, and write bags/reproduce/summary.{md,json} (Table II, reconstruction MSE, active
@@ -149,9 +148,6 @@ for kind in rd ra chirp chirp_fft rd_ra; do
 done
 if [[ $SHIP == 1 ]]; then
   cp "$W16"/*.safetensors radar_repr_ros/weights/
-  # the default model's ONNX export, which encoder_node runs without torch (runtime: auto);
-  # test/test_encoder_runtime.py fails when it is not of the shipped encoder
-  radar-repr export-onnx rd_ra --out radar_repr_ros/weights/rd_ra_encoder.onnx --overwrite
   stamp "shipped $(du -ch radar_repr_ros/weights/*.safetensors | tail -1 | cut -f1) to radar_repr_ros/weights/"
 fi
 

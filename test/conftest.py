@@ -39,6 +39,21 @@ def pytest_configure(config):
         config.addinivalue_line("markers", f"{name}: {text}")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def user_cache(tmp_path_factory):
+    """The suite's own RADAR_REPR_CACHE (preprocessed bags, encoder_node's ONNX exports), unless
+    the caller set one: a run never writes into the user's ~/.cache."""
+    import os
+
+    if "RADAR_REPR_CACHE" in os.environ:
+        yield os.environ["RADAR_REPR_CACHE"]
+        return
+    root = tmp_path_factory.mktemp("radar_repr_cache")
+    os.environ["RADAR_REPR_CACHE"] = str(root)
+    yield str(root)
+    os.environ.pop("RADAR_REPR_CACHE", None)
+
+
 @pytest.fixture(scope="session")
 def weights(tmp_path_factory):
     """A folder with tiny (untrained, seeded) RD encoder and heads weights for Table I's config;

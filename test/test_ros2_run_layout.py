@@ -72,10 +72,10 @@ def test_colcon_build_installs_executables_where_ros2_run_finds_them(installed):
         f"{n}.yaml" for n in NODES
     )
     assert (share / "launch" / "radar_pipeline.launch.py").is_file()
-    # the shipped weights, and the ONNX export encoder_node runs by default (runtime: auto)
+    # the shipped weights, where the installed loaders look for them
     weights = next((prefix / "lib").glob("python3*/site-packages")) / "radar_repr_ros" / "weights"
     shipped = {p.name for p in (ROOT / "radar_repr_ros" / "weights").iterdir() if p.is_file()}
-    assert "rd_ra_encoder.onnx" in shipped
+    assert "rd_ra_encoder.safetensors" in shipped
     assert {p.name for p in weights.iterdir()} >= shipped
     # the Foxglove layout, where the README and viz_node's log say it is
     layout = share / "foxglove" / "radar_repr.json"

@@ -274,10 +274,12 @@ def test_a_bad_parameter_stops_the_node_at_start_with_one_line(
     assert "\n" not in str(exc.value)
 
 
-def test_an_onnx_encoder_without_its_file_stops_the_node_with_one_line(ctx, tmp_path):
+def test_an_onnx_encoder_without_its_file_stops_the_node_with_one_line(ctx, tmp_path, monkeypatch):
+    from radar_repr_ros.models import runtime_choice
     from radar_repr_ros.nodes.encoder_node import EncoderNode
 
-    with pytest.raises(SystemExit, match="no shipped ONNX export of rd; give weights") as exc:
+    monkeypatch.setattr(runtime_choice, "stored_weights_id", lambda path: "")  # no export
+    with pytest.raises(SystemExit, match="has no readable weights id; give weights") as exc:
         EncoderNode(context=ctx, parameter_overrides=_params(runtime="onnx", model="rd"))
     assert "\n" not in str(exc.value)
     with pytest.raises(SystemExit, match="does not exist"):

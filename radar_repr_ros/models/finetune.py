@@ -216,11 +216,17 @@ def finetune(
             {"params": heads.parameters(), "lr": lr_heads},
         ]
     )
-    train_idx = [np.flatnonzero(~p.test & ~p.val) for p in pools]
+    # training frames: outside the test segments and the validation recordings, with a label
+    train_idx = [
+        np.flatnonzero(~p.test & ~p.val & np.any([np.isfinite(v) for v in p.y.values()], axis=0))
+        for p in pools
+    ]
     start_loss = _val_loss(net, heads, val_pools, dev)
     best = (start_loss, 0, _state(net), _state(heads))
     t0, step, since_best, stop = time.monotonic(), 0, 0, "max_steps"
-    bar = tqdm(total=max_steps, desc=f"finetune {kind}", unit="step", disable=not progress)
+    # progress against the time budget (what ends a run, as a rule), steps and losses beside it
+    budget_s = round(60 * minutes)
+    bar = tqdm(total=budget_s, desc=f"finetune {kind}", unit="s", disable=not progress)
     while step < max_steps:
         losses = [
             _loss(net, heads, p, rng.choice(ix, size=min(batch_size, len(ix)), replace=False), dev)
@@ -231,10 +237,11 @@ def finetune(
         loss.backward()
         opt.step()
         step += 1
-        bar.update(1)
+        bar.n = min(budget_s, round(time.monotonic() - t0))
+        if step % 10 == 0:
+            bar.set_postfix_str(f"step {step}, best val {best[0]:.4f}", refresh=True)
         if step % eval_every == 0:
             score = _val_loss(net, heads, val_pools, dev)
-            bar.set_postfix(val=f"{score:.4f}", best=f"{best[0]:.4f}")
             if score < best[0]:
                 best, since_best = (score, step, _state(net), _state(heads)), 0
             else:

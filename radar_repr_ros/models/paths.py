@@ -2,9 +2,8 @@
 
 Shipped defaults are package data in ``radar_repr_ros/weights/``: for each model kind
 ``<kind>_encoder.safetensors`` (encoder weights + JSON metadata in the safetensors header) and
-``<kind>_heads.safetensors`` (the downstream MLP heads fitted on that encoder's latent means);
-for the default kind also ``<kind>_encoder.onnx``, the ``radar-repr export-onnx`` file of its
-shipped encoder, which ``encoder_node`` runs without torch (``runtime: auto``).
+``<kind>_heads.safetensors`` (the downstream MLP heads fitted on that encoder's latent means).
+Their ONNX exports are made on demand (:mod:`radar_repr_ros.models.runtime_choice`).
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ __all__ = [
     "SHIPPED_DIR",
     "check_kind",
     "weights_path",
-    "onnx_path",
     "available_kinds",
 ]
 
@@ -44,12 +42,6 @@ def weights_path(kind: str, part: str, weights_dir: str | Path | None = None) ->
     if part not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {part!r}")
     return Path(weights_dir or SHIPPED_DIR) / f"{kind}_{part}.safetensors"
-
-
-def onnx_path(kind: str, weights_dir: str | Path | None = None) -> Path:
-    """``<weights_dir or shipped>/<kind>_encoder.onnx``: the ONNX export of that encoder."""
-    check_kind(kind)
-    return Path(weights_dir or SHIPPED_DIR) / f"{kind}_encoder.onnx"
 
 
 def available_kinds(weights_dir: str | Path | None = None) -> list[str]:

@@ -3,17 +3,57 @@
 ``choose_runtime`` decides from the parameters and the files at hand (never importing torch);
 ``load_runtime_encoder`` loads what it chose: an :class:`~.encoder_runtime.OnnxEncoder` or
 torch's :class:`~.inference.Encoder`, both :class:`~.encoder_runtime.EncoderBase`.
+
+The ONNX export of a shipped encoder is not shipped (the weights stay under their size budget);
+:func:`shipped_export` writes it once into the user cache (``$RADAR_REPR_CACHE``, default
+``~/.cache/radar_repr_ros``, under ``onnx/<kind>_<weights_id>.onnx``), from a child process
+running ``radar-repr export-onnx``, so that the node's own process never imports torch.  The
+file name carries the encoder's id: new shipped weights get a new export, never a stale one.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
+from pathlib import Path
 
+from radar_repr_ros.models.cache import default_cache_dir
 from radar_repr_ros.models.encoder_runtime import EncoderBase, load_onnx_encoder
-from radar_repr_ros.models.paths import check_kind, onnx_path, weights_path
+from radar_repr_ros.models.paths import check_kind, weights_path
 from radar_repr_ros.models.weights import META_KEY, WeightsError
 
 RUNTIMES = ("auto", "torch", "onnx")
+#: seconds an export may take (torch's import and the export: ~5 s here)
+EXPORT_TIMEOUT_S = 300.0
+
+
+def onnx_cache_path(kind: str, weights_id: str) -> Path:
+    """Where the ONNX export of encoder ``weights_id`` of ``kind`` lives in the user cache."""
+    return default_cache_dir() / "onnx" / f"{check_kind(kind)}_{weights_id}.onnx"
+
+
+def shipped_export(kind: str, *, timeout_s: float = EXPORT_TIMEOUT_S) -> tuple[Path | None, str]:
+    """``(path, why)``: the ONNX export of the shipped ``kind`` encoder, exported into the user
+    cache first when missing (a child process: torch never enters this one); ``(None, why
+    not)`` when there is none and it cannot be made."""
+    wid = stored_weights_id(weights_path(kind, "encoder"))
+    if not wid:
+        return None, f"the shipped {kind} encoder has no readable weights id"
+    path = onnx_cache_path(kind, wid)
+    if path.is_file():
+        return path, f"the cached export of the shipped weights, {path}"
+    cmd = [sys.executable, "-m", "radar_repr_ros.cli.main", "export-onnx", kind]
+    cmd += ["--out", str(path)]
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+    except (OSError, subprocess.SubprocessError) as exc:
+        return None, f"cannot export the shipped {kind} encoder to {path}: {exc}"
+    if path.is_file():  # (also when another process exported it first and this one was refused)
+        return path, f"the shipped weights, exported once to {path}"
+    last = (run.stderr.strip().splitlines() or ["no message"])[-1]
+    return None, f"exporting the shipped {kind} encoder to {path} failed: {last[:200]}"
 
 
 def choose_runtime(
@@ -23,38 +63,39 @@ def choose_runtime(
 
     ``auto`` picks ONNX Runtime (no torch in the process, ~190 MB less memory, latents within
     ~1e-5 of torch's) when ``weights`` is a ``.onnx`` file, or when ``weights`` is '' (the
-    shipped weights), ``device`` is the CPU, onnxruntime is installed and the shipped ONNX export
-    of ``kind`` exists; otherwise torch (training's own network, bit-identical to
-    ``radar-repr evaluate``).  ``onnx`` with ``weights`` '' reads the shipped export.  ``torch``
-    with ``weights`` '' reads the shipped safetensors (returned as '').  ``why`` says why, for the
-    node's log.  ValueError for an unknown runtime; the files themselves are checked by the
-    loaders."""
+    shipped weights), ``device`` is the CPU and onnxruntime is installed: then it reads the
+    shipped encoder's export (:func:`shipped_export`, made on the first start).  Otherwise
+    torch (training's own network, bit-identical to ``radar-repr evaluate``).  ``onnx`` with
+    ``weights`` '' reads the shipped export too.  ``torch`` with ``weights`` '' reads the
+    shipped safetensors (returned as '').  ``why`` says why, for the node's log.  ValueError
+    for an unknown runtime, WeightsError when ``onnx`` has no file to read."""
     check_kind(kind)
     if runtime not in RUNTIMES:
         raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
-    shipped = onnx_path(kind)
     if runtime == "torch":
         return "torch", weights, "runtime: torch"
     if runtime == "onnx":
         if weights:
             return "onnx", weights, "runtime: onnx"
-        if not shipped.is_file():
+        path, why = shipped_export(kind)
+        if path is None:
             raise WeightsError(
-                f"runtime onnx: no shipped ONNX export of {kind}; give weights:=FILE.onnx "
-                f"(radar-repr export-onnx {kind} --out FILE.onnx)"
+                f"runtime onnx: {why}; give weights:=FILE.onnx (radar-repr export-onnx {kind} "
+                "--out FILE.onnx)"
             )
-        return "onnx", str(shipped), "runtime: onnx, the shipped export"
+        return "onnx", str(path), f"runtime: onnx, {why}"
     if weights.endswith(".onnx"):
         return "onnx", weights, "auto: weights is an ONNX file"
     if weights:
         return "torch", weights, "auto: weights is a torch (safetensors) file"
     if device != "cpu":
         return "torch", "", f"auto: device {device} runs torch"
-    if not shipped.is_file():
-        return "torch", "", f"auto: no shipped ONNX export of {kind}"
     if importlib.util.find_spec("onnxruntime") is None:
         return "torch", "", "auto: onnxruntime is not installed"
-    return "onnx", str(shipped), "auto: the shipped ONNX export of the shipped weights"
+    path, why = shipped_export(kind)
+    if path is None:
+        return "torch", "", f"auto: {why}"
+    return "onnx", str(path), f"auto: {why}"
 
 
 def stored_weights_id(path) -> str:
@@ -76,23 +117,28 @@ def load_runtime_encoder(
 ) -> tuple[EncoderBase, str, str]:
     """``(encoder, runtime, why)``: the encoder as :func:`choose_runtime` picks it.
 
-    The shipped ONNX export must be of the shipped encoder (same ``weights_id``): a stale
-    export is refused with ``runtime: onnx`` and, with ``auto``, replaced by torch (``why``
-    says so).  WeightsError for missing or bad files."""
+    The export read for the shipped weights must be of the shipped encoder (same
+    ``weights_id``; a file put in its place is not): it is refused with ``runtime: onnx`` and,
+    with ``auto``, replaced by torch (``why`` says so).  WeightsError for missing or bad files."""
     chosen, source, why = choose_runtime(runtime, kind, weights, device)
-    if chosen == "onnx":
-        encoder = load_onnx_encoder(kind, source, threads=threads)
-        shipped_id = stored_weights_id(weights_path(kind, "encoder")) if not weights else ""
-        if weights or encoder.weights_id == shipped_id:
-            return encoder, "onnx", why
-        stale = (
-            f"the shipped ONNX export {source} is of encoder {encoder.weights_id or '?'}, the "
-            f"shipped weights are {shipped_id or '?'} (re-export: radar-repr export-onnx {kind} "
-            f"--out {source} --overwrite)"
-        )
+    if chosen == "onnx" and weights:
+        return load_onnx_encoder(kind, source, threads=threads), "onnx", why
+    if chosen == "onnx":  # the export of the shipped weights, from the user cache
+        shipped_id = stored_weights_id(weights_path(kind, "encoder"))
+        try:
+            encoder = load_onnx_encoder(kind, source, threads=threads)
+            if encoder.weights_id == shipped_id:
+                return encoder, "onnx", why
+            problem = (
+                f"the ONNX export {source} is of encoder {encoder.weights_id or '?'}, the "
+                f"shipped weights are {shipped_id or '?'}"
+            )
+        except WeightsError as exc:  # a damaged cache file
+            problem = str(exc)
+        problem += f" (remove {source}: the next start exports it again)"
         if runtime == "onnx":
-            raise WeightsError(stale)
-        chosen, why = "torch", f"auto: {stale}"
+            raise WeightsError(problem)
+        why = f"auto: {problem}"
     from radar_repr_ros.models.inference import load_encoder
 
     return load_encoder(kind, weights or None, device=device), "torch", why

@@ -1,0 +1,122 @@
+"""``radar-repr finetune``, the "+FT" row: encoder and heads trained together, on tiny bags."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from radar_repr_ros.cli.main import main
+from radar_repr_ros.config import RadarConfig
+from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
+from radar_repr_ros.models.cache import build_cache
+from radar_repr_ros.models.finetune import TARGET_TASKS, WALL_TASKS, _pool
+from radar_repr_ros.models.fit import visible_frames
+from radar_repr_ros.models.heads import contiguous_split
+from radar_repr_ros.models.testing import tiny_weights
+from radar_repr_ros.models.weights import read_weights
+
+TINY = RadarConfig(num_samples=32, num_chirps=16, num_angle_bins=16)
+pytestmark = pytest.mark.slow  # six tiny bags simulated, then fine-tuned
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp("finetune")
+    cfg = root / "tiny.json"
+    cfg.write_text(json.dumps(TINY.to_dict()))
+    out = {}
+    for name, scenario, seed in (
+        ("wall_a", "wall", 4),
+        ("wall_b", "wall", 5),
+        ("target_a", "target", 4),
+        ("target_b", "target", 5),
+        ("val_wall", "wall", 6),
+        ("val_target", "target", 6),
+    ):
+        out[name] = root / name
+        argv = ["simulate", "--scenario", scenario, "--frames", "60", "--seed", str(seed)]
+        argv += ["--config", str(cfg), "--out", str(out[name]), "--quiet"]
+        assert main(argv) == 0
+    out["cache"] = root / "cache"
+    return out
+
+
+def _train(bags) -> list[str]:
+    return [str(bags[n]) for n in ("wall_a", "wall_b", "target_a", "target_b")]
+
+
+def test_the_pools_keep_the_split_and_the_visibility_rule(bags):
+    """Fine-tuning trains where the heads train: the same contiguous test segments stay out,
+    and the target labels count only where the map shows the reflector."""
+    enc_path, _ = tiny_weights(bags["cache"].parent / "w0", "rd_ra", TINY)
+    params = load_encoder("rd_ra", enc_path, config=TINY).params
+    entries = [build_cache(b, bags["cache"]) for b in _train(bags)]
+    target = _pool("rd_ra", params, entries, TARGET_TASKS, seed=0, hold_out=False)
+    targets = entries[2:]
+    np.testing.assert_array_equal(target.test, contiguous_split([60, 60], seed=0))
+    visible = np.concatenate([visible_frames(e) for e in targets])
+    assert 0 < visible.sum() < len(visible)  # both kinds of frame are there
+    for t in TARGET_TASKS:
+        np.testing.assert_array_equal(np.isfinite(target.y[t]), visible)
+    wall = _pool("rd_ra", params, entries, WALL_TASKS, seed=0)
+    assert set(wall.y) == set(WALL_TASKS) and len(wall.x) == 120
+    assert wall.val.sum() == 60  # one of the two wall recordings validates, whole
+    assert not target.val.any()
+
+
+def test_finetune_writes_a_plus_ft_pair_that_beats_its_start_on_validation(bags, tmp_path):
+    enc_path, heads_path = tiny_weights(tmp_path / "start", "rd_ra", TINY)
+    out = tmp_path / "ft"
+    argv = ["finetune", "rd_ra", *_train(bags), "--val-bags", str(bags["val_wall"])]
+    argv += [str(bags["val_target"]), "--encoder", str(enc_path), "--heads", str(heads_path)]
+    argv += ["--out", str(out), "--max-steps", "60", "--eval-every", "10", "--patience", "6"]
+    argv += ["--cache", str(bags["cache"]), "--device", "cpu", "--quiet"]
+    assert main(argv) == 0
+    enc = load_encoder("rd_ra", out / "rd_ra_encoder.safetensors", config=TINY)
+    heads = load_heads("rd_ra", out / "rd_ra_heads.safetensors")
+    row = LearnedEstimator(enc, heads)  # the heads name the tuned encoder's id
+    assert row.name == "RD+RAVAE+FT" and enc.meta["finetuned"] and heads.meta["finetuned"]
+    tuned = enc.meta["finetune"]
+    assert tuned["bags"] == ["wall_a", "wall_b", "target_a", "target_b"]
+    assert tuned["validation_bags"] == ["val_wall", "val_target"]
+    assert tuned["from_encoder"] == load_encoder("rd_ra", enc_path, config=TINY).stored_id
+    # random starting heads: a working joint training lowers the validation loss
+    assert tuned["val_loss_best"] < 0.9 * tuned["val_loss_start"], tuned
+    assert tuned["best_step"] > 0
+    start, _ = read_weights(enc_path, kind="rd_ra", part="encoder")
+    now, _ = read_weights(out / "rd_ra_encoder.safetensors", kind="rd_ra", part="encoder")
+    assert any(not torch.equal(start[k], now[k]) for k in start)  # the encoder moved too
+    # the heads' metadata is the paper protocol's: same split rule, the training bags
+    assert heads.meta["split"]["seed"] == 0
+    assert heads.meta["training"]["bags"] == tuned["bags"]
+    # a second run into the same folder is refused, naming --overwrite
+    assert main(argv) == 2
+
+
+def test_finetune_refuses_bad_arguments_and_a_missing_half(bags, tmp_path, capsys):
+    assert (
+        main(["finetune", "rd_ra", str(bags["wall_a"]), "--out", str(tmp_path), "--minutes", "0"])
+        == 2
+    )
+    assert "--minutes" in capsys.readouterr().err
+    enc_path, heads_path = tiny_weights(tmp_path / "start", "rd_ra", TINY)
+    argv = ["finetune", "rd_ra", str(bags["wall_a"]), str(bags["wall_b"]), "--encoder"]
+    argv += [str(enc_path), "--heads", str(heads_path), "--out", str(tmp_path / "ft")]
+    argv += ["--cache", str(bags["cache"]), "--quiet"]
+    assert main(argv) == 2
+    assert "needs wall bags (distance, velocity) and target bags" in capsys.readouterr().err
+    assert not (tmp_path / "ft" / "rd_ra_encoder.safetensors").exists()
+
+
+def test_protocols_reads_the_plus_ft_row_only_from_a_fine_tuned_folder(tmp_path):
+    from radar_repr_ros.cli.cmd_evaluate import build_estimators
+    from radar_repr_ros.cli.main import UserError
+
+    tiny_weights(tmp_path / "plain", "rd_ra", TINY)
+    with pytest.raises(UserError, match="is not fine-tuned"):
+        build_estimators("radar", None, 0.3, ft_dir=str(tmp_path / "plain"))
+    with pytest.raises(UserError, match="holds no <kind>_encoder"):
+        build_estimators("radar", None, 0.3, ft_dir=str(tmp_path / "empty"))
