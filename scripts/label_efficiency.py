@@ -14,6 +14,11 @@ Three rows per task, all scored on every valid frame of the held-out ``--test-ba
   labels alone buy without the unsupervised representation;
 * **classical**: the radar row (no labels).
 
+``--train-frames visible`` (the default, as ``radar-repr fit-heads``): the target tasks draw
+their labelled frames only from frames whose RA map shows the reflector at its label
+(:mod:`radar_repr_ros.tasks.visibility`); ``all``: every labelled frame.  The test bags are
+always scored on every valid frame.
+
 Prints a table and writes ``label_efficiency.{md,json,png}`` to ``--out``; progress on stderr.
 """
 
@@ -49,17 +54,21 @@ def _log(text: str) -> None:
     print(f"[label_efficiency] {text}", file=sys.stderr, flush=True)
 
 
-def _frames(entries, encoder, task: str):
-    """(latents (F, L), maps input (F, C, R, A) or None, truth (F,)) of the valid frames."""
-    from radar_repr_ros.models.fit import encode_entry
+def _frames(entries, encoder, task: str, visible_only: bool = False):
+    """(latents (F, L), maps input (F, C, R, A) or None, truth (F,)) of the valid frames;
+    ``visible_only``: of a target task, only those whose map shows the reflector."""
+    from radar_repr_ros.models.fit import encode_entry, visible_frames
     from radar_repr_ros.models.inputs import entry_input
     from radar_repr_ros.rows import MAP_INPUTS
+    from radar_repr_ros.tasks.visibility import TARGET_TASKS
 
     zs, xs, ys = [], [], []
     for e in entries:
         if f"{task}_valid" not in e.truth:
             continue
         valid = np.asarray(e.truth[f"{task}_valid"], bool) & np.isfinite(e.truth[task])
+        if visible_only and task in TARGET_TASKS:
+            valid &= visible_frames(e)
         if not valid.any():
             continue
         zs.append(encode_entry(encoder, e)[valid])
@@ -119,6 +128,12 @@ def main() -> int:
     p.add_argument("--e2e-seconds", type=float, default=45.0)
     p.add_argument("--out", type=Path, default=Path("reports/label_efficiency"))
     p.add_argument("--cache", default=None)
+    p.add_argument(
+        "--train-frames",
+        choices=("visible", "all"),
+        default="visible",
+        help="target-task training frames: visible (default, as fit-heads) or all",
+    )
     args = p.parse_args()
     for b in [*args.train_bags, *args.test_bags]:
         if not b.exists():
@@ -143,9 +158,17 @@ def main() -> int:
     test_entries = [build_cache(b, args.cache) for b in args.test_bags]
     _log("classical row on the test bags")
     classical = combine([evaluate_bag(b) for b in args.test_bags])["radar"]
-    results: dict = {"encoder": str(path), "kind": kind, "tasks": {}}
+    results: dict = {
+        "encoder": str(path),
+        "kind": kind,
+        "train_frames": args.train_frames,
+        "train_bags": [b.name for b in args.train_bags],
+        "test_bags": [b.name for b in args.test_bags],
+        "tasks": {},
+    }
     for task in TASKS:
-        tr, te = _frames(train_entries, encoder, task), _frames(test_entries, encoder, task)
+        tr = _frames(train_entries, encoder, task, visible_only=args.train_frames == "visible")
+        te = _frames(test_entries, encoder, task)
         if tr is None or te is None:
             continue
         z_tr, x_tr, y_tr = tr
@@ -176,7 +199,9 @@ def main() -> int:
         "",
         "Task RMSE on every valid frame of the held-out bags against the labelled frames used;"
         f" heads: median [min-max] over {args.seeds} draws; end to end: one draw,"
-        f" {args.e2e_seconds:.0f} s of training.",
+        f" {args.e2e_seconds:.0f} s of training. Target-task training frames: "
+        f"{args.train_frames}; {len(args.train_bags)} training bags, "
+        f"{len(args.test_bags)} test bags.",
         "",
     ]
     for task, row in results["tasks"].items():

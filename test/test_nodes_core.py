@@ -432,6 +432,10 @@ def test_a_done_bag_is_frozen_so_a_looping_replay_does_not_grow_the_evaluator(mo
     bag = live.bags[0]
     assert bag.frozen is not None and bag.poses == [] and bag.estimates == {}
     assert bag.pose_count == 400 and live.bag_done(bag)
+    off = RadarConfig().active_frame_time_s / 2
+    kept = live.estimates_of(bag)  # packed, and given back as they came
+    assert sorted(kept) == [int(round(0.2 * f * 1e9)) for f in range(20)]
+    assert kept[int(round(0.2e9))][("radar", "distance")] == 4.0 - (0.2 + off) + 0.1
     frozen_per_bag = _grown_per_bag(live)
     assert live.results()["radar"]["distance"].count == 21 * 20
     assert live.results()["radar"]["distance"].rmse == pytest.approx(0.1, abs=1e-9)

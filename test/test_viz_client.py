@@ -65,7 +65,8 @@ def test_a_foxglove_client_sees_the_graph_maps_estimates_and_truth_as_computed(t
         end = time.monotonic() + 2.0  # the last truth (next tick) and a metrics refresh
         while time.monotonic() < end:
             graph.executor.spin_once(timeout_sec=0.05)
-        live = graph.evaluator.live.bags[0].estimates  # what the task and baseline nodes sent
+        # what the task and baseline nodes sent
+        live = graph.evaluator.live.estimates_of(graph.evaluator.live.bags[0])
         client.terminate()  # the last watcher leaves: the view lets go of the streams
         client.wait(timeout=20)
         spin_until(graph.executor, lambda: viz.diag.extra["watching"] == "no", 10.0)

@@ -6,8 +6,9 @@ stamp, and Table II statistics / report with the very functions ``radar-repr eva
 so the live numbers equal the offline ones on the same bag.
 
 A bag that is done (ended, every frame complete, every pose in) is evaluated once and frozen: its
-poses and per-frame estimate dicts are dropped and only its evaluation (numpy arrays) is kept.
-A replay that loops for hours then costs ~20 kB per 100-frame bag played instead of ~0.7 MB.
+poses are dropped, its per-frame estimate dicts packed into one array (:meth:`LiveEvaluation.
+estimates_of` gives them back), and its evaluation kept.  A replay that loops for hours then
+costs ~20 kB per 100-frame bag played instead of ~0.7 MB.
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ class BagSegment:
     #: once done: (evaluation, pose-gap frames) and the pose count; poses and estimates emptied
     frozen: tuple | None = None
     frozen_poses: int = 0
+    #: once done: the estimates packed, (stamps (F,) int64, values (F, K) float64 in the order
+    #: of LiveEvaluation.key_order, NaN where none came)
+    frozen_estimates: tuple | None = None
 
     @property
     def pose_count(self) -> int:
@@ -62,7 +66,8 @@ class LiveEvaluation:
     def __init__(self, methods: Iterable[str], tasks: Iterable[str] = TASKS) -> None:
         self.methods = tuple(methods)
         self.tasks = tuple(tasks)
-        self.keys = frozenset((m, t) for m in self.methods for t in self.tasks)
+        self.key_order = tuple((m, t) for m in self.methods for t in self.tasks)
+        self.keys = frozenset(self.key_order)
         self.bags: list[BagSegment] = []
         self.scene: dict | None = None
         self.config = None
@@ -195,8 +200,24 @@ class LiveEvaluation:
             return
         bag.frozen = self._evaluate(bag)
         bag.frozen_poses = len(bag.poses)
+        stamps = sorted(bag.estimates)
+        values = np.array(
+            [[bag.estimates[s].get(k, np.nan) for k in self.key_order] for s in stamps], np.float64
+        ).reshape(len(stamps), len(self.key_order))
+        bag.frozen_estimates = (np.array(stamps, np.int64), values)
         bag.poses, bag.estimates = [], {}
         self._evaluated.pop(id(bag), None)
+
+    def estimates_of(self, bag: BagSegment) -> dict[int, dict[tuple[str, str], float]]:
+        """``{stamp: {(method, task): value}}`` that ``bag`` received (of a frozen bag: the
+        packed values, every (method, task) of this evaluation, NaN where none came)."""
+        if bag.frozen_estimates is None:
+            return bag.estimates
+        stamps, values = bag.frozen_estimates
+        return {
+            int(s): dict(zip(self.key_order, map(float, row), strict=True))
+            for s, row in zip(stamps.tolist(), values, strict=True)
+        }
 
     # --- evaluation ----------------------------------------------------------------------
     def evaluation(self, bag: BagSegment):
