@@ -42,9 +42,9 @@ ARGUMENTS = {
     "learned": ("", "Table II row name of the estimates ('' = the row of model)"),
     "encoder_weights": ("", "encoder weights file ('' = shipped; .safetensors or .onnx)"),
     "encoder_runtime": (
-        "auto",
-        "auto (ONNX Runtime for the shipped export, no torch), torch (bit-identical to "
-        "radar-repr evaluate) or onnx",
+        "",
+        "auto (ONNX Runtime on the shipped weights' export, no torch in the node), torch "
+        "(bit-identical to radar-repr evaluate) or onnx; '' = torch in evaluation mode, auto live",
     ),
     "heads_weights": ("", "heads weights file ('' = shipped)"),
     "mode": ("evaluation", "evaluation (lossless, report, then shut down) or live (5 Hz)"),
@@ -86,6 +86,16 @@ def generate_launch_description():
         ["float('", arg["rate"], "' or (0.0 if '", arg["mode"], "' == 'evaluation' else 1.0))"]
     )
     sim_time = ParameterValue(arg["use_sim_time"], value_type=bool)
+    # evaluation compares with offline `radar-repr evaluate`, which runs torch; live saves memory
+    runtime = PythonExpression(
+        [
+            "'",
+            arg["encoder_runtime"],
+            "' or ('torch' if '",
+            arg["mode"],
+            "' == 'evaluation' else 'auto')",
+        ]
+    )
 
     # learned = the given row, or the row of the model
     learned = PythonExpression(
@@ -135,7 +145,7 @@ def generate_launch_description():
                 {
                     "model": arg["model"],
                     "weights": arg["encoder_weights"],
-                    "runtime": arg["encoder_runtime"],
+                    "runtime": runtime,
                     "evaluation": evaluation,
                     "use_sim_time": sim_time,
                 },

@@ -108,10 +108,10 @@ def main() -> int:
     for t in TASKS:
         rows = []
         for i, b in enumerate(bags):
-            v = b["valid"][t]
+            # frames both rows estimate (a classical miss would otherwise score as no error)
+            v = b["valid"][t] & np.isfinite(b["classical"][t]) & np.isfinite(learned[t][i])
             e_l = learned[t][i][v] - b["truth"][t][v]
             e_c = b["classical"][t][v] - b["truth"][t][v]
-            e_c = np.where(np.isfinite(e_c), e_c, 0.0)  # (no classical estimate: none here)
             rows.append((int(v.sum()), float(np.sum(e_l**2)), float(np.sum(e_c**2))))
         n, sse_l, sse_c = (np.array(c) for c in zip(*rows, strict=True))
         ratio, lo, hi = paired_ratio_ci(sse_l, sse_c, n, seed=args.seed)

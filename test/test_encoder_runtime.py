@@ -171,3 +171,38 @@ def test_the_default_encoder_node_runs_without_torch(tmp_path, monkeypatch):
     assert runtime == "onnx"
     assert weights_id == rt.stored_weights_id(weights_path(DEFAULT_KIND, "encoder"))
     assert "on onnx (auto: the cached export of the shipped weights" in run.stderr
+
+
+def test_float16_storage_leaves_initializers_that_are_graph_inputs_alone():
+    """An initializer listed among the graph's inputs may be overridden by the caller; a Cast
+    would define its name twice (ONNX Runtime: "Duplicate definition of name")."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    from radar_repr_ros.models.export import _store_float16
+
+    w = numpy_helper.from_array(np.ones((2, 2), np.float32), "w")
+    b = numpy_helper.from_array(np.ones((1, 2), np.float32), "b")
+    graph = helper.make_graph(
+        [
+            helper.make_node("MatMul", ["x", "w"], ["xw"]),
+            helper.make_node("Add", ["xw", "b"], ["y"]),
+        ],
+        "g",
+        [
+            helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 2]),
+            helper.make_tensor_value_info("w", TensorProto.FLOAT, [2, 2]),
+        ],
+        [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1, 2])],
+        initializer=[w, b],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    assert _store_float16(model) == 1  # b only
+    onnx.checker.check_model(model)
+    kinds = {i.name: i.data_type for i in model.graph.initializer}
+    assert kinds == {"w": TensorProto.FLOAT, "b__float16": TensorProto.FLOAT16}
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    (y,) = sess.run(None, {"x": np.ones((1, 2), np.float32)})
+    assert y.tolist() == [[3.0, 3.0]]

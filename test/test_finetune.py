@@ -120,3 +120,51 @@ def test_protocols_reads_the_plus_ft_row_only_from_a_fine_tuned_folder(tmp_path)
         build_estimators("radar", None, 0.3, ft_dir=str(tmp_path / "plain"))
     with pytest.raises(UserError, match="holds no <kind>_encoder"):
         build_estimators("radar", None, 0.3, ft_dir=str(tmp_path / "empty"))
+
+
+class _Entry:
+    def __init__(self, name: str, tasks, scenario: str, seed: int) -> None:
+        self.meta = {
+            "bag": f"/bags/{name}",
+            "tasks": list(tasks),
+            "generator": {"scenario": scenario, "seed": seed},
+        }
+
+
+def _entries():
+    return [
+        _Entry("w1", WALL_TASKS, "wall", 1),
+        _Entry("t1", TARGET_TASKS, "target", 2),
+        _Entry("w2", WALL_TASKS, "wall", 3),
+        _Entry("t2", TARGET_TASKS, "target", 4),
+    ]
+
+
+def test_the_split_must_be_the_starting_heads_and_validation_apart_from_training():
+    """The review's findings: another bag order or seed moves the test segments onto frames
+    the starting heads trained on; a validation bag that is a training bag validates nothing;
+    validation frames never include the paper protocol's test segments."""
+    from radar_repr_ros.models.finetune import (
+        _check_disjoint,
+        _check_split_of,
+        _Pool,
+        validation_frames,
+    )
+
+    meta = {"training": {"bags": ["t1", "t2", "w1", "w2"]}, "split": {"seed": 0}}
+    _check_split_of(meta, _entries(), seed=0)  # halves in the same order: the heads' order
+    _check_split_of({}, _entries(), seed=0)  # heads that record no bags: not checked
+    swapped = [_entries()[i] for i in (2, 1, 0, 3)]  # w2 before w1
+    with pytest.raises(ValueError, match="each half in the same order, and --seed 0"):
+        _check_split_of(meta, swapped, seed=0)
+    with pytest.raises(ValueError, match="--seed 0"):
+        _check_split_of(meta, _entries(), seed=1)
+    with pytest.raises(ValueError, match="same bags"):
+        _check_split_of(meta, _entries()[:3], seed=0)
+    _check_disjoint(_entries(), [_Entry("v", WALL_TASKS, "wall", 9)])
+    for clash in (_Entry("w1", WALL_TASKS, "wall", 9), _Entry("copy", WALL_TASKS, "wall", 3)):
+        with pytest.raises(ValueError, match="is also a training bag"):
+            _check_disjoint(_entries(), [clash])
+    test = np.array([True, False, False, True, False])
+    pool = _Pool(np.zeros((5, 1)), {}, test, np.array([True, True, False, True, False]))
+    assert validation_frames(pool).tolist() == [1]

@@ -124,3 +124,14 @@ def test_launch_defaults_point_at_the_demo_bags_and_learned_follows_model():
     assert eval("'CVAE' or " + repr(rows) + ".get('rd', '')") == "CVAE"
     text = LAUNCH.read_text()
     assert "on_exit=Shutdown(" in text and '"exit_on_done": evaluation' in text
+    # the encoder's runtime: torch in evaluation mode (the report equals offline evaluate's),
+    # auto live (no torch in the node); a given runtime wins
+    assert args["encoder_runtime"][0] == ""
+    for given, mode, want in (
+        ("", "evaluation", "torch"),
+        ("", "live", "auto"),
+        ("onnx", "evaluation", "onnx"),
+    ):
+        expr = "'" + given + "' or ('torch' if '" + mode + "' == 'evaluation' else 'auto')"
+        assert eval(expr) == want
+    assert '"runtime": runtime' in text

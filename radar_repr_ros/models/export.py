@@ -82,9 +82,10 @@ def _store_float16(model) -> int:
     from onnx import TensorProto, helper, numpy_helper
 
     graph = model.graph
+    inputs = {i.name for i in graph.input}  # an initializer a caller may override: left as is
     casts = []
     for init in graph.initializer:
-        if init.data_type != TensorProto.FLOAT:
+        if init.data_type != TensorProto.FLOAT or init.name in inputs:
             continue
         values = numpy_helper.to_array(init)
         half = values.astype(np.float16)

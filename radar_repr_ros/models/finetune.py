@@ -69,7 +69,12 @@ def _pool(
         return None
     x = np.concatenate([entry_input(kind, params, e, slice(None)) for e in with_tasks])
     test = contiguous_split([len(e) for e in with_tasks], seed=seed)
-    n_val = max(1, len(with_tasks) // 5) if hold_out and len(with_tasks) > 1 else 0
+    n_val = max(1, len(with_tasks) // 5) if hold_out else 0
+    if hold_out and len(with_tasks) < 2:
+        raise ValueError(
+            f"one recording with {', '.join(tasks)}: none is left to validate on; give two or "
+            "more, or --val-bags"
+        )
     val_bags = set(np.random.default_rng([seed, 5]).permutation(len(with_tasks))[:n_val].tolist())
     val = np.concatenate([np.full(len(e), i in val_bags) for i, e in enumerate(with_tasks)])
     y = {}
@@ -97,13 +102,20 @@ def _loss(net, heads: HeadSet, pool: _Pool, idx: np.ndarray, device) -> torch.Te
     return torch.stack(terms).mean() if terms else None
 
 
+def validation_frames(pool: _Pool) -> np.ndarray:
+    """Indices of the frames that choose the kept state: the validation recordings' frames
+    outside the split's test segments."""
+    return np.flatnonzero(pool.val & ~pool.test)
+
+
 @torch.no_grad()
 def _val_loss(net, heads: HeadSet, pools: list[_Pool], device, batch: int = 64) -> float:
-    """The loss over every frame of the validation recordings (the test segments without any
-    when a half has a single recording)."""
+    """The loss over the validation recordings' frames outside the split's test segments (which
+    the paper's protocol scores: choosing the kept state on them would be choosing on the test
+    set)."""
     total, n = 0.0, 0
     for pool in pools:
-        idx = np.flatnonzero(pool.val if pool.val.any() else pool.test)
+        idx = validation_frames(pool)
         for i in range(0, len(idx), batch):
             part = idx[i : i + batch]
             loss = _loss(net, heads, pool, part, device)
@@ -176,6 +188,8 @@ def finetune(
         e = build_cache(b, cache_dir)
         check_config(encoder.meta, entry_config(e), b)
         (entries if len(entries) < len(bags) else val_entries).append(e)
+    _check_split_of(start_heads.meta, entries, seed)
+    _check_disjoint(entries, val_entries)
     hold_out = not val_entries
     halves = [
         _pool(kind, encoder.params, entries, tasks, seed, hold_out=hold_out)
@@ -303,6 +317,49 @@ def finetune(
         f"{step}, {wall_minutes:.1f} min, {stop}); wrote {enc_out} and {heads_out}"
     )
     return {"summary": summary, "report": report}
+
+
+def _halves(names: Sequence[str], tasks_of) -> dict[str, list[str]]:
+    return {
+        half: [n for n in names if all(t in tasks_of(n) for t in tasks)]
+        for half, tasks in (("wall", WALL_TASKS), ("target", TARGET_TASKS))
+    }
+
+
+def _check_split_of(heads_meta: dict, entries: list, seed: int) -> None:
+    """ValueError unless the bags of each half come in the starting heads' order, with their
+    split seed: the contiguous split draws each bag's test segments from (seed, position in its
+    half), so another order or seed would move them onto frames the starting heads trained on.
+    Heads that record no bags (hand-made ones) are not checked."""
+    recorded = heads_meta.get("training", {}).get("bags") or []
+    if not recorded:
+        return
+    tasks = {Path(e.meta["bag"]).name: set(e.meta["tasks"]) for e in entries}
+    mine = _halves([Path(e.meta["bag"]).name for e in entries], lambda n: tasks[n])
+    theirs = _halves([n for n in recorded if n in tasks], lambda n: tasks[n])
+    ok = all(mine[h] == theirs[h] for h in mine) and all(n in tasks for n in recorded)
+    their_seed = heads_meta.get("split", {}).get("seed", seed)
+    if not ok or their_seed != seed:
+        raise ValueError(
+            f"the starting heads were fitted on {len(recorded)} bags ({', '.join(recorded[:3])}"
+            f"{', ...' if len(recorded) > 3 else ''}) with split seed {their_seed}: give the "
+            "same bags, each half in the same order, and --seed "
+            f"{their_seed}, so that the paper protocol's test segments stay unseen"
+        )
+
+
+def _check_disjoint(entries: list, val_entries: list) -> None:
+    """ValueError when a validation bag is a training bag (the same folder, or the same
+    scenario and simulator seed)."""
+
+    def keys(e):
+        gen = e.meta.get("generator") or {}
+        return {str(Path(e.meta["bag"]).resolve()), f"{gen.get('scenario')}:{gen.get('seed')}"}
+
+    train = set().union(*(keys(e) for e in entries)) if entries else set()
+    for e in val_entries:
+        if keys(e) & (train - {"None:None"}):
+            raise ValueError(f"validation bag {e.meta['bag']} is also a training bag")
 
 
 def _state(module: torch.nn.Module) -> dict:

@@ -47,13 +47,22 @@ def shipped_export(kind: str, *, timeout_s: float = EXPORT_TIMEOUT_S) -> tuple[P
     cmd += ["--out", str(path)]
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+        # cwd: the cache, not ours: `python -m` puts the working directory first on sys.path,
+        # and a source checkout there would export its own encoder under the shipped one's id
+        run = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=timeout_s, cwd=path.parent
+        )
     except (OSError, subprocess.SubprocessError) as exc:
+        if path.is_file():  # renamed into place before the child was stopped (its own check)
+            return path, f"the shipped weights, exported once to {path}"
         return None, f"cannot export the shipped {kind} encoder to {path}: {exc}"
     if path.is_file():  # (also when another process exported it first and this one was refused)
         return path, f"the shipped weights, exported once to {path}"
     last = (run.stderr.strip().splitlines() or ["no message"])[-1]
-    return None, f"exporting the shipped {kind} encoder to {path} failed: {last[:200]}"
+    return None, (
+        f"exporting the shipped {kind} encoder to {path} failed (exit {run.returncode}): "
+        f"{last[:200]}"
+    )
 
 
 def choose_runtime(
