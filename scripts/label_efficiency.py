@@ -57,22 +57,19 @@ def _log(text: str) -> None:
 def _frames(entries, encoder, task: str, visible_only: bool = False):
     """(latents (F, L), maps input (F, C, R, A) or None, truth (F,)) of the valid frames;
     ``visible_only``: of a target task, only those whose map shows the reflector."""
-    from radar_repr_ros.models.fit import encode_entry, visible_frames
+    from radar_repr_ros.models.fit import encode_entry, training_labels
     from radar_repr_ros.models.inputs import entry_input
     from radar_repr_ros.rows import MAP_INPUTS
-    from radar_repr_ros.tasks.visibility import TARGET_TASKS
 
     zs, xs, ys = [], [], []
     for e in entries:
         if f"{task}_valid" not in e.truth:
             continue
-        valid = np.asarray(e.truth[f"{task}_valid"], bool) & np.isfinite(e.truth[task])
-        if visible_only and task in TARGET_TASKS:
-            valid &= visible_frames(e)
+        y, valid, _ = training_labels([e], task, "visible" if visible_only else "all")
         if not valid.any():
             continue
         zs.append(encode_entry(encoder, e)[valid])
-        ys.append(np.asarray(e.truth[task], np.float64)[valid])
+        ys.append(y[valid])
         if MAP_INPUTS[encoder.kind]:
             xs.append(entry_input(encoder.kind, encoder.params, e, slice(None))[valid])
     if not zs:

@@ -94,30 +94,32 @@ def build_estimators(
         if row == "radar":
             estimators.append(ClassicalEstimator(min_range_m))
         else:
-            from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
-            from radar_repr_ros.models.paths import weights_path
-
-            kind = kinds[row]
-            enc = load_encoder(kind, path=weights_path(kind, "encoder", weights_dir))
-            heads = load_heads(kind, path=weights_path(kind, "heads", weights_dir))
-            estimators.append(LearnedEstimator(enc, heads))
+            estimators.append(_learned(kinds[row], weights_dir))
     if ft_dir is not None:
-        from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
-        from radar_repr_ros.models.paths import available_kinds, weights_path
+        from radar_repr_ros.models.paths import available_kinds
 
         tuned = available_kinds(ft_dir)
         if not tuned:
             raise UserError(f"--ft-dir {ft_dir} holds no <kind>_encoder + <kind>_heads pair")
         for kind in tuned:
-            enc = load_encoder(kind, path=weights_path(kind, "encoder", ft_dir))
-            if not enc.meta.get("finetuned"):
+            est = _learned(kind, ft_dir)
+            if not est.encoder.meta.get("finetuned"):
                 raise UserError(
                     f"--ft-dir {ft_dir}: {kind}_encoder.safetensors is not fine-tuned "
                     "(radar-repr finetune writes that folder)"
                 )
-            heads = load_heads(kind, path=weights_path(kind, "heads", ft_dir))
-            estimators.append(LearnedEstimator(enc, heads))
+            estimators.append(est)
     return estimators
+
+
+def _learned(kind: str, weights_dir: str | None):
+    """The LearnedEstimator of ``kind`` from ``weights_dir`` (None: the shipped weights)."""
+    from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
+    from radar_repr_ros.models.paths import weights_path
+
+    enc = load_encoder(kind, path=weights_path(kind, "encoder", weights_dir))
+    heads = load_heads(kind, path=weights_path(kind, "heads", weights_dir))
+    return LearnedEstimator(enc, heads)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from radar_repr_ros.models.fit import encode_entry, entry_config, heads_meta, visible_frames
+from radar_repr_ros.models.fit import encode_entry, entry_config, heads_meta, training_labels
 from radar_repr_ros.models.heads import SEGMENT_FRAMES, HeadSet, contiguous_split
 from radar_repr_ros.tasks.ground_truth import TASKS
 from radar_repr_ros.tasks.visibility import TARGET_TASKS
@@ -79,11 +79,8 @@ def _pool(
     val = np.concatenate([np.full(len(e), i in val_bags) for i, e in enumerate(with_tasks)])
     y = {}
     for t in tasks:
-        label = np.concatenate([np.asarray(e.truth[t], np.float64) for e in with_tasks])
-        use = np.concatenate([np.asarray(e.truth[f"{t}_valid"], bool) for e in with_tasks])
-        if t in TARGET_TASKS:
-            use &= np.concatenate([visible_frames(e) for e in with_tasks])
-        y[t] = np.where(use & np.isfinite(label), label, np.nan)
+        label, use, _ = training_labels(with_tasks, t)
+        y[t] = np.where(use, label, np.nan)
     return _Pool(np.ascontiguousarray(x, np.float32), y, test, val)
 
 
@@ -371,15 +368,13 @@ def _report(encoder, heads: HeadSet, entries: list, seed: int) -> dict:
     """Per task: train and test RMSE of the fine-tuned pair on the split (the frames each task
     trains on), as ``fit-heads`` reports them."""
     heads.eval()
+    latents = [encode_entry(encoder, e) for e in entries]  # once per bag, not once per task
     out = {}
     for task in heads.tasks:
-        with_task = [e for e in entries if task in e.meta["tasks"]]
-        z = np.concatenate([encode_entry(encoder, e) for e in with_task])
-        y = np.concatenate([np.asarray(e.truth[task], np.float64) for e in with_task])
-        use = np.concatenate([np.asarray(e.truth[f"{task}_valid"], bool) for e in with_task])
-        if task in TARGET_TASKS:
-            use &= np.concatenate([visible_frames(e) for e in with_task])
-        use &= np.isfinite(y)
+        idx = [i for i, e in enumerate(entries) if task in e.meta["tasks"]]
+        z = np.concatenate([latents[i] for i in idx])
+        with_task = [entries[i] for i in idx]
+        y, use, _ = training_labels(with_task, task)
         test = contiguous_split([len(e) for e in with_task], seed=seed)
         pred = heads.heads[task](torch.from_numpy(z)).double().numpy()
 

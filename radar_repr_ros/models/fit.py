@@ -82,6 +82,23 @@ def visible_frames(entry) -> np.ndarray:
     )
 
 
+def training_labels(
+    entries: Sequence, task: str, train_frames: str = "visible"
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(labels, use, n_labelled)`` of ``task`` over ``entries`` (their frames concatenated):
+    labels (F,) float64; ``use`` (F,) bool, the frames a head of ``task`` learns from (a valid,
+    finite ground truth and, with ``train_frames`` "visible" for a target task, a map that shows
+    the reflector, :func:`visible_frames`); ``n_labelled`` counts them before the visibility
+    rule.  The one rule for fit-heads, finetune and the label-efficiency script."""
+    y = np.concatenate([np.asarray(e.truth[task], np.float64) for e in entries])
+    use = np.concatenate([np.asarray(e.truth[f"{task}_valid"], bool) for e in entries])
+    use &= np.isfinite(y)
+    n_labelled = int(np.count_nonzero(use))
+    if train_frames == "visible" and task in TARGET_TASKS:
+        use &= np.concatenate([visible_frames(e) for e in entries])
+    return y, use, n_labelled
+
+
 def _fit_task(
     kind: str,
     task: str,
@@ -98,12 +115,8 @@ def _fit_task(
     if not with_task:
         return None
     z = np.concatenate([latents[i] for i in with_task])
-    y = np.concatenate([entries[i].truth[task] for i in with_task])
-    valid = np.concatenate([entries[i].truth[f"{task}_valid"] for i in with_task]) & np.isfinite(y)
+    y, valid, n_labelled = training_labels([entries[i] for i in with_task], task, train_frames)
     test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
-    n_labelled = int(np.count_nonzero(valid))
-    if train_frames == "visible" and task in TARGET_TASKS:
-        valid &= np.concatenate([visible_frames(entries[i]) for i in with_task])
     n_hidden = n_labelled - int(np.count_nonzero(valid))
     n_test, n_train = int(np.count_nonzero(test & valid)), int(np.count_nonzero(~test & valid))
     if n_test == 0 or n_train == 0:

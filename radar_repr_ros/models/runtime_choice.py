@@ -45,6 +45,7 @@ def shipped_export(kind: str, *, timeout_s: float = EXPORT_TIMEOUT_S) -> tuple[P
         return path, f"the cached export of the shipped weights, {path}"
     cmd = [sys.executable, "-m", "radar_repr_ros.cli.main", "export-onnx", kind]
     cmd += ["--out", str(path)]
+    run, failure = None, None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         # cwd: the cache, not ours: `python -m` puts the working directory first on sys.path,
@@ -53,11 +54,13 @@ def shipped_export(kind: str, *, timeout_s: float = EXPORT_TIMEOUT_S) -> tuple[P
             cmd, capture_output=True, text=True, timeout=timeout_s, cwd=path.parent
         )
     except (OSError, subprocess.SubprocessError) as exc:
-        if path.is_file():  # renamed into place before the child was stopped (its own check)
-            return path, f"the shipped weights, exported once to {path}"
-        return None, f"cannot export the shipped {kind} encoder to {path}: {exc}"
-    if path.is_file():  # (also when another process exported it first and this one was refused)
+        failure = exc
+    # a file in place counts whatever the child's fate: renamed before a timeout stopped the
+    # child's own check, or exported first by another process (and this child refused)
+    if path.is_file():
         return path, f"the shipped weights, exported once to {path}"
+    if run is None:
+        return None, f"cannot export the shipped {kind} encoder to {path}: {failure}"
     last = (run.stderr.strip().splitlines() or ["no message"])[-1]
     return None, (
         f"exporting the shipped {kind} encoder to {path} failed (exit {run.returncode}): "
