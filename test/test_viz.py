@@ -23,8 +23,13 @@ CFG = RadarConfig()
 
 
 def test_db_of_rd_amplitudes_and_ra_powers_by_hand():
-    assert render.to_db(np.array([[10.0, 1000.0]]), "rd").tolist() == [[20.0, 60.0]]
-    assert render.to_db(np.array([[100.0, 1e6]]), "ra").tolist() == [[20.0, 60.0]]
+    # float32 log10 is not correctly rounded everywhere: an AVX-512 libm gives 60.000004 for
+    # log10(1e3) * 20, so compare to float32 precision, never exactly.
+    rd = render.to_db(np.array([[10.0, 1000.0]]), "rd")
+    ra = render.to_db(np.array([[100.0, 1e6]]), "ra")
+    assert rd.dtype == np.float32 and ra.dtype == np.float32
+    np.testing.assert_allclose(rd, [[20.0, 60.0]], rtol=1e-6, atol=0)
+    np.testing.assert_allclose(ra, [[20.0, 60.0]], rtol=1e-6, atol=0)
     with pytest.raises(ValueError, match="map kind"):
         render.to_db(np.ones((2, 2)), "xy")
 
