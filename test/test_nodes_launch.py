@@ -3,17 +3,17 @@ starts only executables that setup.py installs, with only parameters that the no
 the shipped YAML parameter files hold exactly the declared parameters with their defaults."""
 
 import ast
-import os
 from pathlib import Path
 
 import pytest
 import yaml
+from helpers.graph import isolate_ros_domain
 from helpers.package import setup_nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 # A DDS domain of our own (the nodes are created, never connected, but stay off other sessions'
 # graph).
-os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+isolate_ros_domain()
 LAUNCH = ROOT / "launch" / "radar_pipeline.launch.py"
 #: both tests create every node (in one Context) to read the parameters it declares
 pytestmark = pytest.mark.ros

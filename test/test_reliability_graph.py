@@ -121,6 +121,28 @@ def test_private_domains_are_distinct_while_held():
     c.release()
 
 
+def test_the_test_helpers_take_their_domains_through_the_pipelines_lock():
+    """Issue 34 row 23: the helpers picked ``10 + pid % 90`` unlocked, inside the ids that
+    pipelines reserve, so a concurrent ``radar-repr pipeline`` could be given a test's domain."""
+    from radar_repr_ros.nodes.domain import AUTO_DOMAIN_IDS, reserve_domain
+
+    session = isolate_ros_domain()
+    assert os.environ["ROS_DOMAIN_ID"] == str(session) and session in AUTO_DOMAIN_IDS
+    pipeline = reserve_domain(start=AUTO_DOMAIN_IDS.index(session))  # starts its search there
+    try:
+        assert pipeline.domain_id != session  # the test session's id is held
+        ids = domain_ids(AUTO_DOMAIN_IDS.index(pipeline.domain_id))  # starts at the held one
+        handed = [next(ids) for _ in range(6)]
+        assert pipeline.domain_id not in handed and session not in handed
+        assert len(set(handed)) == 6
+        # the last ids handed out are still held: a pipeline cannot be given them
+        other = reserve_domain(start=AUTO_DOMAIN_IDS.index(handed[-1]))
+        assert other.domain_id not in handed[-4:]
+        other.release()
+    finally:
+        pipeline.release()
+
+
 @pytest.mark.ros
 def test_an_explicit_domain_that_carries_the_topics_is_refused(bags, weights, tmp_path):
     """--domain-id N joins N; a run already publishing there must stop the start, not mix."""

@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.graph import isolate_ros_domain
 from helpers.package import setup_nodes
 
 # A DDS domain of our own: other test sessions on this machine must not see our topics, nor we
 # theirs.
-os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+isolate_ros_domain()
 ROOT = Path(__file__).resolve().parents[1]
 colcon = shutil.which("colcon", path=str(Path(sys.executable).parent)) or shutil.which("colcon")
 NODES = setup_nodes()

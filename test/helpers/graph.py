@@ -6,7 +6,7 @@ Nothing here imports rclpy at import time: a module that needs it calls
 
 from __future__ import annotations
 
-import itertools
+import collections
 import json
 import os
 import time
@@ -18,22 +18,45 @@ import numpy as np
 from radar_repr_ros import codec
 from radar_repr_ros.cli.main import main as cli
 
-#: DDS domain ids go up to 232; the tests stay below 230
-_DOMAIN_COUNT = 230
+#: how many of a generator's reserved domains stay held: a Context shut down a moment ago may
+#: still have participants in flight, so its id is not handed to anyone for a few more tests
+_HELD_PER_GENERATOR = 4
+
+#: this process's own domain (``ROS_DOMAIN_ID`` of the test session), held until it exits
+_SESSION_DOMAIN: list = []
 
 
 def isolate_ros_domain() -> int:
-    """A DDS domain of our own (``ROS_DOMAIN_ID``, unless already set): other test sessions on
-    this machine must not see our topics, nor we theirs.  Returns the id."""
-    os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
-    return int(os.environ["ROS_DOMAIN_ID"])
+    """A DDS domain of our own for this test process, set as ``ROS_DOMAIN_ID``: other test
+    sessions and ``radar-repr pipeline`` runs on this machine must not see our topics, nor we
+    theirs.  The id is reserved through the pipeline's lock (``nodes/domain.py``: a ``flock``
+    per id, held until this process ends), never guessed from the pid, and an inherited
+    ``ROS_DOMAIN_ID`` (a user's live domain) is not reused.  Returns the id."""
+    from radar_repr_ros.nodes.domain import reserve_domain
+
+    if not _SESSION_DOMAIN:
+        _SESSION_DOMAIN.append(reserve_domain())
+        os.environ["ROS_DOMAIN_ID"] = str(_SESSION_DOMAIN[0].domain_id)
+    return _SESSION_DOMAIN[0].domain_id
 
 
 def domain_ids(start: int) -> Iterator[int]:
-    """Endless DDS domain ids ``start, start + 1, ...`` (mod 230): one per Context, so that
-    nothing a previous test left behind can reach the next test's nodes.  Give each module a
-    different ``start`` (derived from :func:`isolate_ros_domain`)."""
-    return ((start + i) % _DOMAIN_COUNT for i in itertools.count())
+    """Endless DDS domain ids, one per Context, each reserved through the pipeline's lock, so
+    that nothing a previous test left behind can reach the next test's nodes and no concurrent
+    run on this host is given the same id.  The search for a free id begins at ``start`` and
+    moves on after each id handed out; the last few ids stay held (``_HELD_PER_GENERATOR``).
+    Give each module a different ``start`` (derived from :func:`isolate_ros_domain`)."""
+    from radar_repr_ros.nodes.domain import AUTO_DOMAIN_IDS, reserve_domain
+
+    held: collections.deque = collections.deque()
+    offset = int(start)
+    while True:
+        reservation = reserve_domain(start=offset)
+        held.append(reservation)
+        while len(held) > _HELD_PER_GENERATOR:
+            held.popleft().release()
+        offset = AUTO_DOMAIN_IDS.index(reservation.domain_id) + 1
+        yield reservation.domain_id
 
 
 @contextmanager
