@@ -189,9 +189,11 @@ def test_a_bad_adc_qos_stops_the_node_with_one_fatal_line_and_exit_1(tmp_path):
 
 
 def test_replay_with_no_playable_bag_exits_non_zero(tmp_path):
-    """A missing bag, or no bag at all: an ERROR line and exit 1 (it was a WARN and exit 0)."""
+    """A missing bag, or no bag at all: an ERROR line and exit 1 (it was a WARN and exit 0).
+    ``bags:=[]`` (an untyped empty list, which rcl leaves unset) was a
+    ParameterUninitializedException traceback (issue 34 row 18)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)))
-    for bags in ([str(tmp_path / "no_such_bag")], None):
+    for bags in ([str(tmp_path / "no_such_bag")], None, []):
         cmd = [sys.executable, "-m", "radar_repr_ros.nodes.replay_node"]
         if bags is not None:
             cmd += ["--ros-args", "-p", f"bags:={bags!r}".replace("'", '"')]
@@ -234,6 +236,8 @@ BAD_PARAMETERS = [
     ("replay_node", "ReplayNode", "max_lag_frames", 0, "max_lag_frames"),
     ("replay_node", "ReplayNode", "wait_timeout_s", 0.0, "strictly between"),
     ("replay_node", "ReplayNode", "batch_ms", -1.0, "batch_ms"),
+    # issue 34 row 22: "must be >= 0.0" for a value that is >= 0 but above the open end
+    ("replay_node", "ReplayNode", "rate", 1e308, r"rate=1e\+308 must be between 0 and 1e\+300"),
     ("dsp_node", "DspNode", "backend", "cuda_magic", "not one of auto, numpy, torch"),
     ("dsp_node", "DspNode", "cfar_method", "xyz", "not one of ca, os"),
     ("dsp_node", "DspNode", "pfa", -3.0, "pfa"),

@@ -13,7 +13,11 @@ from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.exceptions import (
+    InvalidParameterValueException,
+    ParameterException,
+    ParameterUninitializedException,
+)
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -93,12 +97,20 @@ def declare(
     try:
         node.declare_parameter(name, default, descriptor)
     except InvalidParameterValueException:  # outside the descriptor's range
+        given = _override_text(node, name)
         raise SystemExit(
-            f"{node.get_name()}: parameter {name} must be {_range_text(minimum, maximum)}"
+            f"{node.get_name()}: parameter {name}{given} must be {_range_text(minimum, maximum)}"
         ) from None
     except (ParameterException, TypeError, ValueError) as exc:  # e.g. an int for a double
         raise SystemExit(f"{node.get_name()}: parameter {name}: {exc}") from None
-    value = node.get_parameter(name).value
+    try:
+        value = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        # `-p bags:=[]`: an empty YAML list has no element type, so rcl leaves the parameter
+        # unset; for a list parameter that can only mean "no items"
+        if not isinstance(default, list):
+            raise SystemExit(f"{node.get_name()}: parameter {name} was given no value") from None
+        value = []
     if choices is not None and value not in choices:
         raise SystemExit(
             f"{node.get_name()}: parameter {name}={value!r} is not one of {', '.join(choices)}"
@@ -118,9 +130,17 @@ _BIG = 1e300  # an open end of a parameter range (rcl ranges need two finite bou
 
 
 def _range_text(minimum: float | None, maximum: float | None) -> str:
-    if minimum is not None and maximum is not None:
-        return f"between {minimum} and {maximum}"
-    return f">= {minimum}" if minimum is not None else f"<= {maximum}"
+    """The allowed range as the user must read it, open ends included (``_BIG``)."""
+    lo = -_BIG if minimum is None else minimum
+    hi = _BIG if maximum is None else maximum
+    return f"between {lo:g} and {hi:g}"
+
+
+def _override_text(node: Node, name: str) -> str:
+    """``"=1e+308"``: the value the user gave for ``name`` (``-p`` or a params file), or ""."""
+    override = getattr(node, "_parameter_overrides", {}).get(name)
+    value = getattr(override, "value", None)
+    return "" if value is None else f"={value!r}"
 
 
 def use_shm_profile() -> None:
