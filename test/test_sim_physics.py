@@ -370,6 +370,25 @@ def test_doppler_scale_is_exact(v):
     assert measured / (-v) == pytest.approx(1.0, abs=1e-3)  # moving towards +x: range decreases
 
 
+@pytest.mark.parametrize("num_samples", [2, 4, 6])
+def test_gridded_synthesis_of_a_few_samples_per_chirp_matches_the_exact_one(num_samples):
+    """Issue 34 row 21: with 2 samples the NUFFT grid (2 x 2 points) is shorter than its kernel
+    (8 points), so the padded columns wrap more than once; folding them back only once raised
+    "operands could not be broadcast" for any valid config this small (1 x 1 antennas too)."""
+    from radar_repr_ros.sim.generate import scenario_simulator
+
+    cfg = RadarConfig(num_chirps=2, num_tx=1, num_rx=1, num_samples=num_samples)
+    cubes = {}
+    for synthesis in ("exact", "gridded"):
+        opts = SimOptions(synthesis=synthesis, quantize=False)
+        _setup, sim, _ = scenario_simulator("wall", 3, 2, cfg, options=opts)
+        cubes[synthesis] = sim.frame(1)[0]
+    assert cubes["gridded"].shape == (2, 1, num_samples)
+    scale = np.abs(cubes["exact"]).max()
+    assert scale > 10  # the wall's echo, well above the noise
+    np.testing.assert_allclose(cubes["gridded"], cubes["exact"], atol=0.05 + 1e-5 * scale)
+
+
 def test_gridded_synthesis_matches_the_exact_gemm_to_quantization_level():
     """The default gridded (NUFFT) synthesis against the dense exact one, same frame of the lab
     wall scene: at most 0.05 counts apart before quantization (noise std 9.2), so at most 1 LSB

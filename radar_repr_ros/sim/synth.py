@@ -410,8 +410,12 @@ def _gridded_tones(coef_t, freq: np.ndarray, num: int, rows: int | None = None) 
     # fold the padded columns back onto grid points 0..G-1 (column c holds grid point c - W)
     full = grid[w : w + g]
     tail = grid[w + g :]
-    full[: len(tail)] += tail
-    full[g - w :] += grid[:w]
+    if len(tail) <= g and w <= g:
+        full[: len(tail)] += tail
+        full[g - w :] += grid[:w]
+    else:  # a grid shorter than the kernel (a few samples per chirp) wraps more than once
+        np.add.at(full, np.arange(len(tail)) % g, tail)
+        np.add.at(full, (np.arange(w) - w) % g, grid[:w])
     import scipy.fft  # pocketfft in single precision: half the time of numpy.fft's here
 
     # (G, R): sum_j full[j] exp(+2j pi j n / G) / G, along the grid axis in place of a transpose
