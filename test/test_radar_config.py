@@ -68,6 +68,11 @@ def test_axes_and_grids():
         ({"num_rx": 2.5}, "num_rx must be a positive integer"),
         ({"sample_rate_hz": float("nan")}, "sample_rate_hz must be a positive finite"),
         ({"frame_rate_hz": 50.0}, "exceeds the frame period"),
+        # issue 34 row 15: bounded memory, stated up front (each evaluation stream keeps a
+        # history of frames: 100 maps of 256 x 65536 float32 cells would be 6.4 GB)
+        ({"num_angle_bins": 65536}, r"range-azimuth map of 256 x 65536 cells .* 1048576 cells"),
+        ({"num_chirps": 8192, "num_tx": 1, "num_rx": 1}, "range-Doppler map of 256 x 8192"),
+        ({"num_chirps": 2048, "num_tx": 4, "num_rx": 4}, "larger than the supported 4194304"),
     ],
 )
 def test_impossible_configs_are_rejected(changes, words):

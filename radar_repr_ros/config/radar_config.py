@@ -33,9 +33,14 @@ SPEED_OF_LIGHT = 299_792_458.0  # m/s
 BOLTZMANN = 1.380649e-23  # J/K
 
 
-#: Upper bounds that keep one frame and one map allocatable (a 2**26-sample frame is 256 MiB as
-#: int16 I/Q).
-MAX_CUBE_SAMPLES = 2**26
+#: Upper bounds that keep the memory of a run bounded and stated up front.  The evaluation graph
+#: is lossless: each stream keeps a history of frames for a stage that lags (interfaces.py:
+#: 30 ADC frames, 100 maps per map topic), so one frame's size times that depth is what a
+#: stream may hold.  A 2**22-sample frame is 16 MiB as int16 I/Q (30 of them: 480 MiB); a
+#: 2**20-cell map is 4 MiB as float32 (100 of them: 400 MiB).  Table I: 2**18 samples, 2**15
+#: cells.
+MAX_CUBE_SAMPLES = 2**22
+MAX_MAP_CELLS = 2**20
 MAX_ANGLE_BINS = 2**16
 
 
@@ -139,6 +144,18 @@ class RadarConfig:
             raise ConfigError(
                 f"num_angle_bins must be at most {MAX_ANGLE_BINS}, got {self.num_angle_bins}"
             )
+        for name, columns in (
+            ("range-Doppler", "num_chirps"),
+            ("range-azimuth", "num_angle_bins"),
+        ):
+            cells = self.num_samples * getattr(self, columns)
+            if cells > MAX_MAP_CELLS:
+                raise ConfigError(
+                    f"a {name} map of {self.num_samples} x {getattr(self, columns)} cells "
+                    f"(num_samples x {columns}) is larger than the supported {MAX_MAP_CELLS} "
+                    f"cells ({MAX_MAP_CELLS * 4 // 2**20} MiB as float32: the evaluation graph "
+                    "keeps 100 maps per stream)"
+                )
         if self.num_chirps % 2:
             # The Doppler fftshift (dsp.reference) and doppler_bins_mps put 0 m/s at bin C // 2
             # only for an even chirp count; an odd count would silently mislabel every velocity.
