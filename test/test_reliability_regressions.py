@@ -788,3 +788,22 @@ def test_bench_sim_refuses_frame_counts_below_one(capsys, argv, words):
     rc, out, err = run_cli(capsys, "bench", "sim", *argv)
     assert_one_line_error(rc, err, *words)
     assert "frames/s" not in out
+
+
+def test_pipeline_names_a_bag_whose_pose_stamps_repeat(tmp_path, capsys):
+    """Issue 34 row 22: a bag whose MOCAP poses all carry the stamp 2**31 - 1 s stalled the
+    graph for 10 s and then blamed "foreign or forged input: evaluator_node/pose_order"; the
+    poses come from the bag itself, so the run now refuses the bag up front, naming it."""
+    bag = tmp_path / "same_stamp"
+    config = SMALL_CFG
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the writer warns about the out-of-order stamps
+        with RadarBagWriter(bag, config, {"name": "fuzz", "seed": 0}) as w:
+            stamps = frame_stamps(3)
+            same = [(2**31 - 1) * 10**9] * 3
+            w.write_poses(same, [[0.0, 0.0, 1.0]] * 3, [[0.0, 0.0, 0.0, 1.0]] * 3)
+            for k, stamp in enumerate(stamps):
+                w.write_frame(stamp, np.zeros(config.cube_shape, np.complex64) + k)
+    rc, _out, err = run_cli(capsys, "pipeline", bag, "--model", "none", "--quiet")
+    line = assert_one_line_error(rc, err, str(bag), "2 of its 3 MOCAP pose stamps repeat")
+    assert "forged" not in line

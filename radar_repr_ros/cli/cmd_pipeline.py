@@ -192,6 +192,8 @@ def _domain_arg(text: str) -> int | None:
 def _bags_config(bags):
     """The radar config all ``bags`` share; a bad bag, a bag without frames or two configs fail
     here with one line, before any node starts (the nodes refuse a config that changes)."""
+    import numpy as np
+
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.models.weights import config_hash
 
@@ -201,6 +203,17 @@ def _bags_config(bags):
         try:
             if reader.frame_count == 0:
                 raise UserError(f"bag {bag} has no radar frames")
+            pose_ns = reader.read_poses()[0]
+            if pose_ns.size > 1 and not np.all(np.diff(pose_ns) > 0):
+                # the evaluator refuses such poses as forged input (pose_order) and the run
+                # would stall: say what is wrong with the bag instead
+                back = int(np.count_nonzero(np.diff(pose_ns) <= 0))
+                first = int(np.argmax(np.diff(pose_ns) <= 0)) + 1
+                raise UserError(
+                    f"bag {bag}: {back} of its {pose_ns.size} MOCAP pose stamps repeat or go "
+                    f"back (first: pose {first}, {pose_ns[first]} ns after {pose_ns[first - 1]} "
+                    "ns); the evaluator needs strictly increasing pose stamps"
+                )
             configs.setdefault(config_hash(reader.config), (bag, reader.config))
         finally:
             reader.close()
