@@ -6,6 +6,8 @@
     adc_qos: reliable
     # FFT of the fused DSP engine: numpy (scipy.fft; keeps torch, ~250 MB, out of this process), torch (MKL, ~0.7 ms faster per frame) or auto (torch when importable)
     backend: numpy
+    # array calibration of this board (a `radar-repr calibrate` JSON file): every frame's virtual channels are corrected before the maps; '' = the raw channels
+    calibration_file: ''
     # CFAR detector: ca (cell averaging) or os (ordered statistic)
     cfar_method: ca
     # also publish CFAR detections on /radar/detections

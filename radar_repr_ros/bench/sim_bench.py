@@ -97,11 +97,11 @@ def _synthetic_bench(cfg, n_points: int, frames: int, repeats: int) -> _Syntheti
 
 def _scenario_rows(cfg, frames: int, repeats: int) -> list[tuple]:
     """A table row per scenario, as ``radar-repr simulate`` builds it (25 frames, seed 1)."""
-    from radar_repr_ros.sim.scenarios import SCENARIOS, build_scenario
+    from radar_repr_ros.sim.scenarios import FLIGHT_SCENARIOS, build_scenario
     from radar_repr_ros.sim.synth import FrameSimulator
 
     rows = []
-    for name in SCENARIOS:
+    for name in FLIGHT_SCENARIOS:
         setup = build_scenario(name, 25, 1, cfg)
         sim = FrameSimulator(
             cfg, setup.scene, setup.trajectory, start_time_s=setup.first_frame_time_s

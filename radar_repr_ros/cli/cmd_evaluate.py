@@ -62,6 +62,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="FFT backend of the DSP: auto (torch's MKL when torch imports, as the DSP "
         "node), numpy (scipy.fft: no torch import when only the radar row runs)",
     )
+    p.add_argument(
+        "--calibration",
+        default=None,
+        metavar="FILE",
+        help="array calibration of the board (radar-repr calibrate): adds the row radar+cal, the "
+        "classical processing on calibrated maps with the range bias removed (the other rows "
+        "are unchanged: the learned encoders were trained on uncalibrated maps)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -112,6 +120,22 @@ def build_estimators(
     return estimators
 
 
+def with_calibrated_row(estimators: list, calibration_file: str, min_range_m: float, backend: str):
+    """``estimators`` with the "radar+cal" row (:class:`CalibratedClassicalEstimator` of the
+    file) after the classical row, or first without one."""
+    from radar_repr_ros.dsp.calibration import ArrayCalibration, CalibrationError
+    from radar_repr_ros.tasks.estimators import CalibratedClassicalEstimator
+
+    try:
+        calibration = ArrayCalibration.load(calibration_file)
+    except CalibrationError as exc:
+        raise UserError(f"--calibration: {exc}") from None
+    row = CalibratedClassicalEstimator(calibration, min_range_m, backend=backend)
+    names = [e.name for e in estimators]
+    at = names.index("radar") + 1 if "radar" in names else 0
+    return estimators[:at] + [row] + estimators[at:]
+
+
 def _learned(kind: str, weights_dir: str | None):
     """The LearnedEstimator of ``kind`` from ``weights_dir`` (None: the shipped weights)."""
     from radar_repr_ros.models import LearnedEstimator, load_encoder, load_heads
@@ -136,6 +160,8 @@ def run(args: argparse.Namespace) -> int:
     if not min_range >= 0:
         raise UserError(f"--min-range must be >= 0, got {args.min_range}")
     estimators = build_estimators(args.methods, args.weights_dir, min_range)
+    if args.calibration is not None:
+        estimators = with_calibrated_row(estimators, args.calibration, min_range, args.backend)
     total = 0
     for bag in args.bags:  # open every bag first: a bad one fails before any work is done
         with RadarBagReader(bag) as reader:

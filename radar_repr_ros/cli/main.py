@@ -27,6 +27,7 @@ import warnings
 COMMANDS = {
     "simulate": "radar_repr_ros.cli.cmd_simulate",
     "info": "radar_repr_ros.cli.cmd_info",
+    "calibrate": "radar_repr_ros.cli.cmd_calibrate",
     "import-h5": "radar_repr_ros.cli.cmd_import_h5",
     "evaluate": "radar_repr_ros.cli.cmd_evaluate",
     "protocols": "radar_repr_ros.cli.cmd_protocols",

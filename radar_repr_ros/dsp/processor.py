@@ -47,6 +47,7 @@ import numpy as np
 from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros.dsp import cfar, reference
 from radar_repr_ros.dsp.allocator import tune_malloc
+from radar_repr_ros.dsp.calibration import ArrayCalibration
 from radar_repr_ros.dsp.fused import fused_applies
 from radar_repr_ros.dsp.fused.fft import load_torch, resolve_fft_backend
 from radar_repr_ros.dsp.reference import CAPON_OPTIONS, check_capon_options
@@ -79,6 +80,10 @@ class RadarDSP:
             "reference"; ``self.engine`` tells which one runs.
         threads: BLAS/torch threads during this object's calls (default 1), None = untouched.
         tune_allocator: raise glibc's mmap/trim thresholds once (default True).
+        calibration: an :class:`radar_repr_ros.dsp.calibration.ArrayCalibration` of this board:
+            every cube's virtual channel ``v`` is multiplied by its correction before the maps
+            (both engines).  The range bias is not in the maps: the estimators subtract it
+            (``calibration.corrected_range_m``).  None (default): the raw channels.
         **capon_options: ``forward_backward``, ``diagonal_loading``, ``doppler_compensation``,
             ``clutter_removal`` (see :func:`radar_repr_ros.dsp.reference.range_azimuth_map`).
 
@@ -97,9 +102,17 @@ class RadarDSP:
         engine: str = "auto",
         threads: int | None = 1,
         tune_allocator: bool = True,
+        calibration: ArrayCalibration | None = None,
         **capon_options: Any,
     ) -> None:
         self.config = validate_config(config)
+        if calibration is not None:
+            if not isinstance(calibration, ArrayCalibration):
+                raise ValueError(
+                    f"calibration must be an ArrayCalibration or None, got {type(calibration)}"
+                )
+            calibration.check_config(self.config)
+        self.calibration = calibration
         self.capon_options = check_capon_options(capon_options)
         if threads is not None and (not isinstance(threads, (int, np.integer)) or threads < 1):
             raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
@@ -130,6 +143,7 @@ class RadarDSP:
             engine=self.engine_request,
             threads=self.threads,
             tune_allocator=self.tune_allocator,
+            calibration=self.calibration,
             **self.capon_options,
         )
 
@@ -137,7 +151,8 @@ class RadarDSP:
         return (
             f"RadarDSP(engine={self.engine!r}, backend={self.backend!r}, "
             f"threads={self.threads!r}, range_window={self.range_window!r}, "
-            f"doppler_window={self.doppler_window!r}, {self.capon_options})"
+            f"doppler_window={self.doppler_window!r}, calibrated={self.calibration is not None}, "
+            f"{self.capon_options})"
         )
 
     def _resolve_engine(self) -> str:
@@ -172,6 +187,14 @@ class RadarDSP:
         return dict(range_window=self.range_window, **self.capon_options)
 
     # -- per frame / per batch -------------------------------------------------------------------
+    def _calibrated(self, cubes: np.ndarray) -> np.ndarray:
+        """``cubes`` with the calibration's channel correction (validated first, so a bad cube
+        gets the usual message), or ``cubes`` unchanged without a calibration."""
+        if self.calibration is None:
+            return cubes
+        validate_cube(cubes, self.config, check_values=False)
+        return self.calibration.apply(cubes, axis=-2)
+
     def maps(self, cubes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """RD and Capon RA maps sharing one range FFT.
 
@@ -183,6 +206,7 @@ class RadarDSP:
             counts, Doppler fftshifted) and ``(S, A)`` Capon power (counts^2), or with a
             leading N.
         """
+        cubes = self._calibrated(cubes)
         with self._threads():
             if self.engine == "reference":
                 return reference.range_doppler_azimuth_maps(
@@ -203,6 +227,7 @@ class RadarDSP:
     def rd(self, cubes: np.ndarray) -> np.ndarray:
         """RD map alone, float32 ``(S, C)`` or ``(N, S, C)``: exactly the ``rd`` of
         :meth:`maps`."""
+        cubes = self._calibrated(cubes)
         with self._threads():
             if self.engine == "reference":
                 return reference.range_doppler_map(
@@ -221,6 +246,7 @@ class RadarDSP:
     def ra(self, cubes: np.ndarray) -> np.ndarray:
         """Capon RA map alone, float32 ``(S, A)`` or ``(N, S, A)``: exactly the ``ra`` of
         :meth:`maps`."""
+        cubes = self._calibrated(cubes)
         with self._threads():
             if self.engine == "reference":
                 return reference.range_azimuth_map(cubes, self.config, **self._reference_options())
@@ -234,6 +260,8 @@ class RadarDSP:
         """Capon spectrum from a range FFT ``(..., K, V, C)`` (as
         :func:`radar_repr_ros.dsp.range_fft` returns it), float32 ``(..., K, A)``, with this
         object's options (no validation)."""
+        if self.calibration is not None:
+            y = self.calibration.apply(y, axis=-2)
         with self._threads():
             if self.engine == "reference":
                 return reference.capon_from_range_fft(y, self.config, **self.capon_options)

@@ -89,6 +89,14 @@ class DspNode(Node):
             "torch threads of this process, when backend torch loads it (0 = torch's default)",
             minimum=0,
         )
+        calibration_file = declare(
+            self,
+            "calibration_file",
+            "",
+            "array calibration of this board (a `radar-repr calibrate` JSON file): every frame's "
+            "virtual channels are corrected before the maps; '' = the raw channels",
+        )
+        self.calibration = _load_calibration(calibration_file)
         self.diag = Diagnostics(self, inputs=(itf.TOPIC_ADC,), hardware_id="radar")
         self.dsp = None
         self.gate = StampGate()
@@ -130,9 +138,23 @@ class DspNode(Node):
     def _on_config(self, config) -> None:
         from ..dsp import RadarDSP
 
-        self.dsp = RadarDSP(config, backend=self.backend)
+        if self.calibration is not None and (
+            (config.num_tx, config.num_rx) != (self.calibration.num_tx, self.calibration.num_rx)
+        ):
+            # a config the calibration does not fit: maps of raw channels, said loudly
+            self.diag.fault(
+                "calibration_mismatch",
+                f"calibration_file is for {self.calibration.num_tx} TX x "
+                f"{self.calibration.num_rx} RX, the radar config has {config.num_tx} x "
+                f"{config.num_rx}: maps of the uncalibrated channels",
+            )
+            calibration = None
+        else:
+            calibration = self.calibration
+        self.dsp = RadarDSP(config, backend=self.backend, calibration=calibration)
         ready_s = self.dsp.warm_up(detect=self.pub_det is not None)  # FFT plans before frame 1
         self.diag.extra.update(
+            calibrated=str(calibration is not None).lower(),
             backend=self.dsp.backend,
             engine=self.dsp.engine,
             config_ready_ms=f"{ready_s * 1e3:.0f}",
@@ -184,6 +206,19 @@ class DspNode(Node):
         ]
         out.data = to_byte_array(f["data"])
         self.pub_det.publish(out)
+
+
+def _load_calibration(path: str):
+    """The :class:`ArrayCalibration` of ``path`` ('' = None); an unusable file stops the node
+    with one line (``SystemExit``, main_loop's convention)."""
+    if not path:
+        return None
+    from ..dsp.calibration import ArrayCalibration, CalibrationError
+
+    try:
+        return ArrayCalibration.load(path)
+    except CalibrationError as exc:
+        raise SystemExit(f"calibration_file: {exc}") from None
 
 
 def main(args=None) -> int:

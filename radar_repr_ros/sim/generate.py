@@ -143,6 +143,7 @@ def simulate_bag(
     started = time.perf_counter()
     written_poses = 0
     scene = setup.scene.to_dict()
+    scene.update(setup.scene_extras)
     scene["generator"] = generator_recipe(scenario, num_frames, seed, realism, options.synthesis)
     with RadarBagWriter(
         out, config, scene, radar_mount=setup.scene.radar_mount.to_dict(), overwrite=overwrite

@@ -6,15 +6,21 @@
 * ``target`` (scenario 3): hovering at 0.5-4.5 m and +-45 deg around a corner reflector placed at
   the MOCAP origin.
 
+And one bench recording that is not in the paper: ``calibration``, the drone on a stand (motors
+off) with a machined corner reflector at the radar's boresight, 2-5 m away, in an absorber-lined
+bay: what TI's ``compRangeBiasAndRxChanPhase`` procedure measures
+(``radar-repr calibrate``).  Its range is recorded in the scene (``scene["calibration"]``).
+
 Each builder returns a :class:`ScenarioSetup`: the scene (geometry stored in the bag), the
 trajectory of ``base_link`` and the time of the first radar frame.  Pure numpy, no ROS.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,7 +37,13 @@ from radar_repr_ros.sim.trajectory import (
 if TYPE_CHECKING:  # annotation only; realism_profile is imported where it is used
     from radar_repr_ros.sim.realism import Realism
 
-SCENARIOS = ("aisles", "wall", "target")
+SCENARIOS = ("aisles", "wall", "target", "calibration")
+#: the scenarios flown by the drone (the paper's three); ``calibration`` is a bench recording
+FLIGHT_SCENARIOS = ("aisles", "wall", "target")
+#: the bench scenario: no flight, so no mount, reflector or vibration errors (see FrameSimulator)
+CALIBRATION_SCENARIO = "calibration"
+CALIBRATION_RANGE_M = (2.0, 5.0)  # reflector range of a calibration bench, drawn per seed
+CALIBRATION_REFLECTOR = "calibration_reflector"
 TRAJ_RATE_HZ = 100.0
 LEAD_IN_S = 1.0  # trajectory (and MOCAP) before the first frame
 LEAD_OUT_S = 1.0
@@ -42,6 +54,8 @@ class ScenarioSetup:
     scene: Scene
     trajectory: Trajectory
     first_frame_time_s: float
+    #: extra top-level fields of the bag's ``/scene`` JSON (the calibration bench's reflector)
+    scene_extras: dict[str, Any] = field(default_factory=dict)
 
 
 def build_scenario(
@@ -65,6 +79,9 @@ def build_scenario(
     config = config or RadarConfig()
     duration = LEAD_IN_S + num_frames * config.frame_period_s + LEAD_OUT_S
     rng = np.random.default_rng([seed, SCENARIOS.index(name)])
+    if name == CALIBRATION_SCENARIO:
+        scene, traj, extras = _calibration(rng, duration, seed, config)
+        return ScenarioSetup(scene, traj, LEAD_IN_S, extras)
     builder = {"aisles": _aisles, "wall": _wall, "target": _target}[name]
     if name == "wall":
         scene, traj = _wall(rng, duration, seed, config, realism)
@@ -516,3 +533,52 @@ def _aisles(rng: np.random.Generator, duration: float, seed: int, config: RadarC
     z = 1.3 + ou_process(rng, len(times), dt, 0.08, 3.0)
     traj = _finish(times, np.column_stack([xy, z]), smooth(yaw, dt, 0.5), rng, smooth_s=0.4)
     return scene, traj
+
+
+# --- bench: array calibration -----------------------------------------------------------------
+
+
+def _calibration(rng: np.random.Generator, duration: float, seed: int, config: RadarConfig):
+    """The drone on a stand 1.2 m above the floor, yaw 0, and a machined trihedral (10 cm
+    edges, its phase centre surveyed) on the radar's boresight at a range drawn from
+    :data:`CALIBRATION_RANGE_M`, in a bay whose walls are 8 m away and lined with absorber.
+
+    Returns ``(scene, trajectory, scene_extras)``; ``scene_extras["calibration"]`` records the
+    reflector's name and its range from the radar origin (m), which ``radar-repr calibrate``
+    reads."""
+    floor_z = 0.0
+    mount = RadarMount()
+    base = np.array([0.0, 0.0, floor_z + 1.2])
+    radar_origin = base + mount.rotation @ np.zeros(3) + mount.translation  # yaw 0, level
+    boresight = mount.rotation @ np.array([1.0, 0.0, 0.0])
+    range_m = float(rng.uniform(*CALIBRATION_RANGE_M))
+    apex = radar_origin + range_m * boresight
+    planes = [
+        dataclasses.replace(plane, material="absorber")
+        for plane in _room(8.0 + range_m, 8.0, 4.0, floor_z=floor_z)
+    ]
+    reflector = PointScatterer(
+        CALIBRATION_REFLECTOR,
+        "corner_reflector",
+        apex.tolist(),
+        trihedral_rcs_m2(0.10, config.wavelength_m),
+        axis=(-boresight).tolist(),
+        beam_exponent=4.0,
+    )
+    # a thin plastic tripod under it: weak, at the reflector's range and azimuth
+    points = [reflector] + _pole("stand", apex[0], apex[1], floor_z, apex[2] - 0.1, 0.002)
+    scene = Scene(CALIBRATION_SCENARIO, seed, planes, points, mount, task_walls=[], target=None)
+    dt = 1.0 / TRAJ_RATE_HZ
+    times = np.arange(0.0, duration + dt, dt)
+    positions = np.repeat(base[None], len(times), 0)
+    traj = Trajectory(times, positions, np.zeros((len(times), 3)))
+    extras = {
+        "calibration": {
+            "reflector": CALIBRATION_REFLECTOR,
+            "range_m": range_m,
+            "azimuth_rad": 0.0,
+            "note": "machined trihedral at the radar boresight; range from the radar origin "
+            "to its phase centre (the apex), surveyed",
+        }
+    }
+    return scene, traj, extras

@@ -79,6 +79,10 @@ MATERIALS: dict[str, Material] = {
     "glass": Material(
         diffuse_sigma0=0.005, diffuse_exponent=3.0, reflectivity=0.60, roughness_rms_m=0.01e-3
     ),
+    # pyramidal RF absorber of a calibration bay: -40 dB reflectivity at 77 GHz
+    "absorber": Material(
+        diffuse_sigma0=0.001, diffuse_exponent=1.0, reflectivity=0.01, roughness_rms_m=2e-3
+    ),
 }
 
 

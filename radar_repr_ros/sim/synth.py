@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from radar_repr_ros.config import SPEED_OF_LIGHT, RadarConfig
+from radar_repr_ros.sim.scenarios import CALIBRATION_SCENARIO
 from radar_repr_ros.sim.scene import MATERIALS, Plane, Scene
 from radar_repr_ros.sim.trajectory import Trajectory
 
@@ -745,7 +746,11 @@ class FrameSimulator:
         # the mounting the physics uses; the scene (and so the ground truth) keeps the nominal one
         self.mount = scene.radar_mount
         self._seed = scene.seed if seed is None else int(seed)
-        if not self.realism.is_ideal:
+        # a calibration bench (``sim.scenarios``): the drone on a jig with its motors off, so no
+        # mount or reflector placement error, no vibration and no spinning propellers; the
+        # radar's own errors (channels, range bias, I/Q, jitter, phase noise) stay
+        self.on_bench = scene.name == CALIBRATION_SCENARIO
+        if not self.realism.is_ideal and not self.on_bench:
             self._apply_bag_errors(np.random.default_rng([self._seed, 77]))
 
     def _apply_bag_errors(self, rng: np.random.Generator) -> None:
@@ -831,8 +836,10 @@ class FrameSimulator:
     def vibration_m(self, t_chirps: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
         """Radar displacement (C*TX, 3) m by drone vibration at the chirp times, or None."""
         rl = self.realism
-        if rl.is_ideal or not (
-            rl.vibration_rotor_m or rl.vibration_bracket_m or rl.vibration_white_m
+        if (
+            rl.is_ideal
+            or self.on_bench
+            or not (rl.vibration_rotor_m or rl.vibration_bracket_m or rl.vibration_white_m)
         ):
             return None
         rotor_hz = float(np.mean(np.abs(self.propellers.rates_rad_s))) / TWO_PI
@@ -875,7 +882,7 @@ class FrameSimulator:
             ranges += r
             uys += u
         # --- the drone itself: propellers (micro-Doppler near range zero) ------------------------
-        if opt.propellers:
+        if opt.propellers and not self.on_bench:
             a, r, u = self.propellers.contributions(cfg, self.mount, t_chirps.ravel(), t_mid, opt)
             amps.append(a)
             ranges.append(r)

@@ -10,12 +10,12 @@ estimators live in :mod:`radar_repr_ros.models` (torch) and are imported lazily.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from radar_repr_ros.config.radar_config import RadarConfig
-from radar_repr_ros.rows import ROW_NAMES, ROWS
+from radar_repr_ros.rows import CALIBRATED_ROW, ROW_NAMES, ROWS
 from radar_repr_ros.tasks.baselines import (
     DEFAULT_MIN_RANGE_M,
     TARGET_MAX_RANGE_M,
@@ -23,12 +23,16 @@ from radar_repr_ros.tasks.baselines import (
 )
 from radar_repr_ros.tasks.ground_truth import TASKS
 
+if TYPE_CHECKING:  # annotation only: the DSP is imported where the estimator runs
+    from radar_repr_ros.dsp.calibration import ArrayCalibration
+
 __all__ = [
     "TASKS",
     "INPUTS",
     "FrameBatch",
     "Estimator",
     "ClassicalEstimator",
+    "CalibratedClassicalEstimator",
     "LEARNED_ROWS",
     "ROW_NAMES",
 ]
@@ -122,3 +126,59 @@ class ClassicalEstimator:
             subbin=self.subbin,
         )
         return {t: np.asarray(est[t], np.float64).reshape(len(batch)) for t in TASKS if t in est}
+
+
+class CalibratedClassicalEstimator(ClassicalEstimator):
+    """Row "radar+cal": the paper's classical processing on the maps of a calibrated array.
+
+    Its own :class:`radar_repr_ros.dsp.RadarDSP` corrects every cube's channels with
+    ``calibration`` (so it needs the cubes, not the shared maps), and the board's range bias is
+    removed: from the distances it reports, and from the range gate, which applies to the true
+    range (``min_range_m`` and ``target_max_range_m`` as for "radar")."""
+
+    name = CALIBRATED_ROW
+    needs = frozenset({"cubes"})
+
+    def __init__(
+        self,
+        calibration: ArrayCalibration,
+        min_range_m: float = DEFAULT_MIN_RANGE_M,
+        target_max_range_m: float = TARGET_MAX_RANGE_M,
+        subbin: bool = False,
+        backend: str = "auto",
+    ) -> None:
+        super().__init__(min_range_m, target_max_range_m, subbin)
+        self.calibration = calibration
+        self.backend = backend
+        self._dsp: dict[str, Any] = {}  # one RadarDSP per config (JSON)
+
+    def __repr__(self) -> str:
+        return (
+            f"CalibratedClassicalEstimator(range_bias_m={self.calibration.range_bias_m:.4f}, "
+            f"min_range_m={self.min_range_m}, target_max_range_m={self.target_max_range_m})"
+        )
+
+    def estimate(self, batch: FrameBatch) -> dict[str, np.ndarray]:
+        from radar_repr_ros.dsp import RadarDSP
+
+        batch.require(self.needs, self.name)
+        key = batch.config.to_json()
+        if key not in self._dsp:
+            self._dsp[key] = RadarDSP(
+                batch.config, backend=self.backend, calibration=self.calibration
+            )
+        rd, ra = self._dsp[key].maps(batch.cubes)
+        bias = self.calibration.range_bias_m
+        est = classical_baselines(
+            batch.config,
+            rd,
+            ra,
+            min_range_m=self.min_range_m + bias,
+            target_max_range_m=self.target_max_range_m + bias,
+            subbin=self.subbin,
+        )
+        out = {t: np.asarray(est[t], np.float64).reshape(len(batch)) for t in TASKS if t in est}
+        for task in ("distance", "target_distance"):
+            if task in out:
+                out[task] = out[task] - bias
+        return out
