@@ -47,7 +47,8 @@ def test_the_shipped_encoder_is_exported_once_into_the_cache_and_is_that_encoder
     """The export is made on the first call, in a child process, under the encoder's id; the
     next call reads it as it is.  Its latents equal torch's to float32 kernel rounding."""
     path, why = rt.shipped_export(DEFAULT_KIND)
-    assert path == cache / "onnx" / f"{DEFAULT_KIND}_{SHIPPED_ID}.onnx" and path.is_file()
+    name = f"{DEFAULT_KIND}_{SHIPPED_ID}.v{rt.CACHE_FORMAT}.onnx"
+    assert path == cache / "onnx" / name and path.is_file()
     assert "exported once" in why
     stamp = path.stat().st_mtime_ns
     again, why = rt.shipped_export(DEFAULT_KIND)
@@ -134,7 +135,7 @@ def test_a_foreign_or_damaged_export_in_the_cache_is_refused_or_replaced_by_torc
         cmd = ["export-onnx", DEFAULT_KIND, "--encoder", str(other), "--out", str(foreign)]
         assert main(cmd) == 0
         for content, match in (
-            (foreign.read_bytes(), r"is of encoder \w+, the shipped weights are \w+"),
+            (foreign.read_bytes(), r"is of encoder \w+, \S+ is of encoder \w+"),
             (b"not an onnx file", "cannot be loaded"),
         ):
             path.write_bytes(content)
@@ -142,6 +143,7 @@ def test_a_foreign_or_damaged_export_in_the_cache_is_refused_or_replaced_by_torc
                 rt.load_runtime_encoder("onnx", DEFAULT_KIND)
             enc, chosen, why = rt.load_runtime_encoder("auto", DEFAULT_KIND)
             assert chosen == "torch" and f"remove {path}" in why
+            assert why.startswith(rt.REFUSED)
             assert enc.weights_id == SHIPPED_ID
     finally:
         path.write_bytes(good)
@@ -206,3 +208,150 @@ def test_float16_storage_leaves_initializers_that_are_graph_inputs_alone():
     sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
     (y,) = sess.run(None, {"x": np.ones((1, 2), np.float32)})
     assert y.tolist() == [[3.0, 3.0]]
+
+
+def _zero_first_layer(data: bytes, record: str) -> bytes:
+    """An edit of an export that keeps its metadata: the first initializer zeroed (one layer's
+    weights).  ``record``: "kept" (the export record as it was), "rewritten" (recomputed for
+    the edited graph, as a forger would) or "removed"."""
+    import onnx
+    from onnx import numpy_helper
+
+    model = onnx.load_from_string(data)
+    init = model.graph.initializer[0]
+    init.CopyFrom(numpy_helper.from_array(np.zeros_like(numpy_helper.to_array(init)), init.name))
+    from radar_repr_ros.models import encoder_runtime
+
+    key = getattr(encoder_runtime, "EXPORT_KEY", "radar_repr_export")  # (absent before row 8)
+    props = {p.key: p for p in model.metadata_props}
+    if record == "rewritten":
+        wid = json.loads(props[rt.META_KEY].value)["weights_id"]
+        props[key].value = encoder_runtime.export_record(model, wid)
+    elif record == "removed":
+        kept = [p for p in model.metadata_props if p.key != key]
+        del model.metadata_props[:]
+        model.metadata_props.extend(kept)
+    return model.SerializeToString()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "record,words",
+    [
+        ("kept", "its graph and weights hash to"),
+        ("rewritten", "differs from that of"),
+        ("removed", "has no export record"),
+    ],
+)
+def test_a_cached_export_with_a_zeroed_layer_and_its_metadata_kept_is_refused(
+    cache, record, words
+):
+    """Issue 34 row 8: a real export of the shipped encoder with one layer's weights zeroed and
+    its metadata kept, planted in the cache, was "the cached export of the shipped weights"
+    (the ids agree) and ran: live distance RMSE 0.11 -> 1.24 m.  Now its graph must hash to
+    the digest recorded at export and its initializers must be the shipped tensors: ``onnx``
+    refuses it, ``auto`` runs the shipped weights on torch and says why.  Before: "DID NOT
+    RAISE" for each case."""
+    path, _ = rt.shipped_export(DEFAULT_KIND)
+    good = path.read_bytes()
+    try:
+        path.write_bytes(_zero_first_layer(good, record))
+        with pytest.raises(WeightsError, match=words):
+            rt.load_runtime_encoder("onnx", DEFAULT_KIND)
+        enc, chosen, why = rt.load_runtime_encoder("auto", DEFAULT_KIND)
+        assert chosen == "torch" and why.startswith(rt.REFUSED) and words in why, why
+        assert enc.weights_id == SHIPPED_ID and "\n" not in why
+    finally:
+        path.write_bytes(good)
+    enc, chosen, why = rt.load_runtime_encoder("onnx", DEFAULT_KIND)  # the real one still is
+    assert chosen == "onnx" and enc.weights_id == SHIPPED_ID
+
+
+def _identity_model(meta: dict, shape, outputs):
+    """An ONNX model that copies its input to ``outputs`` (Identity), carrying ``meta``."""
+    from onnx import TensorProto, helper
+
+    inp = helper.make_tensor_value_info("input", TensorProto.FLOAT, ["batch", *shape])
+    nodes = [helper.make_node("Identity", ["input"], [name]) for name in outputs]
+    outs = [
+        helper.make_tensor_value_info(n, TensorProto.FLOAT, ["batch", *shape]) for n in outputs
+    ]
+    model = helper.make_model(
+        helper.make_graph(nodes, "identity", [inp], outs),
+        opset_imports=[helper.make_opsetid("", 17)],
+    )
+    entry = model.metadata_props.add()
+    entry.key, entry.value = rt.META_KEY, json.dumps(meta)
+    return model.SerializeToString()
+
+
+@pytest.mark.parametrize(
+    "outputs,words",
+    [
+        (["mean"], r"has outputs \['mean'\], a rd encoder has \['mean', 'std'\]"),
+        (["mean", "std"], r"output mean is tensor\(float\) \['batch', 1, 32, 16\]"),
+    ],
+)
+def test_an_identity_model_with_copied_metadata_is_refused_at_load(tmp_path, outputs, words):
+    """Issue 34 row 9: an Identity model carrying an encoder's metadata was accepted at start,
+    then a ValueError traceback on the first frame.  The graph's inputs and outputs are now
+    checked at load against what the encoder of that kind and config takes and gives.
+    Before: "DID NOT RAISE"."""
+    from radar_repr_ros.models.weights import read_weights
+
+    shape = (1, TINY.num_samples, TINY.num_chirps)  # the rd encoder's input
+    enc_path, _ = tiny_weights(tmp_path, "rd", TINY)
+    _, meta = read_weights(enc_path, kind="rd", part="encoder", framework="numpy")
+    fake = tmp_path / "identity.onnx"
+    fake.write_bytes(_identity_model(meta, shape, outputs))
+    with pytest.raises(WeightsError, match=words) as exc:
+        rt.load_onnx_encoder("rd", fake)
+    assert str(fake) in str(exc.value) and "\n" not in str(exc.value)
+    # the real export of the same weights passes the same check
+    real = tmp_path / "rd.onnx"
+    assert main(["export-onnx", "rd", "--encoder", str(enc_path), "--out", str(real)]) == 0
+    enc = rt.load_onnx_encoder("rd", real)
+    mean, std = enc.encode_inputs(np.zeros((1, *shape), np.float32))
+    assert mean.shape == std.shape == (1, int(meta["latent"]))
+
+
+@pytest.mark.ros
+def test_the_node_warns_once_for_a_refused_cache_file_and_onnx_is_fatal(cache, tmp_path):
+    """Issue 34 row 8, at the node: with the planted file in the cache, ``runtime auto`` starts
+    on torch with one WARN line saying why, ``runtime onnx`` is one FATAL line and exit 1."""
+    import subprocess
+    import sys
+
+    path, _ = rt.shipped_export(DEFAULT_KIND)
+    good = path.read_bytes()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(isolate_ros_domain()))
+    code = (
+        "import rclpy; ctx = rclpy.Context(); rclpy.init(context=ctx); "
+        "from radar_repr_ros.nodes.encoder_node import EncoderNode; "
+        "n = EncoderNode(context=ctx); print('RUNTIME', n.runtime); "
+        "n.destroy_node(); rclpy.try_shutdown(context=ctx)"
+    )
+    try:
+        path.write_bytes(_zero_first_layer(good, "kept"))
+        auto = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+        )
+        assert auto.returncode == 0 and "RUNTIME torch" in auto.stdout, auto.stderr
+        warnings = [line for line in auto.stderr.splitlines() if "WARN" in line]
+        assert len(warnings) == 1 and "refused the cached export" in warnings[0], auto.stderr
+        assert f"remove {path}" in warnings[0]
+        fatal = subprocess.run(
+            [sys.executable, "-m", "radar_repr_ros.nodes.encoder_node", "--ros-args"]
+            + ["-p", "runtime:=onnx"],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+            cwd=tmp_path,
+        )
+    finally:
+        path.write_bytes(good)
+    assert fatal.returncode == 1 and "Traceback" not in fatal.stderr, fatal.stderr
+    lines = [line for line in fatal.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "FATAL" in lines[0] and "hash to" in lines[0], fatal.stderr
+

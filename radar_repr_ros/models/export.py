@@ -20,8 +20,7 @@ import numpy as np
 import torch
 
 from radar_repr_ros.models.inference import config_from_meta, load_encoder
-from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair
-from radar_repr_ros.models.networks import shapes_for
+from radar_repr_ros.models.inputs import encoder_input, first_chirp_pair, shapes_for
 from radar_repr_ros.models.paths import KINDS, weights_path
 from radar_repr_ros.rows import MAP_INPUTS
 
@@ -58,12 +57,15 @@ def export_onnx(
 def _add_metadata(path, meta: dict, *, float16: bool = False) -> None:
     """Store the encoder's metadata (kind, radar config, preprocessing, weights id) in the ONNX
     file, under the key the safetensors files use: ``encoder_node`` with ``runtime: onnx``
-    checks the radar config and preprocesses from it (:mod:`.encoder_runtime`).  ``float16``:
-    store the initializers that are float16 values as float16 (:func:`_store_float16`)."""
+    checks the radar config and preprocesses from it (:mod:`.encoder_runtime`); and the export
+    record (the weights id and the digest of the final graph, :data:`.encoder_runtime.
+    EXPORT_KEY`), which the load checks.  ``float16``: store the initializers that are float16
+    values as float16 (:func:`_store_float16`)."""
     import json
 
     import onnx
 
+    from radar_repr_ros.models.encoder_runtime import EXPORT_KEY, export_record
     from radar_repr_ros.models.weights import META_KEY
 
     model = onnx.load(str(path))
@@ -71,6 +73,8 @@ def _add_metadata(path, meta: dict, *, float16: bool = False) -> None:
         _store_float16(model)
     entry = model.metadata_props.add()
     entry.key, entry.value = META_KEY, json.dumps(meta, sort_keys=True, default=str)
+    entry = model.metadata_props.add()
+    entry.key, entry.value = EXPORT_KEY, export_record(model, str(meta.get("weights_id", "")))
     onnx.save(model, str(path))
 
 
@@ -80,6 +84,8 @@ def _store_float16(model) -> int:
     many.  Exact: a float16 value converts to float32 without rounding.  Initializers the
     exporter folded from several weights (not float16 values) stay float32."""
     from onnx import TensorProto, helper, numpy_helper
+
+    from radar_repr_ros.models.encoder_runtime import FLOAT16_SUFFIX
 
     graph = model.graph
     inputs = {i.name for i in graph.input}  # an initializer a caller may override: left as is
@@ -91,12 +97,10 @@ def _store_float16(model) -> int:
         half = values.astype(np.float16)
         if not np.array_equal(half.astype(np.float32), values):
             continue
-        name = init.name
-        init.CopyFrom(numpy_helper.from_array(half, f"{name}__float16"))
+        name, stored = init.name, init.name + FLOAT16_SUFFIX
+        init.CopyFrom(numpy_helper.from_array(half, stored))
         casts.append(
-            helper.make_node(
-                "Cast", [f"{name}__float16"], [name], to=TensorProto.FLOAT, name=f"{name}__cast"
-            )
+            helper.make_node("Cast", [stored], [name], to=TensorProto.FLOAT, name=f"{name}__cast")
         )
     nodes = casts + list(graph.node)  # the casts first: the graph stays topologically sorted
     del graph.node[:]

@@ -131,3 +131,25 @@ def entry_input(kind: str, params: Mapping[str, Any], entry, frames: slice) -> n
     if MAP_INPUTS[kind]:
         return encoder_input(kind, params, rd=entry.rd[frames], ra=entry.ra[frames], scaled=True)
     return encoder_input(kind, params, pair=np.asarray(entry.pair[frames]))
+
+
+def shapes_for(kind: str, config) -> dict:
+    """Input and target shapes of a kind for a radar config (also stored in the weights
+    metadata)."""
+    from radar_repr_ros.models.paths import check_kind
+
+    check_kind(kind)
+    rd = (config.num_samples, config.num_chirps)
+    ra = (config.num_samples, config.num_angle_bins)
+    if kind == "rd":
+        return {"input": (1,) + rd, "targets": {"rd": rd}}
+    if kind == "ra":
+        return {"input": (1,) + ra, "targets": {"ra": ra}}
+    if kind == "rd_ra":
+        if rd != ra:
+            raise ValueError(
+                f"kind rd_ra stacks the RD {rd} and RA {ra} maps as two channels: the config "
+                "needs num_chirps == num_angle_bins"
+            )
+        return {"input": (2,) + rd, "targets": {"rd": rd, "ra": ra}}
+    return {"input": (2, config.num_virtual, config.num_samples), "targets": {"ra": ra, "rd": rd}}

@@ -37,6 +37,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from radar_repr_ros.models.inputs import shapes_for  # torch-free (the ONNX load checks them)
+
 LATENT = 32
 #: OPEN: LeakyReLU slope (the paper names the activation only): PyTorch's default 0.01.
 LEAKY_SLOPE = 0.01
@@ -341,28 +343,6 @@ class VAE(nn.Module):
 def kl_per_dim(mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
     """KL(N(mean, std^2) || N(0, 1)) per latent dimension, nats, shape of ``mean``."""
     return 0.5 * (mean**2 + std**2 - 1.0) - torch.log(std)
-
-
-def shapes_for(kind: str, config) -> dict:
-    """Input and target shapes of a kind for a radar config (also stored in the weights
-    metadata)."""
-    from radar_repr_ros.models.paths import check_kind
-
-    check_kind(kind)
-    rd = (config.num_samples, config.num_chirps)
-    ra = (config.num_samples, config.num_angle_bins)
-    if kind == "rd":
-        return {"input": (1,) + rd, "targets": {"rd": rd}}
-    if kind == "ra":
-        return {"input": (1,) + ra, "targets": {"ra": ra}}
-    if kind == "rd_ra":
-        if rd != ra:
-            raise ValueError(
-                f"kind rd_ra stacks the RD {rd} and RA {ra} maps as two channels: the config "
-                "needs num_chirps == num_angle_bins"
-            )
-        return {"input": (2,) + rd, "targets": {"rd": rd, "ra": ra}}
-    return {"input": (2, config.num_virtual, config.num_samples), "targets": {"ra": ra, "rd": rd}}
 
 
 #: The paper's networks: no keypoints.

@@ -9,6 +9,8 @@ The ONNX export of a shipped encoder is not shipped (the weights stay under thei
 ``~/.cache/radar_repr_ros``, under ``onnx/<kind>_<weights_id>.onnx``), from a child process
 running ``radar-repr export-onnx``, so that the node's own process never imports torch.  The
 file name carries the encoder's id: new shipped weights get a new export, never a stale one.
+The cache is checked at every load, not trusted (:func:`load_runtime_encoder`): a file is the
+shipped encoder's export only if its initializers are the shipped tensors, exactly.
 """
 
 from __future__ import annotations
@@ -28,9 +30,16 @@ RUNTIMES = ("auto", "torch", "onnx")
 EXPORT_TIMEOUT_S = 300.0
 
 
+#: The version of the cached exports' layout, in their file names: 2 carries the export record
+#: (``encoder_runtime.EXPORT_KEY``), which the load requires; a cache of an older version is
+#: then exported again once, beside the old file, rather than refused at every start.
+CACHE_FORMAT = 2
+
+
 def onnx_cache_path(kind: str, weights_id: str) -> Path:
     """Where the ONNX export of encoder ``weights_id`` of ``kind`` lives in the user cache."""
-    return default_cache_dir() / "onnx" / f"{check_kind(kind)}_{weights_id}.onnx"
+    name = f"{check_kind(kind)}_{weights_id}.v{CACHE_FORMAT}.onnx"
+    return default_cache_dir() / "onnx" / name
 
 
 def shipped_export(kind: str, *, timeout_s: float = EXPORT_TIMEOUT_S) -> tuple[Path | None, str]:
@@ -102,8 +111,9 @@ def choose_runtime(
         return "torch", weights, "auto: weights is a torch (safetensors) file"
     if device != "cpu":
         return "torch", "", f"auto: device {device} runs torch"
-    if importlib.util.find_spec("onnxruntime") is None:
-        return "torch", "", "auto: onnxruntime is not installed"
+    for module in ("onnxruntime", "onnx"):  # onnx: the load's checks read the graph
+        if importlib.util.find_spec(module) is None:
+            return "torch", "", f"auto: {module} is not installed"
     path, why = shipped_export(kind)
     if path is None:
         return "torch", "", f"auto: {why}"
@@ -124,33 +134,35 @@ def stored_weights_id(path) -> str:
         return ""
 
 
+#: ``why`` of ``auto`` running torch because the cached export was refused (the node warns)
+REFUSED = "auto: refused the cached export: "
+
+
 def load_runtime_encoder(
     runtime: str, kind: str, weights: str = "", *, device: str = "cpu", threads: int = 1
 ) -> tuple[EncoderBase, str, str]:
     """``(encoder, runtime, why)``: the encoder as :func:`choose_runtime` picks it.
 
-    The export read for the shipped weights must be of the shipped encoder (same
-    ``weights_id``; a file put in its place is not): it is refused with ``runtime: onnx`` and,
-    with ``auto``, replaced by torch (``why`` says so).  WeightsError for missing or bad files."""
+    The export read for the shipped weights must be the export of the shipped encoder, exactly:
+    its initializers equal the shipped safetensors' tensors and its graph hashes to the digest
+    its export recorded (:func:`~.encoder_runtime.load_onnx_encoder` with ``reference``), and
+    its inputs and outputs are the kind's.  A file that is not is refused with ``runtime: onnx``
+    (WeightsError) and, with ``auto``, replaced by torch on the shipped safetensors (``why``
+    starts with :data:`REFUSED` and says why).  WeightsError for missing or bad files."""
     chosen, source, why = choose_runtime(runtime, kind, weights, device)
     if chosen == "onnx" and weights:
         return load_onnx_encoder(kind, source, threads=threads), "onnx", why
     if chosen == "onnx":  # the export of the shipped weights, from the user cache
-        shipped_id = stored_weights_id(weights_path(kind, "encoder"))
         try:
-            encoder = load_onnx_encoder(kind, source, threads=threads)
-            if encoder.weights_id == shipped_id:
-                return encoder, "onnx", why
-            problem = (
-                f"the ONNX export {source} is of encoder {encoder.weights_id or '?'}, the "
-                f"shipped weights are {shipped_id or '?'}"
+            encoder = load_onnx_encoder(
+                kind, source, threads=threads, reference=weights_path(kind, "encoder")
             )
-        except WeightsError as exc:  # a damaged cache file
-            problem = str(exc)
-        problem += f" (remove {source}: the next start exports it again)"
+            return encoder, "onnx", why
+        except WeightsError as exc:  # a damaged, stale or planted cache file
+            problem = f"{exc} (remove {source}: the next start exports it again)"
         if runtime == "onnx":
             raise WeightsError(problem)
-        why = f"auto: {problem}"
+        why = REFUSED + problem
     from radar_repr_ros.models.inference import load_encoder
 
     return load_encoder(kind, weights or None, device=device), "torch", why

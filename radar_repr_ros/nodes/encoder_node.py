@@ -47,7 +47,7 @@ class EncoderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("encoder_node", **kwargs)
         from ..models import WeightsError
-        from ..models.runtime_choice import RUNTIMES, load_runtime_encoder
+        from ..models.runtime_choice import REFUSED, RUNTIMES, load_runtime_encoder
 
         self.model = declare(
             self,
@@ -168,7 +168,9 @@ class EncoderNode(Node):
                     lambda msg, n=name: self._on_map(n, msg),
                     topic_qos(topic, self.evaluation, role="subscriber"),
                 )
-        self.get_logger().info(
+        # one line; a warning when a refused cache file put torch in ONNX Runtime's place
+        log = self.get_logger().warning if why.startswith(REFUSED) else self.get_logger().info
+        log(
             f"{self.encoder.name} encoder from {self.encoder.path} on {runtime} ({why}), input "
             + " + ".join(itf.resolve_topic(t, self.get_namespace()) for t in topics)
         )
