@@ -16,6 +16,6 @@
     evaluation: false
     # CFAR false-alarm probability per cell
     pfa: 0.0001
-    # torch threads of this process, when backend torch loads it (0 = torch's default)
+    # torch threads of this process, when backend torch loads it (0 = torch's default); at most 4 per CPU this process may use
     threads: 1
     use_sim_time: false

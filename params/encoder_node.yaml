@@ -16,7 +16,7 @@
     model: rd_ra
     # auto: ONNX Runtime for the shipped export or a .onnx file (no torch in this process: ~190 MB less memory, latents within ~1e-5 of torch), else torch; torch: training's own network, bit-identical to radar-repr evaluate; onnx
     runtime: auto
-    # threads of the network's runtime (torch or ONNX Runtime; 0 = its default)
+    # threads of the network's runtime (torch or ONNX Runtime; 0 = its default); at most 4 per CPU this process may use
     threads: 1
     use_sim_time: false
     # encoder weights: '' = the shipped ones, a .safetensors file (torch) or a .onnx file of radar-repr export-onnx (ONNX Runtime)

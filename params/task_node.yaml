@@ -6,7 +6,7 @@
     evaluation: false
     # heads of which encoder: rd_ra, rd, ra, chirp or chirp_fft
     model: rd_ra
-    # BLAS threads of this process (the heads run in numpy; 0 = the library's default)
+    # BLAS threads of this process (the heads run in numpy; 0 = the library's default); at most 4 per CPU this process may use
     threads: 1
     use_sim_time: false
     # heads weights file ('' = the shipped heads of the model)

@@ -355,3 +355,22 @@ def test_the_node_warns_once_for_a_refused_cache_file_and_onnx_is_fatal(cache, t
     lines = [line for line in fatal.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "FATAL" in lines[0] and "hash to" in lines[0], fatal.stderr
 
+
+def test_a_cuda_device_that_this_torch_lacks_is_one_sentence_and_auto_is_the_cpu(monkeypatch):
+    """Issue 34 row 19: ``device cuda`` on a CPU-only torch was an AssertionError traceback on
+    the first tensor moved there (before: "DID NOT RAISE" here).  ``auto`` keeps falling back
+    to the CPU."""
+    import torch
+
+    from radar_repr_ros.models.inference import resolve_device
+
+    monkeypatch.setattr(torch.backends.cuda, "is_built", lambda: False)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    for device in ("cuda", "cuda:0"):
+        with pytest.raises(ValueError, match="no CUDA in this torch build"):
+            resolve_device(device)
+    assert resolve_device("auto").type == "cpu" and resolve_device("cpu").type == "cpu"
+    monkeypatch.setattr(torch.backends.cuda, "is_built", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    with pytest.raises(ValueError, match="has 1 CUDA device"):
+        resolve_device("cuda:3")

@@ -316,6 +316,25 @@ def test_export_onnx_refuses_an_existing_or_misnamed_out(tmp_path, capsys, name,
     assert (out.read_bytes() == b"keep") if exists else not out.exists()
 
 
+@pytest.mark.parametrize("what", ["/dev/null", "folder", "fifo"])
+def test_weights_that_exist_but_are_no_file_say_what_is_wrong(tmp_path, capsys, what):
+    """Issue 34 row 22: ``--encoder /dev/null`` (or ``weights:=/dev/null``) said "does not
+    exist"; it exists and is not a weights file.  A FIFO is never opened (it would block).
+    Before: "does not exist" in the line, the word "not a regular file" missing."""
+    path = {"/dev/null": Path("/dev/null"), "folder": tmp_path, "fifo": tmp_path / "pipe"}[what]
+    if what == "fifo":
+        os.mkfifo(path)
+    out = tmp_path / "enc.onnx"
+    rc, _, err = run_cli(capsys, "export-onnx", "rd", "--encoder", path, "--out", out)
+    line = assert_one_line_error(rc, err, str(path), "not a regular file")
+    assert "does not exist" not in line and not out.exists()
+    from radar_repr_ros.models import WeightsError
+    from radar_repr_ros.models.encoder_runtime import load_onnx_encoder
+
+    with pytest.raises(WeightsError, match="is not an ONNX file \\(not a regular file\\)"):
+        load_onnx_encoder("rd", path)
+
+
 def test_export_onnx_overwrite_is_atomic(tmp_path, capsys, monkeypatch):
     """Old code: no --overwrite; and the export wrote straight onto --out (a failure left it
     partial)."""

@@ -230,6 +230,10 @@ def test_a_second_sigint_during_shutdown_gives_no_traceback(module, tmp_path):
     assert proc.returncode == 0, err
 
 
+#: one above the threads cap (4 per usable CPU): on the old code it was accepted (issue 34 row 20)
+_THREADS_OVER = 4 * len(os.sched_getaffinity(0)) + 1
+_THREADS_TEXT = rf"threads={_THREADS_OVER} must be between 0 and {_THREADS_OVER - 1} \(0 = "
+
 BAD_PARAMETERS = [
     ("replay_node", "ReplayNode", "rate", -2.0, "rate"),
     ("replay_node", "ReplayNode", "rate", 2, "rate"),  # an int for a double: a type error
@@ -244,6 +248,9 @@ BAD_PARAMETERS = [
     ("dsp_node", "DspNode", "pfa", 5.0, "pfa"),
     ("dsp_node", "DspNode", "pfa", 0.0, "strictly between"),
     ("dsp_node", "DspNode", "threads", -1, "threads"),
+    ("dsp_node", "DspNode", "threads", _THREADS_OVER, _THREADS_TEXT),
+    ("encoder_node", "EncoderNode", "threads", _THREADS_OVER, _THREADS_TEXT),
+    ("task_node", "TaskNode", "threads", _THREADS_OVER, _THREADS_TEXT),
     ("encoder_node", "EncoderNode", "model", "bogus", "not one of rd, ra, chirp, chirp_fft"),
     ("encoder_node", "EncoderNode", "input", "maps", "not one of auto, adc"),
     ("encoder_node", "EncoderNode", "device", "tpu", "not one of cpu, cuda, auto"),
@@ -291,6 +298,62 @@ def test_an_onnx_encoder_without_its_file_stops_the_node_with_one_line(ctx, tmp_
             context=ctx,
             parameter_overrides=_params(runtime="onnx", weights=str(tmp_path / "x.onnx")),
         )
+
+
+def test_weights_that_are_not_a_regular_file_say_so(ctx, tmp_path):
+    """Issue 34 row 22: ``weights:=/dev/null`` said "does not exist"; it exists, it is not a
+    weights file.  Before: "Regex pattern did not match"."""
+    from radar_repr_ros.nodes.encoder_node import EncoderNode
+    from radar_repr_ros.nodes.task_node import TaskNode
+
+    for node_class, weights, runtime in (
+        (EncoderNode, "/dev/null", "torch"),
+        (EncoderNode, str(tmp_path), "auto"),
+        (TaskNode, "/dev/null", None),
+    ):
+        overrides = {"weights": weights} | ({"runtime": runtime} if runtime else {})
+        with pytest.raises(SystemExit, match="not a regular file") as exc:
+            node_class(context=ctx, parameter_overrides=_params(**overrides))
+        assert "does not exist" not in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_a_cuda_device_this_torch_lacks_stops_the_encoder_node_with_one_line(ctx, monkeypatch):
+    """Issue 34 row 19: ``device:=cuda`` on a CPU-only torch was an AssertionError traceback
+    ("Torch not compiled with CUDA enabled"); now one line.  Before: AssertionError."""
+    import torch
+
+    from radar_repr_ros.nodes.encoder_node import EncoderNode
+
+    monkeypatch.setattr(torch.backends.cuda, "is_built", lambda: False)
+    for runtime in ("auto", "torch"):
+        with pytest.raises(SystemExit, match="no CUDA in this torch build") as exc:
+            EncoderNode(context=ctx, parameter_overrides=_params(device="cuda", runtime=runtime))
+        assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["threads:=100000", "runtime:=torch"], "threads=100000 must be between 0 and"),
+        (["device:=cuda"], "no CUDA in this torch build"),
+    ],
+)
+def test_the_encoder_node_started_as_the_issue_did_is_one_fatal_line(args, words, tmp_path):
+    """Issue 34 rows 19 and 20 as reported: ``encoder_node -p device:=cuda`` on a CPU-only
+    torch (AssertionError traceback) and ``-p threads:=100000 -p runtime:=torch`` (ImportError
+    / UnsupportedTypeSupport traceback once torch's pool had taken the address space)."""
+    import torch
+
+    if "device:=cuda" in args and torch.backends.cuda.is_built():
+        pytest.skip("this torch has CUDA")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)))
+    cmd = [sys.executable, "-m", "radar_repr_ros.nodes.encoder_node", "--ros-args"]
+    for arg in args:
+        cmd += ["-p", arg]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert proc.returncode == 1 and len(lines) == 1, proc.stderr
+    assert "FATAL" in lines[0] and words in lines[0], proc.stderr
 
 
 def test_parameters_set_at_run_time_are_refused_not_ignored(ctx):

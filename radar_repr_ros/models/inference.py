@@ -42,13 +42,27 @@ __all__ = [
 
 
 def resolve_device(device: str = "auto") -> torch.device:
-    """ "auto" -> CUDA when available, else CPU; otherwise ``torch.device(device)``."""
+    """ "auto" -> CUDA when available, else CPU; otherwise ``torch.device(device)``, checked to
+    be usable here: ValueError (one sentence) for a CUDA device that this torch build or this
+    machine lacks (torch itself raises an AssertionError on the first tensor moved there)."""
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     try:
-        return torch.device(device)
+        chosen = torch.device(device)
     except RuntimeError as exc:
         raise ValueError(f"bad device {device!r}: {exc}") from None
+    if chosen.type == "cuda":
+        if not torch.backends.cuda.is_built():
+            raise ValueError(
+                f"device {device!r}: no CUDA in this torch build (torch {torch.__version__}); "
+                "use device cpu or auto"
+            )
+        count = torch.cuda.device_count()
+        if count == 0:
+            raise ValueError(f"device {device!r}: this torch has CUDA but sees no CUDA device")
+        if chosen.index is not None and chosen.index >= count:
+            raise ValueError(f"device {device!r}: this machine has {count} CUDA device(s)")
+    return chosen
 
 
 class Encoder(EncoderBase):

@@ -134,8 +134,12 @@ def read_weights(
     if framework not in ("pt", "numpy"):
         raise ValueError(f"framework must be 'pt' or 'numpy', got {framework!r}")
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise WeightsError(f"weights file {path} does not exist")
+    if not path.is_file():  # /dev/null, a FIFO, a directory: never opened (a FIFO would block)
+        raise WeightsError(
+            f"weights file {path} is not a safetensors weights file (not a regular file)"
+        )
     try:
         with safe_open(str(path), framework=framework) as f:
             raw_meta = (f.metadata() or {}).get(META_KEY)
@@ -144,7 +148,8 @@ def read_weights(
         Exception
     ) as exc:  # safetensors raises its own error types for truncated / corrupt files
         raise WeightsError(
-            f"weights file {path} is not a readable safetensors file ({exception_reason(exc)})"
+            f"weights file {path} is not a readable safetensors weights file "
+            f"({exception_reason(exc)})"
         ) from None
     meta = parse_meta(raw_meta, f"weights file {path}", kind=kind, part=part)
     if framework == "numpy":

@@ -67,6 +67,7 @@ def declare(
     minimum: float | None = None,
     maximum: float | None = None,
     exclusive: bool = False,
+    range_note: str = "",
 ) -> Any:
     """Declare one parameter, read once at start, and return its checked value.
 
@@ -75,7 +76,7 @@ def declare(
     parameter of these nodes is read once, so ``ros2 param set`` is refused instead of
     reporting success and being ignored.  A value of the wrong type, outside the range or
     not among the choices stops the node with one line (``SystemExit``: ``main_loop`` logs it
-    at FATAL, exit 1)."""
+    at FATAL, exit 1); ``range_note`` ends the out-of-range line (where a bound comes from)."""
     descriptor = ParameterDescriptor(description=description, read_only=True)
     if choices is not None:
         descriptor.additional_constraints = "one of: " + ", ".join(choices)
@@ -100,6 +101,7 @@ def declare(
         given = _override_text(node, name)
         raise SystemExit(
             f"{node.get_name()}: parameter {name}{given} must be {_range_text(minimum, maximum)}"
+            f"{range_note}"
         ) from None
     except (ParameterException, TypeError, ValueError) as exc:  # e.g. an int for a double
         raise SystemExit(f"{node.get_name()}: parameter {name}: {exc}") from None
@@ -127,6 +129,41 @@ def declare(
 
 _FAULT_LOG_PERIOD_S = 2.0  #: at most one fault log of each severity per node this often
 _BIG = 1e300  # an open end of a parameter range (rcl ranges need two finite bounds)
+
+
+def declare_threads(node: Node, description: str) -> int:
+    """The ``threads`` parameter of a node (default 1, 0 = the library's default), at most
+    :data:`THREADS_PER_CPU` times the CPUs this process may run on: a params file written on
+    a bigger machine still starts, and a huge count is one FATAL line (``threads:=100000``
+    made torch's thread pool exhaust the address space, so that the node died in a later
+    import with an ImportError traceback)."""
+    cpus = usable_cpus()
+    return declare(
+        node,
+        "threads",
+        1,
+        f"{description}; at most {THREADS_PER_CPU} per CPU this process may use",
+        minimum=0,
+        maximum=THREADS_PER_CPU * cpus,
+        range_note=(
+            f" (0 = the library's default; at most {THREADS_PER_CPU} x the {cpus} CPU(s) "
+            "this process may run on)"
+        ),
+    )
+
+
+#: The most threads per usable CPU a node's ``threads`` may ask for (more only adds contention)
+THREADS_PER_CPU = 4
+
+
+def usable_cpus() -> int:
+    """How many CPUs this process may run on (its affinity mask; os.cpu_count() elsewhere)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity call on this platform
+        return max(1, os.cpu_count() or 1)
 
 
 def _range_text(minimum: float | None, maximum: float | None) -> str:

@@ -28,6 +28,7 @@ from ._ros import (
     ConfigListener,
     Diagnostics,
     declare,
+    declare_threads,
     limit_threads,
     load_dsp_kernels,
     main_loop,
@@ -82,12 +83,9 @@ class DspNode(Node):
             maximum=1.0,
             exclusive=True,
         )
-        self.threads = declare(
+        self.threads = declare_threads(
             self,
-            "threads",
-            1,
             "torch threads of this process, when backend torch loads it (0 = torch's default)",
-            minimum=0,
         )
         calibration_file = declare(
             self,

@@ -4,8 +4,9 @@ std).
 ``model`` rd | ra | rd_ra (input ``radar/range_doppler`` | ``radar/range_azimuth`` | both,
 joined by stamp, from the dsp_node; or with ``input: adc`` the node computes the maps itself
 from ``radar/adc``, e.g. on the drone) or chirp | chirp_fft (always ``radar/adc``).
-``weights`` '' = the shipped weights.  Missing, corrupt or mismatched weights stop the node at
-start with one error line and exit status 1.
+``weights`` '' = the shipped weights.  Missing, corrupt or mismatched weights, a device that
+this torch cannot use and a bad parameter stop the node at start with one FATAL line and exit
+status 1.
 Decode the latent with :func:`radar_repr_ros.codec.decode_latent`.
 """
 
@@ -32,6 +33,7 @@ from ._ros import (
     ConfigListener,
     Diagnostics,
     declare,
+    declare_threads,
     limit_threads,
     load_dsp_kernels,
     main_loop,
@@ -108,12 +110,9 @@ class EncoderNode(Node):
             "reliable or sensor_data (for a best-effort driver)",
             choices=itf.ADC_QOS_CHOICES,
         )
-        threads = declare(
+        threads = declare_threads(
             self,
-            "threads",
-            1,
             "threads of the network's runtime (torch or ONNX Runtime; 0 = its default)",
-            minimum=0,
         )
         try:
             self.encoder, runtime, why = load_runtime_encoder(

@@ -25,6 +25,7 @@ from ._ros import (
     Diagnostics,
     EstimatePublishers,
     declare,
+    declare_threads,
     main_loop,
     topic_qos,
 )
@@ -54,12 +55,9 @@ class TaskNode(Node):
             False,
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
-        threads = declare(
+        threads = declare_threads(
             self,
-            "threads",
-            1,
             "BLAS threads of this process (the heads run in numpy; 0 = the library's default)",
-            minimum=0,
         )
         if threads > 0:  # tiny matmuls: one thread, no pool of idle spinners
             from threadpoolctl import threadpool_limits
