@@ -263,6 +263,7 @@ BAD_PARAMETERS = [
     ("viz_node", "VizNode", "port", 70000, "port"),
     ("viz_node", "VizNode", "dynamic_range_db", 0.0, "dynamic_range_db"),
     ("viz_node", "VizNode", "frame_prefix", "/drone1", "must be letters"),
+    ("viz_node", "VizNode", "max_clients", 0, "max_clients"),
 ]
 
 

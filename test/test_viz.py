@@ -5,6 +5,7 @@ back from the view's own MCAP recording."""
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -343,3 +344,101 @@ def test_a_view_port_in_use_stops_the_pipeline_with_one_error_line(tmp_path, cap
             "--quiet",
         )
     assert_one_line_error(rc, err, "viz_node: cannot serve", str(port))
+
+
+def test_forged_stamps_vectors_and_scenes_are_counted_by_the_view_never_raised():
+    """What the graph counts (a Range stamped sec = -1, a /scene whose mount translation has 2
+    elements...) the view counts too, while a client watches every channel: an OverflowError or
+    IndexError out of the SDK's types used to escape into the node's callback."""
+    from helpers.foxglove import subscribe_all
+
+    from radar_repr_ros.viz.view import RadarView, served_topics
+
+    pose_ns, pos, quat, frames, scene = _straight_flight()
+    faults = []
+    view = RadarView(port=0, on_fault=lambda key, text: faults.append(key))
+    client = subscribe_all(view.port, len(served_topics()))
+    try:
+        deadline = time.monotonic() + 10.0  # the subscription travels through the front
+        while not view.tf.has_sinks() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert view.tf.has_sinks()
+        view.set_config(CFG)
+        view.set_scene(scene)
+        for k in range(3):  # a good flight first: the forged values below come on top of it
+            view.add_pose(pose_ns[k], pos[k], quat[k])
+            view.add_map("rd", frames[k], np.ones((8, 4), np.float32))
+            view.add_estimate("learned", "distance", frames[k], 2.0)
+        negative = -1_000_000_000 + 5  # builtin_interfaces/Time sec = -1, nanosec = 5
+        points = np.zeros(1, dtype=[(n, "<f4") for n in ("x", "y", "z", "velocity", "snr")])
+        view.add_estimate("learned", "distance", negative, 1.0)  # the forged Range
+        view.add_pose(negative, pos[0], quat[0])
+        view.add_map("ra", negative, np.ones((8, 4), np.float32))
+        view.add_detections(negative, points)
+        view.add_latent(negative, np.zeros(32), np.ones(32))
+        view.add_estimate("classical", "velocity", 2**80, 0.5)  # beyond any Foxglove time
+        view.add_pose(frames[3], pos[3][:2], quat[3])
+        view.add_pose(frames[3], (math.nan, 0.0, 0.0), quat[3])
+        view.add_map("rd", frames[3], np.ones(8, np.float32))
+        for mount in (
+            {"translation": [0.1, 0.0], "rotation_xyzw": [0, 0, 0, 1]},
+            {"translation": [0.1, 0.0, 0.0], "rotation_xyzw": [0, 0, math.nan, 1]},
+        ):
+            with pytest.raises(ValueError, match="radar_mount"):
+                view.set_scene({**scene, "radar_mount": mount})
+        with pytest.raises(ValueError, match="not in the scene"):
+            view.set_scene({**scene, "target": "nowhere"})
+        view.tick(scene_period_s=0.0)  # the scene kept is the good one: served again, no error
+    finally:
+        client.close()
+        view.close()
+    assert view.counts["bad_stamps"] == 6 and faults.count("bad_stamps") == 6
+    assert view.counts["bad_poses"] == 2 and view.counts["bad_maps"] == 1
+    assert view.scene["radar_mount"]["translation"] == scene["radar_mount"]["translation"]
+
+
+@pytest.mark.ros
+def test_viz_node_counts_a_forged_range_and_a_forged_scene_while_a_client_watches():
+    """Issue 34 row 6 through the node's own subscription callbacks: a Range stamped sec = -1
+    (an OverflowError out of the SDK before) and a /scene whose mount translation has 2
+    elements (an IndexError before) are faults on /diagnostics, and the node keeps serving."""
+    from helpers.foxglove import subscribe_all
+    from helpers.graph import domain_ids, isolate_ros_domain, ros_context
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import String
+
+    from radar_repr_ros import interfaces as itf
+    from radar_repr_ros.nodes.viz_node import VizNode
+    from radar_repr_ros.viz.view import served_topics
+
+    _pose_ns, _pos, _quat, frames, scene = _straight_flight()
+    with ros_context(next(domain_ids(isolate_ros_domain() + 211))) as ctx:
+        node = VizNode(context=ctx, parameter_overrides=[Parameter("port", value=0)])
+        client = subscribe_all(node.view.port, len(served_topics()))
+        try:
+            deadline = time.monotonic() + 10.0  # the subscription travels through the front
+            while not node.view.tf.has_sinks() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            node._reconcile()  # watched: the node subscribes to the graph's streams
+            callbacks = {s.topic_name: s.callback for s in node.subscriptions}
+            name = node.resolve_topic_name
+            range_topic = name(itf.node_topic(itf.estimate_topic("distance", itf.LEARNED_PREFIX)))
+            scene_topic = name(itf.node_topic(itf.TOPIC_SCENE))
+            callbacks[scene_topic](String(data=json.dumps(scene)))  # a good scene first
+            forged = Range(range=2.0)
+            forged.header.stamp.sec, forged.header.stamp.nanosec = -1, 5
+            callbacks[range_topic](forged)
+            mount = {"translation": [0.12, 0.0], "rotation_xyzw": [0, 0, 0, 1]}
+            callbacks[scene_topic](String(data=json.dumps({**scene, "radar_mount": mount})))
+            good = Range(range=2.0)
+            good.header.stamp.sec = int(frames[0] // 10**9)
+            callbacks[range_topic](good)
+            node.view.tick(scene_period_s=0.0)  # the good scene is served again, no error
+            counters = node.diag.counters
+            assert counters["bad_stamps"] == 1 and counters["bad_scene"] == 1
+            assert counters.get("view_errors", 0) == 0  # each was recognised, not just caught
+            assert node.view.scene["radar_mount"]["translation"] == [0.12, 0.0, -0.04]
+        finally:
+            client.close()
+            node.destroy_node()

@@ -11,6 +11,7 @@ from radar_repr_ros import interfaces as itf
 from radar_repr_ros.cli.main import UserError
 from radar_repr_ros.models.paths import KINDS, weights_path
 from radar_repr_ros.rows import DEFAULT_KIND, ROWS
+from radar_repr_ros.viz.front import DEFAULT_MAX_CLIENTS, MAX_CLIENTS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -106,6 +107,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="port of the --view server (default 8765; 0 = any free port)",
     )
     p.add_argument(
+        "--max-clients",
+        type=int,
+        default=DEFAULT_MAX_CLIENTS,
+        metavar="N",
+        help=f"with --view: serve at most N Foxglove clients at a time (default "
+        f"{DEFAULT_MAX_CLIENTS}, at most {MAX_CLIENTS}); one more is refused",
+    )
+    p.add_argument(
         "--record-view",
         default="",
         metavar="FILE.mcap",
@@ -138,6 +147,8 @@ def _spec(args):
         raise UserError(f"--frame-prefix {exc}, got {args.frame_prefix!r}") from None
     if not 0 <= args.port <= 65535:
         raise UserError(f"--port must be 0..65535, got {args.port}")
+    if not 1 <= args.max_clients <= MAX_CLIENTS:
+        raise UserError(f"--max-clients must be 1..{MAX_CLIENTS}, got {args.max_clients}")
     if args.record_view and not args.view:
         raise UserError("--record-view needs --view")
     config = _bags_config(args.bags)
@@ -175,6 +186,8 @@ def _extra(args) -> dict:
     if args.frame_prefix:
         extra["replay_node"] = {"frame_prefix": args.frame_prefix}
         extra["viz_node"] = {"frame_prefix": args.frame_prefix}
+    if args.view:
+        extra.setdefault("viz_node", {})["max_clients"] = int(args.max_clients)
     if args.record_view:
         extra.setdefault("viz_node", {})["record"] = str(args.record_view)
     return extra

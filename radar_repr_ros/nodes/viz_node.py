@@ -11,7 +11,11 @@ its channels, or ``record``), so an idle view costs the graph nothing.  Every su
 best effort (``qos_profile_sensor_data``), in live and in evaluation mode: a reliable publisher
 never waits for the view, so watching cannot slow the graph's dataflow or lose one of its
 frames; the view itself drops what it cannot keep up with.  The server binds to localhost;
-``host`` beyond loopback needs ``allow_remote: true`` (it has no authentication).
+``host`` beyond loopback needs ``allow_remote: true`` (it has no authentication).  A
+handshake whose ``Origin`` or ``Host`` is neither loopback nor ``host`` (nor one of
+``allowed_origins``) is refused with 403, one beyond ``max_clients`` with 503 (counters
+``refused_*``), and a client that stops reading never holds up the node's shutdown
+(:mod:`radar_repr_ros.viz.front`).
 """
 
 from __future__ import annotations
@@ -52,6 +56,7 @@ class VizNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("viz_node", **kwargs)
+        from ..viz.front import DEFAULT_MAX_CLIENTS, FOXGLOVE_APP_ORIGINS, MAX_CLIENTS
         from ..viz.view import RadarView, check_host
 
         host = declare(self, "host", "127.0.0.1", "address the server binds to (loopback)")
@@ -101,6 +106,21 @@ class VizNode(Node):
             minimum=0.0,
             maximum=1000.0,
         )
+        max_clients = declare(
+            self,
+            "max_clients",
+            DEFAULT_MAX_CLIENTS,
+            "clients served at a time; one more is refused (HTTP 503)",
+            minimum=1,
+            maximum=MAX_CLIENTS,
+        )
+        allowed_origins = declare(
+            self,
+            "allowed_origins",
+            list(FOXGLOVE_APP_ORIGINS),
+            "web pages (Origin) allowed to connect besides loopback and host, e.g. the Foxglove"
+            " web app; any other Origin is refused (HTTP 403)",
+        )
         record = declare(self, "record", "", "also write the served streams to this MCAP file")
         frame_prefix = declare(self, "frame_prefix", "", "prefix of the drone's frames")
         for name, check in (
@@ -125,6 +145,9 @@ class VizNode(Node):
                 max_image_rate_hz=max_rate,
                 mcap_path=record,
                 log=self._on_sdk_log,
+                max_clients=max_clients,
+                allowed_origins=allowed_origins,
+                on_fault=self.diag.fault,
             )
         except (RuntimeError, OSError) as exc:  # e.g. the port is taken
             raise SystemExit(f"viz_node: cannot serve on {host}:{port}: {exc}") from None
@@ -133,14 +156,17 @@ class VizNode(Node):
         self.config = ConfigListener(self, self.diag, on_config=self.view.set_config)
         self.evaluator_status = f"radar_repr_ros{self._sibling('evaluator_node')}"
         self.create_subscription(
-            String, itf.node_topic(itf.TOPIC_SCENE), self._on_scene, qos(itf.LATCHED_READER)
+            String,
+            itf.node_topic(itf.TOPIC_SCENE),
+            self._guarded("scene", self._on_scene),
+            qos(itf.LATCHED_READER),
         )
         # The streams are subscribed only while someone watches (a client subscribed to a
         # channel, or the MCAP recording): an idle view takes nothing from the graph.
         self._streams: list = []
         self._reconcile()
         self._watch_timer = wall_timer(self, 0.25, self._reconcile)
-        self._tick = wall_timer(self, 0.1, self.view.tick)
+        self._tick = wall_timer(self, 0.1, self._guarded("tick", self.view.tick))
         self.get_logger().info(
             f"Foxglove view on ws://{host}:{self.view.port} (Open connection in Foxglove)"
         )
@@ -158,8 +184,26 @@ class VizNode(Node):
             self._streams = []
             self.diag.extra["watching"] = "no"
 
+    def _guarded(self, what: str, callback):
+        """``callback`` that never raises: whatever a message's content makes it raise (a
+        value the SDK's types cannot hold, a shape the view did not expect) is the fault
+        ``view_errors``, a throttled warning naming ``what``, and the message is dropped; the
+        node keeps serving.  The view counts what it recognises itself (``bad_stamps``...)."""
+
+        def guarded(*args):
+            try:
+                callback(*args)
+            except Exception as exc:  # noqa: BLE001 - one message must not end the node
+                self.diag.fault("view_errors", f"{what} dropped by the view: {exc!r}")
+
+        return guarded
+
     def _subscribe_streams(self) -> list:
-        sub, view_qos = self.create_subscription, qos(VIEW_QOS)
+        view_qos, g = qos(VIEW_QOS), self._guarded
+
+        def sub(msg_type, topic, callback, profile):
+            return self.create_subscription(msg_type, topic, g(topic, callback), profile)
+
         subs = [
             sub(PoseStamped, itf.node_topic(itf.TOPIC_POSE), self._on_pose, qos(VIEW_POSE_QOS)),
             sub(PointCloud2, itf.node_topic(itf.TOPIC_DETECTIONS), self._on_detections, view_qos),

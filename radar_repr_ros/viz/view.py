@@ -37,15 +37,24 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from .. import interfaces as itf
+from ..geometry import normalize_radar_mount
 from ..tasks.ground_truth import TASKS
 from . import render
+from .front import (
+    DEFAULT_MAX_CLIENTS,
+    FOXGLOVE_APP_ORIGINS,
+    Front,
+    Gate,
+    private_loopback_address,
+)
 from .scene3d import Box, evaluator_metrics, scene_boxes
 from .truth import TruthTracker
 
@@ -62,6 +71,10 @@ VIEW_SCENE = "/viz/scene"
 VIEW_ESTIMATES_3D = "/viz/estimates_3d"
 VIEW_TF = "/viz/tf"
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+#: the longest :meth:`RadarView.close` waits for the SDK server to stop
+STOP_TIMEOUT_S = 2.0
+#: the latest stamp a Foxglove ``Timestamp`` holds (uint32 seconds), ns
+MAX_STAMP_NS = 2**32 * 1_000_000_000 - 1
 
 # colours (r, g, b) of the markers: learned, classical, truth
 COLOURS = {
@@ -139,6 +152,9 @@ class RadarView:
         max_image_rate_hz: float = 10.0,
         mcap_path: str = "",
         log: Callable[[int, str], None] | None = None,
+        max_clients: int = DEFAULT_MAX_CLIENTS,
+        allowed_origins: Sequence[str] = FOXGLOVE_APP_ORIGINS,
+        on_fault: Callable[[str, str], None] | None = None,
     ) -> None:
         from foxglove.websocket import Capability
 
@@ -164,6 +180,7 @@ class RadarView:
         self.scene: dict | None = None
         self.truth = TruthTracker()
         self.counts: dict[str, int] = {}
+        self._on_fault = on_fault or (lambda key, text: None)
         self._estimates: dict[int, dict[tuple[str, str], float]] = {}  # stamp -> values
         self._last_stamp = 0
         self._scene_sent_at = -math.inf
@@ -197,14 +214,28 @@ class RadarView:
         self.mcap = (
             foxglove.open_mcap(mcap_path, allow_overwrite=True, context=c) if mcap_path else None
         )
+        # The SDK server on a private loopback port, the user's port on the front (module
+        # front: the Origin/Host checks, the client limit, a stop that no client can hold up)
+        private = private_loopback_address()
         self.server: Any = foxglove.start_server(
             name=name,
-            host=host,
-            port=int(port),
+            host=private,
+            port=0,
             capabilities=[Capability.Time],
             context=c,
             message_backlog_size=int(backlog),
         )
+        try:
+            self.front: Front | None = Front(
+                host,
+                int(port),
+                (private, int(self.server.port)),
+                gate=Gate.for_host(host, allowed_origins),
+                max_clients=max_clients,
+            )
+        except BaseException:
+            self._stop_server()
+            raise
 
     def watched(self) -> bool:
         """Whether anyone takes what the view serves: a client subscribed to a channel, or
@@ -227,13 +258,20 @@ class RadarView:
 
     @property
     def port(self) -> int:
-        return int(self.server.port)
+        """The port clients connect to (the front's)."""
+        assert self.front is not None, "the view is closed"
+        return self.front.port
 
     def close(self) -> None:
-        """Stop the server (clients are disconnected) and finish the MCAP file (idempotent)."""
-        if self.server is not None:
-            self.server.stop()
-            self.server = None
+        """Stop the server (clients are disconnected) and finish the MCAP file (idempotent).
+        Returns within :data:`STOP_TIMEOUT_S` (s, front and SDK server together) whatever the
+        clients do: a client that never reads cannot hold up the node's shutdown."""
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        if self.front is not None:
+            # every client socket closed: the SDK has nobody left to wait for
+            self.front.close(timeout_s=STOP_TIMEOUT_S / 2)
+            self.front = None
+        self._stop_server(max(0.0, deadline - time.monotonic()))
         if self._log_handler is not None:
             logging.getLogger("foxglove").removeHandler(self._log_handler)
             self._log_handler = None
@@ -241,8 +279,42 @@ class RadarView:
             self.mcap.close()
             self.mcap = None
 
+    def _stop_server(self, timeout_s: float | None = None) -> None:
+        """``server.stop()`` waits for every client's sends; the front has closed them, and
+        in case the SDK still waits, this waits at most ``timeout_s`` (default
+        :data:`STOP_TIMEOUT_S`; the stop goes on in a daemon thread, its sockets are closed
+        already) and counts ``stop_abandoned``."""
+        server, self.server = self.server, None
+        if server is None:
+            return
+        timeout_s = STOP_TIMEOUT_S if timeout_s is None else timeout_s
+        stopper = threading.Thread(target=server.stop, name="radar-view-stop", daemon=True)
+        stopper.start()
+        stopper.join(timeout_s)
+        if stopper.is_alive():
+            self._fault("stop_abandoned", f"the Foxglove server did not stop in {timeout_s:.1f} s")
+
     def _count(self, key: str) -> None:
         self.counts[key] = self.counts.get(key, 0) + 1
+
+    def _fault(self, key: str, text: str) -> None:
+        """Count fault ``key`` and tell ``on_fault`` (viz_node: a throttled warning and the
+        counter on ``/diagnostics``)."""
+        self._count(key)
+        self._on_fault(key, text)
+
+    def _stamp(self, stamp_ns) -> int | None:
+        """``stamp_ns`` as an int when a Foxglove time can hold it (0 .. :data:`MAX_STAMP_NS`),
+        else None and a count of ``bad_stamps`` (a forged ``sec = -1`` is a counter, never an
+        OverflowError out of the SDK)."""
+        try:
+            stamp = int(stamp_ns)
+        except (TypeError, ValueError, OverflowError):  # OverflowError: int(inf)
+            stamp = -1
+        if 0 <= stamp <= MAX_STAMP_NS:
+            return stamp
+        self._fault("bad_stamps", f"dropped a message stamped {stamp_ns!r}: not a Foxglove time")
+        return None
 
     def _frame(self, frame_id: str) -> str:
         return itf.frame(frame_id, self.frame_prefix)
@@ -253,8 +325,23 @@ class RadarView:
         self.truth.config = config
 
     def set_scene(self, scene: dict) -> None:
-        """The ``/scene`` dict (ValueError for one that does not parse: nothing changes)."""
-        boxes = scene_boxes(scene)
+        """The ``/scene`` dict (ValueError for one that does not parse, or whose mount or boxes
+        are not finite 3-vectors and quaternions: nothing changes)."""
+        if not isinstance(scene, Mapping):
+            raise ValueError(f"a scene must be a JSON object, got {type(scene).__name__}")
+        try:
+            boxes = scene_boxes(dict(scene))
+            mount = normalize_radar_mount(scene.get("radar_mount"))
+        except (TypeError, KeyError, IndexError, AttributeError) as exc:
+            raise ValueError(f"invalid scene description: {exc!r}") from None
+        if not all(np.isfinite([*b.center, *b.quat_xyzw, *b.size]).all() for b in boxes):
+            raise ValueError("invalid scene description: a plane or point is not finite")
+        named = {b.name for b in boxes}
+        unknown = [n for n in [*scene.get("task_walls", []), scene.get("target")] if n]
+        unknown = [n for n in unknown if not isinstance(n, str) or n not in named]
+        if unknown:  # the truth would fail on every frame
+            raise ValueError(f"invalid scene description: {unknown[0]!r} is not in the scene")
+        scene = {**scene, "radar_mount": mount}  # the checked mount, defaults filled in
         self.scene, self._boxes = scene, boxes
         self.truth.scene = scene
         self._log_scene()
@@ -267,8 +354,15 @@ class RadarView:
         """One MOCAP pose of ``base_link`` in ``mocap``: a transform, and the truth's input."""
         from foxglove.messages import FrameTransform, FrameTransforms
 
+        stamp_ns = self._stamp(stamp_ns)
+        if stamp_ns is None:
+            return
+        if len(position) != 3 or len(quat_xyzw) != 4:
+            return self._fault("bad_poses", "dropped a pose that is not 3 + 4 numbers")
         if not self.truth.add_pose(stamp_ns, position, quat_xyzw):
-            return self._count("bad_poses")
+            return self._fault(
+                "bad_poses", "dropped a MOCAP pose: not finite, not unit, or not after the last"
+            )
         if self.tf.has_sinks():
             ts = _timestamp(stamp_ns)
             tf = FrameTransform(
@@ -285,7 +379,12 @@ class RadarView:
         DSP published it: the dB image, and on request the raw floats."""
         from foxglove.messages import RawImage
 
-        stamp_ns = int(stamp_ns)
+        stamp_ns = self._stamp(stamp_ns)
+        if stamp_ns is None:
+            return
+        values = np.asarray(values)
+        if values.ndim != 2 or kind not in MAP_TOPICS:
+            return self._fault("bad_maps", f"dropped a {kind!r} map of shape {values.shape}")
         self._new_frame(stamp_ns)
         if self.server is not None:
             self.server.broadcast_time(stamp_ns)
@@ -332,7 +431,8 @@ class RadarView:
         velocity (m/s), snr (dB)."""
         from foxglove.messages import PackedElementField, PackedElementFieldNumericType, PointCloud
 
-        if not self.detections.has_sinks():
+        stamp_ns = self._stamp(stamp_ns)
+        if stamp_ns is None or not self.detections.has_sinks():
             return
         names = ("x", "y", "z", "velocity", "snr")
         pts = np.zeros(len(points), dtype=[(n, "<f4") for n in names])
@@ -354,13 +454,24 @@ class RadarView:
         )
 
     def add_latent(self, stamp_ns: int, mean: np.ndarray, std: np.ndarray) -> None:
-        self._new_frame(int(stamp_ns))
+        stamp_ns = self._stamp(stamp_ns)
+        if stamp_ns is None:
+            return
+        self._new_frame(stamp_ns)
         if self.latent.has_sinks():
             self.latent.log({"mean": _floats(mean), "std": _floats(std)}, log_time=int(stamp_ns))
 
     def add_estimate(self, method: str, task: str, stamp_ns: int, value: float) -> None:
         """One estimate (``method`` "learned" or "classical"; SI units; NaN = none)."""
-        stamp_ns = int(stamp_ns)
+        stamp_ns = self._stamp(stamp_ns)
+        if stamp_ns is None:
+            return
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            return self._fault("bad_estimates", f"dropped a {task} estimate that is no number")
+        if (method, task) not in self.scalars:
+            return self._fault("bad_estimates", f"no view of {method} {task} estimates")
         self._new_frame(stamp_ns)
         self._log_scalar(method, task, stamp_ns, value)
         slot = self._estimates.setdefault(stamp_ns, {})
@@ -386,9 +497,24 @@ class RadarView:
             self.metrics.log({"table": _finite_or_null(table)}, log_time=self._last_stamp or None)
 
     def tick(self, scene_period_s: float = 1.0) -> None:
-        """Hand out the truth that became known (traces, marks), and re-send the scene every
-        ``scene_period_s`` (a client that connected late gets it within that time)."""
-        for stamp, values in self.truth.ready():
+        """Hand out the truth that became known (traces, marks), re-send the scene every
+        ``scene_period_s`` (a client that connected late gets it within that time), and count
+        the connections the front refused (faults ``refused_*``) or closed because they
+        stopped reading (fault ``clients_stalled``)."""
+        for key, text in self.front.events() if self.front is not None else []:
+            if key.startswith("refused"):
+                self._fault(key, text)
+            elif key == "stalled":  # closed by the front: it stopped reading
+                self._fault("clients_stalled", text)
+            else:
+                self._count(f"clients_{key}")
+        try:
+            ready = self.truth.ready()
+        except ValueError as exc:  # a scene set_scene let through that the truth cannot use
+            self.truth.scene = None
+            ready = []
+            self._fault("bad_scene", f"no truth in the view for this /scene: {exc}")
+        for stamp, values in ready:
             for task, value in values.items():
                 self._log_scalar("truth", task, stamp, math.nan if value is None else value)
                 self._estimates.setdefault(stamp, {})[("truth", task)] = (
@@ -499,12 +625,12 @@ class RadarView:
                 for box in self._boxes
             ]
             self.scene_channel.log(SceneUpdate(entities=entities), log_time=self._last_stamp)
-        mount = self.scene.get("radar_mount") or {}
-        if self.tf.has_sinks() and mount:
+        mount = self.scene["radar_mount"]  # checked by set_scene
+        if self.tf.has_sinks():
             tf = FrameTransform(
                 timestamp=ts,
-                parent_frame_id=self._frame(mount.get("parent", itf.BASE_FRAME_ID)),
-                child_frame_id=self._frame(mount.get("child", itf.RADAR_FRAME_ID)),
+                parent_frame_id=self._frame(mount["parent"]),
+                child_frame_id=self._frame(mount["child"]),
                 translation=_vec3(mount["translation"]),
                 rotation=_quat(mount["rotation_xyzw"]),
             )
