@@ -331,7 +331,7 @@ class RadarView:
             raise ValueError(f"a scene must be a JSON object, got {type(scene).__name__}")
         try:
             boxes = scene_boxes(dict(scene))
-            mount = normalize_radar_mount(scene.get("radar_mount"))
+            mount = normalize_radar_mount(scene.get("radar_mount") or {})
         except (TypeError, KeyError, IndexError, AttributeError) as exc:
             raise ValueError(f"invalid scene description: {exc!r}") from None
         if not all(np.isfinite([*b.center, *b.quat_xyzw, *b.size]).all() for b in boxes):
@@ -354,9 +354,10 @@ class RadarView:
         """One MOCAP pose of ``base_link`` in ``mocap``: a transform, and the truth's input."""
         from foxglove.messages import FrameTransform, FrameTransforms
 
-        stamp_ns = self._stamp(stamp_ns)
-        if stamp_ns is None:
+        checked = self._stamp(stamp_ns)
+        if checked is None:
             return
+        stamp_ns = checked
         if len(position) != 3 or len(quat_xyzw) != 4:
             return self._fault("bad_poses", "dropped a pose that is not 3 + 4 numbers")
         if not self.truth.add_pose(stamp_ns, position, quat_xyzw):
@@ -379,9 +380,10 @@ class RadarView:
         DSP published it: the dB image, and on request the raw floats."""
         from foxglove.messages import RawImage
 
-        stamp_ns = self._stamp(stamp_ns)
-        if stamp_ns is None:
+        checked = self._stamp(stamp_ns)
+        if checked is None:
             return
+        stamp_ns = checked
         values = np.asarray(values)
         if values.ndim != 2 or kind not in MAP_TOPICS:
             return self._fault("bad_maps", f"dropped a {kind!r} map of shape {values.shape}")
@@ -431,9 +433,10 @@ class RadarView:
         velocity (m/s), snr (dB)."""
         from foxglove.messages import PackedElementField, PackedElementFieldNumericType, PointCloud
 
-        stamp_ns = self._stamp(stamp_ns)
-        if stamp_ns is None or not self.detections.has_sinks():
+        checked = self._stamp(stamp_ns)
+        if checked is None or not self.detections.has_sinks():
             return
+        stamp_ns = checked
         names = ("x", "y", "z", "velocity", "snr")
         pts = np.zeros(len(points), dtype=[(n, "<f4") for n in names])
         for n in names:
@@ -454,18 +457,20 @@ class RadarView:
         )
 
     def add_latent(self, stamp_ns: int, mean: np.ndarray, std: np.ndarray) -> None:
-        stamp_ns = self._stamp(stamp_ns)
-        if stamp_ns is None:
+        checked = self._stamp(stamp_ns)
+        if checked is None:
             return
+        stamp_ns = checked
         self._new_frame(stamp_ns)
         if self.latent.has_sinks():
             self.latent.log({"mean": _floats(mean), "std": _floats(std)}, log_time=int(stamp_ns))
 
     def add_estimate(self, method: str, task: str, stamp_ns: int, value: float) -> None:
         """One estimate (``method`` "learned" or "classical"; SI units; NaN = none)."""
-        stamp_ns = self._stamp(stamp_ns)
-        if stamp_ns is None:
+        checked = self._stamp(stamp_ns)
+        if checked is None:
             return
+        stamp_ns = checked
         try:
             value = float(value)
         except (TypeError, ValueError):
