@@ -272,6 +272,30 @@ def test_save_load_round_trip_is_bit_exact(kind, tmp_path):
     assert set(p) == set(heads.tasks) and all(v.shape == (3,) for v in p.values())
 
 
+def test_weights_refuse_a_config_whose_maps_differ_and_warn_for_simulator_fields(tmp_path):
+    """Issue 29: a noise figure changed in the config stopped evaluate ("trained for radar config
+    470e3e..."), though the maps' axes are the same.  Now a map field (MAP_FIELDS) refuses,
+    naming it; a simulator-only field runs, with one warning per file and config."""
+    import dataclasses
+    import warnings
+
+    from radar_repr_ros.config import MAP_FIELDS
+
+    enc_path, _ = tiny_weights(tmp_path, "rd", TINY)
+    with pytest.raises(WeightsError, match=r"the maps differ \(num_angle_bins 16 -> 32\)"):
+        load_encoder("rd", enc_path, config=dataclasses.replace(TINY, num_angle_bins=32))
+    noisier = dataclasses.replace(TINY, noise_figure_db=18.0, tx_power_dbm=10.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        enc = load_encoder("rd", enc_path, config=noisier)
+        load_encoder("rd", enc_path, config=noisier)  # the same file and config: no repeat
+    texts = [str(w.message) for w in caught]
+    assert len(texts) == 1, texts
+    assert "noise_figure_db 15.0 -> 18.0" in texts[0] and "tx_power_dbm 12.0 -> 10.0" in texts[0]
+    assert enc.meta["config_hash"] != ""  # loaded, usable
+    assert "noise_figure_db" not in MAP_FIELDS and "num_samples" in MAP_FIELDS
+
+
 def test_bad_weights_fail_cleanly(tmp_path, capsys):
     enc_path, heads_path = tiny_weights(tmp_path, "rd", TINY)
     with pytest.raises(WeightsError, match="holds kind 'rd', expected 'ra'"):

@@ -42,6 +42,26 @@ BOLTZMANN = 1.380649e-23  # J/K
 MAX_CUBE_SAMPLES = 2**22
 MAX_MAP_CELLS = 2**20
 MAX_ANGLE_BINS = 2**16
+#: The fields the maps depend on: the waveform (start frequency, slope, sampling, chirp timing)
+#: and the map geometry (chirps, antennas, samples, angle bins), which set the range, velocity
+#: and angle axes.  Weights trained for one config refuse data whose config differs in one of
+#: these; the other fields (transmit power, antenna gain and beams, noise figure, temperature,
+#: IF high-pass, ADC full scale, frame rate, frame id) change what the simulator synthesizes or
+#: how the bag is stamped, not the maps' axes, and only warn.  (The network's input scaling is
+#: stored in the weights, never re-derived from the data's config.)
+MAP_FIELDS: tuple[str, ...] = (
+    "num_chirps",
+    "num_tx",
+    "num_rx",
+    "num_samples",
+    "start_frequency_hz",
+    "slope_hz_per_s",
+    "sample_rate_hz",
+    "adc_start_time_s",
+    "ramp_end_time_s",
+    "idle_time_s",
+    "num_angle_bins",
+)
 
 
 class ConfigError(ValueError):

@@ -17,10 +17,12 @@ float32 on load.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
 import subprocess
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -247,11 +249,45 @@ def checked_config(meta: Mapping[str, Any], path, config=None, what: str = "weig
     return cfg
 
 
+_WARNED_CONFIGS: set[tuple[str, str]] = set()  # (weights file, data config hash) warned once
+
+
+def _field_changes(trained, config, names) -> str:
+    return ", ".join(f"{n} {getattr(trained, n)!r} -> {getattr(config, n)!r}" for n in names)
+
+
 def check_config(meta: Mapping[str, Any], config, path: str | os.PathLike) -> None:
-    """WeightsError when the weights were trained for another radar configuration."""
+    """WeightsError when the weights were trained for a radar configuration whose maps differ
+    from the data's (a field of :data:`radar_repr_ros.config.MAP_FIELDS`); a difference in the
+    other fields (noise figure, TX power, temperature...) is one warning per file and config."""
+    from radar_repr_ros.config import MAP_FIELDS
+
     want = config_hash(config)
-    if meta.get("config_hash") != want:
+    have = meta.get("config_hash")
+    if have == want:
+        return
+    try:
+        trained = config_from_meta(meta, path)
+    except WeightsError:
         raise WeightsError(
-            f"weights file {path} was trained for radar config {meta.get('config_hash')},"
-            f" the data has config {want}"
+            f"weights file {path} was trained for radar config {have}, the data has config "
+            f"{want} (and the file's metadata holds no radar config to compare)"
+        ) from None
+    names = [f.name for f in dataclasses.fields(trained) if f.name != "extra"]
+    changed = [n for n in names if getattr(trained, n) != getattr(config, n)]
+    maps = [n for n in changed if n in MAP_FIELDS]
+    if maps:
+        raise WeightsError(
+            f"weights file {path} was trained for radar config {have}, the data has config "
+            f"{want}: the maps differ ({_field_changes(trained, config, maps)})"
+        )
+    key = (str(path), want)
+    if key not in _WARNED_CONFIGS:
+        _WARNED_CONFIGS.add(key)
+        others = _field_changes(trained, config, changed) if changed else "extra"
+        warnings.warn(
+            f"weights file {path} was trained for radar config {have}; the data's config "
+            f"{want} differs only where the maps' axes do not ({others}): the weights run, "
+            "their figures may shift",
+            stacklevel=2,
         )
