@@ -175,7 +175,10 @@ def normalize_radar_mount(
     except (TypeError, ValueError):
         raise ValueError("radar_mount translation and rotation_xyzw must be numbers") from None
     if len(translation) != 3 or len(rotation) != 4:
-        raise ValueError("radar_mount needs translation [x, y, z] and rotation_xyzw [x, y, z, w]")
+        raise ValueError(
+            "radar_mount needs translation [x, y, z] and rotation_xyzw [x, y, z, w], got"
+            f" {len(translation)} and {len(rotation)} numbers"
+        )
     if not np.all(np.isfinite(translation + rotation)) or np.linalg.norm(rotation) == 0:
         raise ValueError("radar_mount values must be finite and the quaternion non-zero")
     parent = str(mount.get("parent", BASE_FRAME_ID))

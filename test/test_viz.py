@@ -386,7 +386,7 @@ def test_forged_stamps_vectors_and_scenes_are_counted_by_the_view_never_raised()
         ):
             with pytest.raises(ValueError, match="radar_mount"):
                 view.set_scene({**scene, "radar_mount": mount})
-        with pytest.raises(ValueError, match="not in the scene"):
+        with pytest.raises(ValueError, match="'nowhere' is not"):
             view.set_scene({**scene, "target": "nowhere"})
         view.tick(scene_period_s=0.0)  # the scene kept is the good one: served again, no error
     finally:

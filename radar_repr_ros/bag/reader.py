@@ -8,7 +8,6 @@ wrong message type, a missing ``/radar/config``, an ADC image that does not matc
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from collections.abc import Iterable, Iterator
@@ -18,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from ..config.radar_config import RadarConfig
+from ..jsonio import JSONInputError, load_json
+from ..sim.scene import check_scene_dict
 from .codec import adc_from_image_fields, int16_iq_to_complex, sec_nsec_to_stamp
 from .errors import BagError
 from .writer import (
@@ -137,25 +138,23 @@ class RadarBagReader:
                 stacklevel=4,  # the caller of RadarBagReader(...)
             )
         try:
-            return RadarConfig.from_json(texts[0])
+            return RadarConfig.from_json(texts[0], source=f"{self.path}: {TOPIC_CONFIG}")
         except ValueError as exc:
-            raise BagError(
-                f"bag {self.path} has an invalid {TOPIC_CONFIG}: {_reason(exc)}"
-            ) from None
+            raise BagError(_reason(exc)) from None
 
     def _read_scene(self) -> dict | None:
-        """The ``/scene`` JSON object, None without one."""
+        """The ``/scene`` JSON object (bounded, its schema checked:
+        :func:`~radar_repr_ros.sim.scene.check_scene_dict`), None without one."""
         if not self._topics.get(TOPIC_SCENE, ("", 0))[1]:
             return None
         try:
-            scene = json.loads(self._first(TOPIC_SCENE).data)
-        except json.JSONDecodeError as exc:
-            raise BagError(
-                f"bag {self.path} has an invalid {TOPIC_SCENE} (not JSON): {exc}"
-            ) from None
-        if not isinstance(scene, dict):
-            raise BagError(f"bag {self.path} has an invalid {TOPIC_SCENE}: expected a JSON object")
-        return scene
+            return load_json(
+                self._first(TOPIC_SCENE).data,
+                f"{self.path}: {TOPIC_SCENE}",
+                check=check_scene_dict,
+            )
+        except JSONInputError as exc:
+            raise BagError(str(exc)) from None
 
     def _read_radar_mount(self) -> dict | None:
         """The radar mounting: the ``/tf_static`` transform of the config's frame (else its first

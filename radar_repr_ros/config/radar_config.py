@@ -23,11 +23,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
+
+from ..jsonio import MAX_JSON_BYTES, JSONInputError, load_json
 
 SPEED_OF_LIGHT = 299_792_458.0  # m/s
 BOLTZMANN = 1.380649e-23  # J/K
@@ -445,12 +448,14 @@ class RadarConfig:
         return cls(**kwargs)
 
     @classmethod
-    def from_json(cls, text: str) -> RadarConfig:
+    def from_json(cls, text: str | bytes, source: str = "radar config") -> RadarConfig:
+        """The config of a JSON text read by the bounded reader
+        (:func:`radar_repr_ros.jsonio.load_json`); ConfigError naming ``source`` (a file, a
+        topic, a bag and topic) for one that is too large or deep, not JSON, or not a config."""
         try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"radar config is not valid JSON: {exc}") from None
-        return cls.from_dict(data)
+            return load_json(text, source, check=cls.from_dict)
+        except JSONInputError as exc:
+            raise ConfigError(str(exc)) from None
 
     @classmethod
     def from_yaml(cls, text: str) -> RadarConfig:
@@ -466,16 +471,28 @@ class RadarConfig:
                 f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
             )
             raise ConfigError(f"radar config is not valid YAML: {problem}{where}") from None
+        except RecursionError:  # PyYAML composes nested nodes recursively (pure Python)
+            raise ConfigError("radar config YAML is nested too deeply") from None
         return cls.from_dict(data)
 
     @classmethod
     def from_file(cls, path: str) -> RadarConfig:
+        """The config of a JSON (``.json``) or YAML file; its size is checked before it is read
+        (:data:`radar_repr_ros.jsonio.MAX_JSON_BYTES`)."""
+        size = os.stat(path).st_size
+        if size > MAX_JSON_BYTES:
+            raise ConfigError(
+                f"radar config {path}: {size} bytes, over the {MAX_JSON_BYTES}-byte limit"
+            )
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_JSON_BYTES + 1)
+        if str(path).endswith(".json"):
+            return cls.from_json(data, source=f"radar config {path}")
         try:
-            with open(path, encoding="utf-8") as fh:
-                text = fh.read()
+            text = data.decode("utf-8")
         except UnicodeDecodeError:
             raise ConfigError(f"radar config {path} is not UTF-8 text") from None
-        return cls.from_json(text) if str(path).endswith(".json") else cls.from_yaml(text)
+        return cls.from_yaml(text)
 
     def replace(self, **changes: Any) -> RadarConfig:
         return dataclasses.replace(self, **changes)

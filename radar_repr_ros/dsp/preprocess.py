@@ -34,6 +34,7 @@ import numpy as np
 from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros.dsp.validation import validate_config
 from radar_repr_ros.dsp.windows import noise_gain
+from radar_repr_ros.jsonio import load_json
 
 __all__ = ["MapScaling", "default_scaling", "fit_from_maps", "expected_noise_floor_db"]
 
@@ -129,11 +130,10 @@ class MapScaling:
         )
 
     @classmethod
-    def from_json(cls, text: str) -> MapScaling:
-        try:
-            return cls.from_dict(json.loads(text))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"MapScaling JSON is invalid: {exc}") from None
+    def from_json(cls, text: str, source: str = "MapScaling JSON") -> MapScaling:
+        """The scaling of a JSON text (the bounded reader,
+        :func:`radar_repr_ros.jsonio.load_json`); ValueError naming ``source``."""
+        return load_json(text, source, check=cls.from_dict)
 
 
 def expected_noise_floor_db(modality: str, config: RadarConfig) -> float:

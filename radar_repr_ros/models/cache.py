@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from radar_repr_ros.jsonio import load_json_file
+
 CACHE_VERSION = 1
 
 
@@ -66,7 +68,7 @@ class CacheEntry:
         """Open an entry; arrays are read with ``allow_pickle=False`` (an object array is refused,
         never unpickled).  ValueError naming the entry when one of its files is unreadable."""
         try:
-            meta = json.loads((root / "meta.json").read_text())
+            meta = load_json_file(root / "meta.json")
             with np.load(root / "truth.npz", allow_pickle=False) as z:
                 truth = {k: z[k] for k in z.files}
             rd, ra, pair = (

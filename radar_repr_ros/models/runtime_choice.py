@@ -123,13 +123,14 @@ def choose_runtime(
 def stored_weights_id(path) -> str:
     """The ``weights_id`` in a safetensors weights file's metadata, without reading its tensors
     ('' when the file or the id is missing)."""
-    import json
-
     from safetensors import safe_open
+
+    from ..jsonio import load_json
 
     try:
         with safe_open(str(path), framework="numpy") as f:
-            return str(json.loads((f.metadata() or {}).get(META_KEY, "{}")).get("weights_id", ""))
+            meta = load_json((f.metadata() or {}).get(META_KEY, "{}"), f"{path} metadata")
+            return str(meta.get("weights_id", ""))
     except Exception:  # noqa: BLE001 - an unreadable file has no id; its loader says why
         return ""
 

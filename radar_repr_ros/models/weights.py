@@ -27,6 +27,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from radar_repr_ros.jsonio import JSONInputError, load_json
 from radar_repr_ros.outputs import atomic_output
 
 FORMAT = 1
@@ -184,9 +185,9 @@ def parse_meta(
     if raw is None:
         raise WeightsError(f"{what} has no '{META_KEY}' metadata: {missing_hint}")
     try:
-        meta = json.loads(raw)
-    except json.JSONDecodeError as exc:
-        raise WeightsError(f"{what} has invalid metadata JSON ({exc})") from None
+        meta = load_json(raw, f"{what} metadata", expect=None)
+    except JSONInputError as exc:
+        raise WeightsError(str(exc)) from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise WeightsError(
             f"{what} has metadata format "

@@ -374,9 +374,9 @@ class ConfigListener:
         if msg.data == self._text:
             return
         try:
-            config = RadarConfig.from_json(msg.data)
+            config = RadarConfig.from_json(msg.data, itf.TOPIC_CONFIG)
         except ValueError as exc:
-            self._diag.fault("bad_config", f"ignoring an invalid /radar/config: {exc}")
+            self._diag.fault("bad_config", f"ignoring an invalid config: {exc}")
             return
         if self.config is not None:
             if config != self.config:

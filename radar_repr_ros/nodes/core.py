@@ -11,6 +11,9 @@ from collections import OrderedDict, deque
 from collections.abc import Hashable, Iterable
 from typing import Any
 
+from ..interfaces import TOPIC_EVAL_PROGRESS
+from ..jsonio import load_json
+
 #: counters that describe the flow, not a fault (``dropped`` = seen - processed is derived)
 FLOW_KEYS = frozenset({"seen", "processed", "published", "time_resets", "held_for_config"})
 
@@ -248,6 +251,75 @@ class Pacer:
         return max(0, int(math.ceil(due_wall - wall_ns)))
 
 
+def _integer(value: Any, what: str) -> int:
+    """``value`` as an int64-sized integer (an integral float is one); ValueError otherwise."""
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**63:
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or abs(value) >= 2**63:
+        raise ValueError(f"{what} must be an integer, got {str(value)[:40]!r}")
+    return value
+
+
+def _count_field(p: dict, key: str, default: int) -> int:
+    return _integer(p.get(key, default), key)
+
+
+def _progress_fields(p: dict) -> tuple[int, int, int, bool, bool]:
+    """``(bag, complete, poses, done, ready)`` of an ``/evaluator/progress`` object."""
+    return (
+        _count_field(p, "bag", -1),
+        _count_field(p, "complete", 0),
+        _count_field(p, "poses", 0),
+        bool(p.get("done", False)),
+        bool(p.get("ready", False)),
+    )
+
+
+def _optional_count(p: dict, key: str) -> int | None:
+    return None if p.get(key) is None else _count_field(p, key, 0)
+
+
+#: the events the replay node sends on ``/replay/events``
+REPLAY_EVENTS = ("bag_start", "bag_end", "done")
+
+
+def check_replay_event(ev: dict) -> dict:
+    """A ``/replay/events`` object with the fields the evaluator reads checked (ValueError,
+    one sentence): ``event`` one of :data:`REPLAY_EVENTS`; for ``bag_start`` an integer
+    ``index`` and ``frames``, a string ``path``, ``poses`` an integer or null, ``scene`` a scene
+    (:func:`~radar_repr_ros.sim.scene.check_scene_dict`) or null, ``config`` a JSON string or
+    null; for ``bag_end`` an integer ``index`` and ``frames``, ``poses`` an integer or null and
+    ``stamps`` a list of integer ns or null.  Returns ``ev``."""
+    from ..sim.scene import check_scene_dict
+
+    event = ev.get("event")
+    if not isinstance(event, str):
+        raise ValueError(f"event must be a string, got {str(event)[:40]!r}")
+    if event not in REPLAY_EVENTS:
+        raise ValueError(f"unknown event {event[:40]!r}")
+    if event == "done":
+        return ev
+    for key in ("index", "frames"):
+        if key not in ev:
+            raise ValueError(f"a {event} event needs {key}")
+        _count_field(ev, key, 0)
+    _optional_count(ev, "poses")
+    if event == "bag_start":
+        if not isinstance(ev.get("path"), str):
+            raise ValueError("a bag_start event needs a string path")
+        if ev.get("scene") is not None:
+            check_scene_dict(ev["scene"])
+        if ev.get("config") is not None and not isinstance(ev["config"], str):
+            raise ValueError("a bag_start event's config must be a JSON string")
+    elif ev.get("stamps") is not None:
+        stamps = ev["stamps"]
+        if not isinstance(stamps, list):
+            raise ValueError("a bag_end event's stamps must be a list")
+        for stamp in stamps:
+            _integer(stamp, "a bag_end stamp")
+    return ev
+
+
 class FlowControl:
     """Evaluation-mode back-pressure: hold the next frame while the evaluator has completed fewer
     than ``published - max_lag`` frames of the current bag (no evaluator: never hold)."""
@@ -273,20 +345,13 @@ class FlowControl:
 
     def progress_json(self, text: str) -> bool:
         """Apply an ``/evaluator/progress`` message (JSON); returns its ``ready`` flag.
-        Raises ValueError for a malformed one; one that claims more frames or poses of the
-        current bag than were published is clamped and counted in :attr:`overclaims`."""
-        import json
-
-        try:
-            p = json.loads(text)
-            bag, complete, poses = (
-                int(p.get("bag", -1)),
-                int(p.get("complete", 0)),
-                int(p.get("poses", 0)),
-            )
-            done, ready = bool(p.get("done", False)), bool(p.get("ready", False))
-        except (TypeError, AttributeError) as exc:
-            raise ValueError(f"malformed progress message: {exc}") from None
+        Raises ValueError (:class:`~radar_repr_ros.jsonio.JSONInputError`) for a malformed one
+        (too large or deep, not a JSON object, counts that are not integers); one that claims
+        more frames or poses of the current bag than were published is clamped and counted in
+        :attr:`overclaims`."""
+        bag, complete, poses, done, ready = load_json(
+            text, TOPIC_EVAL_PROGRESS, check=_progress_fields
+        )
         if bag == self.bag and (complete > self.published or poses > self.poses_published):
             # more than was published: forged progress, or forged frames or poses the evaluator
             # counted; clamped (so the flow goes on) and counted in ``overclaims``

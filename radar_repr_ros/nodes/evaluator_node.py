@@ -21,7 +21,9 @@ from std_msgs.msg import String
 
 from .. import interfaces as itf
 from ..codec import estimate_from_msg
+from ..jsonio import load_json
 from ..rows import KINDS, ROWS
+from ..sim.scene import check_scene_dict
 from ._ros import (
     ConfigListener,
     Diagnostics,
@@ -33,6 +35,7 @@ from ._ros import (
     topic_qos,
     wall_timer,
 )
+from .core import check_replay_event
 from .live_eval import LiveEvaluation
 
 #: add_estimate / add_pose statuses that are faults -> (counter, log text)
@@ -188,11 +191,9 @@ class EvaluatorNode(Node):
 
     def _on_scene(self, msg: String) -> None:
         try:
-            scene = json.loads(msg.data)
-            if not isinstance(scene, dict):
-                raise ValueError("not an object")
-        except ValueError:
-            return self.diag.fault("bad_scene", "ignoring a /scene that is not a JSON object")
+            scene = load_json(msg.data, itf.TOPIC_SCENE, check=check_scene_dict)
+        except ValueError as exc:
+            return self.diag.fault("bad_scene", f"ignoring an invalid scene: {exc}")
         known = self.live.current.scene if self.live.bags else self.live.scene
         if known is not None and scene != known:
             return self.diag.fault(
@@ -204,7 +205,7 @@ class EvaluatorNode(Node):
         from ..config.radar_config import RadarConfig
 
         try:
-            ev = json.loads(msg.data)
+            ev = load_json(msg.data, itf.TOPIC_REPLAY_EVENTS, check=check_replay_event)
             last = self.live.bags[-1].index if self.live.bags else -1
             if ev["event"] == "bag_start":
                 if int(ev["index"]) not in (last, last + 1) or self.replay_done:
@@ -214,7 +215,11 @@ class EvaluatorNode(Node):
                     ev["path"],
                     ev["frames"],
                     scene=ev.get("scene"),
-                    config=RadarConfig.from_json(ev["config"]) if ev.get("config") else None,
+                    config=(
+                        RadarConfig.from_json(ev["config"], f"{itf.TOPIC_REPLAY_EVENTS} config")
+                        if ev.get("config")
+                        else None
+                    ),
                     poses=ev.get("poses"),
                 )
             elif ev["event"] == "bag_end":

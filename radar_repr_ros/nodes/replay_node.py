@@ -205,10 +205,8 @@ class ReplayNode(Node):
         overclaims = self.flow.overclaims
         try:
             self._evaluator_ready = self.flow.progress_json(msg.data)
-        except ValueError:
-            return self.diag.fault(
-                "bad_progress", "ignoring malformed /evaluator/progress message"
-            )
+        except ValueError as exc:  # names /evaluator/progress and the reason
+            return self.diag.fault("bad_progress", f"ignoring a malformed message: {exc}")
         if self.flow.overclaims > overclaims:
             self.diag.fault(
                 "bad_progress", "/evaluator/progress claims more than was published: clamped"

@@ -20,7 +20,6 @@ handshake whose ``Origin`` or ``Host`` is neither loopback nor ``host`` (nor one
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
 
@@ -32,7 +31,9 @@ from std_msgs.msg import String
 
 from .. import interfaces as itf
 from ..codec import CodecError, decode_latent, estimate_from_msg, map_from_msg, pointcloud_from_msg
+from ..jsonio import load_json
 from ..rows import DEFAULT_KIND, KINDS, ROWS
+from ..sim.scene import check_scene_dict
 from ..viz import render
 from ._ros import (
     ConfigListener,
@@ -249,7 +250,7 @@ class VizNode(Node):
     # --- inputs: decode, hand to the view; a bad message is counted and dropped -----------
     def _on_scene(self, msg: String) -> None:
         try:
-            self.view.set_scene(json.loads(msg.data))
+            self.view.set_scene(load_json(msg.data, itf.TOPIC_SCENE, check=check_scene_dict))
         except (ValueError, TypeError, AttributeError) as exc:
             self.diag.fault("bad_scene", f"ignoring an invalid /scene: {exc}")
 

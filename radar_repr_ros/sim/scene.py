@@ -32,7 +32,37 @@ from typing import Any
 
 import numpy as np
 
-from radar_repr_ros.geometry import euler_to_quat, quat_to_matrix  # noqa: F401 (re-exported)
+from radar_repr_ros.geometry import (  # noqa: F401 (euler_to_quat re-exported)
+    euler_to_quat,
+    normalize_radar_mount,
+    quat_to_matrix,
+)
+
+
+def finite_vector(value: Any, length: int, what: str) -> np.ndarray:
+    """``value`` as a float64 vector of ``length`` finite numbers; ValueError naming ``what``."""
+    try:
+        vector = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be {length} numbers") from None
+    if vector.shape != (length,) or not np.all(np.isfinite(vector)):
+        raise ValueError(f"{what} must be {length} finite numbers, got {_short(value)}")
+    return vector
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _finite_number(value: Any, what: str, minimum: float | None = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+        raise ValueError(f"{what} must be a number, got {_short(value)}")
+    number = float(value)
+    if not math.isfinite(number) or (minimum is not None and number < minimum):
+        bound = "" if minimum is None else f" and >= {minimum:g}"
+        raise ValueError(f"{what} must be finite{bound}, got {_short(value)}")
+    return number
 
 
 @dataclass(frozen=True)
@@ -103,10 +133,13 @@ class Plane:
     two_sided: bool = False
 
     def __post_init__(self) -> None:
-        self.center = np.asarray(self.center, float)
-        n = np.asarray(self.normal, float)
-        u = np.asarray(self.u_axis, float)
-        if self.material not in MATERIALS:
+        if not isinstance(self.name, str) or not isinstance(self.kind, str):
+            raise ValueError(f"plane {_short(self.name)}: name and kind must be strings")
+        what = f"plane {self.name!r}"
+        self.center = finite_vector(self.center, 3, f"{what} center")
+        n = finite_vector(self.normal, 3, f"{what} normal")
+        u = finite_vector(self.u_axis, 3, f"{what} u_axis")
+        if not isinstance(self.material, str) or self.material not in MATERIALS:
             raise ValueError(f"plane {self.name!r}: unknown material {self.material!r}")
         if np.linalg.norm(n) == 0 or np.linalg.norm(u) == 0:
             raise ValueError(f"plane {self.name!r}: zero normal or u axis")
@@ -116,7 +149,11 @@ class Plane:
             raise ValueError(f"plane {self.name!r}: u axis parallel to the normal")
         self.normal = n
         self.u_axis = u / np.linalg.norm(u)
-        self.half_extent = np.asarray(self.half_extent, float)
+        self.half_extent = finite_vector(self.half_extent, 2, f"{what} half_extent")
+        if np.any(self.half_extent < 0):
+            raise ValueError(f"{what}: half_extent must be >= 0")
+        if not isinstance(self.two_sided, (bool, np.bool_)):
+            raise ValueError(f"{what}: two_sided must be true or false")
 
     @property
     def v_axis(self) -> np.ndarray:
@@ -157,11 +194,21 @@ class PointScatterer:
     beam_exponent: float = 0.0
 
     def __post_init__(self) -> None:
-        self.position = np.asarray(self.position, float)
-        if not (self.rcs_m2 >= 0 and math.isfinite(self.rcs_m2)):
-            raise ValueError(f"point {self.name!r}: RCS must be finite and >= 0")
+        if not isinstance(self.name, str) or not isinstance(self.kind, str):
+            raise ValueError(f"point {_short(self.name)}: name and kind must be strings")
+        what = f"point {self.name!r}"
+        self.position = finite_vector(self.position, 3, f"{what} position")
+        try:
+            self.rcs_m2 = _finite_number(self.rcs_m2, "RCS", minimum=0.0)
+        except ValueError:
+            raise ValueError(f"{what}: RCS must be finite and >= 0") from None
+        self.beam_exponent = _finite_number(
+            self.beam_exponent, f"{what} beam_exponent", minimum=0.0
+        )
         if self.axis is not None:
-            a = np.asarray(self.axis, float)
+            a = finite_vector(self.axis, 3, f"{what} axis")
+            if np.linalg.norm(a) == 0:
+                raise ValueError(f"{what}: zero axis")
             self.axis = a / np.linalg.norm(a)
 
     def to_dict(self) -> dict[str, Any]:
@@ -185,8 +232,10 @@ class RadarMount:
     child: str = "radar_link"
 
     def __post_init__(self) -> None:
-        self.translation = np.asarray(self.translation, float)
-        q = np.asarray(self.rotation_xyzw, float)
+        self.translation = finite_vector(self.translation, 3, "radar_mount translation")
+        q = finite_vector(self.rotation_xyzw, 4, "radar_mount rotation_xyzw")
+        if np.linalg.norm(q) == 0:
+            raise ValueError("radar_mount rotation_xyzw must be a non-zero quaternion")
         self.rotation_xyzw = q / np.linalg.norm(q)
 
     @property
@@ -203,11 +252,14 @@ class RadarMount:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RadarMount:
+        """The mount of a ``radar_mount`` dict, checked by the one mount schema
+        (:func:`radar_repr_ros.geometry.normalize_radar_mount`); ValueError otherwise."""
+        mount = normalize_radar_mount(d)
         return cls(
-            translation=d["translation"],
-            rotation_xyzw=d["rotation_xyzw"],
-            parent=d.get("parent", "base_link"),
-            child=d.get("child", "radar_link"),
+            translation=mount["translation"],
+            rotation_xyzw=mount["rotation_xyzw"],
+            parent=mount["parent"],
+            child=mount["child"],
         )
 
 
@@ -248,19 +300,79 @@ class Scene:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Scene:
+        """The scene of a ``/scene`` dict (the module docstring's schema); ValueError with one
+        sentence for a malformed one (:func:`check_scene_dict` checks the same fields)."""
+        if not isinstance(d, Mapping):
+            raise ValueError(f"a scene must be a JSON object, got {type(d).__name__}")
         try:
+            planes, points = _planes(d["planes"]), _points(d["points"])
+            task_walls, target = _references(d, planes, points)
             return cls(
                 name=d["name"],
                 seed=int(d["seed"]),
                 frame_id=d.get("frame_id", "mocap"),
-                planes=[Plane(**p) for p in d["planes"]],
-                points=[PointScatterer(**p) for p in d["points"]],
+                planes=planes,
+                points=points,
                 radar_mount=RadarMount.from_dict(d["radar_mount"]),
-                task_walls=list(d.get("task_walls", [])),
-                target=d.get("target"),
+                task_walls=task_walls,
+                target=target,
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"invalid scene description: {exc}") from None
+
+
+def _planes(value: Any) -> list[Plane]:
+    if not isinstance(value, list) or not all(isinstance(p, Mapping) for p in value):
+        raise ValueError("scene planes must be a list of objects")
+    return [Plane(**p) for p in value]
+
+
+def _points(value: Any) -> list[PointScatterer]:
+    if not isinstance(value, list) or not all(isinstance(p, Mapping) for p in value):
+        raise ValueError("scene points must be a list of objects")
+    return [PointScatterer(**p) for p in value]
+
+
+def _references(
+    d: Mapping[str, Any], planes: list[Plane] | None, points: list[PointScatterer] | None
+) -> tuple[list[str], str | None]:
+    """The scene's ``task_walls`` (plane names) and ``target`` (a point's name, or None), each
+    checked against the planes and points given (None: the scene has none)."""
+    task_walls, target = d.get("task_walls", []), d.get("target")
+    if not isinstance(task_walls, list) or not all(isinstance(w, str) for w in task_walls):
+        raise ValueError("scene task_walls must be a list of plane names")
+    missing = sorted(set(task_walls) - {p.name for p in planes or []})
+    if missing:
+        raise ValueError(f"scene task_walls name planes it lacks: {', '.join(missing)}")
+    if target is not None:
+        if not isinstance(target, str) or target not in {p.name for p in points or []}:
+            raise ValueError(f"scene target {_short(target)} is not one of its points")
+    return list(task_walls), target
+
+
+def check_scene_dict(scene: Any) -> dict[str, Any]:
+    """The ``/scene`` dict, its fields that consumers read checked (ValueError, one sentence).
+
+    A scene may be any JSON object (an imported bag's carries provenance only); the fields of
+    the module docstring's schema that it has must be well formed: ``radar_mount`` (the mount
+    schema: translation 3 finite numbers, rotation_xyzw a non-zero quaternion of 4), ``planes``,
+    ``points``, and ``task_walls`` / ``target`` naming its planes and points.  A task scene (task
+    walls or a target: ground truth is computed from it) must parse as a whole
+    (:meth:`Scene.from_dict`).  Returns a plain copy of ``scene``.
+    """
+    if not isinstance(scene, Mapping):
+        raise ValueError(f"a scene must be a JSON object, got {type(scene).__name__}")
+    try:
+        if "radar_mount" in scene:
+            normalize_radar_mount(scene["radar_mount"])
+        planes = _planes(scene["planes"]) if "planes" in scene else None
+        points = _points(scene["points"]) if "points" in scene else None
+        task_walls, target = _references(scene, planes, points)
+    except TypeError as exc:  # Plane(**p) with unknown or missing keys
+        raise ValueError(f"invalid scene description: {exc}") from None
+    if task_walls or target:
+        Scene.from_dict(scene)
+    return dict(scene)
 
 
 # --- rotations ------------------------------------------------------------------------------

@@ -397,9 +397,11 @@ def previous_report_files(out: Path) -> list[Path]:
     """The files an earlier :func:`write_report` listed in ``out/results.json`` (its ``files``):
     plain names inside ``out`` with a :data:`REPORT_SUFFIXES` suffix; [] without a readable
     list."""
-    try:
-        listed = json.loads((out / "results.json").read_text(encoding="utf-8")).get("files", [])
-    except (OSError, ValueError, AttributeError):
+    from ..jsonio import load_json_file
+
+    try:  # an earlier run's, or any file put there: bounded (a deep one raised RecursionError)
+        listed = load_json_file(out / "results.json").get("files", [])
+    except (OSError, ValueError):
         return []
     if not isinstance(listed, list):
         return []

@@ -5,10 +5,11 @@ JSON).  Pure Python (``mcap``, ``protobuf``); no rclpy, no foxglove."""
 
 from __future__ import annotations
 
-import json
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
+
+from ..jsonio import load_json
 
 
 def _message_class(schema):
@@ -38,7 +39,7 @@ def read_view(
                 topics=sorted(topics) if topics else None, log_time_order=True
             ):
                 if channel.message_encoding == "json":
-                    decoded: Any = json.loads(message.data)
+                    decoded: Any = load_json(message.data, f"{path}: {channel.topic}", expect=None)
                 elif channel.message_encoding == "protobuf" and schema is not None:
                     if schema.id not in classes:
                         classes[schema.id] = _message_class(schema)

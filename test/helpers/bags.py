@@ -22,11 +22,25 @@ from radar_repr_ros.config.radar_config import RadarConfig
 # --- the 4-frame reference bag --------------------------------------------------------------
 
 CFG = RadarConfig(num_chirps=8, num_samples=32)
-SCENE = {
+SCENE = {  # the scene schema's planes and points (the reader checks them), one free-form key
     "name": "corridor",
     "seed": 7,
-    "planes": [{"normal": [1, 0, 0], "offset": 3.0}],
-    "points": [[0.0, 0.0, 0.0], [1.0, 2.0, 0.5]],
+    "planes": [
+        {
+            "name": "wall_x",
+            "kind": "wall",
+            "center": [3.0, 0.0, 1.0],
+            "normal": [-1.0, 0.0, 0.0],
+            "u_axis": [0.0, 1.0, 0.0],
+            "half_extent": [2.0, 1.0],
+            "material": "plaster",
+            "two_sided": False,
+        }
+    ],
+    "points": [
+        {"name": "pole", "kind": "pole", "position": [1.0, 2.0, 0.5], "rcs_m2": 0.1},
+        {"name": "clutter0", "kind": "clutter", "position": [0.0, 0.0, 0.0], "rcs_m2": 0.0},
+    ],
     "nested": {"a": [1, 2, 3], "b": None},
 }
 MOUNT = {
@@ -204,3 +218,24 @@ def make_bad_bags(root: Path) -> dict[str, Path]:
     rosbags_bag(no_cfg, [("/radar/adc", "sensor_msgs/msg/Image", img)])
     bags["no_config"] = no_cfg
     return bags
+
+
+def forge_texts(src: Path, dst: Path, texts: dict[str, str]) -> Path:
+    """A copy of bag ``src`` at ``dst`` (written by rosbags: every message, type and QoS kept)
+    whose ``std_msgs/String`` topics named in ``texts`` carry the given text instead: a bag
+    edited after :class:`RadarBagWriter` wrote it.  Returns ``dst``."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
+    ts = typestore()
+    with Reader(src) as reader, Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {
+            c.id: w.add_connection(
+                c.topic, c.msgtype, typestore=ts, offered_qos_profiles=c.ext.offered_qos_profiles
+            )
+            for c in reader.connections
+        }
+        for conn, stamp, raw in reader.messages():
+            if conn.topic in texts:
+                raw = ts.serialize_cdr(string_msg(texts[conn.topic]), "std_msgs/msg/String")
+            w.write(conns[conn.id], stamp, raw)
+    return dst
