@@ -57,6 +57,70 @@ def offline(bag, weights, tmp_path_factory):
     return evaluate_offline(bag, weights, tmp_path_factory.mktemp("fuzz_offline"))["results"]
 
 
+DEEP = 100_000  # levels: json.loads recursed into a RecursionError (issue 34 row 1)
+JSON_FORGERIES = ("deep", "deep_field", "unclosed", "escapes", "cut", "top", "field", "huge")
+#: per JSON topic, a field and the values that break its schema (the consumer must refuse each)
+POISONS = {
+    itf.TOPIC_CONFIG: [
+        (("num_chirps",), ["x", None, [8], float("inf"), 0.5, -3, True]),
+        (("num_angle_bins",), [float("nan"), "64", {}]),
+    ],
+    itf.TOPIC_SCENE: [
+        (("radar_mount", "translation"), [[0.1, 0.0], [0.1, 0.0, float("nan")], "x", None]),
+        (("radar_mount", "rotation_xyzw"), [[0, 0, 1], [0, 0, 0, 0], {}]),
+        (("radar_mount",), [[], "x", 3]),
+    ],
+    itf.TOPIC_REPLAY_EVENTS: [
+        (("index",), [float("inf"), "0", 1.5, None, [0]]),
+        (("frames",), [float("-inf"), "3"]),
+        (("stamps",), [[1.5], "x", [float("nan")]]),
+        (("event",), [3, "bogus", None]),
+    ],
+    itf.TOPIC_EVAL_PROGRESS: [
+        (("complete",), [float("inf"), "x", [1]]),
+        (("bag",), [1e300, "0", {}]),
+    ],
+}
+
+
+def json_forgery(rng: np.random.Generator, topic: str, base: dict, kind: str) -> str:
+    """A text on JSON ``topic`` that its consumers must refuse, made from ``base`` (a valid
+    document of the topic): nested :data:`DEEP` levels (whole, in a field, unclosed), an
+    unterminated string of escaped quotes (quadratic for a backtracking string regex), a proper
+    prefix (never valid JSON), a top level that is not an object, a field of the wrong type or
+    shape (:data:`POISONS`), a scene mount translation of 2 elements (``mount_2``), or over the
+    reader's size limit."""
+    from radar_repr_ros.jsonio import MAX_JSON_BYTES
+
+    n = DEEP + int(rng.integers(0, 1000))
+    if kind == "deep":
+        return str(rng.choice(["[" * n + "]" * n, '{"a": ' * n + "1" + "}" * n]))
+    if kind == "deep_field":
+        key = str(rng.choice(list(base)))
+        return json.dumps(dict(base, **{key: "DEEP"})).replace('"DEEP"', "[" * n + "]" * n)
+    if kind == "mount_2":  # issue 34 row 6: the scene's mount translation of 2 elements
+        mount = dict(base.get("radar_mount") or {}, translation=[0.12, 0.0])
+        return json.dumps(dict(base, radar_mount=mount))
+    if kind == "unclosed":
+        return "{" + '"a": [' * n
+    if kind == "escapes":
+        return '{"a": "' + '\\"' * int(rng.integers(40_000, 60_000))
+    text = json.dumps(base)
+    if kind == "cut":
+        return text[: int(rng.integers(1, len(text)))]
+    if kind == "top":
+        return str(rng.choice(["[]", "[" + text + "]", "1", '"x"', "null", "true"]))
+    if kind == "huge":
+        return json.dumps(dict(base, pad="x" * MAX_JSON_BYTES))
+    path, values = POISONS[topic][int(rng.integers(len(POISONS[topic])))]
+    doc = json.loads(text)
+    inner = doc
+    for key in path[:-1]:
+        inner = inner[key]
+    inner[path[-1]] = values[int(rng.integers(len(values)))]
+    return json.dumps(doc)
+
+
 def _stamp(msg, ns: int):
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), 10**9)
     return msg
@@ -66,8 +130,16 @@ class Fuzzer:
     """Message makers per input topic; ``malformed`` ones must be rejected by their consumers,
     the others are well-formed forgeries (random stamps around the bag's, other configs...)."""
 
-    def __init__(self, rng: np.random.Generator, cfg, stamps: list[int]) -> None:
+    def __init__(
+        self, rng: np.random.Generator, cfg, stamps: list[int], scene: dict | None = None
+    ) -> None:
         self.rng, self.cfg, self.stamps = rng, cfg, stamps
+        self.bases = {  # a valid document of each JSON topic, for json_forgery
+            itf.TOPIC_CONFIG: cfg.to_dict(),
+            itf.TOPIC_SCENE: scene or {"name": "x", "radar_mount": {}},
+            itf.TOPIC_REPLAY_EVENTS: {"event": "bag_end", "index": 0, "frames": 3, "stamps": []},
+            itf.TOPIC_EVAL_PROGRESS: {"bag": 0, "complete": 0, "poses": 0},
+        }
 
     def stamp(self) -> int:
         """A real frame's stamp, one near it, or one far away."""
@@ -147,6 +219,9 @@ class Fuzzer:
     def text(self, malformed, topic):
         from std_msgs.msg import String
 
+        if malformed and self.rng.random() < 0.5:
+            kind = str(self.rng.choice(JSON_FORGERIES))
+            return [(topic, String(data=json_forgery(self.rng, topic, self.bases[topic], kind)))]
         if malformed or topic == itf.TOPIC_EVAL_PROGRESS:
             choices = {
                 itf.TOPIC_CONFIG: ["{", "[]", '{"num_chirps": "x"}'],
@@ -243,25 +318,43 @@ def _faults(graph) -> int:
     return total + sum(graph.evaluator.live.strays())
 
 
-def _run(bag, weights, report, seed, malformed_only):
+def _run(bag, weights, report, seed, malformed_only, json_only=False):
     """A fuzzed evaluation run in a Context of its own: (outcome, seconds, messages sent,
-    faults counted, integrity faults)."""
+    faults counted, integrity faults).  ``json_only``: one :func:`json_forgery` of each kind on
+    each JSON topic, in a seeded order, instead of random messages on every topic."""
     with ros_context(next(_DOMAINS)) as ctx:
-        return _run_in(ctx, bag, weights, report, seed, malformed_only)
+        return _run_in(ctx, bag, weights, report, seed, malformed_only, json_only)
 
 
-def _run_in(ctx, bag, weights, report, seed, malformed_only):
+def _json_plan(rng, fuzz):
+    """Makers and plan of a ``json_only`` run: every (topic, forgery kind) pair once."""
+    from std_msgs.msg import String
+
+    pairs = [(t, k) for t in fuzz.bases for k in JSON_FORGERIES] + [(itf.TOPIC_SCENE, "mount_2")]
+    makers = {
+        f"{t} {k}": (
+            lambda _bad, t=t, k=k: [(t, String(data=json_forgery(rng, t, fuzz.bases[t], k)))]
+        )
+        for t, k in pairs
+    }
+    plan = [(f"{t} {k}", True) for t, k in (pairs[i] for i in rng.permutation(len(pairs)))]
+    return makers, plan
+
+
+def _run_in(ctx, bag, weights, report, seed, malformed_only, json_only):
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.nodes._ros import qos, topic_qos
     from radar_repr_ros.nodes.graph import GraphError, InProcessGraph
 
     with RadarBagReader(bag) as r:
-        cfg = r.config
+        cfg, scene = r.config, r.scene
         stamps = [int(s) for s, _iq in r.iter_frames(complex_=False)]
     spec = rd_spec(bag, weights, report, rate=2.0)
     rng = np.random.default_rng(seed)
-    fuzz = Fuzzer(rng, cfg, stamps)
+    fuzz = Fuzzer(rng, cfg, stamps, scene)
     makers = fuzz.makers((itf.LEARNED_PREFIX, itf.BASELINE_PREFIX), malformed_only)
+    if json_only:
+        makers, plan = _json_plan(rng, fuzz)
     graph = InProcessGraph(spec, context=ctx)
     node = rclpy.create_node("fuzzer", context=ctx)
     graph.executor.add_node(node)
@@ -273,10 +366,11 @@ def _run_in(ctx, bag, weights, report, seed, malformed_only):
         )
         for t in types
     }
-    plan = [
-        (str(rng.choice(list(makers))), malformed_only or bool(rng.random() < 0.5))
-        for _ in range(MESSAGES)
-    ]
+    if not json_only:
+        plan = [
+            (str(rng.choice(list(makers))), malformed_only or bool(rng.random() < 0.5))
+            for _ in range(MESSAGES)
+        ]
     sent = []
 
     def inject():  # once the bag plays, a few messages per tick, spread over the run
@@ -300,6 +394,15 @@ def _run_in(ctx, bag, weights, report, seed, malformed_only):
                 outcome = "timeout"
         except GraphError as exc:
             outcome = f"stalled: {exc}"
+        if outcome != "complete":  # what the evaluator still waited for
+            ev = graph.evaluator
+            b = ev.live.bags[-1] if ev.live.bags else None
+            outcome += f"; replay done {ev.replay_done}, {len(ev.live.bags)} bag(s)" + (
+                f", last ended {b.ended}, {b.complete}/{b.expected_frames} frames,"
+                f" {len(b.poses)}/{b.expected_poses} poses; stages {ev.stage_counts()}"
+                if b
+                else ""
+            )
         elapsed = time.monotonic() - started
         graph.evaluator.finish(partial=outcome != "complete")
         faults, integrity = _faults(graph), graph.evaluator.integrity_faults()
@@ -335,6 +438,29 @@ def test_malformed_messages_leave_the_table_equal_to_evaluate(
     assert outcome == "complete", outcome
     injected = sum(n for _k, _bad, n in sent)
     assert faults >= injected, (faults, injected, sent)
+    assert set(integrity) == {"evaluator_node/foreign_publishers"}, integrity
+    live = json.loads((tmp_path / "r" / "results.json").read_text())["results"]
+    a, b = flat_results(live), flat_results(offline)
+    assert a.keys() == b.keys() and len(a) > 20
+    for key, want in b.items():
+        assert a[key] == (pytest.approx(want, abs=1e-6) if isinstance(want, float) else want), key
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_forged_json_on_every_json_topic_is_counted_and_changes_nothing(
+    bag, weights, offline, tmp_path, seed
+):
+    """Issue 34 row 1 (and row 6 without the view): 100k-deep, unclosed, huge, cut, mistyped
+    and misshapen (a 2-element mount translation) JSON on /radar/config, /scene,
+    /replay/events and /evaluator/progress during a run: each is counted by its consumers with
+    a reason, none ends a node, and the table equals offline ``evaluate``.  Before: the
+    RecursionError of the first deep message ended the graph's executor."""
+    outcome, elapsed, sent, faults, integrity = _run(
+        bag, weights, tmp_path / "r", 200 + seed, malformed_only=True, json_only=True
+    )
+    assert outcome == "complete", outcome
+    assert len(sent) == 4 * len(JSON_FORGERIES) + 1
+    assert faults >= len(sent), (faults, sent)
     assert set(integrity) == {"evaluator_node/foreign_publishers"}, integrity
     live = json.loads((tmp_path / "r" / "results.json").read_text())["results"]
     a, b = flat_results(live), flat_results(offline)
