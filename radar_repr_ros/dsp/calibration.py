@@ -28,7 +28,6 @@ Pure numpy, no ROS.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Iterable, Mapping
@@ -193,18 +192,19 @@ class ArrayCalibration:
     @classmethod
     def load(cls, path: str | os.PathLike) -> ArrayCalibration:
         """Read a file :meth:`save` wrote; :class:`CalibrationError` naming it otherwise."""
+        from radar_repr_ros.jsonio import JSONInputError, load_json_file
+
         path = Path(path)
+        source = f"calibration file {path}"
+        if not path.is_file():
+            raise CalibrationError(f"{source} is not a regular file")
         try:
-            if not path.is_file():
-                raise CalibrationError(f"calibration file {path} is not a regular file")
-            if path.stat().st_size > 1 << 20:
-                raise CalibrationError(f"calibration file {path} is over 1 MiB")
-            d = json.loads(path.read_text(encoding="utf-8"))
-        except CalibrationError:
-            raise
-        except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
-            raise CalibrationError(f"cannot read calibration file {path}: {exc}") from None
-        return cls.from_dict(d, source=f"calibration file {path}")
+            d = load_json_file(path, source, max_bytes=1 << 20)
+        except JSONInputError as exc:
+            raise CalibrationError(f"cannot read {exc}") from None
+        except OSError as exc:
+            raise CalibrationError(f"cannot read {source}: {exc.strerror or exc}") from None
+        return cls.from_dict(d, source=source)
 
 
 def _zero_doppler_profile(

@@ -212,10 +212,12 @@ def _check_export_record(model, raw: str | None, meta: dict, path, *, required: 
                 "this version's radar-repr export-onnx"
             )
         return
+    from radar_repr_ros.jsonio import JSONInputError, load_json
+
     try:
-        record = json.loads(raw)
+        record = load_json(raw, "export record", max_bytes=64 * 1024)
         weights_id, digest = str(record["weights_id"]), str(record["graph_sha256"])
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (JSONInputError, KeyError) as exc:
         raise WeightsError(f"{where} has an unreadable export record ({exc})") from None
     if weights_id != meta.get("weights_id", ""):
         raise WeightsError(
