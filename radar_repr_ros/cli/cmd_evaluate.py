@@ -71,7 +71,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "are unchanged: the learned encoders were trained on uncalibrated maps)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder="out")
 
 
 def build_estimators(

@@ -45,7 +45,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", default=None, help="preprocessed-data cache dir")
     p.add_argument("--overwrite", action="store_true", help="replace existing files in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder="out")
 
 
 def run(args: argparse.Namespace) -> int:

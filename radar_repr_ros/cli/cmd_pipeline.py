@@ -4,6 +4,7 @@ live Table II (the same numbers as ``radar-repr evaluate`` on the same bags)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 
@@ -45,7 +46,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=0.0,
         help="replay speed: 1 = recorded 5 Hz, 0 = as fast as the graph keeps up (default 0)",
     )
-    p.add_argument("--report", default=None, metavar="DIR", help="write the report here")
+    p.add_argument(
+        "--report",
+        default=None,
+        metavar="DIR",
+        help="write the report here (as 'radar-repr evaluate --out': a previous report's files "
+        "there are replaced; a run writing into DIR meanwhile is refused)",
+    )
     p.add_argument(
         "--processes",
         action="store_true",
@@ -119,16 +126,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default="",
         metavar="FILE.mcap",
         help="with --view: also write what the view serves to this MCAP file (open it in "
-        "Foxglove with the same layout)",
+        "Foxglove with the same layout); written under a temporary name and renamed when the "
+        "run ends; an existing file is refused without --overwrite",
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace an existing --record-view file"
     )
     p.add_argument("--quiet", action="store_true", help="no live table on stderr")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder="report")
 
 
 def _spec(args):
     from pathlib import Path
 
     from radar_repr_ros.nodes.graph import GraphSpec
+    from radar_repr_ros.outputs import check_not_an_input
 
     if not args.rate >= 0:
         raise UserError(f"--rate must be >= 0, got {args.rate}")
@@ -151,6 +163,7 @@ def _spec(args):
         raise UserError(f"--max-clients must be 1..{MAX_CLIENTS}, got {args.max_clients}")
     if args.record_view and not args.view:
         raise UserError("--record-view needs --view")
+    record = _check_record_view(args) if args.record_view else None
     config = _bags_config(args.bags)
     model = None if args.model == "none" else args.model
     enc = heads = ""
@@ -165,6 +178,8 @@ def _spec(args):
                 "(train them, or pass --weights-dir)"
             )
         _check_weights(model, enc, heads, config)
+    if record is not None:
+        check_not_an_input(record, [*args.bags, enc, heads], option="--record-view")
     return GraphSpec(
         bags=list(args.bags),
         model=model,
@@ -188,9 +203,78 @@ def _extra(args) -> dict:
         extra["viz_node"] = {"frame_prefix": args.frame_prefix}
     if args.view:
         extra.setdefault("viz_node", {})["max_clients"] = int(args.max_clients)
-    if args.record_view:
-        extra.setdefault("viz_node", {})["record"] = str(args.record_view)
+    # the record parameter is set by _recording (a temporary sibling of --record-view)
     return extra
+
+
+def _check_record_view(args):
+    """The ``--record-view`` path, checked before any work (a ``.mcap`` name, not an existing file
+    without ``--overwrite``, nor a device), its folder created."""
+    from radar_repr_ros.outputs import check_output_file
+
+    record = check_output_file(
+        args.record_view, ".mcap", overwrite=args.overwrite, option="--record-view"
+    )
+    try:
+        record.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(
+            f"--record-view {record}: cannot create its folder: {exc.strerror or exc}"
+        ) from None
+    return record
+
+
+class _Recording:
+    """``--record-view FILE.mcap``: the view records to a hidden temporary sibling of ``FILE``
+    (:func:`~radar_repr_ros.outputs.temporary_sibling`), renamed onto it once the graph closed
+    the recording whole, removed otherwise (a write failed part way: a full disk)."""
+
+    def __init__(self, target: str) -> None:
+        from pathlib import Path
+
+        from radar_repr_ros.outputs import temporary_sibling
+
+        self.target = Path(target)
+        self.tmp = temporary_sibling(self.target)
+
+    def error(self) -> str | None:
+        """Why the recording cannot be kept (after the graph closed it), or None."""
+        from radar_repr_ros.viz.recording import recording_complete
+
+        if recording_complete(self.tmp):
+            return None
+        return (
+            f"--record-view {self.target}: the recording could not be written whole (a write "
+            "failed part way: is the disk full?); the file was not written"
+        )
+
+    def settle(self) -> None:
+        """Rename a whole recording into place, remove any other."""
+        import os
+
+        if self.error() is None:
+            os.replace(self.tmp, self.target)
+        elif os.path.lexists(self.tmp):
+            os.unlink(self.tmp)
+
+
+@contextlib.contextmanager
+def _recording(spec, record_view: str):
+    """Around the graph's run: the :class:`_Recording` of ``record_view`` (None without one).
+    A whole recording is kept also when the run timed out, stalled or was interrupted (it holds
+    what the view served, as the partial report holds what was evaluated)."""
+    if not record_view:
+        yield None
+        return
+    recording = _Recording(record_view)
+    spec.extra.setdefault("viz_node", {})["record"] = str(recording.tmp)
+    try:
+        yield recording
+    except BaseException:
+        with contextlib.suppress(OSError):  # the run's own error is the one to report
+            recording.settle()
+        raise
+    recording.settle()
 
 
 def _domain_arg(text: str) -> int | None:
@@ -264,13 +348,14 @@ def run(args: argparse.Namespace) -> int:
         reservation = reserve_domain()
         spec.domain_id = reservation.domain_id
     try:
-        return _run_graph(spec, args, private=reservation is not None)
+        with _recording(spec, args.record_view) as recording:
+            return _run_graph(spec, args, private=reservation is not None, recording=recording)
     finally:
         if reservation is not None:
             reservation.release()
 
 
-def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
+def _run_graph(spec, args: argparse.Namespace, private: bool, recording=None) -> int:
     from radar_repr_ros.nodes.graph import GraphError, InProcessGraph, ProcessGraph
 
     started = time.monotonic()
@@ -302,7 +387,7 @@ def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
         )
         if not finished:
             graph.evaluator.finish(partial=True)
-        return _final(graph.evaluator, finished, started, args)
+        outcome = _outcome(graph.evaluator)  # read before close() destroys the nodes
     except GraphError:  # a stage stalled or died: the partial report, then one error line
         graph.evaluator.finish(partial=True)
         print(live_table(graph.evaluator) + "\n(partial)", flush=True)
@@ -324,11 +409,29 @@ def _run_graph(spec, args: argparse.Namespace, private: bool) -> int:
         graph.close()
         if getattr(graph, "kept_logs", None):
             print(f"radar-repr: warning: node logs kept in {graph.kept_logs}", file=sys.stderr)
+    # after close(): the view has closed its recording, so its state is known before the verdict
+    record_error = recording.error() if recording is not None else None
+    return _final(outcome, finished, started, args, record_error)
 
 
-def _final(evaluator, finished: bool, started: float, args) -> int:
-    print(live_table(evaluator))
-    stages = evaluator.stage_counts()
+def _outcome(evaluator) -> dict:
+    """What :func:`_final` prints of the evaluator: its table, stage counts, integrity faults and
+    why its report could not be written (None: written, or no ``--report``)."""
+    return {
+        "table": live_table(evaluator),
+        "stages": evaluator.stage_counts(),
+        "faults": evaluator.integrity_faults(),
+        "report_error": getattr(evaluator, "report_error", None),
+    }
+
+
+def _final(
+    outcome: dict, finished: bool, started: float, args, record_error: str | None = None
+) -> int:
+    """Print the table, the stage counts and the verdict; UserError (exit 2) for forged input,
+    a report or a recording that could not be written, else 0 (complete) or 1 (timeout)."""
+    print(outcome["table"])
+    stages = outcome["stages"]
     print(
         "frames per stage: "
         + ", ".join(
@@ -336,18 +439,27 @@ def _final(evaluator, finished: bool, started: float, args) -> int:
             for n, c in stages.items()
         )
     )
-    faults = evaluator.integrity_faults()
+    faults = outcome["faults"]
+    report_error = outcome["report_error"]
     state = (
         "NOT COMPLETE (foreign or forged input)"
         if faults
+        else "NOT COMPLETE (no report written)"
+        if report_error
+        else "NOT COMPLETE (no recording written)"
+        if record_error
         else "complete"
         if finished
         else "PARTIAL (timeout)"
     )
     print(
         f"{state} in {time.monotonic() - started:.1f} s"
-        + (f"; report: {args.report}" if args.report else "")
+        + (f"; report: {args.report}" if args.report and not report_error else "")
     )
+    if report_error:
+        raise UserError(f"--report {args.report}: no report written: {report_error}")
+    if record_error:
+        raise UserError(record_error)
     if faults:
         from radar_repr_ros.nodes.core import describe_faults
 

@@ -111,7 +111,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "training starts)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_folder="out")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,6 +10,11 @@ and exits 2. A traceback is a bug.  Warnings print as one line ``radar-repr: war
 SIGINT and SIGTERM both unwind the command (so a bag being written is removed, never left
 half-written) and exit 130 / 143; a closed stdout (``radar-repr info BAG | head -1``) ends the
 command quietly with status 141, as Unix tools do.
+
+Output folders: a command that writes an ``--out`` folder names that option's attribute with
+``set_defaults(out_folder="out")``; ``main`` locks the folder for the whole command
+(:func:`radar_repr_ros.outputs.lock_output_folder`), so that a second run into the same folder
+is refused up front, naming the first, instead of mixing its files with the first one's.
 """
 
 from __future__ import annotations
@@ -38,6 +43,10 @@ COMMANDS = {
     "pipeline": "radar_repr_ros.cli.cmd_pipeline",
     "bench": "radar_repr_ros.cli.cmd_bench",
 }
+
+
+#: the attributes holding a command's input bags (an output folder may not be, or be in, one)
+INPUT_BAGS = ("bags", "val_bags", "report_bags")
 
 
 class UserError(Exception):
@@ -108,11 +117,30 @@ def _quiet_broken_pipe() -> int:
     return 141  # 128 + SIGPIPE
 
 
+@contextlib.contextmanager
+def _output_folder_locked(args: argparse.Namespace):
+    """The command's output folder (its ``out_folder`` default names the attribute) locked for
+    the duration of the command; nothing without one, and under ``torchrun`` only on rank 0
+    (the ranks of one training run share its ``--out``, rank 0 writes it)."""
+    name = getattr(args, "out_folder", None)
+    folder = getattr(args, name, None) if name else None
+    if not folder or os.environ.get("RANK", "0") not in ("", "0"):
+        yield
+        return
+    from radar_repr_ros.outputs import check_not_an_input, lock_output_folder
+
+    option = "--" + name.replace("_", "-")
+    inputs = [p for attr in INPUT_BAGS for p in (getattr(args, attr, None) or [])]
+    check_not_an_input(folder, inputs, option=option)  # before the lock file goes in there
+    with lock_output_folder(folder, option=option):
+        yield
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with _cli_signals_and_warnings():
+        with _cli_signals_and_warnings(), _output_folder_locked(args):
             code = int(args.func(args) or 0)
             sys.stdout.flush()  # a closed pipe shows up here, inside the handler below
             return code

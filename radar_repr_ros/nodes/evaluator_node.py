@@ -120,6 +120,7 @@ class EvaluatorNode(Node):
         self._closing: float | None = None
         self.finished = self.replay_done = False
         self.report_files = []
+        self.report_error: str | None = None  # why the report could not be written
         self._poses = 0
         from geometry_msgs.msg import PoseStamped
 
@@ -389,6 +390,7 @@ class EvaluatorNode(Node):
                     integrity_faults=faults,
                 )
             except (ValueError, OSError) as exc:
+                self.report_error = str(exc)  # radar-repr pipeline: its error line, exit 2
                 self._log("error", f"no report written to {self.report_dir}: {exc}")
                 return
             self._log(

@@ -315,10 +315,6 @@ class LiveEvaluation:
             files=sorted(set(payload.get("files", [])) | {"live.json"}),  # the next run removes it
             expected_frames={b.path: b.expected_frames for b in self.bags},
         )
-        with atomic_output(
-            out / "results.json"
-        ) as tmp:  # as write_report writes it: never half a file
-            tmp.write_text(json.dumps(payload, indent=2, allow_nan=False), encoding="utf-8")
         if partial:
             for name in ("table2.txt", "table2.md"):
                 p = out / name
@@ -327,13 +323,19 @@ class LiveEvaluation:
                     if integrity_faults
                     else "interrupted before the end of the bag"
                 )
-                p.write_text(
-                    f"PARTIAL ({why})\n\n" + p.read_text(encoding="utf-8"), encoding="utf-8"
-                )
-        (out / "live.json").write_text(
-            json.dumps(
-                {"partial": bool(partial), "stages": stages, "pose_gap_frames": gaps}, indent=2
-            ),
-            encoding="utf-8",
-        )
+                with atomic_output(p) as tmp:
+                    tmp.write_text(
+                        f"PARTIAL ({why})\n\n" + p.read_text(encoding="utf-8"), encoding="utf-8"
+                    )
+        with atomic_output(out / "live.json") as tmp:
+            tmp.write_text(
+                json.dumps(
+                    {"partial": bool(partial), "stages": stages, "pose_gap_frames": gaps},
+                    indent=2,
+                ),
+                encoding="utf-8",
+            )
+        # results.json last (as write_report writes it), atomically: never half a file
+        with atomic_output(out / "results.json") as tmp:
+            tmp.write_text(json.dumps(payload, indent=2, allow_nan=False), encoding="utf-8")
         return written + [out / "live.json"]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -50,6 +51,13 @@ from ._ros import (
 VIEW_QOS = itf.SENSOR_DATA
 #: at 100 Hz, a deeper queue for the poses (still best effort)
 VIEW_POSE_QOS = itf.QosSpec("best_effort", "volatile", 50)
+
+
+def check_record(path: str) -> None:
+    """The ``record`` parameter: empty (no recording) or an MCAP file in a folder that exists
+    (ValueError otherwise: the start error names it, not the server)."""
+    if path and not Path(path).parent.is_dir():
+        raise ValueError(f"the folder of {path} does not exist")
 
 
 class VizNode(Node):
@@ -123,10 +131,12 @@ class VizNode(Node):
             " web app; any other Origin is refused (HTTP 403)",
         )
         record = declare(self, "record", "", "also write the served streams to this MCAP file")
+        self.record = record
         frame_prefix = declare(self, "frame_prefix", "", "prefix of the drone's frames")
         for name, check in (
             ("host", lambda: check_host(host, allow_remote)),
             ("frame_prefix", lambda: itf.check_frame_prefix(frame_prefix)),
+            ("record", lambda: check_record(record)),
         ):
             try:
                 check()
@@ -244,7 +254,10 @@ class VizNode(Node):
         return f"{ns}/{name}"
 
     def destroy_node(self) -> None:
-        self.view.close()
+        try:
+            self.view.close()
+        except RuntimeError as exc:  # the MCAP recording could not be finished (a full disk)
+            self.get_logger().error(f"the recording {self.record} is incomplete: {exc}")
         super().destroy_node()
 
     # --- inputs: decode, hand to the view; a bad message is counted and dropped -----------

@@ -11,6 +11,24 @@ from typing import Any
 
 from ..jsonio import load_json
 
+#: the bytes an MCAP file starts and ends with (the writer adds the trailing one on close)
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def recording_complete(path: str | Path) -> bool:
+    """True when ``path`` is an MCAP file its writer closed: it starts and ends with
+    :data:`MCAP_MAGIC`.  A write that failed part way (a full disk) leaves no closing magic."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+            size = f.seek(0, 2)
+            if size < 2 * len(MCAP_MAGIC):
+                return False
+            f.seek(size - len(MCAP_MAGIC))
+            return head == MCAP_MAGIC and f.read() == MCAP_MAGIC
+    except OSError:
+        return False
+
 
 def _message_class(schema):
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
