@@ -160,5 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m radar_repr_ros.cli.main: the commands raise the UserError
+    from radar_repr_ros.cli.main import main as _main  # of the imported module, not __main__'s
+
+    sys.exit(_main())
