@@ -57,6 +57,48 @@ def test_summarize_gives_pooled_per_bag_and_median_of_bags():
     assert "x0.24" in text  # 0.5 / sqrt(4.5) = 0.236
 
 
+def test_comparison_with_the_classical_row_by_hand():
+    """Issue 29's four statistics per task, on three bags whose numbers are worked out here:
+
+    a: radar 0.9 x 10, RDVAE 0.5 x 10 (ratio 0.5556, won); b: radar 0.2 x 10, RDVAE 0.4 x 10
+    (ratio 2, lost); c: radar 0.1 x 19 plus one gross 3.0, RDVAE 0.3 x 20 (radar's bag RMSE
+    sqrt(9.19 / 20) = 0.6779, ratio 0.4426, won).  Pooled: radar sqrt(17.69 / 40) = 0.66502,
+    RDVAE sqrt(5.9 / 40) = 0.38406, ratio 0.57752; median of the bag ratios 0.5556; won 2/3.
+    Ordinary frames (|error| <= 1 m): radar sqrt(8.69 / 39) = 0.47204 with 1/40 gross, RDVAE
+    all 40 frames."""
+    a = _ev("a", {"radar": np.full(10, 0.9), "RDVAE": np.full(10, 0.5)})
+    b = _ev("b", {"radar": np.full(10, 0.2), "RDVAE": np.full(10, 0.4)})
+    c = _ev("c", {"radar": np.r_[np.full(19, 0.1), 3.0], "RDVAE": np.full(20, 0.3)})
+    res = pr.summarize("heldout", [a, b, c], n_boot=2000)
+    cmp = res.versus["radar"]["RDVAE"]["distance"]
+    assert cmp.ratio == pytest.approx(0.57752, abs=1e-5)
+    assert cmp.median_ratio == pytest.approx(0.5556, abs=1e-4)
+    assert (cmp.won, cmp.bags) == (2, 3)
+    assert cmp.reference_ordinary_rmse == pytest.approx(0.47204, abs=1e-5)
+    assert cmp.reference_gross_fraction == pytest.approx(1 / 40)
+    assert cmp.ordinary_rmse == pytest.approx(0.38406, abs=1e-5) and cmp.gross_fraction == 0.0
+    lo, hi = cmp.ci
+    assert 0.4425 <= lo < cmp.ratio < hi <= 2.0  # within the bag ratios 0.44257 and 2
+    assert "radar" not in res.versus["radar"]  # a row is not compared with itself
+    text = pr.markdown([res])
+    assert (
+        "x0.58 [" in text and "won 2/3" in text and "ordinary 0.384 (0 %) vs 0.472 (2 %)" in text
+    )
+    payload = res.as_dict()
+    assert payload["versus"]["radar"]["RDVAE"]["distance"]["won"] == 2
+    assert payload["gross_error"]["distance"] == 1.0
+
+
+def test_paired_bootstrap_of_bags_with_one_ratio_is_that_ratio():
+    """Every bag at ratio 0.5 (any RMSEs): every paired draw pools to 0.5, so the interval is
+    (0.5, 0.5); an unpaired resampling of the two rows would spread it."""
+    sse = np.array([0.25, 1.0, 4.0]) * 10
+    lo, hi = pr.paired_bootstrap_ratio_ci(sse / 4, np.full(3, 10), sse, np.full(3, 10))
+    assert (lo, hi) == (pytest.approx(0.5), pytest.approx(0.5))
+    nan = pr.paired_bootstrap_ratio_ci(np.zeros(2), np.zeros(2), np.ones(2), np.ones(2))
+    assert all(math.isnan(v) for v in nan)
+
+
 def test_paper_masks_are_the_split_the_heads_were_fitted_with():
     """Per task, the bags that have it, in the metadata's order, split as the fit split them;
     a bag's mask covers its own frames only, in 25-frame segments, about 1/6 of them."""

@@ -10,6 +10,12 @@ For each protocol, row and task: the pooled RMSE / median / IQR (as ``radar-repr
 the RMSE of every bag, the median of the per-bag RMSEs, and a bootstrap 95 % interval of the
 pooled RMSE over bags (bags resampled with replacement, their frames pooled): with few
 recordings, the spread between recordings is the uncertainty that matters.
+
+Each row is also compared with each reference row present (``radar``, ``radar+cal``), per task
+(:class:`Comparison`): the ratio of the pooled RMSEs with a *paired* bootstrap interval (the
+same bags drawn for both rows), the median of the per-bag RMSE ratios, the bags won, and both
+rows' RMSE on ordinary frames: a frame whose error is over :data:`GROSS_ERROR` (a wrong peak,
+a lost wall) is a gross error, excluded there and counted apart.
 """
 
 from __future__ import annotations
@@ -27,10 +33,47 @@ from .ground_truth import TASK_UNITS, TASKS
 from .metrics import ErrorStats, error_stats
 
 PROTOCOLS = ("paper", "heldout")
+#: The rows every other row is compared with (:class:`Comparison`), where present.
+REFERENCE_ROWS = ("radar", "radar+cal")
+#: |error| over this (task unit) is a gross error: excluded from the ordinary-frame RMSE.  Half
+#: a metre of distance or 0.2 rad (11 deg) of angle is a wrong peak, not a noisy one; 0.5 m/s
+#: is a third of the fastest flight.
+GROSS_ERROR: dict[str, float] = {
+    "distance": 1.0,
+    "velocity": 0.5,
+    "target_distance": 0.5,
+    "target_angle": 0.2,
+}
 PROTOCOL_TITLES = {
     "paper": "paper's split (heads' test segments: the contiguous 1/6 of each labelled bag)",
     "heldout": "held-out recordings (seeds no encoder or head saw; every frame)",
 }
+
+
+@dataclass
+class Comparison:
+    """One row against a reference row on one task, over the same bags.
+
+    ``ratio``: pooled RMSE of the row over the reference's, ``ci``: its paired bootstrap 95 %
+    interval over bags; ``median_ratio``: the median of the per-bag RMSE ratios; ``won``: bags
+    where the row's RMSE is lower, of ``bags``; ``ordinary_rmse`` / ``reference_ordinary_rmse``:
+    RMSE over each row's frames without a gross error (:data:`GROSS_ERROR`), and
+    ``gross_fraction`` / ``reference_gross_fraction`` the share of frames excluded."""
+
+    ratio: float
+    ci: tuple[float, float]
+    median_ratio: float
+    won: int
+    bags: int
+    ordinary_rmse: float
+    reference_ordinary_rmse: float
+    gross_fraction: float
+    reference_gross_fraction: float
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dict(self.__dict__)
+        d["ci"] = list(self.ci)
+        return d
 
 
 @dataclass
@@ -45,6 +88,8 @@ class ProtocolResult:
     median_of_bags: dict[str, dict[str, float]]
     ci: dict[str, dict[str, tuple[float, float]]]
     frames: dict[str, int] = field(default_factory=dict)  # scored frames per task (first row)
+    #: ``versus[reference][row][task]``: every other row against each reference row present
+    versus: dict[str, dict[str, dict[str, Comparison]]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -63,6 +108,14 @@ class ProtocolResult:
                     for task, st in tasks.items()
                 }
                 for row, tasks in self.pooled.items()
+            },
+            "gross_error": dict(GROSS_ERROR),
+            "versus": {
+                ref: {
+                    row: {task: c.as_dict() for task, c in tasks.items()}
+                    for row, tasks in rows.items()
+                }
+                for ref, rows in self.versus.items()
             },
         }
 
@@ -110,6 +163,98 @@ def bootstrap_rmse_ci(
     return (float(lo), float(hi))
 
 
+def paired_bootstrap_ratio_ci(
+    sse: np.ndarray,
+    counts: np.ndarray,
+    ref_sse: np.ndarray,
+    ref_counts: np.ndarray,
+    n_boot: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile interval of ``pooled RMSE(row) / pooled RMSE(reference)`` when the bags are
+    drawn with replacement ``n_boot`` times, the same draw for both rows (per-bag squared-error
+    sums and frame counts, one entry per bag, in the same order).  (nan, nan) without a bag
+    both rows scored."""
+    arrays = [np.asarray(a, float) for a in (sse, counts, ref_sse, ref_counts)]
+    keep = (arrays[1] > 0) & (arrays[3] > 0)
+    sse, counts, ref_sse, ref_counts = (a[keep] for a in arrays)
+    if not counts.size:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, counts.size, size=(int(n_boot), counts.size))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.sqrt(sse[draws].sum(1) / counts[draws].sum(1)) / np.sqrt(
+            ref_sse[draws].sum(1) / ref_counts[draws].sum(1)
+        )
+    ratio = ratio[np.isfinite(ratio)]
+    if not ratio.size:
+        return (math.nan, math.nan)
+    tail = 100 * (1 - level) / 2
+    lo, hi = np.percentile(ratio, [tail, 100 - tail])
+    return (float(lo), float(hi))
+
+
+def _errors(ev: BagEvaluation, method: str, task: str) -> np.ndarray:
+    """Signed errors of the frames ``combine`` scores (valid truth, finite estimate)."""
+    est = np.asarray(ev.estimates[method][task], float)
+    tru = np.asarray(ev.truth[task], float)
+    keep = ev.valid[task] & np.isfinite(tru) & np.isfinite(est)
+    return est[keep] - tru[keep]
+
+
+def _ordinary(errors: Sequence[np.ndarray], task: str) -> tuple[float, float]:
+    """(RMSE over the frames without a gross error, share of gross-error frames)."""
+    e = np.concatenate(list(errors)) if errors else np.zeros(0)
+    if not e.size:
+        return (math.nan, math.nan)
+    gross = np.abs(e) > GROSS_ERROR[task]
+    ok = e[~gross]
+    return (float(np.sqrt(np.mean(ok**2))) if ok.size else math.nan, float(gross.mean()))
+
+
+def compare(
+    evaluations: Sequence[BagEvaluation],
+    row: str,
+    reference: str,
+    task: str,
+    *,
+    n_boot: int = 2000,
+    seed: int = 0,
+) -> Comparison | None:
+    """``row`` against ``reference`` on ``task`` over the bags both scored (None: none)."""
+    pairs = [
+        (_errors(ev, row, task), _errors(ev, reference, task))
+        for ev in evaluations
+        if task in ev.tasks and row in ev.estimates and reference in ev.estimates
+    ]
+    pairs = [(a, b) for a, b in pairs if a.size and b.size]
+    if not pairs:
+        return None
+    sse = np.array([np.sum(a**2) for a, _ in pairs])
+    n = np.array([a.size for a, _ in pairs], float)
+    ref_sse = np.array([np.sum(b**2) for _, b in pairs])
+    ref_n = np.array([b.size for _, b in pairs], float)
+    bag_rmse, ref_bag_rmse = np.sqrt(sse / n), np.sqrt(ref_sse / ref_n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bag_ratio = bag_rmse / ref_bag_rmse
+        ratio = float(np.sqrt(sse.sum() / n.sum()) / np.sqrt(ref_sse.sum() / ref_n.sum()))
+    finite = bag_ratio[np.isfinite(bag_ratio)]
+    ordinary, gross = _ordinary([a for a, _ in pairs], task)
+    ref_ordinary, ref_gross = _ordinary([b for _, b in pairs], task)
+    return Comparison(
+        ratio=ratio,
+        ci=paired_bootstrap_ratio_ci(sse, n, ref_sse, ref_n, n_boot, seed),
+        median_ratio=float(np.median(finite)) if finite.size else math.nan,
+        won=int(np.sum(bag_rmse < ref_bag_rmse)),
+        bags=len(pairs),
+        ordinary_rmse=ordinary,
+        reference_ordinary_rmse=ref_ordinary,
+        gross_fraction=gross,
+        reference_gross_fraction=ref_gross,
+    )
+
+
 def summarize(
     name: str,
     evaluations: Sequence[BagEvaluation],
@@ -139,6 +284,19 @@ def summarize(
             sse = np.array([st.rmse**2 * st.count if st.count else 0.0 for st in stats.values()])
             ci[row][task] = bootstrap_rmse_ci(sse, counts, n_boot, seed)
     first = next(iter(pooled.values()), {})
+    versus: dict[str, dict[str, dict[str, Comparison]]] = {}
+    for ref in REFERENCE_ROWS:
+        if ref not in pooled:
+            continue
+        versus[ref] = {}
+        for row, tasks in pooled.items():
+            if row == ref:
+                continue
+            found = {
+                task: compare(evaluations, row, ref, task, n_boot=n_boot, seed=seed)
+                for task in tasks
+            }
+            versus[ref][row] = {t: c for t, c in found.items() if c is not None}
     return ProtocolResult(
         name=name,
         bags=[bag_name(ev) for ev in evaluations],
@@ -147,6 +305,7 @@ def summarize(
         median_of_bags=medians,
         ci=ci,
         frames={t: st.count for t, st in first.items()},
+        versus=versus,
     )
 
 
@@ -231,6 +390,7 @@ def markdown(
             " the per-bag RMSEs; (x: the row's RMSE over the classical row's).",
             "",
         ]
+        lines += _versus_tables(res, tasks)
     if paper_table:
         lines += ["### The paper's Table II (real data): learned RMSE over classical RMSE", ""]
         lines += ["| row | " + " | ".join(TASKS) + " |", "|" + "---|" * (len(TASKS) + 1)]
@@ -258,6 +418,36 @@ def markdown(
                     )
             lines.append("")
     return "\n".join(lines)
+
+
+def _versus_tables(res: ProtocolResult, tasks: Sequence[str]) -> list[str]:
+    """Per reference row: each other row's four statistics per task (:class:`Comparison`)."""
+    lines: list[str] = []
+    for ref, rows in res.versus.items():
+        lines += [f"Against `{ref}`, per task: ratio of pooled RMSEs [paired bootstrap 95 %], "
+                  "median of the per-bag ratios, bags won; RMSE on ordinary frames (row vs "
+                  f"`{ref}`; gross errors excluded: |error| > "
+                  + ", ".join(f"{GROSS_ERROR[t]:g} {TASK_UNITS[t]}" for t in tasks)
+                  + ", their share in brackets).", ""]  # fmt: skip
+        head = ["row"] + list(tasks)
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for row, per_task in rows.items():
+            cells = [row]
+            for t in tasks:
+                c = per_task.get(t)
+                if c is None:
+                    cells.append("-")
+                    continue
+                gross, ref_gross = 100 * c.gross_fraction, 100 * c.reference_gross_fraction
+                cells.append(
+                    f"x{_cell(c.ratio)} [{_cell(c.ci[0])}-{_cell(c.ci[1])}], bag median "
+                    f"x{_cell(c.median_ratio)}, won {c.won}/{c.bags}; ordinary "
+                    f"{_cell(c.ordinary_rmse, 3)} ({gross:.0f} %) vs "
+                    f"{_cell(c.reference_ordinary_rmse, 3)} ({ref_gross:.0f} %)"
+                )
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
 
 
 def plot(results: Sequence[ProtocolResult], out: Path) -> Path:
