@@ -95,7 +95,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="BAG",
         help="held-out bags: reconstruction MSE and active latent dims after training (no "
-        "decision is taken on them)",
+        "decision is taken on them; one that is a training recording is left out, with a "
+        "warning)",
     )
     p.add_argument(
         "--resume",
@@ -153,9 +154,14 @@ def run(args: argparse.Namespace) -> int:
     s = train_vae(
         args.kind, args.bags, args.out, opts, cache_dir=args.cache, report_bags=args.report_bags
     )
+    validation = (
+        "no validation frames (last epoch kept)"
+        if s["best_val_mse"] is None
+        else f"best validation MSE {s['best_val_mse']:.3e}"
+    )
     print(
-        f"{args.kind}: {s['epochs_run']} epochs, {s['steps']} steps ({s['stop_reason']}), best "
-        f"validation MSE {s['best_val_mse']:.3e}, lambda {s['final_lambda']:.3g}, "
+        f"{args.kind}: {s['epochs_run']} epochs, {s['steps']} steps ({s['stop_reason']}), "
+        f"{validation}, lambda {s['final_lambda']:.3g}, "
         f"{s['train_frames_per_s'] or 0:.1f} training frames/s, {s['wall_minutes']:.1f} min"
     )
     ho = s.get("heldout") or {}

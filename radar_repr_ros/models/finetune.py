@@ -150,6 +150,7 @@ def finetune(
     encoder).  ValueError when the bags lack a wall or a target half, or leave no test frame."""
     from tqdm import tqdm
 
+    from radar_repr_ros.bag.identity import check_distinct_recordings
     from radar_repr_ros.models.cache import build_cache
     from radar_repr_ros.models.inference import check_heads_match, load_encoder
     from radar_repr_ros.models.paths import weights_path
@@ -169,6 +170,8 @@ def finetune(
     heads_out = check_output_file(
         weights_path(kind, "heads", out), ".safetensors", overwrite=overwrite
     )
+    # the same recording twice (a copy, a symlink) would validate or test on training frames
+    check_distinct_recordings({"training bag": bags, "validation bag": val_bags})
     encoder = load_encoder(kind, encoder_path, device=device)
     from radar_repr_ros.models.head_runtime import load_heads
 

@@ -222,6 +222,7 @@ def fit_heads(
     ``out_path`` must end in .safetensors and, unless ``overwrite``, not exist (checked before any
     work); it is written atomically.  The heads record the hash of the encoder's stored tensors
     as ``encoder_id`` (:func:`~radar_repr_ros.models.inference.check_heads_match`)."""
+    from radar_repr_ros.bag.identity import check_distinct_recordings
     from radar_repr_ros.models.inference import load_encoder
     from radar_repr_ros.models.weights import save_weights
     from radar_repr_ros.outputs import check_output_file
@@ -229,6 +230,8 @@ def fit_heads(
     if train_frames not in TRAIN_FRAMES:
         raise ValueError(f"train_frames must be one of {TRAIN_FRAMES}, got {train_frames!r}")
     out_path = check_output_file(out_path, ".safetensors", overwrite=overwrite)
+    # a recording given twice would put its training frames into its twin's test segments
+    check_distinct_recordings({"head-fitting bag": bags})
     enc = load_encoder(kind, encoder_path)
     entries, latents = _encode_bags(kind, enc, bags, cache_dir, progress)
     fits, report = {}, {}

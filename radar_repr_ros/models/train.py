@@ -533,7 +533,20 @@ def build_training_data(
     val_ds = CacheDataset(entries, kind, params, np.flatnonzero(val_mask))
     if len(train_ds) == 0:
         raise ValueError("no training frames")
+    if len(val_ds) == 0 and procs.is_main:
+        warnings.warn(no_validation_note(len(train_ds)), stacklevel=2)
     return TrainingData(entries, cfg, params, train_ds, val_ds)
+
+
+def no_validation_note(train_frames: int) -> str:
+    """What a run without validation frames does instead, in one sentence."""
+    from radar_repr_ros.models.heads import SEGMENT_FRAMES
+
+    return (
+        f"no validation frames: the {train_frames} frames leave no {SEGMENT_FRAMES}-frame "
+        f"validation segment (a bag needs more than {SEGMENT_FRAMES} frames); no early "
+        "stopping, the last epoch is kept"
+    )
 
 
 def build_model(kind: str, data: TrainingData, opts: TrainOptions, device):
@@ -693,15 +706,14 @@ def train_one_epoch(
 
 def validate_epoch(
     model, val_ds: CacheDataset, state: TrainState, device, peak_weight: float = 0.0
-) -> float:
+) -> float | None:
     """Validation reconstruction error, as the training objective weighs it, at the end of an
-    epoch (the last step's training error without validation frames), recorded in the epoch's
-    last row; keeps the best model's tensors."""
-    val = (
-        evaluate_vae(model, val_ds, device, peak_weight=peak_weight)["objective_mean"]
-        if len(val_ds)
-        else float(state.rows[-1]["mse"])
-    )
+    epoch, recorded in the epoch's last row; keeps the best model's tensors.  None without
+    validation frames: nothing is recorded, the run keeps its last epoch (a training error
+    in the validation column would pass for one)."""
+    if not len(val_ds):
+        return None
+    val = evaluate_vae(model, val_ds, device, peak_weight=peak_weight)["objective_mean"]
     model.train()
     state.rows[-1]["val_mse"] = val
     if val < state.best:
@@ -756,6 +768,29 @@ def _rank_state_ids(model, procs: Processes) -> list:
     state_ids = [None] * procs.world
     procs.dist.all_gather_object(state_ids, tensors_id(model.state_dict()))
     return state_ids
+
+
+def held_out_report_bags(bags: Sequence, report_bags: Sequence) -> list:
+    """The ``report_bags`` that are held out: ValueError naming both paths when a recording
+    repeats within ``bags`` or within ``report_bags`` (:mod:`radar_repr_ros.bag.identity`); a
+    report bag that is a training recording is left out, with a warning, since its figures
+    would not be held out."""
+    from radar_repr_ros.bag.identity import repeated_recordings, same_recording_message
+
+    training, report = "training bag", "report bag"
+    overlap = set()
+    for role, path, earlier_role, earlier_path in repeated_recordings(
+        {training: bags, report: report_bags}
+    ):
+        if (role, earlier_role) != (report, training):
+            raise ValueError(same_recording_message(role, path, earlier_role, earlier_path))
+        warnings.warn(
+            f"--report-bags {path} is the same recording as training bag {earlier_path}: left "
+            "out of the held-out report",
+            stacklevel=2,
+        )
+        overlap.add(path)
+    return [b for b in report_bags if str(b) not in overlap]
 
 
 def heldout_report(model, kind: str, params: dict, report_bags, cache_dir, device) -> dict:
@@ -831,7 +866,8 @@ def run_summary(
         "epochs_run": epochs_run,
         "steps": state.step,
         "stop_reason": stop_reason,
-        "best_val_mse": state.best,
+        # None without validation frames: no figure may pass for a validation MSE
+        "best_val_mse": state.best if len(data.val) else None,
         "kappa": state.geco.kappa,
         "final_lambda": state.geco.lam,
         "train_frames": len(data.train),
@@ -879,6 +915,7 @@ def train_vae(
     ckpt_path = out / CHECKPOINT_NAME
     previous = check_output_folder(out, resume=opts.resume, overwrite=opts.overwrite)
     ck = _checkpoint_to_resume(ckpt_path, kind) if opts.resume else None
+    report_bags = held_out_report_bags(bags, report_bags)  # before any work or write
     procs = start_processes(opts.device)
     if procs.is_main:
         out.mkdir(parents=True, exist_ok=True)
@@ -908,7 +945,7 @@ def train_vae(
             save_checkpoint(ckpt_path, model, optim, state, kind)
             plot_curves(state.rows, out / "curves.png")
         bar.update(1)
-        bar.set_postfix(val=f"{val:.2e}", lam=f"{state.geco.lam:.2g}")
+        bar.set_postfix(val="-" if val is None else f"{val:.2e}", lam=f"{state.geco.lam:.2g}")
         stop = _stop_reason(hit_max_steps, state, elapsed_min, opts)
         if stop:
             stop_reason = stop
