@@ -168,3 +168,84 @@ def test_the_split_must_be_the_starting_heads_and_validation_apart_from_training
     test = np.array([True, False, False, True, False])
     pool = _Pool(np.zeros((5, 1)), {}, test, np.array([True, True, False, True, False]))
     assert validation_frames(pool).tolist() == [1]
+
+
+def test_the_time_budget_holds_the_steps_and_the_evaluations(bags, tmp_path, monkeypatch):
+    """Issue 34 row 13: ``--minutes 0.2`` trained 1.2 minutes, because the budget was looked at
+    only after an evaluation (every ``eval_every`` steps).  A fake clock that moves only while a
+    loss is computed (0.5 s per loss: a step is two, each evaluation here two) gives a 12 s
+    budget exactly: 10 steps fit with the starting and the final evaluation."""
+    from radar_repr_ros.models import finetune as ft
+
+    now = [0.0]
+    real_loss = ft._loss
+
+    def slow_loss(*args, **kwargs):
+        now[0] += 0.5
+        return real_loss(*args, **kwargs)
+
+    monkeypatch.setattr(ft, "_loss", slow_loss)
+    monkeypatch.setattr(ft, "_clock", lambda: now[0], raising=False)
+    enc_path, heads_path = tiny_weights(tmp_path / "start", "rd_ra", TINY)
+    result = ft.finetune(
+        "rd_ra",
+        enc_path,
+        heads_path,
+        _train(bags),
+        tmp_path / "ft",
+        minutes=0.2,
+        max_steps=300,
+        eval_every=100,
+        patience=100,
+        cache_dir=str(bags["cache"]),
+        device="cpu",
+        progress=False,
+        val_bags=[str(bags["val_wall"]), str(bags["val_target"])],
+    )
+    summary = result["summary"]
+    assert summary["stop_reason"] == "time budget of 0.2 min"
+    assert summary["steps"] == 10  # old: 100 or more (it read the real clock, at evaluations)
+    assert now[0] == pytest.approx(12.0)  # every loss of the run, the final evaluation's too
+    assert summary["wall_minutes"] <= 0.2 * 1.1
+    assert summary["best_step"] in (0, 10)  # the last steps were scored, not thrown away
+
+
+def test_a_tiny_budget_holds_on_the_real_clock(bags, tmp_path, monkeypatch):
+    """Row 13 on the real clock: each loss takes at least 25 ms (a sleep on top of the tiny
+    network), so a step takes 50 ms or more and 120 steps at least 6 s.  A 3 s budget (0.05
+    min) stops within it; the old code looked at the clock only after an evaluation, every
+    ``eval_every`` = 120 steps here, and trained 6 s or more.  The tolerance (1.5 x) is for a
+    loaded 2-core CI machine, where one step can take longer than the one before it."""
+    import time
+
+    from radar_repr_ros.models import finetune as ft
+
+    real_loss = ft._loss
+
+    def slow_loss(*args, **kwargs):
+        time.sleep(0.025)
+        return real_loss(*args, **kwargs)
+
+    monkeypatch.setattr(ft, "_loss", slow_loss)
+    enc_path, heads_path = tiny_weights(tmp_path / "start", "rd_ra", TINY)
+    minutes = 0.05
+    t0 = time.monotonic()
+    result = ft.finetune(
+        "rd_ra",
+        enc_path,
+        heads_path,
+        _train(bags),
+        tmp_path / "ft",
+        minutes=minutes,
+        max_steps=120,
+        eval_every=120,
+        patience=100,
+        cache_dir=str(bags["cache"]),
+        device="cpu",
+        progress=False,
+        val_bags=[str(bags["val_wall"]), str(bags["val_target"])],
+    )
+    summary = result["summary"]
+    assert summary["stop_reason"] == f"time budget of {minutes:g} min"  # old: max_steps
+    assert 0.5 * minutes <= summary["wall_minutes"] <= 1.5 * minutes, summary  # old: >= 6 s
+    assert time.monotonic() - t0 > summary["wall_minutes"] * 60  # it is the training's time

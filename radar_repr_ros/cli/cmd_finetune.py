@@ -33,7 +33,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="labelled wall and target bags of other seeds that choose the kept state (default: "
         "one recording in five of BAG..., held out of training)",
     )
-    p.add_argument("--minutes", type=float, default=8.0, help="time budget (default 8)")
+    p.add_argument(
+        "--minutes",
+        type=float,
+        default=8.0,
+        help="time budget of the training, its validation losses included (default 8)",
+    )
     p.add_argument("--max-steps", type=int, default=100_000, help="step limit (100000)")
     p.add_argument("--batch-size", type=int, default=16, help="frames per half per step (16)")
     p.add_argument("--lr", type=float, default=1e-4, help="encoder learning rate (1e-4)")

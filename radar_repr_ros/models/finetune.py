@@ -12,8 +12,9 @@ of the squared error in units of each task's label spread.  Validation is on who
 or else one recording in five of each half (drawn with ``seed``), held out of training.  The
 state with the lowest validation loss is kept, because the goal is recordings never seen, and the
 heads' own test segments (on which the starting heads were early-stopped) would favour
-memorising.  Training stops at a time budget or
-when the validation loss has not improved for ``patience`` evaluations.
+memorising.  Training stops at a time budget (``minutes``: the starting evaluation, the steps and
+every evaluation, the last one included, all fit in it) or when the validation loss has not
+improved for ``patience`` evaluations.
 
 The result is an ordinary encoder + heads pair of the same kind (``finetuned: true`` in both
 files' metadata): the loaders, ``radar-repr evaluate`` and ``encoder_node`` read it like any
@@ -37,6 +38,8 @@ from radar_repr_ros.models.heads import SEGMENT_FRAMES, HeadSet, contiguous_spli
 from radar_repr_ros.tasks.ground_truth import TASKS
 from radar_repr_ros.tasks.visibility import TARGET_TASKS
 
+#: the clock of the time budget, s (tests put a fake one here)
+_clock = time.monotonic
 #: the tasks each batch half carries
 WALL_TASKS = tuple(t for t in TASKS if t not in TARGET_TASKS)
 
@@ -235,13 +238,34 @@ def finetune(
         np.flatnonzero(~p.test & ~p.val & np.any([np.isfinite(v) for v in p.y.values()], axis=0))
         for p in pools
     ]
+    # the time budget covers all the training work: the starting evaluation, the steps and the
+    # evaluations, the last one included (a step is taken only when it and an evaluation after
+    # it still fit)
+    t0 = _clock()
     start_loss = _val_loss(net, heads, val_pools, dev)
+    eval_s, step_s = _clock() - t0, 0.0  # what the last evaluation and the last step took
     best = (start_loss, 0, _state(net), _state(heads))
-    t0, step, since_best, stop = time.monotonic(), 0, 0, "max_steps"
+    step, since_best, stop, evaluated_at = 0, 0, "max_steps", 0
+    budget_s = 60 * minutes
+
+    def evaluate() -> None:
+        """Score the state after ``step`` on the validation recordings; keep it when best."""
+        nonlocal best, since_best, eval_s, evaluated_at
+        te = _clock()
+        score = _val_loss(net, heads, val_pools, dev)
+        eval_s, evaluated_at = _clock() - te, step
+        if score < best[0]:
+            best, since_best = (score, step, _state(net), _state(heads)), 0
+        else:
+            since_best += 1
+
     # progress against the time budget (what ends a run, as a rule), steps and losses beside it
-    budget_s = round(60 * minutes)
-    bar = tqdm(total=budget_s, desc=f"finetune {kind}", unit="s", disable=not progress)
+    bar = tqdm(total=round(budget_s), desc=f"finetune {kind}", unit="s", disable=not progress)
     while step < max_steps:
+        if _clock() - t0 + step_s + eval_s > budget_s:
+            stop = f"time budget of {minutes:g} min"
+            break
+        ts = _clock()
         losses = [
             _loss(net, heads, p, rng.choice(ix, size=min(batch_size, len(ix)), replace=False), dev)
             for p, ix in zip(pools, train_idx, strict=True)
@@ -251,26 +275,22 @@ def finetune(
         loss.backward()
         opt.step()
         step += 1
-        bar.n = min(budget_s, round(time.monotonic() - t0))
+        step_s = _clock() - ts
+        bar.n = min(round(budget_s), round(_clock() - t0))
         if step % 10 == 0:
             bar.set_postfix_str(f"step {step}, best val {best[0]:.4f}", refresh=True)
         if step % eval_every == 0:
-            score = _val_loss(net, heads, val_pools, dev)
-            if score < best[0]:
-                best, since_best = (score, step, _state(net), _state(heads)), 0
-            else:
-                since_best += 1
+            evaluate()
             if since_best >= patience:
                 stop = f"no better validation loss for {patience} evaluations"
                 break
-            if time.monotonic() - t0 > 60 * minutes:
-                stop = f"time budget of {minutes:g} min"
-                break
+    if step > evaluated_at:  # the steps since the last evaluation are scored, not thrown away
+        evaluate()
     bar.close()
     net.load_state_dict(best[2])
     heads.load_state_dict(best[3])
     net.eval()
-    wall_minutes = (time.monotonic() - t0) / 60
+    wall_minutes = (_clock() - t0) / 60
     summary = {
         "from_encoder": encoder.stored_id,
         "from_heads": start_heads.path,
@@ -314,7 +334,7 @@ def finetune(
     save_weights(heads_out, heads.state_dict(), hmeta)
     print(
         f"finetune {kind}: validation loss {start_loss:.4f} -> {best[0]:.4f} (step {best[1]} of "
-        f"{step}, {wall_minutes:.1f} min, {stop}); wrote {enc_out} and {heads_out}"
+        f"{step}, {wall_minutes:.2f} of {minutes:g} min, {stop}); wrote {enc_out} and {heads_out}"
     )
     return {"summary": summary, "report": report}
 
