@@ -221,3 +221,64 @@ def test_protocols_end_to_end_on_tiny_bags(tmp_path, capsys):
         assert got["count"] == want.count and got["rmse"] == pytest.approx(want.rmse, rel=1e-9)
     assert (tmp_path / "rep" / "protocols.png").stat().st_size > 10_000
     assert "held-out recordings" in (tmp_path / "rep" / "protocols.md").read_text()
+
+
+def test_seed_ranges_over_the_budget_are_refused_before_any_list_is_made():
+    """Issue 34 row 14: ``--wall-seeds 800-100000000`` listed 1e8 seeds (11.4 GB RSS after
+    60 s).  The count is checked before ``range`` is expanded; the limit is in --help."""
+    from radar_repr_ros.cli.cmd_protocols import MAX_SEEDS, parse_seeds
+    from radar_repr_ros.cli.main import UserError
+
+    assert len(parse_seeds(f"1-{MAX_SEEDS}", "--wall-seeds")) == MAX_SEEDS
+    for text in ("0-1000000", f"1-{MAX_SEEDS},{MAX_SEEDS + 1}", "800-100000000000000000000"):
+        with pytest.raises(UserError, match=f"at most {MAX_SEEDS} per option"):
+            parse_seeds(text, "--wall-seeds")
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--wall-seeds", "800-100000000"], ["--wall-seeds", "more than 100 seeds"]),
+        (["--frames", "100000"], ["--frames", "at most 3000"]),
+        (["--bootstrap", "1000000000"], ["--bootstrap", "100 to 100000"]),
+        (
+            ["--wall-seeds", "800-899", "--target-seeds", "900-999", "--frames", "1000"],
+            ["200 held-out bags of 1000 frames", "more than 24000 frames"],
+        ),
+    ],
+)
+def test_work_over_the_budget_is_one_line_before_any_work(extra, words, tmp_path, capsys):
+    """``--methods nope`` would be refused next: the budget is checked before the rows, the
+    bags and every allocation (old code: the seed list first, or the unknown row)."""
+    argv = ["protocols", "--out", tmp_path / "rep", "--bags-dir", tmp_path / "bags"]
+    code, _out, err = run_cli(capsys, *argv, "--methods", "nope", *extra)
+    assert_one_line_error(code, err, *words)
+    assert not (tmp_path / "bags").exists()
+    assert "--wall-seeds A-B" in run_cli(capsys, "protocols", "--help")[1]
+
+
+def test_protocols_refuse_a_held_out_bag_that_is_a_paper_bag_or_comes_twice(tmp_path):
+    """The protocols' bags by content: a held-out bag that is a head-fitting bag (a copy), or
+    two held-out bags of one recording, are refused; two rows may share their paper bags."""
+    import shutil
+
+    from helpers.bags import write_small_bag
+
+    from radar_repr_ros.cli.cmd_protocols import _check_recordings
+    from radar_repr_ros.cli.main import UserError
+
+    for name, seed in (("p1", 1), ("p2", 2), ("h1", 3)):
+        write_small_bag(tmp_path / name, n=2, seed=seed)
+    shutil.copytree(tmp_path / "p1", tmp_path / "h_copy")
+    paper = [tmp_path / "p1", tmp_path / "p2"]
+    metas = {row: {"training": {"bags": ["p1", "p2"]}} for row in ("RDVAE", "RAVAE")}
+    _check_recordings(paper, metas, [tmp_path / "h1"])
+    with pytest.raises(UserError, match="held-out bag .*h_copy is the same recording as RDVAE"):
+        _check_recordings(paper, metas, [tmp_path / "h1", tmp_path / "h_copy"])
+    with pytest.raises(UserError, match="held-out bags .*h1 and .*h1 are the same recording"):
+        _check_recordings([], {}, [tmp_path / "h1", tmp_path / "h1"])
+    # a row whose own bags repeat a recording, though another row saw that recording first
+    shutil.copytree(tmp_path / "p1", tmp_path / "p1_copy")
+    metas["RAVAE"]["training"]["bags"] = ["p1", "p1_copy"]
+    with pytest.raises(UserError, match="RAVAE paper-protocol bags .*p1 and .*p1_copy are"):
+        _check_recordings([*paper, tmp_path / "p1_copy"], metas, [tmp_path / "h1"])

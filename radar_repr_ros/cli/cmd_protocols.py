@@ -11,6 +11,12 @@ from radar_repr_ros.cli.main import UserError
 
 DEFAULT_WALL_SEEDS = "700-705"
 DEFAULT_TARGET_SEEDS = "750-755"
+# work budget, checked before anything is simulated or allocated: a run simulates, stores and
+# evaluates every held-out recording (about 1 MiB per frame at the paper's config)
+MAX_SEEDS = 100  # held-out recordings per seed option
+MAX_FRAMES = 3000  # frames per held-out recording (10 min at 5 FPS)
+MAX_HELDOUT_FRAMES = 24_000  # held-out frames in all (about 24 GiB of ADC data)
+MAX_BOOTSTRAP = 100_000  # bootstrap draws (each draws one index per bag)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -49,28 +55,40 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--wall-seeds",
         default=DEFAULT_WALL_SEEDS,
         metavar="A-B",
-        help=f"held-out wall bag seeds (default {DEFAULT_WALL_SEEDS})",
+        help=f"held-out wall bag seeds (default {DEFAULT_WALL_SEEDS}; at most {MAX_SEEDS})",
     )
     p.add_argument(
         "--target-seeds",
         default=DEFAULT_TARGET_SEEDS,
         metavar="A-B",
-        help=f"held-out target bag seeds (default {DEFAULT_TARGET_SEEDS})",
+        help=f"held-out target bag seeds (default {DEFAULT_TARGET_SEEDS}; at most {MAX_SEEDS})",
     )
-    p.add_argument("--frames", type=int, default=120, help="frames per held-out bag (120)")
+    p.add_argument(
+        "--frames",
+        type=int,
+        default=120,
+        help=f"frames per held-out bag (default 120, at most {MAX_FRAMES}; seeds x frames at "
+        f"most {MAX_HELDOUT_FRAMES})",
+    )
     p.add_argument(
         "--only",
         choices=("paper", "heldout"),
         default=None,
         help="run one protocol only (default both)",
     )
-    p.add_argument("--bootstrap", type=int, default=2000, help="bootstrap draws (2000)")
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        default=2000,
+        help=f"bootstrap draws (default 2000, 100 to {MAX_BOOTSTRAP})",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run, out_folder="out")
 
 
-def parse_seeds(text: str, what: str) -> list[int]:
-    """``'600-605'`` -> [600, ..., 605]; ``'7,9'`` -> [7, 9] (UserError otherwise)."""
+def parse_seeds(text: str, what: str, max_seeds: int = MAX_SEEDS) -> list[int]:
+    """``'600-605'`` -> [600, ..., 605]; ``'7,9'`` -> [7, 9] (UserError otherwise, and when
+    they are more than ``max_seeds``: counted before any list is made)."""
     seeds: list[int] = []
     for part in text.split(","):
         a, sep, b = part.strip().partition("-")
@@ -79,6 +97,11 @@ def parse_seeds(text: str, what: str) -> list[int]:
         lo, hi = int(a), int(b) if sep else int(a)
         if hi < lo:
             raise UserError(f"{what}: the range {part.strip()!r} runs backwards")
+        if len(seeds) + hi - lo + 1 > max_seeds:
+            raise UserError(
+                f"{what}: {text!r} names more than {max_seeds} seeds, one held-out recording "
+                f"each; at most {max_seeds} per option"
+            )
         seeds += range(lo, hi + 1)
     if len(set(seeds)) != len(seeds):
         raise UserError(f"{what}: a seed is listed twice in {text!r}")
@@ -155,6 +178,26 @@ def _paper_bags(estimators, bags_dir: Path, quiet: bool):
     return list(paths.values()), metas, ""
 
 
+def _check_recordings(paper_paths: list[Path], metas: dict, heldout_paths: list[Path]) -> None:
+    """UserError naming both paths when a recording comes twice (:mod:`radar_repr_ros.bag.
+    identity`, by content): within a row's paper-protocol bags, among the held-out bags, or as
+    a held-out bag that is a paper-protocol (head-fitting) bag.  Two rows may share bags."""
+    from radar_repr_ros.bag.identity import repeated_recordings, same_recording_message
+
+    by_name = {p.name: p for p in paper_paths}
+    groups = {
+        f"{row} paper-protocol bag": [by_name[n] for n in meta.get("training", {}).get("bags", [])]
+        for row, meta in metas.items()
+    }
+    for role, paths in groups.items():  # each row on its own: rows may share bags
+        for repeat in repeated_recordings({role: paths}):
+            raise UserError(same_recording_message(*repeat))
+    groups["held-out bag"] = heldout_paths
+    for repeat in repeated_recordings(groups):
+        if repeat[0] == "held-out bag":  # the first bag of its recording is earlier
+            raise UserError(same_recording_message(*repeat))
+
+
 def _evaluate(paths, estimators, quiet: bool, desc: str):
     from tqdm import tqdm
 
@@ -218,13 +261,20 @@ def run(args: argparse.Namespace) -> int:
 
     if args.frames < 50:
         raise UserError(f"--frames must be at least 50 (two 25-frame segments), got {args.frames}")
-    if args.bootstrap < 100:
-        raise UserError(f"--bootstrap must be at least 100 draws, got {args.bootstrap}")
+    if args.frames > MAX_FRAMES:
+        raise UserError(f"--frames must be at most {MAX_FRAMES} per bag, got {args.frames}")
+    if not 100 <= args.bootstrap <= MAX_BOOTSTRAP:
+        raise UserError(f"--bootstrap must be 100 to {MAX_BOOTSTRAP} draws, got {args.bootstrap}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file, not a folder")
     wall = parse_seeds(args.wall_seeds, "--wall-seeds")
     target = parse_seeds(args.target_seeds, "--target-seeds")
+    if (len(wall) + len(target)) * args.frames > MAX_HELDOUT_FRAMES:
+        raise UserError(
+            f"--wall-seeds, --target-seeds and --frames ask for {len(wall) + len(target)} "
+            f"held-out bags of {args.frames} frames: more than {MAX_HELDOUT_FRAMES} frames in all"
+        )
     if set(wall) & set(target):
         raise UserError(
             f"--wall-seeds and --target-seeds share seed {min(set(wall) & set(target))}"
@@ -241,19 +291,19 @@ def run(args: argparse.Namespace) -> int:
     bags_dir = Path(args.bags_dir)
     results = []
     notes: list[str] = []
+    paper_paths: list[Path] = []
+    metas: dict = {}
     if args.only in (None, "paper"):
-        paths, metas, why = _paper_bags(estimators, bags_dir, args.quiet)
+        paper_paths, metas, why = _paper_bags(estimators, bags_dir, args.quiet)
         if why:
             notes.append(f"paper protocol skipped: {why}")
             print(f"[protocols] {notes[-1]}", file=sys.stderr)
         elif not metas:
             notes.append("paper protocol skipped: no learned row (nothing was fitted)")
-        else:
-            evs = _evaluate(paths, estimators, args.quiet, "paper protocol")
-            results.append(paper_protocol(evs, metas, args.bootstrap))
+    heldout_paths: list[Path] = []
     if args.only in (None, "heldout"):
         recipes = [("wall", s) for s in wall] + [("target", s) for s in target]
-        paths = [
+        heldout_paths = [
             _ensure_bag(
                 bags_dir / "heldout" / f"{sc}_{s}",
                 _recipe(sc, s, args.frames, "lab"),
@@ -261,7 +311,12 @@ def run(args: argparse.Namespace) -> int:
             )
             for sc, s in recipes
         ]
-        evs = _evaluate(paths, estimators, args.quiet, "held-out recordings")
+    _check_recordings(paper_paths, metas, heldout_paths)  # before the evaluations
+    if metas:
+        evs = _evaluate(paper_paths, estimators, args.quiet, "paper protocol")
+        results.append(paper_protocol(evs, metas, args.bootstrap))
+    if heldout_paths:
+        evs = _evaluate(heldout_paths, estimators, args.quiet, "held-out recordings")
         results.append(pr.summarize("heldout", evs, n_boot=args.bootstrap))
     if not results:
         raise UserError("no protocol could run: " + "; ".join(notes))
