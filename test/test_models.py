@@ -18,7 +18,7 @@ from radar_repr_ros.config import RadarConfig
 from radar_repr_ros.models import WeightsError, load_encoder, load_heads
 from radar_repr_ros.models.cache import build_cache
 from radar_repr_ros.models.geco import GECO
-from radar_repr_ros.models.heads import contiguous_split, fit_head
+from radar_repr_ros.models.heads import contiguous_split, fit_head, validation_split
 from radar_repr_ros.models.inference import LearnedEstimator, tensors_id
 from radar_repr_ros.models.networks import build_vae, kl_per_dim, shapes_for
 from radar_repr_ros.models.testing import tiny_weights
@@ -225,8 +225,49 @@ def test_heads_beat_a_constant_on_a_latent_carrying_the_signal():
     z = rng.normal(0, 1, (n, 32)).astype(np.float32)
     z[:, 5] = y + rng.normal(0, 0.05, n)  # one latent dim carries it
     test = contiguous_split([n], seed=1)
-    fr = fit_head(z, y, test, epochs=60, seed=0)
+    val = validation_split([n], test, seed=1)
+    fr = fit_head(z, y, val, test=test, epochs=60, seed=0)
     assert fr.test_rmse < 0.5 * fr.constant_test_rmse, (fr.test_rmse, fr.constant_test_rmse)
+    assert fr.n_train + fr.n_val + fr.n_test == n and fr.val_rmse < 0.5 * fr.constant_test_rmse
+
+
+def test_the_test_split_plays_no_part_in_choosing_the_epoch():
+    """Issue 29: fit_head kept the epoch of the lowest RMSE on the paper's test segments, which
+    protocols then scored.  Now the epoch is chosen on validation segments: labels of the test
+    frames wrecked (+-50 m) change neither the chosen epoch nor a single weight.  (Before, the
+    third argument was the test mask and the choice followed it.)"""
+    rng = np.random.default_rng(1)
+    n = 400
+    y = np.cumsum(rng.normal(0, 0.2, n)) + 3.0
+    z = rng.normal(0, 1, (n, 32)).astype(np.float32)
+    z[:, 3] = y + rng.normal(0, 0.3, n)
+    test = contiguous_split([n], seed=2)
+    val = validation_split([n], test, seed=2)
+    assert val.any() and not (val & test).any()
+    wrecked = y.copy()
+    wrecked[test] += rng.choice([-50.0, 50.0], int(test.sum()))
+    a = fit_head(z, y, val, test=test, epochs=40, seed=0, eval_every=1)
+    b = fit_head(z, wrecked, val, test=test, epochs=40, seed=0, eval_every=1)
+    assert a.best_epoch == b.best_epoch and a.val_rmse == b.val_rmse
+    for (k, va), vb in zip(a.head.state_dict().items(), b.head.state_dict().values(), strict=True):
+        assert torch.equal(va, vb), k
+    assert b.test_rmse > 10 * a.test_rmse  # the wrecked labels are only seen in the score
+    with pytest.raises(ValueError, match="disjoint"):
+        fit_head(z, y, test, test=test)
+
+
+def test_validation_segments_are_whole_seeded_and_never_test():
+    frames = [300, 150, 40]
+    test = contiguous_split(frames, seed=3)
+    val = validation_split(frames, test, seed=3)
+    assert not (val & test).any()
+    assert np.array_equal(val, validation_split(frames, test, seed=3))
+    first = val[:300].reshape(12, 25)
+    assert all(row.all() or not row.any() for row in first)
+    assert first.all(axis=1).sum() == 2  # round(12 / 6)
+    assert val[300:450].reshape(6, 25).all(axis=1).sum() == 1
+    # 40 frames = 2 segments: one is test, the other must train: no validation there
+    assert not val[450:].any()
 
 
 def test_split_is_contiguous_seeded_and_one_sixth():

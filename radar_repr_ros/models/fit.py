@@ -21,9 +21,11 @@ import torch
 from radar_repr_ros.models.heads import (
     SEGMENT_FRAMES,
     TEST_FRACTION,
+    VALIDATION_FRACTION,
     HeadSet,
     contiguous_split,
     fit_head,
+    validation_split,
 )
 from radar_repr_ros.tasks.ground_truth import TASKS
 from radar_repr_ros.tasks.visibility import (
@@ -116,9 +118,12 @@ def _fit_task(
         return None
     z = np.concatenate([latents[i] for i in with_task])
     y, valid, n_labelled = training_labels([entries[i] for i in with_task], task, train_frames)
-    test = contiguous_split([len(entries[i]) for i in with_task], seed=seed)
+    frames = [len(entries[i]) for i in with_task]
+    test = contiguous_split(frames, seed=seed)
+    val = validation_split(frames, test, seed=seed)
     n_hidden = n_labelled - int(np.count_nonzero(valid))
-    n_test, n_train = int(np.count_nonzero(test & valid)), int(np.count_nonzero(~test & valid))
+    n_test = int(np.count_nonzero(test & valid))
+    n_train = int(np.count_nonzero(~test & ~val & valid))
     if n_test == 0 or n_train == 0:
         raise ValueError(
             f"{task}: the {SEGMENT_FRAMES}-frame contiguous split leaves {n_train} training "
@@ -131,9 +136,11 @@ def _fit_task(
                 else ""
             )
         )
-    fr = fit_head(z[valid], y[valid], test[valid], epochs=epochs, seed=seed)
+    fr = fit_head(z[valid], y[valid], val[valid], test=test[valid], epochs=epochs, seed=seed)
     row = {
         "train_rmse": fr.train_rmse,
+        "val_rmse": fr.val_rmse,
+        "n_val": fr.n_val,
         "test_rmse": fr.test_rmse,
         "constant_test_rmse": fr.constant_test_rmse,
         "best_epoch": fr.best_epoch,
@@ -145,8 +152,8 @@ def _fit_task(
     # the fit's figures are the command's result: printed even with --quiet
     print(
         f"{kind} {task}: test RMSE {fr.test_rmse:.4f} (constant {fr.constant_test_rmse:.4f}), "
-        f"train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_test} frames, best epoch "
-        f"{fr.best_epoch}"
+        f"validation {fr.val_rmse:.4f}, train {fr.train_rmse:.4f}, {fr.n_train}/{fr.n_val}/"
+        f"{fr.n_test} frames, epoch {fr.best_epoch} (chosen on validation)"
         + (f", {n_hidden} frames without a visible target left out" if n_hidden else "")
     )
     return fr, row
@@ -177,8 +184,11 @@ def heads_meta(
         "split": {
             "segment_frames": SEGMENT_FRAMES,
             "test_fraction": TEST_FRACTION,
+            "validation_fraction": VALIDATION_FRACTION,
             "seed": seed,
             "rule": "contiguous segments per bag, round(n/6) drawn with default_rng([seed, bag])",
+            "validation_rule": "round(n/6) of the other segments, default_rng([seed, bag, 1])",
+            "selection": "validation",  # the epoch is chosen on validation, never on test
         },
         "train_frames": {
             "rule": train_frames,

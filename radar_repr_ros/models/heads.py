@@ -3,14 +3,16 @@
 * Network: 32 -> 128 -> 128 -> 1, LeakyReLU (OPEN: the paper gives "two layers of 128 hidden
   neurons", not the activation; LeakyReLU as in the VAEs).  Inputs are standardized with the
   training split's per-dimension mean / std, targets with their mean / std (both stored).
-* Split: 5/6 train, 1/6 test, by contiguous time segments (``SEGMENT_FRAMES`` frames = 5 s at
-  5 FPS), never by random frames (neighbouring frames are nearly identical, a frame split leaks).
-  Each bag is cut into segments; ``round(n_segments / 6)`` of them (at least one) are drawn as the
-  test split with ``numpy.random.default_rng([seed, bag_index])``.
+* Split: 4/6 train, 1/6 validation, 1/6 test, by contiguous time segments (``SEGMENT_FRAMES``
+  frames = 5 s at 5 FPS), never by random frames (neighbouring frames are nearly identical, a
+  frame split leaks).  Each bag is cut into segments; ``round(n_segments / 6)`` of them (at
+  least one) are drawn as the test split with ``numpy.random.default_rng([seed, bag_index])``
+  (:func:`contiguous_split`, the paper's split that ``radar-repr protocols`` scores), then as
+  many of the others as the validation split with ``default_rng([seed, bag_index, 1])``
+  (:func:`validation_split`).
 * Training: Adam (lr 1e-3), MSE on standardized targets, mini-batches of 256, 500 epochs by
-  default; the weights of the epoch with the lowest test-split RMSE are kept (checked every 5
-  epochs).  The test split here is a validation split: Table II comes from separate held-out
-  bags (``radar-repr evaluate``), never from these frames.
+  default; the weights of the epoch with the lowest *validation* RMSE are kept (checked every 5
+  epochs).  The test split plays no part in any choice: its RMSE is computed once, at the end.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from torch import nn
 
 SEGMENT_FRAMES = 25
 TEST_FRACTION = 1.0 / 6.0
+VALIDATION_FRACTION = 1.0 / 6.0
 HIDDEN = 128
 
 
@@ -78,33 +81,74 @@ def contiguous_split(
     return np.concatenate(masks) if masks else np.zeros(0, bool)
 
 
+def validation_split(
+    frames_per_bag: Sequence[int],
+    test: np.ndarray,
+    seed: int = 0,
+    segment_frames: int = SEGMENT_FRAMES,
+    fraction: float = VALIDATION_FRACTION,
+) -> np.ndarray:
+    """Bool validation mask over the concatenated frames of the bags: per bag, ``round(n_segments
+    * fraction)`` (at least one) of the segments with no ``test`` frame, drawn with
+    ``default_rng([seed, bag_index, 1])``; none where fewer than two such segments remain (the
+    training split keeps the last)."""
+    test = np.asarray(test, bool)
+    if test.shape != (int(sum(frames_per_bag)),):
+        raise ValueError(
+            f"test mask of {test.shape} for {sum(frames_per_bag)} frames in "
+            f"{len(frames_per_bag)} bags"
+        )
+    masks, start = [], 0
+    for b, n in enumerate(frames_per_bag):
+        seg = np.arange(n) // segment_frames
+        in_test = np.unique(seg[test[start : start + n]])
+        free = np.setdiff1d(np.arange(max(1, math.ceil(n / segment_frames))), in_test)
+        nval = max(1, int(round(len(np.unique(seg)) * fraction))) if len(free) >= 2 else 0
+        nval = min(nval, len(free) - 1) if nval else 0
+        rng = np.random.default_rng([int(seed), b, 1])
+        val_segs = rng.choice(free, size=nval, replace=False) if nval else np.zeros(0, int)
+        masks.append(np.isin(seg, val_segs))
+        start += n
+    return np.concatenate(masks) if masks else np.zeros(0, bool)
+
+
 @dataclass
 class FitResult:
     head: TaskHead
     train_rmse: float
-    test_rmse: float
+    test_rmse: float  # the test split's, computed once after the fit (NaN without one)
     constant_test_rmse: float  # predicting the training mean: what a head must beat
-    best_epoch: int
+    best_epoch: int  # chosen on the validation split (the last epoch without one)
     n_train: int
     n_test: int
+    val_rmse: float = math.nan
+    n_val: int = 0
 
 
 def fit_head(
     z: np.ndarray,
     y: np.ndarray,
-    test: np.ndarray,
+    val: np.ndarray,
     *,
+    test: np.ndarray | None = None,
     epochs: int = 500,
     seed: int = 0,
     lr: float = 1e-3,
     batch_size: int = 256,
     eval_every: int = 5,
 ) -> FitResult:
-    """Fit one :class:`TaskHead` on latents ``z`` (N, L) -> ``y`` (N,), ``test`` bool (N,)."""
+    """Fit one :class:`TaskHead` on latents ``z`` (N, L) -> ``y`` (N,).
+
+    ``val`` (bool, N): the frames the epoch is chosen on; ``test`` (bool, N, optional): frames
+    left out of training and of every choice, scored once at the end.  The rest trains.  Without
+    a validation frame the last epoch is kept."""
     z = np.asarray(z, np.float32)
     y = np.asarray(y, np.float64)
-    test = np.asarray(test, bool)
-    train = ~test
+    val = np.asarray(val, bool)
+    test = np.zeros_like(val) if test is None else np.asarray(test, bool)
+    if test.shape != val.shape or (test & val).any():
+        raise ValueError("the test and validation masks must be disjoint, one flag per frame")
+    train = ~test & ~val
     if train.sum() < 2:
         raise ValueError(f"need at least 2 training frames for a head, got {int(train.sum())}")
     torch.manual_seed(seed)
@@ -140,14 +184,26 @@ def fit_head(
             opt.zero_grad()
             loss.backward()
             opt.step()
-        if epoch % eval_every == 0 or epoch == epochs:
-            score = rmse(test) if test.any() else rmse(train)
-            if score < best[0]:
+        if val.any() and (epoch % eval_every == 0 or epoch == epochs):
+            score = rmse(val)
+            if score < best[0]:  # a NaN score is never better
                 best = (score, epoch, {k: v.clone() for k, v in head.state_dict().items()})
-    head.load_state_dict(best[2])
+    if best[2] is not None:
+        head.load_state_dict(best[2])
+        best_epoch = best[1]
+    else:  # no validation frame, or every score NaN: nothing to choose on, the last epoch
+        best_epoch = epochs
     const = float(np.sqrt(np.mean((y[test] - y_mean) ** 2))) if test.any() else math.nan
     return FitResult(
-        head, rmse(train), rmse(test), const, best[1], int(train.sum()), int(test.sum())
+        head,
+        rmse(train),
+        rmse(test),
+        const,
+        best_epoch,
+        int(train.sum()),
+        int(test.sum()),
+        val_rmse=rmse(val),
+        n_val=int(val.sum()),
     )
 
 
