@@ -221,6 +221,17 @@ def test_protocols_end_to_end_on_tiny_bags(tmp_path, capsys):
         assert got["count"] == want.count and got["rmse"] == pytest.approx(want.rmse, rel=1e-9)
     assert (tmp_path / "rep" / "protocols.png").stat().st_size > 10_000
     assert "held-out recordings" in (tmp_path / "rep" / "protocols.md").read_text()
+    # the calibrated classical row (a bench recording, calibrated) and every row against both
+    # reference rows, in both protocols, on the same frames
+    assert report["calibration"].endswith("calibration.json")
+    cal = json.loads((tmp_path / "rep" / "calibration.json").read_text())
+    assert abs(cal["range_bias_m"] - 0.04) < 0.005  # the lab board's 40 mm
+    for proto in (paper, heldout):
+        assert set(proto["rows"]) == {"radar", "radar+cal", "RDVAE"}
+        assert set(proto["versus"]) == {"radar", "radar+cal"}
+        assert set(proto["versus"]["radar"]) == {"radar+cal", "RDVAE"}
+        won = proto["versus"]["radar+cal"]["RDVAE"]["target_angle"]
+        assert won["bags"] >= 1 and 0 <= won["won"] <= won["bags"]
 
 
 def test_seed_ranges_over_the_budget_are_refused_before_any_list_is_made():

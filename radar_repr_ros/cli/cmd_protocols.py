@@ -11,6 +11,9 @@ from radar_repr_ros.cli.main import UserError
 
 DEFAULT_WALL_SEEDS = "700-705"
 DEFAULT_TARGET_SEEDS = "750-755"
+#: the calibration bench of the radar+cal row: ``simulate --scenario calibration`` of this seed
+DEFAULT_CALIBRATION_SEED = 790
+CALIBRATION_FRAMES = 8
 # work budget, checked before anything is simulated or allocated: a run simulates, stores and
 # evaluates every held-out recording (about 1 MiB per frame at the paper's config)
 MAX_SEEDS = 100  # held-out recordings per seed option
@@ -27,10 +30,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "bags (re-simulated from the recipes in the heads' metadata), each row scored only on "
         "the contiguous 1/6 test segments the heads never trained on. (2) Held-out recordings: "
         "wall and target bags simulated from seeds that no encoder or head saw (refused "
-        "otherwise), every frame scored. Per row and task: pooled RMSE / median / IQR, a "
+        "otherwise), every frame scored. Rows: radar (the paper's classical processing), "
+        "radar+cal (the same on calibrated maps, from a simulated calibration bench) and the "
+        "learned rows. Per row and task: pooled RMSE / median / IQR, a "
         "bootstrap 95 %% interval of the RMSE over bags, the median of the per-bag RMSEs and a "
-        "per-bag table. Writes protocols.md, protocols.json and protocols.png to --out; bags "
-        "are simulated once into --bags-dir and reused.",
+        "per-bag table; against radar and radar+cal: the RMSE ratio with a paired bootstrap "
+        "interval, the median of the per-bag ratios, the bags won and the RMSE on ordinary "
+        "frames (gross errors excluded). Writes protocols.md, protocols.json and "
+        "protocols.png to --out; bags are simulated once into --bags-dir and reused.",
     )
     p.add_argument("--out", default="reports/protocols", help="report folder")
     p.add_argument(
@@ -81,6 +88,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=2000,
         help=f"bootstrap draws (default 2000, 100 to {MAX_BOOTSTRAP})",
+    )
+    p.add_argument(
+        "--calibration",
+        default=None,
+        metavar="FILE|none",
+        help="array calibration of the radar+cal row (radar-repr calibrate); default: a bench "
+        f"recording (simulate --scenario calibration --seed {DEFAULT_CALIBRATION_SEED}) made "
+        "in --bags-dir and calibrated; 'none': no radar+cal row",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run, out_folder="out")
@@ -178,6 +193,47 @@ def _paper_bags(estimators, bags_dir: Path, quiet: bool):
     return list(paths.values()), metas, ""
 
 
+def _calibration_file(arg: str | None, bags_dir: Path, out: Path, quiet: bool) -> Path | None:
+    """The calibration file of the radar+cal row: ``arg``, None for 'none', or by default the
+    bench recording of :data:`DEFAULT_CALIBRATION_SEED` simulated into ``bags_dir`` and
+    calibrated into ``out/calibration.json``."""
+    if arg == "none":
+        return None
+    if arg is not None:
+        return Path(arg)
+    from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.dsp.calibration import CalibrationError, estimate_calibration
+    from radar_repr_ros.outputs import atomic_output
+
+    seed = DEFAULT_CALIBRATION_SEED
+    bench = _ensure_bag(
+        bags_dir / "calibration" / f"bench_{seed}",
+        _recipe("calibration", seed, CALIBRATION_FRAMES, "lab"),
+        quiet,
+    )
+    with RadarBagReader(bench) as reader:
+        try:
+            calibration = estimate_calibration(
+                (cube for _, cube in reader.iter_frames()),
+                reader.config,
+                float(reader.scene["calibration"]["range_m"]),
+                source={"bag": str(bench)},
+            )
+        except CalibrationError as exc:
+            raise UserError(f"bag {bench}: {exc}") from None
+    path = out / "calibration.json"
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_output(path) as tmp:
+        tmp.write_text(json.dumps(calibration.to_dict(), indent=1) + "\n")
+    if not quiet:
+        print(
+            f"[protocols] calibrated on {bench.name}: range bias "
+            f"{calibration.range_bias_m * 1000:+.1f} mm",
+            file=sys.stderr,
+        )
+    return path
+
+
 def _check_recordings(paper_paths: list[Path], metas: dict, heldout_paths: list[Path]) -> None:
     """UserError naming both paths when a recording comes twice (:mod:`radar_repr_ros.bag.
     identity`, by content): within a row's paper-protocol bags, among the held-out bags, or as
@@ -229,25 +285,28 @@ def _only_rows(ev, rows):
 
 def paper_protocol(evaluations, metas: dict, n_boot: int):
     """The paper protocol's ProtocolResult: each learned row on its own heads' test segments,
-    the classical row on those of the first learned row."""
+    compared there with the reference rows (radar, radar+cal) on the same frames; the
+    reference rows' own figures on those of the first learned row."""
     from radar_repr_ros.models.heads import contiguous_split
-    from radar_repr_ros.rows import CLASSICAL_ROW
     from radar_repr_ros.tasks import protocols as pr
 
     by_name = {Path(ev.path).name: ev for ev in evaluations}
     frames = {n: len(ev.times_s) for n, ev in by_name.items()}
     tasks_of = {n: ev.tasks for n, ev in by_name.items()}
+    present = next(iter(by_name.values())).estimates if by_name else {}
+    refs = {r for r in pr.REFERENCE_ROWS if r in present}
     merged = None
-    for i, (row, meta) in enumerate(metas.items()):
+    for row, meta in metas.items():
         masks = pr.paper_test_masks(meta, frames, tasks_of, contiguous_split)
-        rows = {row} | ({CLASSICAL_ROW} if i == 0 else set())
-        evs = [pr.masked(_only_rows(by_name[b], rows), masks[b]) for b in masks]
+        evs = [pr.masked(_only_rows(by_name[b], {row} | refs), masks[b]) for b in masks]
         res = pr.summarize("paper", evs, n_boot=n_boot)
         if merged is None:
             merged = res
             continue
         for attr in ("pooled", "per_bag", "median_of_bags", "ci"):
             getattr(merged, attr)[row] = getattr(res, attr)[row]
+        for ref in refs:
+            merged.versus.setdefault(ref, {})[row] = res.versus.get(ref, {}).get(row, {})
     return merged
 
 
@@ -282,6 +341,11 @@ def run(args: argparse.Namespace) -> int:
     estimators = build_estimators(
         args.methods, args.weights_dir, DEFAULT_MIN_RANGE_M, ft_dir=args.ft_dir
     )
+    calibration = _calibration_file(args.calibration, Path(args.bags_dir), out, args.quiet)
+    if calibration is not None:
+        from radar_repr_ros.cli.cmd_evaluate import with_calibrated_row
+
+        estimators = with_calibrated_row(estimators, str(calibration), DEFAULT_MIN_RANGE_M, "auto")
     used = _training_seeds(estimators)
     clash = sorted(set(wall + target) & set(used))
     if clash:
@@ -326,6 +390,7 @@ def run(args: argparse.Namespace) -> int:
         "notes": notes,
         "held_out_seeds": {"wall": wall, "target": target},
         "training_seeds": sorted(used),
+        "calibration": str(calibration) if calibration is not None else None,
         "paper_table2": PAPER_TABLE2,
     }
     # the plot first, the tables last, each file atomically: a failure leaves no new file
