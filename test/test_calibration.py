@@ -177,13 +177,15 @@ def test_calibrate_cli_writes_the_file_and_the_ti_line(lab_bench, tmp_path, caps
     assert rc == 0, err
     assert "range bias +40" in err or "range bias +39" in err or "range bias +41" in err, err
     line = stdout.strip().split()
-    # bias, then 3 TX x 4 RX (Re, Im) pairs of the IWR1443: TX2 (unused here) at unity
+    # bias, then 3 TX x 4 RX (Re, Im) pairs of the IWR1443, TX-major: the array's TX0 and TX1
+    # are the chip's azimuth TX0 and TX2; the elevation TX1 (unused here) at unity
     assert line[0] == "compRangeBiasAndRxChanPhase" and len(line) == 2 + 24
     values = np.array(line[1:], float)
     assert abs(values[0] - cal.range_bias_m) < 1e-4
-    pairs = values[1:].reshape(12, 2)
-    np.testing.assert_allclose(pairs[:8, 0] + 1j * pairs[:8, 1], cal.channel_correction, atol=3e-5)
-    np.testing.assert_allclose(pairs[8:], [[0.99997, 0.0]] * 4)
+    pairs = values[1:].reshape(3, 4, 2)
+    got = pairs[[0, 2], :, 0] + 1j * pairs[[0, 2], :, 1]
+    np.testing.assert_allclose(got.ravel(), cal.channel_correction, atol=3e-5)
+    np.testing.assert_allclose(pairs[1], [[0.99997, 0.0]] * 4)
     loaded = ArrayCalibration.load(out)
     np.testing.assert_allclose(loaded.channel_correction, cal.channel_correction, rtol=1e-12)
     assert loaded.range_bias_m == pytest.approx(cal.range_bias_m, abs=1e-12)

@@ -55,6 +55,16 @@ ZERO_PAD = 16  # zero-padding factor of the peak search (1/16 bin = 4.6 mm at th
 #: TX antennas of the chips whose SDK CLI takes the coefficients of every TX, enabled or not
 #: (xWR14xx / xWR18xx: 3; xWR16xx: 2)
 CHIP_NUM_TX = {"IWR1443": 3, "AWR1443": 3, "IWR1843": 3, "AWR1843": 3, "IWR1642": 2, "AWR1642": 2}
+#: The chip TX of each of this array's TDM TX, in order: on the 3-TX boards the azimuth pair is
+#: TX0 and TX2 (TX1 sits half a wavelength up, for elevation), as in configs/iwr1443_table1.cfg
+CHIP_AZIMUTH_TX = {
+    "IWR1443": (0, 2),
+    "AWR1443": (0, 2),
+    "IWR1843": (0, 2),
+    "AWR1843": (0, 2),
+    "IWR1642": (0, 1),
+    "AWR1642": (0, 1),
+}
 
 
 class CalibrationError(ValueError):
@@ -134,7 +144,8 @@ class ArrayCalibration:
             compRangeBiasAndRxChanPhase <rangeBias> <Re(0,0)> <Im(0,0)> ... <Re(T-1,R-1)> ...
 
         with one (Re, Im) pair per TX x RX of the chip, TX-major (``chip``'s TX count: the
-        CLI takes the coefficients of every TX, so a TX this array does not use gets 1 0)."""
+        CLI takes the coefficients of every TX).  This array's TX go to the chip's azimuth TX
+        (:data:`CHIP_AZIMUTH_TX`: TX0 and TX2 on the IWR1443); a TX it does not use gets 1 0."""
         chip_tx = CHIP_NUM_TX.get(chip.upper())
         if chip_tx is None:
             raise CalibrationError(
@@ -142,8 +153,10 @@ class ArrayCalibration:
             )
         if chip_tx < self.num_tx:
             raise CalibrationError(f"{chip} has {chip_tx} TX, the calibration {self.num_tx}")
-        coeff = np.ones(chip_tx * self.num_rx, np.complex128)
-        coeff[: self.num_virtual] = self.channel_correction
+        slots = CHIP_AZIMUTH_TX[chip.upper()][: self.num_tx]
+        coeff = np.ones((chip_tx, self.num_rx), np.complex128)
+        coeff[list(slots)] = self.channel_correction.reshape(self.num_tx, self.num_rx)
+        coeff = coeff.reshape(-1)
         # the CLI parses each value as Q15 in [-1, 1): keep the weakest channel's 1.0 inside
         coeff = np.clip(coeff.real, -1.0, 0.99997) + 1j * np.clip(coeff.imag, -1.0, 0.99997)
         values = " ".join(f"{v.real:.5f} {v.imag:.5f}" for v in coeff)
