@@ -154,9 +154,9 @@ class ArrayCalibration:
         if chip_tx < self.num_tx:
             raise CalibrationError(f"{chip} has {chip_tx} TX, the calibration {self.num_tx}")
         slots = CHIP_AZIMUTH_TX[chip.upper()][: self.num_tx]
-        coeff = np.ones((chip_tx, self.num_rx), np.complex128)
-        coeff[list(slots)] = self.channel_correction.reshape(self.num_tx, self.num_rx)
-        coeff = coeff.reshape(-1)
+        grid = np.ones((chip_tx, self.num_rx), np.complex128)
+        grid[list(slots)] = self.channel_correction.reshape(self.num_tx, self.num_rx)
+        coeff = grid.reshape(-1)
         # the CLI parses each value as Q15 in [-1, 1): keep the weakest channel's 1.0 inside
         coeff = np.clip(coeff.real, -1.0, 0.99997) + 1j * np.clip(coeff.imag, -1.0, 0.99997)
         values = " ".join(f"{v.real:.5f} {v.imag:.5f}" for v in coeff)
