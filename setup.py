@@ -16,6 +16,7 @@ def data_files():
     for folder, pattern in (
         ("launch", "launch/*.launch.py"),
         ("params", "params/*.yaml"),
+        ("configs", "configs/*.cfg"),
         ("foxglove", "foxglove/*.json"),
     ):
         found = sorted(glob(pattern))

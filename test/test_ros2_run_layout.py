@@ -73,6 +73,10 @@ def test_colcon_build_installs_executables_where_ros2_run_finds_them(installed):
         f"{n}.yaml" for n in NODES
     )
     assert (share / "launch" / "radar_pipeline.launch.py").is_file()
+    # the TI .cfg of the paper's Table I (docs/ti_cfg.md), next to the params
+    assert (share / "configs" / "iwr1443_table1.cfg").read_bytes() == (
+        ROOT / "configs" / "iwr1443_table1.cfg"
+    ).read_bytes()
     # the shipped weights, where the installed loaders look for them
     weights = next((prefix / "lib").glob("python3*/site-packages")) / "radar_repr_ros" / "weights"
     shipped = {p.name for p in (ROOT / "radar_repr_ros" / "weights").iterdir() if p.is_file()}

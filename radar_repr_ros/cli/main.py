@@ -42,6 +42,7 @@ COMMANDS = {
     "export-onnx": "radar_repr_ros.cli.cmd_export_onnx",
     "pipeline": "radar_repr_ros.cli.cmd_pipeline",
     "bench": "radar_repr_ros.cli.cmd_bench",
+    "config": "radar_repr_ros.cli.cmd_config",
 }
 
 
