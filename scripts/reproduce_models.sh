@@ -156,10 +156,10 @@ stamp "evaluate (fp32)"
 radar-repr evaluate $EVAL --weights-dir "$W32" --out "$OUT/table2_fp32" --quiet | tee "$OUT/logs/eval_fp32.log"
 stamp "evaluate (fp16, as shipped)"
 radar-repr evaluate $EVAL --weights-dir "$W16" --out "$OUT/table2" --quiet | tee "$OUT/logs/eval_fp16.log"
-stamp "both protocols (paper split + held-out seeds 700-705 / 750-755), shipped weights"
+stamp "both protocols (paper split + the default held-out seeds 1700-1705 / 1750-1755), shipped weights"
 radar-repr protocols --weights-dir "$W16" --out "$OUT/protocols" --bags-dir "$OUT/protocols_bags" \
   --quiet | tee "$OUT/logs/protocols.log"
-stamp "reconstruction peak hits on the held-out target bags 750-755 (every VAE with an RA decoder)"
+stamp "reconstruction peak hits on the held-out target bags (every VAE with an RA decoder)"
 vaes=()
 for kind in ra chirp chirp_fft rd_ra; do vaes+=(--vae "$kind:$OUT/models/$kind/${kind}_vae.safetensors"); done
 python scripts/peak_hits.py $(ls -d "$OUT"/protocols_bags/heldout/target_* | sort) "${vaes[@]}" --cache "$CACHE" \

@@ -9,8 +9,8 @@ from pathlib import Path
 
 from radar_repr_ros.cli.main import UserError
 
-DEFAULT_WALL_SEEDS = "700-705"
-DEFAULT_TARGET_SEEDS = "750-755"
+DEFAULT_WALL_SEEDS = "1700-1705"
+DEFAULT_TARGET_SEEDS = "1750-1755"
 #: the calibration bench of the radar+cal row: ``simulate --scenario calibration`` of this seed
 DEFAULT_CALIBRATION_SEED = 790
 CALIBRATION_FRAMES = 8
