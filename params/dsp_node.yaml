@@ -4,7 +4,7 @@
   ros__parameters:
     # QoS of the /radar/adc subscription in live mode: reliable, or sensor_data (best-effort driver)
     adc_qos: reliable
-    # FFT of the fused DSP engine: numpy (scipy.fft; keeps torch, ~250 MB, out of this process), torch (MKL, ~0.7 ms faster per frame) or auto (torch when importable)
+    # FFT of the fused DSP engine: numpy (scipy.fft; keeps torch, ~190 MB, out of this process), torch (MKL, ~0.7 ms faster per frame) or auto (torch when importable)
     backend: numpy
     # array calibration of this board (a `radar-repr calibrate` JSON file): every frame's virtual channels are corrected before the maps; '' = the raw channels
     calibration_file: ''

@@ -291,7 +291,7 @@ def test_the_view_records_what_it_serves_images_equal_to_the_rendered_maps(tmp_p
 
 def test_the_view_core_imports_neither_rclpy_nor_torch():
     """Pure core, thin node: the view's modules run without ROS, and the view process never pays
-    torch's ~250 MB."""
+    torch's ~190 MB."""
     from helpers.process import modules_loaded
 
     code = "import radar_repr_ros.viz.view, radar_repr_ros.viz.layout, radar_repr_ros.viz.truth"

@@ -6,6 +6,9 @@ import argparse
 import sys
 
 from radar_repr_ros.cli.main import UserError
+from radar_repr_ros.rows import CLASSICAL_ROW, KINDS, ROW_NAMES, ROWS
+
+_LEARNED = ", ".join(ROWS[k] for k in KINDS)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -14,8 +17,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="evaluate bags against MOCAP ground truth (Table II)",
         description="Stream every frame through the DSP (RD and Capon RA maps) and every method: "
         "the paper's classical radar baselines (highest RA peak for distances and angle, highest "
-        "RD peak for forward velocity) and the learned encoders + heads (RDVAE, RAVAE, CVAE, "
-        "CVAE+FFT); compute the ground truth from each bag's own MOCAP poses and scene, and "
+        "RD peak for forward velocity) and the learned encoders + heads ("
+        + _LEARNED
+        + "); compute the ground truth from each bag's own MOCAP poses and scene, and "
         "print RMSE, median and inter-quartile range of the error per task. Writes the table, a "
         "JSON of the figures and PNG plots (traces and error histograms) to --out. Frames "
         "without a MOCAP pose are excluded with a warning and counted in results.json "
@@ -45,8 +49,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--methods",
         default=None,
         metavar="LIST",
-        help="comma-separated Table II rows to run: radar, RDVAE, RAVAE, CVAE, CVAE+FFT "
-        "(default: radar plus every learned model whose weights are shipped or in --weights-dir)",
+        help=f"comma-separated Table II rows to run: {', '.join(ROW_NAMES)} (default: "
+        f"{CLASSICAL_ROW} plus every learned model whose weights are shipped or in --weights-dir)",
     )
     p.add_argument(
         "--weights-dir",

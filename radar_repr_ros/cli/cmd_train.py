@@ -12,7 +12,7 @@ from radar_repr_ros.models.paths import KINDS
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train",
-        help="train a VAE (RD, RA, chirp, chirp+FFT) with GECO on aisles bags",
+        help=f"train a VAE ({', '.join(KINDS)}) with GECO on aisles bags",
         description="Unsupervised VAE training as in the paper: MSE likelihood, KL to N(0, I), "
         "GECO reconstruction constraint, Adam lr 1e-4. The DSP runs once per bag into a "
         "memory-mapped cache. Writes <kind>_encoder.safetensors, <kind>_vae.safetensors, "

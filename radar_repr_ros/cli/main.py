@@ -1,8 +1,11 @@
 """``radar-repr``: the command-line front end of the pure core.
 
 Each sub-command lives in its own module ``radar_repr_ros.cli.cmd_<name>`` that exposes
-``add_parser(subparsers)`` (registers its arguments and sets ``func``) and is imported lazily,
-so ``radar-repr info`` does not pay for torch.
+``add_parser(subparsers)`` (registers its arguments and sets ``func``).  :func:`build_parser`
+imports every one of them (``--help`` lists them all), so a command module imports only light
+modules at its top and its heavy ones (numpy, torch, rclpy, the pure core) inside the function
+that runs it: ``radar-repr info`` does not pay for torch (a test checks that building the parser
+imports none of them).
 
 Error policy: bad input raises :class:`UserError` (or any ``ValueError``/``OSError`` with a
 clear message) inside a command; ``main`` prints one line ``radar-repr: error: ...`` on stderr
@@ -64,8 +67,9 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="radar-repr",
-        description="FMCW radar sensing for indoor drones: simulate bags, inspect them, import "
-        "the public HDF5 dataset, benchmark the DSP.",
+        description="FMCW radar sensing for indoor drones; the commands: "
+        + ", ".join(COMMANDS)
+        + " (radar-repr COMMAND --help for each).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

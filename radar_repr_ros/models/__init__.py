@@ -1,4 +1,5 @@
-"""Learned radar representations (paper section IV): RD-VAE, RA-VAE, chirp VAE, chirp VAE + FFT,
+"""Learned radar representations (paper section IV): one VAE per model kind (Table II rows
+RDVAE, RAVAE, CVAE, CVAE+FFT, and ours RD+RAVAE, the default: :mod:`radar_repr_ros.rows`),
 GECO training, downstream heads and weight I/O.  torch, no rclpy.
 
 Public API (imported lazily, so ``import radar_repr_ros.models.paths`` does not load torch)::

@@ -5,7 +5,7 @@ ids, the radar-config check, the network input of a :class:`~radar_repr_ros.task
 FrameBatch` (:mod:`.inputs`), and the frame-by-frame loop.  A runtime supplies one primitive,
 ``_run(x) -> (mean, std)`` for one frame: torch in :class:`radar_repr_ros.models.inference.
 Encoder` (the default, training's own network), ONNX Runtime in :class:`OnnxEncoder` (a
-``radar-repr export-onnx`` file; about 200 MB less resident memory in the encoder node than
+``radar-repr export-onnx`` file; about 190 MB less resident memory in the encoder node than
 torch, and within ~1e-5 of it).
 
 ``load_onnx_encoder(kind, path, config=None) -> OnnxEncoder``.  Which runtime a node runs:

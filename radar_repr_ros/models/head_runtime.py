@@ -3,7 +3,7 @@
 The heads (:class:`radar_repr_ros.models.heads.TaskHead`, trained with torch) are three small
 linear layers with LeakyReLU between them and the standardization on either side; that is all
 inference needs, so ``task_node`` and ``radar-repr evaluate`` both run this one implementation,
-and the task node leaves torch (~220 MB of RSS) out of its process.  torch remains the
+and the task node leaves torch (~190 MB of RSS) out of its process.  torch remains the
 training path (autograd); a test checks that both give the same numbers.
 
 ``load_heads(kind, path) -> Heads``; ``Heads.predict(mean (N, latent)) -> {task: (N,) float64}``.

@@ -11,6 +11,10 @@ running ``radar-repr export-onnx``, so that the node's own process never imports
 file name carries the encoder's id: new shipped weights get a new export, never a stale one.
 The cache is checked at every load, not trusted (:func:`load_runtime_encoder`): a file is the
 shipped encoder's export only if its initializers are the shipped tensors, exactly.
+
+What torch costs a process, the figure the docstrings quote: ~190 MB of resident memory
+(VmRSS after ``import torch`` minus before, in a fresh Python that has imported numpy; torch 2.13
+CPU build: +193 MB).
 """
 
 from __future__ import annotations

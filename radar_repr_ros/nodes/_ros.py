@@ -205,7 +205,7 @@ def limit_threads(n: int, *, import_torch: bool = True) -> None:
     """Use ``n`` intra-op threads in torch: one process per node on a small machine runs
     faster with 1 each than with every node fighting over all cores.  ``import_torch=False``:
     only if this process already imported torch (a node that does not need it must not pay
-    its ~250 MB for a thread setting)."""
+    its ~190 MB for a thread setting)."""
     if n <= 0:
         return
     torch = sys.modules.get("torch")

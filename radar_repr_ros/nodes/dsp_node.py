@@ -46,7 +46,7 @@ class DspNode(Node):
             self,
             "backend",
             "numpy",
-            "FFT of the fused DSP engine: numpy (scipy.fft; keeps torch, ~250 MB, out of this "
+            "FFT of the fused DSP engine: numpy (scipy.fft; keeps torch, ~190 MB, out of this "
             "process), torch (MKL, ~0.7 ms faster per frame) or auto (torch when importable)",
             choices=FFT_BACKENDS,
         )

@@ -1,10 +1,11 @@
 """One interface for every downstream-task estimator: classical radar processing and learned heads.
 
-``radar-repr evaluate``, the task node and the baseline node treat "radar", "RDVAE", "RAVAE",
-"CVAE" and "CVAE+FFT" alike: each is an :class:`Estimator` that declares which inputs it needs
-(``cubes``, ``rd``, ``ra``) and maps a :class:`FrameBatch` to per-task estimates.  The caller
-computes only the inputs some estimator needs, once per batch.  Pure numpy here; the learned
-estimators live in :mod:`radar_repr_ros.models` (torch) and are imported lazily.
+``radar-repr evaluate``, the task node and the baseline node treat every Table II row alike
+("radar", "RDVAE", "RAVAE", "CVAE", "CVAE+FFT", "RD+RAVAE": :data:`radar_repr_ros.rows.ROW_NAMES`):
+each is an :class:`Estimator` that declares which inputs it needs (``cubes``, ``rd``, ``ra``) and
+maps a :class:`FrameBatch` to per-task estimates.  The caller computes only the inputs some
+estimator needs, once per batch.  Pure numpy here; the learned estimators live in
+:mod:`radar_repr_ros.models` (torch) and are imported lazily.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ class FrameBatch:
 class Estimator(Protocol):
     """Anything that turns a :class:`FrameBatch` into per-task estimates."""
 
-    name: str  # Table II row: "radar", "RDVAE", "RAVAE", "CVAE", "CVAE+FFT"
+    name: str  # Table II row: one of rows.ROW_NAMES ("radar", "RDVAE", ...), or a "+FT"/"+cal" one
     needs: frozenset[str]  # subset of INPUTS
 
     def estimate(self, batch: FrameBatch) -> dict[str, np.ndarray]:
