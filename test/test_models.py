@@ -270,6 +270,25 @@ def test_validation_segments_are_whole_seeded_and_never_test():
     assert not val[450:].any()
 
 
+def test_fit_head_refuses_when_no_validation_score_is_finite():
+    """Issue 33: when every validation RMSE was NaN (a NaN in the latents here) fit_head called
+    ``load_state_dict(None)`` (a TypeError from torch), and since the validation split it kept
+    the last epoch silently: a head that predicts NaN, saved as if fitted.  Now one ValueError
+    naming why.  Without validation frames the last epoch is still kept (nothing to choose on)."""
+    rng = np.random.default_rng(0)
+    n = 60
+    z = rng.normal(0, 1, (n, 4)).astype(np.float32)
+    y = rng.normal(3.0, 0.5, n)
+    val, test = np.zeros(n, bool), np.zeros(n, bool)
+    val[30:45], test[45:] = True, True
+    bad = z.copy()
+    bad[3, 1] = np.nan  # a training frame: the standardization, hence every prediction, is NaN
+    with pytest.raises(ValueError, match="validation RMSE was not finite at any evaluation"):
+        fit_head(bad, y, val, test=test, epochs=10, seed=0)
+    fr = fit_head(z, y, np.zeros(n, bool), test=test, epochs=7, seed=0)  # no validation frame
+    assert fr.best_epoch == 7 and np.isfinite(fr.test_rmse) and fr.n_val == 0
+
+
 def test_split_is_contiguous_seeded_and_one_sixth():
     m = contiguous_split([300, 150], seed=3)
     assert m.shape == (450,) and np.array_equal(m, contiguous_split([300, 150], seed=3))

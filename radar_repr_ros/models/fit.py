@@ -136,7 +136,10 @@ def _fit_task(
                 else ""
             )
         )
-    fr = fit_head(z[valid], y[valid], val[valid], test=test[valid], epochs=epochs, seed=seed)
+    try:
+        fr = fit_head(z[valid], y[valid], val[valid], test=test[valid], epochs=epochs, seed=seed)
+    except ValueError as exc:  # name the task: the CLI prints this one line
+        raise ValueError(f"{task}: {exc}") from None
     row = {
         "train_rmse": fr.train_rmse,
         "val_rmse": fr.val_rmse,

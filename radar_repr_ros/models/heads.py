@@ -141,7 +141,9 @@ def fit_head(
 
     ``val`` (bool, N): the frames the epoch is chosen on; ``test`` (bool, N, optional): frames
     left out of training and of every choice, scored once at the end.  The rest trains.  Without
-    a validation frame the last epoch is kept."""
+    a validation frame the last epoch is kept; ValueError when there are validation frames but
+    no evaluation on them gave a finite RMSE (nothing to choose, and the last state predicts
+    NaN)."""
     z = np.asarray(z, np.float32)
     y = np.asarray(y, np.float64)
     val = np.asarray(val, bool)
@@ -188,10 +190,15 @@ def fit_head(
             score = rmse(val)
             if score < best[0]:  # a NaN score is never better
                 best = (score, epoch, {k: v.clone() for k, v in head.state_dict().items()})
+    if val.any() and best[2] is None:  # no finite score: no state is worth keeping
+        raise ValueError(
+            f"the head's validation RMSE was not finite at any evaluation (every {eval_every} "
+            f"epochs of {epochs}): non-finite latents or targets, or training diverged"
+        )
     if best[2] is not None:
         head.load_state_dict(best[2])
         best_epoch = best[1]
-    else:  # no validation frame, or every score NaN: nothing to choose on, the last epoch
+    else:  # no validation frame: nothing to choose on, the last epoch
         best_epoch = epochs
     const = float(np.sqrt(np.mean((y[test] - y_mean) ** 2))) if test.any() else math.nan
     return FitResult(
