@@ -39,7 +39,11 @@ def test_alpha_formulas():
     a = os_cfar_alpha(40, 30, 1e-3)
     i = np.arange(30)
     assert abs(np.prod((40 - i) / (40 - i + a)) - 1e-3) < 1e-9
-    # numeric (general L) branch agrees with the closed form at L = 1 when forced through quad
+    # numeric (general L) branch agrees with the closed form at L = 1 when forced through quad:
+    # L one ulp above 1 takes the quadrature branch, and Pfa is continuous in L
+    a1 = os_cfar_alpha(40, 30, 1e-3, float(np.nextafter(1.0, 2.0)))
+    assert a1 == pytest.approx(a, rel=1e-6)
+    # more looks per cell: less spread in the cells, so a lower multiplier, still above 1
     a8 = os_cfar_alpha(40, 30, 1e-3, 8.0)
     assert 1.0 < a8 < a
 
