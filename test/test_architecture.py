@@ -1,5 +1,6 @@
 """Import structure of the package (read with ast, nothing is imported): no import cycle between
-modules, no private name used across modules.  The rules are in
+modules, no private name used across modules, rclpy (and the message packages) only under
+``nodes/``.  The rules are in
 radar_repr_ros/devtools/import_graph.py; ``python scripts/arch_report.py`` prints the full report.
 """
 
@@ -74,3 +75,50 @@ def test_analysis_finds_a_planted_cycle_and_private_uses(tmp_path):
     # the allow-list mechanism: skipping a file drops what starts or ends there
     assert import_graph.module_cycles(a, skip=lambda p: p == "fake/b.py") == []
     assert not import_graph.private_uses(a, skip=lambda p: p.startswith("fake/"))
+
+
+def test_only_nodes_import_rclpy():
+    """DEVELOPERS.md: nothing outside ``nodes/`` imports rclpy (or a message package).  Before:
+    ``cli/cmd_pipeline.py`` (ExternalShutdownException) and ``bench/graph_bench.py`` (the bench's
+    own node) did; their rclpy now lives in nodes/graph.py and nodes/bench_probe.py."""
+    found = import_graph.foreign_imports(
+        ROOT, import_graph.is_ros_module, allowed=lambda p: p.startswith("radar_repr_ros/nodes/")
+    )
+    assert not found, (
+        f"{len(found)} ROS import(s) outside radar_repr_ros/nodes/ (move them into a function "
+        "there):\n" + "\n".join(f"    {f}" for f in found)
+    )
+
+
+def test_layer_check_finds_planted_ros_imports(tmp_path):
+    """The check above can fail: a fake package with ROS imports inside and outside nodes/."""
+    _write(tmp_path, "fake/__init__.py", "")
+    _write(tmp_path, "fake/nodes/__init__.py", "")
+    _write(tmp_path, "fake/nodes/n.py", "import rclpy\nfrom std_msgs.msg import String\n")
+    _write(tmp_path, "fake/cli/__init__.py", "")
+    _write(
+        tmp_path,
+        "fake/cli/c.py",
+        "import numpy\nfrom . import rclpy_free\n"  # neither counts
+        "def run():\n    from rclpy.executors import ExternalShutdownException\n",
+    )
+    _write(
+        tmp_path,
+        "fake/bench.py",
+        "import importlib\nfrom typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    from my_robot_msgs.msg import Thing\n"
+        "importlib.import_module('sensor_msgs.msg')\nimport rosbags\n",
+    )
+
+    found = import_graph.foreign_imports(
+        tmp_path,
+        import_graph.is_ros_module,
+        allowed=lambda p: p.startswith("fake/nodes/"),
+        package="fake",
+    )
+
+    assert {(f.path, f.line, f.module) for f in found} == {
+        ("fake/cli/c.py", 4, "rclpy.executors"),
+        ("fake/bench.py", 4, "my_robot_msgs.msg"),
+        ("fake/bench.py", 5, "sensor_msgs.msg"),
+    }

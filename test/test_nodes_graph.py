@@ -477,6 +477,18 @@ def test_bytes_per_frame_match_the_cdr_layout(bag):
     )  # the radio-link argument: tens of bytes per estimate
 
 
+def test_is_external_shutdown_tells_rclpys_shutdown_from_other_errors():
+    """``radar-repr pipeline`` ends a run shut down from outside as an interrupt; it asks
+    nodes/graph.py, so that the CLI itself never imports rclpy (test_architecture.py)."""
+    from rclpy.executors import ExternalShutdownException
+
+    from radar_repr_ros.nodes.graph import is_external_shutdown
+
+    assert is_external_shutdown(ExternalShutdownException())
+    assert not is_external_shutdown(KeyboardInterrupt())
+    assert not is_external_shutdown(RuntimeError("context is not valid"))
+
+
 @pytest.mark.ros
 def test_use_sim_time_follows_the_replay_clock(bag, ctx):
     """With use_sim_time the nodes' clocks are bag time from /clock; the graph still finishes

@@ -5,7 +5,8 @@ Figures (printed; ``--json OUT`` keeps them):
 * **latency**: ADC publish -> estimate receive, p50 / p99 over ``10 x --frames`` frames at the
   recorded 5 Hz, live QoS (sensor data), for the learned row (dsp_node -> encoder_node ->
   task_node) and the classical row (dsp_node -> baseline_node).  The bench process publishes
-  the frames of a simulated bag and timestamps each publish and each arrival with one clock.
+  the frames of a simulated bag and timestamps each publish and each arrival with one clock
+  (its node, the only rclpy of the bench: :mod:`radar_repr_ros.nodes.bench_probe`).
 * **CPU per node** at 5 Hz: (user + system) CPU time of each node process over the window,
   in % of one core, from ``/proc/<pid>/stat``.
 * **sustained replay rate** in evaluation mode: ``replay_node`` at ``rate: 0`` (as fast as the
@@ -27,11 +28,13 @@ import statistics
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from .timing import process_cpu_seconds
+
+if TYPE_CHECKING:
+    from radar_repr_ros.nodes.bench_probe import Probe
 
 
 def _pct(values, q):
@@ -62,131 +65,19 @@ def _bag(tmp: Path, frames: int) -> Path:
     return path
 
 
-@dataclass
-class _Probe:
-    """The bench's own node: publishes the ADC frames and timestamps every arrival."""
-
-    ctx: Any
-    node: Any
-    executor: Any
-    adc: Any  # the ADC publisher
-    got: dict[str, dict[int, int]]  # row -> stamp -> perf_counter_ns at the first arrival
-    sent: dict[int, int] = field(default_factory=dict)  # stamp -> perf_counter_ns at publish
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-
-
-def _start_probe(cfg, adc_qos: str = "reliable") -> _Probe:
-    """A node in a context of its own, subscribed to the estimates, latents and RD maps (sensor
-    data QoS; the RD maps a second time with the default QoS, reliable depth 10, as most users
-    subscribe), with the config latched and an ADC publisher: reliable, or best effort like a
-    REP 2003 sensor driver when ``adc_qos`` is "sensor_data"."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import Image
-    from std_msgs.msg import String
-
-    from radar_repr_ros import interfaces as itf
-    from radar_repr_ros.nodes import EstimatePublishers, qos, stamp_ns, topic_qos
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("graph_bench", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    got: dict[str, dict[int, int]] = {
-        "learned": {},
-        "baseline": {},
-        "latent": {},
-        "maps": {},
-        "maps_reliable": {},
-    }
-    types = EstimatePublishers.message_types()
-
-    def arrive(row):
-        return lambda m: got[row].setdefault(stamp_ns(m.header), time.perf_counter_ns())
-
-    node.create_subscription(
-        types["distance"], itf.estimate_topic("distance"), arrive("learned"), qos(itf.SENSOR_DATA)
-    )
-    node.create_subscription(
-        types["distance"],
-        itf.estimate_topic("distance", itf.BASELINE_PREFIX),
-        arrive("baseline"),
-        qos(itf.SENSOR_DATA),
-    )
-    node.create_subscription(Image, itf.TOPIC_LATENT, arrive("latent"), qos(itf.SENSOR_DATA))
-    node.create_subscription(Image, itf.TOPIC_RD, arrive("maps"), qos(itf.SENSOR_DATA))
-    node.create_subscription(Image, itf.TOPIC_RD, arrive("maps_reliable"), 10)
-    node.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED)).publish(
-        String(data=cfg.to_json())
-    )
-    adc_profile = (
-        qos(itf.SENSOR_DATA)
-        if adc_qos == "sensor_data"
-        else topic_qos(itf.TOPIC_ADC, False, role="publisher")
-    )
-    adc = node.create_publisher(Image, itf.TOPIC_ADC, adc_profile)
-    return _Probe(ctx, node, ex, adc, got)
-
-
-def _warm_up(probe: _Probe, raws: list) -> None:
-    """Frames every 0.2 s until an estimate of both rows arrives (nodes started, torch loaded,
-    matched; at most 180 s); then the arrivals are forgotten."""
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import Image
-
-    deadline = time.monotonic() + 180
-    k = 0
-    while not (probe.got["learned"] and probe.got["baseline"]) and time.monotonic() < deadline:
-        msg = deserialize_message(raws[k % len(raws)], Image)
-        msg.header.stamp.sec = 1 + k
-        probe.adc.publish(msg)
-        probe.spin_for(0.2)
-        k += 1
-    for row in probe.got.values():
-        row.clear()
-
-
-def _publish_at_5hz(probe: _Probe, raws: list, frames: int) -> None:
-    """``frames`` frames at 5 Hz (spinning between publishes), each publish time kept in
-    ``probe.sent``; then up to 2 s for the learned row's last estimates."""
-    from rclpy.serialization import deserialize_message, serialize_message
-    from sensor_msgs.msg import Image
-
-    period = 0.2
-    t_next = time.monotonic()
-    for i in range(frames):
-        msg = deserialize_message(raws[i % len(raws)], Image)
-        stamp = 10_000 * 10**9 + i * 200_000_000
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
-        data = serialize_message(msg)
-        while time.monotonic() < t_next:
-            probe.executor.spin_once(timeout_sec=max(0.0, min(0.005, t_next - time.monotonic())))
-        probe.sent[stamp] = time.perf_counter_ns()
-        probe.adc.publish(data)
-        t_next += period
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end and len(probe.got["learned"]) < frames:
-        probe.executor.spin_once(timeout_sec=0.01)
-
-
-def _timed_window(probe: _Probe, procs: dict, raws: list, frames: int) -> dict[str, float]:
+def _timed_window(probe: Probe, procs: dict, raws: list, frames: int) -> dict[str, float]:
     """Publish the measured frames; CPU of every node process and of the bench over the window,
     in % of one core."""
     cpu0 = {n: process_cpu_seconds(p.pid) for n, p in procs.items()}
     me0, wall0 = time.process_time(), time.monotonic()
-    _publish_at_5hz(probe, raws, frames)
+    probe.publish_at_5hz(raws, frames)
     window = time.monotonic() - wall0
     cpu = {n: 100 * (process_cpu_seconds(p.pid) - cpu0[n]) / window for n, p in procs.items()}
     cpu["bench (ADC publisher)"] = 100 * (time.process_time() - me0) / window
     return cpu
 
 
-def _latency_rows(probe: _Probe) -> dict:
+def _latency_rows(probe: Probe) -> dict:
     """Publish -> arrival statistics of each row, over the frames that arrived."""
     out = {}
     for row in ("maps", "maps_reliable", "latent", "learned", "baseline"):
@@ -218,11 +109,10 @@ def latency(
     ``adc_qos``: the ADC link's QoS on both sides ("reliable", the default, or "sensor_data").
     ``view``: one of :data:`VIEW_CASES` (the DSP then computes its CFAR detections in every
     case, as under ``--view``), or None for the plain graph."""
-    import rclpy
-
     from radar_repr_ros import interfaces as itf
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.nodes import use_shm_profile
+    from radar_repr_ros.nodes.bench_probe import start_probe
     from radar_repr_ros.nodes.graph import spawn_nodes, stop_processes
 
     with RadarBagReader(bag) as reader:
@@ -241,17 +131,16 @@ def latency(
     log_dir = Path(tempfile.mkdtemp(prefix="radar_bench_graph_"))
     procs = spawn_nodes(params, list(params), log_dir=log_dir)
     client = ViewClient(port) if view == VIEW_CASES[2] else None
-    probe = _start_probe(cfg, adc_qos)
+    probe = start_probe(cfg, adc_qos)
     try:
         if client is not None:
             client.wait_subscribed()
-        _warm_up(probe, raws)
+        probe.warm_up(raws)
         if client is not None:
             client.mark()
         cpu = _timed_window(probe, procs, raws, frames)
     finally:
-        probe.node.destroy_node()
-        rclpy.try_shutdown(context=probe.ctx)
+        probe.close()
         received = client.close() if client is not None else None
         if all(code == 0 for code in stop_processes(procs).values()):
             import shutil
@@ -387,14 +276,15 @@ def view_cost(bag: Path, enc: str, heads: str, model: str, frames: int, rounds: 
 def message_bytes(bag: Path) -> dict:
     """Serialized CDR bytes per frame of every topic a frame produces."""
     import numpy as np
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import Image
 
     from radar_repr_ros import codec
     from radar_repr_ros import interfaces as itf
     from radar_repr_ros.bag.reader import RadarBagReader
     from radar_repr_ros.dsp import RadarDSP
     from radar_repr_ros.nodes import EstimatePublishers
+    from radar_repr_ros.nodes.bench_probe import image_type, serialized_size
+
+    Image = image_type()
 
     with RadarBagReader(bag) as reader:
         cfg = reader.config
@@ -406,7 +296,7 @@ def message_bytes(bag: Path) -> dict:
     def image(fields):
         msg = codec.fill_image(Image(), fields)
         msg.header.frame_id = cfg.frame_id
-        return len(serialize_message(msg))
+        return serialized_size(msg)
 
     out = {
         itf.TOPIC_ADC: len(adc_raw),
@@ -417,7 +307,7 @@ def message_bytes(bag: Path) -> dict:
     for task, cls in EstimatePublishers.message_types().items():
         msg = cls()
         msg.header.frame_id = cfg.frame_id
-        out[itf.estimate_topic(task)] = len(serialize_message(codec.fill_estimate(task, msg, 1.0)))
+        out[itf.estimate_topic(task)] = serialized_size(codec.fill_estimate(task, msg, 1.0))
     out[itf.TOPIC_POSE + " (x20 per frame at 100 Hz)"] = len(pose_raw)
     return out
 
@@ -425,10 +315,12 @@ def message_bytes(bag: Path) -> dict:
 def codec_cost(bag: Path, repeats: int) -> dict:
     """ms per message: our codec vs the Python-list path, paired and interleaved."""
     import numpy as np
-    from sensor_msgs.msg import Image
 
     from radar_repr_ros import codec
     from radar_repr_ros.bag.reader import RadarBagReader
+    from radar_repr_ros.nodes.bench_probe import image_type
+
+    Image = image_type()
 
     with RadarBagReader(bag) as reader:
         cfg = reader.config

@@ -356,7 +356,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_graph(spec, args: argparse.Namespace, private: bool, recording=None) -> int:
-    from radar_repr_ros.nodes.graph import GraphError, InProcessGraph, ProcessGraph
+    from radar_repr_ros.nodes.graph import (
+        GraphError,
+        InProcessGraph,
+        ProcessGraph,
+        is_external_shutdown,
+    )
 
     started = time.monotonic()
     graph = (ProcessGraph if args.processes else InProcessGraph)(spec)
@@ -395,9 +400,7 @@ def _run_graph(spec, args: argparse.Namespace, private: bool, recording=None) ->
     except (
         BaseException
     ) as exc:  # Ctrl-C, SIGTERM (Terminated), or a context shut down from outside
-        from rclpy.executors import ExternalShutdownException
-
-        if not isinstance(exc, (KeyboardInterrupt, ExternalShutdownException)):
+        if not (isinstance(exc, KeyboardInterrupt) or is_external_shutdown(exc)):
             raise
         graph.interrupted = True
         graph.evaluator.finish(partial=True)

@@ -15,6 +15,9 @@ What counts:
 * a module cycle is a strongly connected component of more than one module, or a module that
   imports itself; a subpackage cycle is the same on the graph whose nodes are the subpackages
   (``radar_repr_ros.dsp``, ...), each top-level module being a node of its own.
+* a *foreign import* (:func:`foreign_imports`, the layer rules) is an import of an outside
+  module that a file's folder may not use, e.g. rclpy (:func:`is_ros_module`) outside
+  ``nodes/``; this one also sees ``importlib.import_module("...")`` with a literal name.
 """
 
 from __future__ import annotations
@@ -414,6 +417,91 @@ def private_uses(a: Analysis, skip: Callable[[str], bool] | None = None) -> list
             continue
         out.append(u)
     return sorted(set(out), key=lambda u: (u.path, u.line, u.target, u.name or ""))
+
+
+# -- layer rules --------------------------------------------------------------------------------
+
+#: Top-level modules of the ROS 2 client side: rclpy, the ROS launch system and the message /
+#: interface packages (any ``*_msgs``, ``*_srvs`` or ``*_interfaces`` counts too, see
+#: :func:`is_ros_module`).  rosbags (the bag layer) is not one: it is plain Python.
+ROS_MODULES = frozenset(
+    {
+        "rclpy",
+        "rcl_interfaces",
+        "builtin_interfaces",
+        "std_msgs",
+        "sensor_msgs",
+        "geometry_msgs",
+        "diagnostic_msgs",
+        "rosgraph_msgs",
+        "tf2_msgs",
+        "tf2_ros",
+        "visualization_msgs",
+        "launch",
+        "launch_ros",
+        "rosidl_runtime_py",
+        "message_filters",
+        "ament_index_python",
+    }
+)
+
+
+def is_ros_module(name: str) -> bool:
+    """``name`` (dotted) belongs to the ROS 2 client side (:data:`ROS_MODULES`)."""
+    top = name.split(".")[0]
+    return top in ROS_MODULES or top.endswith(("_msgs", "_srvs", "_interfaces"))
+
+
+@dataclass(frozen=True)
+class ForeignImport:
+    """File ``path`` (line ``line``) imports the module ``module``, which its layer may not."""
+
+    path: str
+    line: int
+    module: str
+
+    def __str__(self) -> str:
+        return f"{self.path}:{self.line}: imports {self.module}"
+
+
+def _imported_names(tree: ast.Module) -> list[tuple[int, str]]:
+    """Every absolute module an ``import``, a ``from ... import`` or an
+    ``importlib.import_module("...")`` / ``__import__("...")`` call with a literal name names,
+    anywhere in the file (functions and ``TYPE_CHECKING`` blocks included)."""
+    out: list[tuple[int, str]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            out.append((node.lineno, node.module))
+        elif isinstance(node, ast.Call) and node.args:
+            fn = node.func
+            called = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", "")
+            arg = node.args[0]
+            if called in ("import_module", "__import__") and isinstance(arg, ast.Constant):
+                if isinstance(arg.value, str) and not arg.value.startswith("."):
+                    out.append((node.lineno, arg.value))
+    return out
+
+
+def foreign_imports(
+    root: str | Path,
+    is_foreign: Callable[[str], bool],
+    allowed: Callable[[str], bool],
+    package: str = PACKAGE,
+) -> list[ForeignImport]:
+    """Imports of a module that ``is_foreign`` accepts, in files of ``root/package`` whose path
+    (relative to ``root``, posix) ``allowed`` rejects: the breaches of a layer rule such as
+    "only ``nodes/`` imports rclpy"."""
+    root = Path(root).resolve()
+    out = []
+    for p in sorted((root / package).rglob("*.py")):
+        rel = p.relative_to(root).as_posix()
+        if "__pycache__" in p.parts or allowed(rel):
+            continue
+        tree = ast.parse(p.read_text(encoding="utf-8"), filename=str(p))
+        out += [ForeignImport(rel, n, m) for n, m in _imported_names(tree) if is_foreign(m)]
+    return sorted(set(out), key=lambda f: (f.path, f.line, f.module))
 
 
 def lines_per_subpackage(a: Analysis) -> dict[str, int]:

@@ -25,6 +25,15 @@ class GraphError(ValueError):
     """A node of the graph could not start or died (one sentence; the CLI prints it, exit 2)."""
 
 
+def is_external_shutdown(exc: BaseException) -> bool:
+    """``exc`` is rclpy's ``ExternalShutdownException``: the graph's context was shut down from
+    outside while it ran (rclpy's signal handler, another thread).  For the CLI, which must not
+    import rclpy itself."""
+    from rclpy.executors import ExternalShutdownException
+
+    return isinstance(exc, ExternalShutdownException)
+
+
 MODULES = {
     "replay_node": "ReplayNode",
     "dsp_node": "DspNode",
