@@ -360,3 +360,12 @@ def test_cli_errors_are_one_line(capsys, tmp_path):
     assert not (tmp_path / "x.cfg").exists()
     rc, _, err = run_cli(capsys, "config", "import-ti", TABLE1, "--device", "xwr99xx")
     assert_one_line_error(rc, err, "--device")
+
+
+def test_the_cli_device_names_are_the_modules():
+    """cmd_config lists the devices itself (building the parser must not import numpy:
+    test_docs_match_code); they must be ti_cfg's."""
+    from radar_repr_ros.cli.cmd_config import DEVICE_NAMES
+    from radar_repr_ros.config.ti_cfg import DEVICES
+
+    assert sorted(DEVICE_NAMES) == sorted(DEVICES)

@@ -82,10 +82,10 @@ def test_target_heads_leave_out_the_frames_whose_map_does_not_show_the_target(ru
     hidden = int(np.count_nonzero(~shown))
     if rule == "visible":
         assert row["n_hidden"] == hidden == 25
-        assert row["n_train"] + row["n_test"] == n - hidden
+        assert row["n_train"] + row["n_val"] + row["n_test"] == n - hidden
         assert "25 frames without a visible target left out" in capsys.readouterr().out
     else:
-        assert row["n_hidden"] == 0 and row["n_train"] + row["n_test"] == n
+        assert row["n_hidden"] == 0 and row["n_train"] + row["n_val"] + row["n_test"] == n
     # the wall tasks are never filtered: this entry has none, so no head
     assert _fit_task("ra", "distance", [e], [z], epochs=1, seed=0, train_frames=rule) is None
 

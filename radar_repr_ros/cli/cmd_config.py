@@ -53,13 +53,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     exp.set_defaults(func=run_export)
 
 
-def _device_and_overwrite(p: argparse.ArgumentParser) -> None:
-    from radar_repr_ros.config.ti_cfg import DEVICES
+#: ``config.ti_cfg.DEVICES``' names, here so that building the parser imports no numpy
+#: (test_ti_cfg checks that the two agree)
+DEVICE_NAMES = ("xwr14xx", "xwr16xx", "xwr18xx")
 
+
+def _device_and_overwrite(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--device",
         default="xwr14xx",
-        choices=sorted(DEVICES),
+        choices=DEVICE_NAMES,
         help="radar family: TX layout, ADC limits, LVDS lanes and firmware (default xwr14xx)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
