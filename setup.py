@@ -29,6 +29,7 @@ def data_files():
 #: `ros2 run radar_repr_ros <node>` looks for them
 NODES = (
     "replay_node",
+    "capture_node",
     "dsp_node",
     "encoder_node",
     "task_node",

@@ -21,6 +21,9 @@ values below.  ``learned`` follows ``model`` unless given.  Two modes:
 ``share/radar_repr_ros/foxglove/radar_repr.json``; the DSP then also computes its CFAR
 detections, which the view shows.
 
+``capture:=true cfg_file:=... cli_port:=/dev/ttyACM0`` runs ``capture_node`` (the radar live
+through a DCA1000EVM, docs/capture.md) instead of the replay; add ``mode:=live evaluate:=false``.
+
 ``namespace:=/drone1`` puts every node, and so every topic but /clock, /tf_static and
 /diagnostics, under /drone1; ``frame_prefix:=drone1/`` gives the replay's frames a prefix.
 """
@@ -57,7 +60,10 @@ ARGUMENTS = {
     "frame_prefix": ("", "prefix of the replayed frame ids, e.g. drone1/"),
     "report_dir": ("reports/pipeline", "where the evaluator writes its report"),
     "use_sim_time": ("false", "nodes follow /clock from the replay"),
-    "replay": ("true", "start replay_node"),
+    "replay": ("true", "start replay_node (unless capture:=true)"),
+    "capture": ("false", "start capture_node (a live IWR1443 + DCA1000) instead of the replay"),
+    "cfg_file": ("", "capture: the radar's TI .cfg (e.g. share/radar_repr_ros/configs/...)"),
+    "cli_port": ("", "capture: the radar's CLI UART, e.g. /dev/ttyACM0 ('' = not configured)"),
     "evaluate": ("true", "start evaluator_node"),
     "log_level": ("info", "log level of every node: debug, info, warn, error or fatal"),
     "view": ("false", "start viz_node: a Foxglove WebSocket server (the layout: foxglove/)"),
@@ -130,7 +136,20 @@ def generate_launch_description():
                     "evaluation": evaluation,
                     "use_sim_time": False,
                 },
-                IfCondition(arg["replay"]),
+                IfCondition(
+                    PythonExpression(
+                        ["'", arg["replay"], "' == 'true' and '", arg["capture"], "' != 'true'"]
+                    )
+                ),
+            ),
+            node(
+                "capture_node",
+                {
+                    "cfg_file": arg["cfg_file"],
+                    "cli_port": arg["cli_port"],
+                    "frame_prefix": arg["frame_prefix"],
+                },
+                IfCondition(arg["capture"]),
             ),
             node(
                 "dsp_node",

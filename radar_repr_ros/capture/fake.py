@@ -37,6 +37,7 @@ FAKE_DCA_IP = "127.0.0.2"
 __all__ = [
     "FAKE_DCA_IP",
     "FakeDCAConfig",
+    "FakeRadarCLI",
     "Impairments",
     "arrival_times",
     "impair",
@@ -227,6 +228,70 @@ class FakeDCAConfig:
         self.sock.close()
 
     def __enter__(self) -> FakeDCAConfig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class FakeRadarCLI:
+    """A TI mmWave CLI on a pty (``os.openpty``): :attr:`port` is the device to open.
+
+    A thread reads command lines and answers each as the SDK firmware does: the echo, ``Done``
+    and the prompt ``mmwDemo:/>``; a command named in ``errors`` gets that text (e.g.
+    ``"Error -1"``) and the prompt instead, one in ``silent`` no answer.  ``commands`` logs the
+    lines received, in order."""
+
+    PROMPT = "mmwDemo:/>"
+
+    def __init__(self, errors: dict[str, str] | None = None, silent: Collection[str] = ()) -> None:
+        import os
+
+        self.errors = dict(errors or {})
+        self.silent = set(silent)
+        self.commands: list[str] = []
+        self.master, self._slave = os.openpty()
+        self.port = os.ttyname(self._slave)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="fake-radar-cli", daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        import os
+        import select
+
+        pending = b""
+        while not self._stop.is_set():
+            try:
+                if not select.select([self.master], [], [], 0.05)[0]:
+                    continue
+                pending += os.read(self.master, 4096)
+            except OSError:
+                return
+            while b"\n" in pending:
+                raw, pending = pending.split(b"\n", 1)
+                line = raw.decode("ascii", "replace").strip()
+                if not line:
+                    continue
+                self.commands.append(line)
+                name = line.split()[0]
+                if name in self.silent:
+                    continue
+                answer = self.errors.get(name, "Done")
+                os.write(self.master, f"{line}\r\n{answer}\r\n\n{self.PROMPT}".encode())
+
+    def close(self) -> None:
+        import os
+
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        for fd in (self.master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def __enter__(self) -> FakeRadarCLI:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -505,7 +505,8 @@ def main_loop(node_class, args=None) -> int:
     evaluator writes its partial report).  Fatal start errors go to the node's logger at FATAL
     (console and ``/rosout``).  After the first Ctrl-C, SIGINT is ignored while the node cleans
     up: ``ros2 launch`` sends a second one, which must not turn the clean shutdown into a
-    ``KeyboardInterrupt`` traceback inside ``destroy_node``."""
+    ``KeyboardInterrupt`` traceback inside ``destroy_node``.  A node with ``on_start()``
+    (capture_node: its lifecycle autostart) has it called once the node is in the executor."""
     import signal
 
     import rclpy
@@ -534,6 +535,8 @@ def main_loop(node_class, args=None) -> int:
         node = node_class()
         executor = make_executor()
         executor.add_node(node)
+        if hasattr(node, "on_start"):  # capture_node: its lifecycle autostart, once spinnable
+            node.on_start()
         while rclpy.ok() and not (
             getattr(node, "finished", False) and getattr(node, "exit_when_finished", False)
         ):

@@ -36,6 +36,7 @@ def is_external_shutdown(exc: BaseException) -> bool:
 
 MODULES = {
     "replay_node": "ReplayNode",
+    "capture_node": "CaptureNode",
     "dsp_node": "DspNode",
     "encoder_node": "EncoderNode",
     "task_node": "TaskNode",
