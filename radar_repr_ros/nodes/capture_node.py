@@ -24,10 +24,12 @@ ends the process (exit 1) after its one line.
 
 from __future__ import annotations
 
+import errno
 import ipaddress
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Image
@@ -274,19 +276,18 @@ class CaptureNode(LifecycleNode):
         self.ti, self.config = ti, ti.config
         self.assembler = FrameAssembler(ti.config)
         self._snapshot, self._rate_at = {}, (time.monotonic(), 0)
-        self.client = DCA1000Client(
-            self.host_ip,
-            self.dca_ip,
-            self.dca_config_port,
-            timeout_s=self.reply_timeout_s,
-        )
+        with _binding(self.host_ip, self.dca_config_port):
+            self.client = DCA1000Client(
+                self.host_ip, self.dca_ip, self.dca_config_port, timeout_s=self.reply_timeout_s
+            )
         major, minor, playback = self.client.setup(DEVICE_LANES[self.device], self.packet_delay_us)
         self.diag.extra["fpga_version"] = f"{major}.{minor}" + (" playback" if playback else "")
         if playback:
             raise DCAError(f"the DCA1000's FPGA {major}.{minor} is in playback mode, not record")
-        self.receiver = DCA1000Receiver(
-            self.assembler, self.host_ip, self.dca_data_port, socket_buffer=self.socket_buffer
-        )
+        with _binding(self.host_ip, self.dca_data_port):
+            self.receiver = DCA1000Receiver(
+                self.assembler, self.host_ip, self.dca_data_port, socket_buffer=self.socket_buffer
+            )
         self.diag.extra["socket_buffer"] = str(self.receiver.socket_buffer)
         if self.receiver.socket_buffer < self.socket_buffer:  # Linux reports twice the grant
             self.get_logger().warning(
@@ -422,6 +423,20 @@ class CaptureNode(LifecycleNode):
             self.diag.extra["fit_residual_ms"] = f"{d['fit_residual_s'] * 1e3:.3f}"
             self.diag.extra["fit_period_ms"] = f"{d['fit_period_s'] * 1e3:.4f}"
         self.diag.publish()
+
+
+@contextmanager
+def _binding(ip: str, port: int):
+    """A socket bind's OSError as one line naming the address and the likely cause."""
+    try:
+        yield
+    except OSError as exc:
+        hint = {
+            errno.EADDRNOTAVAIL: f": {ip} is not an address of this host (host_ip; set the "
+            "static IP of the DCA1000 link)",
+            errno.EADDRINUSE: ": another capture holds the port",
+        }.get(exc.errno or 0, "")
+        raise ValueError(f"cannot bind {ip}:{port}: {exc.strerror}{hint}") from None
 
 
 def _ip(value: str, name: str) -> str:
