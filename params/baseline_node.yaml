@@ -1,5 +1,6 @@
 # baseline_node: parameters with their defaults (ros2 run radar_repr_ros baseline_node --ros-args --params-file THIS)
 # keyed /**/baseline_node: it applies in any namespace (-r __ns:=/drone1)
+# read once at start (read-only: restart the node to change it), except those marked (settable at run time)
 /**/baseline_node:
   ros__parameters:
     # reliable QoS with depth (no frame lost) instead of sensor-data QoS

@@ -1,5 +1,6 @@
 # encoder_node: parameters with their defaults (ros2 run radar_repr_ros encoder_node --ros-args --params-file THIS)
 # keyed /**/encoder_node: it applies in any namespace (-r __ns:=/drone1)
+# read once at start (read-only: restart the node to change it), except those marked (settable at run time)
 /**/encoder_node:
   ros__parameters:
     # QoS of the /radar/adc subscription in live mode (chirp models): reliable or sensor_data

@@ -1,5 +1,6 @@
 # evaluator_node: parameters with their defaults (ros2 run radar_repr_ros evaluator_node --ros-args --params-file THIS)
 # keyed /**/evaluator_node: it applies in any namespace (-r __ns:=/drone1)
+# read once at start (read-only: restart the node to change it), except those marked (settable at run time)
 /**/evaluator_node:
   ros__parameters:
     # also evaluate the classical row 'radar' on /radar/baseline/...

@@ -1,5 +1,6 @@
 # replay_node: parameters with their defaults (ros2 run radar_repr_ros replay_node --ros-args --params-file THIS)
 # keyed /**/replay_node: it applies in any namespace (-r __ns:=/drone1)
+# read once at start (read-only: restart the node to change it), except those marked (settable at run time)
 /**/replay_node:
   ros__parameters:
     # bag directories (or .mcap files) to play, in order
@@ -18,7 +19,7 @@
     min_config_subscribers: 0
     # evaluation mode: matched /radar/adc subscriptions to wait for
     min_subscribers: 1
-    # playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed
+    # playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed (settable at run time)
     rate: 1.0
     use_sim_time: false
     # evaluation mode: also wait for the evaluator (pose subscription, progress)

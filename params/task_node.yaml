@@ -1,5 +1,6 @@
 # task_node: parameters with their defaults (ros2 run radar_repr_ros task_node --ros-args --params-file THIS)
 # keyed /**/task_node: it applies in any namespace (-r __ns:=/drone1)
+# read once at start (read-only: restart the node to change it), except those marked (settable at run time)
 /**/task_node:
   ros__parameters:
     # reliable QoS with depth (no frame lost) instead of sensor-data QoS

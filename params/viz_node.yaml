@@ -1,5 +1,6 @@
 # viz_node: parameters with their defaults (ros2 run radar_repr_ros viz_node --ros-args --params-file THIS)
 # keyed /**/viz_node: it applies in any namespace (-r __ns:=/drone1)
+# read once at start (read-only: restart the node to change it), except those marked (settable at run time)
 /**/viz_node:
   ros__parameters:
     # allow a host beyond loopback: anyone who reaches the port sees every stream

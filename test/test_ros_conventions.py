@@ -358,18 +358,20 @@ def test_the_encoder_node_started_as_the_issue_did_is_one_fatal_line(args, words
 
 
 def test_parameters_set_at_run_time_are_refused_not_ignored(ctx):
-    """``ros2 param set /dsp_node pfa 5.0`` used to answer successful=True and change nothing:
-    every parameter is read once, so each is read-only and the set is refused, visibly."""
+    """``ros2 param set /dsp_node backend torch`` used to answer successful=True and change
+    nothing: a parameter read once at start is read-only, and the set is refused, visibly (the
+    run-time ones, pfa and friends: test_nodes_params.py)."""
     from radar_repr_ros.nodes.dsp_node import DspNode
 
     node = DspNode(context=ctx, parameter_overrides=_params(backend="numpy"))
     try:
-        for name, value in (("pfa", 5.0), ("cfar_method", "os"), ("backend", "torch")):
+        for name, value in (("backend", "torch"), ("evaluation", True), ("adc_qos", "x")):
             (result,) = node.set_parameters([Parameter(name, value=value)])
             assert not result.successful and "read-only" in result.reason, (name, result)
-        assert node.get_parameter("pfa").value == 1e-4 and node.pfa == 1e-4
+        assert node.get_parameter("backend").value == "numpy" and node.backend == "numpy"
         described = node.describe_parameter("pfa")
-        assert described.read_only and described.floating_point_range[0].to_value == 1.0
+        assert described.floating_point_range[0].to_value == 1.0
+        assert "restart the node" in node.describe_parameter("backend").description
     finally:
         node.destroy_node()
 

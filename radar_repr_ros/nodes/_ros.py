@@ -9,6 +9,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -57,6 +58,41 @@ def set_stamp(header, ns: int) -> None:
     header.stamp.sec, header.stamp.nanosec = stamp_to_sec_nsec(ns)
 
 
+#: The descriptor's note on a parameter read once at start (every parameter without ``on_set``)
+READ_ONLY_NOTE = "read-only: restart the node to change it"
+#: The descriptor's note on a parameter a running node takes (``ros2 param set``)
+RUN_TIME_NOTE = "settable at run time"
+
+
+@dataclass(frozen=True)
+class _Rule:
+    """The allowed values of one parameter: ``choices``, or a range (``exclusive``: both bounds
+    excluded).  The same check at start (a bad value stops the node) and at run time (a bad
+    ``ros2 param set`` is refused with its reason)."""
+
+    choices: tuple[str, ...] | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    exclusive: bool = False
+    range_note: str = ""
+
+    def refusal(self, name: str, value: Any) -> str | None:
+        """Why ``value`` is not allowed for ``name`` (one line), or None."""
+        if self.choices is not None:
+            if value not in self.choices:
+                return f"parameter {name}={value!r} is not one of {', '.join(self.choices)}"
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return None
+        lo, hi = self.minimum, self.maximum
+        if self.exclusive:
+            if not ((lo is None or value > lo) and (hi is None or value < hi)):
+                return f"parameter {name}={value!r} must be strictly between {lo} and {hi}"
+        elif not ((lo is None or value >= lo) and (hi is None or value <= hi)):
+            return f"parameter {name}={value!r} must be {_range_text(lo, hi)}{self.range_note}"
+        return None
+
+
 def declare(
     node: Node,
     name: str,
@@ -68,16 +104,26 @@ def declare(
     maximum: float | None = None,
     exclusive: bool = False,
     range_note: str = "",
+    on_set: Callable[[Any], None] | None = None,
 ) -> Any:
-    """Declare one parameter, read once at start, and return its checked value.
+    """Declare one parameter and return its checked value.
 
     The descriptor carries the description, the allowed values (``choices``) or the range
-    (``minimum`` / ``maximum``; ``exclusive``: both bounds excluded) and ``read_only``: every
-    parameter of these nodes is read once, so ``ros2 param set`` is refused instead of
-    reporting success and being ignored.  A value of the wrong type, outside the range or
-    not among the choices stops the node with one line (``SystemExit``: ``main_loop`` logs it
-    at FATAL, exit 1); ``range_note`` ends the out-of-range line (where a bound comes from)."""
-    descriptor = ParameterDescriptor(description=description, read_only=True)
+    (``minimum`` / ``maximum``; ``exclusive``: both bounds excluded).  Without ``on_set`` the
+    parameter is read once: its descriptor is ``read_only`` and its description ends with
+    :data:`READ_ONLY_NOTE`, so ``ros2 param set`` is refused instead of reporting success and
+    being ignored.  With ``on_set`` it is settable on the running node: the node's one
+    parameter callback (:func:`_registry`) refuses a bad value with the same check as at start
+    (``SetParametersResult.reason``) and calls ``on_set(value)`` once the value is set.
+
+    At start, a value of the wrong type, outside the range or not among the choices stops the
+    node with one line (``SystemExit``: ``main_loop`` logs it at FATAL, exit 1);
+    ``range_note`` ends the out-of-range line (where a bound comes from)."""
+    rule = _Rule(choices, minimum, maximum, exclusive, range_note)
+    note = RUN_TIME_NOTE if on_set is not None else READ_ONLY_NOTE
+    descriptor = ParameterDescriptor(
+        description=f"{description} ({note})", read_only=on_set is None
+    )
     if choices is not None:
         descriptor.additional_constraints = "one of: " + ", ".join(choices)
     if (minimum is not None or maximum is not None) and not isinstance(default, bool):
@@ -113,18 +159,49 @@ def declare(
         if not isinstance(default, list):
             raise SystemExit(f"{node.get_name()}: parameter {name} was given no value") from None
         value = []
-    if choices is not None and value not in choices:
-        raise SystemExit(
-            f"{node.get_name()}: parameter {name}={value!r} is not one of {', '.join(choices)}"
-        )
-    if exclusive and not (
-        (minimum is None or value > minimum) and (maximum is None or value < maximum)
-    ):
-        raise SystemExit(
-            f"{node.get_name()}: parameter {name}={value!r} must be strictly between "
-            f"{minimum} and {maximum}"
-        )
+    refusal = rule.refusal(name, value)
+    if refusal is not None:
+        raise SystemExit(f"{node.get_name()}: {refusal}")
+    if on_set is not None:
+        _registry(node)[name] = (rule, on_set)
     return value
+
+
+_REGISTRY_ATTR = "_radar_repr_run_time_parameters"
+
+
+def _registry(node: Node) -> dict[str, tuple[_Rule, Callable[[Any], None]]]:
+    """``{name: (rule, on_set)}`` of the node's run-time parameters; the first call installs the
+    node's one pair of parameter callbacks: validation (every parameter of a set, before any is
+    stored: a refused set changes nothing) and, once rclpy stored the values, ``on_set``.
+    Parameters not in the registry (``use_sim_time``) pass through untouched; the read-only
+    ones never get here (rclpy refuses them first)."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    registry = getattr(node, _REGISTRY_ATTR, None)
+    if registry is not None:
+        return registry
+    registry = {}
+    setattr(node, _REGISTRY_ATTR, registry)
+
+    def validate(params) -> SetParametersResult:
+        for param in params:
+            entry = registry.get(param.name)
+            refusal = entry and entry[0].refusal(param.name, param.value)
+            if refusal:
+                return SetParametersResult(successful=False, reason=refusal)
+        return SetParametersResult(successful=True)
+
+    def apply(params) -> None:
+        for param in params:
+            entry = registry.get(param.name)
+            if entry is not None:
+                entry[1](param.value)
+                node.get_logger().info(f"parameter {param.name} set to {param.value!r}")
+
+    node.add_on_set_parameters_callback(validate)
+    node.add_post_set_parameters_callback(apply)
+    return registry
 
 
 _FAULT_LOG_PERIOD_S = 2.0  #: at most one fault log of each severity per node this often

@@ -243,6 +243,18 @@ class Pacer:
     def due(self, bag_ns: int, wall_ns: int) -> bool:
         return self.wait_ns(bag_ns, wall_ns) == 0
 
+    def set_rate(self, rate: float, next_bag_ns: int, wall_ns: int) -> None:
+        """Play at ``rate`` from ``wall_ns`` on: the bag time reached by then stays where it is
+        (at rate 0, where bag time runs as fast as allowed, it is ``next_bag_ns``, the next
+        message's), and from there bag time runs at the new rate."""
+        if self.rate > 0:
+            bag_now = self._bag0 + (int(wall_ns) - self._wall0) * self.rate
+            bag_now = min(bag_now, float(next_bag_ns))  # no message becomes overdue by it
+        else:
+            bag_now = float(next_bag_ns)
+        self.rate = float(rate)
+        self._bag0, self._wall0 = round(bag_now), int(wall_ns)
+
     def wait_ns(self, bag_ns: int, wall_ns: int) -> int:
         """Wall nanoseconds until the message recorded at ``bag_ns`` is due (0: due now)."""
         if self.rate <= 0:

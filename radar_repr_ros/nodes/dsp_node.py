@@ -36,6 +36,9 @@ from ._ros import (
 )
 from .core import StampGate
 
+#: the CFAR detectors of ``cfar_method`` (:meth:`RadarDSP.detect`)
+CFAR_METHODS = ("ca", "os")
+
 
 class DspNode(Node):
     """RD and Capon RA maps (and CFAR detections) of every ADC frame."""
@@ -64,15 +67,22 @@ class DspNode(Node):
             "lose fragments under best effort) or sensor_data (for a best-effort driver)",
             choices=itf.ADC_QOS_CHOICES,
         )
+        self.pub_det = None
         self.publish_detections = declare(
-            self, "detections", False, "also publish CFAR detections on /radar/detections"
+            self,
+            "detections",
+            False,
+            "also publish CFAR detections on /radar/detections (set false at run time: the "
+            "publisher is destroyed, as if the node had started without it)",
+            on_set=self._set_detections,
         )
         self.cfar_method = declare(
             self,
             "cfar_method",
             "ca",
             "CFAR detector: ca (cell averaging) or os (ordered statistic)",
-            choices=("ca", "os"),
+            choices=CFAR_METHODS,
+            on_set=lambda value: setattr(self, "cfar_method", value),
         )
         self.pfa = declare(
             self,
@@ -82,6 +92,7 @@ class DspNode(Node):
             minimum=0.0,
             maximum=1.0,
             exclusive=True,
+            on_set=lambda value: setattr(self, "pfa", value),
         )
         self.threads = declare_threads(
             self,
@@ -111,15 +122,8 @@ class DspNode(Node):
             itf.node_topic(itf.TOPIC_RA),
             topic_qos(itf.TOPIC_RA, self.evaluation, role="publisher"),
         )
-        self.pub_det = (
-            self.create_publisher(
-                PointCloud2,
-                itf.node_topic(itf.TOPIC_DETECTIONS),
-                topic_qos(itf.TOPIC_DETECTIONS, self.evaluation, role="publisher"),
-            )
-            if self.publish_detections
-            else None
-        )
+        if self.publish_detections:
+            self._create_detections_publisher()
         self.create_subscription(
             Image,
             itf.node_topic(itf.TOPIC_ADC),
@@ -127,6 +131,28 @@ class DspNode(Node):
             topic_qos(itf.TOPIC_ADC, self.evaluation, role="subscriber", adc_qos=self.adc_qos),
         )
         self._warm_up_before_spinning()
+
+    def _create_detections_publisher(self) -> None:
+        self.pub_det = self.create_publisher(
+            PointCloud2,
+            itf.node_topic(itf.TOPIC_DETECTIONS),
+            topic_qos(itf.TOPIC_DETECTIONS, self.evaluation, role="publisher"),
+        )
+
+    def _set_detections(self, on: bool) -> None:
+        """``detections`` set at run time: the /radar/detections publisher is created (the CFAR
+        kernels load now, from numba's cache after the first start) or destroyed, so that the
+        graph looks as it would after a restart with the new value."""
+        self.publish_detections = on
+        if on and self.pub_det is None:
+            if self.dsp is not None:
+                self.dsp.warm_up(detect=True)
+            else:
+                load_dsp_kernels(self.backend, detect=True)
+            self._create_detections_publisher()
+        elif not on and self.pub_det is not None:
+            self.destroy_publisher(self.pub_det)
+            self.pub_det = None
 
     def _warm_up_before_spinning(self) -> None:
         ready_s = load_dsp_kernels(self.backend, detect=self.pub_det is not None)

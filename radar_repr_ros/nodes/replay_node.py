@@ -53,8 +53,10 @@ class ReplayNode(Node):
             self,
             "rate",
             1.0,
-            "playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed",
+            "playback speed: 1.0 = recorded 5 Hz; 0 = as fast as allowed; set at run time, "
+            "the next message is paced at the new rate",
             minimum=0.0,
+            on_set=self._set_rate,
         )
         self.loop = declare(
             self, "loop", False, "start again after the last bag (ignored in evaluation mode)"
@@ -174,6 +176,16 @@ class ReplayNode(Node):
         if self.finished:
             self.exit_code = 1
             self.get_logger().error("no bags given (parameter 'bags'): nothing to replay")
+
+    def _set_rate(self, rate: float) -> None:
+        """``rate`` set at run time: bag time goes on from where it is, at the new rate, and the
+        timer is re-armed for the next message's new due time."""
+        self.rate = rate
+        if self._next is None:  # between bags: the next bag starts at the new rate
+            self.pacer.rate = float(rate)
+        else:
+            self.pacer.set_rate(rate, self._next[1], time.monotonic_ns())
+        self._arm_timer()
 
     def _tf_publisher(self):
         try:
