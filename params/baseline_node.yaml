@@ -3,6 +3,8 @@
 # read once at start (read-only: restart the node to change it), except those marked (settable at run time)
 /**/baseline_node:
   ros__parameters:
+    # the radar config when no /radar/config is published (a driver that publishes only radar/adc): a RadarConfig .json / .yaml file or a TI mmWave SDK .cfg (xwr14xx); '' = wait for /radar/config.  Given, it wins: a /radar/config that differs is refused (config_conflict, an error logged)
+    config_file: ''
     # reliable QoS with depth (no frame lost) instead of sensor-data QoS
     evaluation: false
     # range gate: ignore bins nearer than this (m; leakage, propellers)

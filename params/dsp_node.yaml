@@ -11,6 +11,8 @@
     calibration_file: ''
     # CFAR detector: ca (cell averaging) or os (ordered statistic) (settable at run time)
     cfar_method: ca
+    # the radar config when no /radar/config is published (a driver that publishes only radar/adc): a RadarConfig .json / .yaml file or a TI mmWave SDK .cfg (xwr14xx); '' = wait for /radar/config.  Given, it wins: a /radar/config that differs is refused (config_conflict, an error logged)
+    config_file: ''
     # also publish CFAR detections on /radar/detections (settable at run time)
     detections: false
     # reliable QoS with depth (no frame lost) instead of sensor-data QoS

@@ -7,6 +7,8 @@
     adc_qos: reliable
     # DSP backend when the node computes maps from ADC itself
     backend: auto
+    # the radar config when no /radar/config is published (a driver that publishes only radar/adc): a RadarConfig .json / .yaml file or a TI mmWave SDK .cfg (xwr14xx); '' = wait for /radar/config.  Given, it wins: a /radar/config that differs is refused (config_conflict, an error logged)
+    config_file: ''
     # torch device: cpu, cuda or auto
     device: cpu
     # reliable QoS with depth (no frame lost) instead of sensor-data QoS

@@ -5,6 +5,7 @@ that needs a restart is refused and says so in its descriptor."""
 
 import time
 
+import numpy as np
 import pytest
 from helpers.graph import adc_msg, domain_ids, isolate_ros_domain, ros_context
 
@@ -248,3 +249,142 @@ def test_replay_rate_set_while_playing_paces_the_next_frames(ctx, tmp_path):
     print(f"replay speed before {before:.2f}, after {after:.2f}")
     assert 0.6 < before < 1.4, arrivals
     assert 3.0 < after < 7.0, arrivals
+
+
+# --- config_file: a driver that publishes only radar/adc (issue 32 item 7) ---------------------
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+TI_CFG = ROOT / "configs" / "iwr1443_table1.cfg"
+
+
+class _DspGraph:
+    """dsp_node (``overrides``) and a user node that publishes ADC frames (and, when asked,
+    /radar/config) and collects the RD and RA maps, all in one executor."""
+
+    def __init__(self, ctx, **overrides):
+        from sensor_msgs.msg import Image
+        from std_msgs.msg import String
+
+        from radar_repr_ros.nodes.dsp_node import DspNode
+
+        self.node = DspNode(
+            context=ctx, parameter_overrides=_params(backend="numpy", evaluation=True, **overrides)
+        )
+        self.user = rclpy.create_node("user", context=ctx)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        for n in (self.node, self.user):
+            self.ex.add_node(n)
+        self.maps = {itf.TOPIC_RD: [], itf.TOPIC_RA: []}
+        for topic, got in self.maps.items():
+            self.user.create_subscription(
+                Image, topic, got.append, topic_qos(topic, True, role="subscriber")
+            )
+        self.pub_cfg = self.user.create_publisher(String, itf.TOPIC_CONFIG, qos(itf.LATCHED))
+        self.pub_adc = self.user.create_publisher(
+            Image, itf.TOPIC_ADC, topic_qos(itf.TOPIC_ADC, True, role="publisher")
+        )
+        self.sent = 0
+
+    def frame(self, cfg, seed):
+        """Send one random frame of ``cfg``; returns its (RD, RA) maps as received."""
+        from radar_repr_ros.codec import map_from_msg
+
+        _spin_until(self.ex, self.user, lambda: self.pub_adc.get_subscription_count() > 0)
+        self.pub_adc.publish(adc_msg(cfg, self.sent * round(cfg.frame_period_s * 1e9), seed))
+        self.sent += 1
+        _spin_until(
+            self.ex, self.user, lambda: all(len(m) == self.sent for m in self.maps.values())
+        )
+        return tuple(map_from_msg(self.maps[t][-1]) for t in (itf.TOPIC_RD, itf.TOPIC_RA))
+
+    def close(self):
+        self.ex.shutdown()
+        for n in (self.node, self.user):
+            n.destroy_node()
+
+
+def _expected_maps(cfg, seed):
+    from radar_repr_ros.codec import adc_from_msg, int16_iq_to_complex
+    from radar_repr_ros.dsp import RadarDSP
+
+    cube = int16_iq_to_complex(adc_from_msg(adc_msg(cfg, 0, seed), cfg))
+    return RadarDSP(cfg, backend="numpy").maps(cube)
+
+
+def _small_config():
+    """A config other than the default (64 chirps), so that the file is seen to be used."""
+    return RadarConfig().replace(num_chirps=64)
+
+
+@pytest.mark.parametrize("kind", ["json", "ti_cfg"])
+def test_dsp_node_with_config_file_and_no_config_topic_processes_frames(ctx, tmp_path, kind):
+    """A driver publishes only radar/adc: with ``config_file`` (a RadarConfig JSON of 64 chirps,
+    or the shipped TI .cfg) the node takes frames of that config, and its maps equal RadarDSP's
+    on the same frame.  (Before: no config_file parameter; the frames were held for a
+    /radar/config that never came.)"""
+    if kind == "json":
+        cfg = _small_config()
+        path = tmp_path / "radar.json"
+        path.write_text(cfg.to_json())
+    else:
+        from radar_repr_ros.nodes._ros import load_config_file
+
+        path, cfg = TI_CFG, load_config_file(str(TI_CFG))
+    graph = _DspGraph(ctx, config_file=str(path))
+    try:
+        assert graph.node.config.config == cfg
+        rd, ra = graph.frame(cfg, seed=5)
+    finally:
+        graph.close()
+    want_rd, want_ra = _expected_maps(cfg, seed=5)
+    assert rd.shape == want_rd.shape == (cfg.num_samples, cfg.num_chirps)
+    np.testing.assert_allclose(rd, want_rd, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(ra, want_ra, rtol=1e-5, atol=1e-6)
+    assert graph.node.diag.counters["processed"] == 1
+
+
+def test_config_file_wins_over_a_different_config_topic(ctx, tmp_path):
+    """Both present and disagreeing: the file wins (the node may have processed frames with it,
+    and configs must never mix), the topic's config is refused as ``config_conflict`` with an
+    error, and frames of the file's config go on; the same config on the topic is no fault."""
+    cfg = _small_config()
+    path = tmp_path / "radar.json"
+    path.write_text(cfg.to_json())
+    graph = _DspGraph(ctx, config_file=str(path))
+    from std_msgs.msg import String
+
+    try:
+        graph.frame(cfg, seed=1)
+        graph.pub_cfg.publish(String(data=cfg.to_json()))  # the same config: taken silently
+        graph.frame(cfg, seed=2)
+        graph.pub_cfg.publish(String(data=RadarConfig().to_json()))  # 128 chirps
+        counters = graph.node.diag.counters
+        _spin_until(graph.ex, graph.user, lambda: counters["config_conflict"] == 1)
+        rd, _ = graph.frame(cfg, seed=3)
+        assert graph.node.config.config == cfg and rd.shape[1] == 64
+        assert counters["config_changed"] == 0 and counters["processed"] == 3
+    finally:
+        graph.close()
+
+
+@pytest.mark.parametrize(
+    "name,text,words",
+    [
+        ("missing.json", None, "No such file"),
+        ("radar.json", "{not json", "not valid JSON"),
+        ("radar.yaml", "num_chirps: -3\n", "num_chirps"),
+        ("radar.cfg", "sensorStop\nprofileCfg 0 77\n", "profileCfg"),
+    ],
+)
+def test_a_bad_config_file_stops_the_node_with_one_line(ctx, tmp_path, name, text, words):
+    from radar_repr_ros.nodes.dsp_node import DspNode
+    from radar_repr_ros.nodes.encoder_node import EncoderNode
+
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    for cls in (DspNode, EncoderNode):
+        with pytest.raises(SystemExit) as exc:
+            cls(context=ctx, parameter_overrides=_params(config_file=str(path)))
+        message = str(exc.value)
+        assert "\n" not in message and "config_file=" in message, message
+        assert str(path) in message and words in message, message

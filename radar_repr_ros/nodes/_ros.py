@@ -412,11 +412,40 @@ class Diagnostics:
         self._pub.publish(msg)
 
 
+#: ``config_file``'s descriptor: what it reads and which config wins
+CONFIG_FILE_DESCRIPTION = (
+    "the radar config when no /radar/config is published (a driver that publishes only "
+    "radar/adc): a RadarConfig .json / .yaml file or a TI mmWave SDK .cfg (xwr14xx); '' = "
+    "wait for /radar/config.  Given, it wins: a /radar/config that differs is refused "
+    "(config_conflict, an error logged)"
+)
+
+
+def load_config_file(path: str):
+    """The :class:`RadarConfig` of ``path``: a TI ``.cfg`` (:func:`~..config.ti_cfg.read_ti_cfg`,
+    xwr14xx) or a JSON / YAML RadarConfig (:meth:`RadarConfig.from_file`); ValueError or
+    OSError (one line) for a file that is missing, unreadable or not a valid config."""
+    from ..config.radar_config import RadarConfig
+
+    if str(path).lower().endswith(".cfg"):
+        from ..config.ti_cfg import read_ti_cfg
+
+        return read_ti_cfg(path).config
+    return RadarConfig.from_file(path)
+
+
 class ConfigListener:
     """Holds the RadarConfig from the latched ``/radar/config`` (JSON); ``on_config`` runs once,
     for the first valid config.  A later, different config is refused (counted as
     ``config_changed``, an error logged): maps, latents and estimates of two configs must never
     mix, so a radar that changes its configuration needs its nodes restarted.
+
+    ``file_parameter``: the node also declares ``config_file`` (:data:`CONFIG_FILE_DESCRIPTION`),
+    for a driver that publishes only ``radar/adc``.  A file given is loaded in the constructor
+    (``on_config`` runs there; a bad file stops the node with one line, ``SystemExit``) and wins
+    over the topic: the node may already have processed frames with it and the user named it for
+    this node, so a ``/radar/config`` that differs is refused (``config_conflict``, an error
+    logged, the file's config kept); one that equals it is taken silently.
 
     A message that needs the config and comes first is held (:meth:`hold`, at most ``backlog``
     of them, counted as ``held_for_config``) and handed to its callback once the config is
@@ -431,19 +460,40 @@ class ConfigListener:
         on_config: Callable[[Any], None] | None = None,
         *,
         backlog: int = itf.EVAL_DEPTH,
+        file_parameter: bool = False,
     ) -> None:
         from std_msgs.msg import String
 
         from .core import Backlog
 
         self.config = None
+        self.config_file = ""
         self._text = None
         self._diag = diag
         self._on_config = on_config
         self._held = Backlog(backlog)
+        if file_parameter:
+            self.config_file = declare(node, "config_file", "", CONFIG_FILE_DESCRIPTION)
+        if self.config_file:
+            try:
+                config = load_config_file(self.config_file)
+            except (ValueError, OSError) as exc:
+                raise SystemExit(
+                    f"{node.get_name()}: parameter config_file={self.config_file!r}: {exc}"
+                ) from None
+            self._accept(config, None)
+            diag.extra["config_source"] = self.config_file
+            node.get_logger().info(f"radar config from config_file {self.config_file}")
         node.create_subscription(
             String, itf.node_topic(itf.TOPIC_CONFIG), self._cb, qos(itf.LATCHED_READER)
         )
+
+    def _accept(self, config, text: str | None) -> None:
+        self._text, self.config = text, config
+        if self._on_config is not None:
+            self._on_config(config)
+        for callback, message in self._held.release():
+            callback(message)
 
     def _cb(self, msg) -> None:
         from ..config.radar_config import RadarConfig
@@ -455,20 +505,24 @@ class ConfigListener:
         except ValueError as exc:
             self._diag.fault("bad_config", f"ignoring an invalid config: {exc}")
             return
-        if self.config is not None:
-            if config != self.config:
-                self._diag.fault(
-                    "config_changed",
-                    "refusing a second, different /radar/config: this node keeps"
-                    " the first; restart it for a new radar configuration",
-                    error=True,
-                )
-            return
-        self._text, self.config = msg.data, config
-        if self._on_config is not None:
-            self._on_config(config)
-        for callback, message in self._held.release():
-            callback(message)
+        if self.config is None:
+            return self._accept(config, msg.data)
+        if config == self.config:
+            self._text = msg.data  # the same config again (the file's, or a re-latch)
+        elif self.config_file:
+            self._diag.fault(
+                "config_conflict",
+                f"refusing a /radar/config that differs from config_file {self.config_file}:"
+                " this node keeps the file's config",
+                error=True,
+            )
+        else:
+            self._diag.fault(
+                "config_changed",
+                "refusing a second, different /radar/config: this node keeps"
+                " the first; restart it for a new radar configuration",
+                error=True,
+            )
 
     def hold(self, callback: Callable[[Any], None], msg) -> bool:
         """True (and ``msg`` kept for ``callback``) while there is no config yet; the caller

@@ -70,7 +70,7 @@ class BaselineNode(Node):
         )
         self.estimator = ClassicalEstimator(min_range, target_max, subbin)
         self.diag = Diagnostics(self, inputs=(itf.TOPIC_RD, itf.TOPIC_RA))
-        self.config = ConfigListener(self, self.diag)
+        self.config = ConfigListener(self, self.diag, file_parameter=True)
         self.joiner = StampJoiner(("rd", "ra"))
         self.gates = {
             "rd": StampGate(),

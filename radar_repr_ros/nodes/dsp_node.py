@@ -110,7 +110,7 @@ class DspNode(Node):
         self.dsp = None
         self.gate = StampGate()
         self.config = ConfigListener(
-            self, self.diag, self._on_config, backlog=itf.EVAL_ADC_DEPTH
+            self, self.diag, self._on_config, backlog=itf.EVAL_ADC_DEPTH, file_parameter=True
         )  # 1 MiB frames: at most the evaluation history
         self.pub_rd = self.create_publisher(
             Image,

@@ -146,6 +146,7 @@ class EncoderNode(Node):
             self.diag,
             self._on_config,
             backlog=itf.EVAL_ADC_DEPTH if self.from_adc else itf.EVAL_DEPTH,
+            file_parameter=True,
         )
         self.pub = self.create_publisher(
             Image,

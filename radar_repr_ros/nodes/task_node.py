@@ -69,7 +69,7 @@ class TaskNode(Node):
             raise SystemExit(f"task_node: cannot load the {self.model!r} heads: {exc}") from None
         self.diag = Diagnostics(self, inputs=(itf.TOPIC_LATENT,))
         self.diag.extra.update(model=self.model, weights=self.heads.path)
-        self.config = ConfigListener(self, self.diag)
+        self.config = ConfigListener(self, self.diag, file_parameter=True)
         self.gate = StampGate()
         self.out = EstimatePublishers(self, itf.LEARNED_PREFIX, self.evaluation)
         self.create_subscription(
