@@ -275,7 +275,33 @@ def wall_timer(node: Node, period_s: float, callback):
     stops publishing /clock, and its housekeeping (diagnostics, report, pacing) must not."""
     from rclpy.clock import Clock, ClockType
 
-    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return node.create_timer(
+        period_s, shutdown_safe(node, callback), clock=Clock(clock_type=ClockType.STEADY_TIME)
+    )
+
+
+def shutdown_safe(node: Node, callback):
+    """``callback`` for a timer or subscription, quiet while the context shuts down: a Ctrl-C
+    shuts the context down from rclpy's signal handler, possibly while the callback runs, and
+    its next ``publish`` then raises ("publisher's context is invalid"), which the
+    EventsExecutor logged as a FATAL "Exception in 'timers' callback" plus a stack (issue 32:
+    ``replay_node -p rate:=0.0`` on 10 of 10 Ctrl-C).  The Ctrl-C itself may land in the
+    callback as a ``KeyboardInterrupt`` (Python's handler, which rclpy's chains to, raises it
+    in whatever code runs; rclpy's own shuts the context down, so the node's loop ends there):
+    swallowed too.  Any other exception while the context is still valid is a real error and
+    propagates."""
+
+    def guarded(*args):
+        try:
+            return callback(*args)
+        except KeyboardInterrupt:
+            return None
+        except Exception:
+            if node.context.ok():
+                raise
+            return None
+
+    return guarded
 
 
 def limit_threads(n: int, *, import_torch: bool = True) -> None:
@@ -632,12 +658,13 @@ def main_loop(node_class, args=None) -> int:
     shutdown destroy the node and ``try_shutdown``.  A node whose constructor raises
     ``SystemExit(message)`` (e.g. unusable weights) prints the message and returns 1.  Nodes with
     a ``finished`` attribute (replay, evaluator) return once it is set and ``exit_when_finished``
-    is true, with their ``exit_code`` (default 0); ``on_interrupt()`` runs on Ctrl-C (the
-    evaluator writes its partial report).  Fatal start errors go to the node's logger at FATAL
-    (console and ``/rosout``).  After the first Ctrl-C, SIGINT is ignored while the node cleans
-    up: ``ros2 launch`` sends a second one, which must not turn the clean shutdown into a
-    ``KeyboardInterrupt`` traceback inside ``destroy_node``.  A node with ``on_start()``
-    (capture_node: its lifecycle autostart) has it called once the node is in the executor."""
+    is true, with their ``exit_code`` (default 0); ``on_interrupt()`` runs on Ctrl-C, after
+    ``destroy_node`` (the evaluator writes its partial report).  Fatal start errors go to the
+    node's logger at FATAL (console and ``/rosout``).  After the first Ctrl-C, SIGINT is
+    ignored while the node cleans up: ``ros2 launch`` sends a second one, which must not turn
+    the clean shutdown into a ``KeyboardInterrupt`` traceback inside ``destroy_node``.  A node
+    with ``on_start()`` (capture_node: its lifecycle autostart) has it called once the node is
+    in the executor."""
     import signal
 
     import rclpy
@@ -662,6 +689,7 @@ def main_loop(node_class, args=None) -> int:
         return 1
     node = executor = None
     status = 0
+    interrupted = False
     try:
         node = node_class()
         executor = make_executor()
@@ -688,14 +716,20 @@ def main_loop(node_class, args=None) -> int:
         if not interrupted and rclpy.ok():
             raise
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None and hasattr(node, "on_interrupt"):
-            node.on_interrupt()
+        interrupted = True
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: cleanup goes on
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
+            # destroyed before anything logs: rclpy's SIGINT handler shut the context down but
+            # left the node's /rosout publisher registered, so that every log line until then
+            # printed "Failed to publish log message to rosout" (the evaluator's "partial
+            # report written", the Foxglove server's "Shutting down"); a destroyed node's
+            # logger writes to the console and the log file only
             node.destroy_node()
+            if interrupted and hasattr(node, "on_interrupt"):
+                node.on_interrupt()
         rclpy.try_shutdown()
     return status
 

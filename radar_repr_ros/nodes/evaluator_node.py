@@ -70,6 +70,8 @@ class EvaluatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("evaluator_node", **kwargs)
+        #: this node's name, also after destroy_node (the report on Ctrl-C is written then)
+        self.node_name = self.get_name()
         self.evaluation = declare(
             self,
             "evaluation",
@@ -347,7 +349,7 @@ class EvaluatorNode(Node):
         stray_estimates, stray_poses = self.live.strays()  # arrived after the last bag was done
         counters.add("unexpected_stamp", stray_estimates)
         counters.add("extra_poses", stray_poses)
-        found = {f"{self.get_name()}/{k}": v for k, v in integrity_faults(counters).items()}
+        found = {f"{self.node_name}/{k}": v for k, v in integrity_faults(counters).items()}
         for name, c in sorted(self.stages.items()):
             found.update({f"{name}/{k}": v for k, v in integrity_faults(c).items()})
         return found
@@ -361,7 +363,7 @@ class EvaluatorNode(Node):
         }
         replay = self.stages.get("replay_node", {})
         stages.setdefault("replay_node", {})["published"] = replay.get("published", 0)
-        stages[self.get_name()] = self.diag.counters.summary()
+        stages[self.node_name] = self.diag.counters.summary()
         return stages
 
     def _log(self, level: str, text: str) -> None:
@@ -373,6 +375,7 @@ class EvaluatorNode(Node):
             print(f"evaluator_node: {text}", file=sys.stderr)
 
     def on_interrupt(self) -> None:
+        """Ctrl-C: the partial report (main_loop calls this after destroy_node)."""
         self.finish(partial=True)
 
     def finish(self, partial: bool) -> None:

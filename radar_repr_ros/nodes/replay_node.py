@@ -304,7 +304,10 @@ class ReplayNode(Node):
         self._next = next(self._it, None)
         self.pacer.start(self._next[1] if self._next else 0, time.monotonic_ns())
         self.state = "playing"
-        self.get_logger().info(
+        # each bag once at info; the passes of a loop at debug (a short bag looped at rate 0
+        # logged ten lines a second)
+        first_pass = self.playlist.play < len(self.playlist.bags)
+        (self.get_logger().info if first_pass else self.get_logger().debug)(
             f"playing bag {self.playlist.index + 1}/{len(self.playlist.bags)}: "
             f"{self.playlist.bags[self.playlist.index]}"
         )

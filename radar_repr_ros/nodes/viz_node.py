@@ -254,11 +254,13 @@ class VizNode(Node):
         return f"{ns}/{name}"
 
     def destroy_node(self) -> None:
+        # the node first: after a Ctrl-C its /rosout publisher is dead, and the server's own
+        # "Shutting down" lines each printed "Failed to publish log message to rosout"
+        super().destroy_node()
         try:
             self.view.close()
         except RuntimeError as exc:  # the MCAP recording could not be finished (a full disk)
             self.get_logger().error(f"the recording {self.record} is incomplete: {exc}")
-        super().destroy_node()
 
     # --- inputs: decode, hand to the view; a bad message is counted and dropped -----------
     def _on_scene(self, msg: String) -> None:
