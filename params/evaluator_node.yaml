@@ -11,8 +11,8 @@
     exit_on_done: false
     # count every publisher beyond the graph's own on the run's topics as foreign_publishers (the run is then not complete)
     exclusive_topics: false
-    # Table II row of the estimates on /radar/... ('' = none)
-    learned: RDVAE
+    # Table II row of the estimates on /radar/... ('' = none); it must be the row of task_node's model (a different one is counted as row_mismatch)
+    learned: RD+RAVAE
     # write the report here at the end of the replay or on SIGINT ('' = none)
     report_dir: ''
     use_sim_time: false

@@ -92,6 +92,28 @@ def test_shipped_parameter_files_match_the_declared_defaults():
         assert data[f"/**/{name}"]["ros__parameters"] == params, name
 
 
+def test_shipped_parameter_files_run_one_model():
+    """Started node by node with the shipped files, the graph is one model: encoder, heads and
+    view run rows.DEFAULT_KIND and the evaluator labels its estimates with that model's row
+    (``learned: RDVAE`` labelled RD+RAVAE's estimates "RDVAE", issue 32).  Before: assert
+    'RDVAE' == 'RD+RAVAE'."""
+    from radar_repr_ros.rows import DEFAULT_KIND, ROWS
+
+    files = {
+        name: yaml.safe_load((ROOT / "params" / f"{name}.yaml").read_text())[f"/**/{name}"][
+            "ros__parameters"
+        ]
+        for name in ("encoder_node", "task_node", "viz_node", "evaluator_node")
+    }
+    models = {name: files[name]["model"] for name in ("encoder_node", "task_node", "viz_node")}
+    assert set(models.values()) == {DEFAULT_KIND}, models
+    assert files["evaluator_node"]["learned"] == ROWS[DEFAULT_KIND]
+    # the code's defaults say the same (the params files are the defaults, test above)
+    declared = _declared()
+    assert declared["evaluator_node"]["learned"] == ROWS[declared["task_node"]["model"]]
+    assert declared["encoder_node"]["model"] == declared["task_node"]["model"]
+
+
 def _module_constant(name):
     tree = ast.parse(LAUNCH.read_text())
     for node in tree.body:

@@ -338,7 +338,9 @@ class Diagnostics:
     (``radar_repr_ros/<namespace>/<node>``); ``hardware_id`` names the radar for the nodes that
     face the sensor and is empty for the others; the level comes from :class:`~.core.Health`
     (ERROR when ``inputs`` went quiet for 5 s, WARN while waiting for the first input or after
-    faults in the last 10 s, OK otherwise).  Besides the counters the status carries the input
+    faults in the last 10 s, OK otherwise; a blocker, :meth:`add_blocker`, names what else it
+    waits for).  ``flow``: the node's counters beyond :data:`~.core.FLOW_KEYS` that are no
+    faults (the evaluator's ``RDVAE/range``).  Besides the counters the status carries the input
     rate and the p50 / p99 processing latency (from a frame's ``seen`` to its ``processed``)
     over the last 100 frames."""
 
@@ -349,11 +351,14 @@ class Diagnostics:
         *,
         inputs: tuple[str, ...] = (),
         hardware_id: str = "",
+        flow: tuple[str, ...] = (),
     ) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.node = node
-        self.counters = Counters()
+        self.counters = Counters(flow=flow)
+        #: what the node waits for besides its inputs (:meth:`add_blocker`)
+        self._blockers: list[Callable[[], str]] = []
         self.extra: dict[str, str] = {}
         self.hardware_id = hardware_id
         # the waiting message names the topics as resolved in the node's namespace
@@ -368,7 +373,19 @@ class Diagnostics:
         self._timer = wall_timer(node, period_s, self.publish) if period_s > 0 else None
         self._logged_at: dict[bool, float] = {}  # severity (error?) -> monotonic s of its last log
 
+    def add_blocker(self, blocker: Callable[[], str]) -> None:
+        """``blocker()``: what the node waits for now ("" = nothing), e.g. the radar config
+        while frames are held for it; the first non-empty one is the status message (WARN)."""
+        self._blockers.append(blocker)
+
+    def blocked(self) -> str:
+        return next((text for text in (b() for b in self._blockers) if text), "")
+
     def count(self, key: str, n: int = 1) -> None:
+        """Count ``n`` of flow counter ``key`` (one of :data:`~.core.FLOW_KEYS` or this node's
+        ``flow`` keys; anything else is a fault, counted by :meth:`fault`)."""
+        if key not in self.counters.flow:
+            raise ValueError(f"{key!r} is no flow counter of this node: declare it in flow")
         self.counters.add(key, n)
         if key == "seen":
             self._seen_at = time.perf_counter()
@@ -418,7 +435,9 @@ class Diagnostics:
     def publish(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-        level, message, rate_hz = self.health.update(time.monotonic(), self.counters)
+        level, message, rate_hz = self.health.update(
+            time.monotonic(), self.counters, self.blocked()
+        )
         status = DiagnosticStatus(
             name=f"radar_repr_ros{self.node.get_fully_qualified_name()}",
             hardware_id=self.hardware_id,
@@ -498,6 +517,8 @@ class ConfigListener:
         self._diag = diag
         self._on_config = on_config
         self._held = Backlog(backlog)
+        self._topic = itf.resolve_topic(itf.TOPIC_CONFIG, node.get_namespace())
+        diag.add_blocker(self.blocker)
         if file_parameter:
             self.config_file = declare(node, "config_file", "", CONFIG_FILE_DESCRIPTION)
         if self.config_file:
@@ -549,6 +570,12 @@ class ConfigListener:
                 " the first; restart it for a new radar configuration",
                 error=True,
             )
+
+    def blocker(self) -> str:
+        """``"waiting for /radar/config (48 frames held)"`` while frames wait for it, else ""."""
+        if self.config is not None or not self._held.items:
+            return ""
+        return f"waiting for {self._topic} ({len(self._held.items)} frames held)"
 
     def hold(self, callback: Callable[[Any], None], msg) -> bool:
         """True (and ``msg`` kept for ``callback``) while there is no config yet; the caller

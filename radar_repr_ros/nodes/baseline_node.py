@@ -26,7 +26,7 @@ from ._ros import (
     stamp_ns,
     topic_qos,
 )
-from .core import StampGate, StampJoiner
+from .core import StampGate, StampJoiner, joiner_blocker
 
 
 class BaselineNode(Node):
@@ -72,6 +72,11 @@ class BaselineNode(Node):
         self.diag = Diagnostics(self, inputs=(itf.TOPIC_RD, itf.TOPIC_RA))
         self.config = ConfigListener(self, self.diag, file_parameter=True)
         self.joiner = StampJoiner(("rd", "ra"))
+        topics = {"rd": itf.TOPIC_RD, "ra": itf.TOPIC_RA}
+        names = {k: itf.resolve_topic(t, self.get_namespace()) for k, t in topics.items()}
+        self.diag.add_blocker(
+            lambda: joiner_blocker(self.joiner, names, self.diag.counters["processed"])
+        )
         self.gates = {
             "rd": StampGate(),
             "ra": StampGate(),

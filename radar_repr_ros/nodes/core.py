@@ -14,7 +14,9 @@ from typing import Any
 from ..interfaces import TOPIC_EVAL_PROGRESS
 from ..jsonio import load_json
 
-#: counters that describe the flow, not a fault (``dropped`` = seen - processed is derived)
+#: counters that describe the flow, not a fault (``dropped`` = seen - processed is derived);
+#: a node declares its own further flow counters (:class:`Counters` ``flow``), e.g. the
+#: evaluator's per-row ``RDVAE/range``
 FLOW_KEYS = frozenset({"seen", "processed", "published", "time_resets", "held_for_config"})
 
 #: faults that mean foreign or forged input may have reached a stage or the metrics: a run that
@@ -28,6 +30,7 @@ INTEGRITY_KEYS = frozenset(
         "extra_poses",  # more /mocap/pose messages than the bag announced
         "pose_order",  # a pose stamp that repeats or goes backwards
         "foreign_publishers",  # a publisher on the run's topics that is not the run's own node
+        "row_mismatch",  # the evaluator's learned row is not the row of task_node's model
     }
 )
 
@@ -43,7 +46,12 @@ def describe_faults(faults: dict[str, int]) -> str:
 
 
 class Counters(dict):
-    """``{key: int}`` with :meth:`add`; keys outside :data:`FLOW_KEYS` are faults."""
+    """``{key: int}`` with :meth:`add`; keys outside :attr:`flow` (:data:`FLOW_KEYS` plus the
+    node's own ``flow`` keys) are faults."""
+
+    def __init__(self, *args, flow: Iterable[str] = (), **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.flow = FLOW_KEYS | frozenset(flow)
 
     def add(self, key: str, n: int = 1) -> None:
         self[key] = self.get(key, 0) + int(n)
@@ -52,7 +60,7 @@ class Counters(dict):
         return 0
 
     def faults(self) -> int:
-        return sum(v for k, v in self.items() if k not in FLOW_KEYS)
+        return sum(v for k, v in self.items() if k not in self.flow)
 
     def dropped(self) -> int:
         return self.get("seen", 0) - self.get("processed", 0)
@@ -99,8 +107,12 @@ class Health:
         self._last_input_t: float | None = None
         self._last_seen = 0
 
-    def update(self, now_s: float, counters: Counters) -> tuple[int, str, float]:
-        """``(level, message, input rate in Hz)`` at ``now_s``."""
+    def update(
+        self, now_s: float, counters: Counters, blocked: str = ""
+    ) -> tuple[int, str, float]:
+        """``(level, message, input rate in Hz)`` at ``now_s``.  ``blocked``: what the node
+        waits for besides its inputs (``"waiting for /radar/config (48 frames held)"``); it
+        is the message, at WARN, while it is set."""
         seen, faults = counters.get("seen", 0), counters.faults()
         if seen != self._last_seen:
             self._last_seen, self._last_input_t = seen, now_s
@@ -109,6 +121,8 @@ class Health:
             self._samples.popleft()
         t0, seen0, faults0 = self._samples[0]
         rate = (seen - seen0) / (now_s - t0) if now_s > t0 else 0.0
+        if blocked:
+            return LEVEL_WARN, blocked, rate
         if self.inputs and self._last_input_t is None:
             return LEVEL_WARN, f"waiting for input on {', '.join(self.inputs)}", rate
         if self.inputs and self._last_input_t is not None:
@@ -227,6 +241,25 @@ class StampJoiner:
     @property
     def pending(self) -> int:
         return len(self._pending)
+
+    def missing(self) -> frozenset:
+        """The streams that no pending stamp has yet (empty when nothing is pending)."""
+        have = frozenset().union(*self._pending.values()) if self._pending else self.streams
+        return self.streams - have
+
+
+def joiner_blocker(joiner: StampJoiner, topics: dict, processed: int) -> str:
+    """What a node that joins streams (``topics``: stream -> topic) waits for: one stream came
+    and another never did (``"waiting for /radar/range_azimuth (3 frames with only
+    /radar/range_doppler)"``), before the first frame was processed; "" otherwise."""
+    missing = joiner.missing()
+    if processed or not joiner.pending or not missing:
+        return ""
+    have = ", ".join(topics[s] for s in sorted(joiner.streams - missing))
+    return (
+        f"waiting for {', '.join(topics[s] for s in sorted(missing))} "
+        f"({joiner.pending} frame(s) with only {have})"
+    )
 
 
 class Pacer:

@@ -40,7 +40,7 @@ from ._ros import (
     stamp_ns,
     topic_qos,
 )
-from .core import StampGate, StampJoiner
+from .core import StampGate, StampJoiner, joiner_blocker
 
 
 class EncoderNode(Node):
@@ -141,6 +141,14 @@ class EncoderNode(Node):
         # maps: one gate per map (a repeated stamp must not replace a map), joined by stamp
         self.gates = {m: StampGate() for m in self.maps}
         self.joiner = StampJoiner(self.maps)
+        names = dict(zip(self.maps, self.diag.health.inputs, strict=False))  # resolved; maps only
+        self.diag.add_blocker(
+            lambda: joiner_blocker(self.joiner, names, self.diag.counters["processed"])
+        )
+        self._mismatch = ""  # why the last frame did not fit the weights ("" = it did)
+        self.diag.add_blocker(
+            lambda: self._mismatch and f"weights do not fit /radar/config: {self._mismatch}"
+        )
         self.config = ConfigListener(
             self,
             self.diag,
@@ -233,7 +241,9 @@ class EncoderNode(Node):
             batch = FrameBatch(cfg, np.array([stamp_ns(header)], np.int64), **fields)
             mean, std = self.encoder.encode(batch)
         except WeightsError as exc:
+            self._mismatch = str(exc)
             return self.diag.fault("config_mismatch", f"frame dropped: {exc}")
+        self._mismatch = ""
         self.pub.publish(fill_image(Image(header=header), latent_image_fields(mean[0], std[0])))
         self.diag.count("processed")
 

@@ -22,7 +22,7 @@ from std_msgs.msg import String
 from .. import interfaces as itf
 from ..codec import estimate_from_msg
 from ..jsonio import load_json
-from ..rows import KINDS, ROWS
+from ..rows import DEFAULT_KIND, KINDS, ROWS
 from ..sim.scene import check_scene_dict
 from ._ros import (
     ConfigListener,
@@ -78,11 +78,12 @@ class EvaluatorNode(Node):
             False,
             "reliable QoS with depth (no frame lost) instead of sensor-data QoS",
         )
-        learned = declare(
+        self.learned = learned = declare(
             self,
             "learned",
-            "RDVAE",
-            "Table II row of the estimates on /radar/... ('' = none)",
+            ROWS[DEFAULT_KIND],  # the row of encoder_node's and task_node's default model
+            "Table II row of the estimates on /radar/... ('' = none); it must be the row of "
+            "task_node's model (a different one is counted as row_mismatch)",
             choices=("", *(ROWS[k] for k in KINDS)),
         )
         baseline = declare(
@@ -114,7 +115,9 @@ class EvaluatorNode(Node):
         self.streams = {m: p for m, p in rows if m}
         self.live = LiveEvaluation(self.streams)
         self.diag = Diagnostics(
-            self, inputs=tuple(f"{prefix}/..." for prefix in self.streams.values())
+            self,
+            inputs=tuple(f"{prefix}/..." for prefix in self.streams.values()),
+            flow=tuple(f"{m}/{t}" for m in self.streams for t in itf.ESTIMATE_TOPICS),
         )
         self.config = ConfigListener(self, self.diag, self.live.set_config)
         self.stages: dict[str, dict[str, int]] = {}
@@ -124,6 +127,7 @@ class EvaluatorNode(Node):
         self.report_files = []
         self.report_error: str | None = None  # why the report could not be written
         self._poses = 0
+        self._row_checked = False  # a row mismatch is counted once
         from geometry_msgs.msg import PoseStamped
 
         types = EstimatePublishers.message_types()
@@ -257,6 +261,23 @@ class EvaluatorNode(Node):
                     kv.key: int(kv.value) for kv in status.values if kv.value.lstrip("-").isdigit()
                 }
                 self.stage_seen[name] = time.monotonic()
+                if name == "task_node":
+                    self._check_row(
+                        next((kv.value for kv in status.values if kv.key == "model"), "")
+                    )
+
+    def _check_row(self, model: str) -> None:
+        """The learned row must be the row of the model task_node runs: a graph started node by
+        node with ``learned: RDVAE`` labelled RD+RAVAE's estimates "RDVAE" (issue 32)."""
+        row = ROWS.get(model)
+        if self.learned and row and row != self.learned and not self._row_checked:
+            self._row_checked = True
+            self.diag.fault(
+                "row_mismatch",
+                f"task_node runs model {model} ({row}) but this node labels its estimates "
+                f"{self.learned}: set learned:={row}",
+                error=True,
+            )
 
     def _send_progress(self) -> None:
         bag = self.live.bags[-1] if self.live.bags else None

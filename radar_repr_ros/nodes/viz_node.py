@@ -143,7 +143,7 @@ class VizNode(Node):
             except ValueError as exc:
                 raise SystemExit(f"viz_node: parameter {name}: {exc}") from None
         # no input watch: an idle view subscribes to nothing, and that is no fault
-        self.diag = Diagnostics(self)
+        self.diag = Diagnostics(self, flow=("clients_connected",))
         try:
             self.view = RadarView(
                 host=host,
