@@ -268,6 +268,29 @@ def test_multi_frame_gap_advances_k_and_stamps_stay_on_the_grid(bag_frames):
     assert asm.clock.period_s == pytest.approx(period * (1 + drift), rel=1e-4)
 
 
+def test_stamps_strictly_increase_under_bursty_arrivals():
+    """A sender 30 ms behind on a 20 ms period for 12 frames, then in bursts 10-30 ms behind,
+    then on time: each catch-up puts a new lowest arrival far under the fitted line, which
+    drops by more than a period at once.  The stamps stay strictly increasing, at least half a
+    period apart (before the floor: one step of -6.0 ms)."""
+    fast = RadarConfig(num_chirps=8, num_samples=32, frame_rate_hz=50.0)
+    period, t0, n = 0.02, 1000.0, 60
+    datagrams = stream(dense_frames(fast, n, seed=4), config=fast)
+    arrivals = clean(datagrams)
+    times = arrival_times(arrivals, F, period, t0_s=t0)
+    lag = np.zeros(n)
+    lag[:12] = 0.030
+    lag[12:30] = np.resize([0.0, 0.010, 0.030, 0.025, 0.012, 0.0], 18)
+    frame_of = np.array([byte_count(d) // F for _, d in arrivals])
+    times = np.maximum.accumulate(times + lag[frame_of])  # a FIFO link: never overtakes
+    asm, frames, out = assemble(arrivals, config=fast, times=times)
+    assert sorted(frames) == list(range(n))
+    stamps = np.array([f.stamp_s for f in out])
+    steps = np.diff(stamps)
+    assert steps.min() >= 0.5 * period - 1e-9, f"stamps step back: min step {steps.min()}"
+    assert 0 < asm.counters.stamp_floor_hits < n // 4  # the floor binds only at catch-ups
+
+
 def test_mid_stream_start_publishes_no_partial_frame(bag_frames):
     datagrams = stream(bag_frames)
     start = 3 * F + 700  # the host starts listening inside frame 3

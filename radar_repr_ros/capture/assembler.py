@@ -54,6 +54,15 @@ sampling time (the radar sends chirp 0's samples once they are sampled); the res
 is a constant bias, not corrected.  ``fit_residual_s`` is the latest frame's arrival minus the
 fitted line (>= 0 up to drift): its jitter.
 
+Stamps strictly increase: the stamp of an emitted frame ``k`` is never less than
+``s_prev + (k - k_prev - 1/2) * T_nom``, where ``(k_prev, s_prev)`` is the previous emitted
+frame and its stamp and ``T_nom`` the config's nominal period (one frame after the last:
+at least half a period later; after a gap of frames, at most half a period before the grid).
+The fit alone can step back: when a sender fell 10-30 ms behind on a 20 ms period and then
+caught up, the first on-time arrival is a new lowest point far under the line, and the line
+drops by more than a period at once.  The floor holds the stamps until the line passes it;
+``stamp_floor_hits`` counts the frames it held.
+
 Why not PyPI ``xwr`` 0.5.1's receiver
 -------------------------------------
 RadarML ``xwr`` (MIT) has a C ``recvmmsg`` receiver, ``xwr.capture._fast.FrameStream``, that
@@ -113,6 +122,7 @@ class CaptureCounters:
     duplicate_packets: int = 0
     late_packets: int = 0
     bad_packets: int = 0
+    stamp_floor_hits: int = 0  # stamps raised to keep them strictly increasing
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
@@ -235,6 +245,8 @@ class FrameAssembler:
         self.window = int(window)
         period = 1.0 / config.frame_rate_hz if config is not None else 1.0
         self.delay_s = first_packet_delay_s(config) if config is not None else 0.0
+        self.nominal_period_s = period
+        self._last_stamp: tuple[int, float] | None = None  # (k, stamp) of the last emitted
         self.clock = EnvelopeClock(period, fit_window)
         self.counters = CaptureCounters()
         self._open: dict[int, _OpenFrame] = {}
@@ -386,4 +398,11 @@ class FrameAssembler:
             self._emitted.discard(self._emitted_order.popleft())
         assert fr.start_arrival is not None  # byte 0 arrived
         stamp = self.clock(k) - self.delay_s
+        if self._last_stamp is not None:  # strictly increasing (module docstring)
+            k_prev, s_prev = self._last_stamp
+            floor = s_prev + (k - k_prev - 0.5) * self.nominal_period_s
+            if stamp < floor:
+                stamp = floor
+                self.counters.stamp_floor_hits += 1
+        self._last_stamp = (k, stamp)
         return AssembledFrame(k, fr.buf, fr.start_arrival, stamp)

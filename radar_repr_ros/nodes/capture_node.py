@@ -418,7 +418,13 @@ class CaptureNode(LifecycleNode):
             if now > t0:
                 self.diag.extra["packet_rate_hz"] = f"{(packets - p0) / (now - t0):.1f}"
             self._rate_at = (now, packets)
-            for key in ("packets", "lost_bytes", "partial_first_frames", "frames"):
+            for key in (
+                "packets",
+                "lost_bytes",
+                "partial_first_frames",
+                "frames",
+                "stamp_floor_hits",
+            ):
                 self.diag.extra[key] = str(d[key])
             self.diag.extra["fit_residual_ms"] = f"{d['fit_residual_s'] * 1e3:.3f}"
             self.diag.extra["fit_period_ms"] = f"{d['fit_period_s'] * 1e3:.4f}"
