@@ -2,6 +2,7 @@
 here)."""
 
 import json
+import math
 
 import pytest
 
@@ -84,3 +85,25 @@ def test_bench_dsp_prints_ratios_against_the_peers(tmp_path, capsys):
             for o, b in zip(ours["cpu_ms_blocks"], stage["lower_bound_ms_blocks"], strict=True)
         ]
         assert stage["x_limit"]["median"] == pytest.approx(sorted(per_block)[1])
+
+
+@pytest.mark.slow
+def test_bench_capture_prints_cpu_rate_and_latency(tmp_path, capsys):
+    out = tmp_path / "capture.json"
+    assert main(["bench", "capture", "--seconds", "0.2", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "highest rate held with 0 loss" in text and "lat p99 ms" in text
+    assert text.count("PASS") + text.count("MISS") == 2
+    res = json.loads(out.read_text())
+    assert res["frame_bytes"] == 1024 * 1024
+    assert set(res["cpu"]) == {"5", "30"} and res["sweep"]
+    for r in [*res["cpu"].values(), *res["sweep"]]:
+        assert r["frames_sent"] >= 3 and 0 <= r["frames_ready"] <= r["frames_sent"]
+        assert math.isfinite(r["cpu_percent"]) and r["cpu_percent"] >= 0
+        assert math.isfinite(r["sent_rate_hz"]) and r["sent_rate_hz"] > 0
+        if r["frames_ready"]:
+            assert 0 <= r["latency_ms_p50"] <= r["latency_ms_p99"] < 10_000
+    assert [r["rate_hz"] for r in res["sweep"]] == sorted(r["rate_hz"] for r in res["sweep"])
+    held = res["max_lossless_rate_hz"]
+    assert held is None or held in [r["rate_hz"] for r in res["sweep"] if r["lossless"]]
+    assert set(res["goals"]) == {"lossless_at_30_hz", "cpu_at_5_hz_le_10_percent"}

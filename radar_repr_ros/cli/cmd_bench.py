@@ -1,4 +1,4 @@
-"""``radar-repr bench {dsp,sim,encoder,graph}``: timing benchmarks (not tests).
+"""``radar-repr bench {dsp,sim,encoder,graph,capture}``: timing benchmarks (not tests).
 
 Each target is a module with ``run(args)`` (``TARGETS``); ``--frames`` means what the help says
 per target.
@@ -13,6 +13,7 @@ TARGETS["encoder"] = "radar_repr_ros.models.bench"  # learned encoders, batch 1,
 TARGETS["graph"] = (
     "radar_repr_ros.bench.graph_bench"  # the ROS 2 node graph: latency, rate, CPU, bytes
 )
+TARGETS["capture"] = "radar_repr_ros.bench.capture_bench"  # DCA1000 capture on loopback
 
 
 def add_parser(subparsers) -> None:
@@ -22,7 +23,8 @@ def add_parser(subparsers) -> None:
         description="Timing benchmarks that print figures and ratios: 'dsp' (RD map, Capon RA, "
         "CA-CFAR, paired with OpenRadar, xwr, scipy.fft, pyapril and this machine's "
         "FFT/GEMM limits), 'sim' (the simulator), 'encoder' (the learned encoders, "
-        "batch 1, 1 thread) or 'graph' (the ROS 2 node graph: latency, rate, CPU).",
+        "batch 1, 1 thread), 'graph' (the ROS 2 node graph: latency, rate, CPU) or 'capture' "
+        "(the DCA1000 capture path on loopback with 1 MiB frames: CPU, lossless rate, latency).",
     )
     p.add_argument("target", choices=sorted(TARGETS), help="what to benchmark")
     p.add_argument(
@@ -62,6 +64,13 @@ def add_parser(subparsers) -> None:
         action="store_true",
         help="graph: the cost of watching instead: latency and lossless replay rate with no "
         "viz_node, an idle one and one with a Foxglove client (--repeats rounds, default 2)",
+    )
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        help="capture: seconds streamed at 5 and at 30 Hz for the CPU figures, and up to 2 s "
+        "per step of the lossless-rate sweep (default 5)",
     )
     p.add_argument("--json", metavar="OUT", default=None, help="also write the figures as JSON")
     p.add_argument(
