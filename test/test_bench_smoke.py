@@ -107,3 +107,22 @@ def test_bench_capture_prints_cpu_rate_and_latency(tmp_path, capsys):
     held = res["max_lossless_rate_hz"]
     assert held is None or held in [r["rate_hz"] for r in res["sweep"] if r["lossless"]]
     assert set(res["goals"]) == {"lossless_at_30_hz", "cpu_at_5_hz_le_10_percent"}
+
+
+@pytest.mark.ros
+def test_bench_capture_node_runs_the_real_capture_node(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("rclpy")
+    from helpers.graph import domain_ids, isolate_ros_domain
+
+    domains = domain_ids(isolate_ros_domain() + 233)  # held while this test runs
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next(domains)))
+    out = tmp_path / "capture.json"
+    assert main(["bench", "capture", "--seconds", "0.2", "--node", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "(capture_node, to publish)" in text and text.count("PASS") + text.count("MISS") == 4
+    res = json.loads(out.read_text())
+    assert set(res["node"]) == {"5", "30"}
+    for r in res["node"].values():
+        assert r["frames_sent"] >= 3 and 0 < r["frames_ready"] <= r["frames_sent"]
+        assert math.isfinite(r["cpu_percent"]) and r["cpu_percent"] >= 0
+        assert 0 <= r["latency_ms_p50"] <= r["latency_ms_p99"] < 10_000

@@ -21,6 +21,10 @@ Figures:
 * latency from the send of a frame's last packet (the sender's ``time.monotonic``, the same
   clock in both processes) to the frame ready as an int16 cube, p50 / p99.
 
+``--node``: also the real ``capture_node`` (in this process: own Context, the fakes'
+DCA1000 config responder and radar CLI on a pty, a ``.cfg`` of the config at the rate; no
+subscriber) at 5 and 30 Hz, latency to its ``radar/adc`` publish returning.
+
 Goals (issue 30): 0 frames lost at 30 Hz; capture CPU <= 10 % of a core at 5 Hz; printed,
 not asserted.  The sender shares the machine's cores with the capture process.
 """
@@ -149,30 +153,49 @@ class _Bench:
         with DCA1000Receiver(
             asm, "127.0.0.1", 0, socket_buffer=4 * 1024 * 1024, clock=time.monotonic
         ) as rx:
-            self.conn.send((rx.address, float(rate_hz), int(n)))
-            cpu0, wall0 = time.process_time(), time.monotonic()
-            cpu1 = wall1 = None
-            reply = None
-            quiet_until = None
-            while True:
-                frames = rx.poll(0.05)  # capture_node's _POLL_S
-                for f in frames:
+
+            def step() -> None:
+                for f in rx.poll(0.05):  # capture_node's _POLL_S
                     frame_from_device_bytes(f.data, self.config, self.device)
                     ready[f.index] = time.monotonic()
-                resolved = asm.counters.frames + asm.counters.incomplete_frames
-                if cpu1 is None and resolved >= n:
-                    cpu1, wall1 = time.process_time(), time.monotonic()
-                if reply is None and self.conn.poll():
-                    reply = self.conn.recv()
-                    quiet_until = time.monotonic() + 0.5
-                if reply is not None and (
-                    cpu1 is not None
-                    or (quiet_until is not None and time.monotonic() > quiet_until)
-                ):
-                    break
-            if cpu1 is None:
+
+            return self._stream(rx.address, asm, rate_hz, n, ready, step)
+
+    def run_node(self, rate_hz: float, n: int) -> RunFigures:
+        """Stream ``n`` frames at ``rate_hz`` to a fresh ``capture_node`` in this process
+        (:mod:`radar_repr_ros.nodes.capture_bench_rig`, configured at ``rate_hz``), spun here; a
+        frame is ready when its ``radar/adc`` publish returned (no subscriber)."""
+        from dataclasses import replace
+
+        from radar_repr_ros.nodes.capture_bench_rig import capture_node_rig
+
+        with capture_node_rig(replace(self.config, frame_rate_hz=rate_hz)) as rig:
+            return self._stream(
+                rig.data_address, rig.assembler, rate_hz, n, rig.published, rig.spin_once
+            )
+
+    def _stream(self, dest, asm, rate_hz: float, n: int, ready: dict, step) -> RunFigures:
+        """Have the sender stream ``n`` frames to ``dest``; run ``step()`` (the capture work,
+        or a wait while a thread does it) until every frame resolved in ``asm`` or the sender
+        is done and 0.5 s passed; ``ready``: frame index -> ready time (monotonic)."""
+        self.conn.send((dest, float(rate_hz), int(n)))
+        cpu0, wall0 = time.process_time(), time.monotonic()
+        cpu1 = wall1 = None
+        reply = None
+        quiet_until = 0.0
+        while True:
+            step()
+            resolved = asm.counters.frames + asm.counters.incomplete_frames
+            if cpu1 is None and resolved >= n:
                 cpu1, wall1 = time.process_time(), time.monotonic()
-            asm.flush()
+            if reply is None and self.conn.poll():
+                reply = self.conn.recv()
+                quiet_until = time.monotonic() + 0.5
+            if reply is not None and (cpu1 is not None or time.monotonic() > quiet_until):
+                break
+        if cpu1 is None:
+            cpu1, wall1 = time.process_time(), time.monotonic()
+        asm.flush()
         t0, t_end, last_sent = reply
         lat = [(ready[k] - last_sent[k]) * 1e3 for k in sorted(ready) if k < n]
         sent_rate = (n - 1) / (last_sent[-1] - last_sent[0]) if n > 1 else float(rate_hz)
@@ -191,7 +214,9 @@ class _Bench:
         )
 
 
-def measure(seconds: float = 5.0, sweep_seconds: float = 2.0, min_frames: int = 3) -> dict:
+def measure(
+    seconds: float = 5.0, sweep_seconds: float = 2.0, min_frames: int = 3, node: bool = False
+) -> dict:
     """The bench's figures (module docstring) as a JSON-ready dict."""
     from radar_repr_ros.capture.layout import frame_bytes
     from radar_repr_ros.config.radar_config import RadarConfig
@@ -219,6 +244,11 @@ def measure(seconds: float = 5.0, sweep_seconds: float = 2.0, min_frames: int = 
                 )
                 break
             held = rate
+        node_runs = (
+            {rate: bench.run_node(rate, frames_for(rate, seconds)) for rate in (5, 30)}
+            if node
+            else {}
+        )
     finally:
         bench.close()
 
@@ -234,6 +264,7 @@ def measure(seconds: float = 5.0, sweep_seconds: float = 2.0, min_frames: int = 
         "path": "DCA1000Receiver.poll -> FrameAssembler -> frame_from_device_bytes",
         "cpu": {str(rate): row(r) for rate, r in cpu_runs.items()},
         "sweep": [row(r) for r in sweep],
+        "node": {str(rate): row(r) for rate, r in node_runs.items()},
         "max_lossless_rate_hz": held,
         "sweep_stopped_by": stop,
         "goals": {
@@ -252,12 +283,13 @@ def _print(res: dict) -> None:
         f"{'lat p50 ms':>10} {'lat p99 ms':>10}"
     )
     rows = [("cpu", r) for r in res["cpu"].values()] + [("sweep", r) for r in res["sweep"]]
+    rows += [("node", r) for r in res["node"].values()]
     for kind, r in rows:
         print(
             f"{r['rate_hz']:>7.0f} {r['frames_sent']:>5} {r['frames_ready']:>5} "
             f"{r['frames_sent'] - r['frames_ready']:>5} {r['sent_rate_hz']:>9.1f} "
             f"{r['cpu_percent']:>6.1f} {r['latency_ms_p50']:>10.2f} {r['latency_ms_p99']:>10.2f}"
-            + ("" if kind == "cpu" else "  (sweep)")
+            + {"cpu": "", "sweep": "  (sweep)", "node": "  (capture_node, to publish)"}[kind]
         )
     print(
         f"highest rate held with 0 loss: {res['max_lossless_rate_hz']} Hz "
@@ -273,6 +305,14 @@ def _print(res: dict) -> None:
         f"{'PASS' if res['goals']['cpu_at_5_hz_le_10_percent'] else 'MISS'}"
         f" (30 Hz: {c30['cpu_percent']:.1f} %)"
     )
+    if res["node"]:
+        n5, n30 = res["node"]["5"], res["node"]["30"]
+        print(
+            f"capture_node (to publish, no subscriber): CPU {n5['cpu_percent']:.1f} % at 5 Hz "
+            f"-> {'PASS' if n5['cpu_percent'] <= 10.0 else 'MISS'}, {n30['cpu_percent']:.1f} % "
+            f"at 30 Hz; {n30['frames_sent'] - n30['frames_ready']} frames lost at 30 Hz -> "
+            f"{'PASS' if n30['lossless'] else 'MISS'}"
+        )
 
 
 def run(args) -> int:
@@ -280,7 +320,15 @@ def run(args) -> int:
     seconds = 5.0 if seconds is None else float(seconds)
     if not seconds > 0:
         raise ValueError(f"--seconds must be > 0, got {seconds}")
-    res = measure(seconds=seconds, sweep_seconds=min(seconds, 2.0))
+    node = bool(getattr(args, "node", False))
+    if node:
+        import importlib.util
+
+        if importlib.util.find_spec("rclpy") is None:
+            raise ValueError(
+                "'bench capture --node' needs rclpy (ROS 2 Jazzy), not importable here"
+            )
+    res = measure(seconds=seconds, sweep_seconds=min(seconds, 2.0), node=node)
     _print(res)
     if getattr(args, "json", None):
         Path(args.json).write_text(json.dumps(res, indent=2))

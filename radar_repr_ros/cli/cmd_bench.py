@@ -72,6 +72,11 @@ def add_parser(subparsers) -> None:
         help="capture: seconds streamed at 5 and at 30 Hz for the CPU figures, and up to 2 s "
         "per step of the lossless-rate sweep (default 5)",
     )
+    p.add_argument(
+        "--node",
+        action="store_true",
+        help="capture: also the real capture_node in this process (rclpy) at 5 and 30 Hz",
+    )
     p.add_argument("--json", metavar="OUT", default=None, help="also write the figures as JSON")
     p.add_argument(
         "--markdown",
