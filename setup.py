@@ -36,6 +36,7 @@ NODES = (
     "baseline_node",
     "evaluator_node",
     "viz_node",
+    "recorder_node",
 )
 
 

@@ -24,6 +24,9 @@ detections, which the view shows.
 ``capture:=true cfg_file:=... cli_port:=/dev/ttyACM0`` runs ``capture_node`` (the radar live
 through a DCA1000EVM, docs/capture.md) instead of the replay; add ``mode:=live evaluate:=false``.
 
+``record:=true record_out:=flights/f1`` adds ``recorder_node``: radar/adc, radar/config,
+/mocap/pose and /tf_static into one bag for ``radar-repr train`` (written when complete).
+
 ``namespace:=/drone1`` puts every node, and so every topic but /clock, /tf_static and
 /diagnostics, under /drone1; ``frame_prefix:=drone1/`` gives the replay's frames a prefix.
 """
@@ -68,6 +71,8 @@ ARGUMENTS = {
     "log_level": ("info", "log level of every node: debug, info, warn, error or fatal"),
     "view": ("false", "start viz_node: a Foxglove WebSocket server (the layout: foxglove/)"),
     "view_port": ("8765", "port of the viz_node server (localhost only)"),
+    "record": ("false", "start recorder_node: the live topics into a bag (docs/capture.md)"),
+    "record_out": ("", "record: the bag to write ('' = recording_<date_time> in the cwd)"),
 }
 
 #: Table II row of each model kind (radar_repr_ros.rows.ROWS; the launch file stays import-free)
@@ -201,6 +206,11 @@ def generate_launch_description():
                     "use_sim_time": sim_time,
                 },
                 IfCondition(arg["view"]),
+            ),
+            node(
+                "recorder_node",
+                {"out": arg["record_out"], "frame_prefix": arg["frame_prefix"]},
+                IfCondition(arg["record"]),
             ),
         ]
     )

@@ -43,6 +43,7 @@ MODULES = {
     "baseline_node": "BaselineNode",
     "evaluator_node": "EvaluatorNode",
     "viz_node": "VizNode",
+    "recorder_node": "RecorderNode",
 }
 
 
