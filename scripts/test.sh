@@ -3,8 +3,8 @@
 # stops here), then pytest with --strict-markers on 2 cores' worth of tiny models and tiny bags.
 #
 #   bash scripts/test.sh              everything (what CI runs, through .ci/run)
-#   bash scripts/test.sh --fast       all but the tests marked slow, ros or compile (under a
-#                                     minute on 2 cores; the markers: test/conftest.py)
+#   bash scripts/test.sh --fast       all but the tests marked slow, ros or compile (a few
+#                                     minutes on 2 cores; the markers: test/conftest.py)
 #   bash scripts/test.sh --no-avx512  (with any of the above) numpy, numba and torch on their
 #                                     AVX2 code paths, to check that no test depends on one
 #                                     CPU's rounding (the default path on an AVX-512 machine)
