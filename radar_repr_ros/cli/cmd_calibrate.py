@@ -64,9 +64,31 @@ def _reflector_range(scene: dict | None, bag: str) -> float:
     return float(value)
 
 
-def run(args: argparse.Namespace) -> int:
+def calibrate_bag(bag_path, range_m: float | None = None, search_window_m: float = 0.5):
+    """The :class:`~radar_repr_ros.dsp.calibration.ArrayCalibration` of a bench recording:
+    its reflector at ``range_m`` (default: the bag's ``/scene`` ``calibration.range_m``).
+    UserError naming the bag when it has no calibration reflector there."""
     from radar_repr_ros.bag.reader import RadarBagReader
-    from radar_repr_ros.dsp.calibration import CHIP_NUM_TX, CalibrationError, estimate_calibration
+    from radar_repr_ros.dsp.calibration import CalibrationError, estimate_calibration
+
+    try:
+        with RadarBagReader(bag_path) as bag:
+            reflector_range = (
+                range_m if range_m is not None else _reflector_range(bag.scene, bag_path)
+            )
+            return estimate_calibration(
+                (cube for _, cube in bag.iter_frames()),
+                bag.config,
+                reflector_range,
+                search_window_m=search_window_m,
+                source={"bag": str(bag_path)},
+            )
+    except CalibrationError as exc:
+        raise UserError(f"bag {bag_path}: {exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from radar_repr_ros.dsp.calibration import CHIP_NUM_TX
     from radar_repr_ros.outputs import atomic_output, check_output_file
 
     if args.chip.upper() not in CHIP_NUM_TX:
@@ -74,21 +96,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.search_window) and 0 < args.search_window <= 5):
         raise UserError(f"--search-window must be in (0, 5] m, got {args.search_window}")
     out = check_output_file(args.out, ".json", overwrite=args.overwrite)
-    try:
-        with RadarBagReader(args.bag) as bag:
-            if args.range_m is not None:
-                reflector_range = args.range_m
-            else:
-                reflector_range = _reflector_range(bag.scene, args.bag)
-            calibration = estimate_calibration(
-                (cube for _, cube in bag.iter_frames()),
-                bag.config,
-                reflector_range,
-                search_window_m=args.search_window,
-                source={"bag": str(args.bag)},
-            )
-    except CalibrationError as exc:
-        raise UserError(f"bag {args.bag}: {exc}") from None
+    calibration = calibrate_bag(args.bag, args.range_m, args.search_window)
     with atomic_output(out) as tmp:
         tmp.write_text(json.dumps(calibration.to_dict(), indent=2) + "\n", encoding="utf-8")
     src = calibration.source

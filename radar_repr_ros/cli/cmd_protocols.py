@@ -201,8 +201,7 @@ def _calibration_file(arg: str | None, bags_dir: Path, out: Path, quiet: bool) -
         return None
     if arg is not None:
         return Path(arg)
-    from radar_repr_ros.bag.reader import RadarBagReader
-    from radar_repr_ros.dsp.calibration import CalibrationError, estimate_calibration
+    from radar_repr_ros.cli.cmd_calibrate import calibrate_bag
     from radar_repr_ros.outputs import atomic_output
 
     seed = DEFAULT_CALIBRATION_SEED
@@ -211,16 +210,7 @@ def _calibration_file(arg: str | None, bags_dir: Path, out: Path, quiet: bool) -
         _recipe("calibration", seed, CALIBRATION_FRAMES, "lab"),
         quiet,
     )
-    with RadarBagReader(bench) as reader:
-        try:
-            calibration = estimate_calibration(
-                (cube for _, cube in reader.iter_frames()),
-                reader.config,
-                float(reader.scene["calibration"]["range_m"]),
-                source={"bag": str(bench)},
-            )
-        except CalibrationError as exc:
-            raise UserError(f"bag {bench}: {exc}") from None
+    calibration = calibrate_bag(bench)
     path = out / "calibration.json"
     out.mkdir(parents=True, exist_ok=True)
     with atomic_output(path) as tmp:
