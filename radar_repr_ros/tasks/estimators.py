@@ -118,15 +118,27 @@ class ClassicalEstimator:
 
     def estimate(self, batch: FrameBatch) -> dict[str, np.ndarray]:
         batch.require(self.needs, self.name)
+        return self._from_maps(batch.config, batch.rd, batch.ra, len(batch))
+
+    def _from_maps(
+        self, config: RadarConfig, rd: Any, ra: Any, n: int, range_bias_m: float = 0.0
+    ) -> dict[str, np.ndarray]:
+        """The four estimates (n,) of the maps; ``range_bias_m`` (what the board adds to every
+        range) moves the range gate onto the true range and is taken off the distances."""
         est = classical_baselines(
-            batch.config,
-            batch.rd,
-            batch.ra,
-            min_range_m=self.min_range_m,
-            target_max_range_m=self.target_max_range_m,
+            config,
+            rd,
+            ra,
+            min_range_m=self.min_range_m + range_bias_m,
+            target_max_range_m=self.target_max_range_m + range_bias_m,
             subbin=self.subbin,
         )
-        return {t: np.asarray(est[t], np.float64).reshape(len(batch)) for t in TASKS if t in est}
+        out = {t: np.asarray(est[t], np.float64).reshape(n) for t in TASKS if t in est}
+        if range_bias_m:
+            for task in ("distance", "target_distance"):
+                if task in out:
+                    out[task] = out[task] - range_bias_m
+        return out
 
 
 class CalibratedClassicalEstimator(ClassicalEstimator):
@@ -169,17 +181,4 @@ class CalibratedClassicalEstimator(ClassicalEstimator):
                 batch.config, backend=self.backend, calibration=self.calibration
             )
         rd, ra = self._dsp[key].maps(batch.cubes)
-        bias = self.calibration.range_bias_m
-        est = classical_baselines(
-            batch.config,
-            rd,
-            ra,
-            min_range_m=self.min_range_m + bias,
-            target_max_range_m=self.target_max_range_m + bias,
-            subbin=self.subbin,
-        )
-        out = {t: np.asarray(est[t], np.float64).reshape(len(batch)) for t in TASKS if t in est}
-        for task in ("distance", "target_distance"):
-            if task in out:
-                out[task] = out[task] - bias
-        return out
+        return self._from_maps(batch.config, rd, ra, len(batch), self.calibration.range_bias_m)
