@@ -22,7 +22,13 @@ from helpers.graph import domain_ids, isolate_ros_domain, ros_context, spin_unti
 from helpers.process import sigint_default
 
 from radar_repr_ros.capture.dca1000 import MAX_PAYLOAD_BYTES, Command, config_fpga_payload
-from radar_repr_ros.capture.fake import FakeDCAConfig, FakeRadarCLI, packetize, send_datagrams
+from radar_repr_ros.capture.fake import (
+    FakeDCAConfig,
+    FakeRadarCLI,
+    capture_node_parameters,
+    packetize,
+    send_datagrams,
+)
 from radar_repr_ros.capture.layout import device_bytes_from_frame, frame_bytes
 from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros.config.ti_cfg import parse_ti_cfg, ti_cfg_from_radar_config
@@ -84,12 +90,7 @@ def rig(tmp_path, *, dca: dict | None = None, cli: dict | None = None, **params)
         FakeRadarCLI(**(cli or {})) as radar,
     ):
         values = {
-            "cfg_file": str(cfg_file),
-            "cli_port": radar.port,
-            "host_ip": "127.0.0.1",
-            "dca_ip": fake_dca.address[0],
-            "dca_config_port": fake_dca.address[1],
-            "dca_data_port": 0,
+            **capture_node_parameters(cfg_file, fake_dca, radar),
             "reply_timeout_s": 0.3,
             "autostart": False,
             **params,
@@ -309,14 +310,7 @@ def test_ctrl_c_of_the_autostarted_process_sends_sensor_stop_and_record_stop(tmp
     cfg_file = tmp_path / "tiny.cfg"
     cfg_file.write_text(CFG_TEXT)
     with FakeDCAConfig() as dca, FakeRadarCLI() as radar:
-        args = {
-            "cfg_file": cfg_file,
-            "cli_port": radar.port,
-            "host_ip": "127.0.0.1",
-            "dca_ip": dca.address[0],
-            "dca_config_port": dca.address[1],
-            "dca_data_port": 0,
-        }
+        args = capture_node_parameters(cfg_file, dca, radar)
         argv = [sys.executable, "-m", "radar_repr_ros.nodes.capture_node", "--ros-args"]
         for k, v in args.items():
             argv += ["-p", f"{k}:={v}"]

@@ -23,9 +23,9 @@ import time
 import numpy as np
 import pytest
 from helpers.graph import (
+    assert_tables_match,
     domain_ids,
     evaluate_offline,
-    flat_results,
     isolate_ros_domain,
     rd_spec,
     ros_context,
@@ -440,10 +440,7 @@ def test_malformed_messages_leave_the_table_equal_to_evaluate(
     assert faults >= injected, (faults, injected, sent)
     assert set(integrity) == {"evaluator_node/foreign_publishers"}, integrity
     live = json.loads((tmp_path / "r" / "results.json").read_text())["results"]
-    a, b = flat_results(live), flat_results(offline)
-    assert a.keys() == b.keys() and len(a) > 20
-    for key, want in b.items():
-        assert a[key] == (pytest.approx(want, abs=1e-6) if isinstance(want, float) else want), key
+    assert_tables_match(live, offline)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -463,7 +460,4 @@ def test_forged_json_on_every_json_topic_is_counted_and_changes_nothing(
     assert faults >= len(sent), (faults, sent)
     assert set(integrity) == {"evaluator_node/foreign_publishers"}, integrity
     live = json.loads((tmp_path / "r" / "results.json").read_text())["results"]
-    a, b = flat_results(live), flat_results(offline)
-    assert a.keys() == b.keys() and len(a) > 20
-    for key, want in b.items():
-        assert a[key] == (pytest.approx(want, abs=1e-6) if isinstance(want, float) else want), key
+    assert_tables_match(live, offline)

@@ -7,7 +7,14 @@ import time
 
 import numpy as np
 import pytest
-from helpers.graph import adc_msg, domain_ids, isolate_ros_domain, ros_context
+from helpers.graph import (
+    adc_msg,
+    domain_ids,
+    isolate_ros_domain,
+    ros_context,
+    ros_parameters,
+    spin_until_future,
+)
 
 _DOMAINS = domain_ids(isolate_ros_domain() + 131)
 rclpy = pytest.importorskip("rclpy")
@@ -29,22 +36,11 @@ def ctx():
         yield context
 
 
-def _params(**kw):
-    return [Parameter(k, value=v) for k, v in kw.items()]
+_params = ros_parameters
 
 
 def _spin_until(executor, node, condition, timeout=TIMEOUT):
-    """Spin until ``condition()`` holds (a future completes), or fail after ``timeout`` s."""
-    future = rclpy.task.Future(executor=executor)
-
-    def check():
-        if not future.done() and condition():
-            future.set_result(True)
-
-    timer = node.create_timer(0.01, check)
-    executor.spin_until_future_complete(future, timeout_sec=timeout)
-    node.destroy_timer(timer)
-    assert future.done(), "timed out waiting for the graph"
+    spin_until_future(executor, node, condition, timeout, period_s=0.01)
 
 
 def _set_by_service(executor, client, name, value):

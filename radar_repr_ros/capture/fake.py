@@ -296,3 +296,16 @@ class FakeRadarCLI:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def capture_node_parameters(cfg_file: str, dca: FakeDCAConfig, radar: FakeRadarCLI) -> dict:
+    """The ``capture_node`` parameters that point it at these fakes on loopback: the .cfg, the
+    fake CLI's pty, the fake DCA1000's config address and any free data port."""
+    return {
+        "cfg_file": str(cfg_file),
+        "cli_port": radar.port,
+        "host_ip": "127.0.0.1",
+        "dca_ip": dca.address[0],
+        "dca_config_port": dca.address[1],
+        "dca_data_port": 0,
+    }

@@ -20,7 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from radar_repr_ros.capture.assembler import FrameAssembler
-from radar_repr_ros.capture.fake import FakeDCAConfig, FakeRadarCLI
+from radar_repr_ros.capture.fake import FakeDCAConfig, FakeRadarCLI, capture_node_parameters
 from radar_repr_ros.config.radar_config import RadarConfig
 from radar_repr_ros.config.ti_cfg import ti_cfg_from_radar_config
 from radar_repr_ros.nodes.capture_node import CaptureNode
@@ -56,15 +56,7 @@ def capture_node_rig(config: RadarConfig) -> Iterator[CaptureRig]:
         rclpy.init(context=ctx, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
         node = None
         try:
-            values = {
-                "cfg_file": cfg_file,
-                "cli_port": radar.port,
-                "host_ip": "127.0.0.1",
-                "dca_ip": dca.address[0],
-                "dca_config_port": dca.address[1],
-                "dca_data_port": 0,
-                "autostart": False,
-            }
+            values = {**capture_node_parameters(cfg_file, dca, radar), "autostart": False}
             node = CaptureNode(
                 context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]
             )

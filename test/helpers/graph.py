@@ -88,6 +88,31 @@ def spin_until(executor, condition, timeout: float) -> None:
         executor.spin_once(timeout_sec=0.05)
 
 
+def spin_until_future(executor, node, condition, timeout: float, period_s: float = 0.05) -> None:
+    """Spin ``executor`` until ``condition()`` holds, checked by a timer of ``node`` every
+    ``period_s`` that completes a future (``spin_until_future_complete``, as ros2cli's tests);
+    fails after ``timeout`` seconds."""
+    import rclpy
+
+    future = rclpy.task.Future(executor=executor)
+
+    def check():
+        if not future.done() and condition():
+            future.set_result(True)
+
+    timer = node.create_timer(period_s, check)
+    executor.spin_until_future_complete(future, timeout_sec=timeout)
+    node.destroy_timer(timer)
+    assert future.done(), "timed out waiting for the graph"
+
+
+def ros_parameters(**kw) -> list:
+    """``rclpy.parameter.Parameter`` overrides from keyword arguments."""
+    from rclpy.parameter import Parameter
+
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
 def adc_msg(cfg, stamp_ns: int, seed: int = 0, **override):
     """A ``sensor_msgs/Image`` with random int16 I/Q of ``cfg`` at ``stamp_ns``; ``override``
     sets message fields afterwards."""
@@ -126,10 +151,16 @@ def flat_results(results: dict) -> dict:
 def assert_results_match(live: dict, offline: dict, tol: float = 1e-6) -> None:
     """A live report (``results.json``) equals the offline one: complete, same bags, every
     statistic within ``tol`` (the ranges travel as float32), every count equal."""
+    assert live["partial"] is False and live["bags"] == offline["bags"]
+    assert_tables_match(live["results"], offline["results"], tol)
+
+
+def assert_tables_match(live: dict, offline: dict, tol: float = 1e-6) -> None:
+    """The ``results`` of two reports agree: the same statistics, each float within ``tol``,
+    every count equal."""
     import pytest
 
-    assert live["partial"] is False and live["bags"] == offline["bags"]
-    a, b = flat_results(live["results"]), flat_results(offline["results"])
+    a, b = flat_results(live), flat_results(offline)
     assert a.keys() == b.keys() and len(a) > 20
     for key, want in b.items():
         if isinstance(want, float):
